@@ -1,0 +1,188 @@
+"""The sliding-mode tracking law of section 4 (eqs 23-35).
+
+With e = q - q_d split into actuated (e_a, 4) and torso (e0) parts, the four first-order surfaces are (eq 27, as
+pinned in the spec: alpha0 multiplies the torso VELOCITY error)
+
+    s = de_a + lam_a e_a + alpha0 de0 + lam0 e0.
+
+Partitioning D = [[Daa, Da0], [Da0^T, D00]] and f = C + G (eq 23), taking u = ddq_a as the input (eqs 24-26):
+
+    M     = I4 - alpha0 Da0^T / D00                                  (eq 31)
+    ds_r  = -ddq_a_d - alpha0 ddq0_d + lam_a de_a + lam0 de0          (eq 32)
+    k     = eta + |alpha0| F0 / D00                                   (eq 34)
+    u     = M^-1 [alpha0 f0 / D00 - ds_r - k sat(s / phi)]            (eq 30, sgn replaced by sat)
+    ddq0  = -(f0 + Da0^T u) / D00                                     (eq 25)
+    tau   = Da0 ddq0 + Daa u + f_a                                    (eq 26)
+
+With the plant equal to the controller's model this gives ds/dt = -k sat(s/phi) exactly; a torso disturbance d with
+|d| <= F0 is rejected (|alpha0| in eq 34 keeps k positive for either sign of alpha0).
+"""
+
+from __future__ import annotations
+
+import math
+import warnings
+from dataclasses import dataclass, field
+
+import casadi as ca
+import numpy as np
+
+from .errors import ParameterError, SingularMatrixError
+from .gait import Gait
+from .model import Biped
+
+__all__ = ["SurfaceGains", "Controller", "sliding_mode_law", "N_GAIN_PARAMS", "CONDITION_LIMIT"]
+
+#: Largest condition number of M (eq 31) along the gait that the controller accepts.
+CONDITION_LIMIT = 1e6
+#: Length of the packed gain vector: lam_a, lam0, alpha0, eta, phi (4 each) and F0.
+N_GAIN_PARAMS = 21
+
+
+def _vec4(name: str, value) -> tuple:
+    try:
+        v = tuple(float(x) for x in (value if np.ndim(value) else [value] * 4))
+    except (TypeError, ValueError):
+        raise ParameterError(f"`{name}`={value!r} must be a number or 4 numbers") from None
+    if len(v) != 4:
+        raise ParameterError(f"`{name}`={value!r} must have 4 entries (one per actuated joint), got {len(v)}")
+    if not all(math.isfinite(x) for x in v):
+        raise ParameterError(f"`{name}`={value!r} must be finite")
+    return v
+
+
+@dataclass(frozen=True)
+class SurfaceGains:
+    """Surface parameters and robustness gains of eqs 27-35.
+
+    ``lam_a``: diagonal of lambda_a (1/s, > 0); ``lam0`` (1/s) and ``alpha0`` (-): torso error weights; ``eta``
+    (1/s^2, > 0): reaching rates of eq 29; ``phi`` (1/s, > 0): boundary layers of sat(s/phi); ``F0`` (N m, >= 0): the
+    bound of eq 35 on the torso's model error and disturbance. Scalars are broadcast to the four joints.
+    """
+
+    lam_a: tuple = (35.0, 7.0, 7.0, 7.0)
+    lam0: tuple = (143.0,) * 4
+    alpha0: tuple = (14.0,) * 4
+    eta: tuple = (40.0,) * 4
+    phi: tuple = (0.01,) * 4
+    F0: float = 0.0
+    check_sign: bool = field(default=True, compare=False, repr=False)
+
+    @classmethod
+    def paper(cls, F0: float = 0.0) -> SurfaceGains:
+        """Section 6: eta = 40, lam0 = 143, lam_a = diag(35, 7, 7, 7), alpha0 = 14, phi = 0.01."""
+        return cls(F0=F0)
+
+    def __post_init__(self) -> None:
+        for name in ("lam_a", "lam0", "alpha0", "eta", "phi"):
+            object.__setattr__(self, name, _vec4(name, getattr(self, name)))
+        for name in ("lam_a", "eta", "phi"):
+            v = getattr(self, name)
+            for i, x in enumerate(v):
+                if x <= 0:
+                    raise ParameterError(f"`{name}[{i}]`={x} must be > 0 (got {name}={v})")
+        if not (isinstance(self.F0, (int, float)) and math.isfinite(self.F0) and self.F0 >= 0):
+            raise ParameterError(f"`F0`={self.F0!r} N m must be a finite bound >= 0")
+        object.__setattr__(self, "F0", float(self.F0))
+        if self.check_sign:
+            for i, (l0, a0) in enumerate(zip(self.lam0, self.alpha0)):
+                if l0 * a0 < 0:
+                    warnings.warn(
+                        f"`lam0[{i}]`={l0} and `alpha0[{i}]`={a0} differ in sign; the paper's guideline asks for the "
+                        f"same sign for a stable torso", UserWarning, stacklevel=3)
+
+    def as_vector(self) -> np.ndarray:
+        """Packed parameter vector [lam_a, lam0, alpha0, eta, phi, F0] (the controller Function's ``gains``)."""
+        return np.concatenate([self.lam_a, self.lam0, self.alpha0, self.eta, self.phi, [self.F0]])
+
+    @classmethod
+    def from_vector(cls, v) -> SurfaceGains:
+        v = np.asarray(v, dtype=float).ravel()
+        if v.size != N_GAIN_PARAMS:
+            raise ParameterError(f"`gains` vector has {v.size} entries, expected {N_GAIN_PARAMS}")
+        return cls(*(tuple(v[4 * i:4 * i + 4]) for i in range(5)), F0=float(v[20]))
+
+    def to_dict(self) -> dict:
+        return {"lam_a": list(self.lam_a), "lam0": list(self.lam0), "alpha0": list(self.alpha0),
+                "eta": list(self.eta), "phi": list(self.phi), "F0": self.F0}
+
+    @classmethod
+    def from_dict(cls, data: dict) -> SurfaceGains:
+        from .params import from_dict
+
+        return from_dict(cls, {k: v for k, v in data.items()}, where="gains")
+
+
+def unpack_gains(g: ca.SX):
+    """Symbolic (lam_a, lam0, alpha0, eta, phi, F0) from the packed vector."""
+    return tuple(g[4 * i:4 * i + 4] for i in range(5)) + (g[20],)
+
+
+def sliding_mode_law(D, f, e, de, ddq_d, gains, robust: bool = True):
+    """Symbolic eqs 27-34: returns dict with s, M, det_M, u, ddq0, tau, k (all SX).
+
+    ``D`` (5x5) and ``f`` = C + G (5) are the controller's model at the measured state; ``e``/``de`` the tracking
+    errors; ``ddq_d`` the reference acceleration; ``gains`` the packed vector. ``robust=False`` drops the
+    k sat(s/phi) term (the sliding-phase dynamics of eq 37).
+    """
+    lam_a, lam0, alpha0, eta, phi, F0 = unpack_gains(gains)
+    Daa, Da0, D00 = D[:4, :4], D[:4, 4], D[4, 4]
+    fa, f0 = f[:4], f[4]
+    e_a, e0, de_a, de0 = e[:4], e[4], de[:4], de[4]
+    s = de_a + lam_a * e_a + alpha0 * de0 + lam0 * e0
+    M = ca.SX.eye(4) - ca.mtimes(alpha0, Da0.T) / D00
+    det_M = 1 - ca.dot(alpha0, Da0) / D00
+    ds_r = -ddq_d[:4] - alpha0 * ddq_d[4] + lam_a * de_a + lam0 * de0
+    k = eta + ca.fabs(alpha0) * F0 / D00
+    rhs = alpha0 * f0 / D00 - ds_r
+    if robust:
+        rhs = rhs - k * ca.fmin(ca.fmax(s / phi, -1), 1)
+    u = ca.solve(M, rhs)
+    ddq0 = -(f0 + ca.dot(Da0, u)) / D00
+    tau = Da0 * ddq0 + ca.mtimes(Daa, u) + fa
+    return {"s": s, "M": M, "det_M": det_M, "u": u, "ddq0": ddq0, "tau": tau, "k": k}
+
+
+class Controller:
+    """The sliding-mode controller as ``casadi.Function`` objects, built on the controller's own model.
+
+    ``model`` is the estimate ("hat") of the paper; the plant simulated may differ (a mass or inertia error).
+
+    - ``law(t, q, dq, gains) -> (tau, s, u, k, det_M)``: t is the time in the step, ``gains`` the packed vector of
+      ``SurfaceGains.as_vector()`` so gains are runtime parameters (tuning, C export).
+    - ``condition(q, gains) -> (det_M, cond_M)``... see ``check_gains``.
+    """
+
+    def __init__(self, gait: Gait | None = None, model: Biped | None = None):
+        self.gait = gait or Gait()
+        self.model = model or Biped(self.gait.biped)
+        t = ca.SX.sym("t")
+        q = ca.SX.sym("q", 5)
+        dq = ca.SX.sym("dq", 5)
+        gains = ca.SX.sym("gains", N_GAIN_PARAMS)
+        q_d, dq_d, ddq_d = self.gait.reference(t)
+        D = self.model.mass_matrix(q)
+        f = self.model.coriolis(q, dq) + self.model.gravity(q)
+        law = sliding_mode_law(D, f, q - q_d, dq - dq_d, ddq_d, gains)
+        self.law = ca.Function(
+            "sliding_mode_law", [t, q, dq, gains], [law["tau"], law["s"], law["u"], law["k"], law["det_M"]],
+            ["t", "q", "dq", "gains"], ["tau", "s", "u", "k", "det_M"])
+        lam_a, lam0, alpha0, *_ = unpack_gains(gains)
+        M = ca.SX.eye(4) - ca.mtimes(alpha0, D[:4, 4].T) / D[4, 4]
+        self.M = ca.Function("surface_coupling", [q, gains], [M], ["q", "gains"], ["M"])
+
+    def check_gains(self, gains: SurfaceGains, samples: int = 201) -> float:
+        """Largest condition number of M (eq 31) along the reference; raises if M is singular or nearly so."""
+        T = self.gait.step_time
+        ts = np.linspace(0.0, T, samples)
+        q_d = np.array(self.gait.reference.map(samples)(ts)[0])
+        Ms = self.M.map(samples)(q_d, gains.as_vector())
+        Ms = np.array(Ms).reshape(4, samples, 4).transpose(1, 0, 2)
+        conds = np.linalg.cond(Ms)
+        k = int(np.argmax(conds))
+        if not np.isfinite(conds[k]) or conds[k] > CONDITION_LIMIT:
+            raise SingularMatrixError(
+                f"M of eq 31 is singular or nearly so along the gait: condition number {conds[k]:.3g} at t = "
+                f"{ts[k]:.4g} s exceeds {CONDITION_LIMIT:.0e} (det M = {np.linalg.det(Ms[k]):.3g}); change "
+                f"`alpha0`={list(gains.alpha0)} (det M = 1 - alpha0 . Da0 / D00 must stay away from 0)")
+        return float(conds[k])
