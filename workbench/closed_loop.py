@@ -1,0 +1,40 @@
+"""The closed loop of plant and controller as one ``casadi.Function`` (what every simulator integrates).
+
+State x = [q (5), dq (5)] in the current step's labelling, t the time since the last touchdown.
+"""
+
+from __future__ import annotations
+
+import casadi as ca
+
+from .control import N_GAIN_PARAMS, Controller
+from .model import Biped
+
+__all__ = ["closed_loop_function", "guard_function"]
+
+
+def closed_loop_function(plant: Biped, controller: Controller) -> ca.Function:
+    """``closed_loop(t, x, gains, torso_couple) -> (xdot, tau, s, grf, foot)``.
+
+    ``torso_couple`` is an external couple on the torso (+ pitches it forward), which the controller does not see;
+    ``grf`` is the plant's stance-foot force (x, y); ``foot`` = [x, y, vx, vy] of the swing foot.
+    """
+    t = ca.SX.sym("t")
+    x = ca.SX.sym("x", 10)
+    gains = ca.SX.sym("gains", N_GAIN_PARAMS)
+    couple = ca.SX.sym("torso_couple")
+    q, dq = x[:5], x[5:]
+    tau, s, *_ = controller.law(t, q, dq, gains)
+    ddq = plant.forward_dynamics(q, dq, tau, couple)
+    grf = plant.ground_reaction(q, dq, ddq)
+    p, v = plant.swing_foot(q, dq)
+    return ca.Function("closed_loop", [t, x, gains, couple], [ca.vertcat(dq, ddq), tau, s, grf, ca.vertcat(p, v)],
+                       ["t", "x", "gains", "torso_couple"], ["xdot", "tau", "s", "grf", "foot"])
+
+
+def guard_function(plant: Biped) -> ca.Function:
+    """``guard(x) -> (height, ahead, descent)``: swing-foot height, its x ahead of the stance foot, and its vertical
+    velocity. Touchdown: ``height`` crosses zero going down (``descent`` < 0) while ``ahead`` > 0."""
+    x = ca.SX.sym("x", 10)
+    p, v = plant.swing_foot(x[:5], x[5:])
+    return ca.Function("guard", [x], [p[1], p[0], v[1]], ["x"], ["height", "ahead", "descent"])
