@@ -1,0 +1,275 @@
+"""``workbench reproduce``: the paper's walks and figures, and a table of its numbers next to ours.
+
+Runs the nominal 120-step walk (exact model, F0 = 0) and the 50-step push walk (700 N m for 0.02 s in step 4, the
+controller told F0 = 1500 N m), finds the largest push the controller recovers from by bisection, and writes Figs 2-10
+as PNG, ``summary.json`` and ``README.md`` (paper vs this model) into the output folder.
+
+The paper models the stance foot as a pivot and does not report the ground force during the push; the push walks
+here therefore run with the foot pinned (``SimOptions(pinned=True)``) and the summary says whether, and when, a
+point foot would have lifted off.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import time
+from dataclasses import asdict, replace
+from pathlib import Path
+
+import numpy as np
+
+from .control import SurfaceGains
+from .simulate import PushParams, SimOptions, Walker, WalkResult
+
+__all__ = ["reproduce", "recovery", "largest_recovered_push", "per_step_torso_mean", "PAPER"]
+
+#: Numbers stated in the paper's text (section 6).
+PAPER = {
+    "steps": 120, "mean_torso_angle_deg": 5.2, "peak_grf_vertical_N": 1000.0, "peak_grf_horizontal_N": 250.0,
+    "required_friction": 0.25, "push_Nm": 700.0, "push_duration_s": 0.02, "push_step": 4, "push_walk_steps": 50,
+}
+
+RECOVERY_TOL_DEG = 0.05
+PUSH_F0 = 1500.0
+
+
+def per_step_torso_mean(result: WalkResult) -> np.ndarray:
+    """Time-averaged torso angle (deg) of each complete step."""
+    out = []
+    for k in range(1, result.steps_completed + 1):
+        sl = result.step_slice(k)
+        t, q0 = result.t[sl], np.degrees(result.q[sl, 4])
+        out.append(np.trapezoid(q0, t) / (t[-1] - t[0]) if t[-1] > t[0] else q0.mean())
+    return np.array(out)
+
+
+def recovery(result: WalkResult, push: PushParams, limit_deg: float, tol_deg: float = RECOVERY_TOL_DEG):
+    """(recovered, steps_to_recover): the push walk completed and, from some step on, every step's mean torso angle
+    stays within ``tol_deg`` of the undisturbed limit cycle's ``limit_deg``."""
+    if not result.success:
+        return False, None
+    means = per_step_torso_mean(result)
+    off = np.abs(means - limit_deg) > tol_deg
+    off[: push.step - 1] = False
+    if off[-1]:
+        return False, None
+    last_off = int(np.flatnonzero(off)[-1]) + 1 if off.any() else push.step  # 1-based step
+    return True, max(0, last_off + 1 - push.step)
+
+
+def largest_recovered_push(walker: Walker, gains: SurfaceGains, limit_deg: float, push: PushParams,
+                           settle_steps: int = 14, resolution: float = 10.0, upper: float = 20000.0,
+                           progress=None) -> tuple[float, int]:
+    """Bisection on the push magnitude (same duration, step and start) for the largest the walk recovers from.
+
+    Returns (torque, walks simulated). Each trial walks ``push.step + settle_steps`` steps.
+    """
+    steps = push.step + settle_steps
+
+    def ok(torque):
+        r = walker.walk(steps, gains, replace(push, torque=torque))
+        good = recovery(r, push, limit_deg)[0]
+        if progress:
+            progress(f"  push {torque:8.1f} N m: {'recovered' if good else r.status}")
+        return good
+
+    walks = 0
+    lo, hi = 0.0, max(push.torque, 1.0)
+    while hi < upper:
+        walks += 1
+        if not ok(hi):
+            break
+        lo, hi = hi, 2 * hi
+    else:
+        return upper, walks
+    while hi - lo > resolution:
+        mid = 0.5 * (lo + hi)
+        walks += 1
+        if ok(mid):
+            lo = mid
+        else:
+            hi = mid
+    return lo, walks
+
+
+def reproduce(out: str | Path = "results", steps: int = 120, push_steps: int = 50, bisect: bool = True,
+              gains: SurfaceGains | None = None, progress=print) -> dict:
+    """Run the paper's walks, write Figs 2-10, ``summary.json`` and ``README.md`` into ``out``; return the summary."""
+    from . import plots
+
+    say = progress or (lambda *_: None)
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    started = time.perf_counter()
+    gains = gains or SurfaceGains.paper()
+    push_gains = replace(gains, F0=PUSH_F0)
+    push = PushParams.paper()
+
+    walker = Walker()
+    say(f"nominal walk: {steps} steps, paper gains, exact model")
+    nominal = walker.walk(steps, gains, progress=_progress(say, started))
+    say(f"  {nominal.status}: {nominal.message}")
+    summary = nominal.summary()
+    limit_deg = float(per_step_torso_mean(nominal)[-1]) if nominal.steps_completed else math.nan
+
+    pinned = Walker(options=SimOptions(pinned=True))
+    say(f"push walk: {push_steps} steps, {push.torque:.0f} N m for {push.duration * 1000:.0f} ms in step {push.step}, "
+        f"F0 = {PUSH_F0:.0f} N m, stance foot pinned")
+    pushed = pinned.walk(push_steps, push_gains, push, progress=_progress(say, started))
+    say(f"  {pushed.status}: {pushed.message}")
+    strict = walker.walk(push_steps, push_gains, push)
+    recovered, to_recover = recovery(pushed, push, limit_deg)
+    neg = np.flatnonzero(pushed.grf[:, 1] < 0)
+    summary["push"] = {
+        "torque_Nm": push.torque, "duration_s": push.duration, "step": push.step, "start_s": push.start,
+        "F0_Nm": PUSH_F0, "status": pushed.status, "message": pushed.message, "recovered": recovered,
+        "steps_to_recover": to_recover, "foot": "pinned",
+        "status_point_foot": strict.status, "message_point_foot": strict.message,
+        "negative_grf_time_s": float(np.ptp(pushed.t[neg])) if neg.size else 0.0,
+        "min_grf_vertical_N": float(pushed.grf[:, 1].min()),
+        "peak_torque_Nm": [float(v) for v in np.abs(pushed.tau).max(axis=0)],
+        "mean_torso_angle_deg": pushed.summary()["mean_torso_angle_deg"] if pushed.t.size else None,
+    }
+    if bisect:
+        say("largest recovered push (bisection, foot pinned):")
+        summary["largest_recovered_push_Nm"], walks = largest_recovered_push(pinned, push_gains, limit_deg, push,
+                                                                             progress=say)
+        summary["largest_recovered_push_walks"] = walks
+    summary["limit_cycle_torso_angle_deg"] = limit_deg
+    summary.update(_stability_summary(nominal, gains, out, say))
+
+    say("figures")
+    b = walker.plant
+    fig_steps = [k for k in (1, 2, 3, 4) if k <= nominal.steps_completed + 1]
+    plots.save_figure(plots.stick_figure(nominal, b, fig_steps), out / "fig3_stick_figure.png")
+    plots.save_figure(plots.phase_plots(nominal), out / "fig4_phase_plots.png")
+    plots.save_figure(plots.torso_plots(nominal, summary.get("mean_torso_angle_deg")), out / "fig5_torso.png")
+    plots.save_figure(plots.torque_plots(nominal), out / "fig6_torques.png")
+    plots.save_figure(plots.grf_plots(nominal), out / "fig7_grf.png")
+    if nominal.steps_completed >= 3:
+        plots.save_figure(plots.reaching_plots(nominal, walker.gait.reference, (2, 3), gains.phi),
+                          out / "fig8_reaching_sliding.png")
+    plots.save_figure(plots.push_torso_plot(pushed, push, summary.get("mean_torso_angle_deg")),
+                      out / "fig9_push_torso.png")
+    around = [k for k in range(push.step - 1, push.step + 3) if k <= pushed.steps_completed + 1]
+    plots.save_figure(plots.stick_figure(pushed, pinned.plant, around,
+                                         title=f"steps {around[0]}-{around[-1]} around the push (torso red while "
+                                               f"pushed; stance leg dotted)"), out / "fig10_push_stick_figure.png")
+    summary["wall_time_s"] = round(time.perf_counter() - started, 1)
+    summary["gains"] = gains.to_dict()
+    summary["push_gains_F0_Nm"] = PUSH_F0
+    summary["simulation"] = {"method": nominal.meta.get("method"), "options": asdict(walker.options)}
+    (out / "summary.json").write_text(json.dumps(summary, indent=2, default=float) + "\n")
+    (out / "README.md").write_text(_readme(summary))
+    say(f"wrote {out}/ in {summary['wall_time_s']} s")
+    return summary
+
+
+def _stability_summary(nominal: WalkResult, gains: SurfaceGains, out: Path, say) -> dict:
+    """Fig 2 and the Hurwitz margins, when the stability module is available."""
+    try:
+        from . import stability, stability_plots
+    except ImportError:
+        return {}
+    say("stability along the reference and the walk (Fig 2)")
+    return stability.reproduce_fig2(nominal, gains, out, plots_module=stability_plots)
+
+
+def _progress(say, started):
+    def report(k, n):
+        if k % 10 == 0 or k == n:
+            say(f"  step {k:4d}/{n}  ({time.perf_counter() - started:6.1f} s)")
+    return report
+
+
+def _fmt(v, nd=2):
+    if v is None:
+        return "-"
+    if isinstance(v, float):
+        return f"{v:.{nd}f}"
+    return str(v)
+
+
+def _readme(s: dict) -> str:
+    p = s.get("push", {})
+    rows = [
+        ("Walk length (steps)", PAPER["steps"], f"{s['steps_completed']} ({s['status']})",
+         "Same."),
+        ("Mean torso angle, limit cycle (deg), Fig 5", PAPER["mean_torso_angle_deg"],
+         _fmt(s.get("mean_torso_angle_deg")),
+         "The hip-height parabola of eq 13 is not given numerically; the spec's pinned heights change the torso's "
+         "mean lean slightly."),
+        ("Torso angle range (deg), Fig 5", "-", " to ".join(_fmt(v) for v in s.get("torso_angle_range_deg", [])),
+         ""),
+        ("Peak vertical GRF (N), Fig 7", f"about {PAPER['peak_grf_vertical_N']:.0f}",
+         _fmt(s.get("peak_grf_vertical_N"), 0),
+         "Our peak is in the first ~2 ms after each impact (the reaching phase), resolved by the 0.1 ms sampling "
+         "after touchdown; away from the impacts F_y stays below ~800 N. A coarse output grid misses that peak."),
+        ("Min vertical GRF (N)", "> 0", _fmt(s.get("min_grf_vertical_N"), 0), "Same conclusion: the foot stays down."),
+        ("Peak horizontal GRF (N), Fig 7", f"about {PAPER['peak_grf_horizontal_N']:.0f}",
+         _fmt(s.get("peak_grf_horizontal_N"), 0), ""),
+        ("Friction coefficient needed", f"> {PAPER['required_friction']}", _fmt(s.get("required_friction")),
+         "max |F_x|/F_y in single support; the impact impulse alone needs "
+         f"{_fmt(s.get('required_friction_impact'))} (the paper does not report it)."),
+        ("Step time, last step (s)", 0.45, _fmt(s.get("step_time_s"), 4), "The time-based reference has T = 0.45 s; "
+         "touchdown comes where the swing foot actually meets the ground."),
+        ("Step length, last step (m)", 0.45, _fmt(s.get("step_length_m"), 3),
+         "The swing foot lands before reaching +L: the velocity jump at impact leaves the swing leg behind its "
+         "reference in every step (Fig 8), so the foot is lower than planned when the clock ends."),
+        ("Peak torques (N m), Fig 6", "not stated", ", ".join(_fmt(v, 0) for v in s.get("peak_torque_Nm", [])),
+         "Peaks at the reaching phase after each impact."),
+        ("Push: 700 N m, 0.02 s, step 4; recovered", "yes, within a few steps",
+         f"{p.get('recovered')} (steps to recover: {_fmt(p.get('steps_to_recover'))})",
+         f"With a point foot the walk stops: {p.get('status_point_foot')} ({p.get('message_point_foot')}). "
+         f"Pinned, min F_y = {_fmt(p.get('min_grf_vertical_N'), 0)} N."),
+        ("Largest recovered push (N m)", "not stated", _fmt(s.get("largest_recovered_push_Nm"), 0),
+         "Bisection, same duration and timing, F0 = 1500 N m, foot pinned."),
+        ("Min Hurwitz margin along the reference (1/s), Fig 2", "positive h's",
+         _fmt(s.get("hurwitz_margin_reference"), 3), "Frozen-time margin sigma = -max Re eig A(t)."),
+        ("Min Hurwitz margin along the walk (1/s), Fig 2", "positive h's", _fmt(s.get("hurwitz_margin_walk"), 3), ""),
+    ]
+    lines = [
+        "# Results of `workbench reproduce`",
+        "",
+        "Written by `workbench reproduce` (do not edit by hand). Paper: \"Robust control of underactuated bipeds using "
+        "sliding modes\", section 6. Figures are the PNG files beside this page; `summary.json` has every number.",
+        "",
+        f"Wall time of the run: {s.get('wall_time_s')} s.",
+        "",
+        "| quantity | paper | this workbench | why they differ |",
+        "|---|---|---|---|",
+    ]
+    lines += [f"| {a} | {b} | {c} | {d} |" for a, b, c, d in rows]
+    lines += ["", "## Figures", ""]
+    figs = [("Fig 2", "fig2_hurwitz.png", "h1 and h11 against the torso angle, along the walk and the reference"),
+            ("Fig 3", "fig3_stick_figure.png", "four steps, stance leg dotted"),
+            ("Fig 4", "fig4_phase_plots.png", "phase plots of q1..q4 over the walk"),
+            ("Fig 5", "fig5_torso.png", "torso angle history and phase plot"),
+            ("Fig 6", "fig6_torques.png", "the four torques over 10 steps"),
+            ("Fig 7", "fig7_grf.png", "horizontal and vertical GRF, 10 steps"),
+            ("Fig 8", "fig8_reaching_sliding.png", "reaching and sliding phases, steps 2-3"),
+            ("Fig 9", "fig9_push_torso.png", "torso angle over the 50-step push walk"),
+            ("Fig 10", "fig10_push_stick_figure.png", "the steps around the push")]
+    lines += [f"- {a}: [{f}]({f}) — {d}" for a, f, d in figs]
+    return "\n".join(lines) + "\n"
+
+
+def add_cli(sub) -> None:
+    p = sub.add_parser("reproduce", help="run the paper's walks and write its figures and a summary",
+                       description=__doc__.splitlines()[0])
+    p.add_argument("--out", default="results", help="output folder (default: results/)")
+    p.add_argument("--steps", type=int, default=120, help="steps of the nominal walk (default 120)")
+    p.add_argument("--push-steps", type=int, default=50, help="steps of the push walk (default 50)")
+    p.add_argument("--no-bisect", action="store_true", help="skip the largest-recovered-push bisection")
+    p.add_argument("--gains", help="gains JSON (SurfaceGains.to_dict format), e.g. from `workbench tune`")
+    p.set_defaults(func=_run)
+
+
+def _run(args) -> int:
+    gains = None
+    if args.gains:
+        gains = SurfaceGains.from_dict(json.loads(Path(args.gains).read_text()))
+    s = reproduce(args.out, args.steps, args.push_steps, bisect=not args.no_bisect, gains=gains)
+    print(json.dumps({k: v for k, v in s.items() if k not in ("gains", "simulation")}, indent=2, default=float))
+    return 0 if s["status"] == "completed" else 1
