@@ -13,9 +13,10 @@ from .model import Biped
 __all__ = ["closed_loop_function", "guard_function"]
 
 
-def closed_loop_function(plant: Biped, controller: Controller) -> ca.Function:
+def closed_loop_function(plant: Biped, controller: Controller, passive: bool = False) -> ca.Function:
     """``closed_loop(t, x, gains, torso_couple) -> (xdot, tau, s, grf, foot)``.
 
+    ``passive=True`` switches the controller off (tau = 0; s is still reported): the unforced plant.
     ``torso_couple`` is an external couple on the torso (+ pitches it forward), which the controller does not see;
     ``grf`` is the plant's stance-foot force (x, y); ``foot`` = [x, y, vx, vy] of the swing foot.
     """
@@ -25,6 +26,8 @@ def closed_loop_function(plant: Biped, controller: Controller) -> ca.Function:
     couple = ca.SX.sym("torso_couple")
     q, dq = x[:5], x[5:]
     tau, s, *_ = controller.law(t, q, dq, gains)
+    if passive:
+        tau = ca.SX.zeros(4)
     ddq = plant.forward_dynamics(q, dq, tau, couple)
     grf = plant.ground_reaction(q, dq, ddq)
     p, v = plant.swing_foot(q, dq)

@@ -238,11 +238,12 @@ def _jsonable(x):
 class Walker:
     """A plant, a controller and compiled integrators, built once and walked many times.
 
-    ``plant``: the simulated biped; ``model``: the controller's estimate (defaults to the plant's parameters).
+    ``plant``: the simulated biped; ``model``: the controller's estimate (defaults to the plant's parameters);
+    ``passive=True`` switches the controller off (zero torques), for checks on the bare plant.
     """
 
     def __init__(self, plant: BipedParams | None = None, gait: GaitParams | None = None,
-                 model: BipedParams | None = None, options: SimOptions | None = None):
+                 model: BipedParams | None = None, options: SimOptions | None = None, passive: bool = False):
         self.plant_params = plant or BipedParams.paper()
         self.model_params = model or self.plant_params
         self.gait_params = gait or GaitParams.paper()
@@ -251,7 +252,8 @@ class Walker:
         self.gait = Gait(self.gait_params, self.model_params)
         model_biped = self.plant if self.model_params == self.plant_params else Biped(self.model_params)
         self.controller = Controller(self.gait, model_biped)
-        self.closed_loop = closed_loop_function(self.plant, self.controller)
+        self.passive = passive
+        self.closed_loop = closed_loop_function(self.plant, self.controller, passive)
         self.guard = guard_function(self.plant)
         self._build_integrators(opt)
 
@@ -294,7 +296,7 @@ class Walker:
             "plant": to_dict(self.plant_params), "model": to_dict(self.model_params),
             "gait": to_dict(self.gait_params), "gains": gains.to_dict(),
             "push": asdict(push) if push else None, "options": asdict(self.options), "steps_requested": steps,
-            "method": "cvodes",
+            "method": "cvodes", "passive": self.passive,
         }
         return result
 
