@@ -179,6 +179,15 @@ class Controller:
         Ms = self.M.map(samples)(q_d, gains.as_vector())
         Ms = np.array(Ms).reshape(4, samples, 4).transpose(1, 0, 2)
         conds = np.linalg.cond(Ms)
+        dets = np.linalg.det(Ms)
+        flips = np.flatnonzero(np.sign(dets[:-1]) * np.sign(dets[1:]) < 0)
+        if flips.size:
+            # det M crossed zero between two samples: M is singular there even if no sample lands close to it
+            k = int(flips[0])
+            raise SingularMatrixError(
+                f"M of eq 31 is singular along the gait: det M changes sign between t = {ts[k]:.4g} s "
+                f"(det M = {dets[k]:.3g}) and t = {ts[k + 1]:.4g} s (det M = {dets[k + 1]:.3g}); change "
+                f"`alpha0`={list(gains.alpha0)} (det M = 1 - alpha0 . Da0 / D00 must stay away from 0)")
         k = int(np.argmax(conds))
         if not np.isfinite(conds[k]) or conds[k] > CONDITION_LIMIT:
             raise SingularMatrixError(

@@ -134,6 +134,14 @@ class Gait:
                     f"|L1 - L2| = {fold:.4g} m; raise `hip_height_mid`={g.hip_height_mid} m")
         if np.any(y_h <= 0):
             raise GaitError(f"the hip goes below the ground: min y_h = {y_h.min():.4g} m")
+        if np.any(y_e >= y_h):
+            # not a walking gait; and once the swing femur swings past straight up, eq 21's atan2 wraps by 2 pi and
+            # q3_d jumps (seen with `step_height`=0.9)
+            k = int(np.argmax(y_e - y_h))
+            raise GaitError(
+                f"`step_height`={g.step_height} m lifts the swing foot to y_e = {y_e[k]:.4g} m at t = {ts[k]:.4g} s, "
+                f"at or above the hip (y_h = {y_h[k]:.4g} m); the swing foot must stay below the hip; lower "
+                f"`step_height`")
 
     @property
     def step_time(self) -> float:
