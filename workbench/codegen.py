@@ -1,0 +1,452 @@
+"""Compile ``casadi.Function`` objects to C once, cache the shared library, load it with ``casadi.external``.
+
+One place in the package turns Functions into native code::
+
+    lib = compile_library([biped.forward_dynamics, biped.impact], "dynamics")
+    fd = lib.functions["forward_dynamics"]        # casadi.external, same inputs/outputs as the original
+    lib.path, lib.compile_time, lib.flags, lib.cached, lib.fallback
+
+``compile_library(functions, name, *, prefix="", extra_sources=(), extra_headers=(), cache_dir=None,
+compiler=None, flags=DEFAULT_FLAGS, force=False)``:
+
+- generates ``<name>.c`` and ``<name>.h`` with casadi's ``CodeGenerator`` (its internal helpers carry the prefix
+  ``<name>_``; each Function's own symbols are ``prefix + function.name()``; with the default ``prefix=""`` the loaded
+  Functions have exactly the original names);
+- compiles them, together with ``extra_sources`` (hand-written C, each a path or a ``(filename, text)`` pair; they
+  may ``#include "<name>.h"`` and any ``extra_headers``, given the same way), with the system C compiler into
+  ``lib<name>.so`` using ``flags`` (default ``-O3 -fPIC -shared``) and ``-lm``;
+- keys the build folder by the sha256 of the generated and extra sources, the CasADi version, the compiler's path and
+  ``--version`` text, the flags and the platform, so a stale library is never loaded. A second call with the same
+  inputs loads the existing library (``cached=True``, ``compile_time=0``; ``build_time`` is the original compile);
+- returns a :class:`CompiledLibrary`: ``.path`` (the ``.so``, for ``ctypes`` and hand-written drivers),
+  ``.directory``, ``.header``, ``.functions`` (name -> ``casadi.external``), ``.compile_time``, ``.codegen_time``,
+  ``.flags``, ``.command``, ``.compiler``, ``.key``, ``.cached``, ``.fallback``, ``.message``.
+
+If no compiler is found, or compiling or loading fails, the result holds the original Functions instead
+(``fallback=True``, ``path=None``) and ONE :class:`CodegenFallbackWarning` says why.
+
+Cache location: the ``cache_dir`` argument, else ``$WORKBENCH_CACHE_DIR``, else ``$XDG_CACHE_HOME/biped-workbench``,
+else ``~/.cache/biped-workbench``. Compiler: the ``compiler`` argument, else ``$WORKBENCH_CC``, else ``$CC``, else the
+first of ``cc``, ``gcc``, ``clang`` on ``PATH``.
+
+A C driver compiled into the same library calls the generated functions through casadi's C API, e.g.
+``closed_loop(arg, res, iw, w, 0)`` with work arrays sized by ``closed_loop_work(&sz_arg, &sz_res, &sz_iw, &sz_w)``
+(or ``Function.sz_arg()``... from Python), and is itself reached from Python with ``ctypes.CDLL(lib.path)``.
+
+Benchmarks (plain dicts, no assertions): :func:`bench_dynamics` times one evaluation of ``forward_dynamics``
+compiled (a C timing loop built into the cache, and ``casadi.external`` from Python) against CasADi's SX
+interpreter; :func:`bench_compile` times cold builds.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import hashlib
+import json
+import os
+import platform
+import re
+import shutil
+import statistics
+import subprocess
+import tempfile
+import time
+import warnings
+from collections.abc import Iterable, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import casadi as ca
+import numpy as np
+
+from .errors import WorkbenchError
+
+__all__ = [
+    "CompiledLibrary", "CodegenFallbackWarning", "CompileError", "DEFAULT_FLAGS", "CACHE_ENV", "COMPILER_ENV",
+    "compile_library", "compile_functions", "generate_source", "find_compiler", "compiler_version",
+    "default_cache_dir", "bench_dynamics", "bench_compile",
+]
+
+#: Flags of every cached build (recorded on the result and in ``build.json``).
+DEFAULT_FLAGS: tuple[str, ...] = ("-O3", "-fPIC", "-shared")
+#: Libraries linked after the sources.
+LINK_LIBS: tuple[str, ...] = ("-lm",)
+CACHE_ENV = "WORKBENCH_CACHE_DIR"
+COMPILER_ENV = "WORKBENCH_CC"
+_CANDIDATES = ("cc", "gcc", "clang")
+_CACHE_LAYOUT = "1"  # bump when the folder layout or the post-processing changes
+
+
+class CodegenFallbackWarning(RuntimeWarning):
+    """Compiled evaluation is unavailable (no compiler, or a failed build); CasADi's interpreter is used instead."""
+
+
+class CompileError(WorkbenchError, RuntimeError):
+    """The C compiler rejected the generated code (raised only where no fallback is wanted, e.g. the export)."""
+
+
+@dataclass(frozen=True)
+class CompiledLibrary:
+    """A shared library built from casadi Functions (or, with ``fallback``, the original Functions)."""
+
+    name: str
+    functions: dict
+    path: Path | None = None
+    directory: Path | None = None
+    header: Path | None = None
+    compile_time: float = 0.0
+    build_time: float = 0.0
+    codegen_time: float = 0.0
+    flags: tuple = DEFAULT_FLAGS
+    command: tuple = ()
+    compiler: str | None = None
+    compiler_version: str = ""
+    key: str = ""
+    cached: bool = False
+    fallback: bool = False
+    message: str = ""
+    symbols: dict = field(default_factory=dict)
+
+    def __getitem__(self, name: str) -> ca.Function:
+        return self.functions[name]
+
+    def summary(self) -> str:
+        if self.fallback:
+            return f"{self.name}: CasADi interpreter (fallback): {self.message}"
+        how = "cache hit" if self.cached else f"compiled in {self.compile_time:.2f} s"
+        return (f"{self.name}: {len(self.functions)} functions, {how} ({' '.join(self.flags)}, {self.compiler}), "
+                f"{self.path}")
+
+
+def default_cache_dir() -> Path:
+    """``$WORKBENCH_CACHE_DIR``, else ``$XDG_CACHE_HOME/biped-workbench``, else ``~/.cache/biped-workbench``."""
+    env = os.environ.get(CACHE_ENV)
+    if env:
+        return Path(env).expanduser()
+    xdg = os.environ.get("XDG_CACHE_HOME")
+    base = Path(xdg).expanduser() if xdg else Path.home() / ".cache"
+    return base / "biped-workbench"
+
+
+def find_compiler(compiler: str | None = None) -> str | None:
+    """Absolute path of the C compiler to use, or None: ``compiler``, ``$WORKBENCH_CC``, ``$CC``, cc/gcc/clang."""
+    for cand in (compiler, os.environ.get(COMPILER_ENV), os.environ.get("CC")):
+        if cand:
+            found = shutil.which(cand)
+            return os.path.realpath(found) if found else None
+    for cand in _CANDIDATES:
+        found = shutil.which(cand)
+        if found:
+            return os.path.realpath(found)
+    return None
+
+
+def compiler_version(path: str) -> str:
+    """The compiler's ``--version`` text (part of the cache key)."""
+    out = subprocess.run([path, "--version"], capture_output=True, text=True, timeout=30)
+    return (out.stdout or out.stderr).strip()
+
+
+_BODY_OPEN = re.compile(
+    r"^(static int casadi_f\d+\(const casadi_real\*\* arg, casadi_real\*\* res, casadi_int\* iw, "
+    r"casadi_real\* w, int mem\) \{)$", re.MULTILINE)
+
+
+_RELEASE_OPEN = re.compile(r"^(CASADI_SYMBOL_EXPORT void \w+_release\(int mem\) \{)$", re.MULTILINE)
+
+
+def _postprocess(text: str) -> str:
+    # casadi's bodies need not use every work pointer (nor ``_release`` its argument); -Wextra -Werror rejects
+    # unused parameters, so mark them used.
+    text = _BODY_OPEN.sub(r"\1\n  (void)arg; (void)res; (void)iw; (void)w; (void)mem;", text)
+    return _RELEASE_OPEN.sub(r"\1\n  (void)mem;", text)
+
+
+def _renamed(fn: ca.Function, new: str) -> ca.Function:
+    if fn.name() == new:
+        return fn
+    if fn.is_a("SXFunction"):
+        return fn.expand(new, {})  # an exact copy for SX: same instructions, new name
+    args = fn.mx_in()
+    return ca.Function(new, args, fn.call(args), fn.name_in(), fn.name_out())
+
+
+def generate_source(functions: Sequence[ca.Function], name: str, prefix: str = "") -> tuple[str, str, dict]:
+    """C source and header text for ``functions`` (symbols ``prefix + f.name()``) and the map name -> symbol.
+
+    Internal helpers get the prefix ``<name>_``; the text is post-processed so it compiles with
+    ``-std=c99 -Wall -Wextra -Werror``.
+    """
+    if not re.fullmatch(r"[A-Za-z_][A-Za-z0-9_]*", name):
+        raise ValueError(f"`name`={name!r} must be a C identifier")
+    if prefix and not re.fullmatch(r"[A-Za-z_][A-Za-z0-9_]*", prefix):
+        raise ValueError(f"`prefix`={prefix!r} must be a C identifier prefix")
+    names = [f.name() for f in functions]
+    dup = sorted({n for n in names if names.count(n) > 1})
+    if dup:
+        raise ValueError(f"`functions` holds several Functions named {dup}; names must be unique")
+    if not functions:
+        raise ValueError("`functions` is empty")
+    cg = ca.CodeGenerator(f"{name}.c", {"prefix": f"{name}_", "with_header": True})
+    symbols = {}
+    for f in functions:
+        symbols[f.name()] = prefix + f.name()
+        cg.add(_renamed(f, prefix + f.name()))
+    with tempfile.TemporaryDirectory() as tmp:
+        cg.generate(tmp + os.sep)
+        src = (Path(tmp) / f"{name}.c").read_text()
+        hdr = (Path(tmp) / f"{name}.h").read_text()
+    return _postprocess(src), hdr, symbols
+
+
+def _as_files(items: Iterable, what: str) -> list[tuple[str, str]]:
+    files = []
+    for item in items:
+        if isinstance(item, (str, os.PathLike)):
+            p = Path(item)
+            if not p.is_file():
+                raise FileNotFoundError(f"`{what}` entry {str(p)!r} is not a file")
+            files.append((p.name, p.read_text()))
+        else:
+            fname, text = item
+            files.append((str(fname), str(text)))
+    for fname, _ in files:
+        if os.sep in fname or fname.startswith("."):
+            raise ValueError(f"`{what}` file name {fname!r} must be a plain file name")
+    return files
+
+
+def _fallback(name, functions, message, codegen_time=0.0, flags=DEFAULT_FLAGS, key="") -> CompiledLibrary:
+    warnings.warn(f"compiled evaluation of `{name}` is unavailable, using CasADi's interpreter instead: {message}",
+                  CodegenFallbackWarning, stacklevel=3)
+    return CompiledLibrary(name=name, functions={f.name(): f for f in functions}, codegen_time=codegen_time,
+                           flags=tuple(flags), key=key, fallback=True, message=message)
+
+
+def compile_library(functions: Sequence[ca.Function], name: str, *, prefix: str = "",
+                    extra_sources: Iterable = (), extra_headers: Iterable = (), cache_dir: str | Path | None = None,
+                    compiler: str | None = None, flags: Sequence[str] = DEFAULT_FLAGS,
+                    force: bool = False) -> CompiledLibrary:
+    """Generate, compile (once) and load ``functions`` as ``lib<name>.so``; see the module docstring."""
+    functions = list(functions)
+    flags = tuple(flags)
+    t0 = time.perf_counter()
+    src, hdr, symbols = generate_source(functions, name, prefix)
+    extras = _as_files(extra_sources, "extra_sources")
+    headers = _as_files(extra_headers, "extra_headers")
+    codegen_time = time.perf_counter() - t0
+
+    cc = find_compiler(compiler)
+    if cc is None:
+        asked = compiler or os.environ.get(COMPILER_ENV) or os.environ.get("CC")
+        why = (f"the C compiler {asked!r} was not found" if asked else
+               f"no C compiler ({', '.join(_CANDIDATES)}) on PATH; install one or set ${COMPILER_ENV}")
+        return _fallback(name, functions, why, codegen_time, flags)
+    try:
+        version = compiler_version(cc)
+    except (OSError, subprocess.SubprocessError) as exc:
+        return _fallback(name, functions, f"the C compiler {cc} does not run ({exc})", codegen_time, flags)
+
+    h = hashlib.sha256()
+    for part in (_CACHE_LAYOUT, name, src, hdr, ca.__version__, cc, version, "\0".join(flags + LINK_LIBS),
+                 platform.machine(), platform.system()):
+        h.update(part.encode())
+        h.update(b"\0")
+    for fname, text in extras + headers:
+        h.update(f"{fname}\0{text}\0".encode())
+    key = h.hexdigest()
+
+    root = Path(cache_dir).expanduser() if cache_dir is not None else default_cache_dir()
+    final = root / f"{name}-{key[:20]}"
+    so = final / f"lib{name}.so"
+    meta_file = final / "build.json"
+    cached = False
+    compile_time = 0.0
+    if not force and so.is_file() and meta_file.is_file():
+        meta = json.loads(meta_file.read_text())
+        if meta.get("key") == key:
+            cached = True
+    if not cached:
+        try:
+            root.mkdir(parents=True, exist_ok=True)
+            tmp = Path(tempfile.mkdtemp(prefix=f".{name}-", dir=root))
+        except OSError as exc:
+            return _fallback(name, functions, f"cannot write the cache folder {root} ({exc})", codegen_time, flags,
+                             key)
+        (tmp / f"{name}.c").write_text(src)
+        (tmp / f"{name}.h").write_text(hdr)
+        for fname, text in extras + headers:
+            (tmp / fname).write_text(text)
+        command = (cc, *flags, "-I.", f"{name}.c", *(f for f, _ in extras), "-o", so.name, *LINK_LIBS)
+        t1 = time.perf_counter()
+        try:
+            out = subprocess.run(command, cwd=tmp, capture_output=True, text=True, timeout=600)
+        except (OSError, subprocess.SubprocessError) as exc:
+            shutil.rmtree(tmp, ignore_errors=True)
+            return _fallback(name, functions, f"running {cc} failed ({exc})", codegen_time, flags, key)
+        compile_time = time.perf_counter() - t1
+        if out.returncode != 0:
+            shutil.rmtree(tmp, ignore_errors=True)
+            tail = (out.stderr or out.stdout).strip()[-2000:]
+            return _fallback(name, functions, f"{' '.join(command)} exited with {out.returncode}:\n{tail}",
+                             codegen_time, flags, key)
+        meta = {"key": key, "name": name, "casadi": ca.__version__, "compiler": cc, "compiler_version": version,
+                "flags": list(flags), "command": list(command), "compile_time": compile_time,
+                "symbols": symbols, "functions": [f.name() for f in functions]}
+        (tmp / "build.json").write_text(json.dumps(meta, indent=1))
+        if force and final.exists():
+            shutil.rmtree(final, ignore_errors=True)
+        try:
+            os.rename(tmp, final)
+        except OSError:  # another process finished the same build first: use its (identical) library
+            shutil.rmtree(tmp, ignore_errors=True)
+            meta = json.loads(meta_file.read_text())
+
+    try:
+        loaded = {f.name(): ca.external(symbols[f.name()], str(so)) for f in functions}
+    except RuntimeError as exc:
+        return _fallback(name, functions, f"loading {so} failed ({exc})", codegen_time, flags, key)
+    return CompiledLibrary(
+        name=name, functions=loaded, path=so, directory=final, header=final / f"{name}.h",
+        compile_time=compile_time, build_time=float(meta.get("compile_time", compile_time)),
+        codegen_time=codegen_time, flags=flags, command=tuple(meta.get("command", ())), compiler=cc,
+        compiler_version=version, key=key, cached=cached, symbols=symbols)
+
+
+def compile_functions(functions: Sequence[ca.Function], name: str, **kwargs) -> list[ca.Function]:
+    """The compiled counterparts of ``functions`` in their order (originals on fallback); see ``compile_library``."""
+    lib = compile_library(functions, name, **kwargs)
+    return [lib.functions[f.name()] for f in functions]
+
+
+# ---------------------------------------------------------------------------------------------------------------
+# Benchmarks: plain dicts, called by ``workbench bench``; nothing here asserts a timing.
+
+_HARNESS = r"""
+#define _POSIX_C_SOURCE 199309L
+#include <time.h>
+#include "{header}"
+
+/* Wall time in ns per call of {symbol} over n calls (inputs fixed, work arrays from the caller). The call crosses a
+   translation unit (no LTO), so the compiler cannot drop or hoist it. */
+double {name}_time_{fn}(long long n, const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w) {{
+  struct timespec t0, t1;
+  long long i;
+  clock_gettime(CLOCK_MONOTONIC, &t0);
+  for (i = 0; i < n; ++i) {symbol}(arg, res, iw, w, 0);
+  clock_gettime(CLOCK_MONOTONIC, &t1);
+  return ((double)(t1.tv_sec - t0.tv_sec) * 1e9 + (double)(t1.tv_nsec - t0.tv_nsec)) / (double)n;
+}}
+"""
+
+
+def _median_ns(call, n: int, repeats: int) -> list[float]:
+    out = []
+    for _ in range(repeats):
+        t0 = time.perf_counter_ns()
+        for _ in range(n):
+            call()
+        out.append((time.perf_counter_ns() - t0) / n)
+    return out
+
+
+def _random_inputs(fn: ca.Function, rng) -> list[np.ndarray]:
+    return [rng.uniform(-0.5, 0.5, fn.size_in(i)) for i in range(fn.n_in())]
+
+
+def bench_dynamics(repeats: int = 7, inner: int = 20000, python_inner: int = 2000, cache_dir=None,
+                   seed: int = 0, function: ca.Function | None = None) -> dict:
+    """One evaluation of ``forward_dynamics`` (or ``function``): compiled C vs CasADi's SX interpreter.
+
+    Figures (ns per evaluation, median over ``repeats``):
+
+    - ``c_loop_ns``: the compiled function called from a C loop (the cost of the code itself);
+    - ``external_map_ns`` / ``interpreter_map_ns``: ``Function.map(inner)`` of the compiled external / the original
+      SX Function, one call from Python evaluating ``inner`` times inside CasADi (no Python per evaluation);
+    - ``external_python_ns`` / ``interpreter_python_ns``: one Python call per evaluation (what a Python loop pays).
+    """
+    if function is None:
+        from .model import Biped
+
+        function = Biped().forward_dynamics
+    fn = function
+    rng = np.random.default_rng(seed)
+    header = "bench_dyn.h"
+    harness = _HARNESS.format(header=header, name="bench_dyn", fn=fn.name(), symbol=fn.name())
+    lib = compile_library([fn], "bench_dyn", extra_sources=[("harness.c", harness)], cache_dir=cache_dir)
+    ins = _random_inputs(fn, rng)
+    result = {
+        "function": fn.name(), "instructions": int(fn.n_instructions()), "repeats": repeats, "inner": inner,
+        "python_inner": python_inner, "compiler": lib.compiler, "compiler_version": lib.compiler_version.split("\n")[0],
+        "flags": list(lib.flags), "fallback": lib.fallback, "cached": lib.cached, "compile_time_s": lib.build_time,
+        "casadi": ca.__version__, "machine": platform.machine(), "processor": platform.processor(),
+    }
+    interp_map = fn.map(inner, "serial")
+    big = [np.tile(np.reshape(x, (-1, 1)), (1, inner)) for x in ins]
+    result["interpreter_map_ns"] = statistics.median(
+        _median_ns(lambda: interp_map(*big), 1, repeats)) / inner
+    result["interpreter_python_ns"] = statistics.median(_median_ns(lambda: fn(*ins), python_inner, repeats))
+    if lib.fallback:
+        result["message"] = lib.message
+        return result
+    ext = lib.functions[fn.name()]
+    err = max(float(np.max(np.abs(np.array(a) - np.array(b)))) for a, b in
+              zip(_as_list(ext(*ins)), _as_list(fn(*ins))))
+    result["max_abs_difference"] = err
+    ext_map = ext.map(inner, "serial")
+    result["external_map_ns"] = statistics.median(_median_ns(lambda: ext_map(*big), 1, repeats)) / inner
+    result["external_python_ns"] = statistics.median(_median_ns(lambda: ext(*ins), python_inner, repeats))
+
+    clib = ctypes.CDLL(str(lib.path))
+    timer = getattr(clib, f"bench_dyn_time_{fn.name()}")
+    timer.restype = ctypes.c_double
+    dbl_p = ctypes.POINTER(ctypes.c_double)
+    in_arrays = [np.ascontiguousarray(x, dtype=float) for x in ins]
+    out_arrays = [np.zeros(fn.nnz_out(i)) for i in range(fn.n_out())]
+    arg = (dbl_p * max(fn.sz_arg(), 1))(*[a.ctypes.data_as(dbl_p) for a in in_arrays])
+    res = (dbl_p * max(fn.sz_res(), 1))(*[a.ctypes.data_as(dbl_p) for a in out_arrays])
+    iw = (ctypes.c_longlong * max(fn.sz_iw(), 1))()
+    w = (ctypes.c_double * max(fn.sz_w(), 1))()
+    timer.argtypes = [ctypes.c_longlong, type(arg), type(res), type(iw), type(w)]
+    timer(1000, arg, res, iw, w)  # warm up
+    c_ns = [timer(inner, arg, res, iw, w) for _ in range(repeats)]
+    result["c_loop_ns"] = statistics.median(c_ns)
+    result["c_loop_ns_all"] = c_ns
+    expected = np.array(_as_list(fn(*ins))[0]).ravel(order="F")
+    result["c_loop_max_abs_difference"] = float(np.max(np.abs(out_arrays[0] - expected)))
+    result["speedup_c_vs_interpreter_map"] = result["interpreter_map_ns"] / result["c_loop_ns"]
+    result["speedup_external_vs_interpreter_python"] = result["interpreter_python_ns"] / result["external_python_ns"]
+    return result
+
+
+def _as_list(v):
+    return list(v) if isinstance(v, (list, tuple)) else [v]
+
+
+def bench_compile(cache_dir=None, sets: dict | None = None) -> dict:
+    """Cold code-generation and compile times (s) of the workbench's Function sets, in a fresh temporary cache.
+
+    ``sets`` maps a label to a list of Functions; by default the dynamics (mass_matrix, coriolis, gravity,
+    forward_dynamics), the controller (sliding_mode_law) and the closed loop (closed_loop, guard, impact).
+    """
+    if sets is None:
+        from .closed_loop import closed_loop_function, guard_function
+        from .control import Controller
+        from .model import Biped
+
+        biped = Biped()
+        ctrl = Controller(model=biped)
+        sets = {
+            "dynamics": [biped.mass_matrix, biped.coriolis, biped.gravity, biped.forward_dynamics],
+            "controller": [ctrl.law],
+            "closed_loop": [closed_loop_function(biped, ctrl), guard_function(biped), biped.impact],
+        }
+    out = {}
+    with tempfile.TemporaryDirectory() as tmp:
+        for label, fns in sets.items():
+            lib = compile_library(fns, f"bench_{label}", cache_dir=cache_dir or tmp, force=True)
+            out[label] = {"functions": [f.name() for f in fns],
+                          "instructions": int(sum(f.n_instructions() for f in fns)),
+                          "codegen_time_s": lib.codegen_time, "compile_time_s": lib.compile_time,
+                          "flags": list(lib.flags), "compiler": lib.compiler, "fallback": lib.fallback}
+    return out
