@@ -46,7 +46,7 @@ from .gait import Gait
 from .model import Biped
 from .params import BipedParams, GaitParams, to_dict
 
-__all__ = ["export_c", "export_functions", "build_export", "ExportResult", "add_cli", "GOLDEN_RTOL"]
+__all__ = ["export_c", "export_functions", "build_export", "bench_export", "ExportResult", "add_cli", "GOLDEN_RTOL"]
 
 #: Relative tolerance of the C golden test (scaled by each output's largest entry).
 GOLDEN_RTOL = 1e-12
@@ -561,13 +561,34 @@ def build_export(out_dir, targets=("test", "run-example"), make: str | None = No
     return proc
 
 
+def bench_export(out_dir=None, cflags: str | None = None) -> dict:
+    """Seconds to generate the export and to build it with its Makefile (default flags unless ``cflags``), and
+    whether its golden test passed; a plain dict for ``workbench bench``. Uses a temporary folder by default."""
+    import tempfile
+    import time
+
+    with tempfile.TemporaryDirectory() as tmp:
+        out = Path(out_dir) if out_dir is not None else Path(tmp) / "export"
+        t0 = time.perf_counter()
+        result = export_c(out)
+        t1 = time.perf_counter()
+        targets = ((f"CFLAGS={cflags}",) if cflags else ()) + ("all",)
+        build_export(out, targets=targets)
+        t2 = time.perf_counter()
+        proc = build_export(out, targets=("test",))
+        return {"functions": len(result.functions), "source_bytes": (out / f"{_LIB}.c").stat().st_size,
+                "generate_time_s": t1 - t0, "make_time_s": t2 - t1, "cflags": cflags or "Makefile default",
+                "golden_passed": " 0 failures" in proc.stdout, "golden_cases": result.golden_cases}
+
+
 def _run_cli(args: argparse.Namespace) -> int:
     result = export_c(args.out, gains=args.gains, golden_cases=args.golden_cases, seed=args.seed,
                       stability=not args.no_stability)
     print(result.summary())
     if args.check:
         proc = build_export(args.out)
-        print(proc.stdout.strip().splitlines()[-1] if proc.stdout.strip() else "built")
+        verdict = [line for line in proc.stdout.splitlines() if "failures" in line]
+        print(verdict[-1] if verdict else "built")
     return 0
 
 
