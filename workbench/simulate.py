@@ -4,15 +4,15 @@ Shaped like ``scipy.integrate.solve_ivp`` with events: a guard with a direction 
 zero going down while the foot is ahead of the stance foot), a result with ``status``, ``message`` and ``success``,
 per-step records, and failures returned as data with everything computed up to them.
 
-Integration (``method="cvodes"``): CasADi's CVODES (variable-order BDF with the exact Jacobian from AD, suited to the
-stiff boundary layer, k/phi ~ 4e3 to 1e5 1/s) over chunks of at most ``chunk`` seconds, each sampled on a uniform
-output grid of ``samples_per_chunk`` points. Push start and end, and the step time T (where the reference's
-acceleration jumps), are chunk breakpoints, so no discontinuity sits inside an integration interval. The touchdown is located by safeguarded Newton iterations on the swing
-foot height (its derivative is the foot's vertical velocity), re-integrating from the last sample before the
-crossing, to |dt| < 1e-12 s. Guarantee: CVODES controls the local error to ``rtol``/``atol`` per step; the impact
-times converge as the tolerances shrink (tested), and at the default 1e-10 they agree with a 1e-12 run to 4e-9 s
-over 10 steps. The guard is checked on the output samples: a foot that dips below the ground and back up
-between two samples (1 ms apart, 0.1 ms after touchdown) is missed.
+Integration (``method="cvodes"``): CasADi's CVODES (variable-order BDF with the exact Jacobian from AD, suited to
+the stiff boundary layer, k/phi ~ 4e3 to 1e5 1/s) over chunks of at most ``chunk`` seconds, each sampled on a
+uniform output grid of ``samples_per_chunk`` points. Push start and end, and the step time T (where the reference's
+acceleration jumps), are chunk breakpoints, so no discontinuity sits inside an integration interval. The touchdown
+is located by safeguarded Newton iterations on the swing foot height (its derivative is the foot's vertical
+velocity), re-integrating from the last sample before the crossing, to |dt| < 1e-12 s. Guarantee: CVODES controls
+the local error to ``rtol``/``atol`` per step; the impact times converge as the tolerances shrink (tested), and at
+the default 1e-10 they agree with a 1e-12 run to 4e-9 s over 10 steps. The guard is checked on the output samples: a
+foot that dips below the ground and back up between two samples (1 ms apart, 0.1 ms after touchdown) is missed.
 """
 
 from __future__ import annotations
