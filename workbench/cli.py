@@ -14,7 +14,7 @@ from . import __version__
 
 __all__ = ["main", "COMMAND_MODULES"]
 
-COMMAND_MODULES: tuple[str, ...] = ("simulate", "reproduce", "export")
+COMMAND_MODULES: tuple[str, ...] = ("simulate", "reproduce", "export", "tune")
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -1,0 +1,425 @@
+"""Frozen-time stability of the sliding phase (paper section 5, as pinned in ``shared/spec/conventions.md``).
+
+On the sliding surfaces (s = 0) the closed loop reduces to the 6-state x = [e_a (4), e0, de0] with e = q - q_d:
+
+    de_a  = -lam_a e_a - lam0 e0 - alpha0 de0                       (eq 36, first order)
+    dde0  = ddq0(q, dq) - ddq0_d                                    (eq 37)
+
+where q = q_d + [e_a, e0], dq = dq_d + [de_a, de0] and ddq0 is the torso acceleration of the control law of eq 30
+without its robustness term (``control.sliding_mode_law(..., robust=False)``: the formula is written once, there).
+A(t) is the Jacobian of this field with respect to x (CasADi AD), at x = 0 along the reference or at the error
+state of a simulated walk (the paper's Fig. 2). Its characteristic polynomial b6 s^6 + ... + b0 (monic here,
+b6 = 1: the paper's b6 is a positive configuration-dependent factor, which changes no sign) gives the 13 Hurwitz
+quantities h1..h13 (the Routh rows of the spec); sigma(t) = -max Re eig A(t) is the eigenvalue margin.
+
+Speed: A(t) depends on the gait only through a handful of numbers per sample (D, its derivative, f = C + G and its
+derivatives, ddq_d at the reference point). Evaluating ``sliding_mode_law`` on the first-order Taylor models of D and f
+about the reference point gives exactly the same Jacobian at x = 0, so ``A_from_data(data, gains)`` is a small
+rational expression in the gains with the per-sample numbers as an input: they are computed once per sample
+(``Stability.data(ts)``) and every later evaluation (margins, Ipopt) only touches that small expression.
+
+What this proves, and what not: eigenvalues of A(t) with negative real parts at every frozen t do not by themselves
+prove stability of the time-varying, hybrid closed loop; the step-to-step (Poincare) map is the real test.
+"""
+
+from __future__ import annotations
+
+import functools
+import json
+from dataclasses import dataclass, field
+
+import casadi as ca
+import numpy as np
+
+from .control import N_GAIN_PARAMS, SurfaceGains, sliding_mode_law
+from .errors import ParameterError
+from .gait import Gait
+from .model import Biped
+
+__all__ = [
+    "Stability", "HurwitzResult", "N_STATES", "N_HURWITZ", "HURWITZ_LABELS", "HURWITZ_DEGREES",
+    "charpoly_expr", "routh_expr", "hurwitz_verdict", "stability_analysis", "hurwitz_margin",
+    "hurwitz_along_reference", "hurwitz_along_walk", "hurwitz_of_walk", "margin_of_matrices",
+]
+
+N_STATES = 6
+N_HURWITZ = 13
+#: h1..h7 = b6..b0, h8..h13 = c1, c2, d1, d2, e1, f1 (Routh rows of the spec).
+HURWITZ_LABELS = ("b6", "b5", "b4", "b3", "b2", "b1", "b0", "c1", "c2", "d1", "d2", "e1", "f1")
+#: Physical degree of each h in 1/s (b_k ~ s^-(6-k)); h / omega^degree is dimensionless.
+HURWITZ_DEGREES = (0, 1, 2, 3, 4, 5, 6, 2, 4, 3, 5, 4, 5)
+#: Indices (0-based) of the Routh array's first column among h1..h13: b6, b5, c1, d1, e1, f1 (and b0).
+ROUTH_FIRST_COLUMN = (0, 1, 7, 9, 11, 12, 6)
+STATE_LABELS = ("e1", "e2", "e3", "e4", "e0", "de0")
+
+
+# ---------------------------------------------------------------------------------------------------------------
+# Symbolic building blocks
+# ---------------------------------------------------------------------------------------------------------------
+
+def charpoly_expr(A):
+    """Monic characteristic polynomial [b_n, ..., b_0] (b_n = 1) of a square SX/MX matrix, by Faddeev-LeVerrier.
+
+    det(sI - A) = sum_k b_k s^k, exact in exact arithmetic (only products and traces, no divisions but by k).
+    """
+    n = A.shape[0]
+    coeffs = [ca.DM(1.0)]
+    Mk = ca.DM.zeros(n, n)
+    c_prev = ca.DM(1.0)
+    for k in range(1, n + 1):
+        Mk = ca.mtimes(A, Mk) + c_prev * ca.DM.eye(n)
+        c_prev = -ca.trace(ca.mtimes(A, Mk)) / k
+        coeffs.append(c_prev)
+    return ca.vertcat(*coeffs)
+
+
+def routh_expr(b):
+    """h1..h13 of a degree-6 polynomial [b6..b0] exactly as pinned in the spec (Routh rows, eqs 42-43)."""
+    b6, b5, b4, b3, b2, b1, b0 = (b[i] for i in range(7))
+    c1 = (b5 * b4 - b6 * b3) / b5
+    c2 = (b5 * b2 - b6 * b1) / b5
+    d1 = (c1 * b3 - b5 * c2) / c1
+    d2 = (c1 * b1 - b5 * b0) / c1
+    e1 = (d1 * c2 - c1 * d2) / d1
+    f1 = (e1 * d2 - d1 * b0) / e1
+    return ca.vertcat(b6, b5, b4, b3, b2, b1, b0, c1, c2, d1, d2, e1, f1)
+
+
+def hurwitz_verdict(h) -> np.ndarray:
+    """True where all 13 quantities are strictly positive (and finite): the polynomial is Hurwitz."""
+    h = np.asarray(h, dtype=float)
+    return np.all(np.isfinite(h) & (h > 0), axis=-1)
+
+
+def margin_of_matrices(A) -> np.ndarray:
+    """sigma = -max Re eig(A) for a stack (..., 6, 6) of matrices (numpy, batched LAPACK)."""
+    return -np.linalg.eigvals(np.asarray(A, dtype=float)).real.max(axis=-1)
+
+
+def _jacobian(F, x):
+    """d F / d x; the last row (the torso, the only costly one) by one reverse sweep (3x cheaper than forward)."""
+    return ca.vertcat(ca.jacobian(F[:N_STATES - 1], x), ca.gradient(F[N_STATES - 1], x).T)
+
+
+def _reduced_field(model: Biped, x, gains, q_d, dq_d, ddq_d, D_fun=None, f_fun=None):
+    """The 6-state field on s = 0 and the law's det_M; D_fun(q_off), f_fun(q_off, dq_off) override the model."""
+    lam_a, lam0, alpha0 = gains[0:4], gains[4:8], gains[8:12]
+    e_a, e0, de0 = x[0:4], x[4], x[5]
+    de_a = -lam_a * e_a - lam0 * e0 - alpha0 * de0  # eq 36
+    e = ca.vertcat(e_a, e0)
+    de = ca.vertcat(de_a, de0)
+    if D_fun is None:
+        q, dq = q_d + e, dq_d + de
+        D = model.mass_matrix(q)
+        f = model.coriolis(q, dq) + model.gravity(q)
+    else:
+        D, f = D_fun(e), f_fun(e, de)
+    law = sliding_mode_law(D, f, e, de, ddq_d, gains, robust=False)
+    return ca.vertcat(de_a, de0, law["ddq0"] - ddq_d[4]), law
+
+
+class Stability:
+    """A(t), its characteristic polynomial and the Hurwitz quantities as ``casadi.Function`` objects.
+
+    Functions (``gains`` is the packed 21-vector of ``SurfaceGains.as_vector()``; only lam_a, lam0, alpha0 enter):
+
+    - ``field(t, x, gains) -> dx``: the reduced field (t = time in the step).
+    - ``jacobian(t, x, gains) -> A``: its Jacobian at any x; ``A_reference(t, gains) -> A`` at x = 0.
+    - ``A_state(t, q, dq, gains) -> A``: at the error state x = [q_a - q_a^d, q0 - q0^d, dq0 - dq0^d] of a walk
+      (the walk's de_a is not used: on s = 0 it is fixed by eq 36).
+    - ``data(t) -> p``: the gait-only numbers of one sample (``N_DATA`` of them);
+      ``A_from_data(p, gains) -> A``: the same A as ``A_reference`` from those numbers (the fast path).
+    - ``charpoly(A) -> b`` (b6..b0, monic), ``routh(b) -> h`` (h1..h13), ``hurwitz(p, gains, sigma) -> (b, h)``
+      for A + sigma I (sigma = 0: A itself), ``scale(p, gains) -> |D00 det M|`` (the positive factor that clears
+      A's denominator; multiply b and h by it to see the paper's configuration-dependent b6).
+    - ``det_M(p, gains) -> det M`` (eq 31) at the sample.
+    """
+
+    def __init__(self, gait: Gait | None = None, model: Biped | None = None):
+        self.gait = gait or Gait()
+        self.model = model or Biped(self.gait.biped)
+        t = ca.SX.sym("t")
+        x = ca.SX.sym("x", N_STATES)
+        g = ca.SX.sym("gains", N_GAIN_PARAMS)
+        q = ca.SX.sym("q", 5)
+        dq = ca.SX.sym("dq", 5)
+        sigma = ca.SX.sym("sigma")
+        q_d, dq_d, ddq_d = self.gait.reference(t)
+
+        F, _ = _reduced_field(self.model, x, g, q_d, dq_d, ddq_d)
+        J = _jacobian(F, x)
+        self.field = ca.Function("reduced_field", [t, x, g], [F], ["t", "x", "gains"], ["dx"])
+        self.jacobian = ca.Function("reduced_jacobian", [t, x, g], [J], ["t", "x", "gains"], ["A"])
+        self.A_reference = ca.Function(
+            "A_reference", [t, g], [ca.substitute(J, x, ca.DM.zeros(N_STATES))], ["t", "gains"], ["A"])
+        x_walk = ca.vertcat(q[:4] - q_d[:4], q[4] - q_d[4], dq[4] - dq_d[4])
+        self.A_state = ca.Function(
+            "A_state", [t, q, dq, g], [self.jacobian(t, x_walk, g)], ["t", "q", "dq", "gains"], ["A"])
+        self.error_state = ca.Function("error_state", [t, q, dq], [x_walk], ["t", "q", "dq"], ["x"])
+
+        # Gait-only numbers of a sample: D, dD/dq, f, df/dq, df/ddq at the reference point, and ddq_d.
+        qr, dqr = ca.SX.sym("q", 5), ca.SX.sym("dq", 5)
+        D = self.model.mass_matrix(qr)
+        f = self.model.coriolis(qr, dqr) + self.model.gravity(qr)
+        taylor = ca.Function("taylor", [qr, dqr], [ca.vertcat(
+            ca.vec(D), ca.vec(ca.jacobian(ca.vec(D), qr)), f, ca.vec(ca.jacobian(f, qr)), ca.vec(ca.jacobian(f, dqr)))])
+        data = ca.vertcat(taylor(q_d, dq_d), ddq_d, q_d[4])
+        self.N_DATA = int(data.numel())
+        self.data_fun = ca.Function("stability_data", [t], [data], ["t"], ["p"])
+
+        p = ca.SX.sym("p", self.N_DATA)
+        D0 = ca.reshape(p[0:25], 5, 5)
+        dD = ca.reshape(p[25:150], 25, 5)
+        f0 = p[150:155]
+        dfq = ca.reshape(p[155:180], 5, 5)
+        dfdq = ca.reshape(p[180:205], 5, 5)
+        ddq_d_p = p[205:210]
+        F_lin, law = _reduced_field(
+            self.model, x, g, None, None, ddq_d_p,
+            D_fun=lambda e: D0 + ca.reshape(ca.mtimes(dD, e), 5, 5),
+            f_fun=lambda e, de: f0 + ca.mtimes(dfq, e) + ca.mtimes(dfdq, de))
+        A_lin = ca.substitute(_jacobian(F_lin, x), x, ca.DM.zeros(N_STATES))
+        det_M = ca.substitute(law["det_M"], x, ca.DM.zeros(N_STATES))
+        self.A_from_data = ca.Function("A_from_data", [p, g], [A_lin], ["p", "gains"], ["A"])
+        self.det_M = ca.Function("det_M", [p, g], [det_M], ["p", "gains"], ["det_M"])
+        self.scale = ca.Function("hurwitz_scale", [p, g], [ca.fabs(D0[4, 4] * det_M)], ["p", "gains"], ["scale"])
+
+        As = ca.SX.sym("A", N_STATES, N_STATES)
+        bs = ca.SX.sym("b", N_STATES + 1)
+        self.charpoly = ca.Function("charpoly", [As], [charpoly_expr(As)], ["A"], ["b"])
+        self.routh = ca.Function("routh", [bs], [routh_expr(bs)], ["b"], ["h"])
+        b_shift = self.charpoly(A_lin + sigma * ca.DM.eye(N_STATES))
+        self.hurwitz = ca.Function(
+            "hurwitz", [p, g, sigma], [b_shift, self.routh(b_shift)], ["p", "gains", "sigma"], ["b", "h"])
+        self._maps: dict = {}
+
+    # ---- numeric helpers -------------------------------------------------------------------------------------
+    def sample_times(self, samples: int) -> np.ndarray:
+        samples = _check_samples(samples)
+        return np.linspace(0.0, self.gait.step_time, samples)
+
+    def _mapped(self, fun: ca.Function, n: int) -> ca.Function:
+        key = (fun.name(), n)
+        if key not in self._maps:
+            self._maps[key] = fun.map(n)
+        return self._maps[key]
+
+    def data(self, ts) -> np.ndarray:
+        """Per-sample gait numbers, shape (N_DATA, len(ts)) (column k for t_k)."""
+        ts = np.atleast_1d(np.asarray(ts, dtype=float))
+        return np.array(self._mapped(self.data_fun, ts.size)(ts))
+
+    def matrices(self, data: np.ndarray, gains) -> np.ndarray:
+        """A at each column of ``data``, shape (N, 6, 6)."""
+        n = data.shape[1]
+        A = np.array(self._mapped(self.A_from_data, n)(data, _gain_vector(gains)))
+        return A.reshape(N_STATES, n, N_STATES).transpose(1, 0, 2)
+
+    def margin_fn(self, samples: int = 200):
+        """A fast ``margin(gains) -> float`` over ``samples`` reference samples (data precomputed once)."""
+        data = self.data(self.sample_times(samples))
+        A_map = self._mapped(self.A_from_data, data.shape[1])
+        n = data.shape[1]
+        data_dm = ca.DM(data)
+
+        def margin(gains) -> float:
+            A = np.array(A_map(data_dm, _gain_vector(gains))).reshape(N_STATES, n, N_STATES).transpose(1, 0, 2)
+            return float(margin_of_matrices(A).min())
+
+        return margin
+
+    def _result(self, A, t, q0, gains, source, step=None, data=None, scale=None) -> HurwitzResult:
+        n = A.shape[0]
+        b = np.array(self._mapped(self.charpoly, n)(A.transpose(1, 0, 2).reshape(N_STATES, n * N_STATES)))
+        b = b.reshape(N_STATES + 1, n).T
+        with np.errstate(divide="ignore", invalid="ignore"):
+            h = np.array(self._mapped(self.routh, n)(b.T)).T
+        eig = np.linalg.eigvals(A)
+        return HurwitzResult(t=np.asarray(t, float), q0=np.asarray(q0, float), A=A, b=b, h=h, eigenvalues=eig,
+                             sigma=-eig.real.max(axis=1), gains=_as_gains(gains), source=source,
+                             step=None if step is None else np.asarray(step, int),
+                             scale=np.ones(n) if scale is None else np.asarray(scale, float))
+
+    def along_reference(self, gains=None, samples: int = 200, ts=None) -> HurwitzResult:
+        ts = self.sample_times(samples) if ts is None else np.asarray(ts, dtype=float).ravel()
+        gains = SurfaceGains.paper() if gains is None else gains
+        data = self.data(ts)
+        A = self.matrices(data, gains)
+        scale = np.array(self._mapped(self.scale, ts.size)(data, _gain_vector(gains))).ravel()
+        return self._result(A, ts, data[-1], gains, "reference", scale=scale)
+
+    def along_walk(self, t, q, dq, step, gains=None, t_step=None) -> HurwitzResult:
+        t = np.asarray(t, dtype=float).ravel()
+        q = np.asarray(q, dtype=float)
+        dq = np.asarray(dq, dtype=float)
+        step = np.asarray(step).ravel().astype(int)
+        n = t.size
+        for name, arr, shape in (("q", q, (n, 5)), ("dq", dq, (n, 5)), ("step", step, (n,))):
+            if arr.shape != shape:
+                raise ParameterError(f"`{name}` has shape {arr.shape}, expected {shape} (one row per time in `t`)")
+        if n == 0:
+            raise ParameterError("`t` is empty: a walk needs at least one sample")
+        if t_step is None:
+            t_step = _time_in_step(t, step)
+        t_step = np.asarray(t_step, dtype=float).ravel()
+        if t_step.shape != (n,):
+            raise ParameterError(f"`t_step` has shape {t_step.shape}, expected {(n,)}")
+        gains = SurfaceGains.paper() if gains is None else gains
+        A = np.array(self._mapped(self.A_state, n)(t_step, q.T, dq.T, _gain_vector(gains)))
+        A = A.reshape(N_STATES, n, N_STATES).transpose(1, 0, 2)
+        D00 = np.array(self._mapped(self.model.mass_matrix, n)(q.T)).reshape(5, n, 5)[4, :, 4]
+        Da0 = np.array(self._mapped(self.model.mass_matrix, n)(q.T)).reshape(5, n, 5)[:4, :, 4]
+        alpha0 = _as_gains(gains).alpha0
+        scale = np.abs(D00 - np.asarray(alpha0) @ Da0)
+        res = self._result(A, t, q[:, 4], gains, "walk", step=step, scale=scale)
+        res.t_step = t_step
+        return res
+
+
+def _time_in_step(t: np.ndarray, step: np.ndarray) -> np.ndarray:
+    """Time since the first sample of each step (the reference clock restarts at each touchdown)."""
+    starts = np.r_[True, step[1:] != step[:-1]]
+    idx = np.maximum.accumulate(np.where(starts, np.arange(t.size), 0))
+    return t - t[idx]
+
+
+def _check_samples(samples) -> int:
+    if not isinstance(samples, (int, np.integer)) or samples < 2:
+        raise ParameterError(f"`samples`={samples!r} must be an integer >= 2 (sample times over one step)")
+    return int(samples)
+
+
+def _as_gains(gains) -> SurfaceGains:
+    if isinstance(gains, SurfaceGains):
+        return gains
+    return SurfaceGains.from_vector(gains)
+
+
+def _gain_vector(gains) -> np.ndarray:
+    if isinstance(gains, SurfaceGains):
+        return gains.as_vector()
+    v = np.asarray(gains, dtype=float).ravel()
+    if v.size != N_GAIN_PARAMS:
+        raise ParameterError(f"`gains` vector has {v.size} entries, expected {N_GAIN_PARAMS} (SurfaceGains.as_vector)")
+    return v
+
+
+# ---------------------------------------------------------------------------------------------------------------
+# Results
+# ---------------------------------------------------------------------------------------------------------------
+
+@dataclass
+class HurwitzResult:
+    """A(t), b, h and eigenvalues at a sequence of samples (reference or walk).
+
+    Arrays: ``t`` (s; time in the step for the reference, in the walk for a walk), ``q0`` (rad, torso angle),
+    ``A`` (N, 6, 6), ``b`` (N, 7: b6..b0, monic), ``h`` (N, 13: h1..h13 of the monic polynomial), ``eigenvalues``
+    (N, 6, complex, 1/s), ``sigma`` (N, 1/s: -max Re eig), ``scale`` (N: |D00 det M| > 0, multiply b or h by it for
+    the paper's denominator-cleared polynomial), ``step`` (N, walk only), ``t_step`` (walk only).
+    """
+
+    t: np.ndarray
+    q0: np.ndarray
+    A: np.ndarray
+    b: np.ndarray
+    h: np.ndarray
+    eigenvalues: np.ndarray
+    sigma: np.ndarray
+    gains: SurfaceGains
+    source: str
+    step: np.ndarray | None = None
+    scale: np.ndarray | None = None
+    t_step: np.ndarray | None = None
+    units: dict = field(default_factory=lambda: {"t": "s", "q0": "rad", "sigma": "1/s", "eigenvalues": "1/s"})
+
+    @property
+    def margin(self) -> float:
+        """min over the samples of sigma = -max Re eig A (1/s); > 0 means every frozen A is Hurwitz."""
+        return float(self.sigma.min())
+
+    @property
+    def argmin(self) -> int:
+        return int(np.argmin(self.sigma))
+
+    @property
+    def hurwitz(self) -> np.ndarray:
+        """Routh-Hurwitz verdict per sample (all h1..h13 > 0)."""
+        return hurwitz_verdict(self.h)
+
+    @property
+    def agree(self) -> bool:
+        """Whether the Routh-Hurwitz verdict matches the sign of the eigenvalue margin at every sample."""
+        return bool(np.all(self.hurwitz == (self.sigma > 0)))
+
+    def h_scaled(self) -> np.ndarray:
+        """h1..h13 times the positive factor |D00 det M| (same signs; h1 then varies like the paper's b6)."""
+        return self.h * self.scale[:, None]
+
+    def summary(self) -> str:
+        k = self.argmin
+        where = f"t = {self.t[k]:.4g} s" + (f" (step {self.step[k]})" if self.step is not None else "")
+        frac = float(np.mean(self.hurwitz))
+        lines = [
+            f"Hurwitz analysis along the {self.source}: {self.t.size} samples, gains lam_a={list(self.gains.lam_a)}, "
+            f"lam0={list(self.gains.lam0)}, alpha0={list(self.gains.alpha0)}",
+            f"  margin sigma_min = {self.margin:+.4g} 1/s at {where}, q0 = {np.degrees(self.q0[k]):.3g} deg "
+            "(" + ("every frozen A(t) Hurwitz" if self.margin > 0
+                   else "some frozen A(t) has an eigenvalue with Re >= 0") + ")",
+            f"  eigenvalues there: {np.array2string(np.sort_complex(self.eigenvalues[k]), precision=3)}",
+            f"  Routh-Hurwitz: all h > 0 at {100 * frac:.1f}% of samples; agrees with eigenvalues: {self.agree}",
+            "  min h (monic): " + ", ".join(f"h{i + 1}={v:.3g}" for i, v in enumerate(np.nanmin(self.h, axis=0))),
+            "  (frozen-time test: necessary-style evidence only; the step-to-step map decides walking stability)",
+        ]
+        return "\n".join(lines)
+
+    def save(self, path) -> None:
+        arrays = {k: getattr(self, k) for k in ("t", "q0", "A", "b", "h", "eigenvalues", "sigma", "scale")}
+        if self.step is not None:
+            arrays["step"] = self.step
+        if self.t_step is not None:
+            arrays["t_step"] = self.t_step
+        np.savez(path, source=self.source, gains=json.dumps(self.gains.to_dict()), **arrays)
+
+    @classmethod
+    def load(cls, path) -> HurwitzResult:
+        with np.load(path, allow_pickle=False) as z:
+            kw = {k: z[k] for k in z.files if k not in ("source", "gains")}
+            return cls(source=str(z["source"]), gains=SurfaceGains.from_dict(json.loads(str(z["gains"]))), **kw)
+
+
+# ---------------------------------------------------------------------------------------------------------------
+# Functions a user calls
+# ---------------------------------------------------------------------------------------------------------------
+
+@functools.lru_cache(maxsize=4)
+def _cached(gait_params, biped_params, model_params) -> Stability:
+    gait = Gait(gait_params, biped_params)
+    return Stability(gait, Biped(model_params))
+
+
+def stability_analysis(gait: Gait | None = None, model: Biped | None = None) -> Stability:
+    """The ``Stability`` Functions for a gait and controller model (built once per parameter set, then reused)."""
+    gait = gait or Gait()
+    model_params = model.params if model is not None else gait.biped
+    return _cached(gait.params, gait.biped, model_params)
+
+
+def hurwitz_along_reference(gains=None, samples: int = 200, gait=None, model=None) -> HurwitzResult:
+    """A(t), b, h and eigenvalues at ``samples`` times of one step along the reference (x = 0)."""
+    return stability_analysis(gait, model).along_reference(gains, samples)
+
+
+def hurwitz_margin(gains=None, samples: int = 200, gait=None, model=None) -> float:
+    """min over the step of sigma(t) = -max Re eig A(t) along the reference (1/s); gains default: the paper's."""
+    return stability_analysis(gait, model).along_reference(gains, samples).margin
+
+
+def hurwitz_along_walk(t, q, dq, step, gains=None, t_step=None, gait=None, model=None) -> HurwitzResult:
+    """A, b, h and eigenvalues at the states of a simulated walk (arrays of a WalkResult: t, q (N,5), dq (N,5),
+    step (N,)); ``t_step`` (time in the step) defaults to the time since the first sample of each step."""
+    return stability_analysis(gait, model).along_walk(t, q, dq, step, gains, t_step)
+
+
+def hurwitz_of_walk(walk, gains=None, gait=None, model=None) -> HurwitzResult:
+    """``hurwitz_along_walk`` on a WalkResult (uses its ``t_step`` when it has one)."""
+    return hurwitz_along_walk(walk.t, walk.q, walk.dq, walk.step, gains, getattr(walk, "t_step", None), gait, model)
