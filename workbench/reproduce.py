@@ -167,13 +167,20 @@ def reproduce(out: str | Path = "results", steps: int = 120, push_steps: int = 5
 
 
 def _stability_summary(nominal: WalkResult, gains: SurfaceGains, out: Path, say) -> dict:
-    """Fig 2 and the Hurwitz margins, when the stability module is available."""
-    try:
-        from . import stability, stability_plots
-    except ImportError:
-        return {}
+    """Fig 2 and the frozen-time Hurwitz margins along the reference and along the walk."""
+    from . import stability, stability_plots
+
     say("stability along the reference and the walk (Fig 2)")
-    return stability.reproduce_fig2(nominal, gains, out, plots_module=stability_plots)
+    ref = stability.hurwitz_along_reference(gains, samples=2000)
+    walk = stability.hurwitz_of_walk(nominal, gains)
+    fig = stability_plots.plot_hurwitz_fig2(reference=ref, walk=walk)
+    from .plots import save_figure
+
+    save_figure(fig, out / "fig2_hurwitz.png")
+    say(f"  min margin: reference {ref.margin:+.4g} 1/s, walk {walk.margin:+.4g} 1/s")
+    return {"hurwitz_margin_reference": float(ref.margin), "hurwitz_margin_walk": float(walk.margin),
+            "hurwitz_all_positive_reference": bool(np.all(ref.hurwitz)),
+            "hurwitz_all_positive_walk": bool(np.all(walk.hurwitz))}
 
 
 def _progress(say, started):
