@@ -205,14 +205,15 @@ def _readme(s: dict) -> str:
          "Same."),
         ("Mean torso angle, limit cycle (deg), Fig 5", PAPER["mean_torso_angle_deg"],
          _fmt(s.get("mean_torso_angle_deg")),
-         "The hip-height parabola of eq 13 is not given numerically; the spec's pinned heights change the torso's "
-         "mean lean slightly."),
+         "Within 0.05 deg. Not isolated; the hip-height parabola of eq 13 (not given numerically, pinned by the "
+         "spec) and the Table I reading are the unknowns that move it."),
         ("Torso angle range (deg), Fig 5", "-", " to ".join(_fmt(v) for v in s.get("torso_angle_range_deg", [])),
          ""),
         ("Peak vertical GRF (N), Fig 7", f"about {PAPER['peak_grf_vertical_N']:.0f}",
          _fmt(s.get("peak_grf_vertical_N"), 0),
-         "Our peak is in the first ~2 ms after each impact (the reaching phase), resolved by the 0.1 ms sampling "
-         "after touchdown; away from the impacts F_y stays below ~800 N. A coarse output grid misses that peak."),
+         "F_y jumps at each touchdown (the reaching phase: the velocity jump of the impact throws s off the "
+         "surfaces, Fig 8) and decays over ~0.15 s; between those peaks it stays near the weight (~690 N). The "
+         "paper does not say how it sampled."),
         ("Min vertical GRF (N)", "> 0", _fmt(s.get("min_grf_vertical_N"), 0), "Same conclusion: the foot stays down."),
         ("Peak horizontal GRF (N), Fig 7", f"about {PAPER['peak_grf_horizontal_N']:.0f}",
          _fmt(s.get("peak_grf_horizontal_N"), 0), ""),
@@ -222,18 +223,25 @@ def _readme(s: dict) -> str:
         ("Step time, last step (s)", 0.45, _fmt(s.get("step_time_s"), 4), "The time-based reference has T = 0.45 s; "
          "touchdown comes where the swing foot actually meets the ground."),
         ("Step length, last step (m)", 0.45, _fmt(s.get("step_length_m"), 3),
-         "The swing foot lands before reaching +L: the velocity jump at impact leaves the swing leg behind its "
-         "reference in every step (Fig 8), so the foot is lower than planned when the clock ends."),
+         "The swing foot meets the ground before the reference's +L; the tracking error left by each impact's "
+         "velocity jump is the likely cause (not isolated). Mean speed over the last 20 steps: "
+         f"{_fmt(s.get('mean_speed_m_s'), 3)} m/s (reference 1.0)."),
         ("Peak torques (N m), Fig 6", "not stated", ", ".join(_fmt(v, 0) for v in s.get("peak_torque_Nm", [])),
          "Peaks at the reaching phase after each impact."),
         ("Push: 700 N m, 0.02 s, step 4; recovered", "yes, within a few steps",
          f"{p.get('recovered')} (steps to recover: {_fmt(p.get('steps_to_recover'))})",
-         f"With a point foot the walk stops: {p.get('status_point_foot')} ({p.get('message_point_foot')}). "
-         f"Pinned, min F_y = {_fmt(p.get('min_grf_vertical_N'), 0)} N."),
+         f"Pinned foot: {p.get('status')} ({p.get('message')}); min F_y = {_fmt(p.get('min_grf_vertical_N'), 0)}"
+         f" N. Point foot: {p.get('status_point_foot')} ({p.get('message_point_foot')}). Not reproduced. One cause "
+         "found: with tau from eq 26 and the model's ddq0 of eq 25, a torso disturbance d also leaks into the "
+         "actuated rows and reaches ds/dt as (alpha0 - Daa^-1 Da0) d / (D00 - Da0^T Daa^-1 Da0), up to ~36x what "
+         "eq 34's k = eta + alpha0 F0 / D00 budgets for, so the reaching condition is not guaranteed."),
         ("Largest recovered push (N m)", "not stated", _fmt(s.get("largest_recovered_push_Nm"), 0),
          "Bisection, same duration and timing, F0 = 1500 N m, foot pinned."),
         ("Min Hurwitz margin along the reference (1/s), Fig 2", "positive h's",
-         _fmt(s.get("hurwitz_margin_reference"), 3), "Frozen-time margin sigma = -max Re eig A(t)."),
+         _fmt(s.get("hurwitz_margin_reference"), 3),
+         "Frozen-time margin sigma = -max Re eig A(t) of the reduced system (spec's pinned reading): one real "
+         "eigenvalue is positive all along the step, and h11 < 0 (Fig 2), yet the walk reaches a limit cycle: the "
+         "frozen-time test is neither necessary here nor, per `workbench tune --verify`, sufficient."),
         ("Min Hurwitz margin along the walk (1/s), Fig 2", "positive h's", _fmt(s.get("hurwitz_margin_walk"), 3), ""),
     ]
     lines = [
