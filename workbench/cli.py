@@ -14,7 +14,7 @@ from . import __version__
 
 __all__ = ["main", "COMMAND_MODULES"]
 
-COMMAND_MODULES: tuple[str, ...] = ("simulate", "reproduce", "export", "tune")
+COMMAND_MODULES: tuple[str, ...] = ("simulate", "reproduce", "tune", "export", "bench")
 
 
 def build_parser() -> argparse.ArgumentParser:

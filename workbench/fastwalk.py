@@ -1,0 +1,421 @@
+"""The whole hybrid walk (plant, controller, guard, impact, relabelling) stepped in compiled code.
+
+``FastWalk(plant, controller)`` generates C for the closed loop (``closed_loop_function``), its exact Jacobian (CasADi
+AD), the event quantities and the impact map, compiles it once together with the driver ``csrc/fastwalk_driver.c``
+into one shared library (cached on disk, keyed by a hash of all sources, the CasADi version, the compiler and its
+flags), and then runs any number of walks with different gains, pushes, start states and step counts: those are
+runtime inputs. ``fast_walk(plant, controller, gains, steps, ...)`` does the same with an in-process cache of the
+built object per (plant, controller) pair.
+
+Method. RODAS4 (Hairer & Wanner, *Solving ODEs II*, sec. IV.7): a 6-stage, order-4 Rosenbrock method with an
+embedded order-3 solution, L-stable and stiffly accurate, with the exact Jacobian d xdot / d x and d xdot / dt from
+CasADi. Being linearly implicit it takes steps set by accuracy, not by the boundary layer's fast rate k/phi (4e3 1/s
+nominal, 3e5 1/s with F0 = 1500), where an explicit method is stability-bound. Local error control: RMS norm of the
+embedded difference with the scale ``atol + rtol max(|x|, |x_new|)``; the method's order-3 dense output gives the
+samples between steps. Integration breakpoints (never stepped over): t = T (the reference's continuation joins
+there and its acceleration jumps; the step after it evaluates the right limit), the push's start and end, and the
+maximum step time.
+
+Hybrid semantics (the same as ``workbench.simulate``):
+
+- each step integrates from t_step = 0 (the step clock, the reference's time) until touchdown: the swing foot
+  ``height`` crosses zero going down while ``ahead`` > 0. The crossing is located to ``event_tol`` (1e-13 s) by
+  re-integrating the step that crossed with shorter steps from the same base point (an Illinois bracket), so the
+  located state is as accurate as an accepted step. Then ``impact`` (eq 7 and the relabelling) gives the next
+  step's start state, and the clock restarts.
+- a downward crossing with ``ahead`` <= 0 is a scuff: recorded (step, time, depth = the deepest penetration seen at
+  the accepted points of the dip, >= 0), not an impact.
+- push: a couple ``magnitude`` (N m, + pitches the torso forward) on the torso for ``duration`` s, starting
+  ``offset`` s after the start of step ``step`` (1-based). Its window is fixed in walk time when that step starts
+  (if the step ends first, the push goes on into the next step).
+- stop conditions, located like touchdown (crossings at accepted steps; a condition already violated at a step's
+  start stops at once): ``fell`` (hip height below ``hip_min`` or |q0| above ``q0_max``), ``lift_off`` (vertical
+  ground force below zero, unless ``pinned``), ``no_touchdown`` (step clock reaches ``max_step_time``),
+  ``early_touchdown`` (a touchdown before ``min_step_time``; that step is recorded, with its impact), ``diverged``
+  (a NaN, the step size below ``h_min``, or more than ``max_steps`` integration steps in one walking step).
+
+Returned dict (plain numpy arrays; n samples, m recorded steps, k scuffs):
+
+samples, on the uniform grid t_step = i dt_out of every step, plus a fine grid j dt_fine in (0, fine_span] after
+every step start (the GRF peaks within ~2 ms of an impact), plus the touchdown point (pre-impact state) and the stop
+point:
+
+- ``t`` (n,) walk time [s]; ``t_step`` (n,) time since the step's start [s]; ``step`` (n,) int, 1-based;
+  ``kind`` (n,) int8: 0 uniform grid, 1 fine grid, 2 touchdown (pre-impact), 3 stop point
+- ``x`` (n, 10) state [q1..q4, q0 (rad), dq (rad/s)]; ``tau`` (n, 4) joint torques [N m]; ``s`` (n, 4) sliding
+  variables [1/s]; ``grf`` (n, 2) stance-foot force (x, y) [N] (with the push's couple where it acts)
+
+per step (one row per touchdown; step i's post-impact state is step i+1's t_step = 0 sample):
+
+- ``step_index`` (m,) int; ``step_start`` (m,) [s]; ``touchdown_time`` (m,) walk time [s]; ``step_duration`` (m,) [s]
+- ``x_pre`` (m, 10), ``x_post`` (m, 10) (after relabelling); ``impulse`` (m, 2) [N s] on the new stance foot
+- ``step_length`` (m,) swing-foot x ahead of the stance foot at touchdown [m]
+- ``n_accepted`` (m,), ``n_rejected`` (m,) integration steps in that walking step
+
+scuffs: ``scuff_step`` (k,) int, ``scuff_time`` (k,) walk time, ``scuff_t_step`` (k,), ``scuff_depth`` (k,) [m]
+(>= 0), ``scuff_ahead`` (k,) [m] (<= 0)
+
+status: ``status`` (str: completed, fell, lift_off, no_touchdown, early_touchdown, diverged), ``status_code``
+(int, index in ``STATUS``), ``success`` (bool), ``message`` (str), ``t_end`` (walk time of the stop or of the last
+touchdown), ``t_step_end``, ``step_end`` (int), ``x_end`` (10,) (state at the stop; post-impact after the last
+step), ``detail`` (str: hip, torso_forward, torso_backward, grf, max_step_time, min_step_time, nan, underflow,
+max_steps, or ''), ``detail_value`` (float: the hip height, q0, grf_y, step time or step size concerned),
+``stats`` (dict: accepted, rejected, rhs, jacobian, lu, outputs, events, event_iterations), ``wall_time`` [s] of
+the compiled run, ``options`` (dict of the options used).
+
+Build: the compile step is ``_build_library`` (one function; to be replaced by ``workbench.codegen``'s build cache
+once it lands). Without a C compiler ``FastWalk`` raises ``FastWalkUnavailable`` (the Python simulator is the
+fallback).
+"""
+
+from __future__ import annotations
+
+import ctypes
+import hashlib
+import math
+import os
+import platform
+import shutil
+import subprocess
+import tempfile
+import time
+import weakref
+from importlib import resources
+from pathlib import Path
+
+import casadi as ca
+import numpy as np
+
+from .closed_loop import closed_loop_function
+from .control import N_GAIN_PARAMS, Controller, SurfaceGains
+from .errors import ParameterError, WorkbenchError
+from .model import Biped
+
+__all__ = ["FastWalk", "FastWalkUnavailable", "fast_walk", "model_functions", "STATUS", "SAMPLE_KINDS",
+           "DEFAULT_FLAGS"]
+
+#: Status names, indexed by the driver's status code.
+STATUS = ("completed", "fell", "lift_off", "no_touchdown", "early_touchdown", "diverged")
+#: Names of the sample kinds in ``result["kind"]``.
+SAMPLE_KINDS = ("grid", "fine", "touchdown", "stop")
+_DETAILS = ("", "hip", "torso_forward", "torso_backward", "grf", "max_step_time", "min_step_time", "nan",
+            "underflow", "max_steps", "samples_truncated", "scuffs_truncated")
+#: Compiler flags (``-march=native`` is added when ``native=True``; the CPU then enters the cache key).
+DEFAULT_FLAGS = ("-O3", "-fPIC", "-shared", "-std=c99")
+_ABI = 1
+_SAMPLE_W, _STEP_W, _SCUFF_W, _INFO_W, _STATS_W = 24, 29, 5, 8, 8
+_OPTS = ("rtol", "atol", "h_init", "h_max", "h_min", "dt_out", "fine_span", "dt_fine", "max_step_time",
+         "min_step_time", "hip_min", "q0_max", "pinned", "t_ref", "event_tol", "max_steps", "samples")
+_PREFIX = "fastwalk_"
+
+
+class FastWalkUnavailable(WorkbenchError, RuntimeError):
+    """The compiled walk cannot be built here (no C compiler, or compilation failed)."""
+
+
+def model_functions(plant: Biped, controller: Controller) -> dict[str, ca.Function]:
+    """The casadi Functions the driver calls (names carry the ``fastwalk_`` prefix).
+
+    - ``rhs(t, x, gains, torso_couple) -> xdot``
+    - ``jac(t, x, gains, torso_couple) -> (xdot, jab, ft)``: jab = d ddq / d[q, dq] (5x10), ft = d ddq / dt; the top
+      half of d xdot / dx is [0 I] (checked here), which the driver's linear solve relies on
+    - ``evt(t, x, gains, torso_couple) -> ev`` = [swing-foot height, ahead, hip height, vertical grf]
+    - ``out(t, x, gains, torso_couple) -> (tau, s, grf)``
+    - ``impact(x) -> (x_plus, impulse)``
+    """
+    cl = closed_loop_function(plant, controller)
+    t = ca.SX.sym("t")
+    x = ca.SX.sym("x", 10)
+    g = ca.SX.sym("gains", N_GAIN_PARAMS)
+    c = ca.SX.sym("torso_couple")
+    xdot, tau, s, grf, foot = cl(t, x, g, c)
+    top = ca.jacobian(xdot[:5], x)
+    if not (top.is_constant() and np.array_equal(np.array(ca.DM(top)), np.hstack([np.zeros((5, 5)), np.eye(5)]))):
+        raise WorkbenchError("closed_loop's xdot[:5] is not dq: the fast walk's linear algebra needs xdot = [dq, ddq]")
+    ddq = xdot[5:]
+    jab = ca.densify(ca.jacobian(ddq, x))
+    ft = ca.densify(ca.jacobian(ddq, t))
+    hip, _ = plant.hip(x[:5], x[5:])
+    ev = ca.vertcat(foot[1], foot[0], hip[1], grf[1])
+    q_plus, dq_plus, impulse = plant.impact(x[:5], x[5:])
+    ins, names = [t, x, g, c], ["t", "x", "gains", "torso_couple"]
+    return {
+        "rhs": ca.Function(_PREFIX + "rhs", ins, [xdot], names, ["xdot"]),
+        "jac": ca.Function(_PREFIX + "jac", ins, [xdot, jab, ft], names, ["xdot", "jab", "ft"]),
+        "evt": ca.Function(_PREFIX + "evt", ins, [ev], names, ["ev"]),
+        "out": ca.Function(_PREFIX + "out", ins, [tau, s, grf], names, ["tau", "s", "grf"]),
+        "impact": ca.Function(_PREFIX + "impact", [x], [ca.vertcat(q_plus, dq_plus), impulse], ["x"],
+                              ["x_plus", "impulse"]),
+    }
+
+
+def _default_cache_dir() -> Path:
+    env = os.environ.get("WORKBENCH_CACHE_DIR")
+    if env:
+        return Path(env)
+    xdg = os.environ.get("XDG_CACHE_HOME")
+    return (Path(xdg) if xdg else Path.home() / ".cache") / "biped-workbench"
+
+
+def _find_compiler(compiler: str | None) -> str | None:
+    for cand in ([compiler] if compiler else [os.environ.get("CC"), "gcc", "cc", "clang"]):
+        if cand and shutil.which(cand):
+            return shutil.which(cand)
+    return None
+
+
+def _cpu_fingerprint() -> str:
+    try:
+        text = Path("/proc/cpuinfo").read_text()
+    except OSError:
+        return platform.processor()
+    keep = [ln for ln in text.splitlines() if ln.startswith(("model name", "flags"))][:2]
+    return "\n".join(keep)
+
+
+def _build_library(sources: dict[str, str], *, cache_dir: Path, compiler: str | None, flags: tuple,
+                   tag: str = "fastwalk") -> tuple[Path, float, bool]:
+    """Compile ``sources`` ({file name: text}) into one shared library in the cache; returns (path, seconds, built).
+
+    The cache key hashes every source, the CasADi version, the compiler (path and ``--version``) and the flags, so a
+    stale library is never loaded. Raises ``FastWalkUnavailable`` without a compiler or when compilation fails.
+    """
+    cc = _find_compiler(compiler)
+    if cc is None:
+        raise FastWalkUnavailable(
+            f"no C compiler found (tried `compiler`={compiler!r}, $CC, gcc, cc, clang); the compiled walk needs one, "
+            f"use the Python simulator instead")
+    try:
+        cc_version = subprocess.run([cc, "--version"], capture_output=True, text=True, timeout=30).stdout
+    except (OSError, subprocess.SubprocessError) as exc:
+        raise FastWalkUnavailable(f"the C compiler `{cc}` does not run: {exc}") from exc
+    h = hashlib.sha256()
+    for part in (ca.__version__, cc, cc_version, " ".join(flags), platform.machine(),
+                 _cpu_fingerprint() if "-march=native" in flags else ""):
+        h.update(part.encode())
+        h.update(b"\0")
+    for name in sorted(sources):
+        h.update(name.encode())
+        h.update(b"\0")
+        h.update(sources[name].encode())
+        h.update(b"\0")
+    key = h.hexdigest()[:24]
+    folder = Path(cache_dir) / tag / key
+    lib = folder / f"lib{tag}.so"
+    if lib.exists():
+        return lib, 0.0, False
+    folder.mkdir(parents=True, exist_ok=True)
+    for name, text in sources.items():
+        (folder / name).write_text(text)
+    c_files = [str(folder / n) for n in sorted(sources) if n.endswith(".c")]
+    fd, tmp = tempfile.mkstemp(suffix=".so", dir=folder)
+    os.close(fd)
+    cmd = [cc, *flags, "-I", str(folder), *c_files, "-o", tmp, "-lm"]
+    t0 = time.perf_counter()
+    proc = subprocess.run(cmd, capture_output=True, text=True)
+    seconds = time.perf_counter() - t0
+    if proc.returncode != 0:
+        os.unlink(tmp)
+        raise FastWalkUnavailable(f"compiling the fast walk failed ({' '.join(cmd)}):\n{proc.stderr[-4000:]}")
+    os.replace(tmp, lib)  # atomic: concurrent builders never load a half-written library
+    (folder / "build.txt").write_text(f"{' '.join(cmd)}\ncompile seconds: {seconds:.3f}\n{cc_version}")
+    return lib, seconds, True
+
+
+def _generate_model_source(functions: dict[str, ca.Function]) -> tuple[str, str]:
+    with tempfile.TemporaryDirectory() as tmp:
+        cwd = os.getcwd()
+        try:
+            os.chdir(tmp)
+            cg = ca.CodeGenerator("fastwalk_model.c", {"with_header": True})
+            for f in functions.values():
+                cg.add(f)
+            cg.generate()
+        finally:
+            os.chdir(cwd)
+        return (Path(tmp, "fastwalk_model.c").read_text(), Path(tmp, "fastwalk_model.h").read_text())
+
+
+def _driver_source() -> str:
+    return resources.files("workbench").joinpath("csrc", "fastwalk_driver.c").read_text()
+
+
+def _push_vector(push) -> np.ndarray:
+    """[magnitude, duration, step, offset] from None, a number (magnitude), a mapping or an object."""
+    spec = {"magnitude": 0.0, "duration": 0.02, "step": 4, "offset": 0.10}
+    if push is None:
+        return np.array([0.0, 0.0, 0.0, 0.0])
+    from .simulate import PushParams
+
+    if isinstance(push, PushParams):  # the simulator's names: torque, start
+        push = {"magnitude": push.torque, "duration": push.duration, "step": push.step, "offset": push.start}
+    if isinstance(push, (int, float)):
+        spec["magnitude"] = float(push)
+    else:
+        for k in spec:
+            if isinstance(push, dict):
+                if k in push:
+                    spec[k] = push[k]
+            elif hasattr(push, k):
+                spec[k] = getattr(push, k)
+        if isinstance(push, dict) and set(push) - set(spec):
+            raise ParameterError(f"`push` has unknown keys {sorted(set(push) - set(spec))}; expected {list(spec)}")
+    mag, dur, step, off = (float(spec[k]) for k in ("magnitude", "duration", "step", "offset"))
+    if not (math.isfinite(mag) and math.isfinite(dur) and dur >= 0 and math.isfinite(off) and off >= 0):
+        raise ParameterError(f"`push`={spec} needs a finite magnitude, duration >= 0 and offset >= 0")
+    if step != int(step) or step < 1:
+        raise ParameterError(f"`push.step`={spec['step']!r} must be a step number >= 1 (1-based)")
+    return np.array([mag, dur, step, off])
+
+
+def _vp(a: np.ndarray) -> int:
+    return a.ctypes.data
+
+
+class FastWalk:
+    """The compiled hybrid walk of one plant and controller; build once, call ``walk`` many times.
+
+    ``cache_dir`` (default ``$WORKBENCH_CACHE_DIR``, else the user cache ``~/.cache/biped-workbench``), ``compiler``
+    (default ``$CC``, gcc, cc, clang), ``native`` adds ``-march=native``. Attributes: ``path`` (the shared library),
+    ``compile_time`` (s, 0 when loaded from the cache), ``built`` (compiled now), ``functions`` (the Functions).
+    """
+
+    def __init__(self, plant: Biped, controller: Controller, *, cache_dir: str | os.PathLike | None = None,
+                 compiler: str | None = None, native: bool = True):
+        self.step_time = float(controller.gait.step_time)
+        self.functions = model_functions(plant, controller)
+        model_c, model_h = _generate_model_source(self.functions)
+        flags = tuple(DEFAULT_FLAGS) + (("-march=native",) if native else ())
+        self.flags = flags
+        self.path, self.compile_time, self.built = _build_library(
+            {"fastwalk_model.c": model_c, "fastwalk_model.h": model_h, "fastwalk_driver.c": _driver_source()},
+            cache_dir=Path(cache_dir) if cache_dir else _default_cache_dir(), compiler=compiler, flags=flags)
+        self._lib = ctypes.CDLL(str(self.path))
+        if self._lib.fastwalk_abi_version() != _ABI:
+            raise FastWalkUnavailable(f"{self.path} has driver ABI {self._lib.fastwalk_abi_version()}, need {_ABI}")
+        run = self._lib.fastwalk_run
+        run.restype = ctypes.c_int
+        run.argtypes = [ctypes.c_void_p] * 4 + [ctypes.c_int, ctypes.c_void_p, ctypes.c_int, ctypes.c_void_p,
+                                                 ctypes.c_void_p, ctypes.c_int] + [ctypes.c_void_p] * 4
+        self._run = run
+        q_d, dq_d, _ = controller.gait.reference(0.0)
+        self.x_reference = np.concatenate([np.array(q_d, dtype=float).ravel(), np.array(dq_d, dtype=float).ravel()])
+
+    def external(self, name: str) -> ca.Function:
+        """One of the compiled model Functions (``rhs``, ``jac``, ``evt``, ``out``, ``impact``) via casadi.external."""
+        return ca.external(_PREFIX + name, str(self.path))
+
+    def walk(self, gains, steps: int = 120, x0=None, push=None, *, rtol: float = 1e-8, atol: float = 1e-8,
+             dt_out: float = 1e-3, fine_span: float = 3e-3, dt_fine: float = 5e-5, max_step_time: float | None = None,
+             min_step_time: float = 0.1, hip_min: float = 0.5, q0_max: float = 1.0, pinned: bool = False,
+             h_init: float = 1e-5, h_max: float = 0.05, h_min: float = 1e-13, event_tol: float = 1e-13,
+             max_steps: int = 1_000_000, samples: bool = True) -> dict:
+        """Walk ``steps`` steps from ``x0`` (default: the reference at t = 0). See the module docstring for the
+        result's keys. ``gains``: ``SurfaceGains`` or the packed 21-vector; ``push``: None, a magnitude (N m, with
+        duration 0.02 s, step 4, offset 0.10 s), or a mapping/object with ``magnitude``, ``duration``, ``step``,
+        ``offset``; ``samples=False`` skips the sampled outputs (per-step records and status only)."""
+        g = gains.as_vector() if isinstance(gains, SurfaceGains) else np.asarray(gains, dtype=float).ravel()
+        if g.size != N_GAIN_PARAMS:
+            raise ParameterError(f"`gains` has {g.size} entries, expected {N_GAIN_PARAMS} (SurfaceGains.as_vector())")
+        g = np.ascontiguousarray(g, dtype=float)
+        steps = int(steps)
+        if steps < 1:
+            raise ParameterError(f"`steps`={steps} must be >= 1")
+        x = self.x_reference.copy() if x0 is None else np.array(x0, dtype=float).ravel().copy()
+        if x.size != 10:
+            raise ParameterError(f"`x0` has {x.size} entries, expected 10 ([q (5), dq (5)])")
+        tmax = 2.0 * self.step_time if max_step_time is None else float(max_step_time)
+        for name, v in (("rtol", rtol), ("atol", atol), ("dt_out", dt_out), ("max_step_time", tmax),
+                        ("h_init", h_init), ("h_max", h_max), ("h_min", h_min), ("event_tol", event_tol)):
+            if not (math.isfinite(v) and v > 0):
+                raise ParameterError(f"`{name}`={v!r} must be a finite number > 0")
+        if fine_span > 0 and not dt_fine > 0:
+            raise ParameterError(f"`dt_fine`={dt_fine!r} must be > 0 when `fine_span`={fine_span} > 0")
+        opts = {"rtol": rtol, "atol": atol, "h_init": h_init, "h_max": h_max, "h_min": h_min, "dt_out": dt_out,
+                "fine_span": fine_span, "dt_fine": dt_fine, "max_step_time": tmax, "min_step_time": min_step_time,
+                "hip_min": hip_min, "q0_max": q0_max, "pinned": float(bool(pinned)), "t_ref": self.step_time,
+                "event_tol": event_tol, "max_steps": float(max_steps), "samples": float(bool(samples))}
+        opt = np.array([opts[k] for k in _OPTS], dtype=float)
+        pv = _push_vector(push)
+        n_fine = int(math.floor(fine_span / dt_fine + 1e-9)) if fine_span > 0 else 0
+        per_step = int(math.floor(tmax / dt_out)) + n_fine + 4
+        cap = steps * per_step + 4 if samples else 0
+        cap_scuffs = 16 * steps + 16
+        sample_buf = np.empty((max(cap, 1), _SAMPLE_W))
+        step_buf = np.zeros((steps, _STEP_W))
+        scuff_buf = np.zeros((cap_scuffs, _SCUFF_W))
+        counts = np.zeros(3, dtype=np.intc)
+        info = np.zeros(_INFO_W)
+        stats = np.zeros(_STATS_W, dtype=np.int_)
+        x_end = np.zeros(10)
+        t0 = time.perf_counter()
+        code = self._run(_vp(x), _vp(g), _vp(pv), _vp(opt), steps, _vp(sample_buf), cap, _vp(step_buf),
+                         _vp(scuff_buf), cap_scuffs, _vp(counts), _vp(info), _vp(stats), _vp(x_end))
+        wall = time.perf_counter() - t0
+        return self._result(code, sample_buf, step_buf, scuff_buf, counts, info, stats, x_end, wall, opts, pv)
+
+    def _result(self, code, sample_buf, step_buf, scuff_buf, counts, info, stats, x_end, wall, opts, pv) -> dict:
+        n, m, k = (int(v) for v in counts)
+        smp, stp, scf = sample_buf[:n], step_buf[:m], scuff_buf[:k]
+        status = STATUS[code] if 0 <= code < len(STATUS) else f"unknown({code})"
+        detail = _DETAILS[int(info[4])]
+        out = {
+            "t": smp[:, 0].copy(), "t_step": smp[:, 1].copy(), "step": smp[:, 2].astype(int),
+            "kind": smp[:, 3].astype(np.int8), "x": smp[:, 4:14].copy(), "tau": smp[:, 14:18].copy(),
+            "s": smp[:, 18:22].copy(), "grf": smp[:, 22:24].copy(),
+            "step_index": stp[:, 0].astype(int), "step_start": stp[:, 1].copy(), "touchdown_time": stp[:, 2].copy(),
+            "step_duration": stp[:, 3].copy(), "x_pre": stp[:, 4:14].copy(), "x_post": stp[:, 14:24].copy(),
+            "impulse": stp[:, 24:26].copy(), "step_length": stp[:, 26].copy(),
+            "n_accepted": stp[:, 27].astype(int), "n_rejected": stp[:, 28].astype(int),
+            "scuff_step": scf[:, 0].astype(int), "scuff_time": scf[:, 1].copy(), "scuff_t_step": scf[:, 2].copy(),
+            "scuff_depth": scf[:, 3].copy(), "scuff_ahead": scf[:, 4].copy(),
+            "status": status, "status_code": int(code), "success": code == 0,
+            "t_end": float(info[1]), "t_step_end": float(info[2]), "step_end": int(info[3]), "x_end": x_end.copy(),
+            "detail": detail, "detail_value": float(info[5]),
+            "stats": dict(zip(("accepted", "rejected", "rhs", "jacobian", "lu", "outputs", "events",
+                               "event_iterations"), (int(v) for v in stats))),
+            "wall_time": wall, "options": dict(opts, push=pv.tolist()),
+        }
+        out["message"] = self._message(out, m, int(info[6]), int(info[7]))
+        return out
+
+    @staticmethod
+    def _message(r: dict, m: int, dropped: int, scuffs_dropped: int) -> str:
+        o = r["options"]
+        at = f"at t={r['t_end']:.4f} s, step {r['step_end']} (t_step={r['t_step_end']:.4f} s)"
+        v = r["detail_value"]
+        text = {
+            "completed": f"completed {m} steps in {r['t_end']:.4f} s",
+            "fell": {"hip": f"fell: hip below {o['hip_min']} m ({v:.4g} m) {at}",
+                     "torso_forward": f"fell: torso q0={v:.4g} rad beyond +{o['q0_max']} rad {at}",
+                     "torso_backward": f"fell: torso q0={v:.4g} rad beyond -{o['q0_max']} rad {at}"}.get(
+                r["detail"], f"fell {at}"),
+            "lift_off": f"lift_off: vertical ground force {v:.4g} N < 0 {at}",
+            "no_touchdown": f"no_touchdown: no touchdown within `max_step_time`={o['max_step_time']} s {at}",
+            "early_touchdown": f"early_touchdown: touchdown after {v:.4g} s < `min_step_time`="
+                               f"{o['min_step_time']} s {at}",
+            "diverged": {"nan": f"diverged: NaN in the state {at}",
+                         "underflow": f"diverged: step size below `h_min`={o['h_min']} {at}",
+                         "max_steps": f"diverged: more than `max_steps`={int(o['max_steps'])} integration steps in "
+                                      f"one walking step {at}"}.get(r["detail"], f"diverged {at}"),
+        }.get(r["status"], f"{r['status']} {at}")
+        if dropped:
+            text += f"; {dropped} samples dropped (buffer full)"
+        if scuffs_dropped:
+            text += f"; {scuffs_dropped} scuffs not recorded (buffer full)"
+        return text
+
+
+_CACHE: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
+
+
+def fast_walk(plant: Biped, controller: Controller, gains, steps: int = 120, x0=None, push=None, **options) -> dict:
+    """``FastWalk(plant, controller).walk(gains, steps, x0, push, **options)``, building (or loading) the library
+    once per (plant, controller) pair in this process. Build options (``cache_dir``, ``compiler``, ``native``) are
+    taken at the first call."""
+    build = {k: options.pop(k) for k in ("cache_dir", "compiler", "native") if k in options}
+    per_plant = _CACHE.setdefault(controller, weakref.WeakKeyDictionary())
+    fw = per_plant.get(plant)
+    if fw is None:
+        fw = per_plant[plant] = FastWalk(plant, controller, **build)
+    return fw.walk(gains, steps, x0, push, **options)
