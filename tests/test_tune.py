@@ -2,13 +2,16 @@
 
 from __future__ import annotations
 
+import importlib
+
 import numpy as np
 import pytest
 
 from workbench import stability as st
-from workbench import tune as tn
 from workbench.control import SurfaceGains
 from workbench.errors import ParameterError
+
+tn = importlib.import_module("workbench.tune")  # `workbench.tune` the attribute is the function wb.tune
 
 
 def test_hurwitz_determinants_agree_with_routh(rng):
