@@ -1,41 +1,315 @@
-"""The compiled walk agrees with the CVODES walk (rtol 1e-10) and reports failures as statuses."""
+"""The compiled hybrid walk against an independent reference (scipy Radau on the casadi closed loop) and its
+statuses, samples and records."""
 
+from __future__ import annotations
+
+import shutil
+
+import casadi as ca
 import numpy as np
 import pytest
+from scipy.integrate import solve_ivp
 
+from workbench.closed_loop import closed_loop_function, guard_function
 from workbench.control import SurfaceGains
-from workbench.simulate import PushParams, SimOptions, Walker
+from workbench.fastwalk import STATUS, FastWalk, FastWalkUnavailable, fast_walk
 
-fastwalk = pytest.importorskip("workbench.fastwalk")
+pytestmark = [pytest.mark.codegen,
+              pytest.mark.skipif(shutil.which("gcc") is None and shutil.which("cc") is None,
+                                 reason="needs a C compiler")]
 
-pytestmark = pytest.mark.codegen
+NOMINAL = SurfaceGains.paper()
+ROBUST = SurfaceGains.paper(F0=1500.0)
 
+
+@pytest.fixture(scope="module")
+def cache(tmp_path_factory):
+    return tmp_path_factory.mktemp("fastwalk_cache")
+
+
+@pytest.fixture(scope="module")
+def fw(biped, controller, cache) -> FastWalk:
+    return FastWalk(biped, controller, cache_dir=cache)
+
+
+def reference_walk(plant, controller, gains, steps, push=None, rtol=1e-10, atol=1e-12):
+    """Touchdown times of an independent integration: scipy's Radau (rtol 1e-10) on ``closed_loop`` with the same
+    hybrid semantics (breakpoints at T and at the push's ends; touchdown = height crossing zero going down with the
+    foot ahead, a crossing behind it is a scuff; no stop conditions, as with ``pinned``)."""
+    cl = closed_loop_function(plant, controller)
+    t, x, c = ca.SX.sym("t"), ca.SX.sym("x", 10), ca.SX.sym("c")
+    xdot = cl(t, x, ca.DM(gains.as_vector()), c)[0]
+    fun = ca.Function("f", [t, x, c], [xdot])
+    jac = ca.Function("j", [t, x, c], [ca.jacobian(xdot, x)])
+    guard = guard_function(plant)
+    T = controller.gait.step_time
+    q, dq, _ = controller.gait.reference(0.0)
+    y = np.r_[np.ravel(q), np.ravel(dq)].astype(float)
+    mag, dur, pstep, off = (push["magnitude"], push["duration"], push["step"], push["offset"]) if push else (0,) * 4
+
+    def height(tt, yy):
+        return float(guard(yy)[0])
+
+    down = lambda tt, yy: height(tt, yy)  # noqa: E731
+    down.terminal, down.direction = True, -1
+    up = lambda tt, yy: height(tt, yy)  # noqa: E731
+    up.terminal, up.direction = True, 1
+    t0, touchdowns = 0.0, []
+    for k in range(1, steps + 1):
+        pushed = bool(mag) and k == pstep
+        bps = sorted({b for b in [T, 2 * T] + ([off, off + dur] if pushed else []) if b > 0})
+        ts, armed = 0.0, True
+        while True:
+            later = [b for b in bps if b > ts]
+            if not later:
+                return np.array(touchdowns)
+            couple = mag if (pushed and off <= ts < off + dur) else 0.0
+            sol = solve_ivp(lambda tt, yy, c=couple: np.ravel(fun(tt, yy, c)), (ts, later[0]), y, method="Radau",
+                            rtol=rtol, atol=atol, jac=lambda tt, yy, c=couple: np.array(jac(tt, yy, c)),
+                            events=down if armed else up)
+            if sol.status != 1:
+                ts, y = later[0], sol.y[:, -1]
+                continue
+            te, ye = sol.t_events[0][0], sol.y_events[0][0]
+            if armed and float(guard(ye)[1]) > 0:
+                touchdowns.append(t0 + te)
+                qp, dqp, _ = plant.impact(ye[:5], ye[5:])
+                y = np.r_[np.ravel(qp), np.ravel(dqp)].astype(float)
+                t0 += te
+                break
+            ts, y, armed = te, ye, not armed  # a scuff (or the foot back above the ground)
+    return np.array(touchdowns)
+
+
+def _compare(fast, ref, what):
+    n = len(ref)
+    assert len(fast) >= n, f"{what}: the fast walk made {len(fast)} touchdowns, the reference {n}"
+    err = np.abs(fast[:n] - ref)
+    k = int(np.argmax(err))
+    assert err[k] < 1e-6, f"{what}: touchdown {k + 1} at {fast[k]:.9f} s vs reference {ref[k]:.9f} s ({err[k]:.2e} s)"
+    return err
+
+
+# --- the compiled functions --------------------------------------------------------------------------------------
+
+def test_compiled_functions_match_casadi(fw, biped, controller, rng):
+    cl = closed_loop_function(biped, controller)
+    guard = guard_function(biped)
+    rhs, out, evt, imp = (fw.external(n) for n in ("rhs", "out", "evt", "impact"))
+    g = ROBUST.as_vector()
+    for _ in range(5):
+        t = rng.uniform(0, 0.9)
+        x = np.r_[controller.gait.reference(min(t, 0.45))[0].full().ravel() + rng.normal(0, 0.05, 5),
+                  rng.normal(0, 1, 5)]
+        c = rng.normal(0, 300)
+        xdot, tau, s, grf, _ = (np.ravel(v) for v in cl(t, x, g, c))
+        np.testing.assert_allclose(np.ravel(rhs(t, x, g, c)), xdot, rtol=1e-12, atol=1e-9, err_msg="rhs")
+        for got, want, name in zip(out(t, x, g, c), (tau, s, grf), ("tau", "s", "grf")):
+            np.testing.assert_allclose(np.ravel(got), want, rtol=1e-12, atol=1e-9, err_msg=name)
+        height, ahead, _ = (float(v) for v in guard(x))
+        ev = np.ravel(evt(t, x, g, c))
+        np.testing.assert_allclose(ev[[0, 1, 3]], [height, ahead, grf[1]], rtol=1e-12, atol=1e-12)
+        qp, dqp, impulse = biped.impact(x[:5], x[5:])
+        xp, ip = imp(x)
+        np.testing.assert_allclose(np.ravel(xp), np.r_[np.ravel(qp), np.ravel(dqp)], rtol=1e-12, atol=1e-12)
+        np.testing.assert_allclose(np.ravel(ip), np.ravel(impulse), rtol=1e-12, atol=1e-10)
+
+
+def test_library_is_cached_and_reused(fw, biped, controller, cache):
+    again = FastWalk(biped, controller, cache_dir=cache)
+    assert again.path == fw.path and not again.built and again.compile_time == 0.0
+    a = again.walk(NOMINAL, 2, samples=False)
+    b = again.walk(SurfaceGains(eta=60.0), 2, samples=False)  # gains are runtime inputs: no rebuild
+    assert a["status"] == b["status"] == "completed"
+    assert abs(a["touchdown_time"][1] - b["touchdown_time"][1]) > 1e-6, "changing eta did not change the walk"
+
+
+def test_missing_compiler_raises(biped, controller, tmp_path):
+    with pytest.raises(FastWalkUnavailable, match="cannot be built.*no-such-compiler-xyz"):
+        FastWalk(biped, controller, cache_dir=tmp_path, compiler="no-such-compiler-xyz")
+
+
+# --- accuracy against the reference ------------------------------------------------------------------------------
+
+def test_touchdown_times_match_reference_nominal(fw, biped, controller):
+    ref = reference_walk(biped, controller, NOMINAL, 3)
+    r = fw.walk(NOMINAL, 3, samples=False)
+    assert r["status"] == "completed", r["message"]
+    _compare(r["touchdown_time"], ref, "nominal walk")
+
+
+def test_touchdown_times_match_reference_push(fw, biped, controller):
+    push = {"magnitude": 300.0, "duration": 0.02, "step": 2, "offset": 0.10}
+    ref = reference_walk(biped, controller, ROBUST, 3, push=push)
+    r = fw.walk(ROBUST, 3, push=push, pinned=True, samples=False)
+    assert r["status"] == "completed", r["message"]
+    _compare(r["touchdown_time"], ref, "push walk, F0 = 1500")
+
+
+def test_impact_times_converge_under_tolerance_refinement(fw):
+    tight = fw.walk(ROBUST, 4, rtol=1e-11, atol=1e-11, samples=False)["touchdown_time"]
+    errs = []
+    for tol in (1e-5, 1e-6, 1e-7, 1e-8, 1e-9):
+        td = fw.walk(ROBUST, 4, rtol=tol, atol=tol, samples=False)["touchdown_time"]
+        errs.append(np.abs(td - tight).max())
+    errs = np.array(errs)
+    assert np.all(np.diff(np.log10(errs)) < -0.5), f"touchdown errors do not shrink with the tolerance: {errs}"
+    assert errs[-1] < 1e-9, errs
+
+
+# --- statuses ----------------------------------------------------------------------------------------------------
+
+def test_completed_walk_records(fw, biped):
+    r = fw.walk(NOMINAL, 4)
+    assert r["status"] == "completed" and r["success"] and r["status_code"] == 0, r["message"]
+    assert list(r["step_index"]) == [1, 2, 3, 4]
+    np.testing.assert_allclose(r["step_start"][1:], r["touchdown_time"][:-1], atol=0)
+    np.testing.assert_allclose(r["touchdown_time"] - r["step_start"], r["step_duration"], atol=1e-15)
+    for k in range(4):
+        p, _ = biped.swing_foot(r["x_pre"][k, :5], r["x_pre"][k, 5:])
+        assert abs(float(p[1])) < 1e-10, f"step {k + 1}: swing foot height {float(p[1]):.2e} m at touchdown"
+        assert abs(float(p[0]) - r["step_length"][k]) < 1e-12
+        assert 0.3 < r["step_length"][k] < 0.6, f"step {k + 1}: step length {r['step_length'][k]}"
+        assert r["impulse"][k, 1] > 0, f"step {k + 1}: vertical impulse {r['impulse'][k, 1]} <= 0"
+    np.testing.assert_allclose(r["x_end"], r["x_post"][-1])
+
+
+def test_samples_layout(fw):
+    r = fw.walk(NOMINAL, 3, dt_out=1e-3, fine_span=3e-3, dt_fine=1e-4)
+    t, ts, step, kind = r["t"], r["t_step"], r["step"], r["kind"]
+    assert np.all(np.diff(t) >= 0), "samples are not in time order"
+    for k in (1, 2, 3):
+        m = step == k
+        grid = ts[m & (kind == 0)]
+        np.testing.assert_allclose(grid, 1e-3 * np.arange(grid.size), atol=1e-12, err_msg=f"step {k} grid")
+        fine = ts[m & (kind == 1)]
+        assert fine.size == 30 - 3 and fine.max() <= 3e-3 + 1e-12, f"step {k}: fine grid {fine}"
+        td = np.nonzero(m & (kind == 2))[0]
+        assert td.size == 1, f"step {k}: {td.size} touchdown samples"
+        np.testing.assert_allclose(r["x"][td[0]], r["x_pre"][k - 1], atol=0)
+        assert t[td[0]] == r["touchdown_time"][k - 1]
+        first = np.nonzero(m)[0][0]
+        expected = r["options"]["push"] and None
+        assert ts[first] == 0.0 and expected is None
+        if k > 1:
+            np.testing.assert_allclose(r["x"][first], r["x_post"][k - 2], atol=0)
+    np.testing.assert_allclose(t, r["step_start"][step - 1] + ts, atol=1e-12)
+    assert r["x"].shape == (t.size, 10) and r["tau"].shape == (t.size, 4) and r["grf"].shape == (t.size, 2)
+    assert np.abs(r["s"][(ts > 0.3) & (kind == 0)]).max() < 1e-2, "the walk is not sliding inside the layer"
+
+
+def test_scuffs_are_recorded_not_impacts(fw):
+    r = fw.walk(NOMINAL, 3)
+    assert r["status"] == "completed"
+    if r["scuff_step"].size:
+        assert np.all(r["scuff_depth"] >= 0) and np.all(r["scuff_ahead"] <= 0)
+        assert np.all(r["scuff_t_step"] < 0.1), "scuffs are expected only right after an impact"
+
+
+def test_fell_returns_data(fw, biped):
+    push = {"magnitude": 700.0, "step": 2}
+    r = fw.walk(NOMINAL, 10, push=push, pinned=True)
+    assert r["status"] == "fell" and r["detail"] == "hip" and not r["success"], r["message"]
+    assert "hip below 0.5 m" in r["message"]
+    assert r["t"].size and r["t"][-1] == pytest.approx(r["t_end"]) and r["kind"][-1] == 3
+    p, _ = biped.hip(r["x_end"][:5], r["x_end"][5:])
+    assert abs(float(p[1]) - 0.5) < 1e-9, f"hip height {float(p[1])} at the located fall"
+
+
+def test_lift_off_unless_pinned(fw):
+    push = {"magnitude": 700.0, "step": 2}
+    r = fw.walk(ROBUST, 10, push=push)
+    assert r["status"] == "lift_off", r["message"]
+    assert abs(r["detail_value"]) < 1e-3, f"the lift-off is not located at grf_y = 0 ({r['detail_value']} N)"
+    assert r["step_end"] == 2 and r["t_step_end"] >= 0.10
+    pinned = fw.walk(ROBUST, 10, push=push, pinned=True)
+    assert pinned["status"] != "lift_off"
+
+
+def test_no_touchdown_and_early_touchdown(fw):
+    r = fw.walk(NOMINAL, 3, max_step_time=0.3)
+    assert r["status"] == "no_touchdown" and r["t_step_end"] == pytest.approx(0.3) and r["step_end"] == 1
+    r = fw.walk(NOMINAL, 3, min_step_time=0.46)
+    assert r["status"] == "early_touchdown" and r["step_end"] == 1, r["message"]
+    assert r["touchdown_time"].size == 1 and r["touchdown_time"][0] < 0.46
+
+
+def test_diverged(fw, controller):
+    x0 = fw.x_reference.copy()
+    x0[7] = np.nan
+    r = fw.walk(NOMINAL, 3, x0=x0)
+    assert r["status"] == "diverged" and r["detail"] == "nan", r["message"]
+    r = fw.walk(NOMINAL, 3, max_steps=5)
+    assert r["status"] == "diverged" and r["detail"] == "max_steps", r["message"]
+    assert set(STATUS) == {"completed", "fell", "lift_off", "no_touchdown", "early_touchdown", "diverged"}
+
+
+def test_push_window(fw):
+    base = fw.walk(NOMINAL, 3, dt_out=1e-3)
+    pushed = fw.walk(NOMINAL, 3, push={"magnitude": 20.0, "duration": 0.02, "step": 2, "offset": 0.1}, dt_out=1e-3)
+    t0 = base["step_start"][1]
+    before = base["t"] <= t0 + 0.1
+    n = int(before.sum())
+    # before the push the walks agree to the tolerance (the push's breakpoints only change the step sequence)
+    np.testing.assert_allclose(base["x"][:n], pushed["x"][:n], atol=1e-6)
+    assert np.abs(base["x"][n + 30] - pushed["x"][n + 30]).max() > 1e-3, "the push did not act"
+
+
+def test_fast_walk_function_and_errors(biped, controller, cache):
+    r = fast_walk(biped, controller, NOMINAL, 2, cache_dir=cache, samples=False)
+    assert r["status"] == "completed"
+    r2 = fast_walk(biped, controller, NOMINAL.as_vector(), 2, samples=False)
+    np.testing.assert_array_equal(r["touchdown_time"], r2["touchdown_time"])
+    with pytest.raises(ValueError, match="`gains` has 3 entries"):
+        fast_walk(biped, controller, [1, 2, 3], 2)
+    with pytest.raises(ValueError, match="unknown keys"):
+        fast_walk(biped, controller, NOMINAL, 2, push={"magnitude": 1.0, "begin": 0.1})
+    with pytest.raises(ValueError, match="`steps`=0"):
+        fast_walk(biped, controller, NOMINAL, 0)
+
+
+# --- long checks -------------------------------------------------------------------------------------------------
+
+@pytest.mark.slow
+@pytest.mark.parametrize("case", ["nominal", "push"])
+def test_120_steps_match_reference(fw, biped, controller, case):
+    if case == "nominal":
+        gains, push, kw = NOMINAL, None, {}
+    else:
+        gains, push, kw = ROBUST, {"magnitude": 300.0, "duration": 0.02, "step": 4, "offset": 0.10}, {"pinned": True}
+    r = fw.walk(gains, 120, push=push, samples=False, **kw)
+    assert r["status"] == "completed", r["message"]
+    ref = reference_walk(biped, controller, gains, 120, push=push)
+    err = _compare(r["touchdown_time"], ref, f"120 steps, {case}")
+    print(f"\n{case}: max |touchdown - reference| over 120 steps = {err.max():.3e} s; wall {r['wall_time']:.4f} s")
+
+
+# --- against the simulator's CVODES walk (workbench.simulate) ----------------------------------------------------
 
 @pytest.fixture(scope="module")
 def walker():
+    from workbench.simulate import Walker
+
     return Walker()
 
 
-@pytest.fixture(scope="module")
-def fw(walker):
-    return fastwalk.FastWalk(walker.plant, walker.controller)
-
-
 @pytest.mark.parametrize("F0", [0.0, 1500.0])
-def test_touchdown_times_agree_with_cvodes(walker, fw, F0):
+def test_touchdown_times_agree_with_cvodes(walker, cache, F0):
+    fwk = FastWalk(walker.plant, walker.controller, cache_dir=cache)
     gains = SurfaceGains.paper(F0=F0)
     ref = walker.walk(6, gains)
-    out = fw.walk(gains, 6)
+    out = fwk.walk(gains, 6)
     assert out["status"] == "completed" == ref.status, out["message"]
     err = np.max(np.abs(out["touchdown_time"] - ref.steps.touchdown_time))
-    print(f"F0={F0}: touchdown times differ by {err:.2e} s over 6 steps")
     assert err < 1e-6, f"compiled walk touchdown times differ from CVODES by {err:.2e} s (F0={F0})"
     np.testing.assert_allclose(out["impulse"], ref.steps.impulse, rtol=1e-5, atol=1e-6)
 
 
-def test_push_walk_agrees_until_the_fall():
+def test_push_walk_agrees_with_cvodes_until_the_fall(cache):
+    from workbench.simulate import PushParams, SimOptions, Walker
+
     pinned = Walker(options=SimOptions(pinned=True))
-    fwp = fastwalk.FastWalk(pinned.plant, pinned.controller)
+    fwp = FastWalk(pinned.plant, pinned.controller, cache_dir=cache)
     gains, push = SurfaceGains.paper(F0=1500.0), PushParams()
     ref = pinned.walk(8, gains, push)
     out = fwp.walk(gains, 8, push=push, pinned=True)

@@ -63,9 +63,9 @@ max_steps, or ''), ``detail_value`` (float: the hip height, q0, grf_y, step time
 ``stats`` (dict: accepted, rejected, rhs, jacobian, lu, outputs, events, event_iterations), ``wall_time`` [s] of
 the compiled run, ``options`` (dict of the options used).
 
-Build: the compile step is ``_build_library`` (one function; to be replaced by ``workbench.codegen``'s build cache
-once it lands). Without a C compiler ``FastWalk`` raises ``FastWalkUnavailable`` (the Python simulator is the
-fallback).
+Build: ``_build_library`` hands the generated model and the driver to ``workbench.codegen.compile_library`` (one
+library, ``libfastwalk_model.so``, in its cache). Without a C compiler (codegen's fallback) ``FastWalk`` raises
+``FastWalkUnavailable``: the Python simulator is the fallback.
 """
 
 from __future__ import annotations
@@ -75,10 +75,8 @@ import hashlib
 import math
 import os
 import platform
-import shutil
-import subprocess
-import tempfile
 import time
+import warnings
 import weakref
 from importlib import resources
 from pathlib import Path
@@ -87,6 +85,7 @@ import casadi as ca
 import numpy as np
 
 from .closed_loop import closed_loop_function
+from .codegen import CodegenFallbackWarning, CompiledLibrary, compile_library
 from .control import N_GAIN_PARAMS, Controller, SurfaceGains
 from .errors import ParameterError, WorkbenchError
 from .model import Biped
@@ -101,9 +100,9 @@ SAMPLE_KINDS = ("grid", "fine", "touchdown", "stop")
 _DETAILS = ("", "hip", "torso_forward", "torso_backward", "grf", "max_step_time", "min_step_time", "nan",
             "underflow", "max_steps", "samples_truncated", "scuffs_truncated")
 #: Compiler flags (``-march=native`` is added when ``native=True``; the CPU then enters the cache key).
-DEFAULT_FLAGS = ("-O3", "-fPIC", "-shared", "-std=c99")
-_ABI = 1
-_SAMPLE_W, _STEP_W, _SCUFF_W, _INFO_W, _STATS_W = 24, 29, 5, 8, 8
+DEFAULT_FLAGS = ("-O3", "-fPIC", "-shared", "-std=c99", "-Wall")
+_ABI = 2
+_SAMPLE_W, _STEP_W, _SCUFF_W, _INFO_W, _STATS_W, _TRACE_W = 24, 29, 5, 8, 8, 6
 _OPTS = ("rtol", "atol", "h_init", "h_max", "h_min", "dt_out", "fine_span", "dt_fine", "max_step_time",
          "min_step_time", "hip_min", "q0_max", "pinned", "t_ref", "event_tol", "max_steps", "samples")
 _PREFIX = "fastwalk_"
@@ -121,6 +120,8 @@ def model_functions(plant: Biped, controller: Controller) -> dict[str, ca.Functi
       half of d xdot / dx is [0 I] (checked here), which the driver's linear solve relies on
     - ``evt(t, x, gains, torso_couple) -> ev`` = [swing-foot height, ahead, hip height, vertical grf]
     - ``out(t, x, gains, torso_couple) -> (tau, s, grf)``
+    - ``sig(t, x, gains, xdot) -> (sigma, dsigma)``: sigma = |s| - phi (4) and its rate along ``xdot``; the driver
+      ends a step at the predicted zero of sigma, so no step straddles a kink of sat(s / phi)
     - ``impact(x) -> (x_plus, impulse)``
     """
     cl = closed_loop_function(plant, controller)
@@ -138,30 +139,22 @@ def model_functions(plant: Biped, controller: Controller) -> dict[str, ca.Functi
     hip, _ = plant.hip(x[:5], x[5:])
     ev = ca.vertcat(foot[1], foot[0], hip[1], grf[1])
     q_plus, dq_plus, impulse = plant.impact(x[:5], x[5:])
+    # distance of each |s_i| from its boundary layer, and its rate along xd: predicts the kinks of sat(s / phi)
+    xd = ca.SX.sym("xdot", 10)
+    phi = g[16:20]
+    sigma = ca.fabs(s) - phi
+    dsigma = ca.sign(s) * (ca.jtimes(s, x, xd) + ca.jacobian(s, t))
     ins, names = [t, x, g, c], ["t", "x", "gains", "torso_couple"]
     return {
         "rhs": ca.Function(_PREFIX + "rhs", ins, [xdot], names, ["xdot"]),
         "jac": ca.Function(_PREFIX + "jac", ins, [xdot, jab, ft], names, ["xdot", "jab", "ft"]),
         "evt": ca.Function(_PREFIX + "evt", ins, [ev], names, ["ev"]),
         "out": ca.Function(_PREFIX + "out", ins, [tau, s, grf], names, ["tau", "s", "grf"]),
+        "sig": ca.Function(_PREFIX + "sig", [t, x, g, xd], [sigma, dsigma], ["t", "x", "gains", "xdot"],
+                           ["sigma", "dsigma"]),
         "impact": ca.Function(_PREFIX + "impact", [x], [ca.vertcat(q_plus, dq_plus), impulse], ["x"],
                               ["x_plus", "impulse"]),
     }
-
-
-def _default_cache_dir() -> Path:
-    env = os.environ.get("WORKBENCH_CACHE_DIR")
-    if env:
-        return Path(env)
-    xdg = os.environ.get("XDG_CACHE_HOME")
-    return (Path(xdg) if xdg else Path.home() / ".cache") / "biped-workbench"
-
-
-def _find_compiler(compiler: str | None) -> str | None:
-    for cand in ([compiler] if compiler else [os.environ.get("CC"), "gcc", "cc", "clang"]):
-        if cand and shutil.which(cand):
-            return shutil.which(cand)
-    return None
 
 
 def _cpu_fingerprint() -> str:
@@ -170,96 +163,62 @@ def _cpu_fingerprint() -> str:
     except OSError:
         return platform.processor()
     keep = [ln for ln in text.splitlines() if ln.startswith(("model name", "flags"))][:2]
-    return "\n".join(keep)
+    return hashlib.sha256("\n".join(keep).encode()).hexdigest()[:16]
 
 
-def _build_library(sources: dict[str, str], *, cache_dir: Path, compiler: str | None, flags: tuple,
-                   tag: str = "fastwalk") -> tuple[Path, float, bool]:
-    """Compile ``sources`` ({file name: text}) into one shared library in the cache; returns (path, seconds, built).
-
-    The cache key hashes every source, the CasADi version, the compiler (path and ``--version``) and the flags, so a
-    stale library is never loaded. Raises ``FastWalkUnavailable`` without a compiler or when compilation fails.
-    """
-    cc = _find_compiler(compiler)
-    if cc is None:
-        raise FastWalkUnavailable(
-            f"no C compiler found (tried `compiler`={compiler!r}, $CC, gcc, cc, clang); the compiled walk needs one, "
-            f"use the Python simulator instead")
-    try:
-        cc_version = subprocess.run([cc, "--version"], capture_output=True, text=True, timeout=30).stdout
-    except (OSError, subprocess.SubprocessError) as exc:
-        raise FastWalkUnavailable(f"the C compiler `{cc}` does not run: {exc}") from exc
-    h = hashlib.sha256()
-    for part in (ca.__version__, cc, cc_version, " ".join(flags), platform.machine(),
-                 _cpu_fingerprint() if "-march=native" in flags else ""):
-        h.update(part.encode())
-        h.update(b"\0")
-    for name in sorted(sources):
-        h.update(name.encode())
-        h.update(b"\0")
-        h.update(sources[name].encode())
-        h.update(b"\0")
-    key = h.hexdigest()[:24]
-    folder = Path(cache_dir) / tag / key
-    lib = folder / f"lib{tag}.so"
-    if lib.exists():
-        return lib, 0.0, False
-    folder.mkdir(parents=True, exist_ok=True)
-    for name, text in sources.items():
-        (folder / name).write_text(text)
-    c_files = [str(folder / n) for n in sorted(sources) if n.endswith(".c")]
-    fd, tmp = tempfile.mkstemp(suffix=".so", dir=folder)
-    os.close(fd)
-    cmd = [cc, *flags, "-I", str(folder), *c_files, "-o", tmp, "-lm"]
-    t0 = time.perf_counter()
-    proc = subprocess.run(cmd, capture_output=True, text=True)
-    seconds = time.perf_counter() - t0
-    if proc.returncode != 0:
-        os.unlink(tmp)
-        raise FastWalkUnavailable(f"compiling the fast walk failed ({' '.join(cmd)}):\n{proc.stderr[-4000:]}")
-    os.replace(tmp, lib)  # atomic: concurrent builders never load a half-written library
-    (folder / "build.txt").write_text(f"{' '.join(cmd)}\ncompile seconds: {seconds:.3f}\n{cc_version}")
-    return lib, seconds, True
-
-
-def _generate_model_source(functions: dict[str, ca.Function]) -> tuple[str, str]:
-    with tempfile.TemporaryDirectory() as tmp:
-        cwd = os.getcwd()
-        try:
-            os.chdir(tmp)
-            cg = ca.CodeGenerator("fastwalk_model.c", {"with_header": True})
-            for f in functions.values():
-                cg.add(f)
-            cg.generate()
-        finally:
-            os.chdir(cwd)
-        return (Path(tmp, "fastwalk_model.c").read_text(), Path(tmp, "fastwalk_model.h").read_text())
+def _build_library(functions: dict[str, ca.Function], driver: str, *, cache_dir, compiler: str | None,
+                   flags: tuple) -> CompiledLibrary:
+    """Generate and compile the model Functions with the driver into one library through ``workbench.codegen``'s
+    build cache (keyed by every source, the CasADi version, the compiler and the flags; with ``-march=native`` the
+    CPU's fingerprint enters the driver's text, hence the key). Raises ``FastWalkUnavailable`` on a fallback."""
+    if "-march=native" in flags:
+        driver = f"/* built for cpu {_cpu_fingerprint()} */\n" + driver
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", CodegenFallbackWarning)  # the exception below says it once
+        lib = compile_library(list(functions.values()), "fastwalk_model",
+                              extra_sources=[("fastwalk_driver.c", driver)], cache_dir=cache_dir, compiler=compiler,
+                              flags=flags)
+    if lib.fallback:
+        raise FastWalkUnavailable(f"the compiled walk cannot be built: {lib.message}; use the Python simulator")
+    return lib
 
 
 def _driver_source() -> str:
     return resources.files("workbench").joinpath("csrc", "fastwalk_driver.c").read_text()
 
 
+_PUSH_ALIASES = {"magnitude": ("magnitude", "torque"), "duration": ("duration",), "step": ("step",),
+                 "offset": ("offset", "start")}
+
+
 def _push_vector(push) -> np.ndarray:
-    """[magnitude, duration, step, offset] from None, a number (magnitude), a mapping or an object."""
+    """[magnitude, duration, step, offset] from None, a number (the magnitude), a 4-sequence in that order, a mapping
+    or an object (``workbench.simulate.PushParams``: ``torque`` and ``start`` are accepted for magnitude and offset)."""
     spec = {"magnitude": 0.0, "duration": 0.02, "step": 4, "offset": 0.10}
     if push is None:
         return np.array([0.0, 0.0, 0.0, 0.0])
-    from .simulate import PushParams
-
-    if isinstance(push, PushParams):  # the simulator's names: torque, start
-        push = {"magnitude": push.torque, "duration": push.duration, "step": push.step, "offset": push.start}
+    known = {a for names in _PUSH_ALIASES.values() for a in names}
     if isinstance(push, (int, float)):
         spec["magnitude"] = float(push)
+    elif isinstance(push, (list, tuple, np.ndarray)):
+        if len(push) != 4:
+            raise ParameterError(f"`push`={push!r} as a sequence must be [magnitude, duration, step, offset]")
+        spec = dict(zip(spec, push))
+    elif isinstance(push, dict):
+        unknown = set(push) - known
+        if unknown:
+            raise ParameterError(f"`push` has unknown keys {sorted(unknown)}; expected {list(spec)}")
+        for key, names in _PUSH_ALIASES.items():
+            for n in names:
+                if n in push:
+                    spec[key] = push[n]
     else:
-        for k in spec:
-            if isinstance(push, dict):
-                if k in push:
-                    spec[k] = push[k]
-            elif hasattr(push, k):
-                spec[k] = getattr(push, k)
-        if isinstance(push, dict) and set(push) - set(spec):
-            raise ParameterError(f"`push` has unknown keys {sorted(set(push) - set(spec))}; expected {list(spec)}")
+        if not any(hasattr(push, a) for a in known):
+            raise ParameterError(f"`push`={push!r} has none of the fields {sorted(known)}")
+        for key, names in _PUSH_ALIASES.items():
+            for n in names:
+                if hasattr(push, n):
+                    spec[key] = getattr(push, n)
     mag, dur, step, off = (float(spec[k]) for k in ("magnitude", "duration", "step", "offset"))
     if not (math.isfinite(mag) and math.isfinite(dur) and dur >= 0 and math.isfinite(off) and off >= 0):
         raise ParameterError(f"`push`={spec} needs a finite magnitude, duration >= 0 and offset >= 0")
@@ -275,8 +234,8 @@ def _vp(a: np.ndarray) -> int:
 class FastWalk:
     """The compiled hybrid walk of one plant and controller; build once, call ``walk`` many times.
 
-    ``cache_dir`` (default ``$WORKBENCH_CACHE_DIR``, else the user cache ``~/.cache/biped-workbench``), ``compiler``
-    (default ``$CC``, gcc, cc, clang), ``native`` adds ``-march=native``. Attributes: ``path`` (the shared library),
+    Built with ``workbench.codegen.compile_library`` (``cache_dir``, ``compiler``: see there); ``native`` adds
+    ``-march=native``. Attributes: ``library`` (the ``CompiledLibrary``), ``path`` (the shared library),
     ``compile_time`` (s, 0 when loaded from the cache), ``built`` (compiled now), ``functions`` (the Functions).
     """
 
@@ -284,36 +243,38 @@ class FastWalk:
                  compiler: str | None = None, native: bool = True):
         self.step_time = float(controller.gait.step_time)
         self.functions = model_functions(plant, controller)
-        model_c, model_h = _generate_model_source(self.functions)
         flags = tuple(DEFAULT_FLAGS) + (("-march=native",) if native else ())
         self.flags = flags
-        self.path, self.compile_time, self.built = _build_library(
-            {"fastwalk_model.c": model_c, "fastwalk_model.h": model_h, "fastwalk_driver.c": _driver_source()},
-            cache_dir=Path(cache_dir) if cache_dir else _default_cache_dir(), compiler=compiler, flags=flags)
+        self.library = _build_library(self.functions, _driver_source(), cache_dir=cache_dir, compiler=compiler,
+                                      flags=flags)
+        self.path, self.compile_time, self.built = self.library.path, self.library.compile_time, not self.library.cached
         self._lib = ctypes.CDLL(str(self.path))
         if self._lib.fastwalk_abi_version() != _ABI:
             raise FastWalkUnavailable(f"{self.path} has driver ABI {self._lib.fastwalk_abi_version()}, need {_ABI}")
         run = self._lib.fastwalk_run
         run.restype = ctypes.c_int
         run.argtypes = [ctypes.c_void_p] * 4 + [ctypes.c_int, ctypes.c_void_p, ctypes.c_int, ctypes.c_void_p,
-                                                 ctypes.c_void_p, ctypes.c_int] + [ctypes.c_void_p] * 4
+                                                 ctypes.c_void_p, ctypes.c_int] + [ctypes.c_void_p] * 5 + [ctypes.c_int]
         self._run = run
         q_d, dq_d, _ = controller.gait.reference(0.0)
         self.x_reference = np.concatenate([np.array(q_d, dtype=float).ravel(), np.array(dq_d, dtype=float).ravel()])
 
     def external(self, name: str) -> ca.Function:
-        """One of the compiled model Functions (``rhs``, ``jac``, ``evt``, ``out``, ``impact``) via casadi.external."""
-        return ca.external(_PREFIX + name, str(self.path))
+        """One of the compiled model Functions (``rhs``, ``jac``, ``evt``, ``out``, ``sig``, ``impact``), loaded with
+        ``casadi.external`` from the walk's library."""
+        return self.library.functions[_PREFIX + name]
 
-    def walk(self, gains, steps: int = 120, x0=None, push=None, *, rtol: float = 1e-8, atol: float = 1e-8,
+    def walk(self, gains, steps: int = 120, x0=None, push=None, *, rtol: float = 1e-7, atol: float = 1e-7,
              dt_out: float = 1e-3, fine_span: float = 3e-3, dt_fine: float = 5e-5, max_step_time: float | None = None,
              min_step_time: float = 0.1, hip_min: float = 0.5, q0_max: float = 1.0, pinned: bool = False,
              h_init: float = 1e-5, h_max: float = 0.05, h_min: float = 1e-13, event_tol: float = 1e-13,
-             max_steps: int = 1_000_000, samples: bool = True) -> dict:
+             max_steps: int = 1_000_000, samples: bool = True, trace: int = 0) -> dict:
         """Walk ``steps`` steps from ``x0`` (default: the reference at t = 0). See the module docstring for the
         result's keys. ``gains``: ``SurfaceGains`` or the packed 21-vector; ``push``: None, a magnitude (N m, with
         duration 0.02 s, step 4, offset 0.10 s), or a mapping/object with ``magnitude``, ``duration``, ``step``,
-        ``offset``; ``samples=False`` skips the sampled outputs (per-step records and status only)."""
+        ``offset``; ``samples=False`` skips the sampled outputs (per-step records and status only); ``trace`` > 0
+        records up to that many integration attempts in ``result["trace"]`` (rows t, t_step, h, err, accepted,
+        step) for profiling the step-size selection."""
         g = gains.as_vector() if isinstance(gains, SurfaceGains) else np.asarray(gains, dtype=float).ravel()
         if g.size != N_GAIN_PARAMS:
             raise ParameterError(f"`gains` has {g.size} entries, expected {N_GAIN_PARAMS} (SurfaceGains.as_vector())")
@@ -344,18 +305,23 @@ class FastWalk:
         sample_buf = np.empty((max(cap, 1), _SAMPLE_W))
         step_buf = np.zeros((steps, _STEP_W))
         scuff_buf = np.zeros((cap_scuffs, _SCUFF_W))
-        counts = np.zeros(3, dtype=np.intc)
+        counts = np.zeros(4, dtype=np.intc)
+        trace_buf = np.zeros((max(int(trace), 1), _TRACE_W))
         info = np.zeros(_INFO_W)
         stats = np.zeros(_STATS_W, dtype=np.int_)
         x_end = np.zeros(10)
         t0 = time.perf_counter()
         code = self._run(_vp(x), _vp(g), _vp(pv), _vp(opt), steps, _vp(sample_buf), cap, _vp(step_buf),
-                         _vp(scuff_buf), cap_scuffs, _vp(counts), _vp(info), _vp(stats), _vp(x_end))
+                         _vp(scuff_buf), cap_scuffs, _vp(counts), _vp(info), _vp(stats), _vp(x_end),
+                         _vp(trace_buf) if trace else None, int(trace))
         wall = time.perf_counter() - t0
-        return self._result(code, sample_buf, step_buf, scuff_buf, counts, info, stats, x_end, wall, opts, pv)
+        out = self._result(code, sample_buf, step_buf, scuff_buf, counts, info, stats, x_end, wall, opts, pv)
+        if trace:
+            out["trace"] = trace_buf[:int(counts[3])].copy()
+        return out
 
     def _result(self, code, sample_buf, step_buf, scuff_buf, counts, info, stats, x_end, wall, opts, pv) -> dict:
-        n, m, k = (int(v) for v in counts)
+        n, m, k = (int(v) for v in counts[:3])
         smp, stp, scf = sample_buf[:n], step_buf[:m], scuff_buf[:k]
         status = STATUS[code] if 0 <= code < len(STATUS) else f"unknown({code})"
         detail = _DETAILS[int(info[4])]

@@ -5,6 +5,7 @@
  *   fastwalk_jac(t, x, gains, couple)    -> xdot (10), [d ddq/dq, d ddq/ddq] (5x10, column-major), d ddq/dt (5)
  *   fastwalk_evt(t, x, gains, couple)    -> [height, ahead, hip_y, grf_y]
  *   fastwalk_out(t, x, gains, couple)    -> tau (4), s (4), grf (2)
+ *   fastwalk_sig(t, x, gains, xdot)      -> |s| - phi (4), its rate along xdot (4)
  *   fastwalk_impact(x)                   -> x_plus (10), impulse (2)
  *
  * Integrator: Rodas5P (Steinebach 2023: 8 stages, order 5 with an embedded order 4, stiffly accurate, L-stable,
@@ -49,12 +50,13 @@ enum { E_HEIGHT, E_HIP, E_TORSO_FWD, E_TORSO_BACK, E_GRF, N_EVT };
 #define SCUFF_W 5   /* step, t, t_step, depth, ahead */
 #define INFO_W 8    /* status, t, t_step, step, detail, value, n_samples_dropped, n_scuffs_dropped */
 #define STATS_W 8   /* accepted, rejected, rhs, jac, lu, out, evt, event iterations */
+#define TRACE_W 6   /* t, t_step, h, err, accepted, step (one row per attempted integration step) */
 
 #define MAXI(a, b) ((a) > (b) ? (a) : (b))
 #define W_SZ MAXI(MAXI(MAXI(fastwalk_rhs_SZ_W, fastwalk_jac_SZ_W), MAXI(fastwalk_evt_SZ_W, fastwalk_out_SZ_W)), \
-                  MAXI(fastwalk_impact_SZ_W, 1))
+                  MAXI(MAXI(fastwalk_impact_SZ_W, fastwalk_sig_SZ_W), 1))
 #define IW_SZ MAXI(MAXI(MAXI(fastwalk_rhs_SZ_IW, fastwalk_jac_SZ_IW), MAXI(fastwalk_evt_SZ_IW, fastwalk_out_SZ_IW)), \
-                   MAXI(fastwalk_impact_SZ_IW, 1))
+                   MAXI(MAXI(fastwalk_impact_SZ_IW, fastwalk_sig_SZ_IW), 1))
 #define ARG_SZ MAXI(MAXI(fastwalk_rhs_SZ_ARG, fastwalk_jac_SZ_ARG), MAXI(fastwalk_evt_SZ_ARG, fastwalk_out_SZ_ARG))
 #define RES_SZ MAXI(MAXI(fastwalk_rhs_SZ_RES, fastwalk_jac_SZ_RES), MAXI(fastwalk_evt_SZ_RES, fastwalk_out_SZ_RES))
 
@@ -161,6 +163,19 @@ static void impact(Ctx *c, const double *x, double *xp, double *impulse) {
     res[0] = xp;
     res[1] = impulse;
     fastwalk_impact(arg, res, c->iw, c->w, 0);
+}
+
+/* sigma = |s| - phi and its rate along f at the base point */
+static void sliding(Ctx *c, const Base *b, double *sigma, double *dsigma) {
+    const double *arg[fastwalk_sig_SZ_ARG > 4 ? fastwalk_sig_SZ_ARG : 4];
+    double *res[fastwalk_sig_SZ_RES > 2 ? fastwalk_sig_SZ_RES : 2];
+    arg[0] = &b->te;
+    arg[1] = b->x;
+    arg[2] = c->gains;
+    arg[3] = b->f;
+    res[0] = sigma;
+    res[1] = dsigma;
+    fastwalk_sig(arg, res, c->iw, c->w, 0);
 }
 
 /* LU with partial pivoting of the 5x5 Schur complement S = a I - B - A / a; row-major s[i*NQ+j]. */
@@ -412,12 +427,12 @@ typedef struct {
     long index;
 } Dip;
 
-int fastwalk_abi_version(void) { return 1; }
+int fastwalk_abi_version(void) { return 2; }
 
 /* Run a walk. See FastWalk (fastwalk.py) for every argument's layout. Returns the status code. */
 int fastwalk_run(const double *x0, const double *gains, const double *push, const double *opt, int n_steps,
                  double *samples, int cap_samples, double *steps_out, double *scuffs, int cap_scuffs, int *counts,
-                 double *info, long *stats, double *x_end) {
+                 double *info, long *stats, double *x_end, double *trace, int cap_trace) {
     Ctx c;
     Samples S;
     Base b;
@@ -429,7 +444,7 @@ int fastwalk_run(const double *x0, const double *gains, const double *push, cons
     const double p_mag = push[0], p_dur = push[1], p_off = push[3];
     const int p_step = (int)push[2];
     double p_on_w = INFINITY, p_off_w = INFINITY; /* push window in walk time */
-    int status = S_COMPLETED, detail = D_NONE, step, n_scuffs = 0, scuffs_dropped = 0, i;
+    int status = S_COMPLETED, detail = D_NONE, step, n_scuffs = 0, scuffs_dropped = 0, i, n_trace = 0;
     double value = 0.0, t_stop = 0.0, ts_stop = 0.0, h;
     int stop_step = 0;
 
@@ -506,6 +521,7 @@ int fastwalk_run(const double *x0, const double *gains, const double *push, cons
         while (!done) {
             double tb = tmax, hh = 0.0, couple, gnew[N_EVT], tau_best = INFINITY, evs[4], xs[NX];
             int hit, kind_best = -1, rejected = 0;
+            double h_kink = INFINITY;
             if (T > ts && T < tb) tb = T;
             if (p_on_s > ts && p_on_s < tb) tb = p_on_s;
             if (p_off_s > ts && p_off_s < tb) tb = p_off_s;
@@ -515,6 +531,27 @@ int fastwalk_run(const double *x0, const double *gains, const double *push, cons
             b.couple = couple;
             memcpy(b.x, x, sizeof x);
             jacobian(&c, &b);
+            {
+                /* end the step just past the predicted kink of sat(s_i / phi_i) (linear extrapolation of
+                 * |s_i| - phi_i; exact in the reaching phase with an exact model), so no step straddles it */
+                double sg[4], dsg[4];
+                sliding(&c, &b, sg, dsg);
+                for (i = 0; i < 4; ++i) {
+                    double tau;
+                    if (sg[i] == 0.0 || dsg[i] == 0.0 || (sg[i] > 0) == (dsg[i] > 0)) continue;
+                    tau = -sg[i] / dsg[i];
+                    if (tau < 1e-10 || !(tau < h)) continue;
+                    tau += fmax(1e-12, 1e-7 * tau);
+                    if (ts + tau < tb) {
+                        tb = ts + tau;
+                        /* entering the layer starts a transient exp(-(k/phi) t) in s: the step after the kink
+                         * starts at the transient's time constant phi / |ds/dt| */
+                        h_kink = sg[i] > 0 ? 0.5 * gains[16 + i] / fabs(dsg[i]) : INFINITY;
+                    } else if (ts + tau == tb) {
+                        h_kink = fmin(h_kink, sg[i] > 0 ? 0.5 * gains[16 + i] / fabs(dsg[i]) : INFINITY);
+                    }
+                }
+            }
             /* attempt steps until one is accepted */
             for (;;) {
                 if (++n_int > (long)opt[O_MAX_INT]) {
@@ -529,7 +566,21 @@ int fastwalk_run(const double *x0, const double *gains, const double *push, cons
                     hh = tb - ts;
                     hit = 1;
                 }
-                if (ros_step(&c, &b, hh, &tr) == 0 && tr.err <= 1.0) {
+                {
+                    int ok = ros_step(&c, &b, hh, &tr) == 0;
+                    if (!ok) tr.err = INFINITY;
+                    if (trace && n_trace < cap_trace) {
+                        double *row = trace + (long)n_trace * TRACE_W;
+                        row[0] = t0 + ts;
+                        row[1] = ts;
+                        row[2] = hh;
+                        row[3] = tr.err;
+                        row[4] = tr.err <= 1.0;
+                        row[5] = step;
+                        n_trace++;
+                    }
+                }
+                if (tr.err <= 1.0) {
                     /* accepted: Gustafsson's predictive controller (as in Hairer's RODAS) */
                     const double e = fmax(tr.err, 1e-10);
                     double fac = fmin(5.0, fmax(1.0 / 6.0, pow(e, ERR_EXP) / 0.9)), hn;
@@ -540,7 +591,7 @@ int fastwalk_run(const double *x0, const double *gains, const double *push, cons
                     hn = hh / fac;
                     if (rejected && hn > hh) hn = hh; /* no growth right after a rejection */
                     /* a step cut short by a breakpoint keeps the size proposed before the cut */
-                    h = hit ? fmax(h, hn) : hn;
+                    h = hit ? fmin(fmax(h, hn), h_kink) : hn;
                     first = 0;
                     h_acc = hh;
                     err_acc = fmax(1e-2, tr.err);
@@ -707,6 +758,7 @@ int fastwalk_run(const double *x0, const double *gains, const double *push, cons
     }
     counts[0] = S.n;
     counts[2] = n_scuffs;
+    counts[3] = n_trace;
     info[0] = status;
     info[1] = t_stop;
     info[2] = ts_stop;
