@@ -1,13 +1,22 @@
 """The hybrid walk: sliding phases, energy of the bare plant, convergence, statuses, the push, configs."""
 
 import json
+import re
 
 import numpy as np
 import pytest
 
 from workbench.control import SurfaceGains
 from workbench.errors import ConfigError, ParameterError
-from workbench.simulate import PushParams, SimOptions, Walker, WalkResult, load_config, simulate
+from workbench.simulate import (
+    CompiledWalkFallback,
+    PushParams,
+    SimOptions,
+    Walker,
+    WalkResult,
+    load_config,
+    simulate,
+)
 
 
 @pytest.fixture(scope="module")
@@ -59,7 +68,7 @@ def test_sliding_variables_reach_layer_in_finite_time_and_stay(walk6):
 
 
 def test_passive_plant_conserves_energy_in_the_simulator():
-    w = Walker(passive=True)
+    w = Walker(passive=True, options=SimOptions(method="cvodes"))
     r = w.walk(1)
     assert r.status in ("fell", "no_touchdown", "completed", "tripped", "lift_off", "early_touchdown"), r.message
     n = r.t.size
@@ -76,7 +85,7 @@ def test_passive_plant_conserves_energy_in_the_simulator():
 def test_impact_times_converge_under_refinement():
     times = []
     for tol in (1e-6, 1e-8, 1e-10):
-        r = Walker(options=SimOptions(rtol=tol, atol=tol)).walk(4)
+        r = Walker(options=SimOptions(method="cvodes", rtol=tol, atol=tol)).walk(4)
         assert r.success, r.message
         times.append(r.steps.touchdown_time)
     e1 = np.max(np.abs(times[0] - times[2]))
@@ -95,23 +104,25 @@ def test_push_lands_in_the_right_step_and_lifts_a_point_foot(walker):
     assert r.t_step[on].min() >= push.start and r.t_step[on].max() <= push.start + push.duration
     # a point foot cannot hold this push: the walk stops with lift_off, data kept up to then
     assert r.status == "lift_off", r.message
-    assert "GRF" in r.message and "step 4" in r.message
+    assert "vertical" in r.message and "step 4" in r.message
     assert r.steps_completed == 3 and r.t.size > 0 and r.grf[-1, 1] < 0
 
 
-def test_a_walk_that_falls_returns_data_and_message():
-    w = Walker(options=SimOptions(pinned=True))
+@pytest.mark.parametrize("method", ["compiled", "cvodes"])
+def test_a_walk_that_falls_returns_data_and_message(method):
+    w = Walker(options=SimOptions(method=method, pinned=True))
     r = w.walk(8, SurfaceGains.paper(), PushParams(torque=700.0))
     assert r.status == "fell", r.message
-    assert "hip below" in r.message or "torso" in r.message
+    assert re.search(r"hip|torso", r.message), r.message
     assert r.t.size > 100 and r.steps_completed >= 3
     assert not r.success
 
 
-def test_no_touchdown_status():
-    r = Walker(options=SimOptions(max_step_time_factor=0.5)).walk(2)
+@pytest.mark.parametrize("method", ["compiled", "cvodes"])
+def test_no_touchdown_status(method):
+    r = Walker(options=SimOptions(method=method, max_step_time_factor=0.5)).walk(2)
     assert r.status == "no_touchdown", r.message
-    assert "did not reach the ground" in r.message
+    assert re.search(r"did not reach the ground|no touchdown within", r.message), r.message
     assert r.t_step.max() == pytest.approx(0.225, abs=1e-9)
 
 
@@ -172,3 +183,37 @@ def test_default_walk_completes_120_steps():
     s = r.summary()
     assert 4.5 < s["mean_torso_angle_deg"] < 6.0
     assert s["min_grf_vertical_N"] > 0
+
+
+@pytest.fixture(scope="module")
+def cvodes_walk6():
+    return Walker(options=SimOptions(method="cvodes")).walk(6)
+
+
+def test_compiled_and_cvodes_paths_agree(walk6, cvodes_walk6):
+    a, b = walk6, cvodes_walk6
+    assert a.meta["method"] == "compiled" and b.meta["method"] == "cvodes"
+    err = np.max(np.abs(a.steps.touchdown_time - b.steps.touchdown_time))
+    print(f"compiled vs cvodes: touchdown times differ by {err:.2e} s over 6 steps")
+    assert err < 1e-6, f"touchdown times of the two paths differ by {err:.2e} s"
+    np.testing.assert_allclose(a.steps.impulse, b.steps.impulse, rtol=1e-5)
+    np.testing.assert_allclose(a.steps.trailing_foot_velocity, b.steps.trailing_foot_velocity, atol=1e-6)
+    np.testing.assert_allclose(a.stance_x[-1], b.stance_x[-1], atol=1e-6)
+    sa, sb = a.summary(), b.summary()
+    for key in ("mean_torso_angle_deg", "peak_grf_vertical_N", "min_grf_vertical_N", "required_friction"):
+        assert sa[key] == pytest.approx(sb[key], rel=1e-4), key
+
+
+def test_compiled_path_falls_back_without_a_compiler(monkeypatch, cvodes_walk6):
+    monkeypatch.setenv("WORKBENCH_CC", "/nonexistent/cc")
+    monkeypatch.setenv("WORKBENCH_CACHE_DIR", "/nonexistent/cache")
+    w = Walker()
+    with pytest.warns(CompiledWalkFallback, match="using CVODES instead"):
+        r = w.walk(2)
+    assert r.success and r.meta["method"] == "cvodes"
+    np.testing.assert_allclose(r.steps.touchdown_time, cvodes_walk6.steps.touchdown_time[:2], atol=1e-12)
+
+
+def test_method_is_validated():
+    with pytest.raises(ParameterError, match="`method`='rk4' must be one of"):
+        SimOptions(method="rk4")

@@ -4,7 +4,13 @@ Shaped like ``scipy.integrate.solve_ivp`` with events: a guard with a direction 
 zero going down while the foot is ahead of the stance foot), a result with ``status``, ``message`` and ``success``,
 per-step records, and failures returned as data with everything computed up to them.
 
-Integration (``method="cvodes"``): CasADi's CVODES (variable-order BDF with the exact Jacobian from AD, suited to
+Two integration paths give the same walk (their touchdown times agree to ~1e-8 s, tested):
+
+``method="compiled"`` (the default): the whole hybrid loop in C (``workbench.fastwalk``: Rodas5P Rosenbrock steps
+with the exact Jacobian, event location to 1e-13 s, impact in C), built once per plant and controller through the
+hash-keyed build cache. Without a working C compiler the walk falls back to ``"cvodes"`` with one warning.
+
+``method="cvodes"``: CasADi's CVODES (variable-order BDF with the exact Jacobian from AD, suited to
 the stiff boundary layer, k/phi ~ 4e3 to 1e5 1/s) over chunks of at most ``chunk`` seconds, each sampled on a
 uniform output grid of ``samples_per_chunk`` points. Push start and end, and the step time T (where the reference's
 acceleration jumps), are chunk breakpoints, so no discontinuity sits inside an integration interval. The touchdown
@@ -21,6 +27,7 @@ import hashlib
 import json
 import math
 import time
+import warnings
 from dataclasses import asdict, dataclass, field, fields, replace
 from pathlib import Path
 from typing import Any
@@ -36,7 +43,8 @@ from .gait import Gait
 from .model import Biped
 from .params import BipedParams, GaitParams, to_dict
 
-__all__ = ["PushParams", "SimOptions", "WalkResult", "StepRecords", "Walker", "simulate", "load_config", "STATUSES"]
+__all__ = ["CompiledWalkFallback", "METHODS", "PushParams", "SimOptions", "WalkResult", "StepRecords", "Walker",
+           "simulate", "load_config", "STATUSES"]
 
 STATUSES = {
     "completed": "all requested steps were walked",
@@ -73,12 +81,17 @@ class PushParams:
             raise ParameterError(f"`push.start`={self.start!r} s must be >= 0")
 
 
+#: Integration paths and their default tolerances (rtol = atol).
+METHODS = {"compiled": 1e-7, "cvodes": 1e-10}
+
+
 @dataclass(frozen=True)
 class SimOptions:
     """Integration accuracy, sampling and the failure criteria of a walk."""
 
-    rtol: float = 1e-10
-    atol: float = 1e-10
+    method: str = "compiled"  # "compiled" (C, fastwalk) or "cvodes" (CasADi's CVODES from Python)
+    rtol: float | None = None  # None: the method's default (compiled 1e-7, cvodes 1e-10)
+    atol: float | None = None
     chunk: float = 0.05  # s, longest integration interval between checks
     samples_per_chunk: int = 50  # output samples per chunk (1 ms at the default chunk)
     impact_window: float = 0.005  # s after each touchdown sampled 10x finer (GRF peaks)
@@ -89,7 +102,13 @@ class SimOptions:
     pinned: bool = False  # continue when the foot would lift off, as if pinned
 
     def __post_init__(self) -> None:
-        for name in ("rtol", "atol", "chunk", "impact_window", "min_hip_height", "max_torso_angle",
+        if self.method not in METHODS:
+            raise ParameterError(f"`method`={self.method!r} must be one of {list(METHODS)}")
+        for name in ("rtol", "atol"):
+            v = getattr(self, name)
+            if v is not None and not (math.isfinite(v) and v > 0):
+                raise ParameterError(f"`{name}`={v!r} must be > 0 (or None for the method's default)")
+        for name in ("chunk", "impact_window", "min_hip_height", "max_torso_angle",
                      "max_step_time_factor"):
             v = getattr(self, name)
             if not (math.isfinite(v) and v > 0):
@@ -253,6 +272,7 @@ class Walker:
         model_biped = self.plant if self.model_params == self.plant_params else Biped(self.model_params)
         self.controller = Controller(self.gait, model_biped)
         self.passive = passive
+        self._fast = None  # the compiled walk, built on first use; False when unavailable
         self.closed_loop = closed_loop_function(self.plant, self.controller, passive)
         self.guard = guard_function(self.plant)
         self._build_integrators(opt)
@@ -265,7 +285,8 @@ class Walker:
         h = p[N_GAIN_PARAMS + 2]
         xdot = self.closed_loop(p[N_GAIN_PARAMS + 1] + tau * h, x, p[:N_GAIN_PARAMS], p[N_GAIN_PARAMS])[0]
         dae = {"t": tau, "x": x, "p": p, "ode": h * xdot}
-        iopts = {"abstol": opt.atol, "reltol": opt.rtol, "max_num_steps": 200000}
+        tol = METHODS["cvodes"]
+        iopts = {"abstol": opt.atol or tol, "reltol": opt.rtol or tol, "max_num_steps": 200000}
         n = opt.samples_per_chunk
         self._chunk = ca.integrator("walk_chunk", "cvodes", dae, 0.0, np.linspace(0, 1, n + 1)[1:], iopts)
         self._single = ca.integrator("walk_point", "cvodes", dae, 0.0, 1.0, iopts)
@@ -288,17 +309,83 @@ class Walker:
         if x.shape != (10,) or not np.all(np.isfinite(x)):
             raise ParameterError(f"`x0` must be 10 finite numbers [q, dq], got shape {x.shape}")
         started = time.perf_counter()
-        run = _Run(self, gains, push)
-        run.go(x, steps, progress)
-        result = run.result()
+        method = self.options.method
+        fast = self._fast_walk() if method == "compiled" else None
+        if fast is not None:
+            result = self._compiled_walk(fast, steps, gains, push, x)
+            if progress:
+                progress(result.steps_completed, steps)
+        else:
+            method = "cvodes"
+            run = _Run(self, gains, push)
+            run.go(x, steps, progress)
+            result = run.result()
         result.wall_time = time.perf_counter() - started
         result.meta = {
             "plant": to_dict(self.plant_params), "model": to_dict(self.model_params),
             "gait": to_dict(self.gait_params), "gains": gains.to_dict(),
             "push": asdict(push) if push else None, "options": asdict(self.options), "steps_requested": steps,
-            "method": "cvodes", "passive": self.passive,
+            "method": method, "passive": self.passive,
         }
         return result
+
+
+    # ------------------------------------------------------------------ the compiled path
+    def _fast_walk(self):
+        """The compiled walk (built on first use), or None with one warning when it cannot be built."""
+        if self._fast is None:
+            from .fastwalk import FastWalk, FastWalkUnavailable
+
+            if self.passive:
+                raise ParameterError("`passive` walks run only with SimOptions(method='cvodes')")
+            try:
+                with warnings.catch_warnings():
+                    warnings.simplefilter("ignore")  # the one warning is ours, below
+                    self._fast = FastWalk(self.plant, self.controller)
+            except FastWalkUnavailable as err:
+                warnings.warn(f"compiled walk unavailable, using CVODES instead (slower, same results): {err}",
+                              CompiledWalkFallback, stacklevel=3)
+                self._fast = False
+        return self._fast or None
+
+    def _compiled_walk(self, fast, steps, gains, push, x) -> WalkResult:
+        opt = self.options
+        tol = METHODS["compiled"]
+        dt_out = opt.chunk / opt.samples_per_chunk
+        out = fast.walk(gains, steps, x, push, rtol=opt.rtol or tol, atol=opt.atol or tol, dt_out=dt_out,
+                        fine_span=opt.impact_window, dt_fine=opt.impact_window / opt.samples_per_chunk,
+                        max_step_time=opt.max_step_time_factor * self.gait.step_time,
+                        min_step_time=opt.min_step_time, hip_min=opt.min_hip_height, q0_max=opt.max_torso_angle,
+                        pinned=opt.pinned)
+        return _result_from_compiled(out, self.plant, push)
+
+
+class CompiledWalkFallback(RuntimeWarning):
+    """The compiled walk could not be built; the CVODES path runs instead."""
+
+
+def _result_from_compiled(out: dict, plant: Biped, push: PushParams | None) -> WalkResult:
+    """WalkResult from ``FastWalk.walk``'s dict (see ``workbench.fastwalk``)."""
+    step = out["step"].astype(int)
+    x = out["x"]
+    lengths = out["step_length"]
+    stance = np.concatenate([[0.0], np.cumsum(lengths)])
+    couple = np.zeros(len(step))
+    if push is not None:
+        on = (step == push.step) & (out["t_step"] >= push.start) & (out["t_step"] < push.start + push.duration)
+        couple[on] = push.torque
+    k = len(out["touchdown_time"])
+    x_pre, x_post = out["x_pre"].reshape(k, 10), out["x_post"].reshape(k, 10)
+    trailing = np.zeros((k, 2))
+    if k:
+        dqc = np.array(plant.impact_map.map(k)(x_pre[:, :5].T, x_pre[:, 5:].T)[0])
+        trailing = dqc[5:].T
+    steps = StepRecords(out["touchdown_time"], out["step_duration"], lengths, x_pre[:, :5], x_pre[:, 5:],
+                        x_post[:, :5], x_post[:, 5:], out["impulse"].reshape(k, 2), trailing)
+    scuffs = [{"step": int(a), "t_start": float(b), "depth": float(c)}
+              for a, b, c in zip(out["scuff_step"], out["scuff_time"], out["scuff_depth"])]
+    return WalkResult(out["t"], out["t_step"], step, x[:, :5], x[:, 5:], out["tau"], out["s"], out["grf"], couple,
+                      stance[np.clip(step - 1, 0, len(stance) - 1)], steps, scuffs, out["status"], out["message"])
 
 
 class _Run:
