@@ -130,6 +130,28 @@ def test_torso_disturbance_enters_the_surfaces_through_the_plant(closed_loop, bi
     print(f"\ntorso couple reaching ds/dt vs the |alpha0| d / D00 that eq 34 budgets for: up to {max(ratios):.2f}x")
 
 
+
+def test_coupled_robust_gain_meets_the_reaching_condition_under_a_torso_couple(gait, rng):
+    """robust_gain="coupled": s_i ds_i/dt <= -eta_i |s_i| outside the boundary layer for every |d| <= F0."""
+    controller = wb.Controller(gait, robust_gain="coupled")
+    t, q, dq = ca.SX.sym("t"), ca.SX.sym("q", 5), ca.SX.sym("dq", 5)
+    gains_s, d = ca.SX.sym("gains", N_GAIN_PARAMS), ca.SX.sym("d")
+    tau, s, _, k, _ = controller.law(t, q, dq, gains_s)
+    ddq = controller.model.forward_dynamics(q, dq, tau, d)
+    sdot = ca.jacobian(s, t) + ca.jtimes(s, q, dq) + ca.jtimes(s, dq, ddq)
+    loop = ca.Function("loop", [t, q, dq, gains_s, d], [s, sdot])
+    gains = SurfaceGains.paper(F0=1500.0)
+    eta, phi = np.array(gains.eta), np.array(gains.phi)
+    for n in range(40):
+        t0, q0, dq0 = _near_reference(gait, rng)
+        for dist in (-1500.0, -700.0, 700.0, 1500.0):
+            sv, sdv = (vec(v) for v in loop(t0, q0, dq0, gains.as_vector(), dist))
+            out = np.abs(sv) > phi
+            assert np.all(sv[out] * sdv[out] <= -eta[out] * np.abs(sv[out]) * (1 - 1e-9) + 1e-9), (
+                f"sample {n}, d={dist}: s ds/dt = {sv * sdv} exceeds -eta |s| = {-eta * np.abs(sv)}")
+    with pytest.raises(wb.ParameterError, match="`robust_gain`='big' must be one of"):
+        wb.Controller(gait, robust_gain="big")
+
 # ---------------------------------------------------------------------------------------------- gains, refusals
 
 

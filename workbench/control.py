@@ -31,7 +31,7 @@ from .errors import ParameterError, SingularMatrixError
 from .gait import Gait
 from .model import Biped
 
-__all__ = ["SurfaceGains", "Controller", "sliding_mode_law", "N_GAIN_PARAMS", "CONDITION_LIMIT"]
+__all__ = ["SurfaceGains", "Controller", "sliding_mode_law", "ROBUST_GAINS", "N_GAIN_PARAMS", "CONDITION_LIMIT"]
 
 #: Largest condition number of M (eq 31) along the gait that the controller accepts.
 CONDITION_LIMIT = 1e6
@@ -118,7 +118,11 @@ def unpack_gains(g: ca.SX):
     return tuple(g[4 * i:4 * i + 4] for i in range(5)) + (g[20],)
 
 
-def sliding_mode_law(D, f, e, de, ddq_d, gains, robust: bool = True):
+#: How the robustness gain k is sized from F0: "eq34" (the paper) or "coupled" (see ``sliding_mode_law``).
+ROBUST_GAINS = ("eq34", "coupled")
+
+
+def sliding_mode_law(D, f, e, de, ddq_d, gains, robust: bool = True, robust_gain: str = "eq34"):
     """Symbolic eqs 27-34: returns dict with s, M, det_M, u, ddq0, tau, k (all SX).
 
     ``D`` (5x5) and ``f`` = C + G (5) are the controller's model at the measured state; ``e``/``de`` the tracking
@@ -133,7 +137,17 @@ def sliding_mode_law(D, f, e, de, ddq_d, gains, robust: bool = True):
     M = ca.SX.eye(4) - ca.mtimes(alpha0, Da0.T) / D00
     det_M = 1 - ca.dot(alpha0, Da0) / D00
     ds_r = -ddq_d[:4] - alpha0 * ddq_d[4] + lam_a * de_a + lam0 * de0
-    k = eta + ca.fabs(alpha0) * F0 / D00
+    if robust_gain == "eq34":
+        k = eta + ca.fabs(alpha0) * F0 / D00
+    elif robust_gain == "coupled":
+        # tau comes from eq 26 with the MODEL's ddq0 (eq 25), so a torso disturbance d (or a model error in f0)
+        # also moves the actuated joints: ddq_a = u - Daa^-1 Da0 delta and ddq0 = ddq0_model + delta with
+        # delta = d / (D00 - Da0^T Daa^-1 Da0). Then ds/dt = -k sat(s/phi) + (alpha0 - Daa^-1 Da0) delta, and
+        # this k meets the reaching condition (eq 29) for every |d| <= F0; eq 34 budgets only alpha0 d / D00.
+        w = ca.solve(Daa, Da0)
+        k = eta + ca.fabs(alpha0 - w) * F0 / (D00 - ca.dot(Da0, w))
+    else:
+        raise ParameterError(f"`robust_gain`={robust_gain!r} must be one of {list(ROBUST_GAINS)}")
     rhs = alpha0 * f0 / D00 - ds_r
     if robust:
         rhs = rhs - k * ca.fmin(ca.fmax(s / phi, -1), 1)
@@ -150,10 +164,16 @@ class Controller:
 
     - ``law(t, q, dq, gains) -> (tau, s, u, k, det_M)``: t is the time in the step, ``gains`` the packed vector of
       ``SurfaceGains.as_vector()`` so gains are runtime parameters (tuning, C export).
-    - ``condition(q, gains) -> (det_M, cond_M)``... see ``check_gains``.
+    - ``M(q, gains) -> M``: eq 31, checked along the gait by ``check_gains``.
+
+    ``robust_gain``: "eq34" (the paper's k) or "coupled" (a k that covers how a torso disturbance actually reaches
+    ds/dt through eqs 25-26; see ``sliding_mode_law``).
     """
 
-    def __init__(self, gait: Gait | None = None, model: Biped | None = None):
+    def __init__(self, gait: Gait | None = None, model: Biped | None = None, robust_gain: str = "eq34"):
+        if robust_gain not in ROBUST_GAINS:
+            raise ParameterError(f"`robust_gain`={robust_gain!r} must be one of {list(ROBUST_GAINS)}")
+        self.robust_gain = robust_gain
         self.gait = gait or Gait()
         self.model = model or Biped(self.gait.biped)
         t = ca.SX.sym("t")
@@ -163,7 +183,7 @@ class Controller:
         q_d, dq_d, ddq_d = self.gait.reference(t)
         D = self.model.mass_matrix(q)
         f = self.model.coriolis(q, dq) + self.model.gravity(q)
-        law = sliding_mode_law(D, f, q - q_d, dq - dq_d, ddq_d, gains)
+        law = sliding_mode_law(D, f, q - q_d, dq - dq_d, ddq_d, gains, robust_gain=robust_gain)
         self.law = ca.Function(
             "sliding_mode_law", [t, q, dq, gains], [law["tau"], law["s"], law["u"], law["k"], law["det_M"]],
             ["t", "q", "dq", "gains"], ["tau", "s", "u", "k", "det_M"])

@@ -258,11 +258,13 @@ class Walker:
     """A plant, a controller and compiled integrators, built once and walked many times.
 
     ``plant``: the simulated biped; ``model``: the controller's estimate (defaults to the plant's parameters);
-    ``passive=True`` switches the controller off (zero torques), for checks on the bare plant.
+    ``passive=True`` switches the controller off (zero torques), for checks on the bare plant; ``robust_gain``
+    chooses how k is sized from F0 (``Controller``: "eq34", the paper's, or "coupled").
     """
 
     def __init__(self, plant: BipedParams | None = None, gait: GaitParams | None = None,
-                 model: BipedParams | None = None, options: SimOptions | None = None, passive: bool = False):
+                 model: BipedParams | None = None, options: SimOptions | None = None, passive: bool = False,
+                 robust_gain: str = "eq34"):
         self.plant_params = plant or BipedParams.paper()
         self.model_params = model or self.plant_params
         self.gait_params = gait or GaitParams.paper()
@@ -270,7 +272,7 @@ class Walker:
         self.plant = Biped(self.plant_params)
         self.gait = Gait(self.gait_params, self.model_params)
         model_biped = self.plant if self.model_params == self.plant_params else Biped(self.model_params)
-        self.controller = Controller(self.gait, model_biped)
+        self.controller = Controller(self.gait, model_biped, robust_gain)
         self.passive = passive
         self._fast = None  # the compiled walk, built on first use; False when unavailable
         self.closed_loop = closed_loop_function(self.plant, self.controller, passive)
@@ -325,7 +327,7 @@ class Walker:
             "plant": to_dict(self.plant_params), "model": to_dict(self.model_params),
             "gait": to_dict(self.gait_params), "gains": gains.to_dict(),
             "push": asdict(push) if push else None, "options": asdict(self.options), "steps_requested": steps,
-            "method": method, "passive": self.passive,
+            "method": method, "passive": self.passive, "robust_gain": self.controller.robust_gain,
         }
         return result
 
