@@ -131,6 +131,16 @@ def reproduce(out: str | Path = "results", steps: int = 120, push_steps: int = 5
         "peak_torque_Nm": [float(v) for v in np.abs(pushed.tau).max(axis=0)],
         "mean_torso_angle_deg": pushed.summary()["mean_torso_angle_deg"] if pushed.t.size else None,
     }
+    say("push walk again with robust_gain='coupled' (k sized for how the couple really reaches ds/dt)")
+    coupled = Walker(robust_gain="coupled").walk(push_steps, push_gains, push, progress=_progress(say, started))
+    ok, n_rec = recovery(coupled, push, limit_deg)
+    summary["push_coupled_gain"] = {
+        "status": coupled.status, "message": coupled.message, "recovered": ok, "steps_to_recover": n_rec,
+        "torso_angle_range_deg": coupled.summary().get("torso_angle_range_deg"),
+        "peak_torque_Nm": [float(v) for v in np.abs(coupled.tau).max(axis=0)],
+        "min_grf_vertical_N": float(coupled.grf[:, 1].min()) if coupled.t.size else None,
+    }
+    say(f"  {coupled.status}: {coupled.message}")
     if bisect:
         say("largest recovered push (bisection, foot pinned):")
         summary["largest_recovered_push_Nm"], walks = largest_recovered_push(pinned, push_gains, limit_deg, push,
@@ -235,6 +245,13 @@ def _readme(s: dict) -> str:
          "found: with tau from eq 26 and the model's ddq0 of eq 25, a torso disturbance d also leaks into the "
          "actuated rows and reaches ds/dt as (alpha0 - Daa^-1 Da0) d / (D00 - Da0^T Daa^-1 Da0), up to ~36x what "
          "eq 34's k = eta + alpha0 F0 / D00 budgets for, so the reaching condition is not guaranteed."),
+        ("Push walk with robust_gain='coupled'", "-",
+         f"{s.get('push_coupled_gain', {}).get('status')}, recovered: "
+         f"{s.get('push_coupled_gain', {}).get('recovered')}",
+         "k = eta + abs(alpha0 - Daa^-1 Da0) F0 / (D00 - Da0^T Daa^-1 Da0) meets the reaching condition for any "
+         "torso couple up to F0 (tested); the price is peak torques of "
+         + ", ".join(_fmt(v, 0) for v in s.get("push_coupled_gain", {}).get("peak_torque_Nm", []))
+         + " N m, far beyond any real actuator."),
         ("Largest recovered push (N m)", "not stated", _fmt(s.get("largest_recovered_push_Nm"), 0),
          "Bisection, same duration and timing, F0 = 1500 N m, foot pinned."),
         ("Min Hurwitz margin along the reference (1/s), Fig 2", "positive h's",
