@@ -12,6 +12,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
+from .errors import ParameterError  # noqa: E402
 from .model import Biped  # noqa: E402
 from .simulate import WalkResult  # noqa: E402
 
@@ -50,7 +51,7 @@ def stick_figure(result: WalkResult, biped: Biped, steps, every: float = 0.05, t
     sel = np.isin(result.step, steps)
     idx = np.flatnonzero(sel)
     if idx.size == 0:
-        raise ValueError(f"`steps`={steps} not in this walk (1..{int(result.step.max(initial=0))})")
+        raise ParameterError(f"`steps`={steps} not in this walk (1..{int(result.step.max(initial=0))})")
     times = result.t[idx]
     picks = [idx[0]]
     for i in idx[1:]:

@@ -462,7 +462,7 @@ class _Run:
         if self.check_samples(k, np.array([0.0]), x[None, :], self.series["grf"][-1]):
             return None
         bps = self.breakpoints(k, t_max)
-        prev_t, prev_x = 0.0, x
+        prev_x = x
         scuff = None
         for t_a, t_b in zip(bps[:-1], bps[1:]):
             h = t_b - t_a
@@ -473,8 +473,7 @@ class _Run:
                 return None
             ts = t_a + h * np.linspace(0, 1, opt.samples_per_chunk + 1)[1:]
             height, ahead, _ = (np.array(v).ravel() for v in w.guard.map(len(ts))(X.T))
-            ph = float(w.guard(prev_x)[0])
-            pa = float(w.guard(prev_x)[1])
+            ph, pa, _ = (float(v) for v in w.guard(prev_x))
             hs = np.concatenate([[ph], height])
             ah = np.concatenate([[pa], ahead])
             # earliest event among the samples of this chunk
@@ -499,8 +498,7 @@ class _Run:
                 t_lo = t_a if i_td == 0 else ts[i_td - 1]
                 x_lo = prev_x if i_td == 0 else X[i_td - 1]
                 return self.touchdown(k, t_lo, x_lo, ts[i_td], hs[i_td], hs[i_td + 1])
-            prev_t, prev_x = t_b, X[-1]
-        del prev_t
+            prev_x = X[-1]
         self.fail("no_touchdown", f"step {k}: the swing foot did not reach the ground ahead of the stance foot "
                   f"within {t_max:.3f} s (max_step_time_factor = {opt.max_step_time_factor} x T)")
         return None
