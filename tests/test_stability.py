@@ -168,3 +168,30 @@ def test_charpoly_expr_symbolic():
     b = ca.Function("b", [A], [st.charpoly_expr(A)])
     M = np.array([[1.0, 2, 0], [0, 3, 1], [4, 0, 5]])
     np.testing.assert_allclose(np.array(b(M)).ravel(), np.poly(M), atol=1e-12)
+
+
+def test_closed_form_A_and_polynomial_equal_the_law_route(S, rng):
+    ts = S.sample_times(40)
+    data, coef = S.data(ts), S.coefficients(ts)
+    for trial in range(20):
+        g = SurfaceGains.paper().as_vector()
+        if trial:
+            g[:12] = np.r_[rng.uniform(1, 60, 4), rng.uniform(-300, 300, 4), rng.uniform(-40, 40, 4)]
+        A_law = S.matrices(data, g)
+        A_cf = np.array(S.A_compact.map(40)(coef, g)).reshape(6, 40, 6).transpose(1, 0, 2)
+        assert np.allclose(A_cf, A_law, rtol=1e-10, atol=1e-10 * np.abs(A_law).max()), f"A differs, gains {g[:12]}"
+        for k in (0, 17, 39):
+            sig = rng.uniform(-5, 5)
+            ref = np.poly(A_law[k] + sig * np.eye(6))
+            got = np.array(S.charpoly_compact(coef[:, k], g, sig)).ravel()
+            assert np.allclose(got, ref, rtol=1e-9, atol=1e-9 * np.abs(ref).max()), f"poly at sample {k}"
+
+
+def test_certified_margin_equals_all_eigenvalues(S, rng):
+    fast, full = S.margin_fn(200), S.margin_fn(200, method="eig")
+    for trial in range(200):
+        g = SurfaceGains.paper().as_vector()
+        if trial:
+            g[:12] = np.r_[rng.uniform(1, 60, 4), rng.uniform(-300, 300, 4), rng.uniform(-40, 40, 4)]
+        assert fast(g) == pytest.approx(full(g), abs=1e-9), f"certified margin differs for gains {g[:12]}"
+    assert full(SurfaceGains.paper()) == pytest.approx(st.hurwitz_margin(samples=200), abs=1e-9)

@@ -40,6 +40,7 @@ __all__ = [
     "Stability", "HurwitzResult", "N_STATES", "N_HURWITZ", "HURWITZ_LABELS", "HURWITZ_DEGREES",
     "charpoly_expr", "routh_expr", "hurwitz_verdict", "stability_analysis", "hurwitz_margin",
     "hurwitz_along_reference", "hurwitz_along_walk", "hurwitz_of_walk", "margin_of_matrices",
+    "torso_row_expr", "structured_charpoly_expr", "N_COEF",
 ]
 
 N_STATES = 6
@@ -51,6 +52,8 @@ HURWITZ_DEGREES = (0, 1, 2, 3, 4, 5, 6, 2, 4, 3, 5, 4, 5)
 #: Indices (0-based) of the Routh array's first column among h1..h13: b6, b5, c1, d1, e1, f1 (and b0).
 ROUTH_FIRST_COLUMN = (0, 1, 7, 9, 11, 12, 6)
 STATE_LABELS = ("e1", "e2", "e3", "e4", "e0", "de0")
+#: Gait-only numbers per sample of the closed form of A: D00, Da0 (4), d[D00, Da0]/dq (5x5), r0, dr/dq, dr/ddq.
+N_COEF = 41
 
 
 # ---------------------------------------------------------------------------------------------------------------
@@ -116,6 +119,69 @@ def _reduced_field(model: Biped, x, gains, q_d, dq_d, ddq_d, D_fun=None, f_fun=N
         D, f = D_fun(e), f_fun(e, de)
     law = sliding_mode_law(D, f, e, de, ddq_d, gains, robust=False)
     return ca.vertcat(de_a, de0, law["ddq0"] - ddq_d[4]), law
+
+
+def torso_row_expr(c, gains):
+    """The last row of A (d dde0 / dx at x = 0) in closed form from the ``N_COEF`` gait numbers ``c`` of a sample.
+
+    On s = 0 the law makes the actuated accelerations ddq_a = ddq_a^d + dde_a with dde_a = -lam_a de_a - lam0 de0
+    - alpha0 dde0 (eq 36 differentiated), and the torso row of the dynamics, Da0 . ddq_a + D00 ddq0 + f0 = 0, then
+    gives dde0 = N(x) / den(x) with den = D00 - alpha0 . Da0 = D00 det M and N = -r + Da0 . (lam_a de_a + lam0 de0),
+    r = f0 + D[0, :] ddq_d. Differentiating at x = 0 (where de_a = 0) needs only the numbers
+    c = [D00, Da0 (4), d[D00, Da0]/dq (5x5, column-major), r0, dr/dq (5), dr/ddq (5)] of the sample. This is an
+    independent route to ``A_from_data`` (which differentiates ``sliding_mode_law`` itself); the tests hold them equal.
+    """
+    lam_a, lam0, alpha0 = gains[0:4], gains[4:8], gains[8:12]
+    D00, Da0 = c[0], c[1:5]
+    J = ca.reshape(c[5:30], 5, 5)
+    r0, rq, rdq = c[30], c[31:36], c[36:41]
+    den = D00 - ca.dot(Da0, alpha0)
+    dden = (J[0, :] - ca.mtimes(alpha0.T, J[1:5, :])).T
+    w = rdq[:4] - Da0 * lam_a
+    row = ca.vertcat(-rq[:4] + w * lam_a, -rq[4] + ca.dot(w, lam0), ca.dot(w, alpha0) - rdq[4] + ca.dot(Da0, lam0))
+    return row / den + r0 * ca.vertcat(dden, 0) / den ** 2, den / D00
+
+
+def _structured_A(row, gains):
+    lam_a, lam0, alpha0 = gains[0:4], gains[4:8], gains[8:12]
+    A = ca.SX.zeros(N_STATES, N_STATES)
+    for i in range(4):
+        A[i, i] = -lam_a[i]
+        A[i, 4] = -lam0[i]
+        A[i, 5] = -alpha0[i]
+    A[4, 5] = 1
+    for j in range(N_STATES):
+        A[5, j] = row[j]
+    return A
+
+
+def _pmul(p, q):
+    out = [0] * (len(p) + len(q) - 1)
+    for i, x in enumerate(p):
+        for j, y in enumerate(q):
+            out[i + j] = out[i + j] + x * y
+    return out
+
+
+def structured_charpoly_expr(row, gains, sigma=0):
+    """[b6..b0] (monic) of A + sigma I for A of the reduced system (rows 1-4 of eq 36, row 5 trivial, ``row`` last).
+
+    Eliminating e_i = -(lam0_i + alpha0_i u) e0 / (u + lam_i) from (u I - A) v = 0, u = s - sigma:
+    det = prod_j (u + lam_j) (u^2 - a5 u - a4) + sum_i a_i (lam0_i + alpha0_i u) prod_{j != i} (u + lam_j),
+    a = ``row``. About 100 operations instead of Faddeev-LeVerrier's dense products (tested against numpy.poly).
+    """
+    lam_a, lam0, alpha0 = gains[0:4], gains[4:8], gains[8:12]
+    lin = [[lam_a[j] - sigma, 1] for j in range(4)]
+    p = [sigma ** 2 + row[5] * sigma - row[4], -(row[5] + 2 * sigma), 1]
+    for j in range(4):
+        p = _pmul(p, lin[j])
+    for i in range(4):
+        term = [row[i] * (lam0[i] - alpha0[i] * sigma), row[i] * alpha0[i]]
+        for j in range(4):
+            if j != i:
+                term = _pmul(term, lin[j])
+        p = [p[k] + (term[k] if k < len(term) else 0) for k in range(7)]
+    return ca.vertcat(*p[::-1])
 
 
 class Stability:
@@ -191,7 +257,26 @@ class Stability:
         b_shift = self.charpoly(A_lin + sigma * ca.DM.eye(N_STATES))
         self.hurwitz = ca.Function(
             "hurwitz", [p, g, sigma], [b_shift, self.routh(b_shift)], ["p", "gains", "sigma"], ["b", "h"])
+        # Closed form (``torso_row_expr``): N_COEF gait numbers per sample, A and its shifted polynomial from them.
+        a_s = ca.SX.sym("ddq_d", 5)
+        r = f[4] + ca.dot(D[4, :].T, a_s)
+        den_parts = ca.vertcat(D[4, 4], D[:4, 4])
+        coef = ca.vertcat(den_parts, ca.vec(ca.jacobian(den_parts, qr)), r, ca.gradient(r, qr), ca.gradient(r, dqr))
+        coef_fun = ca.Function("coef", [qr, dqr, a_s], [coef])
+        self.coef_fun = ca.Function("stability_coef", [t], [coef_fun(q_d, dq_d, ddq_d)], ["t"], ["c"])
+        c = ca.SX.sym("c", N_COEF)
+        row, det_c = torso_row_expr(c, g)
+        A_c = _structured_A(row, g)
+        b_c = structured_charpoly_expr(row, g, sigma)
+        self.A_compact = ca.Function("A_compact", [c, g], [A_c], ["c", "gains"], ["A"])
+        self.det_M_compact = ca.Function("det_M_compact", [c, g], [det_c], ["c", "gains"], ["det_M"])
+        self.charpoly_compact = ca.Function("charpoly_compact", [c, g, sigma], [b_c], ["c", "gains", "sigma"], ["b"])
+        # Routh first column (b5, c1, d1, e1, f1, b0) of A + sigma I: all > 0 iff every Re eig A < -sigma.
+        h_c = routh_expr(b_c)
+        first = ca.vertcat(*[h_c[i] for i in (1, 7, 9, 11, 12, 6)])
+        self.routh_column = ca.Function("routh_column", [c, g, sigma], [first], ["c", "gains", "sigma"], ["r"])
         self._maps: dict = {}
+        self._margin_libs: dict = {}
 
     # ---- numeric helpers -------------------------------------------------------------------------------------
     def sample_times(self, samples: int) -> np.ndarray:
@@ -215,16 +300,68 @@ class Stability:
         A = np.array(self._mapped(self.A_from_data, n)(data, _gain_vector(gains)))
         return A.reshape(N_STATES, n, N_STATES).transpose(1, 0, 2)
 
-    def margin_fn(self, samples: int = 200):
-        """A fast ``margin(gains) -> float`` over ``samples`` reference samples (data precomputed once)."""
-        data = self.data(self.sample_times(samples))
-        A_map = self._mapped(self.A_from_data, data.shape[1])
-        n = data.shape[1]
-        data_dm = ca.DM(data)
+    def coefficients(self, ts) -> np.ndarray:
+        """The ``N_COEF`` gait numbers of the closed form at each time, shape (N_COEF, len(ts))."""
+        ts = np.atleast_1d(np.asarray(ts, dtype=float))
+        return np.array(self._mapped(self.coef_fun, ts.size)(ts))
+
+    def margin_functions(self, n: int) -> dict:
+        """Compiled (``codegen.compile_library``, cached) maps over n samples: ``A_compact``, ``routh_column``.
+
+        The generated code holds no number of the model or the gait (those come in as the ``c`` input), so one build
+        serves every gait with n samples. Without a compiler the CasADi maps are used (one warning says so).
+        """
+        if n not in self._margin_libs:
+            from .codegen import compile_library
+
+            fns = [self.A_compact.map(f"A_compact_{n}", "serial", n, [1], []),
+                   self.routh_column.map(f"routh_column_{n}", "serial", n, [1, 2], [])]
+            lib = compile_library(fns, f"stability_margin_{n}")
+            self._margin_libs[n] = {"A": lib[f"A_compact_{n}"], "routh": lib[f"routh_column_{n}"], "library": lib}
+        return self._margin_libs[n]
+
+    def margin_fn(self, samples: int = 200, method: str = "certified", ts=None):
+        """A fast ``margin(gains) -> float``: min over ``samples`` reference samples of sigma = -max Re eig A(t).
+
+        The gait numbers are computed once. ``method="eig"``: numpy eigenvalues of all N matrices.
+        ``method="certified"`` (default, same value): eigenvalues on every ``stride``-th sample give a candidate
+        sigma_c; the Routh first column of A + (sigma_c + delta) I at every sample (compiled) proves that all samples
+        it finds Hurwitz have sigma > sigma_c + delta, so they cannot hold the minimum; the eigenvalues are then taken
+        at the remaining samples (those with sigma <= sigma_c + delta, near the minimum), and the minimum of all
+        eigenvalue margins computed is returned. The value is always an eigenvalue margin of one of the samples, and
+        it is the minimum unless the Routh test misjudges a sample by more than delta = 1e-6 (1 + |sigma_c|) 1/s
+        (tests compare with ``method="eig"`` on random gains).
+        """
+        if method not in ("certified", "eig"):
+            raise ParameterError(f"`method`={method!r} must be 'certified' or 'eig'")
+        ts = self.sample_times(samples) if ts is None else np.asarray(ts, dtype=float).ravel()
+        n = ts.size
+        coef = self.coefficients(ts)
+        funs = self.margin_functions(n)
+        A_fun, routh_fun = funs["A"], funs["routh"]
+        coef_dm = ca.DM(coef)
+        stride = max(1, n // 16)
+        seed = np.unique(np.r_[np.arange(0, n, stride), n - 1])
+
+        def matrices(gv):
+            return np.array(A_fun(coef_dm, gv)).reshape(N_STATES, n, N_STATES).transpose(1, 0, 2)
+
+        if method == "eig":
+            def margin(gains) -> float:
+                return float(margin_of_matrices(matrices(_gain_vector(gains))).min())
+            return margin
 
         def margin(gains) -> float:
-            A = np.array(A_map(data_dm, _gain_vector(gains))).reshape(N_STATES, n, N_STATES).transpose(1, 0, 2)
-            return float(margin_of_matrices(A).min())
+            gv = _gain_vector(gains)
+            A = matrices(gv)
+            sig_c = float(margin_of_matrices(A[seed]).min())
+            delta = 1e-6 * (1.0 + abs(sig_c))
+            with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+                r = np.array(routh_fun(coef_dm, gv, sig_c + delta))
+            rest = np.flatnonzero(~np.all(np.isfinite(r) & (r > 0), axis=0))
+            if rest.size == 0:
+                return sig_c
+            return min(sig_c, float(margin_of_matrices(A[rest]).min()))
 
         return margin
 

@@ -35,7 +35,14 @@ from .control import SurfaceGains, sliding_mode_law
 from .errors import ParameterError
 from .gait import Gait
 from .model import Biped
-from .stability import N_STATES, Stability, charpoly_expr, stability_analysis
+from .stability import (
+    N_COEF,
+    Stability,
+    margin_of_matrices,
+    stability_analysis,
+    structured_charpoly_expr,
+    torso_row_expr,
+)
 
 __all__ = ["tune", "TuneResult", "TuneStart", "TuneProblem", "TuneBounds", "eta_rule", "save_gains", "load_gains",
            "add_cli"]
@@ -81,51 +88,81 @@ def _hurwitz_determinants(b):
 
 
 class TuneProblem:
-    """The NLP, built once for a gait, a model and N samples, and reused for every start and call."""
+    """The NLP with ``slots`` sample slots, built (and compiled, cached) once and reused for every start and call.
 
-    def __init__(self, stability: Stability, samples: int = 200, frequency_scale: float = 10.0,
-                 hessian: str = "exact", max_iter: int = 300, tol: float = 1e-6):
+    The gait enters only as numbers: the parameter holds, per slot, the ``N_COEF`` closed-form coefficients of a
+    sample (``Stability.coefficients``), then the det M side (+-1). A slot's constraints are switched off by an
+    infinite lower bound, so the same compiled NLP serves any N: ``tune`` fills the slots with a subset of the N
+    samples and exchanges samples until the solution satisfies the constraints at all N of them (``_solve_on_grid``).
+    One slot: b5..b0 of the normalised polynomial of A + sigma I (s = omega z) and its Hurwitz determinants
+    Delta_2..Delta_5, then det M; and lam0_i alpha0_i (same sign).
+    """
+
+    def __init__(self, stability: Stability, slots: int = 64, frequency_scale: float = 10.0,
+                 hessian: str = "exact", max_iter: int = 300, tol: float = 1e-6, compiled: bool = True):
         if not (frequency_scale > 0 and math.isfinite(frequency_scale)):
             raise ParameterError(f"`frequency_scale`={frequency_scale} must be a positive number (1/s)")
-        self.stability = S = stability
-        self.samples = samples
-        self.ts = S.sample_times(samples)
-        self.data = S.data(self.ts)
+        self.stability = stability
+        self.slots = M = int(slots)
         self.frequency_scale = omega = float(frequency_scale)
-
         z = ca.SX.sym("z", 12)
         sigma = ca.SX.sym("sigma")
-        p = ca.SX.sym("p", S.N_DATA)
-        rest = ca.DM(_SAMPLE_GAINS.as_vector()[12:])  # eta, phi, F0 do not enter A
-        gains = ca.vertcat(z, rest)
-        # One sample: A from the structured path (reverse-mode last row), then the normalised shifted polynomial.
-        A = S.A_from_data(p, gains)
+        c = ca.SX.sym("c", N_COEF)
+        gains = ca.vertcat(z, ca.DM(_SAMPLE_GAINS.as_vector()[12:]))  # eta, phi, F0 do not enter A
+        row, det_M = torso_row_expr(c, gains)
         scale = ca.DM([omega ** -(6 - k) for k in (6, 5, 4, 3, 2, 1, 0)])
-        b = charpoly_expr(A + sigma * ca.DM.eye(N_STATES)) * scale
-        cons = ca.vertcat(b[1:], _hurwitz_determinants(b)[1:])
-        self.n_hurwitz = int(cons.numel())
-        det_M = S.det_M(p, gains)
-        sample = ca.Function("tune_sample", [p, z, sigma], [cons, det_M])
-        # The per-sample numbers enter as constants, so CasADi folds every gait-only operation once, here.
-        x = ca.SX.sym("x", 13)
-        parts, dets = [], []
-        for k in range(samples):
-            c, d = sample(ca.DM(self.data[:, k]), x[:12], x[12])
-            parts.append(c)
-            dets.append(d)
-        det_sign = ca.SX.sym("det_sign")
-        g = ca.vertcat(*parts, det_sign * ca.vertcat(*dets), x[4:8] * x[8:12])
-        self._n = {"hurwitz": self.n_hurwitz * samples, "det": samples, "sign": 4}
+        b = structured_charpoly_expr(row, gains, sigma) * scale
+        cons = ca.vertcat(b[1:], _hurwitz_determinants(b)[1:], det_M)
+        self.n_per_slot = int(cons.numel())
+        self.n_hurwitz = self.n_per_slot - 1
+        sample = ca.Function("tune_slot", [c, z, sigma], [cons])
+        X = ca.MX.sym("x", 13)
+        P = ca.MX.sym("p", N_COEF * M + 1)
+        Cs = ca.reshape(P[:N_COEF * M], N_COEF, M)
+        G = sample.map(M, "serial")(Cs, X[:12], X[12])
+        G = ca.vertcat(G[:self.n_hurwitz, :], P[-1] * G[self.n_hurwitz, :])
+        g = ca.vertcat(ca.vec(G), X[4:8] * X[8:12])
         opts = {"ipopt.print_level": 0, "print_time": False, "ipopt.sb": "yes", "ipopt.max_iter": int(max_iter),
-                "ipopt.tol": tol, "ipopt.acceptable_tol": 1e-4, "ipopt.hessian_approximation": hessian}
-        self.solver = ca.nlpsol("tune", "ipopt", {"x": x, "p": det_sign, "f": -x[12], "g": g}, opts)
-        self.det_fun = ca.Function("det_M_samples", [x], [ca.vertcat(*dets)])
+                "ipopt.tol": tol, "ipopt.acceptable_tol": 1e-4, "ipopt.hessian_approximation": hessian,
+                "ipopt.mu_strategy": "adaptive"}
+        nlp = {"x": X, "p": P, "f": -X[12], "g": g}
+        solver = ca.nlpsol("tune", "ipopt", nlp, opts)
+        self.compiled, self.message = False, "CasADi interpreter"
+        if compiled:
+            from .codegen import compile_library
 
-    def bounds_g(self, det_M_min: float | None, same_sign: bool):
-        n = self._n
-        lbg = np.r_[np.zeros(n["hurwitz"]), np.full(n["det"], det_M_min if det_M_min is not None else -np.inf),
-                    np.full(n["sign"], 0.0 if same_sign else -np.inf)]
+            names = ["nlp_f", "nlp_g", "nlp_grad_f", "nlp_jac_g", "nlp_grad"] + (
+                ["nlp_hess_l"] if hessian == "exact" else [])
+            lib = compile_library([solver.oracle()] + [solver.get_function(n) for n in names],
+                                  f"tune_nlp_{M}_{'exact' if hessian == 'exact' else 'lbfgs'}_{_tag(omega)}")
+            if not lib.fallback:
+                solver = str(lib.path)
+                self.compiled, self.message = True, lib.summary()
+        # Ipopt with the adaptive barrier update first; the monotone (Fiacco-McCormick) update as the fallback of
+        # a failed round (each finds optima the other misses on this nonsmooth max-min problem).
+        self.solvers = [ca.nlpsol("tune", "ipopt", solver if isinstance(solver, str) else nlp, opts),
+                        ca.nlpsol("tune_monotone", "ipopt", solver if isinstance(solver, str) else nlp,
+                                  {**opts, "ipopt.mu_strategy": "monotone"})]
+        self.solver = self.solvers[0]
+
+    def parameters(self, coef: np.ndarray, det_sign: float) -> np.ndarray:
+        """The NLP parameter for the samples ``coef`` (N_COEF, m <= slots); unused slots repeat the first sample."""
+        m = coef.shape[1]
+        if m > self.slots:
+            raise ParameterError(f"{m} samples do not fit in the NLP's `slots`={self.slots}")
+        full = np.concatenate([coef, np.repeat(coef[:, :1], self.slots - m, axis=1)], axis=1)
+        return np.r_[full.ravel(order="F"), det_sign]
+
+    def bounds_g(self, m: int, det_M_min: float | None, same_sign: bool):
+        """Lower/upper bounds of g with the first ``m`` slots active."""
+        per = np.r_[np.zeros(self.n_hurwitz), det_M_min if det_M_min is not None else -np.inf]
+        lbg = np.r_[np.tile(per, m), np.full(self.n_per_slot * (self.slots - m), -np.inf),
+                    np.full(4, 0.0 if same_sign else -np.inf)]
         return lbg, np.full(lbg.size, np.inf)
+
+
+def _tag(x: float) -> str:
+    return f"{x:g}".replace(".", "p").replace("-", "m")
 
 
 @dataclass
@@ -140,6 +177,7 @@ class TuneStart:
     sigma: float
     margin_dense: float
     gains: SurfaceGains | None
+    rounds: int = 1
 
 
 @dataclass
@@ -250,13 +288,12 @@ def eta_rule(gains: SurfaceGains, gait: Gait | None = None, model: Biped | None 
 _PROBLEMS: dict = {}
 
 
-def _problem(S: Stability, samples, frequency_scale, hessian, max_iter) -> tuple[TuneProblem, float]:
-    key = (id(S), samples, frequency_scale, hessian, max_iter)
+def _problem(S: Stability, slots, frequency_scale, hessian, max_iter, compiled=True) -> tuple[TuneProblem, float]:
+    key = (slots, frequency_scale, hessian, max_iter, compiled)  # the NLP holds no gait number: one per key
     if key in _PROBLEMS:
         return _PROBLEMS[key], 0.0
     t0 = time.perf_counter()
-    prob = TuneProblem(S, samples, frequency_scale, hessian, max_iter)
-    _PROBLEMS.clear()  # keep one problem: they hold N copies of the sample expression
+    prob = TuneProblem(S, slots, frequency_scale, hessian, max_iter, compiled=compiled)
     _PROBLEMS[key] = prob
     return prob, time.perf_counter() - t0
 
@@ -270,16 +307,92 @@ def _random_start(rng: np.random.Generator, lo: np.ndarray, hi: np.ndarray, same
     return np.clip(np.r_[lam_a, sign0 * mag0, signa * maga], lo, hi)
 
 
+class _Grid:
+    """The N gait samples of a tune call: closed-form coefficients, compiled A and det M over all of them."""
+
+    def __init__(self, S: Stability, samples: int):
+        self.S = S
+        self.n = samples
+        self.coef = S.coefficients(S.sample_times(samples))
+        self._coef_dm = ca.DM(self.coef)
+        self._A = S.margin_functions(samples)["A"]
+        self._det = S.det_M_compact.map(samples)
+        self._rest = _SAMPLE_GAINS.as_vector()[12:]
+
+    def sigmas(self, z) -> np.ndarray:
+        gv = np.r_[z[:12], self._rest]
+        A = np.array(self._A(self._coef_dm, gv)).reshape(6, self.n, 6).transpose(1, 0, 2)
+        return margin_of_matrices(A)
+
+    def dets(self, z) -> np.ndarray:
+        return np.array(self._det(self._coef_dm, np.r_[z[:12], self._rest])).ravel()
+
+
+def _solve_on_grid(prob: TuneProblem, grid: _Grid, g0, lo, hi, det_M_min, same_sign, max_rounds: int = 10):
+    """Solve the N-sample NLP by sample exchange; returns (x, status, success, iterations, time, rounds).
+
+    Start with a coarse subset of the N samples (all of them if they fit in the slots); after each Ipopt solve,
+    check every one of the N samples (eigenvalue margin >= sigma, det M bound); add the violated samples (most
+    violated first) and solve again from the solution. The problem with fewer samples is a relaxation, so a solution
+    that satisfies all N samples is a KKT point of the full N-sample problem (the added constraints are inactive).
+    """
+    n, slots = grid.n, prob.slots
+    m0 = n if n <= slots else min(slots, 48)
+    active = np.unique(np.round(np.linspace(0, n - 1, m0)).astype(int))
+    sig = grid.sigmas(g0)
+    dets = grid.dets(g0)
+    det_sign = 1.0 if np.median(dets) >= 0 else -1.0
+    x0 = np.r_[g0, sig[active].min() - 1.0]
+    lbx, ubx = np.r_[lo, -1e4], np.r_[hi, 1e4]
+    iters, elapsed, status, ok, x = 0, 0.0, "not_run", False, x0
+    for rounds in range(1, max_rounds + 1):
+        lbg, ubg = prob.bounds_g(active.size, det_M_min, same_sign)
+        for solver in prob.solvers:
+            t0 = time.perf_counter()
+            sol = solver(x0=x0, p=prob.parameters(grid.coef[:, active], det_sign), lbx=lbx, ubx=ubx,
+                         lbg=lbg, ubg=ubg)
+            elapsed += time.perf_counter() - t0
+            stats = solver.stats()
+            iters += int(stats["iter_count"])
+            status = stats["return_status"]
+            ok = bool(stats["success"]) or status == "Solved_To_Acceptable_Level"
+            x = np.array(sol["x"]).ravel()
+            if ok:
+                break
+        if not ok:
+            return x, status, False, iters, elapsed, rounds
+        sig = grid.sigmas(x)
+        tol = 1e-4 * (1.0 + abs(x[12]))
+        bad = sig < x[12] - tol
+        if det_M_min is not None:
+            bad |= det_sign * grid.dets(x) < det_M_min - 1e-6
+        bad[active] = False  # active samples are Ipopt's own (feasible to its tolerance)
+        if not bad.any():
+            return x, status, True, iters, elapsed, rounds
+        new = np.flatnonzero(bad)
+        new = new[np.argsort(sig[new])][:max(0, min(8, slots - active.size))]
+        if new.size == 0:
+            return x, "Grid_Not_Satisfied", False, iters, elapsed, rounds
+        active = np.union1d(active, new)
+        x0 = np.r_[x[:12], min(x[12], sig[active].min()) - 1e-3 * (1.0 + abs(x[12]))]
+    if ok:
+        status, ok = "Grid_Not_Satisfied", False
+    return x, status, ok, iters, elapsed, max_rounds
+
+
 def tune(gait: Gait | None = None, model: Biped | None = None, samples: int = 200, starts: int = 4, seed: int = 0,
          same_sign: bool = True, det_M_min: float | None = 0.5, bounds: TuneBounds | None = None,
          dense_samples: int = 2000, frequency_scale: float = 10.0, hessian: str = "exact", max_iter: int = 300,
-         eta_options: dict | None = None, verbose: bool = False, progress=None) -> TuneResult:
+         eta_options: dict | None = None, verbose: bool = False, progress=None, slots: int = 64,
+         compiled: bool = True, x0=None) -> TuneResult:
     """Maximise the minimum frozen-time margin over ``samples`` gait samples (Ipopt), multi-start.
 
     Starts: the paper's gains (clipped into ``bounds``), the paper's with lam0 and alpha0 negated, then seeded random
-    points; ``starts`` counts them all. Switchable constraints: ``same_sign`` (lam0_i alpha0_i >= 0),
-    ``det_M_min`` (|det M| >= det_M_min at every sample, on the side of det M's sign at the start; None: off),
-    ``bounds`` (every gain). The best converged start is re-checked by eigenvalues on ``dense_samples`` samples.
+    points; ``starts`` counts them all (``x0``, 12 gains, replaces the first). Switchable constraints: ``same_sign``
+    (lam0_i alpha0_i >= 0), ``det_M_min`` (|det M| >= det_M_min at every sample, on the side of det M's sign at the
+    start; None: off), ``bounds`` (every gain). Each start solves the N-sample problem by sample exchange in an NLP
+    of ``slots`` samples (``_solve_on_grid``; ``compiled``: its functions as cached C). The best converged start is
+    re-checked by eigenvalues on ``dense_samples`` samples.
     """
     if not isinstance(starts, (int, np.integer)) or starts < 1:
         raise ParameterError(f"`starts`={starts!r} must be an integer >= 1")
@@ -287,37 +400,32 @@ def tune(gait: Gait | None = None, model: Biped | None = None, samples: int = 20
         raise ParameterError(f"`hessian`={hessian!r} must be 'exact' or 'limited-memory'")
     if det_M_min is not None and not det_M_min >= 0:
         raise ParameterError(f"`det_M_min`={det_M_min} must be >= 0 or None")
+    if not isinstance(samples, (int, np.integer)) or samples < 2:
+        raise ParameterError(f"`samples`={samples!r} must be an integer >= 2 (sample times over one step)")
     say = progress or ((lambda msg: print(msg, file=sys.stderr, flush=True)) if verbose else (lambda msg: None))
     gait = gait or Gait()
     S = stability_analysis(gait, model)
     bounds = bounds or TuneBounds()
     lo, hi = bounds.arrays()
-    say(f"tune: building the NLP for N = {samples} samples ...")
-    prob, build_time = _problem(S, samples, frequency_scale, hessian, max_iter)
-    say(f"tune: NLP ready ({build_time:.2f} s)")
-    margin_N = S.margin_fn(samples)
+    say(f"tune: building the NLP ({slots} sample slots) ...")
+    prob, build_time = _problem(S, slots, frequency_scale, hessian, max_iter, compiled)
+    t0 = time.perf_counter()
+    grid = _Grid(S, samples)
+    build_time += time.perf_counter() - t0
+    say(f"tune: NLP ready ({build_time:.2f} s; {prob.message})")
     margin_dense = S.margin_fn(dense_samples)
     rest = _SAMPLE_GAINS.as_vector()[12:]
     paper = SurfaceGains.paper().as_vector()[:12]
     rng = np.random.default_rng(seed)
     points = [np.clip(paper, lo, hi), np.clip(paper * np.r_[np.ones(4), -np.ones(8)], lo, hi)]
+    if x0 is not None:
+        points[0] = np.clip(np.asarray(x0, dtype=float).ravel()[:12], lo, hi)
     while len(points) < starts:
         points.append(_random_start(rng, lo, hi, same_sign))
     points = points[:starts]
-    lbg, ubg = prob.bounds_g(det_M_min, same_sign)
     records = []
     for i, g0 in enumerate(points):
-        gv = np.r_[g0, rest]
-        sig0 = margin_N(gv) - 1.0
-        dets0 = np.array(prob.det_fun(np.r_[g0, sig0])).ravel()
-        det_sign = 1.0 if np.median(dets0) >= 0 else -1.0
-        t0 = time.perf_counter()
-        sol = prob.solver(x0=np.r_[g0, sig0], p=det_sign, lbx=np.r_[lo, -1e4], ubx=np.r_[hi, 1e4], lbg=lbg, ubg=ubg)
-        el = time.perf_counter() - t0
-        stats = prob.solver.stats()
-        status = stats["return_status"]
-        ok = bool(stats["success"]) or status == "Solved_To_Acceptable_Level"
-        zz = np.array(sol["x"]).ravel()
+        zz, status, ok, iters, el, rounds = _solve_on_grid(prob, grid, g0, lo, hi, det_M_min, same_sign)
         gains = None
         dense = float("nan")
         try:
@@ -325,9 +433,9 @@ def tune(gait: Gait | None = None, model: Biped | None = None, samples: int = 20
             dense = margin_dense(gains.as_vector())
         except ParameterError:
             ok = False
-        records.append(TuneStart(g0, status, ok, int(stats["iter_count"]), el, float(zz[12]), dense, gains))
-        say(f"tune: start {i + 1}/{len(points)}: {status}, {stats['iter_count']} iterations, {el:.2f} s, "
-            f"sigma {zz[12]:+.4g}, dense margin {dense:+.4g} 1/s")
+        records.append(TuneStart(g0, status, ok, iters, el, float(zz[12]), dense, gains, rounds))
+        say(f"tune: start {i + 1}/{len(points)}: {status}, {iters} iterations in {rounds} exchange round(s), "
+            f"{el:.2f} s, sigma {zz[12]:+.4g}, dense margin {dense:+.4g} 1/s")
     paper_margin = margin_dense(SurfaceGains.paper().as_vector())
     good = [r for r in records if r.success and np.isfinite(r.margin_dense)]
     if not good:
@@ -337,7 +445,8 @@ def tune(gait: Gait | None = None, model: Biped | None = None, samples: int = 20
     best = max(good, key=lambda r: r.margin_dense)
     eta, info = eta_rule(best.gains, gait, S.model, **(eta_options or {}))
     gains = dataclasses.replace(best.gains, eta=tuple(eta))
-    dets = np.array(S.det_M.map(dense_samples)(S.data(S.sample_times(dense_samples)), gains.as_vector())).ravel()
+    dets = np.array(S.det_M_compact.map(dense_samples)(S.coefficients(S.sample_times(dense_samples)),
+                                                      gains.as_vector())).ravel()
     msg = (f"best of {len(good)} converged start(s): margin {best.margin_dense:+.4g} 1/s by eigenvalues on "
            f"{dense_samples} samples (Ipopt sigma {best.sigma:+.4g} on {samples})")
     if best.margin_dense < best.sigma - 1e-3 * max(1.0, abs(best.sigma)):
@@ -383,3 +492,45 @@ def _run_cli(args) -> int:
         print(walk.summary())
         return 0 if walk.success else 3
     return 0
+
+
+def bench_tune(quick: bool = False, progress=None, repeats: int | None = None) -> dict:
+    """Timings of the tuner (one start from the paper's gains) at N = 50, 100, 200 and of one margin evaluation.
+
+    Returns a plain dict: ``build_s`` (NLP build or cache load, first call), per N the median solve time over
+    ``repeats`` (default 3, quick 1), status, iterations, exchange rounds and the dense margin; ``margin_eval`` the
+    median time of one ``margin_fn(200)`` evaluation (certified route) and of the all-eigenvalue route.
+    """
+    import statistics
+
+    say = progress or (lambda msg: None)
+    repeats = repeats or (1 if quick else 3)
+    S = stability_analysis()
+    t0 = time.perf_counter()
+    _problem(S, 64, 10.0, "exact", 300)
+    out: dict = {"build_s": time.perf_counter() - t0, "tune": {}}
+    for n in (50, 100, 200):
+        times, res = [], None
+        for _ in range(repeats):
+            res = tune(samples=n, starts=1)
+            times.append(res.starts[0].time)
+        s0 = res.starts[0]
+        out["tune"][str(n)] = {"solve_s": statistics.median(times), "times_s": times, "status": s0.status,
+                               "success": s0.success, "iterations": s0.iterations, "rounds": s0.rounds,
+                               "margin_checked": res.margin}
+        say(f"tune N = {n}: {statistics.median(times):.2f} s, {s0.status}, {s0.iterations} it, "
+            f"margin {res.margin:+.3f}")
+    paper = SurfaceGains.paper().as_vector()
+    for method in ("certified", "eig"):
+        fn = S.margin_fn(200, method=method)
+        fn(paper)
+        per = []
+        for _ in range(max(3, repeats)):
+            t0 = time.perf_counter()
+            for _ in range(200):
+                fn(paper)
+            per.append((time.perf_counter() - t0) / 200)
+        out.setdefault("margin_eval", {})[method] = {"samples": 200, "median_s": statistics.median(per),
+                                                     "margin_paper_gains": fn(paper)}
+        say(f"margin_fn(200) [{method}]: {statistics.median(per) * 1e3:.3f} ms")
+    return out
