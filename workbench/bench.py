@@ -138,24 +138,10 @@ def bench(out: str | Path | None = "results/bench.json", quick: bool = False, re
     res["compile"] = codegen.bench_compile()
 
     # (d) the tuner and one margin evaluation
-    from .stability import stability_analysis
-    from .tune import tune
+    import importlib
 
-    say("(d) margin evaluation of one gain set over 200 samples")
-    margin = stability_analysis().margin_fn(200)
-    margin(paper)
-    med, _, value = _median_time(lambda: [margin(paper) for _ in range(100)], max(repeats, 3))
-    res["margin_eval"] = {"samples": 200, "median_s": med / 100, "margin_paper_gains": value[0]}
-    say(f"    {med / 100 * 1e3:.2f} ms per evaluation (margin of the paper's gains {value[0]:+.3f} 1/s)")
-    res["tune"] = {}
-    for n in (50,) if quick else (50, 100, 200):
-        say(f"(d) tune, N = {n}, 1 start (the paper's gains)")
-        t0 = time.perf_counter()
-        tr = tune(samples=n, starts=1)
-        res["tune"][str(n)] = {"wall_s": time.perf_counter() - t0, "build_s": tr.build_time, "status": tr.status,
-                               "iterations": tr.iterations, "margin_checked": tr.margin}
-        say(f"    {res['tune'][str(n)]['wall_s']:.1f} s (build {tr.build_time:.1f} s), {tr.status}, "
-            f"{tr.iterations} iterations, margin {tr.margin:+.3f}")
+    say("(d) tuner at N = 50, 100, 200 and one margin evaluation over 200 samples")
+    res["tune"] = importlib.import_module("workbench.tune").bench_tune(quick=quick, progress=say, repeats=repeats)
     if out:
         out = Path(out)
         out.parent.mkdir(parents=True, exist_ok=True)
