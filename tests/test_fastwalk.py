@@ -95,7 +95,8 @@ def _compare(fast, ref, what):
 def test_compiled_functions_match_casadi(fw, biped, controller, rng):
     cl = closed_loop_function(biped, controller)
     guard = guard_function(biped)
-    rhs, out, evt, imp = (fw.external(n) for n in ("rhs", "out", "evt", "impact"))
+    ref, refd, rhs, out, evt, imp, jac = (fw.external(n) for n in ("ref", "refd", "rhs", "out", "evt", "impact",
+                                                                     "jac"))
     g = ROBUST.as_vector()
     for _ in range(5):
         t = rng.uniform(0, 0.9)
@@ -103,12 +104,26 @@ def test_compiled_functions_match_casadi(fw, biped, controller, rng):
                   rng.normal(0, 1, 5)]
         c = rng.normal(0, 300)
         xdot, tau, s, grf, _ = (np.ravel(v) for v in cl(t, x, g, c))
-        np.testing.assert_allclose(np.ravel(rhs(t, x, g, c)), xdot, rtol=1e-12, atol=1e-9, err_msg="rhs")
-        for got, want, name in zip(out(t, x, g, c), (tau, s, grf), ("tau", "s", "grf")):
+        r = ref(t)
+        np.testing.assert_array_equal(np.ravel(r), np.ravel(refd(t)[0]))
+        np.testing.assert_allclose(np.ravel(rhs(x, r, g, c)), xdot, rtol=1e-12, atol=1e-9, err_msg="rhs")
+        for got, want, name in zip(out(x, r, g, c), (tau, s, grf), ("tau", "s", "grf")):
             np.testing.assert_allclose(np.ravel(got), want, rtol=1e-12, atol=1e-9, err_msg=name)
-        height, ahead, _ = (float(v) for v in guard(x))
-        ev = np.ravel(evt(t, x, g, c))
-        np.testing.assert_allclose(ev[[0, 1, 3]], [height, ahead, grf[1]], rtol=1e-12, atol=1e-12)
+        height, ahead, descent = (float(v) for v in guard(x))
+        ev = np.ravel(evt(x, r, g, c))
+        np.testing.assert_allclose(ev[[0, 1, 3, 4]], [height, ahead, grf[1], descent], rtol=1e-12, atol=1e-12)
+        # the fused base-point function against finite differences (the oracle) and the separate functions
+        rdot = refd(t)[1]
+        xd, jab, ft, ev2, sigma, dsigma = (np.array(v) for v in jac(x, r, rdot, g, c))
+        np.testing.assert_array_equal(xd.ravel(), np.ravel(rhs(x, r, g, c)))
+        np.testing.assert_array_equal(ev2.ravel(), ev)
+        np.testing.assert_allclose(sigma.ravel(), np.abs(s) - g[16:20], rtol=1e-12, atol=1e-12)
+        e = 1e-6
+        fd_x = np.column_stack([(np.ravel(rhs(x + e * np.eye(10)[i], r, g, c)) - np.ravel(rhs(x - e * np.eye(10)[i], r,
+                                g, c)))[5:] / (2 * e) for i in range(10)])
+        np.testing.assert_allclose(jab, fd_x, rtol=1e-5, atol=1e-3, err_msg="jab vs finite differences")
+        fd_t = (np.ravel(rhs(x, ref(t + e), g, c)) - np.ravel(rhs(x, ref(t - e), g, c)))[5:] / (2 * e)
+        np.testing.assert_allclose(ft.ravel(), fd_t, rtol=1e-5, atol=1e-3, err_msg="ft vs finite differences")
         qp, dqp, impulse = biped.impact(x[:5], x[5:])
         xp, ip = imp(x)
         np.testing.assert_allclose(np.ravel(xp), np.r_[np.ravel(qp), np.ravel(dqp)], rtol=1e-12, atol=1e-12)
@@ -245,6 +260,20 @@ def test_diverged(fw, controller):
 
 
 def test_push_window(fw):
+    """The push acts only while t_step is in [offset, offset + duration) of its own step: a window that would run
+    past the touchdown ends with the step (as in workbench.simulate), and a push starting after the touchdown never
+    acts."""
+    late = fw.walk(NOMINAL, 3, push={"magnitude": 200.0, "duration": 0.05, "step": 2, "offset": 0.44})
+    base0 = fw.walk(NOMINAL, 3)
+    assert late["step_duration"][1] < 0.49, "the test needs the push to outlast step 2"
+    assert np.abs(late["x_pre"][1] - base0["x_pre"][1]).max() > 1e-4, "the late push did not act in step 2"
+    never = fw.walk(NOMINAL, 3, push={"magnitude": 200.0, "duration": 0.05, "step": 2, "offset": 0.6})
+    np.testing.assert_allclose(never["touchdown_time"], base0["touchdown_time"], atol=1e-9,
+                               err_msg="a push starting after its step's touchdown acted")
+    # step 3 is unpushed: the same as a fresh walk from step 3's start state
+    restart = fw.walk(NOMINAL, 1, x0=late["x_post"][1])
+    np.testing.assert_allclose(late["touchdown_time"][2] - late["step_start"][2], restart["step_duration"][0],
+                               atol=1e-9, err_msg="the push leaked into step 3")
     base = fw.walk(NOMINAL, 3, dt_out=1e-3)
     pushed = fw.walk(NOMINAL, 3, push={"magnitude": 20.0, "duration": 0.02, "step": 2, "offset": 0.1}, dt_out=1e-3)
     t0 = base["step_start"][1]
@@ -266,6 +295,54 @@ def test_fast_walk_function_and_errors(biped, controller, cache):
         fast_walk(biped, controller, NOMINAL, 2, push={"magnitude": 1.0, "begin": 0.1})
     with pytest.raises(ValueError, match="`steps`=0"):
         fast_walk(biped, controller, NOMINAL, 0)
+
+
+def test_push_vector_never_fills_in_silently():
+    from workbench.fastwalk import _push_vector
+    from workbench.simulate import PushParams
+
+    np.testing.assert_array_equal(_push_vector(PushParams()), [700.0, 0.02, 4, 0.10])
+    np.testing.assert_array_equal(_push_vector({"torque": 5.0}), [5.0, 0.02, 4, 0.10])
+    np.testing.assert_array_equal(_push_vector(None), [0, 0, 0, 0])
+
+    class NoOffset:
+        magnitude, duration, step = 100.0, 0.02, 4
+
+    class NoMagnitude:
+        duration, step, start = 0.02, 4, 0.1
+
+    with pytest.raises(ValueError, match="has no attribute `offset` or `start`"):
+        _push_vector(NoOffset())
+    with pytest.raises(ValueError, match="has no attribute `magnitude` or `torque`"):
+        _push_vector(NoMagnitude())
+    with pytest.raises(ValueError, match="has no key `magnitude` or `torque`"):
+        _push_vector({"duration": 0.1})
+    with pytest.raises(ValueError, match="gives both `magnitude`=1.0 and `torque`=2.0"):
+        _push_vector({"magnitude": 1.0, "torque": 2.0})
+
+
+def test_scuff_from_the_start_does_not_depend_on_rounding(fw, biped):
+    """A new swing foot exactly on the ground or a rounding below it is armed the same way: nudging the start state
+    so the height is +-1e-12 m gives the same scuffs and touchdowns."""
+    from workbench.closed_loop import guard_function
+
+    base = fw.walk(NOMINAL, 3, samples=False)
+    x0 = base["x_post"][0]
+    guard = guard_function(biped)
+    walks = []
+    for target in (1e-12, -1e-12):
+        x = x0.copy()
+        for _ in range(3):  # move the stance knee so that the swing-foot height is `target`
+            h = float(guard(x)[0])
+            e = 1e-7
+            xe = x.copy()
+            xe[0] += e
+            x[0] -= (h - target) / ((float(guard(xe)[0]) - h) / e)
+        assert abs(float(guard(x)[0]) - target) < 1e-14
+        walks.append(fw.walk(NOMINAL, 2, x0=x, samples=False))
+    a, b = walks
+    assert a["scuff_step"].size == b["scuff_step"].size, (a["scuff_t_step"], b["scuff_t_step"])
+    np.testing.assert_allclose(a["touchdown_time"], b["touchdown_time"], atol=1e-9)
 
 
 # --- long checks -------------------------------------------------------------------------------------------------

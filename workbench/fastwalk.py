@@ -1,38 +1,51 @@
 """The whole hybrid walk (plant, controller, guard, impact, relabelling) stepped in compiled code.
 
-``FastWalk(plant, controller)`` generates C for the closed loop (``closed_loop_function``), its exact Jacobian (CasADi
-AD), the event quantities and the impact map, compiles it once together with the driver ``csrc/fastwalk_driver.c``
+``FastWalk(plant, controller)`` generates C for the closed loop (``closed_loop_function``'s loop, with the reference
+gait as a separate function of the step time), its exact Jacobian (CasADi AD), the event quantities and the impact map
+(``model_functions``), compiles it once together with the driver ``csrc/fastwalk_driver.c``
 into one shared library (cached on disk, keyed by a hash of all sources, the CasADi version, the compiler and its
 flags), and then runs any number of walks with different gains, pushes, start states and step counts: those are
 runtime inputs. ``fast_walk(plant, controller, gains, steps, ...)`` does the same with an in-process cache of the
 built object per (plant, controller) pair.
 
-Method. RODAS4 (Hairer & Wanner, *Solving ODEs II*, sec. IV.7): a 6-stage, order-4 Rosenbrock method with an
-embedded order-3 solution, L-stable and stiffly accurate, with the exact Jacobian d xdot / d x and d xdot / dt from
-CasADi. Being linearly implicit it takes steps set by accuracy, not by the boundary layer's fast rate k/phi (4e3 1/s
-nominal, 3e5 1/s with F0 = 1500), where an explicit method is stability-bound. Local error control: RMS norm of the
-embedded difference with the scale ``atol + rtol max(|x|, |x_new|)``; the method's order-3 dense output gives the
-samples between steps. Integration breakpoints (never stepped over): t = T (the reference's continuation joins
-there and its acceleration jumps; the step after it evaluates the right limit), the push's start and end, and the
+Method. Rodas5P (Steinebach 2023): an 8-stage Rosenbrock method of order 5 with an embedded order-4 solution,
+L-stable and stiffly accurate, with the exact Jacobian d xdot / dx and d xdot / dt from CasADi. Being linearly
+implicit it takes steps set by accuracy, not by the boundary layer's fast rate k/phi (4e3 1/s nominal, about 2e5 1/s
+with F0 = 1500), where an explicit method is stability-bound. Local error control: RMS norm of the embedded
+difference with the scale ``atol + rtol max(|x|, |x_new|)`` (defaults 3e-7: touchdown times within about 1.2e-7 s
+nominal and 2.6e-7 s for the F0 = 1500 push walk of a scipy Radau rtol 1e-10 reference over 120 steps); the method's
+order-4 dense output gives the samples between steps. One generated function gives, at the base point of each
+step, xdot, the Jacobian, the event values and the boundary-layer distances (the end point of an accepted step is
+the next base point, so the event check costs nothing extra); the reference gait is evaluated once per distinct time
+(the stages at c = 1 and the next base point share one) and, on the sample grids, from a per-walk table. Integration
+breakpoints (never stepped over): t = T (the reference's continuation joins there and its acceleration jumps; the
+step after it evaluates the right limit), the push's start and end, the predicted kinks of sat(s/phi) and the
 maximum step time.
 
 Hybrid semantics (the same as ``workbench.simulate``):
 
 - each step integrates from t_step = 0 (the step clock, the reference's time) until touchdown: the swing foot
-  ``height`` crosses zero going down while ``ahead`` > 0. The crossing is located to ``event_tol`` (1e-13 s) by
-  re-integrating the step that crossed with shorter steps from the same base point (an Illinois bracket), so the
-  located state is as accurate as an accepted step. Then ``impact`` (eq 7 and the relabelling) gives the next
+  ``height`` crosses zero going down while ``ahead`` > 0. The crossing is located to ``event_tol`` (1e-13 s): the
+  root on the step's dense output, then chord-Newton steps on re-integrations of the step that crossed from the same
+  base point (usually two or three, inside a bracket, Illinois as the fallback), so the located state is as accurate
+  as an accepted step. Then ``impact`` (eq 7 and the relabelling) gives the next
   step's start state, and the clock restarts.
 - a downward crossing with ``ahead`` <= 0 is a scuff: recorded (step, time, depth = the deepest penetration seen at
-  the accepted points of the dip, >= 0), not an impact.
-- push: a couple ``magnitude`` (N m, + pitches the torso forward) on the torso for ``duration`` s, starting
-  ``offset`` s after the start of step ``step`` (1-based). Its window is fixed in walk time when that step starts
-  (if the step ends first, the push goes on into the next step).
+  the accepted points of the dip, >= 0), not an impact. At t_step = 0 the new swing foot is on the ground: a height
+  >= -1e-9 m counts as on it, and the guard is armed as from just above, so a dip from t_step = 0 is always seen
+  (whatever the sign of the rounding of the impact's height); a foot starting clearly below the ground behind the
+  stance foot (a user's ``x0``) starts a scuff at t_step = 0.
+- push: a couple ``magnitude`` (N m, + pitches the torso forward) on the torso while t_step is in [``offset``,
+  ``offset`` + ``duration``) of step ``step`` (1-based), and only in that step: if the step ends first, the push
+  ends with it (the window of ``workbench.simulate``).
 - stop conditions, located like touchdown (crossings at accepted steps; a condition already violated at a step's
   start stops at once): ``fell`` (hip height below ``hip_min`` or |q0| above ``q0_max``), ``lift_off`` (vertical
   ground force below zero, unless ``pinned``), ``no_touchdown`` (step clock reaches ``max_step_time``),
   ``early_touchdown`` (a touchdown before ``min_step_time``; that step is recorded, with its impact), ``diverged``
   (a NaN, the step size below ``h_min``, or more than ``max_steps`` integration steps in one walking step).
+
+Sampling default: ``dt_out`` = 2 ms (the uniform grid) plus the fine grid ``dt_fine`` = 50 us over the first
+``fine_span`` = 3 ms of every step; each sample costs one evaluation of the outputs (about 0.5 us).
 
 Returned dict (plain numpy arrays; n samples, m recorded steps, k scuffs):
 
@@ -84,9 +97,8 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 
-from .closed_loop import closed_loop_function
 from .codegen import CodegenFallbackWarning, CompiledLibrary, compile_library
-from .control import N_GAIN_PARAMS, Controller, SurfaceGains
+from .control import N_GAIN_PARAMS, Controller, SurfaceGains, sliding_mode_law
 from .errors import ParameterError, WorkbenchError
 from .model import Biped
 
@@ -100,11 +112,11 @@ SAMPLE_KINDS = ("grid", "fine", "touchdown", "stop")
 _DETAILS = ("", "hip", "torso_forward", "torso_backward", "grf", "max_step_time", "min_step_time", "nan",
             "underflow", "max_steps", "samples_truncated", "scuffs_truncated")
 #: Compiler flags (``-march=native`` is added when ``native=True``; the CPU then enters the cache key).
-DEFAULT_FLAGS = ("-O3", "-fPIC", "-shared", "-std=c99", "-Wall")
-_ABI = 2
+DEFAULT_FLAGS = ("-O3", "-fPIC", "-shared", "-std=c99", "-Wall", "-fno-semantic-interposition", "-fno-math-errno")
+_ABI = 3
 _SAMPLE_W, _STEP_W, _SCUFF_W, _INFO_W, _STATS_W, _TRACE_W = 24, 29, 5, 8, 8, 6
 _OPTS = ("rtol", "atol", "h_init", "h_max", "h_min", "dt_out", "fine_span", "dt_fine", "max_step_time",
-         "min_step_time", "hip_min", "q0_max", "pinned", "t_ref", "event_tol", "max_steps", "samples")
+         "min_step_time", "hip_min", "q0_max", "pinned", "t_ref", "event_tol", "max_steps", "samples", "velocity_tol")
 _PREFIX = "fastwalk_"
 
 
@@ -112,48 +124,80 @@ class FastWalkUnavailable(WorkbenchError, RuntimeError):
     """The compiled walk cannot be built here (no C compiler, or compilation failed)."""
 
 
-def model_functions(plant: Biped, controller: Controller) -> dict[str, ca.Function]:
-    """The casadi Functions the driver calls (names carry the ``fastwalk_`` prefix).
+def _closed_loop_of_reference(plant: Biped, controller: Controller, r, x, g, c):
+    """``closed_loop_function``'s loop with the reference r = [q_d, dq_d, ddq_d] (15) as an input instead of the
+    step time: the same building blocks (``sliding_mode_law`` on the controller's model, the plant's forward dynamics,
+    ground reaction and swing foot) composed the same way, so the driver evaluates the reference once per distinct
+    time. ``test_fastwalk`` checks it against ``closed_loop_function``."""
+    q, dq = x[:5], x[5:]
+    model = controller.model
+    law = sliding_mode_law(model.mass_matrix(q), model.coriolis(q, dq) + model.gravity(q), q - r[:5], dq - r[5:10],
+                           r[10:], g)
+    tau, s = law["tau"], law["s"]
+    ddq = plant.forward_dynamics(q, dq, tau, c)
+    grf = plant.ground_reaction(q, dq, ddq)
+    p, v = plant.swing_foot(q, dq)
+    return ca.vertcat(dq, ddq), tau, s, grf, ca.vertcat(p, v)
 
-    - ``rhs(t, x, gains, torso_couple) -> xdot``
-    - ``jac(t, x, gains, torso_couple) -> (xdot, jab, ft)``: jab = d ddq / d[q, dq] (5x10), ft = d ddq / dt; the top
-      half of d xdot / dx is [0 I] (checked here), which the driver's linear solve relies on
-    - ``evt(t, x, gains, torso_couple) -> ev`` = [swing-foot height, ahead, hip height, vertical grf]
-    - ``out(t, x, gains, torso_couple) -> (tau, s, grf)``
-    - ``sig(t, x, gains, xdot) -> (sigma, dsigma)``: sigma = |s| - phi (4) and its rate along ``xdot``; the driver
-      ends a step at the predicted zero of sigma, so no step straddles a kink of sat(s / phi)
+
+def model_functions(plant: Biped, controller: Controller) -> dict[str, ca.Function]:
+    """The casadi Functions the driver calls (names carry the ``fastwalk_`` prefix), built with common-subexpression
+    elimination. The reference gait (eqs 8-22 and their time derivatives: about a third of one evaluation of the
+    loop) is a separate Function of the step time; the loop takes its value ``r`` = [q_d, dq_d, ddq_d] (15), so the
+    driver evaluates it once per distinct time (the Rosenbrock stages at c = 1 and the next step's base point share
+    one) and from a per-walk table on the sample grids (the same times in every step).
+
+    - ``ref(t) -> r`` and ``refd(t) -> (r, rdot)``: rdot = dr/dt = [dq_d, ddq_d, dddq_d]
+    - ``rhs(x, r, gains, torso_couple) -> xdot``
+    - ``jac(x, r, rdot, gains, torso_couple) -> (xdot, jab, ft, ev, sigma, dsigma)``: everything the driver needs at
+      the base point of an integration step, from one evaluation: jab = d ddq / d[q, dq] (5x10), ft = d ddq / dt (the
+      top half of d xdot / dx is [0 I], checked here, which the driver's linear solve relies on); ``ev`` as ``evt``;
+      sigma = |s| - phi (4) and its rate along xdot (4): the driver ends a step at the predicted zero of sigma, so no
+      step straddles a kink of sat(s / phi)
+    - ``evt(x, r, gains, torso_couple) -> ev`` = [swing-foot height, ahead, hip height, vertical grf, swing-foot
+      vertical velocity]
+    - ``out(x, r, gains, torso_couple) -> (tau, s, grf)``
     - ``impact(x) -> (x_plus, impulse)``
     """
-    cl = closed_loop_function(plant, controller)
     t = ca.SX.sym("t")
     x = ca.SX.sym("x", 10)
+    r = ca.SX.sym("r", 15)
+    rd = ca.SX.sym("rdot", 15)
     g = ca.SX.sym("gains", N_GAIN_PARAMS)
     c = ca.SX.sym("torso_couple")
-    xdot, tau, s, grf, foot = cl(t, x, g, c)
+    q_d, dq_d, ddq_d = controller.gait.reference(t)
+    ref = ca.vertcat(q_d, dq_d, ddq_d)
+    refdot = ca.vertcat(dq_d, ddq_d, ca.jacobian(ddq_d, t))
+    xdot, tau, s, grf, foot = _closed_loop_of_reference(plant, controller, r, x, g, c)
     top = ca.jacobian(xdot[:5], x)
     if not (top.is_constant() and np.array_equal(np.array(ca.DM(top)), np.hstack([np.zeros((5, 5)), np.eye(5)]))):
         raise WorkbenchError("closed_loop's xdot[:5] is not dq: the fast walk's linear algebra needs xdot = [dq, ddq]")
     ddq = xdot[5:]
     jab = ca.densify(ca.jacobian(ddq, x))
-    ft = ca.densify(ca.jacobian(ddq, t))
+    ft = ca.densify(ca.jtimes(ddq, r, rd))
     hip, _ = plant.hip(x[:5], x[5:])
-    ev = ca.vertcat(foot[1], foot[0], hip[1], grf[1])
+    ev = ca.vertcat(foot[1], foot[0], hip[1], grf[1], foot[3])
     q_plus, dq_plus, impulse = plant.impact(x[:5], x[5:])
-    # distance of each |s_i| from its boundary layer, and its rate along xd: predicts the kinks of sat(s / phi)
-    xd = ca.SX.sym("xdot", 10)
+    # distance of each |s_i| from its boundary layer, and its rate along xdot: predicts the kinks of sat(s / phi)
     phi = g[16:20]
     sigma = ca.fabs(s) - phi
-    dsigma = ca.sign(s) * (ca.jtimes(s, x, xd) + ca.jacobian(s, t))
-    ins, names = [t, x, g, c], ["t", "x", "gains", "torso_couple"]
+    dsigma = ca.sign(s) * (ca.jtimes(s, x, xdot) + ca.jtimes(s, r, rd))
+    ins, names, opts = [x, r, g, c], ["x", "r", "gains", "torso_couple"], {"cse": True}
+    # dense outputs: the driver reads every output as a dense array (the reference has structural zeros)
+    ref, refdot, xdot, tau, s, grf, ev, sigma, dsigma, impulse = (
+        ca.densify(v) for v in (ref, refdot, xdot, tau, s, grf, ev, sigma, dsigma, impulse))
+    x_plus = ca.densify(ca.vertcat(q_plus, dq_plus))
     return {
-        "rhs": ca.Function(_PREFIX + "rhs", ins, [xdot], names, ["xdot"]),
-        "jac": ca.Function(_PREFIX + "jac", ins, [xdot, jab, ft], names, ["xdot", "jab", "ft"]),
-        "evt": ca.Function(_PREFIX + "evt", ins, [ev], names, ["ev"]),
-        "out": ca.Function(_PREFIX + "out", ins, [tau, s, grf], names, ["tau", "s", "grf"]),
-        "sig": ca.Function(_PREFIX + "sig", [t, x, g, xd], [sigma, dsigma], ["t", "x", "gains", "xdot"],
-                           ["sigma", "dsigma"]),
-        "impact": ca.Function(_PREFIX + "impact", [x], [ca.vertcat(q_plus, dq_plus), impulse], ["x"],
-                              ["x_plus", "impulse"]),
+        "ref": ca.Function(_PREFIX + "ref", [t], [ref], ["t"], ["r"], opts),
+        "refd": ca.Function(_PREFIX + "refd", [t], [ref, refdot], ["t"], ["r", "rdot"], opts),
+        "rhs": ca.Function(_PREFIX + "rhs", ins, [xdot], names, ["xdot"], opts),
+        "jac": ca.Function(_PREFIX + "jac", [x, r, rd, g, c], [xdot, jab, ft, ev, sigma, dsigma],
+                           ["x", "r", "rdot", "gains", "torso_couple"],
+                           ["xdot", "jab", "ft", "ev", "sigma", "dsigma"], opts),
+        "evt": ca.Function(_PREFIX + "evt", ins, [ev], names, ["ev"], opts),
+        "out": ca.Function(_PREFIX + "out", ins, [tau, s, grf], names, ["tau", "s", "grf"], opts),
+        "impact": ca.Function(_PREFIX + "impact", [x], [x_plus, impulse], ["x"],
+                              ["x_plus", "impulse"], opts),
     }
 
 
@@ -189,37 +233,48 @@ def _driver_source() -> str:
 
 _PUSH_ALIASES = {"magnitude": ("magnitude", "torque"), "duration": ("duration",), "step": ("step",),
                  "offset": ("offset", "start")}
+_PUSH_DEFAULTS = {"duration": 0.02, "step": 4, "offset": 0.10}
 
 
 def _push_vector(push) -> np.ndarray:
-    """[magnitude, duration, step, offset] from None, a number (the magnitude), a 4-sequence in that order, a mapping
-    or an object (``workbench.simulate.PushParams``: ``torque`` and ``start`` are accepted for magnitude and offset)."""
-    spec = {"magnitude": 0.0, "duration": 0.02, "step": 4, "offset": 0.10}
+    """[magnitude, duration, step, offset] from None, a number (the magnitude, with the defaults duration 0.02 s,
+    step 4, offset 0.10 s), a 4-sequence in that order, a mapping (``magnitude``/``torque`` required, the others
+    default as above) or an object (``workbench.simulate.PushParams``), which must carry all four fields (``torque``
+    and ``start`` are accepted for magnitude and offset): a missing field raises, nothing is silently zero."""
     if push is None:
         return np.array([0.0, 0.0, 0.0, 0.0])
     known = {a for names in _PUSH_ALIASES.values() for a in names}
     if isinstance(push, (int, float)):
-        spec["magnitude"] = float(push)
+        spec = dict(_PUSH_DEFAULTS, magnitude=push)
     elif isinstance(push, (list, tuple, np.ndarray)):
         if len(push) != 4:
             raise ParameterError(f"`push`={push!r} as a sequence must be [magnitude, duration, step, offset]")
-        spec = dict(zip(spec, push))
-    elif isinstance(push, dict):
-        unknown = set(push) - known
-        if unknown:
-            raise ParameterError(f"`push` has unknown keys {sorted(unknown)}; expected {list(spec)}")
-        for key, names in _PUSH_ALIASES.items():
-            for n in names:
-                if n in push:
-                    spec[key] = push[n]
+        spec = dict(zip(("magnitude", "duration", "step", "offset"), push))
     else:
-        if not any(hasattr(push, a) for a in known):
-            raise ParameterError(f"`push`={push!r} has none of the fields {sorted(known)}")
+        if isinstance(push, dict):
+            unknown = set(push) - known
+            if unknown:
+                raise ParameterError(f"`push` has unknown keys {sorted(unknown)}; expected magnitude (or torque), "
+                                     f"duration, step, offset (or start)")
+            get, has, what = push.get, push.__contains__, "key"
+        else:
+            get, has, what = (lambda n: getattr(push, n)), (lambda n: hasattr(push, n)), "attribute"
+        spec = {}
         for key, names in _PUSH_ALIASES.items():
-            for n in names:
-                if hasattr(push, n):
-                    spec[key] = getattr(push, n)
-    mag, dur, step, off = (float(spec[k]) for k in ("magnitude", "duration", "step", "offset"))
+            found = [n for n in names if has(n)]
+            if len(found) > 1 and get(found[0]) != get(found[1]):
+                raise ParameterError(f"`push` gives both `{found[0]}`={get(found[0])!r} and `{found[1]}`="
+                                     f"{get(found[1])!r}; give one")
+            if found:
+                spec[key] = get(found[0])
+            elif isinstance(push, dict) and key in _PUSH_DEFAULTS:
+                spec[key] = _PUSH_DEFAULTS[key]
+            else:
+                raise ParameterError(f"`push`={push!r} has no {what} {' or '.join(f'`{n}`' for n in names)}")
+    try:
+        mag, dur, step, off = (float(spec[k]) for k in ("magnitude", "duration", "step", "offset"))
+    except (TypeError, ValueError) as exc:
+        raise ParameterError(f"`push`={spec} needs numbers for magnitude, duration, step and offset") from exc
     if not (math.isfinite(mag) and math.isfinite(dur) and dur >= 0 and math.isfinite(off) and off >= 0):
         raise ParameterError(f"`push`={spec} needs a finite magnitude, duration >= 0 and offset >= 0")
     if step != int(step) or step < 1:
@@ -253,28 +308,30 @@ class FastWalk:
             raise FastWalkUnavailable(f"{self.path} has driver ABI {self._lib.fastwalk_abi_version()}, need {_ABI}")
         run = self._lib.fastwalk_run
         run.restype = ctypes.c_int
-        run.argtypes = [ctypes.c_void_p] * 4 + [ctypes.c_int, ctypes.c_void_p, ctypes.c_int, ctypes.c_void_p,
-                                                 ctypes.c_void_p, ctypes.c_int] + [ctypes.c_void_p] * 5 + [ctypes.c_int]
+        run.argtypes = ([ctypes.c_void_p] * 4 + [ctypes.c_int, ctypes.c_void_p, ctypes.c_int, ctypes.c_void_p,
+                                                  ctypes.c_void_p, ctypes.c_int] + [ctypes.c_void_p] * 5
+                        + [ctypes.c_int, ctypes.c_void_p, ctypes.c_int])
         self._run = run
         q_d, dq_d, _ = controller.gait.reference(0.0)
         self.x_reference = np.concatenate([np.array(q_d, dtype=float).ravel(), np.array(dq_d, dtype=float).ravel()])
 
     def external(self, name: str) -> ca.Function:
-        """One of the compiled model Functions (``rhs``, ``jac``, ``evt``, ``out``, ``sig``, ``impact``), loaded with
+        """One of the compiled model Functions (``rhs``, ``jac``, ``evt``, ``out``, ``impact``), loaded with
         ``casadi.external`` from the walk's library."""
         return self.library.functions[_PREFIX + name]
 
-    def walk(self, gains, steps: int = 120, x0=None, push=None, *, rtol: float = 1e-7, atol: float = 1e-7,
-             dt_out: float = 1e-3, fine_span: float = 3e-3, dt_fine: float = 5e-5, max_step_time: float | None = None,
+    def walk(self, gains, steps: int = 120, x0=None, push=None, *, rtol: float = 3e-7, atol: float = 3e-7,
+             dt_out: float = 2e-3, fine_span: float = 3e-3, dt_fine: float = 5e-5, max_step_time: float | None = None,
              min_step_time: float = 0.1, hip_min: float = 0.5, q0_max: float = 1.0, pinned: bool = False,
              h_init: float = 1e-5, h_max: float = 0.05, h_min: float = 1e-13, event_tol: float = 1e-13,
-             max_steps: int = 1_000_000, samples: bool = True, trace: int = 0) -> dict:
+             max_steps: int = 1_000_000, samples: bool = True, velocity_tol: float = 1.0, trace: int = 0) -> dict:
         """Walk ``steps`` steps from ``x0`` (default: the reference at t = 0). See the module docstring for the
         result's keys. ``gains``: ``SurfaceGains`` or the packed 21-vector; ``push``: None, a magnitude (N m, with
         duration 0.02 s, step 4, offset 0.10 s), or a mapping/object with ``magnitude``, ``duration``, ``step``,
         ``offset``; ``samples=False`` skips the sampled outputs (per-step records and status only); ``trace`` > 0
         records up to that many integration attempts in ``result["trace"]`` (rows t, t_step, h, err, accepted,
-        step) for profiling the step-size selection."""
+        step) for profiling the step-size selection; ``velocity_tol`` scales the error scale of the velocity components
+        (1: as the angles; larger values save steps but cost accuracy: 10 gives 2.7e-7 s nominal at rtol 1e-7)."""
         g = gains.as_vector() if isinstance(gains, SurfaceGains) else np.asarray(gains, dtype=float).ravel()
         if g.size != N_GAIN_PARAMS:
             raise ParameterError(f"`gains` has {g.size} entries, expected {N_GAIN_PARAMS} (SurfaceGains.as_vector())")
@@ -295,7 +352,8 @@ class FastWalk:
         opts = {"rtol": rtol, "atol": atol, "h_init": h_init, "h_max": h_max, "h_min": h_min, "dt_out": dt_out,
                 "fine_span": fine_span, "dt_fine": dt_fine, "max_step_time": tmax, "min_step_time": min_step_time,
                 "hip_min": hip_min, "q0_max": q0_max, "pinned": float(bool(pinned)), "t_ref": self.step_time,
-                "event_tol": event_tol, "max_steps": float(max_steps), "samples": float(bool(samples))}
+                "event_tol": event_tol, "max_steps": float(max_steps), "samples": float(bool(samples)),
+                "velocity_tol": velocity_tol}
         opt = np.array([opts[k] for k in _OPTS], dtype=float)
         pv = _push_vector(push)
         n_fine = int(math.floor(fine_span / dt_fine + 1e-9)) if fine_span > 0 else 0
@@ -310,10 +368,12 @@ class FastWalk:
         info = np.zeros(_INFO_W)
         stats = np.zeros(_STATS_W, dtype=np.int_)
         x_end = np.zeros(10)
+        n_table = (int(math.floor(tmax / dt_out + 1e-9)) + 1 + n_fine) if samples else 0
+        table = np.empty((max(n_table, 1), 15))  # the reference on the sample grids (filled by the driver)
         t0 = time.perf_counter()
         code = self._run(_vp(x), _vp(g), _vp(pv), _vp(opt), steps, _vp(sample_buf), cap, _vp(step_buf),
                          _vp(scuff_buf), cap_scuffs, _vp(counts), _vp(info), _vp(stats), _vp(x_end),
-                         _vp(trace_buf) if trace else None, int(trace))
+                         _vp(trace_buf) if trace else None, int(trace), _vp(table), n_table)
         wall = time.perf_counter() - t0
         out = self._result(code, sample_buf, step_buf, scuff_buf, counts, info, stats, x_end, wall, opts, pv)
         if trace:

@@ -1,12 +1,16 @@
 /* The hybrid walk of the five-link biped stepped in compiled code (driver of workbench/fastwalk.py).
  *
  * Compiled together with the CasADi-generated "fastwalk_model.c" (header "fastwalk_model.h"), which provides
- *   fastwalk_rhs(t, x, gains, couple)    -> xdot (10)
- *   fastwalk_jac(t, x, gains, couple)    -> xdot (10), [d ddq/dq, d ddq/ddq] (5x10, column-major), d ddq/dt (5)
- *   fastwalk_evt(t, x, gains, couple)    -> [height, ahead, hip_y, grf_y]
- *   fastwalk_out(t, x, gains, couple)    -> tau (4), s (4), grf (2)
- *   fastwalk_sig(t, x, gains, xdot)      -> |s| - phi (4), its rate along xdot (4)
- *   fastwalk_impact(x)                   -> x_plus (10), impulse (2)
+ *   fastwalk_ref(t)                       -> r = [q_d, dq_d, ddq_d] (15)
+ *   fastwalk_refd(t)                      -> r, rdot = dr/dt (15)
+ *   fastwalk_rhs(x, r, gains, couple)     -> xdot (10)
+ *   fastwalk_jac(x, r, rdot, gains, couple) -> xdot (10), [d ddq/dq, d ddq/ddq] (5x10, column-major), d ddq/dt (5),
+ *                                            ev (5), |s| - phi (4), its rate along xdot (4)
+ *   fastwalk_evt(x, r, gains, couple)     -> ev = [height, ahead, hip_y, grf_y, foot_vy]
+ *   fastwalk_out(x, r, gains, couple)     -> tau (4), s (4), grf (2)
+ *   fastwalk_impact(x)                    -> x_plus (10), impulse (2)
+ * (every output dense). One fastwalk_jac call per accepted step gives everything at its base point; it is made at
+ * the end point of the previous step, whose event values it also gives.
  *
  * Integrator: Rodas5P (Steinebach 2023: 8 stages, order 5 with an embedded order 4, stiffly accurate, L-stable,
  * and unlike RODAS4 free of most of the order reduction on Prothero-Robinson-type problems, which is what the
@@ -14,12 +18,15 @@
  * atol + rtol max(|x|, |x_new|), a predictive (Gustafsson) step-size controller and the method's order-4 dense
  * output. The top half of the
  * Jacobian is [0 I] (xdot = [dq, ddq]), so (I/(gamma h) - J) is solved through a 5x5 Schur complement.
- * Events (touchdown, scuff, fall, lift-off) are located by re-integrating the accepted step with a shorter step
- * (the same Jacobian) inside an Illinois bracket, so the located state is as accurate as an accepted step.
+ * Events (touchdown, scuff, fall, lift-off) are located on the step's dense output, then refined by re-integrating
+ * the accepted step with a shorter step (the same Jacobian; chord-Newton inside a bracket), so the located state is
+ * as accurate as an accepted step. The push acts only within its own step (t_step in [offset, offset + duration)).
  *
- * No allocation: every work array lives on the stack; the function is re-entrant (thread-safe).
+ * No allocation: every work array lives on the stack or is passed in (the reference table of the sample grids);
+ * the function is re-entrant (thread-safe).
  * Layouts of the output arrays are documented in fastwalk.py (FastWalk docstring); keep the two in sync.
  */
+#include <float.h>
 #include <math.h>
 #include <string.h>
 
@@ -27,11 +34,16 @@
 
 #define NX 10
 #define NQ 5
+#define NR 15 /* reference r = [q_d, dq_d, ddq_d] */
+#define NEV 5 /* event values: height, ahead, hip_y, grf_y, foot_vy */
+#define ABI_VERSION 3
+/* a new swing foot with height >= -GROUND_TOL at t_step = 0 is on the ground */
+#define GROUND_TOL 1e-9
 
 /* options (double array) */
 enum {
     O_RTOL, O_ATOL, O_H0, O_HMAX, O_HMIN, O_DT_OUT, O_FINE_SPAN, O_DT_FINE, O_TMAX, O_TMIN, O_HIP_MIN, O_Q0_MAX,
-    O_PINNED, O_T_REF, O_EVT_TOL, O_MAX_INT, O_SAMPLES, N_OPT
+    O_PINNED, O_T_REF, O_EVT_TOL, O_MAX_INT, O_SAMPLES, O_VEL_TOL, N_OPT
 };
 /* status codes */
 enum { S_COMPLETED, S_FELL, S_LIFT_OFF, S_NO_TOUCHDOWN, S_EARLY_TOUCHDOWN, S_DIVERGED, S_BUFFER };
@@ -54,9 +66,9 @@ enum { E_HEIGHT, E_HIP, E_TORSO_FWD, E_TORSO_BACK, E_GRF, N_EVT };
 
 #define MAXI(a, b) ((a) > (b) ? (a) : (b))
 #define W_SZ MAXI(MAXI(MAXI(fastwalk_rhs_SZ_W, fastwalk_jac_SZ_W), MAXI(fastwalk_evt_SZ_W, fastwalk_out_SZ_W)), \
-                  MAXI(MAXI(fastwalk_impact_SZ_W, fastwalk_sig_SZ_W), 1))
+                  MAXI(MAXI(fastwalk_impact_SZ_W, fastwalk_ref_SZ_W), MAXI(fastwalk_refd_SZ_W, 1)))
 #define IW_SZ MAXI(MAXI(MAXI(fastwalk_rhs_SZ_IW, fastwalk_jac_SZ_IW), MAXI(fastwalk_evt_SZ_IW, fastwalk_out_SZ_IW)), \
-                   MAXI(MAXI(fastwalk_impact_SZ_IW, fastwalk_sig_SZ_IW), 1))
+                   MAXI(MAXI(fastwalk_impact_SZ_IW, fastwalk_ref_SZ_IW), MAXI(fastwalk_refd_SZ_IW, 1)))
 #define ARG_SZ MAXI(MAXI(fastwalk_rhs_SZ_ARG, fastwalk_jac_SZ_ARG), MAXI(fastwalk_evt_SZ_ARG, fastwalk_out_SZ_ARG))
 #define RES_SZ MAXI(MAXI(fastwalk_rhs_SZ_RES, fastwalk_jac_SZ_RES), MAXI(fastwalk_evt_SZ_RES, fastwalk_out_SZ_RES))
 
@@ -99,83 +111,124 @@ static const double RH[3][NS] = {
 /* exponent of the step-size controller: the embedded solution has order 4, its error O(h^5) */
 #define ERR_EXP 0.2
 
+
+/* after entering a boundary layer, the next step starts at KINK_H times the transient's time constant
+ * phi / |ds/dt| (the layer's fast rate k/phi) */
+#ifndef KINK_H
+#define KINK_H 0.5
+#endif
+
 typedef struct {
     const double *gains;
     const double *opt;
-    casadi_int iw[IW_SZ];
-    double w[W_SZ];
     long stats[STATS_W];
 } Ctx;
 
-/* Jacobian data at the start of a step */
+/* everything at the start of an integration step, from one call of fastwalk_jac */
 typedef struct {
-    double t, te, couple; /* te: evaluation time of the first stage (right limit after a breakpoint) */
-    double x[NX], f[NX], jab[NQ * 2 * NQ], ft[NQ];
+    double t, te, couple; /* te: evaluation time (the right limit after a jump breakpoint) */
+    double x[NX], r[NR], rd[NR], f[NX], jab[NQ * 2 * NQ], ft[NQ], ev[NEV], sg[4], dsg[4];
 } Base;
 
 typedef struct {
     double xnew[NX], d[3][NX];
     double err;
+    double t_end, r[NR], rd[NR]; /* the reference and its rate at t_end = base t + h (the stages at c = 1) */
 } Trial;
 
-static int call4(Ctx *c, int which, double t, const double *x, double couple, double **res) {
-    const double *arg[ARG_SZ > 4 ? ARG_SZ : 4];
-    double *r[RES_SZ > 4 ? RES_SZ : 4];
+/* the model's functions of (x, r, gains, couple) */
+static int callx(Ctx *c, int which, const double *x, const double *r, double couple, double **res) {
+    const double *arg[ARG_SZ > 5 ? ARG_SZ : 5];
+    double *rr[RES_SZ > 6 ? RES_SZ : 6];
+    casadi_int iw[IW_SZ];
+    double w[W_SZ];
     int i;
-    arg[0] = &t;
-    arg[1] = x;
+    arg[0] = x;
+    arg[1] = r;
     arg[2] = c->gains;
     arg[3] = &couple;
-    for (i = 0; i < 4; ++i) r[i] = res[i];
+    for (i = 0; i < 6; ++i) rr[i] = res[i];
     switch (which) {
-    case 0: c->stats[2]++; return fastwalk_rhs(arg, r, c->iw, c->w, 0);
-    case 1: c->stats[3]++; return fastwalk_jac(arg, r, c->iw, c->w, 0);
-    case 2: c->stats[6]++; return fastwalk_evt(arg, r, c->iw, c->w, 0);
-    default: c->stats[5]++; return fastwalk_out(arg, r, c->iw, c->w, 0);
+    case 0: c->stats[2]++; return fastwalk_rhs(arg, rr, iw, w, 0);
+    case 2: c->stats[6]++; return fastwalk_evt(arg, rr, iw, w, 0);
+    default: c->stats[5]++; return fastwalk_out(arg, rr, iw, w, 0);
     }
 }
 
-static void rhs(Ctx *c, double t, const double *x, double couple, double *f) {
-    double *res[4] = {f, 0, 0, 0};
-    call4(c, 0, t, x, couple, res);
+/* the reference r(t) (and its rate rd(t) if rd) */
+static void reference(double t, double *r, double *rd) {
+    const double *arg[MAXI(fastwalk_refd_SZ_ARG, fastwalk_ref_SZ_ARG) > 1 ? MAXI(fastwalk_refd_SZ_ARG,
+                                                                                 fastwalk_ref_SZ_ARG) : 1];
+    double *res[MAXI(fastwalk_refd_SZ_RES, fastwalk_ref_SZ_RES) > 2 ? MAXI(fastwalk_refd_SZ_RES,
+                                                                           fastwalk_ref_SZ_RES) : 2];
+    casadi_int iw[IW_SZ];
+    double w[W_SZ];
+    arg[0] = &t;
+    res[0] = r;
+    res[1] = rd;
+    if (rd)
+        fastwalk_refd(arg, res, iw, w, 0);
+    else
+        fastwalk_ref(arg, res, iw, w, 0);
 }
 
-static void jacobian(Ctx *c, Base *b) {
-    double *res[4] = {b->f, b->jab, b->ft, 0};
-    call4(c, 1, b->te, b->x, b->couple, res);
+static void rhs(Ctx *c, const double *x, const double *r, double couple, double *f) {
+    double *res[6] = {f, 0, 0, 0, 0, 0};
+    callx(c, 0, x, r, couple, res);
 }
 
-/* ev = [height, ahead, hip_y, grf_y] */
-static void events(Ctx *c, double t, const double *x, double couple, double *ev) {
-    double *res[4] = {ev, 0, 0, 0};
-    call4(c, 2, t, x, couple, res);
+/* xdot, Jacobian, d ddq/dt, event values and the boundary-layer distances at the base point (one call; b->r and
+ * b->rd must hold the reference at b->te) */
+static void base_eval(Ctx *c, Base *b) {
+    const double *arg[ARG_SZ > 5 ? ARG_SZ : 5];
+    double *res[RES_SZ > 6 ? RES_SZ : 6];
+    casadi_int iw[IW_SZ];
+    double w[W_SZ];
+    arg[0] = b->x;
+    arg[1] = b->r;
+    arg[2] = b->rd;
+    arg[3] = c->gains;
+    arg[4] = &b->couple;
+    res[0] = b->f;
+    res[1] = b->jab;
+    res[2] = b->ft;
+    res[3] = b->ev;
+    res[4] = b->sg;
+    res[5] = b->dsg;
+    c->stats[3]++;
+    fastwalk_jac(arg, res, iw, w, 0);
 }
 
-static void outputs(Ctx *c, double t, const double *x, double couple, double *tau, double *s, double *grf) {
-    double *res[4] = {tau, s, grf, 0};
-    call4(c, 3, t, x, couple, res);
+/* ev = [height, ahead, hip_y, grf_y, foot_vy]; r = NULL: the reference at t is evaluated here */
+static void events(Ctx *c, double t, const double *x, const double *r, double couple, double *ev) {
+    double *res[6] = {ev, 0, 0, 0, 0, 0}, rt[NR];
+    if (!r) {
+        reference(t, rt, 0);
+        r = rt;
+    }
+    callx(c, 2, x, r, couple, res);
+}
+
+static void outputs(Ctx *c, double t, const double *x, const double *r, double couple, double *tau, double *s,
+                    double *grf) {
+    double *res[6] = {tau, s, grf, 0, 0, 0}, rt[NR];
+    if (!r) {
+        reference(t, rt, 0);
+        r = rt;
+    }
+    callx(c, 3, x, r, couple, res);
 }
 
 static void impact(Ctx *c, const double *x, double *xp, double *impulse) {
     const double *arg[fastwalk_impact_SZ_ARG > 1 ? fastwalk_impact_SZ_ARG : 1];
     double *res[fastwalk_impact_SZ_RES > 2 ? fastwalk_impact_SZ_RES : 2];
+    casadi_int iw[IW_SZ];
+    double w[W_SZ];
+    (void)c;
     arg[0] = x;
     res[0] = xp;
     res[1] = impulse;
-    fastwalk_impact(arg, res, c->iw, c->w, 0);
-}
-
-/* sigma = |s| - phi and its rate along f at the base point */
-static void sliding(Ctx *c, const Base *b, double *sigma, double *dsigma) {
-    const double *arg[fastwalk_sig_SZ_ARG > 4 ? fastwalk_sig_SZ_ARG : 4];
-    double *res[fastwalk_sig_SZ_RES > 2 ? fastwalk_sig_SZ_RES : 2];
-    arg[0] = &b->te;
-    arg[1] = b->x;
-    arg[2] = c->gains;
-    arg[3] = b->f;
-    res[0] = sigma;
-    res[1] = dsigma;
-    fastwalk_sig(arg, res, c->iw, c->w, 0);
+    fastwalk_impact(arg, res, iw, w, 0);
 }
 
 /* LU with partial pivoting of the 5x5 Schur complement S = a I - B - A / a; row-major s[i*NQ+j]. */
@@ -252,9 +305,9 @@ static void lin_solve(const Lin *L, const double *r, double *k) {
  * stage uses f and the Jacobian at the base point (evaluated at te, the right limit after a breakpoint). */
 static int ros_step(Ctx *c, const Base *b, double h, Trial *out) {
     Lin L;
-    double k[NS][NX], y[NX], f[NX], r[NX];
+    double k[NS][NX], y[NX], f[NX], r[NX], rs[NR];
     const double *x = b->x;
-    const double rtol = c->opt[O_RTOL], atol = c->opt[O_ATOL];
+    const double rtol = c->opt[O_RTOL], atol = c->opt[O_ATOL], vf = c->opt[O_VEL_TOL];
     double err = 0.0;
     int i, j, st;
     if (lin_factor(c, &L, b->jab, 1.0 / (GAM * h))) return -1;
@@ -271,7 +324,16 @@ static int ros_step(Ctx *c, const Base *b, double h, Trial *out) {
             } else {
                 for (i = 0; i < NX; ++i) y[i] += k[st - 1][i];
             }
-            rhs(c, b->t + RCT[st] * h, y, b->couple, f);
+            if (RCT[st] == 1.0) {
+                if (st == 5) { /* the stages at c = 1 share one reference (and the next base point reuses it) */
+                    out->t_end = b->t + h;
+                    reference(out->t_end, out->r, out->rd);
+                }
+                rhs(c, y, out->r, b->couple, f);
+            } else {
+                reference(b->t + RCT[st] * h, rs, 0);
+                rhs(c, y, rs, b->couple, f);
+            }
         }
         for (i = 0; i < NX; ++i) {
             double acc = 0.0;
@@ -283,7 +345,7 @@ static int ros_step(Ctx *c, const Base *b, double h, Trial *out) {
     for (i = 0; i < NX; ++i) {
         double sk, e = k[NS - 1][i];
         out->xnew[i] = y[i] + e;
-        sk = atol + rtol * fmax(fabs(x[i]), fabs(out->xnew[i]));
+        sk = (atol + rtol * fmax(fabs(x[i]), fabs(out->xnew[i]))) * (i < NQ ? 1.0 : vf);
         err += (e / sk) * (e / sk);
         for (j = 0; j < 3; ++j) {
             double acc = 0.0;
@@ -314,27 +376,72 @@ static double evt_g(const Ctx *c, int kind, const double *ev, const double *x) {
     }
 }
 
-/* Locate the crossing of event `kind` in (0, h] by re-integration (Illinois). ga > 0 at 0, gb <= 0 at h.
- * Returns tau, and the state and event values there. */
-static double locate(Ctx *c, const Base *b, int kind, double h, double ga, double gb, const double *xb,
-                     const double *evb, double *xs, double *evs) {
-    double lo = 0.0, hi = h, glo = ga, ghi = gb;
+/* g of event `kind` on the dense output of the step (b, tr, h) at tau in [0, h] */
+static double g_dense(Ctx *c, const Base *b, const Trial *tr, double h, int kind, double tau) {
+    double x[NX], ev[NEV];
+    dense(b, tr, tau / h, x);
+    events(c, b->t + tau, x, 0, b->couple, ev);
+    return evt_g(c, kind, ev, x);
+}
+
+/* Locate the crossing of event `kind` in (0, h] of the accepted step (b, tr): g = ga > 0 at 0, gb <= 0 at h.
+ * 1. the root of g along the step's dense output (Illinois; evaluations of the kinematics only);
+ * 2. re-integration from the base point to that time, then chord-Newton steps with the dense output's slope on
+ *    re-integrated values (each an accepted-quality Rosenbrock step), inside a bracket kept from both sides, until
+ *    the step is below event_tol and the point is on the g <= 0 side (Illinois on re-integrations as a fallback).
+ * Returns tau, with the state and the event values there (g <= 0). */
+static double locate(Ctx *c, const Base *b, const Trial *tr, int kind, double h, double ga, double gb,
+                     double *xs, double *evs) {
+    double lo = 0.0, hi = h, glo = ga, ghi = gb, tau, slope, d;
     int side = 0, it;
-    Trial tr;
-    double ev[4];
+    Trial t2;
+    double ev[NEV];
     const double tol = c->opt[O_EVT_TOL];
-    memcpy(xs, xb, NX * sizeof(double));
-    memcpy(evs, evb, 4 * sizeof(double));
-    for (it = 0; it < 100 && hi - lo > tol; ++it) {
-        double tau = (glo * hi - ghi * lo) / (glo - ghi), g;
-        if (!(tau > lo && tau < hi)) tau = 0.5 * (lo + hi);
+    memcpy(xs, tr->xnew, NX * sizeof(double));
+    /* 1. on the dense output */
+    {
+        double dlo = 0.0, dhi = h, gdl = ga, gdh = gb;
+        int dside = 0;
+        for (it = 0; it < 60 && dhi - dlo > 1e-3 * tol; ++it) {
+            double tt = (gdl * dhi - gdh * dlo) / (gdl - gdh), g;
+            if (!(tt > dlo && tt < dhi)) tt = 0.5 * (dlo + dhi);
+            g = g_dense(c, b, tr, h, kind, tt);
+            if (!isfinite(g)) break;
+            if (g > 0) {
+                dlo = tt;
+                gdl = g;
+                if (dside == -1) gdh *= 0.5;
+                dside = -1;
+            } else {
+                dhi = tt;
+                gdh = g;
+                if (dside == 1) gdl *= 0.5;
+                dside = 1;
+                if (g == 0.0) break;
+            }
+        }
+        tau = dhi;
+        d = fmax(1e-6 * h, 4.0 * tol);
+        {
+            double ta = fmax(0.0, tau - d), tb = fmin(h, tau + d);
+            slope = (g_dense(c, b, tr, h, kind, tb) - g_dense(c, b, tr, h, kind, ta)) / (tb - ta);
+        }
+    }
+    /* 2. on re-integrations */
+    for (it = 0; it < 40; ++it) {
+        double g, step;
+        if (!(tau > lo && tau < hi)) {
+            if (tau >= hi && ghi <= 0 && hi - lo <= tol) break;
+            tau = (glo * hi - ghi * lo) / (glo - ghi);
+            if (!(tau > lo && tau < hi)) tau = 0.5 * (lo + hi);
+        }
         /* keep the bracket shrinking from both sides */
         if (tau - lo < 0.25 * tol) tau = lo + 0.5 * tol;
         if (hi - tau < 0.25 * tol) tau = hi - 0.5 * tol;
         c->stats[7]++;
-        if (ros_step(c, b, tau, &tr)) break;
-        events(c, b->t + tau, tr.xnew, b->couple, ev);
-        g = evt_g(c, kind, ev, tr.xnew);
+        if (ros_step(c, b, tau, &t2)) break;
+        events(c, b->t + tau, t2.xnew, t2.r, b->couple, ev);
+        g = evt_g(c, kind, ev, t2.xnew);
         if (!isfinite(g)) break;
         if (g > 0) {
             lo = tau;
@@ -344,12 +451,20 @@ static double locate(Ctx *c, const Base *b, int kind, double h, double ga, doubl
         } else {
             hi = tau;
             ghi = g;
-            memcpy(xs, tr.xnew, NX * sizeof(double));
-            memcpy(evs, ev, 4 * sizeof(double));
+            memcpy(xs, t2.xnew, NX * sizeof(double));
+            memcpy(evs, ev, NEV * sizeof(double));
             if (side == 1) glo *= 0.5;
             side = 1;
-            if (g == 0.0) break;
         }
+        if (hi - lo <= tol || g == 0.0) break;
+        step = (slope < 0 && isfinite(slope)) ? -g / slope : NAN;
+        if (!isfinite(step)) {
+            tau = NAN; /* Illinois next */
+            continue;
+        }
+        if (g <= 0 && fabs(step) <= tol) break; /* converged, on the g <= 0 side */
+        if (g > 0) step = fmax(step, 0.5 * tol); /* finish on the g <= 0 side */
+        tau += step;
     }
     return hi;
 }
@@ -360,7 +475,7 @@ typedef struct {
 } Samples;
 
 static void put_sample(Ctx *c, Samples *S, double t0, double ts, int step, int kind, const double *x,
-                       double couple) {
+                       const double *r, double couple) {
     double *row;
     if (S->n >= S->cap) {
         S->dropped++;
@@ -372,23 +487,28 @@ static void put_sample(Ctx *c, Samples *S, double t0, double ts, int step, int k
     row[2] = step;
     row[3] = kind;
     memcpy(row + 4, x, NX * sizeof(double));
-    outputs(c, ts, x, couple, row + 14, row + 18, row + 22);
+    outputs(c, ts, x, r, couple, row + 14, row + 18, row + 22);
     S->n++;
 }
 
-/* Sample schedule of one step: the uniform grid i*dt_out and the fine grid j*dt_fine in (0, fine_span]. */
+/* Sample schedule of one step: the uniform grid i*dt_out and the fine grid j*dt_fine in (0, fine_span]. The
+ * reference at those times (the same in every step) is tabulated once per walk: rows 0..ng-1 the grid, then the
+ * fine grid j = 1..nf. */
 typedef struct {
-    long iu, jf, nf;
+    long iu, jf, nf, ng;
     double dt, dtf;
+    const double *tab;
 } Sched;
 
-static double sched_next(const Sched *q, int *kind) {
+static double sched_next(const Sched *q, int *kind, const double **r) {
     double tu = q->iu * q->dt, tf = q->jf <= q->nf ? q->jf * q->dtf : INFINITY;
     if (tf < tu - 1e-12) {
         *kind = K_FINE;
+        *r = q->tab && q->ng + q->jf - 1 >= 0 ? q->tab + (q->ng + q->jf - 1) * NR : 0;
         return tf;
     }
     *kind = K_GRID;
+    *r = q->tab && q->iu < q->ng ? q->tab + q->iu * NR : 0;
     return tu;
 }
 
@@ -407,16 +527,17 @@ static void emit_between(Ctx *c, Samples *S, Sched *q, const Base *b, const Tria
                          int strict, double t0, int step) {
     int kind;
     double ts, x[NX];
+    const double *r;
     if (!c->opt[O_SAMPLES]) return;
     for (;;) {
-        ts = sched_next(q, &kind);
+        ts = sched_next(q, &kind, &r);
         if (ts < b->t - 1e-15) { /* already past (can happen only through rounding) */
             sched_pop(q);
             continue;
         }
         if (strict ? !(ts < t_hi) : !(ts <= t_hi)) break;
         dense(b, tr, (ts - b->t) / h, x);
-        put_sample(c, S, t0, ts, step, kind, x, b->couple);
+        put_sample(c, S, t0, ts, step, kind, x, r, b->couple);
         sched_pop(q);
     }
 }
@@ -427,23 +548,31 @@ typedef struct {
     long index;
 } Dip;
 
-int fastwalk_abi_version(void) { return 2; }
+int fastwalk_abi_version(void) { return ABI_VERSION; }
+
+static int stop_detail(int kind) {
+    return kind == E_HIP ? D_HIP : kind == E_TORSO_FWD ? D_TORSO_FWD : kind == E_TORSO_BACK ? D_TORSO_BACK : D_GRF;
+}
+
+static double stop_value(int kind, const double *ev, const double *x) {
+    return kind == E_HIP ? ev[2] : kind == E_GRF ? ev[3] : x[4];
+}
 
 /* Run a walk. See FastWalk (fastwalk.py) for every argument's layout. Returns the status code. */
 int fastwalk_run(const double *x0, const double *gains, const double *push, const double *opt, int n_steps,
                  double *samples, int cap_samples, double *steps_out, double *scuffs, int cap_scuffs, int *counts,
-                 double *info, long *stats, double *x_end, double *trace, int cap_trace) {
+                 double *info, long *stats, double *x_end, double *trace, int cap_trace, double *ref_table,
+                 int cap_table) {
     Ctx c;
     Samples S;
-    Base b;
+    Base bases[2], *b = &bases[0], *bn = &bases[1];
     Trial tr;
     Sched q;
     Dip dip;
-    double x[NX], ev[4], t0 = 0.0;
+    double x[NX], ev[NEV], t0 = 0.0;
     const double T = opt[O_T_REF], tmax = opt[O_TMAX], hmax = opt[O_HMAX], hmin = opt[O_HMIN];
     const double p_mag = push[0], p_dur = push[1], p_off = push[3];
     const int p_step = (int)push[2];
-    double p_on_w = INFINITY, p_off_w = INFINITY; /* push window in walk time */
     int status = S_COMPLETED, detail = D_NONE, step, n_scuffs = 0, scuffs_dropped = 0, i, n_trace = 0;
     double value = 0.0, t_stop = 0.0, ts_stop = 0.0, h;
     int stop_step = 0;
@@ -457,24 +586,28 @@ int fastwalk_run(const double *x0, const double *gains, const double *push, cons
     S.dropped = 0;
     memcpy(x, x0, sizeof x);
     h = opt[O_H0];
+    q.dt = opt[O_DT_OUT];
+    q.dtf = opt[O_DT_FINE];
+    q.nf = (opt[O_DT_FINE] > 0 && opt[O_FINE_SPAN] > 0) ? (long)floor(opt[O_FINE_SPAN] / opt[O_DT_FINE] + 1e-9) : 0;
+    q.ng = (long)floor(tmax / q.dt + 1e-9) + 1;
+    q.tab = 0;
+    if (opt[O_SAMPLES] && ref_table && q.ng + q.nf <= cap_table) {
+        for (i = 0; i < q.ng; ++i) reference(i * q.dt, ref_table + (long)i * NR, 0);
+        for (i = 1; i <= q.nf; ++i) reference(i * q.dtf, ref_table + (q.ng + i - 1) * NR, 0);
+        q.tab = ref_table;
+    }
 
     for (step = 1; step <= n_steps; ++step) {
-        double ts = 0.0, g_prev[N_EVT], p_on_s, p_off_s;
+        /* the push acts within its own step only: t_step in [p_on_s, p_off_s) of step p_step (a touchdown first
+         * ends it), the same window as workbench.simulate */
+        const int pushed = step == p_step && p_mag != 0.0 && p_dur > 0.0;
+        const double p_on_s = pushed ? p_off : INFINITY, p_off_s = pushed ? p_off + p_dur : INFINITY;
+        double ts = 0.0, g_prev[N_EVT];
         long n_acc = 0, n_rej = 0, n_int = 0;
-        int at_bp = 0, done = 0, first = 1;
+        int at_bp = 0, done = 0, first = 1, have_base = 0;
         double h_acc = 0.0, err_acc = 1.0;
-        if (step == p_step && p_mag != 0.0 && p_dur > 0.0) {
-            p_on_w = t0 + p_off;
-            p_off_w = p_on_w + p_dur;
-        }
-        p_on_s = p_on_w - t0;
-        p_off_s = p_off_w - t0;
         q.iu = 0;
         q.jf = 1;
-        q.dt = opt[O_DT_OUT];
-        q.dtf = opt[O_DT_FINE];
-        q.nf = (opt[O_DT_FINE] > 0 && opt[O_FINE_SPAN] > 0) ? (long)floor(opt[O_FINE_SPAN] / opt[O_DT_FINE] + 1e-9)
-                                                            : 0;
         dip.active = 0;
         {
             double couple = (ts >= p_on_s && ts < p_off_s) ? p_mag : 0.0;
@@ -489,12 +622,19 @@ int fastwalk_run(const double *x0, const double *gains, const double *push, cons
                 stop_step = step;
                 break;
             }
-            events(&c, ts, x, couple, ev);
+            b->t = b->te = 0.0;
+            b->couple = couple;
+            memcpy(b->x, x, sizeof x);
+            reference(0.0, b->r, b->rd);
+            base_eval(&c, b);
+            have_base = 1;
+            memcpy(ev, b->ev, sizeof ev);
             for (i = 0; i < N_EVT; ++i) g_prev[i] = evt_g(&c, i, ev, x);
             if (c.opt[O_SAMPLES]) {
                 int kind;
-                sched_next(&q, &kind);
-                put_sample(&c, &S, t0, 0.0, step, K_GRID, x, couple);
+                const double *r0;
+                sched_next(&q, &kind, &r0);
+                put_sample(&c, &S, t0, 0.0, step, K_GRID, x, b->r, couple);
                 sched_pop(&q);
             }
             /* a stop condition already violated at the start of the step */
@@ -502,8 +642,8 @@ int fastwalk_run(const double *x0, const double *gains, const double *push, cons
                 if (i == E_GRF && opt[O_PINNED]) continue;
                 if (!(g_prev[i] > 0)) {
                     status = i == E_GRF ? S_LIFT_OFF : S_FELL;
-                    detail = i == E_HIP ? D_HIP : i == E_TORSO_FWD ? D_TORSO_FWD : i == E_TORSO_BACK ? D_TORSO_BACK : D_GRF;
-                    value = i == E_HIP ? ev[2] : i == E_GRF ? ev[3] : x[4];
+                    detail = stop_detail(i);
+                    value = stop_value(i, ev, x);
                     break;
                 }
             }
@@ -513,42 +653,69 @@ int fastwalk_run(const double *x0, const double *gains, const double *push, cons
                 stop_step = step;
                 break;
             }
-            if (g_prev[E_HEIGHT] < 0) {
-                dip.active = 0; /* starts below the ground: not a crossing */
+            /* The new swing foot starts on the ground (up to rounding: height >= -GROUND_TOL counts as on it), so
+             * the guard is armed as from just above: a dip below the ground from t_step = 0 is a crossing (a scuff
+             * behind the stance foot), whatever the sign of the rounding. A foot that starts clearly below the
+             * ground behind the stance foot (a user's x0) starts a scuff at t_step = 0; ahead of it the guard
+             * arms once the foot is above the ground. */
+            if (g_prev[E_HEIGHT] >= -GROUND_TOL) {
+                if (!(g_prev[E_HEIGHT] > 0)) g_prev[E_HEIGHT] = DBL_MIN;
+            } else if (!(ev[1] > 0)) {
+                if (n_scuffs < cap_scuffs) {
+                    double *row = scuffs + (long)n_scuffs * SCUFF_W;
+                    row[0] = step;
+                    row[1] = t0;
+                    row[2] = 0.0;
+                    row[3] = -ev[0];
+                    row[4] = ev[1];
+                    dip.active = 1;
+                    dip.min_height = ev[0];
+                    dip.index = n_scuffs;
+                    n_scuffs++;
+                } else {
+                    scuffs_dropped++;
+                }
             }
         }
 
         while (!done) {
-            double tb = tmax, hh = 0.0, couple, gnew[N_EVT], tau_best = INFINITY, evs[4], xs[NX];
-            int hit, kind_best = -1, rejected = 0;
+            double tb = tmax, hh = 0.0, couple, gnew[N_EVT], tau_best = INFINITY, evs[NEV], xs[NX];
+            int hit, kind_best = -1, rejected = 0, jump = 0;
             double h_kink = INFINITY;
             if (T > ts && T < tb) tb = T;
             if (p_on_s > ts && p_on_s < tb) tb = p_on_s;
             if (p_off_s > ts && p_off_s < tb) tb = p_off_s;
+            /* the right-hand side jumps at T (the reference's continuation) and at the push's ends */
+            jump = tb == T || tb == p_on_s || tb == p_off_s;
             couple = (ts >= p_on_s && ts < p_off_s) ? p_mag : 0.0;
-            b.t = ts;
-            b.te = at_bp ? nextafter(ts, INFINITY) : ts;
-            b.couple = couple;
-            memcpy(b.x, x, sizeof x);
-            jacobian(&c, &b);
+            if (!have_base) {
+                b->t = ts;
+                b->te = at_bp ? nextafter(ts, INFINITY) : ts;
+                b->couple = couple;
+                memcpy(b->x, x, sizeof x);
+                reference(b->te, b->r, b->rd);
+                base_eval(&c, b);
+            }
+            have_base = 0;
             {
                 /* end the step just past the predicted kink of sat(s_i / phi_i) (linear extrapolation of
                  * |s_i| - phi_i; exact in the reaching phase with an exact model), so no step straddles it */
-                double sg[4], dsg[4];
-                sliding(&c, &b, sg, dsg);
+                const double *sg = b->sg, *dsg = b->dsg;
                 for (i = 0; i < 4; ++i) {
-                    double tau;
+                    double tau, hk;
                     if (sg[i] == 0.0 || dsg[i] == 0.0 || (sg[i] > 0) == (dsg[i] > 0)) continue;
                     tau = -sg[i] / dsg[i];
                     if (tau < 1e-10 || !(tau < h)) continue;
                     tau += fmax(1e-12, 1e-7 * tau);
+                    /* entering the layer starts a transient exp(-(k/phi) t) in s: the step after the kink
+                     * starts at a fraction of the transient's time constant phi / |ds/dt| */
+                    hk = sg[i] > 0 ? KINK_H * gains[16 + i] / fabs(dsg[i]) : INFINITY;
                     if (ts + tau < tb) {
                         tb = ts + tau;
-                        /* entering the layer starts a transient exp(-(k/phi) t) in s: the step after the kink
-                         * starts at the transient's time constant phi / |ds/dt| */
-                        h_kink = sg[i] > 0 ? 0.5 * gains[16 + i] / fabs(dsg[i]) : INFINITY;
+                        jump = 0;
+                        h_kink = hk;
                     } else if (ts + tau == tb) {
-                        h_kink = fmin(h_kink, sg[i] > 0 ? 0.5 * gains[16 + i] / fabs(dsg[i]) : INFINITY);
+                        h_kink = fmin(h_kink, hk);
                     }
                 }
             }
@@ -567,7 +734,7 @@ int fastwalk_run(const double *x0, const double *gains, const double *push, cons
                     hit = 1;
                 }
                 {
-                    int ok = ros_step(&c, &b, hh, &tr) == 0;
+                    int ok = ros_step(&c, b, hh, &tr) == 0;
                     if (!ok) tr.err = INFINITY;
                     if (trace && n_trace < cap_trace) {
                         double *row = trace + (long)n_trace * TRACE_W;
@@ -622,17 +789,39 @@ int fastwalk_run(const double *x0, const double *gains, const double *push, cons
                 break;
             }
             {
-                double tnew = hit ? tb : ts + hh;
-                events(&c, tnew, tr.xnew, couple, ev);
-                for (i = 0; i < N_EVT; ++i) gnew[i] = evt_g(&c, i, ev, tr.xnew);
+                const double tnew = hit ? tb : ts + hh;
+                int finite = 1;
                 for (i = 0; i < NX; ++i)
-                    if (!isfinite(tr.xnew[i])) gnew[0] = NAN;
+                    if (!isfinite(tr.xnew[i])) finite = 0;
+                if (hit && jump) {
+                    /* left limit at a jump breakpoint; the next base is evaluated at its right limit */
+                    events(&c, tnew, tr.xnew, tnew == tr.t_end ? tr.r : 0, couple, ev);
+                } else if (finite) {
+                    /* the end point is the next step's base point: one evaluation gives both */
+                    bn->t = bn->te = tnew;
+                    bn->couple = couple;
+                    memcpy(bn->x, tr.xnew, sizeof bn->x);
+                    if (tnew == tr.t_end) {
+                        memcpy(bn->r, tr.r, sizeof bn->r);
+                        memcpy(bn->rd, tr.rd, sizeof bn->rd);
+                    } else {
+                        reference(tnew, bn->r, bn->rd);
+                    }
+                    base_eval(&c, bn);
+                    have_base = 1;
+                    memcpy(ev, bn->ev, sizeof ev);
+                } else {
+                    for (i = 0; i < NEV; ++i) ev[i] = NAN;
+                }
+                for (i = 0; i < N_EVT; ++i) gnew[i] = evt_g(&c, i, ev, tr.xnew);
+                if (!finite) gnew[0] = NAN;
                 /* crossings in this step: the earliest one is handled */
                 for (i = 0; i < N_EVT; ++i) {
-                    double tau, evi[4], xi[NX];
+                    double tau, evi[NEV], xi[NX];
                     if (i == E_GRF && opt[O_PINNED]) continue;
                     if (!(g_prev[i] > 0 && gnew[i] <= 0)) continue;
-                    tau = locate(&c, &b, i, hh, g_prev[i], gnew[i], tr.xnew, ev, xi, evi);
+                    memcpy(evi, ev, sizeof evi);
+                    tau = locate(&c, b, &tr, i, hh, g_prev[i], gnew[i], xi, evi);
                     if (tau < tau_best) {
                         tau_best = tau;
                         kind_best = i;
@@ -660,10 +849,11 @@ int fastwalk_run(const double *x0, const double *gains, const double *push, cons
                     kind_best = -1;
                     tau_best = INFINITY;
                     for (i = E_HIP; i < N_EVT; ++i) {
-                        double tau, evi[4], xi[NX];
+                        double tau, evi[NEV], xi[NX];
                         if (i == E_GRF && opt[O_PINNED]) continue;
                         if (!(g_prev[i] > 0 && gnew[i] <= 0)) continue;
-                        tau = locate(&c, &b, i, hh, g_prev[i], gnew[i], tr.xnew, ev, xi, evi);
+                        memcpy(evi, ev, sizeof evi);
+                        tau = locate(&c, b, &tr, i, hh, g_prev[i], gnew[i], xi, evi);
                         if (tau < tau_best) {
                             tau_best = tau;
                             kind_best = i;
@@ -679,12 +869,17 @@ int fastwalk_run(const double *x0, const double *gains, const double *push, cons
                 }
                 if (kind_best < 0) {
                     /* a plain accepted step */
-                    emit_between(&c, &S, &q, &b, &tr, hh, tnew, 0, t0, step);
+                    emit_between(&c, &S, &q, b, &tr, hh, tnew, 0, t0, step);
                     memcpy(x, tr.xnew, sizeof x);
                     memcpy(g_prev, gnew, sizeof g_prev);
-                    at_bp = hit;
+                    at_bp = hit && jump;
                     ts = tnew;
-                    if (!isfinite(gnew[0])) {
+                    if (have_base) { /* the end point's evaluation is the next base */
+                        Base *tmp = b;
+                        b = bn;
+                        bn = tmp;
+                    }
+                    if (!finite || !isfinite(gnew[0])) {
                         status = S_DIVERGED;
                         detail = D_NAN;
                     } else if (ts >= tmax) {
@@ -696,7 +891,7 @@ int fastwalk_run(const double *x0, const double *gains, const double *push, cons
                         t_stop = t0 + ts;
                         ts_stop = ts;
                         stop_step = step;
-                        if (c.opt[O_SAMPLES]) put_sample(&c, &S, t0, ts, step, K_STOP, x, couple);
+                        if (c.opt[O_SAMPLES]) put_sample(&c, &S, t0, ts, step, K_STOP, x, 0, couple);
                         done = 1;
                     }
                     continue;
@@ -704,11 +899,11 @@ int fastwalk_run(const double *x0, const double *gains, const double *push, cons
                 /* an event at ts + tau_best */
                 {
                     double t_ev = ts + tau_best;
-                    emit_between(&c, &S, &q, &b, &tr, hh, t_ev, 1, t0, step);
+                    emit_between(&c, &S, &q, b, &tr, hh, t_ev, 1, t0, step);
                     memcpy(x, xs, sizeof x);
                     if (kind_best == E_HEIGHT) {
                         double *row = steps_out + (long)(step - 1) * STEP_W;
-                        if (c.opt[O_SAMPLES]) put_sample(&c, &S, t0, t_ev, step, K_TOUCHDOWN, x, couple);
+                        if (c.opt[O_SAMPLES]) put_sample(&c, &S, t0, t_ev, step, K_TOUCHDOWN, x, 0, couple);
                         row[0] = step;
                         row[1] = t0;
                         row[2] = t0 + t_ev;
@@ -731,13 +926,12 @@ int fastwalk_run(const double *x0, const double *gains, const double *push, cons
                         counts[1] = step;
                     } else {
                         status = kind_best == E_GRF ? S_LIFT_OFF : S_FELL;
-                        detail = kind_best == E_HIP ? D_HIP : kind_best == E_TORSO_FWD ? D_TORSO_FWD
-                               : kind_best == E_TORSO_BACK ? D_TORSO_BACK : D_GRF;
-                        value = kind_best == E_HIP ? evs[2] : kind_best == E_GRF ? evs[3] : x[4];
+                        detail = stop_detail(kind_best);
+                        value = stop_value(kind_best, evs, x);
                         t_stop = t0 + t_ev;
                         ts_stop = t_ev;
                         stop_step = step;
-                        if (c.opt[O_SAMPLES]) put_sample(&c, &S, t0, t_ev, step, K_STOP, x, couple);
+                        if (c.opt[O_SAMPLES]) put_sample(&c, &S, t0, t_ev, step, K_STOP, x, 0, couple);
                     }
                     done = 1;
                     /* the first step after an impact starts small */
