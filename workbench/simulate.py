@@ -82,7 +82,7 @@ class PushParams:
 
 
 #: Integration paths and their default tolerances (rtol = atol).
-METHODS = {"compiled": 1e-7, "cvodes": 1e-10}
+METHODS = {"compiled": 3e-7, "cvodes": 1e-10}
 
 
 @dataclass(frozen=True)
@@ -90,7 +90,7 @@ class SimOptions:
     """Integration accuracy, sampling and the failure criteria of a walk."""
 
     method: str = "compiled"  # "compiled" (C, fastwalk) or "cvodes" (CasADi's CVODES from Python)
-    rtol: float | None = None  # None: the method's default (compiled 1e-7, cvodes 1e-10)
+    rtol: float | None = None  # None: the method's default (compiled 3e-7, cvodes 1e-10)
     atol: float | None = None
     chunk: float = 0.05  # s, longest integration interval between checks
     samples_per_chunk: int = 50  # output samples per chunk (1 ms at the default chunk)
