@@ -44,7 +44,7 @@ def reference_walk(plant, controller, gains, steps, push=None, rtol=1e-10, atol=
     guard = guard_function(plant)
     T = controller.gait.step_time
     q, dq, _ = controller.gait.reference(0.0)
-    y = np.r_[np.ravel(q), np.ravel(dq)].astype(float)
+    y = np.r_[np.ravel(np.array(q)), np.ravel(np.array(dq))].astype(float)
     mag, dur, pstep, off = (push["magnitude"], push["duration"], push["step"], push["offset"]) if push else (0,) * 4
 
     def height(tt, yy):
@@ -64,7 +64,8 @@ def reference_walk(plant, controller, gains, steps, push=None, rtol=1e-10, atol=
             if not later:
                 return np.array(touchdowns)
             couple = mag if (pushed and off <= ts < off + dur) else 0.0
-            sol = solve_ivp(lambda tt, yy, c=couple: np.ravel(fun(tt, yy, c)), (ts, later[0]), y, method="Radau",
+            sol = solve_ivp(lambda tt, yy, c=couple: np.ravel(np.array(fun(tt, yy, c))), (ts, later[0]), y,
+                            method="Radau",
                             rtol=rtol, atol=atol, jac=lambda tt, yy, c=couple: np.array(jac(tt, yy, c)),
                             events=down if armed else up)
             if sol.status != 1:
@@ -74,7 +75,7 @@ def reference_walk(plant, controller, gains, steps, push=None, rtol=1e-10, atol=
             if armed and float(guard(ye)[1]) > 0:
                 touchdowns.append(t0 + te)
                 qp, dqp, _ = plant.impact(ye[:5], ye[5:])
-                y = np.r_[np.ravel(qp), np.ravel(dqp)].astype(float)
+                y = np.r_[np.ravel(np.array(qp)), np.ravel(np.array(dqp))].astype(float)
                 t0 += te
                 break
             ts, y, armed = te, ye, not armed  # a scuff (or the foot back above the ground)
@@ -103,31 +104,37 @@ def test_compiled_functions_match_casadi(fw, biped, controller, rng):
         x = np.r_[controller.gait.reference(min(t, 0.45))[0].full().ravel() + rng.normal(0, 0.05, 5),
                   rng.normal(0, 1, 5)]
         c = rng.normal(0, 300)
-        xdot, tau, s, grf, _ = (np.ravel(v) for v in cl(t, x, g, c))
+        xdot, tau, s, grf, _ = (np.ravel(np.array(v)) for v in cl(t, x, g, c))
         r = ref(t)
-        np.testing.assert_array_equal(np.ravel(r), np.ravel(refd(t)[0]))
-        np.testing.assert_allclose(np.ravel(rhs(x, r, g, c)), xdot, rtol=1e-12, atol=1e-9, err_msg="rhs")
+        np.testing.assert_array_equal(np.ravel(np.array(r)), np.ravel(np.array(refd(t)[0])))
+        np.testing.assert_allclose(np.ravel(np.array(rhs(x, r, g, c))), xdot, rtol=1e-12, atol=1e-9,
+                                   err_msg="rhs")
         for got, want, name in zip(out(x, r, g, c), (tau, s, grf), ("tau", "s", "grf")):
-            np.testing.assert_allclose(np.ravel(got), want, rtol=1e-12, atol=1e-9, err_msg=name)
+            np.testing.assert_allclose(np.ravel(np.array(got)), want, rtol=1e-12, atol=1e-9, err_msg=name)
         height, ahead, descent = (float(v) for v in guard(x))
-        ev = np.ravel(evt(x, r, g, c))
+        ev = np.ravel(np.array(evt(x, r, g, c)))
         np.testing.assert_allclose(ev[[0, 1, 3, 4]], [height, ahead, grf[1], descent], rtol=1e-12, atol=1e-12)
         # the fused base-point function against finite differences (the oracle) and the separate functions
         rdot = refd(t)[1]
         xd, jab, ft, ev2, sigma, dsigma = (np.array(v) for v in jac(x, r, rdot, g, c))
-        np.testing.assert_array_equal(xd.ravel(), np.ravel(rhs(x, r, g, c)))
+        np.testing.assert_array_equal(xd.ravel(), np.ravel(np.array(rhs(x, r, g, c))))
         np.testing.assert_array_equal(ev2.ravel(), ev)
         np.testing.assert_allclose(sigma.ravel(), np.abs(s) - g[16:20], rtol=1e-12, atol=1e-12)
         e = 1e-6
-        fd_x = np.column_stack([(np.ravel(rhs(x + e * np.eye(10)[i], r, g, c)) - np.ravel(rhs(x - e * np.eye(10)[i], r,
-                                g, c)))[5:] / (2 * e) for i in range(10)])
+
+        def rhs_np(xx, rr, c=c):
+            return np.array(rhs(xx, rr, g, c)).ravel()
+
+        fd_x = np.column_stack([(rhs_np(x + e * np.eye(10)[i], r) - rhs_np(x - e * np.eye(10)[i], r))[5:] / (2 * e)
+                                for i in range(10)])
         np.testing.assert_allclose(jab, fd_x, rtol=1e-5, atol=1e-3, err_msg="jab vs finite differences")
-        fd_t = (np.ravel(rhs(x, ref(t + e), g, c)) - np.ravel(rhs(x, ref(t - e), g, c)))[5:] / (2 * e)
+        fd_t = (rhs_np(x, ref(t + e)) - rhs_np(x, ref(t - e)))[5:] / (2 * e)
         np.testing.assert_allclose(ft.ravel(), fd_t, rtol=1e-5, atol=1e-3, err_msg="ft vs finite differences")
         qp, dqp, impulse = biped.impact(x[:5], x[5:])
         xp, ip = imp(x)
-        np.testing.assert_allclose(np.ravel(xp), np.r_[np.ravel(qp), np.ravel(dqp)], rtol=1e-12, atol=1e-12)
-        np.testing.assert_allclose(np.ravel(ip), np.ravel(impulse), rtol=1e-12, atol=1e-10)
+        np.testing.assert_allclose(np.ravel(np.array(xp)), np.r_[np.ravel(np.array(qp)), np.ravel(np.array(dqp))],
+                                   rtol=1e-12, atol=1e-12)
+        np.testing.assert_allclose(np.ravel(np.array(ip)), np.ravel(np.array(impulse)), rtol=1e-12, atol=1e-10)
 
 
 def test_library_is_cached_and_reused(fw, biped, controller, cache):
