@@ -523,6 +523,28 @@ static void sched_pop(Sched *q) {
 }
 
 /* Emit the scheduled samples with t_step in (t_lo, t_hi] (or [.., t_hi) if strict) from the dense output. */
+/* The earliest of the event kinds first..N_EVT-1 whose function crosses zero downwards in this step (GRF skipped
+ * when pinned): returns its kind (or -1), with its time in *tau_best and the state and event values there. */
+static int earliest_crossing(Ctx *c, const Base *b, const Trial *tr, int first, double h, const double *g_prev,
+                             const double *gnew, const double *ev, double *tau_best, double *xs, double *evs) {
+    int i, kind = -1;
+    *tau_best = INFINITY;
+    for (i = first; i < N_EVT; ++i) {
+        double tau, evi[NEV], xi[NX];
+        if (i == E_GRF && c->opt[O_PINNED]) continue;
+        if (!(g_prev[i] > 0 && gnew[i] <= 0)) continue;
+        memcpy(evi, ev, sizeof evi);
+        tau = locate(c, b, tr, i, h, g_prev[i], gnew[i], xi, evi);
+        if (tau < *tau_best) {
+            *tau_best = tau;
+            kind = i;
+            memcpy(xs, xi, sizeof xi);
+            memcpy(evs, evi, sizeof evi);
+        }
+    }
+    return kind;
+}
+
 static void emit_between(Ctx *c, Samples *S, Sched *q, const Base *b, const Trial *tr, double h, double t_hi,
                          int strict, double t0, int step) {
     int kind;
@@ -816,19 +838,7 @@ int fastwalk_run(const double *x0, const double *gains, const double *push, cons
                 for (i = 0; i < N_EVT; ++i) gnew[i] = evt_g(&c, i, ev, tr.xnew);
                 if (!finite) gnew[0] = NAN;
                 /* crossings in this step: the earliest one is handled */
-                for (i = 0; i < N_EVT; ++i) {
-                    double tau, evi[NEV], xi[NX];
-                    if (i == E_GRF && opt[O_PINNED]) continue;
-                    if (!(g_prev[i] > 0 && gnew[i] <= 0)) continue;
-                    memcpy(evi, ev, sizeof evi);
-                    tau = locate(&c, b, &tr, i, hh, g_prev[i], gnew[i], xi, evi);
-                    if (tau < tau_best) {
-                        tau_best = tau;
-                        kind_best = i;
-                        memcpy(xs, xi, sizeof xs);
-                        memcpy(evs, evi, sizeof evs);
-                    }
-                }
+                kind_best = earliest_crossing(&c, b, &tr, 0, hh, g_prev, gnew, ev, &tau_best, xs, evs);
                 /* a dip below the ground behind the stance foot is a scuff, not an impact */
                 if (kind_best == E_HEIGHT && !(evs[1] > 0)) {
                     if (n_scuffs < cap_scuffs) {
@@ -846,21 +856,7 @@ int fastwalk_run(const double *x0, const double *gains, const double *push, cons
                         scuffs_dropped++;
                     }
                     /* is there a stop condition later in the same step? */
-                    kind_best = -1;
-                    tau_best = INFINITY;
-                    for (i = E_HIP; i < N_EVT; ++i) {
-                        double tau, evi[NEV], xi[NX];
-                        if (i == E_GRF && opt[O_PINNED]) continue;
-                        if (!(g_prev[i] > 0 && gnew[i] <= 0)) continue;
-                        memcpy(evi, ev, sizeof evi);
-                        tau = locate(&c, b, &tr, i, hh, g_prev[i], gnew[i], xi, evi);
-                        if (tau < tau_best) {
-                            tau_best = tau;
-                            kind_best = i;
-                            memcpy(xs, xi, sizeof xs);
-                            memcpy(evs, evi, sizeof evs);
-                        }
-                    }
+                    kind_best = earliest_crossing(&c, b, &tr, E_HIP, hh, g_prev, gnew, ev, &tau_best, xs, evs);
                 }
                 if (dip.active) {
                     if (gnew[E_HEIGHT] < dip.min_height) dip.min_height = gnew[E_HEIGHT];
