@@ -21,7 +21,7 @@ import numpy as np
 
 from . import __version__
 from .control import SurfaceGains
-from .simulate import Walker
+from .simulate import SimOptions, Walker
 
 __all__ = ["bench", "lsoda_walk"]
 
@@ -91,7 +91,7 @@ def bench(out: str | Path | None = "results/bench.json", quick: bool = False, re
     repeats = repeats or (1 if quick else 3)
     steps = 10 if quick else 120
     res: dict = {"machine": _machine(), "quick": quick, "repeats": repeats, "walk_steps": steps}
-    walker = Walker()
+    walker = Walker(options=SimOptions(method="cvodes"))  # the tight reference and the baseline's functions
     paper, robust = SurfaceGains.paper(), SurfaceGains.paper(F0=1500.0)
 
     # (a) compiled walk, and (e) its cold compile time in a fresh cache
@@ -110,6 +110,7 @@ def bench(out: str | Path | None = "results/bench.json", quick: bool = False, re
         say(f"    CVODES path (rtol 1e-10), {steps} steps, {label}")
         t0 = time.perf_counter()
         ref = walker.walk(steps, gains)
+        assert ref.meta["method"] == "cvodes"
         t_cvodes = time.perf_counter() - t0
         n = min(len(out_fw["touchdown_time"]), len(ref.steps))
         err = float(np.max(np.abs(out_fw["touchdown_time"][:n] - ref.steps.touchdown_time[:n]))) if n else None
