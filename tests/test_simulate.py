@@ -217,3 +217,13 @@ def test_compiled_path_falls_back_without_a_compiler(monkeypatch, cvodes_walk6):
 def test_method_is_validated():
     with pytest.raises(ParameterError, match="`method`='rk4' must be one of"):
         SimOptions(method="rk4")
+
+
+def test_coupled_robust_gain_runs_the_same_on_both_paths():
+    gains = SurfaceGains.paper(F0=1500.0)
+    a = Walker(robust_gain="coupled").walk(3, gains)
+    b = Walker(options=SimOptions(method="cvodes"), robust_gain="coupled").walk(3, gains)
+    assert a.meta["method"] == "compiled" and a.meta["robust_gain"] == "coupled"
+    assert a.success and b.success, (a.message, b.message)
+    np.testing.assert_allclose(a.steps.touchdown_time, b.steps.touchdown_time, atol=1e-6)
+    np.testing.assert_allclose(np.abs(a.tau).max(axis=0), np.abs(b.tau).max(axis=0), rtol=1e-3)

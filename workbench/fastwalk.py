@@ -132,7 +132,7 @@ def _closed_loop_of_reference(plant: Biped, controller: Controller, r, x, g, c):
     q, dq = x[:5], x[5:]
     model = controller.model
     law = sliding_mode_law(model.mass_matrix(q), model.coriolis(q, dq) + model.gravity(q), q - r[:5], dq - r[5:10],
-                           r[10:], g)
+                           r[10:], g, robust_gain=controller.robust_gain)
     tau, s = law["tau"], law["s"]
     ddq = plant.forward_dynamics(q, dq, tau, c)
     grf = plant.ground_reaction(q, dq, ddq)
