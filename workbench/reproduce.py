@@ -222,8 +222,8 @@ def _readme(s: dict) -> str:
         ("Peak vertical GRF (N), Fig 7", f"about {PAPER['peak_grf_vertical_N']:.0f}",
          _fmt(s.get("peak_grf_vertical_N"), 0),
          "F_y jumps at each touchdown (the reaching phase: the velocity jump of the impact throws s off the "
-         "surfaces, Fig 8) and decays over ~0.15 s; between those peaks it stays near the weight (~690 N). The "
-         "paper does not say how it sampled."),
+         "surfaces, Fig 8) and decays over ~0.15 s; the rest of the step it stays below the weight (785 N), down to "
+         "the minimum below. The paper does not say how it sampled."),
         ("Min vertical GRF (N)", "> 0", _fmt(s.get("min_grf_vertical_N"), 0), "Same conclusion: the foot stays down."),
         ("Peak horizontal GRF (N), Fig 7", f"about {PAPER['peak_grf_horizontal_N']:.0f}",
          _fmt(s.get("peak_grf_horizontal_N"), 0), ""),
@@ -257,8 +257,10 @@ def _readme(s: dict) -> str:
         ("Min Hurwitz margin along the reference (1/s), Fig 2", "positive h's",
          _fmt(s.get("hurwitz_margin_reference"), 3),
          "Frozen-time margin sigma = -max Re eig A(t) of the reduced system (spec's pinned reading): one real "
-         "eigenvalue is positive all along the step, and h11 < 0 (Fig 2), yet the walk reaches a limit cycle: the "
-         "frozen-time test is neither necessary here nor, per `workbench tune --verify`, sufficient."),
+         "eigenvalue is positive all along the step (3.29 to 3.45 1/s, close to sqrt(g / r_com) = 3.42 to 3.46 1/s of "
+         "the whole robot as an inverted pendulum on its point foot), and h11 < 0 (Fig 2), yet the walk reaches a "
+         "limit cycle: the frozen-time test is neither necessary here nor, per `workbench tune --verify`, "
+         "sufficient."),
         ("Min Hurwitz margin along the walk (1/s), Fig 2", "positive h's", _fmt(s.get("hurwitz_margin_walk"), 3), ""),
     ]
     lines = [
