@@ -10,7 +10,20 @@ import casadi as ca
 from .control import N_GAIN_PARAMS, Controller
 from .model import Biped
 
-__all__ = ["closed_loop_function", "guard_function"]
+__all__ = ["closed_loop_expressions", "closed_loop_function", "guard_function"]
+
+
+def closed_loop_expressions(plant: Biped, controller: Controller, x, r, gains, couple, passive: bool = False):
+    """(xdot, tau, s, grf, foot) of the loop at state x with the reference r = [q_d, dq_d, ddq_d] (15): the one
+    composition of controller and plant, used by ``closed_loop_function`` and by the compiled walk."""
+    q, dq = x[:5], x[5:]
+    tau, s, *_ = controller.law_of_reference(r, q, dq, gains)
+    if passive:
+        tau = ca.SX.zeros(4)
+    ddq = plant.forward_dynamics(q, dq, tau, couple)
+    grf = plant.ground_reaction(q, dq, ddq)
+    p, v = plant.swing_foot(q, dq)
+    return ca.vertcat(dq, ddq), tau, s, grf, ca.vertcat(p, v)
 
 
 def closed_loop_function(plant: Biped, controller: Controller, passive: bool = False) -> ca.Function:
@@ -24,15 +37,10 @@ def closed_loop_function(plant: Biped, controller: Controller, passive: bool = F
     x = ca.SX.sym("x", 10)
     gains = ca.SX.sym("gains", N_GAIN_PARAMS)
     couple = ca.SX.sym("torso_couple")
-    q, dq = x[:5], x[5:]
-    tau, s, *_ = controller.law(t, q, dq, gains)
-    if passive:
-        tau = ca.SX.zeros(4)
-    ddq = plant.forward_dynamics(q, dq, tau, couple)
-    grf = plant.ground_reaction(q, dq, ddq)
-    p, v = plant.swing_foot(q, dq)
-    return ca.Function("closed_loop", [t, x, gains, couple], [ca.vertcat(dq, ddq), tau, s, grf, ca.vertcat(p, v)],
-                       ["t", "x", "gains", "torso_couple"], ["xdot", "tau", "s", "grf", "foot"])
+    r = ca.vertcat(*controller.gait.reference(t))
+    outs = closed_loop_expressions(plant, controller, x, r, gains, couple, passive)
+    return ca.Function("closed_loop", [t, x, gains, couple], list(outs), ["t", "x", "gains", "torso_couple"],
+                       ["xdot", "tau", "s", "grf", "foot"])
 
 
 def guard_function(plant: Biped) -> ca.Function:

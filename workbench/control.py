@@ -164,6 +164,8 @@ class Controller:
 
     - ``law(t, q, dq, gains) -> (tau, s, u, k, det_M)``: t is the time in the step, ``gains`` the packed vector of
       ``SurfaceGains.as_vector()`` so gains are runtime parameters (tuning, C export).
+    - ``law_of_reference(r, q, dq, gains)``: the same law with the reference r = [q_d, dq_d, ddq_d] (15) as an input
+      (a compiled loop evaluates the reference once per time and reuses it).
     - ``M(q, gains) -> M``: eq 31, checked along the gait by ``check_gains``.
 
     ``robust_gain``: "eq34" (the paper's k) or "coupled" (a k that covers how a torso disturbance actually reaches
@@ -180,13 +182,17 @@ class Controller:
         q = ca.SX.sym("q", 5)
         dq = ca.SX.sym("dq", 5)
         gains = ca.SX.sym("gains", N_GAIN_PARAMS)
-        q_d, dq_d, ddq_d = self.gait.reference(t)
+        r = ca.SX.sym("r", 15)
         D = self.model.mass_matrix(q)
         f = self.model.coriolis(q, dq) + self.model.gravity(q)
-        law = sliding_mode_law(D, f, q - q_d, dq - dq_d, ddq_d, gains, robust_gain=robust_gain)
-        self.law = ca.Function(
-            "sliding_mode_law", [t, q, dq, gains], [law["tau"], law["s"], law["u"], law["k"], law["det_M"]],
-            ["t", "q", "dq", "gains"], ["tau", "s", "u", "k", "det_M"])
+        law = sliding_mode_law(D, f, q - r[:5], dq - r[5:10], r[10:], gains, robust_gain=robust_gain)
+        outs = ["tau", "s", "u", "k", "det_M"]
+        self.law_of_reference = ca.Function(
+            "sliding_mode_law_of_reference", [r, q, dq, gains], [law[k] for k in outs], ["r", "q", "dq", "gains"],
+            outs)
+        reference = ca.vertcat(*self.gait.reference(t))
+        self.law = ca.Function("sliding_mode_law", [t, q, dq, gains],
+                               self.law_of_reference(reference, q, dq, gains), ["t", "q", "dq", "gains"], outs)
         lam_a, lam0, alpha0, *_ = unpack_gains(gains)
         M = ca.SX.eye(4) - ca.mtimes(alpha0, D[:4, 4].T) / D[4, 4]
         self.M = ca.Function("surface_coupling", [q, gains], [M], ["q", "gains"], ["M"])
