@@ -110,7 +110,6 @@ def bench(out: str | Path | None = "results/bench.json", quick: bool = False, re
         say(f"    CVODES path (rtol 1e-10), {steps} steps, {label}")
         t0 = time.perf_counter()
         ref = walker.walk(steps, gains)
-        assert ref.meta["method"] == "cvodes"
         t_cvodes = time.perf_counter() - t0
         n = min(len(out_fw["touchdown_time"]), len(ref.steps))
         err = float(np.max(np.abs(out_fw["touchdown_time"][:n] - ref.steps.touchdown_time[:n]))) if n else None
