@@ -412,3 +412,36 @@ def test_bench_quick_writes_figures(tmp_path):
     assert (tmp_path / "bench.json").exists()
     assert res["walk"]["nominal"]["compiled_status"] == "completed"
     assert res["walk"]["nominal"]["max_touchdown_time_difference_s"] < 1e-6
+
+
+def test_couple_free_variants_and_model_mismatch(fw, biped, controller, rng):
+    """The couple-free functions (used whenever the couple is zero) equal the general ones at c = 0, and a plant that
+    differs from the controller's model keeps the plant's own forward dynamics (no model-equality shortcut)."""
+    import dataclasses
+
+    import workbench as wb
+    from workbench.fastwalk import _closed_loop_of_reference
+
+    g = ROBUST.as_vector()
+    ref, refd = fw.external("ref"), fw.external("refd")
+    for _ in range(3):
+        t = rng.uniform(0, 0.9)
+        x = np.r_[controller.gait.reference(min(t, 0.45))[0].full().ravel() + rng.normal(0, 0.05, 5),
+                  rng.normal(0, 1, 5)]
+        r, rdot = refd(t)
+        for name, args in (("rhs", (x, r, g, 0.0)), ("out", (x, r, g, 0.0)), ("evt", (x, r, g, 0.0)),
+                           ("jac", (x, r, rdot, g, 0.0))):
+            got, want = fw.external(name + "0")(*args), fw.external(name)(*args)
+            got, want = (got, want) if isinstance(got, tuple) else ((got,), (want,))
+            for a, b in zip(got, want):
+                np.testing.assert_allclose(np.array(a), np.array(b), rtol=1e-11, atol=1e-9, err_msg=name)
+    fields = [f.name for f in dataclasses.fields(biped.params)
+              if isinstance(getattr(biped.params, f.name), float)]
+    other = wb.Biped(dataclasses.replace(biped.params, **{fields[0]: 1.1 * getattr(biped.params, fields[0])}))
+    cl = closed_loop_function(other, controller)
+    xs, rs, gs, cs = ca.SX.sym("x", 10), ca.SX.sym("r", 15), ca.SX.sym("g", g.size), ca.SX.sym("c")
+    f = ca.Function("f", [xs, rs, gs, cs], [_closed_loop_of_reference(other, controller, rs, xs, gs, cs)[0]])
+    t = 0.2
+    x = np.r_[controller.gait.reference(t)[0].full().ravel() + 0.01, np.zeros(5)]
+    np.testing.assert_allclose(np.ravel(np.array(f(x, ref(t), g, 5.0))), np.ravel(np.array(cl(t, x, g, 5.0)[0])),
+                               rtol=1e-11, atol=1e-9)

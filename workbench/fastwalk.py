@@ -113,7 +113,7 @@ _DETAILS = ("", "hip", "torso_forward", "torso_backward", "grf", "max_step_time"
             "underflow", "max_steps", "samples_truncated", "scuffs_truncated")
 #: Compiler flags (``-march=native`` is added when ``native=True``; the CPU then enters the cache key).
 DEFAULT_FLAGS = ("-O3", "-fPIC", "-shared", "-std=c99", "-Wall", "-fno-semantic-interposition", "-fno-math-errno")
-_ABI = 3
+_ABI = 4
 _SAMPLE_W, _STEP_W, _SCUFF_W, _INFO_W, _STATS_W, _TRACE_W = 24, 29, 5, 8, 8, 6
 _OPTS = ("rtol", "atol", "h_init", "h_max", "h_min", "dt_out", "fine_span", "dt_fine", "max_step_time",
          "min_step_time", "hip_min", "q0_max", "pinned", "t_ref", "event_tol", "max_steps", "samples", "velocity_tol")
@@ -134,10 +134,28 @@ def _closed_loop_of_reference(plant: Biped, controller: Controller, r, x, g, c):
     law = sliding_mode_law(model.mass_matrix(q), model.coriolis(q, dq) + model.gravity(q), q - r[:5], dq - r[5:10],
                            r[10:], g, robust_gain=controller.robust_gain)
     tau, s = law["tau"], law["s"]
-    ddq = plant.forward_dynamics(q, dq, tau, c)
+    if _same_model(plant, model):
+        # the controller's accelerations a = [u, ddq0] satisfy D a + C + G = [tau, 0] on its own model, so with the
+        # plant equal to that model D^-1 ([tau, c] - C - G) = a + c D^-1 e5: the same ddq without the plant's 5x5
+        # solve (and its derivatives: about half the Jacobian's cost); c = 0 is the couple-free variant
+        a = ca.vertcat(law["u"], law["ddq0"])
+        ddq = a if c is None else a + c * ca.solve(model.mass_matrix(q), ca.DM([0.0, 0.0, 0.0, 0.0, 1.0]))
+    else:
+        ddq = plant.forward_dynamics(q, dq, tau, 0.0 if c is None else c)
     grf = plant.ground_reaction(q, dq, ddq)
     p, v = plant.swing_foot(q, dq)
     return ca.vertcat(dq, ddq), tau, s, grf, ca.vertcat(p, v)
+
+
+def _same_model(plant: Biped, model: Biped) -> bool:
+    """The plant is the controller's model (the same object or equal parameters)."""
+    if plant is model:
+        return True
+    pp, mp = getattr(plant, "params", None), getattr(model, "params", None)
+    try:
+        return pp is not None and type(plant) is type(model) and bool(pp == mp)
+    except Exception:  # noqa: BLE001 - parameters without a usable equality: treat as different
+        return False
 
 
 def model_functions(plant: Biped, controller: Controller) -> dict[str, ca.Function]:
@@ -158,6 +176,10 @@ def model_functions(plant: Biped, controller: Controller) -> dict[str, ca.Functi
       vertical velocity]
     - ``out(x, r, gains, torso_couple) -> (tau, s, grf)``
     - ``impact(x) -> (x_plus, impulse)``
+    - ``rhs0``, ``jac0``, ``evt0``, ``out0``: the same with the couple fixed at zero (its input ignored), which the
+      driver calls whenever the couple is zero. When the plant is the controller's model, ddq is the controller's
+      own accelerations [u, ddq0] (+ c D^-1 e5), not the plant's 5x5 solve of [tau, c] - C - G: the same values,
+      with about half the Jacobian's and the RHS's operations (a mismatched plant keeps its forward dynamics).
     """
     t = ca.SX.sym("t")
     x = ca.SX.sym("x", 10)
@@ -169,36 +191,43 @@ def model_functions(plant: Biped, controller: Controller) -> dict[str, ca.Functi
     ref = ca.vertcat(q_d, dq_d, ddq_d)
     refdot = ca.vertcat(dq_d, ddq_d, ca.jacobian(ddq_d, t))
     xdot, tau, s, grf, foot = _closed_loop_of_reference(plant, controller, r, x, g, c)
+    # couple-free variants (the driver calls them whenever the push's couple is zero: nearly always)
+    xdot0, tau0, s0, grf0, foot0 = _closed_loop_of_reference(plant, controller, r, x, g, None)
     top = ca.jacobian(xdot[:5], x)
     if not (top.is_constant() and np.array_equal(np.array(ca.DM(top)), np.hstack([np.zeros((5, 5)), np.eye(5)]))):
         raise WorkbenchError("closed_loop's xdot[:5] is not dq: the fast walk's linear algebra needs xdot = [dq, ddq]")
-    ddq = xdot[5:]
-    jab = ca.densify(ca.jacobian(ddq, x))
-    ft = ca.densify(ca.jtimes(ddq, r, rd))
     hip, _ = plant.hip(x[:5], x[5:])
-    ev = ca.vertcat(foot[1], foot[0], hip[1], grf[1], foot[3])
-    q_plus, dq_plus, impulse = plant.impact(x[:5], x[5:])
-    # distance of each |s_i| from its boundary layer, and its rate along xdot: predicts the kinks of sat(s / phi)
     phi = g[16:20]
-    sigma = ca.fabs(s) - phi
-    dsigma = ca.sign(s) * (ca.jtimes(s, x, xdot) + ca.jtimes(s, r, rd))
     ins, names, opts = [x, r, g, c], ["x", "r", "gains", "torso_couple"], {"cse": True}
-    # dense outputs: the driver reads every output as a dense array (the reference has structural zeros)
-    ref, refdot, xdot, tau, s, grf, ev, sigma, dsigma, impulse = (
-        ca.densify(v) for v in (ref, refdot, xdot, tau, s, grf, ev, sigma, dsigma, impulse))
+    q_plus, dq_plus, impulse = plant.impact(x[:5], x[5:])
+    ref, refdot, impulse = (ca.densify(v) for v in (ref, refdot, impulse))
     x_plus = ca.densify(ca.vertcat(q_plus, dq_plus))
-    return {
+    fns = {
         "ref": ca.Function(_PREFIX + "ref", [t], [ref], ["t"], ["r"], opts),
         "refd": ca.Function(_PREFIX + "refd", [t], [ref, refdot], ["t"], ["r", "rdot"], opts),
-        "rhs": ca.Function(_PREFIX + "rhs", ins, [xdot], names, ["xdot"], opts),
-        "jac": ca.Function(_PREFIX + "jac", [x, r, rd, g, c], [xdot, jab, ft, ev, sigma, dsigma],
-                           ["x", "r", "rdot", "gains", "torso_couple"],
-                           ["xdot", "jab", "ft", "ev", "sigma", "dsigma"], opts),
-        "evt": ca.Function(_PREFIX + "evt", ins, [ev], names, ["ev"], opts),
-        "out": ca.Function(_PREFIX + "out", ins, [tau, s, grf], names, ["tau", "s", "grf"], opts),
         "impact": ca.Function(_PREFIX + "impact", [x], [x_plus, impulse], ["x"],
                               ["x_plus", "impulse"], opts),
     }
+    for suffix, (xd, tau_, s_, grf_, foot_) in (("", (xdot, tau, s, grf, foot)),
+                                                 ("0", (xdot0, tau0, s0, grf0, foot0))):
+        ddq = xd[5:]
+        jab = ca.densify(ca.jacobian(ddq, x))
+        ft = ca.densify(ca.jtimes(ddq, r, rd))
+        ev = ca.vertcat(foot_[1], foot_[0], hip[1], grf_[1], foot_[3])
+        # distance of each |s_i| from its boundary layer, and its rate along xdot: predicts the kinks of sat(s/phi)
+        sigma = ca.fabs(s_) - phi
+        dsigma = ca.sign(s_) * (ca.jtimes(s_, x, xd) + ca.jtimes(s_, r, rd))
+        # dense outputs: the driver reads every output as a dense array (the reference has structural zeros)
+        xd, tau_, s_, grf_, ev, sigma, dsigma = (ca.densify(v) for v in (xd, tau_, s_, grf_, ev, sigma, dsigma))
+        fns["rhs" + suffix] = ca.Function(_PREFIX + "rhs" + suffix, ins, [xd], names, ["xdot"], opts)
+        fns["jac" + suffix] = ca.Function(_PREFIX + "jac" + suffix, [x, r, rd, g, c],
+                                          [xd, jab, ft, ev, sigma, dsigma],
+                                          ["x", "r", "rdot", "gains", "torso_couple"],
+                                          ["xdot", "jab", "ft", "ev", "sigma", "dsigma"], opts)
+        fns["evt" + suffix] = ca.Function(_PREFIX + "evt" + suffix, ins, [ev], names, ["ev"], opts)
+        fns["out" + suffix] = ca.Function(_PREFIX + "out" + suffix, ins, [tau_, s_, grf_], names,
+                                          ["tau", "s", "grf"], opts)
+    return fns
 
 
 def _cpu_fingerprint() -> str:

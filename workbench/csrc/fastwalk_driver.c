@@ -36,7 +36,7 @@
 #define NQ 5
 #define NR 15 /* reference r = [q_d, dq_d, ddq_d] */
 #define NEV 5 /* event values: height, ahead, hip_y, grf_y, foot_vy */
-#define ABI_VERSION 3
+#define ABI_VERSION 4
 /* a new swing foot with height >= -GROUND_TOL at t_step = 0 is on the ground */
 #define GROUND_TOL 1e-9
 
@@ -65,12 +65,18 @@ enum { E_HEIGHT, E_HIP, E_TORSO_FWD, E_TORSO_BACK, E_GRF, N_EVT };
 #define TRACE_W 6   /* t, t_step, h, err, accepted, step (one row per attempted integration step) */
 
 #define MAXI(a, b) ((a) > (b) ? (a) : (b))
-#define W_SZ MAXI(MAXI(MAXI(fastwalk_rhs_SZ_W, fastwalk_jac_SZ_W), MAXI(fastwalk_evt_SZ_W, fastwalk_out_SZ_W)), \
+#define W_SZ0 MAXI(MAXI(fastwalk_rhs0_SZ_W, fastwalk_jac0_SZ_W), MAXI(fastwalk_evt0_SZ_W, fastwalk_out0_SZ_W))
+#define IW_SZ0 MAXI(MAXI(fastwalk_rhs0_SZ_IW, fastwalk_jac0_SZ_IW), MAXI(fastwalk_evt0_SZ_IW, fastwalk_out0_SZ_IW))
+#define W_SZ1 MAXI(MAXI(MAXI(fastwalk_rhs_SZ_W, fastwalk_jac_SZ_W), MAXI(fastwalk_evt_SZ_W, fastwalk_out_SZ_W)), \
                   MAXI(MAXI(fastwalk_impact_SZ_W, fastwalk_ref_SZ_W), MAXI(fastwalk_refd_SZ_W, 1)))
-#define IW_SZ MAXI(MAXI(MAXI(fastwalk_rhs_SZ_IW, fastwalk_jac_SZ_IW), MAXI(fastwalk_evt_SZ_IW, fastwalk_out_SZ_IW)), \
+#define IW_SZ1 MAXI(MAXI(MAXI(fastwalk_rhs_SZ_IW, fastwalk_jac_SZ_IW), MAXI(fastwalk_evt_SZ_IW, fastwalk_out_SZ_IW)), \
                    MAXI(MAXI(fastwalk_impact_SZ_IW, fastwalk_ref_SZ_IW), MAXI(fastwalk_refd_SZ_IW, 1)))
-#define ARG_SZ MAXI(MAXI(fastwalk_rhs_SZ_ARG, fastwalk_jac_SZ_ARG), MAXI(fastwalk_evt_SZ_ARG, fastwalk_out_SZ_ARG))
-#define RES_SZ MAXI(MAXI(fastwalk_rhs_SZ_RES, fastwalk_jac_SZ_RES), MAXI(fastwalk_evt_SZ_RES, fastwalk_out_SZ_RES))
+#define W_SZ MAXI(W_SZ0, W_SZ1)
+#define IW_SZ MAXI(IW_SZ0, IW_SZ1)
+#define ARG_SZ MAXI(MAXI(MAXI(fastwalk_rhs_SZ_ARG, fastwalk_jac_SZ_ARG), MAXI(fastwalk_evt_SZ_ARG, fastwalk_out_SZ_ARG)), \
+                    MAXI(MAXI(fastwalk_rhs0_SZ_ARG, fastwalk_jac0_SZ_ARG), MAXI(fastwalk_evt0_SZ_ARG, fastwalk_out0_SZ_ARG)))
+#define RES_SZ MAXI(MAXI(MAXI(fastwalk_rhs_SZ_RES, fastwalk_jac_SZ_RES), MAXI(fastwalk_evt_SZ_RES, fastwalk_out_SZ_RES)), \
+                    MAXI(MAXI(fastwalk_rhs0_SZ_RES, fastwalk_jac0_SZ_RES), MAXI(fastwalk_evt0_SZ_RES, fastwalk_out0_SZ_RES)))
 
 /* Rodas5P coefficients (Steinebach 2023, "Construction of Rosenbrock-Wanner method Rodas5P and numerical
  * benchmarks within the Julia Differential Equations package", BIT 63:27), in the W-transformed form of Hairer &
@@ -148,10 +154,11 @@ static int callx(Ctx *c, int which, const double *x, const double *r, double cou
     arg[2] = c->gains;
     arg[3] = &couple;
     for (i = 0; i < 6; ++i) rr[i] = res[i];
+    /* couple == 0 (nearly always): the couple-free variants, which skip the couple's D^-1 e5 */
     switch (which) {
-    case 0: c->stats[2]++; return fastwalk_rhs(arg, rr, iw, w, 0);
-    case 2: c->stats[6]++; return fastwalk_evt(arg, rr, iw, w, 0);
-    default: c->stats[5]++; return fastwalk_out(arg, rr, iw, w, 0);
+    case 0: c->stats[2]++; return couple == 0.0 ? fastwalk_rhs0(arg, rr, iw, w, 0) : fastwalk_rhs(arg, rr, iw, w, 0);
+    case 2: c->stats[6]++; return couple == 0.0 ? fastwalk_evt0(arg, rr, iw, w, 0) : fastwalk_evt(arg, rr, iw, w, 0);
+    default: c->stats[5]++; return couple == 0.0 ? fastwalk_out0(arg, rr, iw, w, 0) : fastwalk_out(arg, rr, iw, w, 0);
     }
 }
 
@@ -196,7 +203,10 @@ static void base_eval(Ctx *c, Base *b) {
     res[4] = b->sg;
     res[5] = b->dsg;
     c->stats[3]++;
-    fastwalk_jac(arg, res, iw, w, 0);
+    if (b->couple == 0.0)
+        fastwalk_jac0(arg, res, iw, w, 0);
+    else
+        fastwalk_jac(arg, res, iw, w, 0);
 }
 
 /* ev = [height, ahead, hip_y, grf_y, foot_vy]; r = NULL: the reference at t is evaluated here */
