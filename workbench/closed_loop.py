@@ -10,20 +10,36 @@ import casadi as ca
 from .control import N_GAIN_PARAMS, Controller
 from .model import Biped
 
-__all__ = ["closed_loop_expressions", "closed_loop_function", "guard_function"]
+__all__ = ["closed_loop_expressions", "closed_loop_function", "guard_function", "same_model"]
 
 
-def closed_loop_expressions(plant: Biped, controller: Controller, x, r, gains, couple, passive: bool = False):
+def closed_loop_expressions(plant: Biped, controller: Controller, x, r, gains, couple=None, passive: bool = False):
     """(xdot, tau, s, grf, foot) of the loop at state x with the reference r = [q_d, dq_d, ddq_d] (15): the one
-    composition of controller and plant, used by ``closed_loop_function`` and by the compiled walk."""
+    composition of controller and plant, used by ``closed_loop_function`` and by the compiled walk. ``couple=None``
+    is the couple-free loop."""
     q, dq = x[:5], x[5:]
-    tau, s, *_ = controller.law_of_reference(r, q, dq, gains)
+    law = controller.law_expressions(q, dq, r, gains)
+    tau, s = law["tau"], law["s"]
     if passive:
         tau = ca.SX.zeros(4)
-    ddq = plant.forward_dynamics(q, dq, tau, couple)
+        ddq = plant.forward_dynamics(q, dq, tau, 0.0 if couple is None else couple)
+    elif same_model(plant, controller.model):
+        # the controller's accelerations a = [u, ddq0] satisfy D a + C + G = [tau, 0] on its own model, so with the
+        # plant equal to that model D^-1 ([tau, c] - C - G) = a + c D^-1 e5: the same ddq without the plant's 5x5
+        # solve and its derivatives (about half the Jacobian's cost)
+        ddq = ca.vertcat(law["u"], law["ddq0"])
+        if couple is not None:
+            ddq = ddq + couple * ca.solve(plant.mass_matrix(q), ca.DM([0.0, 0.0, 0.0, 0.0, 1.0]))
+    else:
+        ddq = plant.forward_dynamics(q, dq, tau, 0.0 if couple is None else couple)
     grf = plant.ground_reaction(q, dq, ddq)
     p, v = plant.swing_foot(q, dq)
     return ca.vertcat(dq, ddq), tau, s, grf, ca.vertcat(p, v)
+
+
+def same_model(plant: Biped, model: Biped) -> bool:
+    """The plant is the controller's model (the same object, or equal parameters)."""
+    return plant is model or (type(plant) is type(model) and plant.params == model.params)
 
 
 def closed_loop_function(plant: Biped, controller: Controller, passive: bool = False) -> ca.Function:

@@ -164,8 +164,8 @@ class Controller:
 
     - ``law(t, q, dq, gains) -> (tau, s, u, k, det_M)``: t is the time in the step, ``gains`` the packed vector of
       ``SurfaceGains.as_vector()`` so gains are runtime parameters (tuning, C export).
-    - ``law_of_reference(r, q, dq, gains)``: the same law with the reference r = [q_d, dq_d, ddq_d] (15) as an input
-      (a compiled loop evaluates the reference once per time and reuses it).
+    - ``law_expressions(q, dq, r, gains)``: the law's symbolic pieces (``sliding_mode_law``'s dict) for a given
+      reference r = [q_d, dq_d, ddq_d] (15), on this controller's model and ``robust_gain``.
     - ``M(q, gains) -> M``: eq 31, checked along the gait by ``check_gains``.
 
     ``robust_gain``: "eq34" (the paper's k) or "coupled" (a k that covers how a torso disturbance actually reaches
@@ -182,20 +182,19 @@ class Controller:
         q = ca.SX.sym("q", 5)
         dq = ca.SX.sym("dq", 5)
         gains = ca.SX.sym("gains", N_GAIN_PARAMS)
-        r = ca.SX.sym("r", 15)
-        D = self.model.mass_matrix(q)
-        f = self.model.coriolis(q, dq) + self.model.gravity(q)
-        law = sliding_mode_law(D, f, q - r[:5], dq - r[5:10], r[10:], gains, robust_gain=robust_gain)
+        law = self.law_expressions(q, dq, ca.vertcat(*self.gait.reference(t)), gains)
         outs = ["tau", "s", "u", "k", "det_M"]
-        self.law_of_reference = ca.Function(
-            "sliding_mode_law_of_reference", [r, q, dq, gains], [law[k] for k in outs], ["r", "q", "dq", "gains"],
-            outs)
-        reference = ca.vertcat(*self.gait.reference(t))
-        self.law = ca.Function("sliding_mode_law", [t, q, dq, gains],
-                               self.law_of_reference(reference, q, dq, gains), ["t", "q", "dq", "gains"], outs)
+        self.law = ca.Function("sliding_mode_law", [t, q, dq, gains], [law[k] for k in outs],
+                               ["t", "q", "dq", "gains"], outs)
         lam_a, lam0, alpha0, *_ = unpack_gains(gains)
+        D = self.model.mass_matrix(q)
         M = ca.SX.eye(4) - ca.mtimes(alpha0, D[:4, 4].T) / D[4, 4]
         self.M = ca.Function("surface_coupling", [q, gains], [M], ["q", "gains"], ["M"])
+
+    def law_expressions(self, q, dq, r, gains) -> dict:
+        m = self.model
+        return sliding_mode_law(m.mass_matrix(q), m.coriolis(q, dq) + m.gravity(q), q - r[:5], dq - r[5:10],
+                                r[10:], gains, robust_gain=self.robust_gain)
 
     def check_gains(self, gains: SurfaceGains, samples: int = 201) -> float:
         """Largest condition number of M (eq 31) along the reference; raises if M is singular or nearly so."""

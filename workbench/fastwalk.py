@@ -97,8 +97,9 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 
+from .closed_loop import closed_loop_expressions
 from .codegen import CodegenFallbackWarning, CompiledLibrary, compile_library
-from .control import N_GAIN_PARAMS, Controller, SurfaceGains, sliding_mode_law
+from .control import N_GAIN_PARAMS, Controller, SurfaceGains
 from .errors import ParameterError, WorkbenchError
 from .model import Biped
 
@@ -125,37 +126,9 @@ class FastWalkUnavailable(WorkbenchError, RuntimeError):
 
 
 def _closed_loop_of_reference(plant: Biped, controller: Controller, r, x, g, c):
-    """``closed_loop_function``'s loop with the reference r = [q_d, dq_d, ddq_d] (15) as an input instead of the
-    step time: the same building blocks (``sliding_mode_law`` on the controller's model, the plant's forward dynamics,
-    ground reaction and swing foot) composed the same way, so the driver evaluates the reference once per distinct
-    time. ``test_fastwalk`` checks it against ``closed_loop_function``."""
-    q, dq = x[:5], x[5:]
-    model = controller.model
-    law = sliding_mode_law(model.mass_matrix(q), model.coriolis(q, dq) + model.gravity(q), q - r[:5], dq - r[5:10],
-                           r[10:], g, robust_gain=controller.robust_gain)
-    tau, s = law["tau"], law["s"]
-    if _same_model(plant, model):
-        # the controller's accelerations a = [u, ddq0] satisfy D a + C + G = [tau, 0] on its own model, so with the
-        # plant equal to that model D^-1 ([tau, c] - C - G) = a + c D^-1 e5: the same ddq without the plant's 5x5
-        # solve (and its derivatives: about half the Jacobian's cost); c = 0 is the couple-free variant
-        a = ca.vertcat(law["u"], law["ddq0"])
-        ddq = a if c is None else a + c * ca.solve(model.mass_matrix(q), ca.DM([0.0, 0.0, 0.0, 0.0, 1.0]))
-    else:
-        ddq = plant.forward_dynamics(q, dq, tau, 0.0 if c is None else c)
-    grf = plant.ground_reaction(q, dq, ddq)
-    p, v = plant.swing_foot(q, dq)
-    return ca.vertcat(dq, ddq), tau, s, grf, ca.vertcat(p, v)
-
-
-def _same_model(plant: Biped, model: Biped) -> bool:
-    """The plant is the controller's model (the same object or equal parameters)."""
-    if plant is model:
-        return True
-    pp, mp = getattr(plant, "params", None), getattr(model, "params", None)
-    try:
-        return pp is not None and type(plant) is type(model) and bool(pp == mp)
-    except Exception:  # noqa: BLE001 - parameters without a usable equality: treat as different
-        return False
+    """The loop with the reference r = [q_d, dq_d, ddq_d] (15) as an input instead of the step time (the driver
+    evaluates the reference once per distinct time); ``c=None`` is the couple-free loop."""
+    return closed_loop_expressions(plant, controller, x, r, g, c)
 
 
 def model_functions(plant: Biped, controller: Controller) -> dict[str, ca.Function]:
