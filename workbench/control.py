@@ -86,7 +86,7 @@ class SurfaceGains:
         object.__setattr__(self, "F0", float(self.F0))
         if self.check_sign:
             for i, (l0, a0) in enumerate(zip(self.lam0, self.alpha0)):
-                if l0 * a0 < 0:
+                if l0 * a0 < -1e-9:  # numerical zeros (a tuner's bound) are not a sign
                     warnings.warn(
                         f"`lam0[{i}]`={l0} and `alpha0[{i}]`={a0} differ in sign; the paper's guideline asks for the "
                         f"same sign for a stable torso", UserWarning, stacklevel=3)

@@ -147,6 +147,12 @@ def reproduce(out: str | Path = "results", steps: int = 120, push_steps: int = 5
                                                                              progress=say)
         summary["largest_recovered_push_walks"] = walks
     summary["limit_cycle_torso_angle_deg"] = limit_deg
+    if nominal.success:
+        from .poincare import floquet
+
+        say("step-to-step map at the limit cycle (Floquet multipliers)")
+        summary["poincare"] = floquet(gains, walker, settle_steps=steps).summary()
+        say(f"  spectral radius {summary['poincare']['spectral_radius']:.4f}")
     summary.update(_stability_summary(nominal, gains, out, say))
 
     say("figures")
@@ -262,6 +268,12 @@ def _readme(s: dict) -> str:
          "limit cycle: the frozen-time test is neither necessary here nor, per `workbench tune --verify`, "
          "sufficient."),
         ("Min Hurwitz margin along the walk (1/s), Fig 2", "positive h's", _fmt(s.get("hurwitz_margin_walk"), 3), ""),
+        ("Walking cycle: largest Floquet multiplier of the step-to-step map", "not computed",
+         _fmt(s.get("poincare", {}).get("spectral_radius"), 4),
+         "Central differences of whole steps at the limit cycle's post-impact state (fixed-point residual "
+         f"{s.get('poincare', {}).get('residual', float('nan')):.1e}): "
+         + ("below 1, so the cycle is locally exponentially stable, which the frozen-time test above could not "
+            "show." if s.get("poincare", {}).get("stable") else "not below 1: the cycle is not shown stable.")),
     ]
     lines = [
         "# Results of `workbench reproduce`",
