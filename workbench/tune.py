@@ -465,7 +465,7 @@ def add_cli(subparsers) -> None:
     p.add_argument("--samples", type=int, default=200, help="gait samples N in the NLP")
     p.add_argument("--starts", type=int, default=4, help="number of starts (paper, paper mirrored, random)")
     p.add_argument("--seed", type=int, default=0, help="seed of the random starts")
-    p.add_argument("--out", type=Path, default=Path("results/gains.json"), help="gains JSON written here")
+    p.add_argument("--out", type=Path, default=Path("gains.json"), help="gains JSON written here")
     p.add_argument("--no-same-sign", action="store_true", help="drop the lam0_i alpha0_i >= 0 constraint")
     p.add_argument("--det-min", type=float, default=0.5, help="bound |det M| >= this over the gait (<0: off)")
     p.add_argument("--verify", action="store_true", help="simulate 120 steps with the tuned gains")
