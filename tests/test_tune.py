@@ -58,8 +58,8 @@ def test_failed_solve_is_a_status(gait, biped):
 
 def test_gains_json_round_trip(tmp_path):
     g = SurfaceGains(lam_a=(10, 20, 30, 40), lam0=-5.0, alpha0=-2.0, eta=(50, 60, 70, 80))
-    path = tn.save_gains(g, tmp_path / "sub" / "gains.json")
-    assert tn.load_gains(path) == g
+    path = g.save(tmp_path / "sub" / "gains.json")
+    assert SurfaceGains.load(path) == g
 
 
 def test_eta_rule(gait, biped):
@@ -91,3 +91,17 @@ def test_cli_verify_walks(tmp_path):
 
     rc = main(["tune", "--samples", "50", "--starts", "2", "--out", str(tmp_path / "g.json"), "--verify"])
     assert rc in (0, 3) and (tmp_path / "g.json").exists()
+
+
+def test_gains_file_errors(tmp_path):
+    from workbench.errors import ConfigError
+
+    bad = tmp_path / "bad.json"
+    bad.write_text("[1, 2]")
+    with pytest.raises(ConfigError, match="must hold a JSON object"):
+        SurfaceGains.load(bad)
+    bad.write_text('{"lam_a": [1, 1, 1, 1], "gamma": 3}')
+    with pytest.raises(ConfigError, match=r"unknown key\(s\) \['gamma'\]"):
+        SurfaceGains.load(bad)
+    with pytest.raises(ConfigError, match="cannot be read as JSON"):
+        SurfaceGains.load(tmp_path / "missing.json")

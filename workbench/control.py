@@ -20,14 +20,16 @@ With the plant equal to the controller's model this gives ds/dt = -k sat(s/phi) 
 
 from __future__ import annotations
 
+import json
 import math
 import warnings
 from dataclasses import dataclass, field
+from pathlib import Path
 
 import casadi as ca
 import numpy as np
 
-from .errors import ParameterError, SingularMatrixError
+from .errors import ConfigError, ParameterError, SingularMatrixError
 from .gait import Gait
 from .model import Biped
 
@@ -111,6 +113,25 @@ class SurfaceGains:
         from .params import from_dict
 
         return from_dict(cls, {k: v for k, v in data.items()}, where="gains")
+
+    def save(self, path) -> Path:
+        """Write ``to_dict()`` as JSON: the file ``workbench simulate/reproduce/export --gains`` read."""
+        path = Path(path)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        path.write_text(json.dumps(self.to_dict(), indent=2) + "\n")
+        return path
+
+    @classmethod
+    def load(cls, path) -> SurfaceGains:
+        """Read a gains JSON file written by ``save`` (unknown keys are an error)."""
+        path = Path(path)
+        try:
+            data = json.loads(path.read_text())
+        except (OSError, json.JSONDecodeError) as exc:
+            raise ConfigError(f"`gains` file {str(path)!r} cannot be read as JSON ({exc})") from None
+        if not isinstance(data, dict):
+            raise ConfigError(f"`gains` file {str(path)!r} must hold a JSON object (SurfaceGains.to_dict())")
+        return cls.from_dict(data)
 
 
 def unpack_gains(g: ca.SX):

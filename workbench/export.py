@@ -41,7 +41,6 @@ from . import __version__
 from .closed_loop import closed_loop_function, guard_function
 from .codegen import CompileError, generate_source
 from .control import N_GAIN_PARAMS, Controller, SurfaceGains
-from .errors import ConfigError
 from .gait import Gait
 from .model import Biped
 from .params import BipedParams, GaitParams, to_dict
@@ -474,14 +473,7 @@ def _load_gains(gains) -> SurfaceGains:
     if isinstance(gains, dict):
         return SurfaceGains.from_dict(gains)
     if isinstance(gains, (str, os.PathLike)):
-        path = Path(gains)
-        try:
-            data = json.loads(path.read_text())
-        except (OSError, json.JSONDecodeError) as exc:
-            raise ConfigError(f"`gains` file {str(path)!r} cannot be read as JSON ({exc})") from None
-        if not isinstance(data, dict):
-            raise ConfigError(f"`gains` file {str(path)!r} must hold a JSON object (SurfaceGains.to_dict())")
-        return SurfaceGains.from_dict(data)
+        return SurfaceGains.load(gains)
     return SurfaceGains.from_vector(gains)
 
 

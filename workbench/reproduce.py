@@ -315,7 +315,7 @@ def add_cli(sub) -> None:
 def _run(args) -> int:
     gains = None
     if args.gains:
-        gains = SurfaceGains.from_dict(json.loads(Path(args.gains).read_text()))
+        gains = SurfaceGains.load(args.gains)
     s = reproduce(args.out, args.steps, args.push_steps, bisect=not args.no_bisect, gains=gains)
     print(json.dumps({k: v for k, v in s.items() if k not in ("gains", "simulation")}, indent=2, default=float))
     return 0 if s["status"] == "completed" else 1

@@ -688,7 +688,7 @@ def _run_cli(args) -> int:
     if args.steps is not None:
         cfg["steps"] = args.steps
     if args.gains:
-        cfg["gains"] = SurfaceGains.from_dict(json.loads(Path(args.gains).read_text()))
+        cfg["gains"] = SurfaceGains.load(args.gains)
     if args.F0 is not None:
         cfg["gains"] = replace(cfg.get("gains") or SurfaceGains.paper(), F0=args.F0)
     if args.push is not None:

@@ -21,7 +21,6 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import json
 import math
 import sys
 import time
@@ -44,7 +43,7 @@ from .stability import (
     torso_row_expr,
 )
 
-__all__ = ["tune", "TuneResult", "TuneStart", "TuneProblem", "TuneBounds", "eta_rule", "save_gains", "load_gains",
+__all__ = ["tune", "TuneResult", "TuneStart", "TuneProblem", "TuneBounds", "eta_rule",
            "add_cli"]
 
 _SAMPLE_GAINS = SurfaceGains.paper()
@@ -228,22 +227,10 @@ class TuneResult:
 
     def save(self, path) -> None:
         """Write the gains (``SurfaceGains.to_dict``) as JSON; the tuning record goes under the key "tune" only when
-        ``include_record`` ... see ``save_gains`` for the plain gains file that ``simulate --gains`` reads."""
+        ``include_record`` ... see ``SurfaceGains.save`` for the plain gains file that ``simulate --gains`` reads."""
         if self.gains is None:
             raise ParameterError(f"`gains` is None: the search failed ({self.status}); nothing to save")
-        save_gains(self.gains, path)
-
-
-def save_gains(gains: SurfaceGains, path) -> Path:
-    """Write ``gains.to_dict()`` as JSON (the file ``workbench simulate --gains FILE`` reads)."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text(json.dumps(gains.to_dict(), indent=2) + "\n")
-    return path
-
-
-def load_gains(path) -> SurfaceGains:
-    return SurfaceGains.from_dict(json.loads(Path(path).read_text()))
+        self.gains.save(path)
 
 
 def eta_rule(gains: SurfaceGains, gait: Gait | None = None, model: Biped | None = None, reach_fraction: float = 0.2,
@@ -478,7 +465,7 @@ def _run_cli(args) -> int:
     print(res.summary())
     if not res.success:
         return 1
-    path = save_gains(res.gains, args.out)
+    path = res.gains.save(args.out)
     print(f"gains written to {path}")
     if args.verify:
         try:
