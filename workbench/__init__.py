@@ -1,7 +1,6 @@
 """Biped sliding-mode workbench: robust control of a five-link underactuated planar biped (CasADi)."""
 
-__version__ = "0.1.0"
-
+from ._version import __version__
 from .control import Controller, SurfaceGains
 from .errors import ConfigError, GaitError, ParameterError, SingularMatrixError, WorkbenchError
 from .gait import Gait

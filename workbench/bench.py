@@ -19,7 +19,7 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 
-from . import __version__
+from ._version import __version__
 from .control import SurfaceGains
 from .simulate import SimOptions, Walker
 

@@ -10,11 +10,11 @@ import argparse
 import importlib
 import sys
 
-from . import __version__
+from ._version import __version__
 
 __all__ = ["main", "COMMAND_MODULES"]
 
-COMMAND_MODULES: tuple[str, ...] = ("simulate", "reproduce", "tune", "export", "bench")
+COMMAND_MODULES: tuple[str, ...] = ("config", "reproduce", "tune", "export", "bench")
 
 
 def build_parser() -> argparse.ArgumentParser:

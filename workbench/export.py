@@ -37,7 +37,7 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 
-from . import __version__
+from ._version import __version__
 from .closed_loop import closed_loop_function, guard_function
 from .codegen import CompileError, generate_source
 from .control import N_GAIN_PARAMS, Controller, SurfaceGains

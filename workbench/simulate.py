@@ -23,235 +23,25 @@ foot that dips below the ground and back up between two samples (1 ms apart, 0.1
 
 from __future__ import annotations
 
-import hashlib
-import json
 import math
 import time
 import warnings
-from dataclasses import asdict, dataclass, field, fields, replace
-from pathlib import Path
-from typing import Any
+from dataclasses import asdict, fields
 
 import casadi as ca
 import numpy as np
 
-from . import __version__
 from .closed_loop import closed_loop_function, guard_function
 from .control import N_GAIN_PARAMS, Controller, SurfaceGains
 from .errors import ParameterError
 from .gait import Gait
 from .model import Biped
+from .options import METHODS, PushParams, SimOptions
 from .params import BipedParams, GaitParams, to_dict
+from .results import _SERIES, STATUSES, StepRecords, WalkResult
 
 __all__ = ["CompiledWalkFallback", "METHODS", "PushParams", "SimOptions", "WalkResult", "StepRecords", "Walker",
            "simulate", "load_config", "STATUSES"]
-
-STATUSES = {
-    "completed": "all requested steps were walked",
-    "fell": "the hip dropped below `min_hip_height` or the torso passed `max_torso_angle`",
-    "lift_off": "the stance foot would have to pull on the ground (vertical GRF or impulse below zero)",
-    "early_touchdown": "the swing foot touched down before `min_step_time`",
-    "no_touchdown": "the swing foot did not reach the ground ahead within `max_step_time`",
-    "tripped": "the swing foot is below the ground ahead of the stance foot without having come down onto it",
-    "diverged": "the integrator failed or the state became non-finite",
-}
-
-
-@dataclass(frozen=True)
-class PushParams:
-    """A pure couple on the torso (+ pitches it forward) during one step (the paper's section 6.1)."""
-
-    torque: float = 700.0  # N m
-    duration: float = 0.02  # s
-    step: int = 4  # 1-based step index
-    start: float = 0.10  # s after the start of that step
-
-    @classmethod
-    def paper(cls) -> PushParams:
-        return cls()
-
-    def __post_init__(self) -> None:
-        if not math.isfinite(self.torque):
-            raise ParameterError(f"`push.torque`={self.torque!r} N m must be finite")
-        if not (math.isfinite(self.duration) and self.duration > 0):
-            raise ParameterError(f"`push.duration`={self.duration!r} s must be > 0")
-        if not (isinstance(self.step, int) and self.step >= 1):
-            raise ParameterError(f"`push.step`={self.step!r} must be an integer >= 1 (steps are counted from 1)")
-        if not (math.isfinite(self.start) and self.start >= 0):
-            raise ParameterError(f"`push.start`={self.start!r} s must be >= 0")
-
-
-#: Integration paths and their default tolerances (rtol = atol).
-METHODS = {"compiled": 3e-7, "cvodes": 1e-10}
-
-
-@dataclass(frozen=True)
-class SimOptions:
-    """Integration accuracy, sampling and the failure criteria of a walk."""
-
-    method: str = "compiled"  # "compiled" (C, fastwalk) or "cvodes" (CasADi's CVODES from Python)
-    rtol: float | None = None  # None: the method's default (compiled 3e-7, cvodes 1e-10)
-    atol: float | None = None
-    chunk: float = 0.05  # s, longest integration interval between checks
-    samples_per_chunk: int = 50  # output samples per chunk (1 ms at the default chunk)
-    impact_window: float = 0.005  # s after each touchdown sampled 10x finer (GRF peaks)
-    min_hip_height: float = 0.5  # m
-    max_torso_angle: float = 1.0  # rad, |q0|
-    min_step_time: float = 0.1  # s
-    max_step_time_factor: float = 2.0  # times the gait's step time
-    pinned: bool = False  # continue when the foot would lift off, as if pinned
-
-    def __post_init__(self) -> None:
-        if self.method not in METHODS:
-            raise ParameterError(f"`method`={self.method!r} must be one of {list(METHODS)}")
-        for name in ("rtol", "atol"):
-            v = getattr(self, name)
-            if v is not None and not (math.isfinite(v) and v > 0):
-                raise ParameterError(f"`{name}`={v!r} must be > 0 (or None for the method's default)")
-        for name in ("chunk", "impact_window", "min_hip_height", "max_torso_angle",
-                     "max_step_time_factor"):
-            v = getattr(self, name)
-            if not (math.isfinite(v) and v > 0):
-                raise ParameterError(f"`{name}`={v!r} must be > 0")
-        if self.samples_per_chunk < 2:
-            raise ParameterError(f"`samples_per_chunk`={self.samples_per_chunk} must be >= 2")
-
-
-@dataclass
-class StepRecords:
-    """One row per touchdown (numpy arrays)."""
-
-    touchdown_time: np.ndarray  # walk time of the touchdown (s)
-    step_time: np.ndarray  # duration of the step (s)
-    step_length: np.ndarray  # swing foot x relative to the stance foot at touchdown (m)
-    q_minus: np.ndarray  # (K, 5) pre-impact, old labelling
-    dq_minus: np.ndarray
-    q_plus: np.ndarray  # (K, 5) post-impact, new labelling
-    dq_plus: np.ndarray
-    impulse: np.ndarray  # (K, 2) on the new stance foot (N s)
-    trailing_foot_velocity: np.ndarray  # (K, 2) old stance foot's velocity just after the impact (m/s)
-
-    @classmethod
-    def empty(cls) -> StepRecords:
-        return cls(np.zeros(0), np.zeros(0), np.zeros(0), *(np.zeros((0, 5)),) * 4, np.zeros((0, 2)),
-                   np.zeros((0, 2)))
-
-    def __len__(self) -> int:
-        return len(self.touchdown_time)
-
-
-_SERIES = ("t", "t_step", "step", "q", "dq", "tau", "s", "grf", "couple", "stance_x")
-
-
-@dataclass
-class WalkResult:
-    """What a walk computed, up to its end (numpy only).
-
-    Time series (one row per sample): ``t`` walk time, ``t_step`` time since the last touchdown, ``step`` (1-based),
-    ``q``/``dq`` (N, 5) in the step's own labelling, ``tau`` (N, 4), ``s`` (N, 4) sliding variables, ``grf`` (N, 2)
-    stance-foot force (x, y) on the robot, ``couple`` the torso disturbance, ``stance_x`` world x of the stance foot.
-    Samples at a touchdown appear twice: pre-impact (end of a step) and post-impact (start of the next).
-    """
-
-    t: np.ndarray
-    t_step: np.ndarray
-    step: np.ndarray
-    q: np.ndarray
-    dq: np.ndarray
-    tau: np.ndarray
-    s: np.ndarray
-    grf: np.ndarray
-    couple: np.ndarray
-    stance_x: np.ndarray
-    steps: StepRecords
-    scuffs: list = field(default_factory=list)
-    status: str = "completed"
-    message: str = ""
-    meta: dict = field(default_factory=dict)
-    wall_time: float = 0.0
-
-    @property
-    def success(self) -> bool:
-        return self.status == "completed"
-
-    @property
-    def steps_completed(self) -> int:
-        return len(self.steps)
-
-    def step_slice(self, k: int) -> slice:
-        """Samples of step k (1-based)."""
-        idx = np.flatnonzero(self.step == k)
-        if idx.size == 0:
-            raise ParameterError(f"`k`={k} is not a step of this walk (steps 1..{int(self.step.max(initial=0))})")
-        return slice(int(idx[0]), int(idx[-1]) + 1)
-
-    def summary(self, last: int = 20) -> dict[str, Any]:
-        """Headline numbers; averages over the last ``last`` complete steps."""
-        n = self.steps_completed
-        out: dict[str, Any] = {"steps_completed": n, "status": self.status, "message": self.message}
-        if self.t.size == 0:
-            return out
-        first = max(1, n - last + 1)
-        sel = (self.step >= first) & (self.step <= max(n, 1))
-        q0 = np.degrees(self.q[sel, 4])
-        out["mean_torso_angle_deg"] = float(np.trapezoid(q0, self.t[sel]) / np.ptp(self.t[sel])) \
-            if np.ptp(self.t[sel]) > 0 else float(q0.mean())
-        out["torso_angle_range_deg"] = [float(q0.min()), float(q0.max())]
-        out["step_time_s"] = float(self.steps.step_time[-1]) if n else None
-        out["step_length_m"] = float(self.steps.step_length[-1]) if n else None
-        out["mean_speed_m_s"] = float(self.steps.step_length[-last:].sum() / self.steps.step_time[-last:].sum()) \
-            if n else None
-        out["peak_torque_Nm"] = [float(v) for v in np.abs(self.tau).max(axis=0)]
-        fy, fx = self.grf[:, 1], self.grf[:, 0]
-        out["peak_grf_vertical_N"] = float(fy.max())
-        out["min_grf_vertical_N"] = float(fy.min())
-        out["peak_grf_horizontal_N"] = float(np.abs(fx).max())
-        pos = fy > 1e-9
-        out["required_friction"] = float(np.max(np.abs(fx[pos]) / fy[pos])) if pos.any() else None
-        if n:
-            out["impulse_vertical_min_Ns"] = float(self.steps.impulse[:, 1].min())
-            out["required_friction_impact"] = float(np.max(np.abs(self.steps.impulse[:, 0]) / self.steps.impulse[:, 1]))
-            out["trailing_foot_down_at_impact"] = int(np.sum(self.steps.trailing_foot_velocity[:, 1] < 0))
-        out["scuffs"] = len(self.scuffs)
-        out["pinned"] = bool(self.meta.get("options", {}).get("pinned", False))
-        out["lift_off_samples"] = int(np.sum(fy < 0))
-        out["wall_time_s"] = round(self.wall_time, 3)
-        return out
-
-    def save(self, path: str | Path) -> Path:
-        """Write ``path`` (.npz: arrays) and ``path`` with .json (parameters, versions, status, a hash)."""
-        path = Path(path).with_suffix(".npz")
-        path.parent.mkdir(parents=True, exist_ok=True)
-        arrays = {k: getattr(self, k) for k in _SERIES}
-        arrays.update({f"steps_{f.name}": getattr(self.steps, f.name) for f in fields(StepRecords)})
-        np.savez_compressed(path, **arrays)
-        digest = hashlib.sha256()
-        for k in sorted(arrays):
-            digest.update(k.encode())
-            digest.update(np.ascontiguousarray(arrays[k]).tobytes())
-        meta = {"status": self.status, "message": self.message, "scuffs": self.scuffs, "wall_time": self.wall_time,
-                "meta": self.meta, "sha256": digest.hexdigest(),
-                "versions": {"workbench": __version__, "casadi": ca.__version__, "numpy": np.__version__}}
-        path.with_suffix(".json").write_text(json.dumps(meta, indent=2, default=_jsonable))
-        return path
-
-    @classmethod
-    def load(cls, path: str | Path) -> WalkResult:
-        path = Path(path).with_suffix(".npz")
-        with np.load(path) as data:
-            arrays = {k: data[k] for k in data.files}
-        meta = json.loads(path.with_suffix(".json").read_text())
-        steps = StepRecords(**{f.name: arrays[f"steps_{f.name}"] for f in fields(StepRecords)})
-        return cls(**{k: arrays[k] for k in _SERIES}, steps=steps, scuffs=meta["scuffs"], status=meta["status"],
-                   message=meta["message"], meta=meta["meta"], wall_time=meta["wall_time"])
-
-
-def _jsonable(x):
-    if isinstance(x, np.ndarray):
-        return x.tolist()
-    if isinstance(x, (np.floating, np.integer)):
-        return x.item()
-    raise TypeError(f"not JSON serialisable: {type(x)}")
 
 
 class Walker:
@@ -638,71 +428,8 @@ def simulate(steps: int = 120, gains: SurfaceGains | None = None, push: PushPara
     return walker.walk(steps, gains, push, x0, progress)
 
 
-# ---------------------------------------------------------------------- configuration files and the CLI
-_CONFIG_SECTIONS = {"plant": BipedParams, "model": BipedParams, "gait": GaitParams, "gains": SurfaceGains,
-                    "push": PushParams, "options": SimOptions}
+def load_config(path):
+    """See ``workbench.config.load_config``."""
+    from .config import load_config as _load
 
-
-def load_config(path: str | Path) -> dict[str, Any]:
-    """Read a TOML walk configuration: top-level ``steps`` and the sections plant, model, gait, gains, push, options
-    (each field of the dataclass of that name). Unknown sections or keys are an error."""
-    from .errors import ConfigError
-    from .params import from_dict
-
-    try:
-        import tomllib
-    except ModuleNotFoundError:  # Python 3.10
-        import tomli as tomllib
-    path = Path(path)
-    try:
-        data = tomllib.loads(path.read_text())
-    except (OSError, tomllib.TOMLDecodeError) as err:
-        raise ConfigError(f"cannot read config `{path}`: {err}") from None
-    unknown = sorted(set(data) - set(_CONFIG_SECTIONS) - {"steps"})
-    if unknown:
-        raise ConfigError(f"unknown key(s) {unknown} in `{path}`; known: steps, {', '.join(_CONFIG_SECTIONS)}")
-    cfg: dict[str, Any] = {"steps": data.get("steps", 120)}
-    for name, cls in _CONFIG_SECTIONS.items():
-        if name in data:
-            if not isinstance(data[name], dict):
-                raise ConfigError(f"`{name}` in `{path}` must be a table ([{name}]), got {data[name]!r}")
-            cfg[name] = from_dict(cls, data[name], where=f"[{name}] of {path}")
-    return cfg
-
-
-def add_cli(sub) -> None:
-    p = sub.add_parser("simulate", help="walk the biped and print the summary",
-                       description="Walk the biped under the sliding-mode law; write the result (npz + json).")
-    p.add_argument("--config", help="TOML file: steps and [plant], [model], [gait], [gains], [push], [options]")
-    p.add_argument("--steps", type=int, help="number of steps (overrides the config; default 120)")
-    p.add_argument("--gains", help="gains JSON (SurfaceGains.to_dict format, e.g. from `workbench tune`)")
-    p.add_argument("--push", type=float, metavar="NM", help="push the torso with this couple (N m) in step 4")
-    p.add_argument("--F0", type=float, help="the controller's disturbance bound F0 (N m)")
-    p.add_argument("--pinned", action="store_true", help="continue as if the stance foot were pinned")
-    p.add_argument("--out", default="walk", help="output path stem (default: walk -> walk.npz, walk.json)")
-    p.set_defaults(func=_run_cli)
-
-
-def _run_cli(args) -> int:
-    cfg = load_config(args.config) if args.config else {"steps": 120}
-    if args.steps is not None:
-        cfg["steps"] = args.steps
-    if args.gains:
-        cfg["gains"] = SurfaceGains.load(args.gains)
-    if args.F0 is not None:
-        cfg["gains"] = replace(cfg.get("gains") or SurfaceGains.paper(), F0=args.F0)
-    if args.push is not None:
-        cfg["push"] = replace(cfg.get("push") or PushParams.paper(), torque=args.push)
-    if args.pinned:
-        cfg["options"] = replace(cfg.get("options") or SimOptions(), pinned=True)
-
-    def progress(k, n):
-        if k % 10 == 0 or k == n:
-            print(f"  step {k}/{n}", flush=True)
-
-    result = simulate(cfg["steps"], cfg.get("gains"), cfg.get("push"), cfg.get("plant"), cfg.get("gait"),
-                      cfg.get("model"), cfg.get("options"), progress=progress)
-    path = result.save(args.out)
-    print(json.dumps(result.summary(), indent=2))
-    print(f"wrote {path} and {path.with_suffix('.json')}")
-    return 0 if result.success else 1
+    return _load(path)

@@ -1,0 +1,84 @@
+"""Walk configurations (TOML files with ``steps`` and the tables plant, model, gait, gains, push, options) and the
+``workbench simulate`` command that runs one."""
+
+from __future__ import annotations
+
+import json
+from dataclasses import replace
+from pathlib import Path
+from typing import Any
+
+from .control import SurfaceGains
+from .options import PushParams, SimOptions
+from .params import BipedParams, GaitParams
+from .simulate import simulate
+
+__all__ = ["load_config", "add_cli"]
+
+_CONFIG_SECTIONS = {"plant": BipedParams, "model": BipedParams, "gait": GaitParams, "gains": SurfaceGains,
+                    "push": PushParams, "options": SimOptions}
+
+
+def load_config(path: str | Path) -> dict[str, Any]:
+    """Read a TOML walk configuration: top-level ``steps`` and the sections plant, model, gait, gains, push, options
+    (each field of the dataclass of that name). Unknown sections or keys are an error."""
+    from .errors import ConfigError
+    from .params import from_dict
+
+    try:
+        import tomllib
+    except ModuleNotFoundError:  # Python 3.10
+        import tomli as tomllib
+    path = Path(path)
+    try:
+        data = tomllib.loads(path.read_text())
+    except (OSError, tomllib.TOMLDecodeError) as err:
+        raise ConfigError(f"cannot read config `{path}`: {err}") from None
+    unknown = sorted(set(data) - set(_CONFIG_SECTIONS) - {"steps"})
+    if unknown:
+        raise ConfigError(f"unknown key(s) {unknown} in `{path}`; known: steps, {', '.join(_CONFIG_SECTIONS)}")
+    cfg: dict[str, Any] = {"steps": data.get("steps", 120)}
+    for name, cls in _CONFIG_SECTIONS.items():
+        if name in data:
+            if not isinstance(data[name], dict):
+                raise ConfigError(f"`{name}` in `{path}` must be a table ([{name}]), got {data[name]!r}")
+            cfg[name] = from_dict(cls, data[name], where=f"[{name}] of {path}")
+    return cfg
+
+
+def add_cli(sub) -> None:
+    p = sub.add_parser("simulate", help="walk the biped and print the summary",
+                       description="Walk the biped under the sliding-mode law; write the result (npz + json).")
+    p.add_argument("--config", help="TOML file: steps and [plant], [model], [gait], [gains], [push], [options]")
+    p.add_argument("--steps", type=int, help="number of steps (overrides the config; default 120)")
+    p.add_argument("--gains", help="gains JSON (SurfaceGains.to_dict format, e.g. from `workbench tune`)")
+    p.add_argument("--push", type=float, metavar="NM", help="push the torso with this couple (N m) in step 4")
+    p.add_argument("--F0", type=float, help="the controller's disturbance bound F0 (N m)")
+    p.add_argument("--pinned", action="store_true", help="continue as if the stance foot were pinned")
+    p.add_argument("--out", default="walk", help="output path stem (default: walk -> walk.npz, walk.json)")
+    p.set_defaults(func=_run_cli)
+
+
+def _run_cli(args) -> int:
+    cfg = load_config(args.config) if args.config else {"steps": 120}
+    if args.steps is not None:
+        cfg["steps"] = args.steps
+    if args.gains:
+        cfg["gains"] = SurfaceGains.load(args.gains)
+    if args.F0 is not None:
+        cfg["gains"] = replace(cfg.get("gains") or SurfaceGains.paper(), F0=args.F0)
+    if args.push is not None:
+        cfg["push"] = replace(cfg.get("push") or PushParams.paper(), torque=args.push)
+    if args.pinned:
+        cfg["options"] = replace(cfg.get("options") or SimOptions(), pinned=True)
+
+    def progress(k, n):
+        if k % 10 == 0 or k == n:
+            print(f"  step {k}/{n}", flush=True)
+
+    result = simulate(cfg["steps"], cfg.get("gains"), cfg.get("push"), cfg.get("plant"), cfg.get("gait"),
+                      cfg.get("model"), cfg.get("options"), progress=progress)
+    path = result.save(args.out)
+    print(json.dumps(result.summary(), indent=2))
+    print(f"wrote {path} and {path.with_suffix('.json')}")
+    return 0 if result.success else 1

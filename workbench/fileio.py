@@ -1,0 +1,198 @@
+"""Files written so that a kill at any moment leaves either the old complete file or the new complete one.
+
+Every file the workbench writes goes through here: the bytes go to a temporary name in the destination's folder
+(same file system, so the final ``os.replace`` is atomic on POSIX), are flushed and fsync'ed, then renamed into place.
+A set of files that must stay consistent (a run's outputs) is staged in a temporary folder and published with
+:func:`publish_folder`, or carries a manifest written last that :func:`read_manifest` checks.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import ctypes
+import hashlib
+import io
+import json
+import os
+import shutil
+import tempfile
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Any
+
+from .errors import WorkbenchError
+
+__all__ = ["OutputError", "atomic_write_bytes", "atomic_write_text", "atomic_write_json", "atomic_path",
+           "sha256_file", "sha256_bytes", "check_writable_dir", "check_writable_file", "staged_folder",
+           "read_manifest", "npz_bytes", "MANIFEST"]
+
+
+class OutputError(WorkbenchError, OSError):
+    """A destination cannot be written (missing permission, a folder where a file is expected, ...)."""
+
+
+def _fsync_dir(folder: Path) -> None:
+    with contextlib.suppress(OSError):
+        fd = os.open(folder, os.O_RDONLY)
+        try:
+            os.fsync(fd)
+        finally:
+            os.close(fd)
+
+
+@contextlib.contextmanager
+def atomic_path(path: str | os.PathLike) -> Iterator[Path]:
+    """Yield a temporary path beside ``path``; on normal exit it is fsync'ed and renamed onto ``path``, on an
+    exception it is removed. For writers that want a file name (``savefig``, ``np.savez``)."""
+    path = Path(path)
+    folder = path.parent if str(path.parent) else Path(".")
+    folder.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".part" + path.suffix, dir=folder)
+    os.close(fd)
+    tmp_path = Path(tmp)
+    try:
+        yield tmp_path
+        with open(tmp_path, "rb+") as fh:
+            os.fsync(fh.fileno())
+        os.chmod(tmp_path, 0o644)
+        os.replace(tmp_path, path)
+        _fsync_dir(folder)
+    finally:
+        with contextlib.suppress(FileNotFoundError):
+            tmp_path.unlink()
+
+
+def atomic_write_bytes(path: str | os.PathLike, data: bytes) -> Path:
+    """Write ``data`` to ``path`` atomically; returns ``path``."""
+    with atomic_path(path) as tmp:
+        tmp.write_bytes(data)
+    return Path(path)
+
+
+def atomic_write_text(path: str | os.PathLike, text: str) -> Path:
+    return atomic_write_bytes(path, text.encode())
+
+
+def atomic_write_json(path: str | os.PathLike, obj: Any, **dump_kwargs) -> Path:
+    dump_kwargs.setdefault("indent", 2)
+    return atomic_write_text(path, json.dumps(obj, **dump_kwargs) + "\n")
+
+
+def sha256_file(path: str | os.PathLike) -> str:
+    h = hashlib.sha256()
+    with open(path, "rb") as fh:
+        for chunk in iter(lambda: fh.read(1 << 20), b""):
+            h.update(chunk)
+    return h.hexdigest()
+
+
+def sha256_bytes(data: bytes) -> str:
+    return hashlib.sha256(data).hexdigest()
+
+
+def check_writable_dir(folder: str | os.PathLike, what: str = "--out") -> Path:
+    """Create ``folder`` if missing and check that files can be created in it, before any work starts."""
+    folder = Path(folder)
+    if folder.exists() and not folder.is_dir():
+        raise OutputError(f"`{what}`={str(folder)!r} exists and is not a folder")
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+        with tempfile.NamedTemporaryFile(dir=folder, prefix=".write-check-"):
+            pass
+    except OSError as exc:
+        raise OutputError(f"`{what}`={str(folder)!r} is not a writable folder ({exc.strerror or exc})") from None
+    return folder
+
+
+def check_writable_file(path: str | os.PathLike, what: str = "--out") -> Path:
+    """Check that ``path`` names a file that can be (re)written: not a folder, its folder writable."""
+    path = Path(path)
+    if path.is_dir():
+        raise OutputError(f"`{what}`={str(path)!r} is a folder; give a file name")
+    check_writable_dir(path.parent if str(path.parent) else Path("."), what=f"{what} folder")
+    if path.exists() and not os.access(path, os.W_OK):
+        raise OutputError(f"`{what}`={str(path)!r} is not writable")
+    return path
+
+
+def _exchange(a: Path, b: Path) -> bool:
+    """Swap two paths atomically (Linux ``renameat2(RENAME_EXCHANGE)``); False where that is unavailable."""
+    try:
+        libc = ctypes.CDLL(None, use_errno=True)
+        fn = libc.renameat2
+    except (OSError, AttributeError):
+        return False
+    fn.argtypes = [ctypes.c_int, ctypes.c_char_p, ctypes.c_int, ctypes.c_char_p, ctypes.c_uint]
+    at_fdcwd, rename_exchange = -100, 2
+    return fn(at_fdcwd, os.fsencode(a), at_fdcwd, os.fsencode(b), rename_exchange) == 0
+
+
+@contextlib.contextmanager
+def staged_folder(final: str | os.PathLike) -> Iterator[Path]:
+    """Stage a run's files in a fresh folder and publish them into ``final`` as one set, on success only.
+
+    The files are written into the yielded folder; on normal exit a manifest ``MANIFEST.json`` (names and sha256)
+    is added, files of ``final`` that the run did not write are hard-linked (or copied) in beside them, and the
+    staged folder is swapped with ``final`` in one atomic ``renameat2(RENAME_EXCHANGE)``: a kill at any moment leaves
+    ``final`` either as it was or complete with the new set. Where the exchange is unavailable (not Linux, or
+    ``final`` holds sub-folders, which are never moved), each file is renamed into place and the manifest last, and
+    :func:`read_manifest` tells a consistent set from an interrupted one. On an exception ``final`` is untouched.
+    """
+    final = check_writable_dir(final).resolve()
+    stage = Path(tempfile.mkdtemp(prefix=f".{final.name}.staging-", dir=final.parent))
+    try:
+        yield stage
+        manifest = {}
+        for item in sorted(stage.iterdir()):
+            if item.is_file():
+                manifest[item.name] = sha256_file(item)
+                os.chmod(item, 0o644)
+                with open(item, "rb+") as fh:
+                    os.fsync(fh.fileno())
+        atomic_write_json(stage / MANIFEST, {"files": manifest})
+        entries = list(final.iterdir())
+        swapped = False
+        if not any(e.is_dir() and not e.is_symlink() for e in entries):
+            for e in entries:
+                if e.name not in manifest and e.name != MANIFEST:
+                    try:
+                        os.link(e, stage / e.name, follow_symlinks=False)
+                    except OSError:
+                        shutil.copy2(e, stage / e.name, follow_symlinks=False)
+            os.chmod(stage, os.stat(final).st_mode & 0o7777)
+            _fsync_dir(stage)
+            swapped = _exchange(stage, final)
+        if not swapped:
+            for name in manifest:
+                os.replace(stage / name, final / name)
+            os.replace(stage / MANIFEST, final / MANIFEST)
+        _fsync_dir(final.parent)
+    finally:
+        shutil.rmtree(stage, ignore_errors=True)
+
+
+MANIFEST = "MANIFEST.json"
+
+
+def read_manifest(folder: str | os.PathLike) -> dict[str, str]:
+    """The manifest of a folder written by :func:`staged_folder`, checked: raises ``OutputError`` naming the first
+    file whose content differs from it (a run interrupted while publishing)."""
+    folder = Path(folder)
+    try:
+        files = json.loads((folder / MANIFEST).read_text())["files"]
+    except (OSError, ValueError, KeyError, TypeError) as exc:
+        raise OutputError(f"{folder}/{MANIFEST} cannot be read ({exc})") from None
+    for name, digest in files.items():
+        p = folder / name
+        if not p.is_file() or sha256_file(p) != digest:
+            raise OutputError(f"{p} does not match {folder}/{MANIFEST}: the run that wrote it was interrupted")
+    return files
+
+
+def npz_bytes(arrays: dict) -> bytes:
+    """``np.savez_compressed`` into memory (so the file itself can be written atomically)."""
+    import numpy as np
+
+    buf = io.BytesIO()
+    np.savez_compressed(buf, **arrays)
+    return buf.getvalue()

@@ -1,0 +1,166 @@
+"""What a walk computed: time series, per-step records, scuffs and the verdict (``WalkResult``), saved and loaded
+with a content hash."""
+
+from __future__ import annotations
+
+import hashlib
+import json
+from dataclasses import dataclass, field, fields
+from pathlib import Path
+from typing import Any
+
+import casadi as ca
+import numpy as np
+
+from ._version import __version__
+from .errors import ParameterError
+
+__all__ = ["STATUSES", "StepRecords", "WalkResult"]
+
+STATUSES = {
+    "completed": "all requested steps were walked",
+    "fell": "the hip dropped below `min_hip_height` or the torso passed `max_torso_angle`",
+    "lift_off": "the stance foot would have to pull on the ground (vertical GRF or impulse below zero)",
+    "early_touchdown": "the swing foot touched down before `min_step_time`",
+    "no_touchdown": "the swing foot did not reach the ground ahead within `max_step_time`",
+    "tripped": "the swing foot is below the ground ahead of the stance foot without having come down onto it",
+    "diverged": "the integrator failed or the state became non-finite",
+}
+
+
+
+@dataclass
+class StepRecords:
+    """One row per touchdown (numpy arrays)."""
+
+    touchdown_time: np.ndarray  # walk time of the touchdown (s)
+    step_time: np.ndarray  # duration of the step (s)
+    step_length: np.ndarray  # swing foot x relative to the stance foot at touchdown (m)
+    q_minus: np.ndarray  # (K, 5) pre-impact, old labelling
+    dq_minus: np.ndarray
+    q_plus: np.ndarray  # (K, 5) post-impact, new labelling
+    dq_plus: np.ndarray
+    impulse: np.ndarray  # (K, 2) on the new stance foot (N s)
+    trailing_foot_velocity: np.ndarray  # (K, 2) old stance foot's velocity just after the impact (m/s)
+
+    @classmethod
+    def empty(cls) -> StepRecords:
+        return cls(np.zeros(0), np.zeros(0), np.zeros(0), *(np.zeros((0, 5)),) * 4, np.zeros((0, 2)),
+                   np.zeros((0, 2)))
+
+    def __len__(self) -> int:
+        return len(self.touchdown_time)
+
+
+_SERIES = ("t", "t_step", "step", "q", "dq", "tau", "s", "grf", "couple", "stance_x")
+
+
+@dataclass
+class WalkResult:
+    """What a walk computed, up to its end (numpy only).
+
+    Time series (one row per sample): ``t`` walk time, ``t_step`` time since the last touchdown, ``step`` (1-based),
+    ``q``/``dq`` (N, 5) in the step's own labelling, ``tau`` (N, 4), ``s`` (N, 4) sliding variables, ``grf`` (N, 2)
+    stance-foot force (x, y) on the robot, ``couple`` the torso disturbance, ``stance_x`` world x of the stance foot.
+    Samples at a touchdown appear twice: pre-impact (end of a step) and post-impact (start of the next).
+    """
+
+    t: np.ndarray
+    t_step: np.ndarray
+    step: np.ndarray
+    q: np.ndarray
+    dq: np.ndarray
+    tau: np.ndarray
+    s: np.ndarray
+    grf: np.ndarray
+    couple: np.ndarray
+    stance_x: np.ndarray
+    steps: StepRecords
+    scuffs: list = field(default_factory=list)
+    status: str = "completed"
+    message: str = ""
+    meta: dict = field(default_factory=dict)
+    wall_time: float = 0.0
+
+    @property
+    def success(self) -> bool:
+        return self.status == "completed"
+
+    @property
+    def steps_completed(self) -> int:
+        return len(self.steps)
+
+    def step_slice(self, k: int) -> slice:
+        """Samples of step k (1-based)."""
+        idx = np.flatnonzero(self.step == k)
+        if idx.size == 0:
+            raise ParameterError(f"`k`={k} is not a step of this walk (steps 1..{int(self.step.max(initial=0))})")
+        return slice(int(idx[0]), int(idx[-1]) + 1)
+
+    def summary(self, last: int = 20) -> dict[str, Any]:
+        """Headline numbers; averages over the last ``last`` complete steps."""
+        n = self.steps_completed
+        out: dict[str, Any] = {"steps_completed": n, "status": self.status, "message": self.message}
+        if self.t.size == 0:
+            return out
+        first = max(1, n - last + 1)
+        sel = (self.step >= first) & (self.step <= max(n, 1))
+        q0 = np.degrees(self.q[sel, 4])
+        out["mean_torso_angle_deg"] = float(np.trapezoid(q0, self.t[sel]) / np.ptp(self.t[sel])) \
+            if np.ptp(self.t[sel]) > 0 else float(q0.mean())
+        out["torso_angle_range_deg"] = [float(q0.min()), float(q0.max())]
+        out["step_time_s"] = float(self.steps.step_time[-1]) if n else None
+        out["step_length_m"] = float(self.steps.step_length[-1]) if n else None
+        out["mean_speed_m_s"] = float(self.steps.step_length[-last:].sum() / self.steps.step_time[-last:].sum()) \
+            if n else None
+        out["peak_torque_Nm"] = [float(v) for v in np.abs(self.tau).max(axis=0)]
+        fy, fx = self.grf[:, 1], self.grf[:, 0]
+        out["peak_grf_vertical_N"] = float(fy.max())
+        out["min_grf_vertical_N"] = float(fy.min())
+        out["peak_grf_horizontal_N"] = float(np.abs(fx).max())
+        pos = fy > 1e-9
+        out["required_friction"] = float(np.max(np.abs(fx[pos]) / fy[pos])) if pos.any() else None
+        if n:
+            out["impulse_vertical_min_Ns"] = float(self.steps.impulse[:, 1].min())
+            out["required_friction_impact"] = float(np.max(np.abs(self.steps.impulse[:, 0]) / self.steps.impulse[:, 1]))
+            out["trailing_foot_down_at_impact"] = int(np.sum(self.steps.trailing_foot_velocity[:, 1] < 0))
+        out["scuffs"] = len(self.scuffs)
+        out["pinned"] = bool(self.meta.get("options", {}).get("pinned", False))
+        out["lift_off_samples"] = int(np.sum(fy < 0))
+        out["wall_time_s"] = round(self.wall_time, 3)
+        return out
+
+    def save(self, path: str | Path) -> Path:
+        """Write ``path`` (.npz: arrays) and ``path`` with .json (parameters, versions, status, a hash)."""
+        path = Path(path).with_suffix(".npz")
+        path.parent.mkdir(parents=True, exist_ok=True)
+        arrays = {k: getattr(self, k) for k in _SERIES}
+        arrays.update({f"steps_{f.name}": getattr(self.steps, f.name) for f in fields(StepRecords)})
+        np.savez_compressed(path, **arrays)
+        digest = hashlib.sha256()
+        for k in sorted(arrays):
+            digest.update(k.encode())
+            digest.update(np.ascontiguousarray(arrays[k]).tobytes())
+        meta = {"status": self.status, "message": self.message, "scuffs": self.scuffs, "wall_time": self.wall_time,
+                "meta": self.meta, "sha256": digest.hexdigest(),
+                "versions": {"workbench": __version__, "casadi": ca.__version__, "numpy": np.__version__}}
+        path.with_suffix(".json").write_text(json.dumps(meta, indent=2, default=_jsonable))
+        return path
+
+    @classmethod
+    def load(cls, path: str | Path) -> WalkResult:
+        path = Path(path).with_suffix(".npz")
+        with np.load(path) as data:
+            arrays = {k: data[k] for k in data.files}
+        meta = json.loads(path.with_suffix(".json").read_text())
+        steps = StepRecords(**{f.name: arrays[f"steps_{f.name}"] for f in fields(StepRecords)})
+        return cls(**{k: arrays[k] for k in _SERIES}, steps=steps, scuffs=meta["scuffs"], status=meta["status"],
+                   message=meta["message"], meta=meta["meta"], wall_time=meta["wall_time"])
+
+
+def _jsonable(x):
+    if isinstance(x, np.ndarray):
+        return x.tolist()
+    if isinstance(x, (np.floating, np.integer)):
+        return x.item()
+    raise TypeError(f"not JSON serialisable: {type(x)}")
