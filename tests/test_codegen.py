@@ -128,6 +128,7 @@ def test_named_missing_compiler_and_failed_build_fall_back(tmp_path, monkeypatch
                                           extra_sources=[("broken.c", "this is not C;\n")])
         assert lib.fallback and float(lib.functions["g"](3.0)) == 6.0
         assert not list(tmp_path.glob("fb3-*")), "a failed build left a cache entry"
+        assert not list(tmp_path.glob(".fb3-*")), "a failed build left its temporary folder"
 
 
 def test_cache_dir_resolution(tmp_path, monkeypatch):
