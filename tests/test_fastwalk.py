@@ -232,7 +232,7 @@ def test_fell_returns_data(fw, biped):
     push = {"magnitude": 700.0, "step": 2}
     r = fw.walk(NOMINAL, 10, push=push, pinned=True)
     assert r["status"] == "fell" and r["detail"] == "hip" and not r["success"], r["message"]
-    assert "hip below 0.5 m" in r["message"]
+    assert "below min_hip_height = 0.5 m" in r["message"]
     assert r["t"].size and r["t"][-1] == pytest.approx(r["t_end"]) and r["kind"][-1] == 3
     p, _ = biped.hip(r["x_end"][:5], r["x_end"][5:])
     assert abs(float(p[1]) - 0.5) < 1e-9, f"hip height {float(p[1])} at the located fall"
@@ -263,7 +263,7 @@ def test_diverged(fw, controller):
     assert r["status"] == "diverged" and r["detail"] == "nan", r["message"]
     r = fw.walk(NOMINAL, 3, max_steps=5)
     assert r["status"] == "diverged" and r["detail"] == "max_steps", r["message"]
-    assert set(STATUS) == {"completed", "fell", "lift_off", "no_touchdown", "early_touchdown", "diverged"}
+    assert set(STATUS) == {"completed", "fell", "lift_off", "no_touchdown", "early_touchdown", "diverged", "tripped"}
 
 
 def test_push_window(fw):

@@ -105,7 +105,8 @@ def test_push_lands_in_the_right_step_and_lifts_a_point_foot(walker):
     # a point foot cannot hold this push: the walk stops with lift_off, data kept up to then
     assert r.status == "lift_off", r.message
     assert "vertical" in r.message and "step 4" in r.message
-    assert r.steps_completed == 3 and r.t.size > 0 and r.grf[-1, 1] < 0
+    assert r.steps_completed == 3 and r.t.size > 0
+    assert -1e-3 < r.grf[-1, 1] <= 0, f"the lift-off is located where F_y reaches 0 (last sample {r.grf[-1, 1]} N)"
 
 
 @pytest.mark.parametrize("method", ["compiled", "cvodes"])

@@ -102,23 +102,50 @@ from .codegen import CodegenFallbackWarning, CompiledLibrary, compile_library
 from .control import N_GAIN_PARAMS, Controller, SurfaceGains
 from .errors import ParameterError, WorkbenchError
 from .model import Biped
+from .verdict import walk_message
 
 __all__ = ["FastWalk", "FastWalkUnavailable", "fast_walk", "model_functions", "STATUS", "SAMPLE_KINDS",
            "DEFAULT_FLAGS"]
 
 #: Status names, indexed by the driver's status code.
-STATUS = ("completed", "fell", "lift_off", "no_touchdown", "early_touchdown", "diverged")
+STATUS = ("completed", "fell", "lift_off", "no_touchdown", "early_touchdown", "diverged", "tripped")
 #: Names of the sample kinds in ``result["kind"]``.
 SAMPLE_KINDS = ("grid", "fine", "touchdown", "stop")
 _DETAILS = ("", "hip", "torso_forward", "torso_backward", "grf", "max_step_time", "min_step_time", "nan",
-            "underflow", "max_steps", "samples_truncated", "scuffs_truncated")
+            "underflow", "max_steps", "samples_truncated", "scuffs_truncated", "impulse", "trip", "invalid")
 #: Compiler flags (``-march=native`` is added when ``native=True``; the CPU then enters the cache key).
 DEFAULT_FLAGS = ("-O3", "-fPIC", "-shared", "-std=c99", "-Wall", "-fno-semantic-interposition", "-fno-math-errno")
-_ABI = 4
+_ABI = 5
 _SAMPLE_W, _STEP_W, _SCUFF_W, _INFO_W, _STATS_W, _TRACE_W = 24, 29, 5, 8, 8, 6
 _OPTS = ("rtol", "atol", "h_init", "h_max", "h_min", "dt_out", "fine_span", "dt_fine", "max_step_time",
          "min_step_time", "hip_min", "q0_max", "pinned", "t_ref", "event_tol", "max_steps", "samples", "velocity_tol")
 _PREFIX = "fastwalk_"
+_INVALID = -1  # the driver's return code for an out-of-range input
+_INT_MAX = 2**31 - 1  # the driver's push step is a C int
+#: Largest walk (steps) one call accepts.
+MAX_STEPS = 100_000
+#: Largest integration-step budget per walking step (the driver counts in a C long).
+MAX_INTEGRATION_STEPS = 10**12
+MAX_TRACE = 10**8
+#: Largest sample and step buffers one walk may allocate (bytes).
+MAX_BUFFER_BYTES = 4 * 2**30
+
+
+def _real(name: str, v) -> float:
+    """A finite real number (bools and strings refused, numpy scalars accepted)."""
+    if isinstance(v, (bool, np.bool_)) or not isinstance(v, (int, float, np.integer, np.floating)):
+        raise ParameterError(f"`{name}`={v!r} must be a real number (got {type(v).__name__})")
+    if not math.isfinite(v):
+        raise ParameterError(f"`{name}`={v!r} must be finite")
+    return float(v)
+
+
+def _integer(name: str, v, lo: int, hi: int) -> int:
+    if isinstance(v, (bool, np.bool_)) or not isinstance(v, (int, np.integer)):
+        raise ParameterError(f"`{name}`={v!r} must be an integer in [{lo}, {hi}] (got {type(v).__name__})")
+    if not lo <= v <= hi:
+        raise ParameterError(f"`{name}`={v!r} must be an integer in [{lo}, {hi}]")
+    return int(v)
 
 
 class FastWalkUnavailable(WorkbenchError, RuntimeError):
@@ -279,8 +306,8 @@ def _push_vector(push) -> np.ndarray:
         raise ParameterError(f"`push`={spec} needs numbers for magnitude, duration, step and offset") from exc
     if not (math.isfinite(mag) and math.isfinite(dur) and dur >= 0 and math.isfinite(off) and off >= 0):
         raise ParameterError(f"`push`={spec} needs a finite magnitude, duration >= 0 and offset >= 0")
-    if step != int(step) or step < 1:
-        raise ParameterError(f"`push.step`={spec['step']!r} must be a step number >= 1 (1-based)")
+    if not (math.isfinite(step) and step == int(step) and 1 <= step <= _INT_MAX):
+        raise ParameterError(f"`push.step`={spec['step']!r} must be a step number in [1, {_INT_MAX}] (1-based)")
     return np.array([mag, dur, step, off])
 
 
@@ -337,30 +364,51 @@ class FastWalk:
         g = gains.as_vector() if isinstance(gains, SurfaceGains) else np.asarray(gains, dtype=float).ravel()
         if g.size != N_GAIN_PARAMS:
             raise ParameterError(f"`gains` has {g.size} entries, expected {N_GAIN_PARAMS} (SurfaceGains.as_vector())")
+        if not np.all(np.isfinite(g)):
+            raise ParameterError(f"`gains`={g.tolist()} must be finite")
         g = np.ascontiguousarray(g, dtype=float)
-        steps = int(steps)
-        if steps < 1:
-            raise ParameterError(f"`steps`={steps} must be >= 1")
+        steps = _integer("steps", steps, 1, MAX_STEPS)
         x = self.x_reference.copy() if x0 is None else np.array(x0, dtype=float).ravel().copy()
         if x.size != 10:
             raise ParameterError(f"`x0` has {x.size} entries, expected 10 ([q (5), dq (5)])")
-        tmax = 2.0 * self.step_time if max_step_time is None else float(max_step_time)
+        tmax = 2.0 * self.step_time if max_step_time is None else _real("max_step_time", max_step_time)
         for name, v in (("rtol", rtol), ("atol", atol), ("dt_out", dt_out), ("max_step_time", tmax),
-                        ("h_init", h_init), ("h_max", h_max), ("h_min", h_min), ("event_tol", event_tol)):
-            if not (math.isfinite(v) and v > 0):
+                        ("h_init", h_init), ("h_max", h_max), ("h_min", h_min), ("event_tol", event_tol),
+                        ("velocity_tol", velocity_tol), ("q0_max", q0_max)):
+            if not _real(name, v) > 0:
                 raise ParameterError(f"`{name}`={v!r} must be a finite number > 0")
-        if fine_span > 0 and not dt_fine > 0:
+        for name, v in (("fine_span", fine_span), ("min_step_time", min_step_time)):
+            if not _real(name, v) >= 0:
+                raise ParameterError(f"`{name}`={v!r} must be a finite number >= 0")
+        _real("hip_min", hip_min)
+        if fine_span > 0 and not _real("dt_fine", dt_fine) > 0:
             raise ParameterError(f"`dt_fine`={dt_fine!r} must be > 0 when `fine_span`={fine_span} > 0")
+        max_steps = _integer("max_steps", max_steps, 1, MAX_INTEGRATION_STEPS)
+        trace = _integer("trace", trace, 0, MAX_TRACE)
+        for name, v in (("pinned", pinned), ("samples", samples)):
+            if not isinstance(v, (bool, np.bool_)):
+                raise ParameterError(f"`{name}`={v!r} must be True or False")
         opts = {"rtol": rtol, "atol": atol, "h_init": h_init, "h_max": h_max, "h_min": h_min, "dt_out": dt_out,
                 "fine_span": fine_span, "dt_fine": dt_fine, "max_step_time": tmax, "min_step_time": min_step_time,
                 "hip_min": hip_min, "q0_max": q0_max, "pinned": float(bool(pinned)), "t_ref": self.step_time,
                 "event_tol": event_tol, "max_steps": float(max_steps), "samples": float(bool(samples)),
                 "velocity_tol": velocity_tol}
+        return self._execute(x, g, _push_vector(push), opts, steps, trace)
+
+    def _execute(self, x, g, pv, opts: dict, steps: int, trace: int = 0) -> dict:
+        """Allocate the buffers and call the driver (inputs already checked; the driver checks them again)."""
         opt = np.array([opts[k] for k in _OPTS], dtype=float)
-        pv = _push_vector(push)
+        samples, tmax, dt_out = bool(opts["samples"]), opts["max_step_time"], opts["dt_out"]
+        fine_span, dt_fine = opts["fine_span"], opts["dt_fine"]
         n_fine = int(math.floor(fine_span / dt_fine + 1e-9)) if fine_span > 0 else 0
         per_step = int(math.floor(tmax / dt_out)) + n_fine + 4
         cap = steps * per_step + 4 if samples else 0
+        need = 8 * (cap * _SAMPLE_W + steps * _STEP_W)
+        if need > MAX_BUFFER_BYTES or cap > np.iinfo(np.intc).max:
+            raise ParameterError(
+                f"`steps`={steps} with `max_step_time`={tmax:.4g} s and `dt_out`={dt_out:.4g} s needs "
+                f"{need / 2**30:.1f} GiB of samples, above the limit MAX_BUFFER_BYTES = {MAX_BUFFER_BYTES / 2**30:.0f} "
+                f"GiB; walk fewer steps, sample less often, or pass samples=False")
         cap_scuffs = 16 * steps + 16
         sample_buf = np.empty((max(cap, 1), _SAMPLE_W))
         step_buf = np.zeros((steps, _STEP_W))
@@ -377,6 +425,13 @@ class FastWalk:
                          _vp(scuff_buf), cap_scuffs, _vp(counts), _vp(info), _vp(stats), _vp(x_end),
                          _vp(trace_buf) if trace else None, int(trace), _vp(table), n_table)
         wall = time.perf_counter() - t0
+        if code == _INVALID:  # the driver's own range check (Python checks first, so this is a bug if reached)
+            bad = int(info[5])
+            if bad < len(_OPTS):
+                what, value = _OPTS[bad], opt[bad]
+            else:
+                what, value = ("push", pv.tolist()) if bad == len(_OPTS) + 1 else ("steps or a buffer size", steps)
+            raise ParameterError(f"the compiled walk refused `{what}`={value!r} (out of the driver's range)")
         out = self._result(code, sample_buf, step_buf, scuff_buf, counts, info, stats, x_end, wall, opts, pv)
         if trace:
             out["trace"] = trace_buf[:int(counts[3])].copy()
@@ -410,28 +465,15 @@ class FastWalk:
     @staticmethod
     def _message(r: dict, m: int, dropped: int, scuffs_dropped: int) -> str:
         o = r["options"]
-        at = f"at t={r['t_end']:.4f} s, step {r['step_end']} (t_step={r['t_step_end']:.4f} s)"
-        v = r["detail_value"]
-        text = {
-            "completed": f"completed {m} steps in {r['t_end']:.4f} s",
-            "fell": {"hip": f"fell: hip below {o['hip_min']} m ({v:.4g} m) {at}",
-                     "torso_forward": f"fell: torso q0={v:.4g} rad beyond +{o['q0_max']} rad {at}",
-                     "torso_backward": f"fell: torso q0={v:.4g} rad beyond -{o['q0_max']} rad {at}"}.get(
-                r["detail"], f"fell {at}"),
-            "lift_off": f"lift_off: vertical ground force {v:.4g} N < 0 {at}",
-            "no_touchdown": f"no_touchdown: no touchdown within `max_step_time`={o['max_step_time']} s {at}",
-            "early_touchdown": f"early_touchdown: touchdown after {v:.4g} s < `min_step_time`="
-                               f"{o['min_step_time']} s {at}",
-            "diverged": {"nan": f"diverged: NaN in the state {at}",
-                         "underflow": f"diverged: step size below `h_min`={o['h_min']} {at}",
-                         "max_steps": f"diverged: more than `max_steps`={int(o['max_steps'])} integration steps in "
-                                      f"one walking step {at}"}.get(r["detail"], f"diverged {at}"),
-        }.get(r["status"], f"{r['status']} {at}")
+        limits = {"min_hip_height": o["hip_min"], "max_torso_angle": o["q0_max"], "min_step_time": o["min_step_time"],
+                  "max_step_time": o["max_step_time"]}
+        extra = []
         if dropped:
-            text += f"; {dropped} samples dropped (buffer full)"
+            extra.append(f"{dropped} samples dropped (buffer full)")
         if scuffs_dropped:
-            text += f"; {scuffs_dropped} scuffs not recorded (buffer full)"
-        return text
+            extra.append(f"{scuffs_dropped} scuffs not recorded (buffer full)")
+        return walk_message(r["status"], r["detail"], t=r["t_end"], step=r["step_end"], t_step=r["t_step_end"],
+                            steps_done=m, value=r["detail_value"], options=limits, extra="; ".join(extra))
 
 
 _CACHE: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()

@@ -39,6 +39,15 @@ from .model import Biped
 from .options import METHODS, PushParams, SimOptions
 from .params import BipedParams, GaitParams, to_dict
 from .results import _SERIES, STATUSES, StepRecords, WalkResult
+from .verdict import walk_message
+
+#: A new swing foot within this height (m) of the ground at t_step = 0 is on it (the impact's rounding).
+GROUND_TOL = 1e-9
+#: Stop conditions checked as a step starts, in this order (a trip needs a scuff first).
+_START_CHECKS = ("hip", "torso_forward", "torso_backward", "grf")
+#: (status, detail) of each stop event.
+_STOP = {"hip": ("fell", "hip"), "torso_forward": ("fell", "torso_forward"),
+         "torso_backward": ("fell", "torso_backward"), "grf": ("lift_off", "grf"), "trip": ("tripped", "trip")}
 
 __all__ = ["CompiledWalkFallback", "METHODS", "PushParams", "SimOptions", "WalkResult", "StepRecords", "Walker",
            "simulate", "load_config", "STATUSES"]
@@ -104,20 +113,21 @@ class Walker:
         method = self.options.method
         fast = self._fast_walk() if method == "compiled" else None
         if fast is not None:
-            result = self._compiled_walk(fast, steps, gains, push, x)
+            result, detail = self._compiled_walk(fast, steps, gains, push, x)
             if progress:
                 progress(result.steps_completed, steps)
         else:
             method = "cvodes"
             run = _Run(self, gains, push)
             run.go(x, steps, progress)
-            result = run.result()
+            result, detail = run.result(), run.detail
         result.wall_time = time.perf_counter() - started
         result.meta = {
             "plant": to_dict(self.plant_params), "model": to_dict(self.model_params),
             "gait": to_dict(self.gait_params), "gains": gains.to_dict(),
             "push": asdict(push) if push else None, "options": asdict(self.options), "steps_requested": steps,
             "method": method, "passive": self.passive, "robust_gain": self.controller.robust_gain,
+            "detail": detail,
         }
         return result
 
@@ -149,7 +159,7 @@ class Walker:
                         max_step_time=opt.max_step_time_factor * self.gait.step_time,
                         min_step_time=opt.min_step_time, hip_min=opt.min_hip_height, q0_max=opt.max_torso_angle,
                         pinned=opt.pinned)
-        return _result_from_compiled(out, self.plant, push)
+        return _result_from_compiled(out, self.plant, push), out["detail"]
 
 
 class CompiledWalkFallback(RuntimeWarning):
@@ -190,7 +200,7 @@ class _Run:
         self.series: dict[str, list] = {k: [] for k in _SERIES}
         self.steps: dict[str, list] = {f.name: [] for f in fields(StepRecords)}
         self.scuffs: list[dict] = []
-        self.status, self.message = "completed", ""
+        self.status, self.detail, self.message = "completed", "", ""
         self.t_walk0 = 0.0
         self.stance_x = 0.0
 
@@ -216,24 +226,39 @@ class _Run:
         integ = self.w._single if single else self.w._chunk
         return np.array(integ(x0=x, p=p)["xf"])
 
-    def record(self, k, ts, X, couple):
+    def outputs(self, ts, X, couple):
+        """tau, s, grf (arrays, one row per sample) of the closed loop at the samples."""
+        _, tau, s, grf, _ = (np.array(v).T for v in self.w.closed_loop.map(len(ts))(ts, X.T, self.g, couple))
+        return tau, s, grf
+
+    def record(self, k, ts, X, couple, outs=None):
         n = len(ts)
-        xdot, tau, s, grf, _ = (np.array(v) for v in self.w.closed_loop.map(n)(ts, X.T, self.g, couple))
+        if n == 0:
+            return
+        tau, s, grf = outs if outs is not None else self.outputs(ts, X, couple)
         S = self.series
         S["t"].append(self.t_walk0 + ts)
         S["t_step"].append(ts)
         S["step"].append(np.full(n, k))
         S["q"].append(X[:, :5])
         S["dq"].append(X[:, 5:])
-        S["tau"].append(tau.T)
-        S["s"].append(s.T)
-        S["grf"].append(grf.T)
+        S["tau"].append(tau)
+        S["s"].append(s)
+        S["grf"].append(grf)
         S["couple"].append(np.full(n, couple))
         S["stance_x"].append(np.full(n, self.stance_x))
-        return grf.T
 
-    def fail(self, status, message):
-        self.status, self.message = status, message
+    def fail(self, status, detail, k, t_step, value=math.nan):
+        self.status, self.detail = status, detail
+        self.message = walk_message(status, detail, t=self.t_walk0 + t_step, step=k, t_step=t_step,
+                                    steps_done=len(self.steps["touchdown_time"]), value=value,
+                                    options=self.limits())
+
+    def limits(self) -> dict:
+        opt = self.w.options
+        return {"min_hip_height": opt.min_hip_height, "max_torso_angle": opt.max_torso_angle,
+                "min_step_time": opt.min_step_time,
+                "max_step_time": opt.max_step_time_factor * self.w.gait.step_time}
 
     # the walk ---------------------------------------------------------------
     def go(self, x, steps, progress):
@@ -243,55 +268,180 @@ class _Run:
                 return
             if progress:
                 progress(k, steps)
-        self.message = f"walked {steps} steps in {self.t_walk0:.3f} s"
+        self.message = walk_message("completed", "", t=self.t_walk0, step=steps, t_step=0.0, steps_done=steps)
+
+    def events(self, ts, X, couple, grf):
+        """Event functions at the samples (rows), each crossing from > 0 to <= 0 when its condition starts:
+        height, ahead, hip, torso_forward, torso_backward, grf, trip (-ahead: the swing foot passing the stance
+        foot, a trip if below the ground there; see ``workbench.verdict``)."""
+        opt = self.w.options
+        height, ahead, _ = (np.array(v).ravel() for v in self.w.guard.map(len(ts))(X.T))
+        hip = self.hip_heights(X)
+        return {"height": height, "ahead": ahead, "hip": hip - opt.min_hip_height,
+                "torso_forward": opt.max_torso_angle - X[:, 4], "torso_backward": opt.max_torso_angle + X[:, 4],
+                "grf": grf[:, 1], "trip": -ahead}
+
+    def event_at(self, kind, k, t, x, couple):
+        """One event function at one state (for locating its crossing)."""
+        grf = self.outputs(np.array([t]), x[None, :], couple)[2]
+        return float(self.events(np.array([t]), x[None, :], couple, grf)[kind][0])
 
     def one_step(self, k: int, x: np.ndarray):
         w, opt = self.w, self.w.options
         t_max = opt.max_step_time_factor * w.gait.step_time
-        self.record(k, np.array([0.0]), x[None, :], self.couple_at(k, 0.0))
-        if self.check_samples(k, np.array([0.0]), x[None, :], self.series["grf"][-1]):
+        couple0 = self.couple_at(k, 0.0)
+        x0 = x[None, :]
+        outs = self.outputs(np.array([0.0]), x0, couple0)
+        if not (np.all(np.isfinite(x)) and all(np.all(np.isfinite(o)) for o in outs)):
+            self.record(k, np.array([0.0]), x0, couple0, outs)
+            self.fail("diverged", "nan", k, 0.0)
             return None
+        self.record(k, np.array([0.0]), x0, couple0, outs)
+        ev0 = self.events(np.array([0.0]), x0, couple0, outs[2])
+        for kind in _START_CHECKS:
+            if kind == "grf" and opt.pinned:
+                continue
+            if not ev0[kind][0] > 0:  # already violated as the step starts
+                self.fail(*_STOP[kind], k, 0.0, self._value(kind, ev0, x0, 0))
+                return None
+        # the new swing foot starts on the ground: armed as from just above (a dip from t_step = 0 is seen)
+        prev = {key: v[0] for key, v in ev0.items()}
+        if prev["height"] >= -GROUND_TOL:
+            prev["height"] = max(prev["height"], np.finfo(float).tiny)
+            prev["trip"] = max(prev["height"], -prev["ahead"])
         bps = self.breakpoints(k, t_max)
-        prev_x = x
+        prev_x, prev_t = x, 0.0
         scuff = None
         for t_a, t_b in zip(bps[:-1], bps[1:]):
             h = t_b - t_a
+            couple = self.couple_at(k, t_a)
             try:
                 X = self.integrate(prev_x, k, t_a, h).T
             except RuntimeError as err:
-                self.fail("diverged", f"integrator failed in step {k} after t = {t_a:.4f} s: {err}".splitlines()[0])
+                self.fail("diverged", "integrator", k, t_a)
+                self.message += f": {str(err).splitlines()[0]}"
                 return None
             ts = t_a + h * np.linspace(0, 1, opt.samples_per_chunk + 1)[1:]
-            height, ahead, _ = (np.array(v).ravel() for v in w.guard.map(len(ts))(X.T))
-            ph, pa, _ = (float(v) for v in w.guard(prev_x))
-            hs = np.concatenate([[ph], height])
-            ah = np.concatenate([[pa], ahead])
-            # earliest event among the samples of this chunk
-            cross = np.flatnonzero((hs[:-1] > 0) & (hs[1:] <= 0) & (ah[1:] > 0))
-            tripped = np.flatnonzero((hs[:-1] <= 0) & (ah[:-1] <= 0) & (hs[1:] < 0) & (ah[1:] > 0))
-            i_td = int(cross[0]) if cross.size else None
-            i_trip = int(tripped[0]) if tripped.size else None
-            n_keep = len(ts) if i_td is None else i_td  # samples strictly before the crossing
-            if i_trip is not None and (i_td is None or i_trip < i_td):
-                n_keep = i_trip + 1
-            couple = self.couple_at(k, t_a)
-            if n_keep:
-                grf = self.record(k, ts[:n_keep], X[:n_keep], couple)
-                scuff = self.track_scuffs(k, ts[:n_keep], height[:n_keep], ahead[:n_keep], scuff)
-                if self.check_samples(k, ts[:n_keep], X[:n_keep], grf):
-                    return None
-            if i_trip is not None and (i_td is None or i_trip < i_td):
-                self.fail("tripped", f"step {k}: the swing foot passed the stance foot below the ground "
-                          f"(height {height[i_trip]:.4f} m) at t = {self.t_walk0 + ts[i_trip]:.4f} s")
+            finite = np.all(np.isfinite(X), axis=1)
+            n_ok = int(np.argmin(finite)) if not finite.all() else len(ts)
+            outs = self.outputs(ts[:n_ok], X[:n_ok], couple)
+            bad_out = ~np.all(np.isfinite(np.hstack(outs)), axis=1) if n_ok else np.zeros(0, bool)
+            if bad_out.any():
+                n_ok = int(np.argmax(bad_out))
+                outs = tuple(o[:n_ok] for o in outs)
+            ev = self.events(ts[:n_ok], X[:n_ok], couple, outs[2]) if n_ok else None
+            skip: set = set()
+            while True:
+                first, kinds = self.first_crossing(prev, ev, n_ok, skip)
+                if first is None:
+                    break
+                t_lo = prev_t if first == 0 else ts[first - 1]
+                x_lo = prev_x if first == 0 else X[first - 1]
+                g_lo = {key: (prev[key] if first == 0 else ev[key][first - 1]) for key in prev}
+                g_hi = {key: ev[key][first] for key in ev}
+                located = self.locate_all(k, kinds, t_lo, x_lo, ts[first], g_lo, g_hi, couple)
+                if located:
+                    break
+                skip.add(first)  # the foot passed the stance foot above the ground
+            if first is None and n_ok < len(ts):  # a NaN before any crossing
+                self.record(k, ts[:n_ok], X[:n_ok], couple, outs)
+                self.fail("diverged", "nan", k, float(ts[n_ok]))
                 return None
-            if i_td is not None:
-                t_lo = t_a if i_td == 0 else ts[i_td - 1]
-                x_lo = prev_x if i_td == 0 else X[i_td - 1]
-                return self.touchdown(k, t_lo, x_lo, ts[i_td], hs[i_td], hs[i_td + 1])
-            prev_x = X[-1]
-        self.fail("no_touchdown", f"step {k}: the swing foot did not reach the ground ahead of the stance foot "
-                  f"within {t_max:.3f} s (max_step_time_factor = {opt.max_step_time_factor} x T)")
+            n_keep = n_ok if first is None else first
+            self.record(k, ts[:n_keep], X[:n_keep], couple, tuple(o[:n_keep] for o in outs))
+            if n_keep:
+                scuff = self.track_scuffs(k, ts[:n_keep], ev["height"][:n_keep], ev["ahead"][:n_keep], scuff)
+            if first is not None:
+                return self.stop_or_touchdown(k, located, couple)
+            prev = {key: ev[key][-1] for key in ev}
+            prev_x, prev_t = X[-1], ts[-1]
+        self.record(k, np.array([t_max]), prev_x[None, :], couple)
+        self.fail("no_touchdown", "max_step_time", k, t_max, t_max)
         return None
+
+    def first_crossing(self, prev, ev, n, skip=()):
+        """Index of the first sample at which some event has crossed, and the kinds crossing there (``skip``:
+        sample indices whose trip candidate was found above the ground)."""
+        if not n:
+            return None, []
+        pinned = self.w.options.pinned
+        cross = {}
+        for kind in ("hip", "torso_forward", "torso_backward", "grf", "trip"):
+            if kind == "grf" and pinned:
+                continue
+            g = np.concatenate([[prev[kind]], ev[kind]])
+            cross[kind] = (g[:-1] > 0) & (g[1:] <= 0)
+        h = np.concatenate([[prev["height"]], ev["height"]])
+        # touchdown (a crossing behind the stance foot is a scuff, tracked on the samples)
+        cross["height"] = (h[:-1] > 0) & (h[1:] <= 0) & (ev["ahead"] > 0)
+        if "trip" in cross:  # passing the stance foot is a trip candidate only next to a sample below the ground
+            below = h < 0
+            cross["trip"] &= below[:-1] | below[1:]
+            cross["trip"][list(skip)] = False
+        idx = {kind: np.flatnonzero(c) for kind, c in cross.items()}
+        firsts = {kind: int(i[0]) for kind, i in idx.items() if i.size}
+        if not firsts:
+            return None, []
+        j = min(firsts.values())
+        return j, [kind for kind, i in firsts.items() if i == j]
+
+    def locate_event(self, kind, k, t_lo, x_lo, t_hi, g_lo, g_hi, couple):
+        """Time and state where event ``kind`` crosses zero in (t_lo, t_hi]: Illinois on re-integrations from the
+        last sample before it, to 1e-12 s (the touchdown uses Newton with the foot's vertical velocity)."""
+        a, b, ga, gb = 0.0, t_hi - t_lo, g_lo, g_hi
+        x_b = None
+        side = 0
+        for _ in range(80):
+            dt = (ga * b - gb * a) / (ga - gb) if ga != gb else 0.5 * (a + b)
+            if not a < dt < b:
+                dt = 0.5 * (a + b)
+            x = self.integrate(x_lo, k, t_lo, dt, single=True).ravel()
+            g = self.event_at(kind, k, t_lo + dt, x, couple)
+            if g > 0:
+                a, ga = dt, g
+                if side == -1:
+                    gb *= 0.5
+                side = -1
+            else:
+                b, gb, x_b = dt, g, x
+                if side == 1:
+                    ga *= 0.5
+                side = 1
+            if b - a < 1e-12 or g == 0:
+                break
+        if x_b is None:
+            x_b = self.integrate(x_lo, k, t_lo, b, single=True).ravel()
+        return t_lo + b, x_b
+
+    def locate_all(self, k, kinds, t_lo, x_lo, t_hi, g_lo, g_hi, couple):
+        """Every event crossing in (t_lo, t_hi], located: a list of (t, kind, x); a trip candidate found above the
+        ground is dropped."""
+        found = []
+        for kind in kinds:
+            if kind == "height":
+                t_e, x_e = self.locate(k, t_lo, x_lo, t_hi, g_lo["height"], g_hi["height"])
+            else:
+                t_e, x_e = self.locate_event(kind, k, t_lo, x_lo, t_hi, g_lo[kind], g_hi[kind], couple)
+                if kind == "trip" and not float(self.w.guard(x_e)[0]) < 0:
+                    continue
+            found.append((t_e, kind, x_e))
+        return found
+
+    def stop_or_touchdown(self, k, found, couple):
+        """Act on the earliest located crossing."""
+        t_e, kind, x_e = min(found, key=lambda f: f[0])
+        if kind == "height":
+            return self.touchdown(k, t_e, x_e)
+        outs = self.outputs(np.array([t_e]), x_e[None, :], couple)
+        self.record(k, np.array([t_e]), x_e[None, :], couple, outs)
+        ev = self.events(np.array([t_e]), x_e[None, :], couple, outs[2])
+        self.fail(*_STOP[kind], k, t_e, self._value(kind, ev, x_e[None, :], 0))
+        return None
+
+    @staticmethod
+    def _value(kind, ev, X, i):
+        return {"hip": ev["hip"][i], "torso_forward": X[i, 4], "torso_backward": X[i, 4], "grf": ev["grf"][i],
+                "trip": ev["height"][i]}[kind]
 
     def track_scuffs(self, k, ts, height, ahead, scuff):
         for t, hgt, a in zip(ts, height, ahead):
@@ -305,48 +455,9 @@ class _Run:
                 scuff = None
         return scuff
 
-    def check_samples(self, k, ts, X, grf) -> bool:
-        opt = self.w.options
-        bad = ~np.all(np.isfinite(X), axis=1)
-        hip_y = self.hip_heights(X[~bad]) if (~bad).any() else np.zeros(0)
-        checks = []
-        if bad.any():
-            i = int(np.argmax(bad))
-            checks.append((i, "diverged", f"non-finite state in step {k} at t = {self.t_walk0 + ts[i]:.4f} s"))
-        low = np.flatnonzero(hip_y < opt.min_hip_height)
-        if low.size:
-            i = int(low[0])
-            checks.append((i, "fell", f"hip below {opt.min_hip_height} m ({hip_y[i]:.3f} m) at t = "
-                           f"{self.t_walk0 + ts[i]:.4f} s, step {k}"))
-        tilt = np.flatnonzero(np.abs(X[:, 4]) > opt.max_torso_angle)
-        if tilt.size:
-            i = int(tilt[0])
-            checks.append((i, "fell", f"torso at {math.degrees(X[i, 4]):.1f} deg, beyond +-"
-                           f"{math.degrees(opt.max_torso_angle):.0f} deg, at t = {self.t_walk0 + ts[i]:.4f} s, "
-                           f"step {k}"))
-        if not opt.pinned:
-            lift = np.flatnonzero(grf[:, 1] < 0)
-            if lift.size:
-                i = int(lift[0])
-                checks.append((i, "lift_off", f"vertical GRF {grf[i, 1]:.1f} N < 0 at t = {self.t_walk0 + ts[i]:.4f}"
-                               f" s, step {k}: a point foot cannot pull on the ground (SimOptions(pinned=True) "
-                               f"continues as if pinned)"))
-        if not checks:
-            return False
-        i, status, message = min(checks, key=lambda c: c[0])
-        self.truncate_last(len(ts) - 1 - i)
-        self.fail(status, message)
-        return True
-
     def hip_heights(self, X):
         hip = self.w.plant.kinematics.map(len(X))(X[:, :5].T)[1]
         return np.array(hip)[1]
-
-    def truncate_last(self, n_drop: int) -> None:
-        if n_drop <= 0:
-            return
-        for key in _SERIES:
-            self.series[key][-1] = self.series[key][-1][:-n_drop]
 
     def locate(self, k, t_lo, x_lo, t_hi, h_lo, h_hi):
         """Touchdown time and state: safeguarded Newton on the foot height, bracket [t_lo, t_hi]."""
@@ -370,12 +481,11 @@ class _Run:
             dt = new
         return t_lo + dt, x
 
-    def touchdown(self, k, t_lo, x_lo, t_hi, h_lo, h_hi):
+    def touchdown(self, k, t_td, x_minus):
         w, opt = self.w, self.w.options
-        t_td, x_minus = self.locate(k, t_lo, x_lo, t_hi, h_lo, h_hi)
-        grf = self.record(k, np.array([t_td]), x_minus[None, :], self.couple_at(k, t_td))
-        if self.check_samples(k, np.array([t_td]), x_minus[None, :], grf):
-            return None
+        couple = self.couple_at(k, t_td)
+        outs = self.outputs(np.array([t_td]), x_minus[None, :], couple)
+        self.record(k, np.array([t_td]), x_minus[None, :], couple, outs)
         q, dq = x_minus[:5], x_minus[5:]
         q_plus, dq_plus, impulse = (np.array(v).ravel() for v in w.plant.impact(q, dq))
         dqc_plus = np.array(w.plant.impact_map(q, dq)[0]).ravel()
@@ -390,15 +500,15 @@ class _Run:
         rec["dq_plus"].append(dq_plus)
         rec["impulse"].append(impulse)
         rec["trailing_foot_velocity"].append(dqc_plus[5:])
+        if t_td < opt.min_step_time:
+            self.fail("early_touchdown", "min_step_time", k, t_td, t_td)
+        elif not np.all(np.isfinite(impulse)):
+            self.fail("diverged", "nan", k, t_td)
+        elif impulse[1] <= 0 and not opt.pinned:
+            self.fail("lift_off", "impulse", k, t_td, impulse[1])
         self.t_walk0 += t_td
         self.stance_x += foot[0]
-        if t_td < opt.min_step_time:
-            self.fail("early_touchdown", f"step {k}: touchdown after only {t_td:.4f} s (< min_step_time = "
-                      f"{opt.min_step_time} s) at t = {self.t_walk0:.4f} s")
-            return None
-        if impulse[1] <= 0 and not opt.pinned:
-            self.fail("lift_off", f"step {k}: the impact impulse would pull the new stance foot down "
-                      f"(vertical {impulse[1]:.3f} N s) at t = {self.t_walk0:.4f} s")
+        if self.status != "completed":
             return None
         return np.concatenate([q_plus, dq_plus])
 

@@ -27,6 +27,7 @@
  * Layouts of the output arrays are documented in fastwalk.py (FastWalk docstring); keep the two in sync.
  */
 #include <float.h>
+#include <limits.h>
 #include <math.h>
 #include <string.h>
 
@@ -36,7 +37,7 @@
 #define NQ 5
 #define NR 15 /* reference r = [q_d, dq_d, ddq_d] */
 #define NEV 5 /* event values: height, ahead, hip_y, grf_y, foot_vy */
-#define ABI_VERSION 4
+#define ABI_VERSION 5
 /* a new swing foot with height >= -GROUND_TOL at t_step = 0 is on the ground */
 #define GROUND_TOL 1e-9
 
@@ -46,16 +47,22 @@ enum {
     O_PINNED, O_T_REF, O_EVT_TOL, O_MAX_INT, O_SAMPLES, O_VEL_TOL, N_OPT
 };
 /* status codes */
-enum { S_COMPLETED, S_FELL, S_LIFT_OFF, S_NO_TOUCHDOWN, S_EARLY_TOUCHDOWN, S_DIVERGED, S_BUFFER };
+enum { S_COMPLETED, S_FELL, S_LIFT_OFF, S_NO_TOUCHDOWN, S_EARLY_TOUCHDOWN, S_DIVERGED, S_TRIPPED };
+/* returned (and in info[0]) when an input is out of range; info[5] is the index of the offending option */
+#define S_INVALID (-1)
 /* detail codes of info[4] */
 enum {
     D_NONE, D_HIP, D_TORSO_FWD, D_TORSO_BACK, D_GRF, D_TMAX, D_TMIN, D_NAN, D_UNDERFLOW, D_MAX_INT, D_SAMPLES,
-    D_SCUFFS
+    D_SCUFFS, D_IMPULSE, D_TRIP, D_INVALID
 };
 /* sample kinds */
 enum { K_GRID, K_FINE, K_TOUCHDOWN, K_STOP };
 /* event kinds */
-enum { E_HEIGHT, E_HIP, E_TORSO_FWD, E_TORSO_BACK, E_GRF, N_EVT };
+/* E_TRIP: g = -ahead, the swing foot passing the stance foot; it is a trip when the foot is below the ground
+ * there. Armed only while the foot is below the ground (a scuff in progress, or begun in the same step), so a
+ * normal swing above the ground costs nothing; the passing is a slow, monotone crossing, so unlike the brief
+ * excursion below the ground ahead it cannot hide inside one integration step. */
+enum { E_HEIGHT, E_HIP, E_TORSO_FWD, E_TORSO_BACK, E_GRF, E_TRIP, N_EVT };
 
 #define SAMPLE_W 24 /* t, t_step, step, kind, x(10), tau(4), s(4), grf(2) */
 #define STEP_W 29   /* step, t_start, t_touchdown, duration, x_pre(10), x_post(10), impulse(2), length, n_acc, n_rej */
@@ -128,6 +135,7 @@ typedef struct {
     const double *gains;
     const double *opt;
     long stats[STATS_W];
+    int trip_armed; /* the swing foot is (or has gone) below the ground in the current integration step */
 } Ctx;
 
 /* everything at the start of an integration step, from one call of fastwalk_jac */
@@ -382,6 +390,7 @@ static double evt_g(const Ctx *c, int kind, const double *ev, const double *x) {
     case E_HIP: return ev[2] - c->opt[O_HIP_MIN];
     case E_TORSO_FWD: return c->opt[O_Q0_MAX] - x[4];
     case E_TORSO_BACK: return c->opt[O_Q0_MAX] + x[4];
+    case E_TRIP: return -ev[1];
     default: return ev[3];
     }
 }
@@ -542,9 +551,11 @@ static int earliest_crossing(Ctx *c, const Base *b, const Trial *tr, int first, 
     for (i = first; i < N_EVT; ++i) {
         double tau, evi[NEV], xi[NX];
         if (i == E_GRF && c->opt[O_PINNED]) continue;
+        if (i == E_TRIP && !c->trip_armed) continue;
         if (!(g_prev[i] > 0 && gnew[i] <= 0)) continue;
         memcpy(evi, ev, sizeof evi);
         tau = locate(c, b, tr, i, h, g_prev[i], gnew[i], xi, evi);
+        if (i == E_TRIP && !(evi[0] < 0)) continue; /* passed above the ground: no trip */
         if (tau < *tau_best) {
             *tau_best = tau;
             kind = i;
@@ -583,11 +594,43 @@ typedef struct {
 int fastwalk_abi_version(void) { return ABI_VERSION; }
 
 static int stop_detail(int kind) {
-    return kind == E_HIP ? D_HIP : kind == E_TORSO_FWD ? D_TORSO_FWD : kind == E_TORSO_BACK ? D_TORSO_BACK : D_GRF;
+    return kind == E_HIP ? D_HIP : kind == E_TORSO_FWD ? D_TORSO_FWD : kind == E_TORSO_BACK ? D_TORSO_BACK
+         : kind == E_TRIP ? D_TRIP : D_GRF;
 }
 
+static int stop_status(int kind) {
+    return kind == E_GRF ? S_LIFT_OFF : kind == E_TRIP ? S_TRIPPED : S_FELL;
+}
+
+/* the reported value: the quantity whose limit was crossed (the swing foot's height for a trip) */
 static double stop_value(int kind, const double *ev, const double *x) {
-    return kind == E_HIP ? ev[2] : kind == E_GRF ? ev[3] : x[4];
+    return kind == E_HIP ? ev[2] : kind == E_GRF ? ev[3] : kind == E_TRIP ? ev[0] : x[4];
+}
+
+/* Range checks of every input the driver turns into an integer or divides by (Python checks them first; this
+ * keeps the C entry point free of undefined behaviour for any caller). Returns the index of the first bad option
+ * (N_OPT + 1 for the push step, N_OPT + 2 for the step count or a capacity), or -1. */
+static int check_inputs(const double *push, const double *opt, int n_steps, int cap_samples, int cap_scuffs,
+                        int cap_trace, int cap_table) {
+    int i;
+    const int positive[] = {O_RTOL, O_ATOL, O_H0, O_HMAX, O_HMIN, O_DT_OUT, O_TMAX, O_Q0_MAX, O_T_REF, O_EVT_TOL,
+                            O_VEL_TOL};
+    for (i = 0; i < N_OPT; ++i)
+        if (!isfinite(opt[i])) return i;
+    for (i = 0; i < (int)(sizeof positive / sizeof positive[0]); ++i)
+        if (!(opt[positive[i]] > 0)) return positive[i];
+    if (!(opt[O_FINE_SPAN] >= 0)) return O_FINE_SPAN;
+    if (opt[O_FINE_SPAN] > 0 && !(opt[O_DT_FINE] > 0)) return O_DT_FINE;
+    if (!(opt[O_TMIN] >= 0)) return O_TMIN;
+    if (!(opt[O_MAX_INT] >= 1 && opt[O_MAX_INT] <= 1e15)) return O_MAX_INT;
+    /* the sample grids' indices are longs */
+    if (!(opt[O_TMAX] / opt[O_DT_OUT] < 1e15)) return O_DT_OUT;
+    if (opt[O_FINE_SPAN] > 0 && !(opt[O_FINE_SPAN] / opt[O_DT_FINE] < 1e15)) return O_DT_FINE;
+    if (!(isfinite(push[0]) && isfinite(push[1]) && isfinite(push[3]) && push[1] >= 0 && push[3] >= 0))
+        return N_OPT + 1;
+    if (!(push[2] >= 0 && push[2] <= (double)INT_MAX)) return N_OPT + 1;
+    if (n_steps < 1 || cap_samples < 0 || cap_scuffs < 0 || cap_trace < 0 || cap_table < 0) return N_OPT + 2;
+    return -1;
 }
 
 /* Run a walk. See FastWalk (fastwalk.py) for every argument's layout. Returns the status code. */
@@ -604,10 +647,20 @@ int fastwalk_run(const double *x0, const double *gains, const double *push, cons
     double x[NX], ev[NEV], t0 = 0.0;
     const double T = opt[O_T_REF], tmax = opt[O_TMAX], hmax = opt[O_HMAX], hmin = opt[O_HMIN];
     const double p_mag = push[0], p_dur = push[1], p_off = push[3];
-    const int p_step = (int)push[2];
+    int p_step;
     int status = S_COMPLETED, detail = D_NONE, step, n_scuffs = 0, scuffs_dropped = 0, i, n_trace = 0;
     double value = 0.0, t_stop = 0.0, ts_stop = 0.0, h;
     int stop_step = 0;
+    const int bad = check_inputs(push, opt, n_steps, cap_samples, cap_scuffs, cap_trace, cap_table);
+
+    memset(info, 0, INFO_W * sizeof(double));
+    if (bad >= 0) {
+        info[0] = S_INVALID;
+        info[4] = D_INVALID;
+        info[5] = bad;
+        return S_INVALID;
+    }
+    p_step = (int)push[2];
 
     memset(&c, 0, sizeof c);
     c.gains = gains;
@@ -670,10 +723,15 @@ int fastwalk_run(const double *x0, const double *gains, const double *push, cons
                 sched_pop(&q);
             }
             /* a stop condition already violated at the start of the step */
-            for (i = E_HIP; i < N_EVT; ++i) {
+            for (i = 0; i < N_EVT; ++i)
+                if (isnan(g_prev[i])) {
+                    status = S_DIVERGED;
+                    detail = D_NAN;
+                }
+            for (i = E_HIP; i <= E_GRF && status == S_COMPLETED; ++i) {
                 if (i == E_GRF && opt[O_PINNED]) continue;
                 if (!(g_prev[i] > 0)) {
-                    status = i == E_GRF ? S_LIFT_OFF : S_FELL;
+                    status = stop_status(i);
                     detail = stop_detail(i);
                     value = stop_value(i, ev, x);
                     break;
@@ -847,7 +905,10 @@ int fastwalk_run(const double *x0, const double *gains, const double *push, cons
                 }
                 for (i = 0; i < N_EVT; ++i) gnew[i] = evt_g(&c, i, ev, tr.xnew);
                 if (!finite) gnew[0] = NAN;
+                for (i = 0; i < N_EVT; ++i)
+                    if (isnan(gnew[i])) gnew[0] = NAN; /* a NaN ground force (or any event value) is divergence */
                 /* crossings in this step: the earliest one is handled */
+                c.trip_armed = !(g_prev[E_HEIGHT] > 0);
                 kind_best = earliest_crossing(&c, b, &tr, 0, hh, g_prev, gnew, ev, &tau_best, xs, evs);
                 /* a dip below the ground behind the stance foot is a scuff, not an impact */
                 if (kind_best == E_HEIGHT && !(evs[1] > 0)) {
@@ -865,7 +926,8 @@ int fastwalk_run(const double *x0, const double *gains, const double *push, cons
                     } else {
                         scuffs_dropped++;
                     }
-                    /* is there a stop condition later in the same step? */
+                    /* is there a stop condition (or a trip) later in the same step? */
+                    c.trip_armed = 1;
                     kind_best = earliest_crossing(&c, b, &tr, E_HIP, hh, g_prev, gnew, ev, &tau_best, xs, evs);
                 }
                 if (dip.active) {
@@ -924,6 +986,16 @@ int fastwalk_run(const double *x0, const double *gains, const double *push, cons
                             status = S_EARLY_TOUCHDOWN;
                             detail = D_TMIN;
                             value = t_ev;
+                        } else if (!isfinite(row[24]) || !isfinite(row[25])) {
+                            status = S_DIVERGED;
+                            detail = D_NAN;
+                        } else if (!(row[25] > 0) && !opt[O_PINNED]) {
+                            /* the new stance foot would have to be pulled down onto the ground */
+                            status = S_LIFT_OFF;
+                            detail = D_IMPULSE;
+                            value = row[25];
+                        }
+                        if (status != S_COMPLETED) {
                             t_stop = t0 + t_ev;
                             ts_stop = t_ev;
                             stop_step = step;
@@ -931,7 +1003,7 @@ int fastwalk_run(const double *x0, const double *gains, const double *push, cons
                         t0 += t_ev;
                         counts[1] = step;
                     } else {
-                        status = kind_best == E_GRF ? S_LIFT_OFF : S_FELL;
+                        status = stop_status(kind_best);
                         detail = stop_detail(kind_best);
                         value = stop_value(kind_best, evs, x);
                         t_stop = t0 + t_ev;
