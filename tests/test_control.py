@@ -165,13 +165,14 @@ def test_paper_gains_accepted(controller):
 
 
 @pytest.mark.parametrize("kwargs, match", [
-    ({"lam_a": (35.0, -7.0, 7.0, 7.0)}, r"`lam_a\[1\]`=-7.0 must be > 0"),
-    ({"eta": -40.0}, r"`eta\[0\]`=-40.0 must be > 0"),
-    ({"phi": (0.01, 0.01, 0.01, 0.0)}, r"`phi\[3\]`=0.0 must be > 0"),
+    ({"lam_a": (35.0, -7.0, 7.0, 7.0)},
+     r"`lam_a\[1\]`=-7.0 must be a finite number in \(0, 1e\+06\] \(GAIN_MAX\); lam_a=\(35.0, -7.0, 7.0, 7.0\)"),
+    ({"eta": -40.0}, r"`eta`=-40.0 must be a finite number in \(0, 1e\+06\]"),
+    ({"phi": (0.01, 0.01, 0.01, 0.0)}, r"`phi\[3\]`=0.0 must be a finite number in \[1e-09, 1e\+06\] \(PHI_MIN"),
     ({"lam0": (1.0, 2.0, 3.0)}, r"`lam0`=\(1.0, 2.0, 3.0\) must have 4 entries .* got 3"),
-    ({"alpha0": "big"}, r"`alpha0`='big' must be a number or 4 numbers"),
-    ({"lam_a": float("nan")}, r"`lam_a`=nan must be finite"),
-    ({"F0": -1.0}, r"`F0`=-1.0 N m must be a finite bound >= 0"),
+    ({"alpha0": "big"}, r"`alpha0`='big' must be a number or 4 numbers \(got str\)"),
+    ({"lam_a": float("nan")}, r"`lam_a`=nan must be a finite number in \(0, 1e\+06\]"),
+    ({"F0": -1.0}, r"`F0`=-1.0 N m must be a finite number in \[0, 1e\+07\] \(TORQUE_MAX\)"),
 ])
 def test_surface_gains_refused(kwargs, match):
     with pytest.raises(wb.ParameterError, match=match):

@@ -43,7 +43,7 @@ def test_params_are_frozen():
     ({"com_torso": 0.6}, r"`com_torso`=0.6 m lies beyond the link"),
     ({"inertia_torso": 5.0}, r"`inertia_torso`=5.0 kg m\^2 about the proximal joint is below m d\^2 = 5.445"),
     ({"inertia_tibia": 0.3686}, r"`inertia_tibia`=0.3686 .* central inertia would be .* <= 0"),
-    ({"inertia_about": "distal"}, r"`inertia_about`='distal' must be 'proximal' or 'com'"),
+    ({"inertia_about": "distal"}, r"`inertia_about`='distal' must be one of \['proximal', 'com'\]"),
 ])
 def test_biped_params_refused(kwargs, match):
     with pytest.raises(ParameterError, match=match):
@@ -59,7 +59,7 @@ def test_central_inertia_about_com_is_accepted():
     ({"step_length": -0.45}, r"`step_length`=-0.45 must be a finite number > 0"),
     ({"step_time": 0}, r"`step_time`=0 must be a finite number > 0"),
     ({"hip_height_end": -0.1}, r"`hip_height_end`=-0.1 must be a finite number > 0"),
-    ({"foot_speed": float("nan")}, r"`foot_speed`=nan must be finite"),
+    ({"foot_speed": float("nan")}, r"`foot_speed`=nan m/s must be a finite number"),
     ({"torso_angle": 2.0}, r"`torso_angle`=2.0 rad must be within \(-pi/2, pi/2\)"),
 ])
 def test_gait_params_refused(kwargs, match):

@@ -37,13 +37,30 @@ def load_config(path: str | Path) -> dict[str, Any]:
     unknown = sorted(set(data) - set(_CONFIG_SECTIONS) - {"steps"})
     if unknown:
         raise ConfigError(f"unknown key(s) {unknown} in `{path}`; known: steps, {', '.join(_CONFIG_SECTIONS)}")
-    cfg: dict[str, Any] = {"steps": data.get("steps", 120)}
+    cfg: dict[str, Any] = {"steps": _config_steps(data, path)}
     for name, cls in _CONFIG_SECTIONS.items():
         if name in data:
             if not isinstance(data[name], dict):
                 raise ConfigError(f"`{name}` in `{path}` must be a table ([{name}]), got {data[name]!r}")
             cfg[name] = from_dict(cls, data[name], where=f"[{name}] of {path}")
     return cfg
+
+
+def _config_steps(data: dict[str, Any], path: Path) -> int:
+    """The config's ``steps`` (default 120): an integer (``true`` or ``2.0`` is a ConfigError) in [1, MAX_STEPS]
+    (a ParameterError), checked here so nothing is built or allocated for a walk that cannot run."""
+    from .errors import ConfigError, ParameterError
+    from .validate import check_type, validate_steps
+
+    steps = data.get("steps", 120)
+    try:
+        check_type("steps", steps, int)
+    except ParameterError as err:
+        raise ConfigError(f"{path}: {err}") from None
+    try:
+        return validate_steps(steps)
+    except ParameterError as err:
+        raise ParameterError(f"{path}: {err}") from None
 
 
 def add_cli(sub) -> None:

@@ -21,7 +21,6 @@ With the plant equal to the controller's model this gives ds/dt = -k sat(s/phi) 
 from __future__ import annotations
 
 import json
-import math
 import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -30,8 +29,10 @@ import casadi as ca
 import numpy as np
 
 from .errors import ConfigError, ParameterError, SingularMatrixError
+from .fileio import atomic_write_json
 from .gait import Gait
 from .model import Biped
+from .validate import GAIN_MAX, PHI_MIN, TORQUE_MAX, check_bool, check_real, check_vector
 
 __all__ = ["SurfaceGains", "Controller", "sliding_mode_law", "ROBUST_GAINS", "N_GAIN_PARAMS", "CONDITION_LIMIT"]
 
@@ -41,16 +42,10 @@ CONDITION_LIMIT = 1e6
 N_GAIN_PARAMS = 21
 
 
-def _vec4(name: str, value) -> tuple:
-    try:
-        v = tuple(float(x) for x in (value if np.ndim(value) else [value] * 4))
-    except (TypeError, ValueError):
-        raise ParameterError(f"`{name}`={value!r} must be a number or 4 numbers") from None
-    if len(v) != 4:
-        raise ParameterError(f"`{name}`={value!r} must have 4 entries (one per actuated joint), got {len(v)}")
-    if not all(math.isfinite(x) for x in v):
-        raise ParameterError(f"`{name}`={value!r} must be finite")
-    return v
+def _vec4(name: str, value, lo: float | None = None, hi: float | None = None, *, lo_open: bool = False,
+          limit: str = "") -> tuple:
+    """Four finite floats (a real scalar is broadcast) within [lo, hi]; bools, strings and None are refused."""
+    return check_vector(name, value, 4, lo, hi, lo_open=lo_open, limit=limit)
 
 
 @dataclass(frozen=True)
@@ -76,16 +71,15 @@ class SurfaceGains:
         return cls(F0=F0)
 
     def __post_init__(self) -> None:
-        for name in ("lam_a", "lam0", "alpha0", "eta", "phi"):
-            object.__setattr__(self, name, _vec4(name, getattr(self, name)))
-        for name in ("lam_a", "eta", "phi"):
-            v = getattr(self, name)
-            for i, x in enumerate(v):
-                if x <= 0:
-                    raise ParameterError(f"`{name}[{i}]`={x} must be > 0 (got {name}={v})")
-        if not (isinstance(self.F0, (int, float)) and math.isfinite(self.F0) and self.F0 >= 0):
-            raise ParameterError(f"`F0`={self.F0!r} N m must be a finite bound >= 0")
-        object.__setattr__(self, "F0", float(self.F0))
+        # lam_a, eta > 0 and phi >= PHI_MIN (the rate k/phi must stay finite); every gain |.| <= GAIN_MAX
+        bounds = {"lam_a": (0.0, True, "GAIN_MAX"), "lam0": (-GAIN_MAX, False, "GAIN_MAX"),
+                  "alpha0": (-GAIN_MAX, False, "GAIN_MAX"), "eta": (0.0, True, "GAIN_MAX"),
+                  "phi": (PHI_MIN, False, "PHI_MIN, GAIN_MAX")}
+        for name, (lo, lo_open, limit) in bounds.items():
+            object.__setattr__(self, name, _vec4(name, getattr(self, name), lo, GAIN_MAX, lo_open=lo_open,
+                                                 limit=limit))
+        object.__setattr__(self, "F0", check_real("F0", self.F0, 0.0, TORQUE_MAX, unit="N m", limit="TORQUE_MAX"))
+        object.__setattr__(self, "check_sign", check_bool("check_sign", self.check_sign))
         if self.check_sign:
             for i, (l0, a0) in enumerate(zip(self.lam0, self.alpha0)):
                 if l0 * a0 < -1e-9:  # numerical zeros (a tuner's bound) are not a sign
@@ -109,17 +103,16 @@ class SurfaceGains:
                 "eta": list(self.eta), "phi": list(self.phi), "F0": self.F0}
 
     @classmethod
-    def from_dict(cls, data: dict) -> SurfaceGains:
+    def from_dict(cls, data: dict, where: str = "gains") -> SurfaceGains:
+        """From ``to_dict()``'s form; types are checked first (``ConfigError`` naming ``where`` and the key)."""
         from .params import from_dict
 
-        return from_dict(cls, {k: v for k, v in data.items()}, where="gains")
+        return from_dict(cls, data, where=where)
 
     def save(self, path) -> Path:
-        """Write ``to_dict()`` as JSON: the file ``workbench simulate/reproduce/export --gains`` read."""
-        path = Path(path)
-        path.parent.mkdir(parents=True, exist_ok=True)
-        path.write_text(json.dumps(self.to_dict(), indent=2) + "\n")
-        return path
+        """Write ``to_dict()`` as JSON, atomically (a kill leaves the old file or the new one, never half of one):
+        the file ``workbench simulate/reproduce/export --gains`` read."""
+        return atomic_write_json(path, self.to_dict())
 
     @classmethod
     def load(cls, path) -> SurfaceGains:
@@ -131,7 +124,7 @@ class SurfaceGains:
             raise ConfigError(f"`gains` file {str(path)!r} cannot be read as JSON ({exc})") from None
         if not isinstance(data, dict):
             raise ConfigError(f"`gains` file {str(path)!r} must hold a JSON object (SurfaceGains.to_dict())")
-        return cls.from_dict(data)
+        return cls.from_dict(data, where=f"gains file {str(path)!r}")
 
 
 def unpack_gains(g: ca.SX):

@@ -12,10 +12,12 @@ q_d(t) = q_d(T) + dq_d(T) (t - T); it is C1 at T and never NaN.
 
 from __future__ import annotations
 
+import math
+
 import casadi as ca
 import numpy as np
 
-from .errors import GaitError
+from .errors import GaitError, ParameterError
 from .params import BipedParams, GaitParams
 
 __all__ = ["Gait", "quintic_coefficients", "leg_inverse_kinematics"]
@@ -50,6 +52,43 @@ def leg_inverse_kinematics(x, y, L1, L2, swing: bool):
     else:
         femur = ca.atan2(A * x - B * y, B * x + A * y)  # eq 20
     return knee, femur, cos_knee
+
+
+class _FiniteInputFunction(ca.Function):
+    """A ``casadi.Function`` whose numeric inputs must be finite.
+
+    ``reference(inf)`` would be q_d(T) + dq_d(T) (inf - T), inf or NaN; here it raises ``ParameterError`` naming
+    the input. Symbolic inputs (SX, MX) pass unchanged, and so does everything casadi does with the Function itself
+    (codegen, composition); ``map`` keeps the check.
+    """
+
+    def __init__(self, fn: ca.Function):
+        super().__init__(fn)
+
+    def __call__(self, *args, **kwargs):
+        for i, value in enumerate(args):
+            self._check(self.name_in(i) if i < self.n_in() else f"input {i}", value)
+        for name, value in kwargs.items():
+            self._check(name, value)
+        return super().__call__(*args, **kwargs)
+
+    def map(self, *args, **kwargs):
+        return _FiniteInputFunction(super().map(*args, **kwargs))
+
+    @staticmethod
+    def _check(name: str, value) -> None:
+        if isinstance(value, (ca.SX, ca.MX)):
+            return
+        try:
+            v = np.asarray(value.full() if isinstance(value, ca.DM) else value, dtype=float)
+        except (TypeError, ValueError):
+            return  # not numeric: casadi gives its own error
+        if v.size == 1 and not math.isfinite(float(v.ravel()[0])):
+            raise ParameterError(f"`{name}`={float(v.ravel()[0])!r} s must be a finite time (the reference is "
+                                 f"continued beyond T, not to infinity or NaN)")
+        if not np.all(np.isfinite(v)):
+            k = int(np.flatnonzero(~np.isfinite(v.ravel()))[0])
+            raise ParameterError(f"`{name}` must be finite times (s): entry {k} of {v.size} is {float(v.ravel()[k])!r}")
 
 
 class Gait:
@@ -97,7 +136,8 @@ class Gait:
         q_d = ca.if_else(t <= T, q_in, ca.DM(q_T) + ca.DM(dq_T) * (t - T))
         dq_d = ca.jacobian(q_d, t)
         ddq_d = ca.jacobian(dq_d, t)
-        self.reference = ca.Function("reference", [t], [q_d, dq_d, ddq_d], ["t"], ["q_d", "dq_d", "ddq_d"])
+        self.reference = _FiniteInputFunction(
+            ca.Function("reference", [t], [q_d, dq_d, ddq_d], ["t"], ["q_d", "dq_d", "ddq_d"]))
 
     def _ik_expr(self, x_h, y_h, x_e, y_e, L1, L2):
         q0 = self.params.torso_angle

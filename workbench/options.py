@@ -5,7 +5,22 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from .errors import ParameterError
+from .validate import (
+    CHUNK_MAX,
+    CHUNK_MIN,
+    IMPACT_WINDOW_MIN,
+    MAX_STEP_TIME_FACTOR,
+    MAX_STEPS,
+    SAMPLES_PER_CHUNK_MAX,
+    SAMPLES_PER_CHUNK_MIN,
+    TOL_MAX,
+    TOL_MIN,
+    TORQUE_MAX,
+    check_bool,
+    check_choice,
+    check_int,
+    check_real,
+)
 
 __all__ = ["PushParams", "SimOptions", "METHODS"]
 
@@ -24,14 +39,12 @@ class PushParams:
         return cls()
 
     def __post_init__(self) -> None:
-        if not math.isfinite(self.torque):
-            raise ParameterError(f"`push.torque`={self.torque!r} N m must be finite")
-        if not (math.isfinite(self.duration) and self.duration > 0):
-            raise ParameterError(f"`push.duration`={self.duration!r} s must be > 0")
-        if not (isinstance(self.step, int) and self.step >= 1):
-            raise ParameterError(f"`push.step`={self.step!r} must be an integer >= 1 (steps are counted from 1)")
-        if not (math.isfinite(self.start) and self.start >= 0):
-            raise ParameterError(f"`push.start`={self.start!r} s must be >= 0")
+        _set = object.__setattr__
+        _set(self, "torque", check_real("push.torque", self.torque, -TORQUE_MAX, TORQUE_MAX, unit="N m",
+                                        limit="TORQUE_MAX"))
+        _set(self, "duration", check_real("push.duration", self.duration, 0, lo_open=True, unit="s"))
+        _set(self, "step", check_int("push.step", self.step, 1, MAX_STEPS, limit="steps are counted from 1; MAX_STEPS"))
+        _set(self, "start", check_real("push.start", self.start, 0, unit="s"))
 
 
 #: Integration paths and their default tolerances (rtol = atol).
@@ -55,16 +68,24 @@ class SimOptions:
     pinned: bool = False  # continue when the foot would lift off, as if pinned
 
     def __post_init__(self) -> None:
-        if self.method not in METHODS:
-            raise ParameterError(f"`method`={self.method!r} must be one of {list(METHODS)}")
+        _set = object.__setattr__
+        check_choice("method", self.method, METHODS)
         for name in ("rtol", "atol"):
-            v = getattr(self, name)
-            if v is not None and not (math.isfinite(v) and v > 0):
-                raise ParameterError(f"`{name}`={v!r} must be > 0 (or None for the method's default)")
-        for name in ("chunk", "impact_window", "min_hip_height", "max_torso_angle",
-                     "max_step_time_factor"):
-            v = getattr(self, name)
-            if not (math.isfinite(v) and v > 0):
-                raise ParameterError(f"`{name}`={v!r} must be > 0")
-        if self.samples_per_chunk < 2:
-            raise ParameterError(f"`samples_per_chunk`={self.samples_per_chunk} must be >= 2")
+            _set(self, name, check_real(name, getattr(self, name), TOL_MIN, TOL_MAX, optional=True,
+                                        limit="TOL_MIN, TOL_MAX; None: the method's default"))
+        _set(self, "chunk", check_real("chunk", self.chunk, CHUNK_MIN, CHUNK_MAX, unit="s",
+                                       limit="CHUNK_MIN, CHUNK_MAX"))
+        _set(self, "samples_per_chunk", check_int("samples_per_chunk", self.samples_per_chunk, SAMPLES_PER_CHUNK_MIN,
+                                                  SAMPLES_PER_CHUNK_MAX, limit="SAMPLES_PER_CHUNK_MAX"))
+        # the window after a touchdown is sampled at impact_window / samples_per_chunk: finer than a chunk's grid only
+        # if it is no longer than a chunk
+        _set(self, "impact_window", check_real("impact_window", self.impact_window, IMPACT_WINDOW_MIN, self.chunk,
+                                               unit="s", limit="IMPACT_WINDOW_MIN, `chunk`"))
+        _set(self, "min_hip_height", check_real("min_hip_height", self.min_hip_height, 0, lo_open=True, unit="m"))
+        _set(self, "max_torso_angle", check_real("max_torso_angle", self.max_torso_angle, 0, math.pi, lo_open=True,
+                                                 unit="rad"))
+        _set(self, "min_step_time", check_real("min_step_time", self.min_step_time, 0, unit="s"))
+        _set(self, "max_step_time_factor", check_real(
+            "max_step_time_factor", self.max_step_time_factor, 0, MAX_STEP_TIME_FACTOR, lo_open=True,
+            limit="MAX_STEP_TIME_FACTOR: every step's sample buffer is sized for the longest step"))
+        _set(self, "pinned", check_bool("pinned", self.pinned))

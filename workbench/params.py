@@ -6,21 +6,21 @@ The paper's values are the named constructors (``BipedParams.paper()``, ``GaitPa
 
 from __future__ import annotations
 
-import dataclasses
 import math
+import typing
 from dataclasses import dataclass, fields
 from typing import Any, Literal
 
 from .errors import ConfigError, ParameterError
+from .validate import check_choice, check_real, check_type
 
 __all__ = ["BipedParams", "GaitParams", "from_dict", "to_dict"]
 
 
 def _positive(obj: Any, *names: str) -> None:
+    """Check each field is a finite real > 0 and store it as a float (numpy scalars become plain floats)."""
     for name in names:
-        value = getattr(obj, name)
-        if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
-            raise ParameterError(f"`{name}`={value!r} must be a finite number > 0")
+        object.__setattr__(obj, name, check_real(name, getattr(obj, name), 0, lo_open=True))
 
 
 @dataclass(frozen=True)
@@ -59,8 +59,7 @@ class BipedParams:
         _positive(self, "m_torso", "m_femur", "m_tibia", "com_torso", "com_femur", "com_tibia",
                   "inertia_torso", "inertia_femur", "inertia_tibia", "len_torso", "len_femur", "len_tibia",
                   "gravity")
-        if self.inertia_about not in ("proximal", "com"):
-            raise ParameterError(f"`inertia_about`={self.inertia_about!r} must be 'proximal' or 'com'")
+        check_choice("inertia_about", self.inertia_about, ("proximal", "com"))
         for link, length in (("femur", self.len_femur), ("tibia", self.len_tibia), ("torso", self.len_torso)):
             d = getattr(self, f"com_{link}")
             if d > length:
@@ -110,10 +109,11 @@ class GaitParams:
 
     def __post_init__(self) -> None:
         _positive(self, "step_length", "step_height", "step_time", "hip_height_mid", "hip_height_end")
-        if not math.isfinite(self.foot_speed):
-            raise ParameterError(f"`foot_speed`={self.foot_speed!r} must be finite")
-        if not (math.isfinite(self.torso_angle) and abs(self.torso_angle) < math.pi / 2):
+        object.__setattr__(self, "foot_speed", check_real("foot_speed", self.foot_speed, unit="m/s"))
+        q0 = check_real("torso_angle", self.torso_angle, unit="rad")
+        if not abs(q0) < math.pi / 2:
             raise ParameterError(f"`torso_angle`={self.torso_angle!r} rad must be within (-pi/2, pi/2)")
+        object.__setattr__(self, "torso_angle", q0)
 
 
 def to_dict(params: Any) -> dict[str, Any]:
@@ -126,10 +126,30 @@ def to_dict(params: Any) -> dict[str, Any]:
 
 
 def from_dict(cls: type, data: dict[str, Any], where: str = "") -> Any:
-    """Build ``cls`` from a dict; unknown keys are an error, never ignored."""
+    """Build ``cls`` from a dict (a config table, a JSON object); unknown keys are an error, never ignored.
+
+    Each value's TYPE is checked against the field's type hint before construction, so a config's ``"false"`` or
+    ``true`` in a number's place is a ``ConfigError`` naming the table and key, not a silent truthy value or a
+    TypeError deep inside; ranges are checked by the dataclass (``ParameterError``, prefixed with ``where``).
+    Lists become tuples.
+    """
+    label = where or cls.__name__
+    if not isinstance(data, dict):
+        raise ConfigError(f"{label} must be a table of key = value (got {type(data).__name__})")
     known = {f.name: f for f in fields(cls)}
     unknown = sorted(set(data) - set(known))
     if unknown:
-        raise ConfigError(f"unknown key(s) {unknown} in {where or cls.__name__}; known keys: {sorted(known)}")
-    values = {k: tuple(v) if isinstance(v, list) else v for k, v in data.items()}
-    return dataclasses.replace(cls(), **values) if values else cls()
+        raise ConfigError(f"unknown key(s) {unknown} in {label}; known keys: {sorted(known)}")
+    hints = typing.get_type_hints(cls)
+    values = {}
+    for key, value in data.items():
+        value = tuple(value) if isinstance(value, list) else value
+        try:
+            check_type(key, value, hints[key])
+        except ParameterError as err:
+            raise ConfigError(f"{label}: {err}") from None
+        values[key] = value
+    try:
+        return cls(**values)
+    except ParameterError as err:
+        raise type(err)(f"{label}: {err}") from None
