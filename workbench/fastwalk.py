@@ -38,11 +38,17 @@ Hybrid semantics (the same as ``workbench.simulate``):
 - push: a couple ``magnitude`` (N m, + pitches the torso forward) on the torso while t_step is in [``offset``,
   ``offset`` + ``duration``) of step ``step`` (1-based), and only in that step: if the step ends first, the push
   ends with it (the window of ``workbench.simulate``).
-- stop conditions, located like touchdown (crossings at accepted steps; a condition already violated at a step's
-  start stops at once): ``fell`` (hip height below ``hip_min`` or |q0| above ``q0_max``), ``lift_off`` (vertical
-  ground force below zero, unless ``pinned``), ``no_touchdown`` (step clock reaches ``max_step_time``),
-  ``early_touchdown`` (a touchdown before ``min_step_time``; that step is recorded, with its impact), ``diverged``
-  (a NaN, the step size below ``h_min``, or more than ``max_steps`` integration steps in one walking step).
+- stop conditions (the rules of ``workbench.verdict``, shared with the CVODES path), located like touchdown
+  (crossings at accepted steps; a condition already violated at a step's start stops at once): ``fell`` (hip height
+  below ``hip_min`` or |q0| above ``q0_max``), ``lift_off`` (vertical ground force below zero, or a touchdown
+  impulse whose vertical component is <= 0, unless ``pinned``), ``tripped`` (the swing foot passes the stance foot,
+  ``ahead`` crossing zero upward, while below the ground: watched only while a scuff is in progress, since passing
+  is a slow crossing that cannot hide inside a step, unlike the brief dip below the ground ahead), ``no_touchdown``
+  (step clock reaches ``max_step_time``), ``early_touchdown`` (a touchdown before ``min_step_time``; that step is
+  recorded, with its impact), ``diverged`` (a NaN in the state or in an event value such as the ground force, the
+  step size below ``h_min``, or more than ``max_steps`` integration steps in one walking step).
+- inputs: every option is range-checked here and again by the driver (which returns -1, reported as a
+  ``ParameterError`` naming the option), so no value reaches an integer conversion or a division out of range.
 
 Sampling default: ``dt_out`` = 2 ms (the uniform grid) plus the fine grid ``dt_fine`` = 50 us over the first
 ``fine_span`` = 3 ms of every step; each sample costs one evaluation of the outputs (about 0.5 us).
@@ -68,11 +74,12 @@ per step (one row per touchdown; step i's post-impact state is step i+1's t_step
 scuffs: ``scuff_step`` (k,) int, ``scuff_time`` (k,) walk time, ``scuff_t_step`` (k,), ``scuff_depth`` (k,) [m]
 (>= 0), ``scuff_ahead`` (k,) [m] (<= 0)
 
-status: ``status`` (str: completed, fell, lift_off, no_touchdown, early_touchdown, diverged), ``status_code``
+status: ``status`` (str: completed, fell, lift_off, no_touchdown, early_touchdown, diverged, tripped), ``status_code``
 (int, index in ``STATUS``), ``success`` (bool), ``message`` (str), ``t_end`` (walk time of the stop or of the last
 touchdown), ``t_step_end``, ``step_end`` (int), ``x_end`` (10,) (state at the stop; post-impact after the last
-step), ``detail`` (str: hip, torso_forward, torso_backward, grf, max_step_time, min_step_time, nan, underflow,
-max_steps, or ''), ``detail_value`` (float: the hip height, q0, grf_y, step time or step size concerned),
+step), ``detail`` (str: hip, torso_forward, torso_backward, grf, impulse, trip, max_step_time, min_step_time, nan,
+underflow, max_steps, or ''), ``detail_value`` (float: the hip height, q0, grf_y, the vertical impulse, the swing
+foot's height at a trip, the step time or step size concerned),
 ``stats`` (dict: accepted, rejected, rhs, jacobian, lu, outputs, events, event_iterations), ``wall_time`` [s] of
 the compiled run, ``options`` (dict of the options used).
 

@@ -1,6 +1,6 @@
 """The five-link planar biped in single support (eq 1), derived from its energies by the Lagrangian.
 
-Coordinates (see ``shared/spec/conventions.md``): q = [q1, q2, q3, q4, q0]; q1 stance knee, q2 stance hip, q3 swing
+Coordinates (see ``docs/conventions.md``): q = [q1, q2, q3, q4, q0]; q1 stance knee, q2 stance hip, q3 swing
 hip, q4 swing knee (relative angles), q0 torso absolute angle from the upward vertical, positive leaning forward.
 Frame: origin at the stance foot, x forward, y up. Every piece is a ``casadi.Function`` with named inputs and
 outputs; numbers only ever come from evaluating (or compiling) them.

@@ -17,8 +17,10 @@ acceleration jumps), are chunk breakpoints, so no discontinuity sits inside an i
 is located by safeguarded Newton iterations on the swing foot height (its derivative is the foot's vertical
 velocity), re-integrating from the last sample before the crossing, to |dt| < 1e-12 s. Guarantee: CVODES controls
 the local error to ``rtol``/``atol`` per step; the impact times converge as the tolerances shrink (tested), and at
-the default 1e-10 they agree with a 1e-12 run to 4e-9 s over 10 steps. The guard is checked on the output samples: a
-foot that dips below the ground and back up between two samples (1 ms apart, 0.1 ms after touchdown) is missed.
+the default 1e-10 they agree with a 1e-12 run to 4e-9 s over 10 steps. The guard and the stop conditions
+(``workbench.verdict``) are checked on the output samples and each crossing is then located the same way (Illinois
+on re-integrations, to 1e-12 s), so both paths report the same status at the same time: a foot that dips below the
+ground and back up between two samples (1 ms apart, 0.1 ms after touchdown) is missed.
 """
 
 from __future__ import annotations

@@ -1,4 +1,4 @@
-"""Frozen-time stability of the sliding phase (paper section 5, as pinned in ``shared/spec/conventions.md``).
+"""Frozen-time stability of the sliding phase (paper section 5, as pinned in ``docs/conventions.md``).
 
 On the sliding surfaces (s = 0) the closed loop reduces to the 6-state x = [e_a (4), e0, de0] with e = q - q_d:
 
