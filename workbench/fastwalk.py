@@ -339,7 +339,10 @@ class FastWalk:
         self.library = _build_library(self.functions, _driver_source(), cache_dir=cache_dir, compiler=compiler,
                                       flags=flags)
         self.path, self.compile_time, self.built = self.library.path, self.library.compile_time, not self.library.cached
-        self._lib = ctypes.CDLL(str(self.path))
+        try:
+            self._lib = ctypes.CDLL(str(self.path))
+        except OSError as exc:
+            raise FastWalkUnavailable(f"loading {self.path} failed ({exc})") from None
         if self._lib.fastwalk_abi_version() != _ABI:
             raise FastWalkUnavailable(f"{self.path} has driver ABI {self._lib.fastwalk_abi_version()}, need {_ABI}")
         run = self._lib.fastwalk_run
