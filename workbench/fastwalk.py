@@ -109,6 +109,7 @@ from .codegen import CodegenFallbackWarning, CompiledLibrary, compile_library
 from .control import N_GAIN_PARAMS, Controller, SurfaceGains
 from .errors import ParameterError, WorkbenchError
 from .model import Biped
+from .validate import check_bool, check_int, check_real, validate_allocation, validate_steps
 from .verdict import walk_message
 
 __all__ = ["FastWalk", "FastWalkUnavailable", "fast_walk", "model_functions", "STATUS", "SAMPLE_KINDS",
@@ -129,30 +130,9 @@ _OPTS = ("rtol", "atol", "h_init", "h_max", "h_min", "dt_out", "fine_span", "dt_
 _PREFIX = "fastwalk_"
 _INVALID = -1  # the driver's return code for an out-of-range input
 _INT_MAX = 2**31 - 1  # the driver's push step is a C int
-#: Largest walk (steps) one call accepts.
-MAX_STEPS = 100_000
 #: Largest integration-step budget per walking step (the driver counts in a C long).
 MAX_INTEGRATION_STEPS = 10**12
 MAX_TRACE = 10**8
-#: Largest sample and step buffers one walk may allocate (bytes).
-MAX_BUFFER_BYTES = 4 * 2**30
-
-
-def _real(name: str, v) -> float:
-    """A finite real number (bools and strings refused, numpy scalars accepted)."""
-    if isinstance(v, (bool, np.bool_)) or not isinstance(v, (int, float, np.integer, np.floating)):
-        raise ParameterError(f"`{name}`={v!r} must be a real number (got {type(v).__name__})")
-    if not math.isfinite(v):
-        raise ParameterError(f"`{name}`={v!r} must be finite")
-    return float(v)
-
-
-def _integer(name: str, v, lo: int, hi: int) -> int:
-    if isinstance(v, (bool, np.bool_)) or not isinstance(v, (int, np.integer)):
-        raise ParameterError(f"`{name}`={v!r} must be an integer in [{lo}, {hi}] (got {type(v).__name__})")
-    if not lo <= v <= hi:
-        raise ParameterError(f"`{name}`={v!r} must be an integer in [{lo}, {hi}]")
-    return int(v)
 
 
 class FastWalkUnavailable(WorkbenchError, RuntimeError):
@@ -377,27 +357,24 @@ class FastWalk:
         if not np.all(np.isfinite(g)):
             raise ParameterError(f"`gains`={g.tolist()} must be finite")
         g = np.ascontiguousarray(g, dtype=float)
-        steps = _integer("steps", steps, 1, MAX_STEPS)
+        steps = validate_steps(steps)
         x = self.x_reference.copy() if x0 is None else np.array(x0, dtype=float).ravel().copy()
         if x.size != 10:
             raise ParameterError(f"`x0` has {x.size} entries, expected 10 ([q (5), dq (5)])")
-        tmax = 2.0 * self.step_time if max_step_time is None else _real("max_step_time", max_step_time)
-        for name, v in (("rtol", rtol), ("atol", atol), ("dt_out", dt_out), ("max_step_time", tmax),
-                        ("h_init", h_init), ("h_max", h_max), ("h_min", h_min), ("event_tol", event_tol),
-                        ("velocity_tol", velocity_tol), ("q0_max", q0_max)):
-            if not _real(name, v) > 0:
-                raise ParameterError(f"`{name}`={v!r} must be a finite number > 0")
-        for name, v in (("fine_span", fine_span), ("min_step_time", min_step_time)):
-            if not _real(name, v) >= 0:
-                raise ParameterError(f"`{name}`={v!r} must be a finite number >= 0")
-        _real("hip_min", hip_min)
-        if fine_span > 0 and not _real("dt_fine", dt_fine) > 0:
-            raise ParameterError(f"`dt_fine`={dt_fine!r} must be > 0 when `fine_span`={fine_span} > 0")
-        max_steps = _integer("max_steps", max_steps, 1, MAX_INTEGRATION_STEPS)
-        trace = _integer("trace", trace, 0, MAX_TRACE)
-        for name, v in (("pinned", pinned), ("samples", samples)):
-            if not isinstance(v, (bool, np.bool_)):
-                raise ParameterError(f"`{name}`={v!r} must be True or False")
+        tmax = 2.0 * self.step_time if max_step_time is None else check_real("max_step_time", max_step_time, 0,
+                                                                               lo_open=True, unit="s")
+        for name, v in (("rtol", rtol), ("atol", atol), ("dt_out", dt_out), ("h_init", h_init), ("h_max", h_max),
+                        ("h_min", h_min), ("event_tol", event_tol), ("velocity_tol", velocity_tol)):
+            check_real(name, v, 0, lo_open=True)
+        check_real("q0_max", q0_max, 0, math.pi, lo_open=True, unit="rad")
+        check_real("hip_min", hip_min, 0, lo_open=True, unit="m")
+        check_real("min_step_time", min_step_time, 0, unit="s")
+        check_real("fine_span", fine_span, 0, unit="s")
+        if fine_span > 0:
+            check_real("dt_fine", dt_fine, 0, lo_open=True, unit="s")
+        max_steps = check_int("max_steps", max_steps, 1, MAX_INTEGRATION_STEPS, limit="MAX_INTEGRATION_STEPS")
+        trace = check_int("trace", trace, 0, MAX_TRACE, limit="MAX_TRACE")
+        pinned, samples = check_bool("pinned", pinned), check_bool("samples", samples)
         opts = {"rtol": rtol, "atol": atol, "h_init": h_init, "h_max": h_max, "h_min": h_min, "dt_out": dt_out,
                 "fine_span": fine_span, "dt_fine": dt_fine, "max_step_time": tmax, "min_step_time": min_step_time,
                 "hip_min": hip_min, "q0_max": q0_max, "pinned": float(bool(pinned)), "t_ref": self.step_time,
@@ -413,12 +390,10 @@ class FastWalk:
         n_fine = int(math.floor(fine_span / dt_fine + 1e-9)) if fine_span > 0 else 0
         per_step = int(math.floor(tmax / dt_out)) + n_fine + 4
         cap = steps * per_step + 4 if samples else 0
-        need = 8 * (cap * _SAMPLE_W + steps * _STEP_W)
-        if need > MAX_BUFFER_BYTES or cap > np.iinfo(np.intc).max:
-            raise ParameterError(
-                f"`steps`={steps} with `max_step_time`={tmax:.4g} s and `dt_out`={dt_out:.4g} s needs "
-                f"{need / 2**30:.1f} GiB of samples, above the limit MAX_BUFFER_BYTES = {MAX_BUFFER_BYTES / 2**30:.0f} "
-                f"GiB; walk fewer steps, sample less often, or pass samples=False")
+        validate_allocation(f"the sample buffer ({steps} steps of up to {tmax:.4g} s every {dt_out:.4g} s)", cap,
+                            _SAMPLE_W * 8, "walk fewer steps, sample less often, or pass samples=False")
+        if cap > np.iinfo(np.intc).max:
+            raise ParameterError(f"the sample buffer needs {cap} rows, above the driver's C int limit")
         cap_scuffs = 16 * steps + 16
         sample_buf = np.empty((max(cap, 1), _SAMPLE_W))
         step_buf = np.zeros((steps, _STEP_W))

@@ -41,6 +41,7 @@ from .model import Biped
 from .options import METHODS, PushParams, SimOptions
 from .params import BipedParams, GaitParams, to_dict
 from .results import _SERIES, STATUSES, StepRecords, WalkResult
+from .validate import validate_steps
 from .verdict import walk_message
 
 #: A new swing foot within this height (m) of the ground at t_step = 0 is on it (the impact's rounding).
@@ -104,8 +105,7 @@ class Walker:
              x0=None, progress=None) -> WalkResult:
         """Walk ``steps`` steps from ``x0`` (default: on the reference at t = 0). ``progress(k, steps)`` is called
         after each touchdown."""
-        if not (isinstance(steps, int) and steps >= 1):
-            raise ParameterError(f"`steps`={steps!r} must be an integer >= 1")
+        steps = validate_steps(steps)
         gains = gains or SurfaceGains.paper()
         self.controller.check_gains(gains)
         x = self.initial_state() if x0 is None else np.asarray(x0, dtype=float).ravel().copy()
