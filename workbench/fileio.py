@@ -97,7 +97,8 @@ def check_writable_dir(folder: str | os.PathLike, what: str = "--out") -> Path:
         raise OutputError(f"`{what}`={str(folder)!r} exists and is not a folder")
     try:
         folder.mkdir(parents=True, exist_ok=True)
-        with tempfile.NamedTemporaryFile(dir=folder, prefix=".write-check-"):
+        _remove_stale(folder, _WRITE_CHECK)
+        with tempfile.NamedTemporaryFile(dir=folder, prefix=f"{_WRITE_CHECK}{os.getpid()}-"):
             pass
     except OSError as exc:
         raise OutputError(f"`{what}`={str(folder)!r} is not a writable folder ({exc.strerror or exc})") from None
@@ -127,19 +128,59 @@ def _exchange(a: Path, b: Path) -> bool:
     return fn(at_fdcwd, os.fsencode(a), at_fdcwd, os.fsencode(b), rename_exchange) == 0
 
 
+_STAGING = ".{name}.staging-"
+_WRITE_CHECK = ".write-check-"
+
+
+def _remove_stale(folder: Path, prefix: str) -> None:
+    """Remove what runs killed before they finished left in ``folder``: entries named ``prefix`` + the pid of a
+    process that is gone (staging folders, write checks)."""
+    with contextlib.suppress(OSError):
+        for item in folder.iterdir():
+            if not item.name.startswith(prefix):
+                continue
+            pid = item.name[len(prefix):].split("-", 1)[0]
+            if not pid.isdigit() or int(pid) == os.getpid():
+                continue
+            try:
+                os.kill(int(pid), 0)
+            except ProcessLookupError:
+                if item.is_dir() and not item.is_symlink():
+                    shutil.rmtree(item, ignore_errors=True)
+                else:
+                    item.unlink(missing_ok=True)
+            except OSError:
+                pass  # alive, another user's
+
+
 @contextlib.contextmanager
-def staged_folder(final: str | os.PathLike) -> Iterator[Path]:
+def staged_folder(final: str | os.PathLike, owned: tuple[str, ...] | list[str] = ()) -> Iterator[Path]:
     """Stage a run's files in a fresh folder and publish them into ``final`` as one set, on success only.
 
     The files are written into the yielded folder; on normal exit a manifest ``MANIFEST.json`` (names and sha256)
     is added, files of ``final`` that the run did not write are hard-linked (or copied) in beside them, and the
     staged folder is swapped with ``final`` in one atomic ``renameat2(RENAME_EXCHANGE)``: a kill at any moment leaves
-    ``final`` either as it was or complete with the new set. Where the exchange is unavailable (not Linux, or
-    ``final`` holds sub-folders, which are never moved), each file is renamed into place and the manifest last, and
-    :func:`read_manifest` tells a consistent set from an interrupted one. On an exception ``final`` is untouched.
+    ``final`` either as it was or complete with the new set. ``owned`` names files that belong to the run's set even
+    when this run did not write them (an optional figure): they are not carried over from the old folder, so old and
+    new outputs never mix. Where the exchange is unavailable (not Linux; ``final`` holds sub-folders, which are never
+    moved; ``final`` is the working folder; its parent is not writable), the old manifest is removed, each file is
+    renamed into place and the new manifest last, and :func:`read_manifest` tells a consistent set from an
+    interrupted one. On an exception ``final`` is untouched. Staging folders of killed runs are removed by the next.
     """
-    final = check_writable_dir(final).resolve()
-    stage = Path(tempfile.mkdtemp(prefix=f".{final.name}.staging-", dir=final.parent))
+    final = Path(final)
+    if final.exists() and not final.is_dir():
+        raise OutputError(f"`--out`={str(final)!r} exists and is not a folder")
+    try:
+        final.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise OutputError(f"`--out`={str(final)!r} is not a writable folder ({exc.strerror or exc})") from None
+    final = final.resolve()  # no write check inside final: a kill must leave nothing there but the old set
+    _remove_stale(final.parent, _STAGING.format(name=final.name))
+    _remove_stale(final, _STAGING.format(name=""))
+    try:
+        stage = Path(tempfile.mkdtemp(prefix=_STAGING.format(name=final.name) + f"{os.getpid()}-", dir=final.parent))
+    except OSError:  # the parent is not writable: stage inside final (then files are renamed one by one)
+        stage = Path(tempfile.mkdtemp(prefix=_STAGING.format(name="") + f"{os.getpid()}-", dir=final))
     try:
         yield stage
         manifest = {}
@@ -150,11 +191,14 @@ def staged_folder(final: str | os.PathLike) -> Iterator[Path]:
                 with open(item, "rb+") as fh:
                     os.fsync(fh.fileno())
         atomic_write_json(stage / MANIFEST, {"files": manifest})
+        skip = set(manifest) | set(owned) | {MANIFEST}
         entries = list(final.iterdir())
+        cwd = Path.cwd().resolve()
         swapped = False
-        if not any(e.is_dir() and not e.is_symlink() for e in entries):
+        if (stage.parent != final and not any(e.is_dir() and not e.is_symlink() for e in entries)
+                and final != cwd and final not in cwd.parents):
             for e in entries:
-                if e.name not in manifest and e.name != MANIFEST:
+                if e.name not in skip:
                     try:
                         os.link(e, stage / e.name, follow_symlinks=False)
                     except OSError:
@@ -163,10 +207,14 @@ def staged_folder(final: str | os.PathLike) -> Iterator[Path]:
             _fsync_dir(stage)
             swapped = _exchange(stage, final)
         if not swapped:
+            for name in [MANIFEST, *(n for n in owned if n not in manifest)]:
+                with contextlib.suppress(FileNotFoundError):
+                    (final / name).unlink()
             for name in manifest:
                 os.replace(stage / name, final / name)
             os.replace(stage / MANIFEST, final / MANIFEST)
         _fsync_dir(final.parent)
+        _fsync_dir(final)
     finally:
         shutil.rmtree(stage, ignore_errors=True)
 

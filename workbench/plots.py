@@ -29,10 +29,16 @@ def _broken(step: np.ndarray, *arrays):
 
 
 def save_figure(fig, path: str | Path) -> Path:
+    """Write ``fig`` to ``path`` (format from the suffix, PNG by default) atomically, so a kill mid-write never
+    leaves a truncated image; the figure is closed either way."""
+    from .fileio import atomic_path
+
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=120, bbox_inches="tight")
-    plt.close(fig)
+    try:
+        with atomic_path(path) as tmp:
+            fig.savefig(tmp, dpi=120, bbox_inches="tight", format=path.suffix.lstrip(".").lower() or "png")
+    finally:
+        plt.close(fig)
     return path
 
 

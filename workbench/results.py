@@ -13,9 +13,9 @@ import casadi as ca
 import numpy as np
 
 from ._version import __version__
-from .errors import ParameterError
+from .errors import ParameterError, WorkbenchError
 
-__all__ = ["STATUSES", "StepRecords", "WalkResult"]
+__all__ = ["STATUSES", "StepRecords", "WalkResult", "ResultFileError"]
 
 STATUSES = {
     "completed": "all requested steps were walked",
@@ -131,31 +131,80 @@ class WalkResult:
         return out
 
     def save(self, path: str | Path) -> Path:
-        """Write ``path`` (.npz: arrays) and ``path`` with .json (parameters, versions, status, a hash)."""
-        path = Path(path).with_suffix(".npz")
-        path.parent.mkdir(parents=True, exist_ok=True)
+        """Write the arrays to ``path`` and the rest (parameters, versions, status, summary, the arrays' sha256) to the
+        same name with ``.json`` for ``.npz``; returns the .npz path.
+
+        ``path`` is a file name, never a stem: ``.npz`` is appended unless the name already ends with it, so no text is
+        dropped (``run.1`` -> ``run.1.npz`` + ``run.1.json``). Each file is written atomically, the .npz first; a kill
+        between the two leaves a pair whose hash disagrees, which :meth:`load` refuses.
+        """
+        from .fileio import atomic_write_bytes, atomic_write_json, npz_bytes
+
+        npz, js = _pair(path)
+        arrays = self._arrays()
+        meta = {"status": self.status, "message": self.message, "scuffs": self.scuffs, "wall_time": self.wall_time,
+                "meta": self.meta, "sha256": _arrays_sha256(arrays), "summary": self.summary(),
+                "versions": {"workbench": __version__, "casadi": ca.__version__, "numpy": np.__version__}}
+        npz.parent.mkdir(parents=True, exist_ok=True)
+        atomic_write_bytes(npz, npz_bytes(arrays))
+        atomic_write_json(js, meta, default=_jsonable)
+        return npz
+
+    def _arrays(self) -> dict[str, np.ndarray]:
         arrays = {k: getattr(self, k) for k in _SERIES}
         arrays.update({f"steps_{f.name}": getattr(self.steps, f.name) for f in fields(StepRecords)})
-        np.savez_compressed(path, **arrays)
-        digest = hashlib.sha256()
-        for k in sorted(arrays):
-            digest.update(k.encode())
-            digest.update(np.ascontiguousarray(arrays[k]).tobytes())
-        meta = {"status": self.status, "message": self.message, "scuffs": self.scuffs, "wall_time": self.wall_time,
-                "meta": self.meta, "sha256": digest.hexdigest(),
-                "versions": {"workbench": __version__, "casadi": ca.__version__, "numpy": np.__version__}}
-        path.with_suffix(".json").write_text(json.dumps(meta, indent=2, default=_jsonable))
-        return path
+        return arrays
 
     @classmethod
     def load(cls, path: str | Path) -> WalkResult:
-        path = Path(path).with_suffix(".npz")
-        with np.load(path) as data:
-            arrays = {k: data[k] for k in data.files}
-        meta = json.loads(path.with_suffix(".json").read_text())
+        """Read a walk written by :meth:`save` (``path``: its .npz or .json, or the name given to ``save``).
+
+        The arrays' sha256 is recomputed and compared with the one in the .json: a pair from two different walks (a
+        copy gone wrong, a run killed between its two writes) raises ``ResultFileError``, as do missing or unreadable
+        files."""
+        npz, js = _pair(path, loading=True)
+        try:
+            with np.load(npz, allow_pickle=False) as data:
+                arrays = {k: data[k] for k in data.files}
+        except (OSError, ValueError) as exc:
+            raise ResultFileError(f"walk arrays `{npz}` cannot be read ({exc})") from None
+        try:
+            meta = json.loads(js.read_text())
+            digest = meta["sha256"]
+        except (OSError, ValueError, KeyError, TypeError) as exc:
+            raise ResultFileError(f"walk metadata `{js}` cannot be read ({type(exc).__name__}: {exc})") from None
+        names = set(_SERIES) | {f"steps_{f.name}" for f in fields(StepRecords)}
+        if set(arrays) != names:
+            raise ResultFileError(f"`{npz}` does not hold a walk: arrays {sorted(set(arrays) ^ names)} differ")
+        if _arrays_sha256(arrays) != digest:
+            raise ResultFileError(f"`{npz}` does not match `{js}`: the arrays' sha256 differs from the one stored "
+                                  "(files from different walks, or a save that was interrupted)")
         steps = StepRecords(**{f.name: arrays[f"steps_{f.name}"] for f in fields(StepRecords)})
         return cls(**{k: arrays[k] for k in _SERIES}, steps=steps, scuffs=meta["scuffs"], status=meta["status"],
                    message=meta["message"], meta=meta["meta"], wall_time=meta["wall_time"])
+
+
+class ResultFileError(WorkbenchError, ValueError):
+    """A saved walk cannot be read back: a file is missing or unreadable, or the arrays do not match their hash."""
+
+
+def _pair(path: str | Path, loading: bool = False) -> tuple[Path, Path]:
+    """(.npz, .json) of a saved walk: ``.npz`` appended unless already there (``load`` also takes the .json)."""
+    path = Path(path)
+    if loading and path.suffix == ".json":
+        path = path.with_suffix(".npz")
+    if path.suffix != ".npz":
+        path = path.with_name(path.name + ".npz")
+    return path, path.with_suffix(".json")
+
+
+def _arrays_sha256(arrays: dict[str, np.ndarray]) -> str:
+    """sha256 over the arrays' names and raw bytes in name order (independent of the zip container's timestamps)."""
+    digest = hashlib.sha256()
+    for k in sorted(arrays):
+        digest.update(k.encode())
+        digest.update(np.ascontiguousarray(arrays[k]).tobytes())
+    return digest.hexdigest()
 
 
 def _jsonable(x):
