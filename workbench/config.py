@@ -64,22 +64,39 @@ def _config_steps(data: dict[str, Any], path: Path) -> int:
 
 
 def add_cli(sub) -> None:
+    from .cli import finite_float, positive_int
+
     p = sub.add_parser("simulate", help="walk the biped and print the summary",
-                       description="Walk the biped under the sliding-mode law; write the result (npz + json).")
+                       description="Walk the biped under the sliding-mode law; write the result into the folder "
+                                   "--out: walk.npz (arrays) and walk.json (parameters, status, summary, the arrays' "
+                                   "sha256), published together. Exit 0 if the walk completed, 3 if it ended in a "
+                                   "failure status, 2 on a usage or input error.")
     p.add_argument("--config", help="TOML file: steps and [plant], [model], [gait], [gains], [push], [options]")
-    p.add_argument("--steps", type=int, help="number of steps (overrides the config; default 120)")
+    p.add_argument("--steps", type=positive_int, help="number of steps (overrides the config; default 120)")
     p.add_argument("--gains", help="gains JSON (SurfaceGains.to_dict format, e.g. from `workbench tune`)")
-    p.add_argument("--push", type=float, metavar="NM", help="push the torso with this couple (N m) in step 4")
-    p.add_argument("--F0", type=float, help="the controller's disturbance bound F0 (N m)")
+    p.add_argument("--push", type=finite_float, metavar="NM", help="push the torso with this couple (N m) in step 4")
+    p.add_argument("--F0", type=finite_float, help="the controller's disturbance bound F0 (N m)")
     p.add_argument("--pinned", action="store_true", help="continue as if the stance foot were pinned")
-    p.add_argument("--out", default="walk", help="output path stem (default: walk -> walk.npz, walk.json)")
+    p.add_argument("--out", default="walk", metavar="DIR",
+                   help="output folder, created if missing (default: walk/ -> walk/walk.npz, walk/walk.json)")
     p.set_defaults(func=_run_cli)
 
 
+#: The files ``workbench simulate`` writes into its --out folder.
+SIMULATE_FILES = ("walk.npz", "walk.json")
+
+
 def _run_cli(args) -> int:
+    """Inputs first, then the destination, then the walk; the pair of files is published as one set."""
+    from .cli import EXIT_FAILED, EXIT_OK
+    from .errors import ConfigError
+    from .fileio import check_writable_dir, staged_folder
+
     cfg = load_config(args.config) if args.config else {"steps": 120}
     if args.steps is not None:
         cfg["steps"] = args.steps
+    if not (isinstance(cfg["steps"], int) and cfg["steps"] >= 1):
+        raise ConfigError(f"`steps`={cfg['steps']!r} in `{args.config}` must be an integer >= 1")
     if args.gains:
         cfg["gains"] = SurfaceGains.load(args.gains)
     if args.F0 is not None:
@@ -88,6 +105,7 @@ def _run_cli(args) -> int:
         cfg["push"] = replace(cfg.get("push") or PushParams.paper(), torque=args.push)
     if args.pinned:
         cfg["options"] = replace(cfg.get("options") or SimOptions(), pinned=True)
+    out = check_writable_dir(args.out)
 
     def progress(k, n):
         if k % 10 == 0 or k == n:
@@ -95,7 +113,8 @@ def _run_cli(args) -> int:
 
     result = simulate(cfg["steps"], cfg.get("gains"), cfg.get("push"), cfg.get("plant"), cfg.get("gait"),
                       cfg.get("model"), cfg.get("options"), progress=progress)
-    path = result.save(args.out)
+    with staged_folder(out, owned=SIMULATE_FILES) as stage:
+        result.save(stage / SIMULATE_FILES[0])
     print(json.dumps(result.summary(), indent=2))
-    print(f"wrote {path} and {path.with_suffix('.json')}")
-    return 0 if result.success else 1
+    print(f"wrote {out / SIMULATE_FILES[0]} and {out / SIMULATE_FILES[1]}")
+    return EXIT_OK if result.success else EXIT_FAILED
