@@ -20,9 +20,12 @@ from pathlib import Path
 import numpy as np
 
 from .control import SurfaceGains
+from .errors import ParameterError
+from .fileio import atomic_write_text, check_writable_dir, staged_folder
 from .simulate import PushParams, SimOptions, Walker, WalkResult
 
-__all__ = ["reproduce", "recovery", "largest_recovered_push", "per_step_torso_mean", "PAPER"]
+__all__ = ["reproduce", "recovery", "push_applied", "check_arguments", "largest_recovered_push",
+           "per_step_torso_mean", "PAPER", "OUTPUT_FILES"]
 
 #: Numbers stated in the paper's text (section 6).
 PAPER = {
@@ -32,6 +35,12 @@ PAPER = {
 
 RECOVERY_TOL_DEG = 0.05
 PUSH_F0 = 1500.0
+
+_FIGURE_ORDER = ["fig2_hurwitz.png", "fig3_stick_figure.png", "fig4_phase_plots.png", "fig5_torso.png",
+                 "fig6_torques.png", "fig7_grf.png", "fig8_reaching_sliding.png", "fig9_push_torso.png",
+                 "fig10_push_stick_figure.png"]
+#: Every file a run may write: a figure this run could not draw is removed, never left over from an older run.
+OUTPUT_FILES = (*_FIGURE_ORDER, "summary.json", "README.md")
 
 
 def per_step_torso_mean(result: WalkResult) -> np.ndarray:
@@ -44,10 +53,18 @@ def per_step_torso_mean(result: WalkResult) -> np.ndarray:
     return np.array(out)
 
 
+def push_applied(result: WalkResult, push: PushParams) -> bool:
+    """Whether the walk reached the push: it has samples of step ``push.step`` from ``push.start`` on."""
+    return bool(np.any((result.step == push.step) & (result.t_step >= push.start)))
+
+
 def recovery(result: WalkResult, push: PushParams, limit_deg: float, tol_deg: float = RECOVERY_TOL_DEG):
     """(recovered, steps_to_recover): the push walk completed and, from some step on, every step's mean torso angle
-    stays within ``tol_deg`` of the undisturbed limit cycle's ``limit_deg``."""
-    if not result.success:
+    stays within ``tol_deg`` of the undisturbed limit cycle's ``limit_deg``.
+
+    A push that did not happen, or a walk that ended before or at the push step (no step after it to judge), is never
+    "recovered": (False, None)."""
+    if not result.success or result.steps_completed <= push.step or not push_applied(result, push):
         return False, None
     means = per_step_torso_mean(result)
     off = np.abs(means - limit_deg) > tol_deg
@@ -56,6 +73,19 @@ def recovery(result: WalkResult, push: PushParams, limit_deg: float, tol_deg: fl
         return False, None
     last_off = int(np.flatnonzero(off)[-1]) + 1 if off.any() else push.step  # 1-based step
     return True, max(0, last_off + 1 - push.step)
+
+
+def check_arguments(steps, push_steps, push: PushParams | None = None,
+                    names: tuple[str, str] = ("`steps`", "`push_steps`")) -> None:
+    """Refuse, before any walking, combinations that cannot produce the summary: the push walk must go on past the
+    push step so its recovery can be judged. ``names`` are how the caller calls the two arguments."""
+    push = push or PushParams.paper()
+    if not (isinstance(steps, int) and not isinstance(steps, bool) and steps >= 1):
+        raise ParameterError(f"{names[0]}={steps!r} must be an integer >= 1")
+    low = push.step + 1
+    if not (isinstance(push_steps, int) and not isinstance(push_steps, bool) and push_steps >= low):
+        raise ParameterError(f"{names[1]}={push_steps!r} must be an integer >= {low}: the push is due in step "
+                             f"{push.step} and its recovery is judged on the steps after it")
 
 
 def largest_recovered_push(walker: Walker, gains: SurfaceGains, limit_deg: float, push: PushParams,
@@ -95,16 +125,21 @@ def largest_recovered_push(walker: Walker, gains: SurfaceGains, limit_deg: float
 
 def reproduce(out: str | Path = "results", steps: int = 120, push_steps: int = 50, bisect: bool = True,
               gains: SurfaceGains | None = None, progress=print) -> dict:
-    """Run the paper's walks, write Figs 2-10, ``summary.json`` and ``README.md`` into ``out``; return the summary."""
+    """Run the paper's walks, write Figs 2-10, ``summary.json`` and ``README.md`` into ``out``; return the summary.
+
+    The arguments and the destination are checked before any walking (``ParameterError``, ``OutputError``). The
+    files are written into a staging folder and published into ``out`` as one set (``fileio.staged_folder``, with
+    ``MANIFEST.json``): a run killed at any moment leaves ``out`` with the previous complete set or the new one."""
     from . import plots
 
     say = progress or (lambda *_: None)
-    out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
+    push = PushParams.paper()
+    check_arguments(steps, push_steps, push)
+    out = check_writable_dir(out)
     started = time.perf_counter()
     gains = gains or SurfaceGains.paper()
     push_gains = replace(gains, F0=PUSH_F0)
-    push = PushParams.paper()
+    figures: dict = {}
 
     walker = Walker()
     say(f"nominal walk: {steps} steps, paper gains, exact model")
@@ -125,6 +160,7 @@ def reproduce(out: str | Path = "results", steps: int = 120, push_steps: int = 5
         "torque_Nm": push.torque, "duration_s": push.duration, "step": push.step, "start_s": push.start,
         "F0_Nm": PUSH_F0, "status": pushed.status, "message": pushed.message, "recovered": recovered,
         "steps_to_recover": to_recover, "foot": "pinned",
+        "applied": push_applied(pushed, push), "steps_completed": pushed.steps_completed,
         "status_point_foot": strict.status, "message_point_foot": strict.message,
         "negative_grf_time_s": float(np.ptp(pushed.t[neg])) if neg.size else 0.0,
         "min_grf_vertical_N": float(pushed.grf[:, 1].min()),
@@ -135,7 +171,8 @@ def reproduce(out: str | Path = "results", steps: int = 120, push_steps: int = 5
     coupled = Walker(robust_gain="coupled").walk(push_steps, push_gains, push, progress=_progress(say, started))
     ok, n_rec = recovery(coupled, push, limit_deg)
     summary["push_coupled_gain"] = {
-        "status": coupled.status, "message": coupled.message, "recovered": ok, "steps_to_recover": n_rec,
+        "status": coupled.status, "message": coupled.message, "applied": push_applied(coupled, push),
+        "recovered": ok, "steps_to_recover": n_rec,
         "torso_angle_range_deg": coupled.summary().get("torso_angle_range_deg"),
         "peak_torque_Nm": [float(v) for v in np.abs(coupled.tau).max(axis=0)],
         "min_grf_vertical_N": float(coupled.grf[:, 1].min()) if coupled.t.size else None,
@@ -153,50 +190,51 @@ def reproduce(out: str | Path = "results", steps: int = 120, push_steps: int = 5
         say("step-to-step map at the limit cycle (Floquet multipliers)")
         summary["poincare"] = floquet(gains, walker, settle_steps=steps).summary()
         say(f"  spectral radius {summary['poincare']['spectral_radius']:.4f}")
-    summary.update(_stability_summary(nominal, gains, out, say))
+    stab, figures["fig2_hurwitz.png"] = _stability_summary(nominal, gains, say)
+    summary.update(stab)
 
     say("figures")
     b = walker.plant
     fig_steps = [k for k in (1, 2, 3, 4) if k <= nominal.steps_completed + 1]
-    plots.save_figure(plots.stick_figure(nominal, b, fig_steps), out / "fig3_stick_figure.png")
-    plots.save_figure(plots.phase_plots(nominal), out / "fig4_phase_plots.png")
-    plots.save_figure(plots.torso_plots(nominal, summary.get("mean_torso_angle_deg")), out / "fig5_torso.png")
-    plots.save_figure(plots.torque_plots(nominal), out / "fig6_torques.png")
-    plots.save_figure(plots.grf_plots(nominal), out / "fig7_grf.png")
+    figures["fig3_stick_figure.png"] = plots.stick_figure(nominal, b, fig_steps)
+    figures["fig4_phase_plots.png"] = plots.phase_plots(nominal)
+    figures["fig5_torso.png"] = plots.torso_plots(nominal, summary.get("mean_torso_angle_deg"))
+    figures["fig6_torques.png"] = plots.torque_plots(nominal)
+    figures["fig7_grf.png"] = plots.grf_plots(nominal)
     if nominal.steps_completed >= 3:
-        plots.save_figure(plots.reaching_plots(nominal, walker.gait.reference, (2, 3), gains.phi),
-                          out / "fig8_reaching_sliding.png")
-    plots.save_figure(plots.push_torso_plot(pushed, push, summary.get("mean_torso_angle_deg")),
-                      out / "fig9_push_torso.png")
+        figures["fig8_reaching_sliding.png"] = plots.reaching_plots(nominal, walker.gait.reference, (2, 3), gains.phi)
+    figures["fig9_push_torso.png"] = plots.push_torso_plot(pushed, push, summary.get("mean_torso_angle_deg"))
     around = [k for k in range(push.step - 1, push.step + 3) if k <= pushed.steps_completed + 1]
-    plots.save_figure(plots.stick_figure(pushed, pinned.plant, around,
-                                         title=f"steps {around[0]}-{around[-1]} around the push (torso red while "
-                                               f"pushed; stance leg dotted)"), out / "fig10_push_stick_figure.png")
-    summary["wall_time_s"] = round(time.perf_counter() - started, 1)
+    if around:
+        figures["fig10_push_stick_figure.png"] = plots.stick_figure(
+            pushed, pinned.plant, around,
+            title=f"steps {around[0]}-{around[-1]} around the push (torso red while pushed; stance leg dotted)")
     summary["gains"] = gains.to_dict()
     summary["push_gains_F0_Nm"] = PUSH_F0
     summary["simulation"] = {"method": nominal.meta.get("method"), "options": asdict(walker.options)}
-    (out / "summary.json").write_text(json.dumps(summary, indent=2, default=float) + "\n")
-    (out / "README.md").write_text(_readme(summary))
+    summary["figures"] = sorted(figures, key=_FIGURE_ORDER.index)
+    with staged_folder(out, owned=OUTPUT_FILES) as stage:
+        for name in summary["figures"]:
+            plots.save_figure(figures.pop(name), stage / name)
+        summary["wall_time_s"] = round(time.perf_counter() - started, 1)
+        atomic_write_text(stage / "summary.json", json.dumps(summary, indent=2, default=float) + "\n")
+        atomic_write_text(stage / "README.md", _readme(summary))
     say(f"wrote {out}/ in {summary['wall_time_s']} s")
     return summary
 
 
-def _stability_summary(nominal: WalkResult, gains: SurfaceGains, out: Path, say) -> dict:
-    """Fig 2 and the frozen-time Hurwitz margins along the reference and along the walk."""
+def _stability_summary(nominal: WalkResult, gains: SurfaceGains, say) -> tuple[dict, object]:
+    """The frozen-time Hurwitz margins along the reference and along the walk, and Fig 2 (not yet written)."""
     from . import stability, stability_plots
 
     say("stability along the reference and the walk (Fig 2)")
     ref = stability.hurwitz_along_reference(gains, samples=2000)
     walk = stability.hurwitz_of_walk(nominal, gains)
     fig = stability_plots.plot_hurwitz_fig2(reference=ref, walk=walk)
-    from .plots import save_figure
-
-    save_figure(fig, out / "fig2_hurwitz.png")
     say(f"  min margin: reference {ref.margin:+.4g} 1/s, walk {walk.margin:+.4g} 1/s")
     return {"hurwitz_margin_reference": float(ref.margin), "hurwitz_margin_walk": float(walk.margin),
             "hurwitz_all_positive_reference": bool(np.all(ref.hurwitz)),
-            "hurwitz_all_positive_walk": bool(np.all(walk.hurwitz))}
+            "hurwitz_all_positive_walk": bool(np.all(walk.hurwitz))}, fig
 
 
 def _progress(say, started):
@@ -245,7 +283,8 @@ def _readme(s: dict) -> str:
         ("Peak torques (N m), Fig 6", "not stated", ", ".join(_fmt(v, 0) for v in s.get("peak_torque_Nm", [])),
          "Peaks at the reaching phase after each impact."),
         ("Push: 700 N m, 0.02 s, step 4; recovered", "yes, within a few steps",
-         f"{p.get('recovered')} (steps to recover: {_fmt(p.get('steps_to_recover'))})",
+         f"{p.get('recovered')} (steps to recover: {_fmt(p.get('steps_to_recover'))})" if p.get("applied", True)
+         else f"not applied: the push walk ended in step {p.get('steps_completed', 0) + 1}, before it",
          f"Pinned foot: {p.get('status')} ({p.get('message')}); min F_y = {_fmt(p.get('min_grf_vertical_N'), 0)}"
          f" N. Point foot: {p.get('status_point_foot')} ({p.get('message_point_foot')}). Not reproduced. One cause "
          "found: with tau from eq 26 and the model's ddq0 of eq 25, a torso disturbance d also leaks into the "
@@ -297,25 +336,34 @@ def _readme(s: dict) -> str:
             ("Fig 8", "fig8_reaching_sliding.png", "reaching and sliding phases, steps 2-3"),
             ("Fig 9", "fig9_push_torso.png", "torso angle over the 50-step push walk"),
             ("Fig 10", "fig10_push_stick_figure.png", "the steps around the push")]
-    lines += [f"- {a}: [{f}]({f}) — {d}" for a, f, d in figs]
+    written = s.get("figures", [f for _, f, _ in figs])
+    lines += [f"- {a}: [{f}]({f}) — {d}" for a, f, d in figs if f in written]
     return "\n".join(lines) + "\n"
 
 
 def add_cli(sub) -> None:
+    from .cli import positive_int
+
     p = sub.add_parser("reproduce", help="run the paper's walks and write its figures and a summary",
-                       description=__doc__.splitlines()[0])
-    p.add_argument("--out", default="results", help="output folder (default: results/)")
-    p.add_argument("--steps", type=int, default=120, help="steps of the nominal walk (default 120)")
-    p.add_argument("--push-steps", type=int, default=50, help="steps of the push walk (default 50)")
+                       description=__doc__.splitlines()[0] + " The files are published into --out as one set "
+                       "(MANIFEST.json lists them); other files in the folder are kept. Exit 0 if the nominal walk "
+                       "completed, 3 if it ended in a failure status, 2 on a usage or input error.")
+    p.add_argument("--out", default="results", metavar="DIR",
+                   help="output folder, created if missing (default: results/)")
+    p.add_argument("--steps", type=positive_int, default=120, help="steps of the nominal walk (default 120)")
+    p.add_argument("--push-steps", type=positive_int, default=50,
+                   help=f"steps of the push walk, at least {PushParams.paper().step + 1} (default 50)")
     p.add_argument("--no-bisect", action="store_true", help="skip the largest-recovered-push bisection")
     p.add_argument("--gains", help="gains JSON (SurfaceGains.to_dict format), e.g. from `workbench tune`")
     p.set_defaults(func=_run)
 
 
 def _run(args) -> int:
-    gains = None
-    if args.gains:
-        gains = SurfaceGains.load(args.gains)
+    """Inputs and destination checked before any walking; exit 3 when the nominal walk did not complete."""
+    from .cli import EXIT_FAILED, EXIT_OK
+
+    check_arguments(args.steps, args.push_steps, names=("--steps", "--push-steps"))
+    gains = SurfaceGains.load(args.gains) if args.gains else None
     s = reproduce(args.out, args.steps, args.push_steps, bisect=not args.no_bisect, gains=gains)
     print(json.dumps({k: v for k, v in s.items() if k not in ("gains", "simulation")}, indent=2, default=float))
-    return 0 if s["status"] == "completed" else 1
+    return EXIT_OK if s["status"] == "completed" else EXIT_FAILED
