@@ -151,8 +151,26 @@ def bench(out: str | Path | None = "results/bench.json", quick: bool = False, re
 
 
 def add_cli(sub) -> None:
-    p = sub.add_parser("bench", help="measure the compiled walk, the baseline, dynamics, tuner and compile times")
-    p.add_argument("--out", default="results/bench.json", help="JSON output (default results/bench.json)")
+    from .cli import positive_int
+
+    p = sub.add_parser("bench", help="measure the compiled walk, the baseline, dynamics, tuner and compile times",
+                       description="Measure the compiled walk, the baseline, dynamics, tuner and compile times; write "
+                                   "the figures to the JSON file --out (an exact file name, checked before the work, "
+                                   "written atomically). Exit 0, or 2 on a usage error.")
+    p.add_argument("--out", default="results/bench.json", metavar="FILE",
+                   help="JSON output file (default results/bench.json)")
     p.add_argument("--quick", action="store_true", help="10-step walks and single repeats")
-    p.add_argument("--repeats", type=int, help="repeats per timing (default 3, quick 1)")
-    p.set_defaults(func=lambda a: bench(a.out, a.quick, a.repeats) and 0)
+    p.add_argument("--repeats", type=positive_int, help="repeats per timing (default 3, quick 1)")
+    p.set_defaults(func=_run_cli)
+
+
+def _run_cli(args) -> int:
+    """Check --out before the minutes of measuring, then write it in one atomic step."""
+    from .cli import EXIT_OK
+    from .fileio import atomic_write_json, check_writable_file
+
+    out = check_writable_file(args.out)
+    res = bench(None, args.quick, args.repeats)
+    atomic_write_json(out, res, default=float)
+    print(f"wrote {out}")
+    return EXIT_OK

@@ -573,29 +573,55 @@ def bench_export(out_dir=None, cflags: str | None = None) -> dict:
                 "golden_passed": " 0 failures" in proc.stdout, "golden_cases": result.golden_cases}
 
 
+#: Upper bound of ``workbench export --golden-cases``: golden_data.h grows ~13 kB and ~5 ms per case (1000 cases:
+#: ~13 MB, ~5 s to write, slow to compile); beyond it the command refuses up front instead of running without bound.
+GOLDEN_CASES_MAX = 1000
+
+
 def _run_cli(args: argparse.Namespace) -> int:
-    result = export_c(args.out, gains=args.gains, golden_cases=args.golden_cases, seed=args.seed,
-                      stability=not args.no_stability)
-    print(result.summary())
+    """Inputs, destination and (with --check) make are checked before the work; the files are staged and published
+    into --out as one set (fileio.staged_folder), so an interrupted export leaves the previous one complete."""
+    import dataclasses
+    import sys
+
+    from .cli import EXIT_FAILED, EXIT_OK
+    from .fileio import check_writable_dir, staged_folder
+
+    gains = _load_gains(args.gains)
+    if args.check and not shutil.which("make"):
+        raise CompileError("--check: `make` was not found on PATH")
+    out = check_writable_dir(args.out)
+    with staged_folder(out) as stage:
+        result = export_c(stage, gains=gains, golden_cases=args.golden_cases, seed=args.seed,
+                          stability=not args.no_stability)
+    print(dataclasses.replace(result, out_dir=out).summary())
     if args.check:
-        proc = build_export(args.out)
+        try:
+            proc = build_export(out)
+        except CompileError as exc:
+            print(f"workbench: the export does not build or fails its golden test: {exc}", file=sys.stderr)
+            return EXIT_FAILED
         verdict = [line for line in proc.stdout.splitlines() if "failures" in line]
         print(verdict[-1] if verdict else "built")
-    return 0
+    return EXIT_OK
 
 
 def add_cli(subparsers) -> None:
     """Register ``workbench export``."""
+    from .cli import bounded_int
+
     p = subparsers.add_parser(
         "export", help="write the model and controller as a self-contained C library",
         description="Write the biped model, the sliding-mode controller (gains as runtime parameters), the "
                     "reference gait and the stability quantities as C code with a header, Makefile, CMakeLists.txt, "
-                    "example and golden test.")
-    p.add_argument("--out", required=True, help="output folder (created; existing export files are replaced)")
+                    "example and golden test, into the folder --out (published as one set, MANIFEST.json last). "
+                    "Exit 0 on success, 3 if --check finds the build or golden test failing, 2 on a usage error.")
+    p.add_argument("--out", required=True, metavar="DIR",
+                   help="output folder (created; existing export files are replaced, other files kept)")
     p.add_argument("--gains", default=None, help="JSON file of SurfaceGains.to_dict() (default: the paper's gains)")
-    p.add_argument("--golden-cases", type=int, default=3, help="random golden test states per function")
+    p.add_argument("--golden-cases", type=bounded_int(1, GOLDEN_CASES_MAX), default=3,
+                   help=f"random golden test states per function, 1..{GOLDEN_CASES_MAX} (default 3)")
     p.add_argument("--seed", type=int, default=0, help="seed of the golden test states")
     p.add_argument("--no-stability", action="store_true", help="leave out A(t) and the Hurwitz quantities")
     p.add_argument("--check", action="store_true", help="build with make and run the golden test and example")
     p.set_defaults(func=_run_cli)
-

@@ -447,38 +447,48 @@ def tune(gait: Gait | None = None, model: Biped | None = None, samples: int = 20
 # ---------------------------------------------------------------------------------------------------------------
 
 def add_cli(subparsers) -> None:
+    from .cli import finite_float, positive_int
+
     p = subparsers.add_parser("tune", help="search surface gains maximising the frozen-time Hurwitz margin (Ipopt)",
-                              formatter_class=argparse.ArgumentDefaultsHelpFormatter)
-    p.add_argument("--samples", type=int, default=200, help="gait samples N in the NLP")
-    p.add_argument("--starts", type=int, default=4, help="number of starts (paper, paper mirrored, random)")
+                              formatter_class=argparse.ArgumentDefaultsHelpFormatter,
+                              description="Search surface gains maximising the minimum frozen-time Hurwitz margin "
+                                          "(Ipopt); write them to the file --out. Exit 0 on success, 3 if no start "
+                                          "converged or the --verify walk failed, 2 on a usage error (checked "
+                                          "before the search).")
+    p.add_argument("--samples", type=positive_int, default=200, help="gait samples N in the NLP")
+    p.add_argument("--starts", type=positive_int, default=4, help="number of starts (paper, paper mirrored, random)")
     p.add_argument("--seed", type=int, default=0, help="seed of the random starts")
-    p.add_argument("--out", type=Path, default=Path("gains.json"), help="gains JSON written here")
+    p.add_argument("--out", type=Path, default=Path("gains.json"), metavar="FILE",
+                   help="gains JSON written to exactly this file name (not a folder)")
     p.add_argument("--no-same-sign", action="store_true", help="drop the lam0_i alpha0_i >= 0 constraint")
-    p.add_argument("--det-min", type=float, default=0.5, help="bound |det M| >= this over the gait (<0: off)")
+    p.add_argument("--det-min", type=finite_float, default=0.5,
+                   help="bound |det M| >= this over the gait (<0: off)")
     p.add_argument("--verify", action="store_true", help="simulate 120 steps with the tuned gains")
     p.set_defaults(func=_run_cli)
 
 
 def _run_cli(args) -> int:
+    """The destination is checked before Ipopt runs; the gains file is written atomically."""
+    from .cli import EXIT_FAILED, EXIT_OK
+    from .fileio import atomic_write_json, check_writable_file
+
+    out = check_writable_file(args.out)
     res = tune(samples=args.samples, starts=args.starts, seed=args.seed, same_sign=not args.no_same_sign,
                det_M_min=None if args.det_min < 0 else args.det_min, verbose=True)
     print(res.summary())
     if not res.success:
-        return 1
-    path = res.gains.save(args.out)
-    print(f"gains written to {path}")
+        return EXIT_FAILED
+    atomic_write_json(out, res.gains.to_dict())
+    print(f"gains written to {out}")
     if args.verify:
-        try:
-            from .simulate import simulate
-        except ImportError as exc:
-            print(f"--verify: the walk simulator is not available ({exc})", file=sys.stderr)
-            return 2
+        from .simulate import simulate
+
         walk = simulate(steps=120, gains=res.gains)
         print(f"verify: walk {walk.status}: {walk.message} (success {walk.success}); "
               f"frozen-time margin {res.margin:+.4g} 1/s")
         print(walk.summary())
-        return 0 if walk.success else 3
-    return 0
+        return EXIT_OK if walk.success else EXIT_FAILED
+    return EXIT_OK
 
 
 def bench_tune(quick: bool = False, progress=None, repeats: int | None = None) -> dict:
