@@ -196,3 +196,53 @@ def test_simulate_killed_leaves_old_or_new_pair_many(tmp_path):
               [("step 4/4", d) for d in np.linspace(0.0, 0.1, 21)]
     outcomes = simulate_kill_check(tmp_path, moments)
     assert outcomes["old"] >= 1 and outcomes["new"] >= 1, outcomes
+
+
+_PUBLISH_SCRIPT = """
+import os, sys
+from pathlib import Path
+import workbench.fileio as f
+point, final = sys.argv[1], Path(sys.argv[2])
+real_exchange, real_json = f._exchange, f.atomic_write_json
+def exchange(a, b):
+    if point == "before_exchange":
+        os._exit(9)
+    ok = real_exchange(a, b)
+    if point == "after_exchange":
+        os._exit(9)
+    return ok
+def write_json(path, obj, **kw):
+    out = real_json(path, obj, **kw)
+    if point == "after_manifest":
+        os._exit(9)
+    return out
+f._exchange, f.atomic_write_json = exchange, write_json
+with f.staged_folder(final, owned=("a.txt", "b.txt")) as stage:
+    (stage / "a.txt").write_text("new a")
+    if point == "while_staging":
+        os._exit(9)
+"""
+
+
+@pytest.mark.parametrize("point, expect", [("while_staging", "old"), ("after_manifest", "old"),
+                                           ("before_exchange", "old"), ("after_exchange", "new")])
+def test_process_dying_while_publishing_leaves_old_or_new_set(tmp_path, point, expect):
+    """The moments between staging and publishing, hit exactly: the process exits (as if killed) there."""
+    final = tmp_path / "out"
+    with staged_folder(final, owned=("a.txt", "b.txt")) as stage:
+        (stage / "a.txt").write_text("old a")
+        (stage / "b.txt").write_text("old b")
+    (final / "keep.txt").write_text("kept")
+    old = folder_state(final)
+    r = subprocess.run([sys.executable, "-c", _PUBLISH_SCRIPT, point, str(final)], capture_output=True, text=True)
+    assert r.returncode == 9, r.stderr
+    state = folder_state(final)
+    manifest = read_manifest(final)
+    if expect == "old":
+        assert state == old, f"died at {point}: the folder changed"
+    else:
+        assert set(state) == {"a.txt", "keep.txt", MANIFEST} and set(manifest) == {"a.txt"}
+        assert (final / "a.txt").read_text() == "new a" and (final / "keep.txt").read_text() == "kept"
+    with staged_folder(final):  # the next run removes the staging folder the dead one left
+        pass
+    assert [p.name for p in tmp_path.iterdir()] == ["out"]

@@ -168,5 +168,6 @@ def test_reproduce_killed_leaves_old_or_new_set(tmp_path):
 
 @pytest.mark.slow
 def test_reproduce_killed_leaves_old_or_new_set_many(tmp_path):
-    outcomes = reproduce_kill_check(tmp_path, fractions=np.linspace(0.0, 1.1, 12))
+    """Kills spread over twice the first run's figure window: the second run draws more, so they reach its end."""
+    outcomes = reproduce_kill_check(tmp_path, fractions=np.linspace(0.0, 2.2, 12))
     assert outcomes["old"] >= 6 and outcomes["new"] >= 1, outcomes
