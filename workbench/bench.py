@@ -21,6 +21,7 @@ import numpy as np
 
 from ._version import __version__
 from .control import SurfaceGains
+from .layout import STATE
 from .simulate import SimOptions, Walker
 
 __all__ = ["bench", "lsoda_walk"]
@@ -61,7 +62,7 @@ def lsoda_walk(walker: Walker, gains: SurfaceGains, steps: int, rtol: float = 1e
             break
         times.append(float(sol.t_events[0][0]))
         xm = sol.y_events[0][0]
-        q_plus, dq_plus, _ = walker.plant.impact(xm[:5], xm[5:])
+        q_plus, dq_plus, _ = walker.plant.impact(STATE.part(xm, "q"), STATE.part(xm, "dq"))
         x = np.concatenate([np.array(q_plus).ravel(), np.array(dq_plus).ravel()])
     return np.array(times), nfev
 

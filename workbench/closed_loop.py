@@ -8,6 +8,7 @@ from __future__ import annotations
 import casadi as ca
 
 from .control import N_GAIN_PARAMS, Controller
+from .layout import STATE
 from .model import Biped
 
 __all__ = ["closed_loop_expressions", "closed_loop_function", "guard_function", "same_model"]
@@ -17,7 +18,7 @@ def closed_loop_expressions(plant: Biped, controller: Controller, x, r, gains, c
     """(xdot, tau, s, grf, foot) of the loop at state x with the reference r = [q_d, dq_d, ddq_d] (15): the one
     composition of controller and plant, used by ``closed_loop_function`` and by the compiled walk. ``couple=None``
     is the couple-free loop."""
-    q, dq = x[:5], x[5:]
+    q, dq = STATE.part(x, "q"), STATE.part(x, "dq")
     law = controller.law_expressions(q, dq, r, gains)
     tau, s = law["tau"], law["s"]
     if passive:
@@ -63,5 +64,5 @@ def guard_function(plant: Biped) -> ca.Function:
     """``guard(x) -> (height, ahead, descent)``: swing-foot height, its x ahead of the stance foot, and its vertical
     velocity. Touchdown: ``height`` crosses zero going down (``descent`` < 0) while ``ahead`` > 0."""
     x = ca.SX.sym("x", 10)
-    p, v = plant.swing_foot(x[:5], x[5:])
+    p, v = plant.swing_foot(STATE.part(x, "q"), STATE.part(x, "dq"))
     return ca.Function("guard", [x], [p[1], p[0], v[1]], ["x"], ["height", "ahead", "descent"])

@@ -31,6 +31,7 @@ import numpy as np
 from .errors import ConfigError, ParameterError, SingularMatrixError
 from .fileio import atomic_write_json
 from .gait import Gait
+from .layout import GAINS, REFERENCE
 from .model import Biped
 from .validate import GAIN_MAX, PHI_MIN, TORQUE_MAX, check_bool, check_real, check_vector
 
@@ -39,7 +40,7 @@ __all__ = ["SurfaceGains", "Controller", "sliding_mode_law", "ROBUST_GAINS", "N_
 #: Largest condition number of M (eq 31) along the gait that the controller accepts.
 CONDITION_LIMIT = 1e6
 #: Length of the packed gain vector: lam_a, lam0, alpha0, eta, phi (4 each) and F0.
-N_GAIN_PARAMS = 21
+N_GAIN_PARAMS = GAINS.size
 
 
 def _vec4(name: str, value, lo: float | None = None, hi: float | None = None, *, lo_open: bool = False,
@@ -92,11 +93,13 @@ class SurfaceGains:
         return np.concatenate([self.lam_a, self.lam0, self.alpha0, self.eta, self.phi, [self.F0]])
 
     @classmethod
-    def from_vector(cls, v) -> SurfaceGains:
+    def from_vector(cls, v, check_sign: bool = True) -> SurfaceGains:
         v = np.asarray(v, dtype=float).ravel()
         if v.size != N_GAIN_PARAMS:
             raise ParameterError(f"`gains` vector has {v.size} entries, expected {N_GAIN_PARAMS}")
-        return cls(*(tuple(v[4 * i:4 * i + 4]) for i in range(5)), F0=float(v[20]))
+        parts = GAINS.split(v)
+        return cls(**{n: (float(x) if np.ndim(x) == 0 else tuple(x)) for n, x in parts.items()},
+                   check_sign=check_sign)
 
     def to_dict(self) -> dict:
         return {"lam_a": list(self.lam_a), "lam0": list(self.lam0), "alpha0": list(self.alpha0),
@@ -129,11 +132,17 @@ class SurfaceGains:
 
 def unpack_gains(g: ca.SX):
     """Symbolic (lam_a, lam0, alpha0, eta, phi, F0) from the packed vector."""
-    return tuple(g[4 * i:4 * i + 4] for i in range(5)) + (g[20],)
+    return tuple(GAINS.part(g, n) for n in GAINS.names)
 
 
 #: How the robustness gain k is sized from F0: "eq34" (the paper) or "coupled" (see ``sliding_mode_law``).
 ROBUST_GAINS = ("eq34", "coupled")
+
+
+def surface_coupling(D, alpha0):
+    """M = I4 - alpha0 Da0^T / D00 of eq 31 and its determinant 1 - alpha0 . Da0 / D00 (symbolic)."""
+    Da0, D00 = D[:4, 4], D[4, 4]
+    return ca.SX.eye(4) - ca.mtimes(alpha0, Da0.T) / D00, 1 - ca.dot(alpha0, Da0) / D00
 
 
 def sliding_mode_law(D, f, e, de, ddq_d, gains, robust: bool = True, robust_gain: str = "eq34"):
@@ -148,8 +157,7 @@ def sliding_mode_law(D, f, e, de, ddq_d, gains, robust: bool = True, robust_gain
     fa, f0 = f[:4], f[4]
     e_a, e0, de_a, de0 = e[:4], e[4], de[:4], de[4]
     s = de_a + lam_a * e_a + alpha0 * de0 + lam0 * e0
-    M = ca.SX.eye(4) - ca.mtimes(alpha0, Da0.T) / D00
-    det_M = 1 - ca.dot(alpha0, Da0) / D00
+    M, det_M = surface_coupling(D, alpha0)
     ds_r = -ddq_d[:4] - alpha0 * ddq_d[4] + lam_a * de_a + lam0 * de0
     if robust_gain == "eq34":
         k = eta + ca.fabs(alpha0) * F0 / D00
@@ -201,14 +209,14 @@ class Controller:
         self.law = ca.Function("sliding_mode_law", [t, q, dq, gains], [law[k] for k in outs],
                                ["t", "q", "dq", "gains"], outs)
         lam_a, lam0, alpha0, *_ = unpack_gains(gains)
-        D = self.model.mass_matrix(q)
-        M = ca.SX.eye(4) - ca.mtimes(alpha0, D[:4, 4].T) / D[4, 4]
+        M, _ = surface_coupling(self.model.mass_matrix(q), alpha0)
         self.M = ca.Function("surface_coupling", [q, gains], [M], ["q", "gains"], ["M"])
 
     def law_expressions(self, q, dq, r, gains) -> dict:
         m = self.model
-        return sliding_mode_law(m.mass_matrix(q), m.coriolis(q, dq) + m.gravity(q), q - r[:5], dq - r[5:10],
-                                r[10:], gains, robust_gain=self.robust_gain)
+        q_d, dq_d, ddq_d = (REFERENCE.part(r, n) for n in REFERENCE.names)
+        return sliding_mode_law(m.mass_matrix(q), m.coriolis(q, dq) + m.gravity(q), q - q_d, dq - dq_d, ddq_d, gains,
+                                robust_gain=self.robust_gain)
 
     def check_gains(self, gains: SurfaceGains, samples: int = 201) -> float:
         """Largest condition number of M (eq 31) along the reference; raises if M is singular or nearly so."""

@@ -42,6 +42,7 @@ from .closed_loop import closed_loop_function, guard_function
 from .codegen import CompileError, generate_source
 from .control import N_GAIN_PARAMS, Controller, SurfaceGains
 from .gait import Gait
+from .layout import GAINS
 from .model import Biped
 from .params import BipedParams, GaitParams, to_dict
 
@@ -82,6 +83,10 @@ _IO_DOC = {
     "b": "characteristic polynomial b6..b0 of A (monic)", "h": "Hurwitz quantities h1..h13",
 }
 
+#: what each block of the gain vector is (the export's header comments)
+_GAIN_DOC = {"lam_a": "diagonal of lambda_a (1/s, > 0)", "lam0": "torso position weights (1/s)",
+             "alpha0": "torso velocity weights (-)", "eta": "reaching rates (1/s^2, > 0)",
+             "phi": "boundary layers (1/s, > 0)", "F0": "bound on the torso's model error (N m, >= 0)"}
 _FN_DOC = {
     "mass_matrix": "D(q) of eq 1.",
     "coriolis": "C(q, dq) of eq 1 (a vector).",
@@ -230,14 +235,10 @@ def _header(fns, symbols, work, gains_vec, biped, gait, notes) -> str:
         lines.append(f" * Note: {note}")
     lines += [" */", f"#ifndef {guard}", f"#define {guard}", "",
               "/* ---- gains: a runtime parameter vector of every controller function ---- */",
-              f"#define {P}_N_GAINS {N_GAIN_PARAMS}",
-              f"#define {P}_GAIN_LAM_A 0   /* lam_a[4], diagonal of lambda_a (1/s, > 0) */",
-              f"#define {P}_GAIN_LAM0 4    /* lam0[4], torso position weights (1/s) */",
-              f"#define {P}_GAIN_ALPHA0 8  /* alpha0[4], torso velocity weights (-) */",
-              f"#define {P}_GAIN_ETA 12    /* eta[4], reaching rates (1/s^2, > 0) */",
-              f"#define {P}_GAIN_PHI 16    /* phi[4], boundary layers (1/s, > 0) */",
-              f"#define {P}_GAIN_F0 20     /* F0, bound on the torso's model error (N m, >= 0) */",
-              "/* The gain set this export was made with (an initializer: copy it into your own array). */",
+              f"#define {P}_N_GAINS {GAINS.size}"]
+    lines += [f"#define {P}_GAIN_{n.upper()} {GAINS.offset(n)}  /* {n}[{GAINS.width(n)}], {_GAIN_DOC[n]} */"
+              for n in GAINS.names]
+    lines += ["/* The gain set this export was made with (an initializer: copy it into your own array). */",
               f"#define {P}_GAINS_DEFAULT {_c_array(gains_vec).replace(chr(10), ' ')}",
               ""]
     for key in ("sz_arg", "sz_res", "sz_iw", "sz_w"):

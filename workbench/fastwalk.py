@@ -104,6 +104,7 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 
+from . import layout as L
 from .closed_loop import closed_loop_expressions
 from .codegen import CodegenFallbackWarning, CompiledLibrary, compile_library
 from .control import N_GAIN_PARAMS, Controller, SurfaceGains
@@ -116,17 +117,16 @@ __all__ = ["FastWalk", "FastWalkUnavailable", "fast_walk", "model_functions", "S
            "DEFAULT_FLAGS"]
 
 #: Status names, indexed by the driver's status code.
-STATUS = ("completed", "fell", "lift_off", "no_touchdown", "early_touchdown", "diverged", "tripped")
+STATUS = L.DRIVER_STATUS
 #: Names of the sample kinds in ``result["kind"]``.
-SAMPLE_KINDS = ("grid", "fine", "touchdown", "stop")
-_DETAILS = ("", "hip", "torso_forward", "torso_backward", "grf", "max_step_time", "min_step_time", "nan",
-            "underflow", "max_steps", "samples_truncated", "scuffs_truncated", "impulse", "trip", "invalid")
+SAMPLE_KINDS = L.SAMPLE_KINDS
 #: Compiler flags (``-march=native`` is added when ``native=True``; the CPU then enters the cache key).
 DEFAULT_FLAGS = ("-O3", "-fPIC", "-shared", "-std=c99", "-Wall", "-fno-semantic-interposition", "-fno-math-errno")
-_ABI = 5
-_SAMPLE_W, _STEP_W, _SCUFF_W, _INFO_W, _STATS_W, _TRACE_W = 24, 29, 5, 8, 8, 6
-_OPTS = ("rtol", "atol", "h_init", "h_max", "h_min", "dt_out", "fine_span", "dt_fine", "max_step_time",
-         "min_step_time", "hip_min", "q0_max", "pinned", "t_ref", "event_tol", "max_steps", "samples", "velocity_tol")
+_OPTS = L.DRIVER_OPTIONS
+#: what the driver must report from ``fastwalk_layout``
+_LAYOUT_CHECK = (L.DRIVER_ABI, L.STATE.size, L.REFERENCE.size, L.GAINS.size, L.EVENTS.size, len(L.DRIVER_OPTIONS),
+                 L.PUSH.size, L.COUNTS.size, L.SAMPLE.size, L.STEP.size, L.SCUFF.size, L.INFO.size, L.STATS.size,
+                 L.TRACE.size)
 _PREFIX = "fastwalk_"
 _INVALID = -1  # the driver's return code for an out-of-range input
 _INT_MAX = 2**31 - 1  # the driver's push step is a C int
@@ -180,13 +180,14 @@ def model_functions(plant: Biped, controller: Controller) -> dict[str, ca.Functi
     xdot, tau, s, grf, foot = _closed_loop_of_reference(plant, controller, r, x, g, c)
     # couple-free variants (the driver calls them whenever the push's couple is zero: nearly always)
     xdot0, tau0, s0, grf0, foot0 = _closed_loop_of_reference(plant, controller, r, x, g, None)
-    top = ca.jacobian(xdot[:5], x)
+    top = ca.jacobian(L.STATE.part(xdot, "q"), x)
     if not (top.is_constant() and np.array_equal(np.array(ca.DM(top)), np.hstack([np.zeros((5, 5)), np.eye(5)]))):
         raise WorkbenchError("closed_loop's xdot[:5] is not dq: the fast walk's linear algebra needs xdot = [dq, ddq]")
-    hip, _ = plant.hip(x[:5], x[5:])
-    phi = g[16:20]
+    q, dq = L.STATE.part(x, "q"), L.STATE.part(x, "dq")
+    hip, _ = plant.hip(q, dq)
+    phi = L.GAINS.part(g, "phi")
     ins, names, opts = [x, r, g, c], ["x", "r", "gains", "torso_couple"], {"cse": True}
-    q_plus, dq_plus, impulse = plant.impact(x[:5], x[5:])
+    q_plus, dq_plus, impulse = plant.impact(q, dq)
     ref, refdot, impulse = (ca.densify(v) for v in (ref, refdot, impulse))
     x_plus = ca.densify(ca.vertcat(q_plus, dq_plus))
     fns = {
@@ -197,10 +198,11 @@ def model_functions(plant: Biped, controller: Controller) -> dict[str, ca.Functi
     }
     for suffix, (xd, tau_, s_, grf_, foot_) in (("", (xdot, tau, s, grf, foot)),
                                                  ("0", (xdot0, tau0, s0, grf0, foot0))):
-        ddq = xd[5:]
+        ddq = L.STATE.part(xd, "dq")
         jab = ca.densify(ca.jacobian(ddq, x))
         ft = ca.densify(ca.jtimes(ddq, r, rd))
-        ev = ca.vertcat(foot_[1], foot_[0], hip[1], grf_[1], foot_[3])
+        values = {"height": foot_[1], "ahead": foot_[0], "hip_y": hip[1], "grf_y": grf_[1], "foot_vy": foot_[3]}
+        ev = ca.vertcat(*(values[n] for n in L.EVENTS.names))
         # distance of each |s_i| from its boundary layer, and its rate along xdot: predicts the kinks of sat(s/phi)
         sigma = ca.fabs(s_) - phi
         dsigma = ca.sign(s_) * (ca.jtimes(s_, x, xd) + ca.jtimes(s_, r, rd))
@@ -236,7 +238,9 @@ def _build_library(functions: dict[str, ca.Function], driver: str, *, cache_dir,
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", CodegenFallbackWarning)  # the exception below says it once
         lib = compile_library(list(functions.values()), "fastwalk_model",
-                              extra_sources=[("fastwalk_driver.c", driver)], cache_dir=cache_dir, compiler=compiler,
+                              extra_sources=[("fastwalk_driver.c", driver)],
+                              extra_headers=[("fastwalk_layout.h", L.driver_header())], cache_dir=cache_dir,
+                              compiler=compiler,
                               flags=flags)
     if lib.fallback:
         raise FastWalkUnavailable(f"the compiled walk cannot be built: {lib.message}; use the Python simulator")
@@ -323,8 +327,10 @@ class FastWalk:
             self._lib = ctypes.CDLL(str(self.path))
         except OSError as exc:
             raise FastWalkUnavailable(f"loading {self.path} failed ({exc})") from None
-        if self._lib.fastwalk_abi_version() != _ABI:
-            raise FastWalkUnavailable(f"{self.path} has driver ABI {self._lib.fastwalk_abi_version()}, need {_ABI}")
+        compiled = self.compiled_layout()
+        if compiled != _LAYOUT_CHECK:
+            raise FastWalkUnavailable(f"{self.path} was built for the layout {compiled}, need {_LAYOUT_CHECK} "
+                                      f"(ABI, NX, NR, NG, NEV, N_OPT and the buffer widths of workbench.layout)")
         run = self._lib.fastwalk_run
         run.restype = ctypes.c_int
         run.argtypes = ([ctypes.c_void_p] * 4 + [ctypes.c_int, ctypes.c_void_p, ctypes.c_int, ctypes.c_void_p,
@@ -333,6 +339,15 @@ class FastWalk:
         self._run = run
         q_d, dq_d, _ = controller.gait.reference(0.0)
         self.x_reference = np.concatenate([np.array(q_d, dtype=float).ravel(), np.array(dq_d, dtype=float).ravel()])
+
+    def compiled_layout(self) -> tuple[int, ...]:
+        """The ABI version and sizes the loaded driver was compiled with (``fastwalk_layout``)."""
+        fn = self._lib.fastwalk_layout
+        fn.restype, fn.argtypes = ctypes.c_int, [ctypes.c_void_p, ctypes.c_int]
+        n = fn(None, 0)
+        out = np.zeros(n, dtype=np.intc)
+        fn(_vp(out), n)
+        return tuple(int(v) for v in out)
 
     def external(self, name: str) -> ca.Function:
         """One of the compiled model Functions (``rhs``, ``jac``, ``evt``, ``out``, ``impact``), loaded with
@@ -391,27 +406,27 @@ class FastWalk:
         per_step = int(math.floor(tmax / dt_out)) + n_fine + 4
         cap = steps * per_step + 4 if samples else 0
         validate_allocation(f"the sample buffer ({steps} steps of up to {tmax:.4g} s every {dt_out:.4g} s)", cap,
-                            _SAMPLE_W * 8, "walk fewer steps, sample less often, or pass samples=False")
+                            L.SAMPLE.size * 8, "walk fewer steps, sample less often, or pass samples=False")
         if cap > np.iinfo(np.intc).max:
             raise ParameterError(f"the sample buffer needs {cap} rows, above the driver's C int limit")
         cap_scuffs = 16 * steps + 16
-        sample_buf = np.empty((max(cap, 1), _SAMPLE_W))
-        step_buf = np.zeros((steps, _STEP_W))
-        scuff_buf = np.zeros((cap_scuffs, _SCUFF_W))
-        counts = np.zeros(4, dtype=np.intc)
-        trace_buf = np.zeros((max(int(trace), 1), _TRACE_W))
-        info = np.zeros(_INFO_W)
-        stats = np.zeros(_STATS_W, dtype=np.int_)
-        x_end = np.zeros(10)
+        sample_buf = np.empty((max(cap, 1), L.SAMPLE.size))
+        step_buf = np.zeros((steps, L.STEP.size))
+        scuff_buf = np.zeros((cap_scuffs, L.SCUFF.size))
+        counts = np.zeros(L.COUNTS.size, dtype=np.intc)
+        trace_buf = np.zeros((max(int(trace), 1), L.TRACE.size))
+        info = np.zeros(L.INFO.size)
+        stats = np.zeros(L.STATS.size, dtype=np.int_)
+        x_end = np.zeros(L.STATE.size)
         n_table = (int(math.floor(tmax / dt_out + 1e-9)) + 1 + n_fine) if samples else 0
-        table = np.empty((max(n_table, 1), 15))  # the reference on the sample grids (filled by the driver)
+        table = np.empty((max(n_table, 1), L.REFERENCE.size))  # the reference on the sample grids (the driver fills)
         t0 = time.perf_counter()
         code = self._run(_vp(x), _vp(g), _vp(pv), _vp(opt), steps, _vp(sample_buf), cap, _vp(step_buf),
                          _vp(scuff_buf), cap_scuffs, _vp(counts), _vp(info), _vp(stats), _vp(x_end),
                          _vp(trace_buf) if trace else None, int(trace), _vp(table), n_table)
         wall = time.perf_counter() - t0
         if code == _INVALID:  # the driver's own range check (Python checks first, so this is a bug if reached)
-            bad = int(info[5])
+            bad = int(L.INFO.part(info, "value"))
             if bad < len(_OPTS):
                 what, value = _OPTS[bad], opt[bad]
             else:
@@ -419,32 +434,33 @@ class FastWalk:
             raise ParameterError(f"the compiled walk refused `{what}`={value!r} (out of the driver's range)")
         out = self._result(code, sample_buf, step_buf, scuff_buf, counts, info, stats, x_end, wall, opts, pv)
         if trace:
-            out["trace"] = trace_buf[:int(counts[3])].copy()
+            out["trace"] = trace_buf[:int(L.COUNTS.part(counts, "trace"))].copy()
         return out
 
     def _result(self, code, sample_buf, step_buf, scuff_buf, counts, info, stats, x_end, wall, opts, pv) -> dict:
-        n, m, k = (int(v) for v in counts[:3])
-        smp, stp, scf = sample_buf[:n], step_buf[:m], scuff_buf[:k]
+        c = L.COUNTS.split(counts)
+        n, m, k = int(c["samples"]), int(c["steps"]), int(c["scuffs"])
+        smp, stp, scf = (L.SAMPLE.split(sample_buf[:n]), L.STEP.split(step_buf[:m]), L.SCUFF.split(scuff_buf[:k]))
+        inf = {key: float(v) for key, v in L.INFO.split(info).items()}
         status = STATUS[code] if 0 <= code < len(STATUS) else f"unknown({code})"
-        detail = _DETAILS[int(info[4])]
         out = {
-            "t": smp[:, 0].copy(), "t_step": smp[:, 1].copy(), "step": smp[:, 2].astype(int),
-            "kind": smp[:, 3].astype(np.int8), "x": smp[:, 4:14].copy(), "tau": smp[:, 14:18].copy(),
-            "s": smp[:, 18:22].copy(), "grf": smp[:, 22:24].copy(),
-            "step_index": stp[:, 0].astype(int), "step_start": stp[:, 1].copy(), "touchdown_time": stp[:, 2].copy(),
-            "step_duration": stp[:, 3].copy(), "x_pre": stp[:, 4:14].copy(), "x_post": stp[:, 14:24].copy(),
-            "impulse": stp[:, 24:26].copy(), "step_length": stp[:, 26].copy(),
-            "n_accepted": stp[:, 27].astype(int), "n_rejected": stp[:, 28].astype(int),
-            "scuff_step": scf[:, 0].astype(int), "scuff_time": scf[:, 1].copy(), "scuff_t_step": scf[:, 2].copy(),
-            "scuff_depth": scf[:, 3].copy(), "scuff_ahead": scf[:, 4].copy(),
+            "t": smp["t"].copy(), "t_step": smp["t_step"].copy(), "step": smp["step"].astype(int),
+            "kind": smp["kind"].astype(np.int8), "x": smp["x"].copy(), "tau": smp["tau"].copy(),
+            "s": smp["s"].copy(), "grf": smp["grf"].copy(),
+            "step_index": stp["step"].astype(int), "step_start": stp["t_start"].copy(),
+            "touchdown_time": stp["t_touchdown"].copy(), "step_duration": stp["duration"].copy(),
+            "x_pre": stp["x_pre"].copy(), "x_post": stp["x_post"].copy(), "impulse": stp["impulse"].copy(),
+            "step_length": stp["length"].copy(), "n_accepted": stp["n_accepted"].astype(int),
+            "n_rejected": stp["n_rejected"].astype(int),
+            "scuff_step": scf["step"].astype(int), "scuff_time": scf["t"].copy(), "scuff_t_step": scf["t_step"].copy(),
+            "scuff_depth": scf["depth"].copy(), "scuff_ahead": scf["ahead"].copy(),
             "status": status, "status_code": int(code), "success": code == 0,
-            "t_end": float(info[1]), "t_step_end": float(info[2]), "step_end": int(info[3]), "x_end": x_end.copy(),
-            "detail": detail, "detail_value": float(info[5]),
-            "stats": dict(zip(("accepted", "rejected", "rhs", "jacobian", "lu", "outputs", "events",
-                               "event_iterations"), (int(v) for v in stats))),
+            "t_end": inf["t"], "t_step_end": inf["t_step"], "step_end": int(inf["step"]), "x_end": x_end.copy(),
+            "detail": L.DRIVER_DETAILS[int(inf["detail"])], "detail_value": inf["value"],
+            "stats": {key: int(v) for key, v in L.STATS.split(stats).items()},
             "wall_time": wall, "options": dict(opts, push=pv.tolist()),
         }
-        out["message"] = self._message(out, m, int(info[6]), int(info[7]))
+        out["message"] = self._message(out, m, int(inf["samples_dropped"]), int(inf["scuffs_dropped"]))
         return out
 
     @staticmethod

@@ -15,6 +15,8 @@ from __future__ import annotations
 import casadi as ca
 import numpy as np
 
+from .layout import FLOATING
+
 __all__ = ["RELABEL", "build_impact_functions"]
 
 #: q' = RELABEL @ q exchanges the stance and swing legs' roles; RELABEL @ RELABEL = I.
@@ -42,7 +44,7 @@ def build_impact_functions(Dc: ca.SX, J: ca.SX, qc: ca.SX, dqc: ca.SX):
 
     R = ca.DM(RELABEL)
     relabel = ca.Function("relabel", [q, dq], [ca.mtimes(R, q), ca.mtimes(R, dq)], ["q", "dq"], ["q_new", "dq_new"])
-    q_plus, dq_plus = relabel(q, dqc_plus[:5])
+    q_plus, dq_plus = relabel(q, FLOATING.part(dqc_plus, "q"))
     impact = ca.Function("impact", [q, dq], [q_plus, dq_plus, impulse], ["q", "dq"],
                          ["q_plus", "dq_plus", "impulse"])
     return impact_map, relabel, impact

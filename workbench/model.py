@@ -12,6 +12,7 @@ from dataclasses import dataclass
 
 import casadi as ca
 
+from .layout import FLOATING
 from .params import BipedParams
 
 __all__ = ["Biped", "Kinematics", "symbolic_kinematics", "LINKS", "COORDINATES"]
@@ -166,7 +167,7 @@ class Biped:
         # The 7-DOF floating model of eqs 2-3: qc = [q1..q4, q0, x_s, y_s].
         qc = ca.SX.sym("qc", 7)
         dqc = ca.SX.sym("dqc", 7)
-        kin_c = symbolic_kinematics(p, qc[:5], qc[5:])
+        kin_c = symbolic_kinematics(p, FLOATING.part(qc, "q"), FLOATING.part(qc, "foot"))
         kinetic_c, potential_c = _energies(p, kin_c, qc, dqc)
         Dc, Cc, Gc = _lagrange(kinetic_c, potential_c, qc, dqc)
         J = ca.jacobian(kin_c.swing_foot, qc)

@@ -37,15 +37,14 @@ from .closed_loop import closed_loop_function, guard_function
 from .control import N_GAIN_PARAMS, Controller, SurfaceGains
 from .errors import ParameterError
 from .gait import Gait
+from .layout import FLOATING, Q0, STATE
 from .model import Biped
 from .options import METHODS, PushParams, SimOptions
 from .params import BipedParams, GaitParams, to_dict
 from .results import _SERIES, STATUSES, StepRecords, WalkResult
 from .validate import validate_steps
-from .verdict import walk_message
+from .verdict import GROUND_TOL, walk_message
 
-#: A new swing foot within this height (m) of the ground at t_step = 0 is on it (the impact's rounding).
-GROUND_TOL = 1e-9
 #: Stop conditions checked as a step starts, in this order (a trip needs a scuff first).
 _START_CHECKS = ("hip", "torso_forward", "torso_backward", "grf")
 #: (status, detail) of each stop event.
@@ -168,6 +167,14 @@ class CompiledWalkFallback(RuntimeWarning):
     """The compiled walk could not be built; the CVODES path runs instead."""
 
 
+def _q(x):
+    return STATE.part(x, "q")
+
+
+def _dq(x):
+    return STATE.part(x, "dq")
+
+
 def _result_from_compiled(out: dict, plant: Biped, push: PushParams | None) -> WalkResult:
     """WalkResult from ``FastWalk.walk``'s dict (see ``workbench.fastwalk``)."""
     step = out["step"].astype(int)
@@ -182,13 +189,13 @@ def _result_from_compiled(out: dict, plant: Biped, push: PushParams | None) -> W
     x_pre, x_post = out["x_pre"].reshape(k, 10), out["x_post"].reshape(k, 10)
     trailing = np.zeros((k, 2))
     if k:
-        dqc = np.array(plant.impact_map.map(k)(x_pre[:, :5].T, x_pre[:, 5:].T)[0])
-        trailing = dqc[5:].T
-    steps = StepRecords(out["touchdown_time"], out["step_duration"], lengths, x_pre[:, :5], x_pre[:, 5:],
-                        x_post[:, :5], x_post[:, 5:], out["impulse"].reshape(k, 2), trailing)
+        dqc = np.array(plant.impact_map.map(k)(_q(x_pre).T, _dq(x_pre).T)[0])
+        trailing = FLOATING.part(dqc.T, "foot")
+    steps = StepRecords(out["touchdown_time"], out["step_duration"], lengths, _q(x_pre), _dq(x_pre),
+                        _q(x_post), _dq(x_post), out["impulse"].reshape(k, 2), trailing)
     scuffs = [{"step": int(a), "t_start": float(b), "depth": float(c)}
               for a, b, c in zip(out["scuff_step"], out["scuff_time"], out["scuff_depth"])]
-    return WalkResult(out["t"], out["t_step"], step, x[:, :5], x[:, 5:], out["tau"], out["s"], out["grf"], couple,
+    return WalkResult(out["t"], out["t_step"], step, _q(x), _dq(x), out["tau"], out["s"], out["grf"], couple,
                       stance[np.clip(step - 1, 0, len(stance) - 1)], steps, scuffs, out["status"], out["message"])
 
 
@@ -242,8 +249,8 @@ class _Run:
         S["t"].append(self.t_walk0 + ts)
         S["t_step"].append(ts)
         S["step"].append(np.full(n, k))
-        S["q"].append(X[:, :5])
-        S["dq"].append(X[:, 5:])
+        S["q"].append(_q(X))
+        S["dq"].append(_dq(X))
         S["tau"].append(tau)
         S["s"].append(s)
         S["grf"].append(grf)
@@ -280,7 +287,8 @@ class _Run:
         height, ahead, _ = (np.array(v).ravel() for v in self.w.guard.map(len(ts))(X.T))
         hip = self.hip_heights(X)
         return {"height": height, "ahead": ahead, "hip": hip - opt.min_hip_height,
-                "torso_forward": opt.max_torso_angle - X[:, 4], "torso_backward": opt.max_torso_angle + X[:, 4],
+                "torso_forward": opt.max_torso_angle - _q(X)[:, Q0],
+                "torso_backward": opt.max_torso_angle + _q(X)[:, Q0],
                 "grf": grf[:, 1], "trip": -ahead}
 
     def event_at(self, kind, k, t, x, couple):
@@ -458,7 +466,7 @@ class _Run:
         return scuff
 
     def hip_heights(self, X):
-        hip = self.w.plant.kinematics.map(len(X))(X[:, :5].T)[1]
+        hip = self.w.plant.kinematics.map(len(X))(_q(X).T)[1]
         return np.array(hip)[1]
 
     def locate(self, k, t_lo, x_lo, t_hi, h_lo, h_hi):
@@ -488,7 +496,7 @@ class _Run:
         couple = self.couple_at(k, t_td)
         outs = self.outputs(np.array([t_td]), x_minus[None, :], couple)
         self.record(k, np.array([t_td]), x_minus[None, :], couple, outs)
-        q, dq = x_minus[:5], x_minus[5:]
+        q, dq = _q(x_minus), _dq(x_minus)
         q_plus, dq_plus, impulse = (np.array(v).ravel() for v in w.plant.impact(q, dq))
         dqc_plus = np.array(w.plant.impact_map(q, dq)[0]).ravel()
         foot = np.array(w.plant.swing_foot(q, dq)[0]).ravel()
@@ -501,7 +509,7 @@ class _Run:
         rec["q_plus"].append(q_plus)
         rec["dq_plus"].append(dq_plus)
         rec["impulse"].append(impulse)
-        rec["trailing_foot_velocity"].append(dqc_plus[5:])
+        rec["trailing_foot_velocity"].append(FLOATING.part(dqc_plus, "foot"))
         if t_td < opt.min_step_time:
             self.fail("early_touchdown", "min_step_time", k, t_td, t_td)
         elif not np.all(np.isfinite(impulse)):

@@ -34,6 +34,7 @@ import numpy as np
 from .control import N_GAIN_PARAMS, SurfaceGains, sliding_mode_law
 from .errors import ParameterError
 from .gait import Gait
+from .layout import GAINS, Q0, SURFACE, Layout
 from .model import Biped
 
 __all__ = [
@@ -43,7 +44,9 @@ __all__ = [
     "torso_row_expr", "structured_charpoly_expr", "N_COEF",
 ]
 
-N_STATES = 6
+#: the reduced state on s = 0 (eq 36)
+REDUCED = Layout("reduced", [("e_a", 4), ("e0", 1), ("de0", 1)])
+N_STATES = REDUCED.size
 N_HURWITZ = 13
 #: h1..h7 = b6..b0, h8..h13 = c1, c2, d1, d2, e1, f1 (Routh rows of the spec).
 HURWITZ_LABELS = ("b6", "b5", "b4", "b3", "b2", "b1", "b0", "c1", "c2", "d1", "d2", "e1", "f1")
@@ -53,7 +56,11 @@ HURWITZ_DEGREES = (0, 1, 2, 3, 4, 5, 6, 2, 4, 3, 5, 4, 5)
 ROUTH_FIRST_COLUMN = (0, 1, 7, 9, 11, 12, 6)
 STATE_LABELS = ("e1", "e2", "e3", "e4", "e0", "de0")
 #: Gait-only numbers per sample of the closed form of A: D00, Da0 (4), d[D00, Da0]/dq (5x5), r0, dr/dq, dr/ddq.
-N_COEF = 41
+GAIT_NUMBERS = Layout("gait_numbers", [("D00", 1), ("Da0", 4), ("dD", 25), ("r0", 1), ("dr_dq", 5), ("dr_ddq", 5)])
+N_COEF = GAIT_NUMBERS.size
+#: the Taylor data of one sample for ``A_from_data``: D, dD/dq, f, df/dq, df/ddq, ddq_d (and q0_d)
+TAYLOR = Layout("taylor", [("D", 25), ("dD", 125), ("f", 5), ("df_dq", 25), ("df_ddq", 25), ("ddq_d", 5),
+                           ("q0_d", 1)])
 
 
 # ---------------------------------------------------------------------------------------------------------------
@@ -99,6 +106,11 @@ def margin_of_matrices(A) -> np.ndarray:
     return -np.linalg.eigvals(np.asarray(A, dtype=float)).real.max(axis=-1)
 
 
+def _surface(gains):
+    """lam_a, lam0, alpha0 of a packed gain vector (the only gains that enter A)."""
+    return (GAINS.part(gains, n) for n in SURFACE.names)
+
+
 def _jacobian(F, x):
     """d F / d x; the last row (the torso, the only costly one) by one reverse sweep (3x cheaper than forward)."""
     return ca.vertcat(ca.jacobian(F[:N_STATES - 1], x), ca.gradient(F[N_STATES - 1], x).T)
@@ -106,8 +118,8 @@ def _jacobian(F, x):
 
 def _reduced_field(model: Biped, x, gains, q_d, dq_d, ddq_d, D_fun=None, f_fun=None):
     """The 6-state field on s = 0 and the law's det_M; D_fun(q_off), f_fun(q_off, dq_off) override the model."""
-    lam_a, lam0, alpha0 = gains[0:4], gains[4:8], gains[8:12]
-    e_a, e0, de0 = x[0:4], x[4], x[5]
+    lam_a, lam0, alpha0 = _surface(gains)
+    e_a, e0, de0 = (REDUCED.part(x, n) for n in REDUCED.names)
     de_a = -lam_a * e_a - lam0 * e0 - alpha0 * de0  # eq 36
     e = ca.vertcat(e_a, e0)
     de = ca.vertcat(de_a, de0)
@@ -131,10 +143,9 @@ def torso_row_expr(c, gains):
     c = [D00, Da0 (4), d[D00, Da0]/dq (5x5, column-major), r0, dr/dq (5), dr/ddq (5)] of the sample. This is an
     independent route to ``A_from_data`` (which differentiates ``sliding_mode_law`` itself); the tests hold them equal.
     """
-    lam_a, lam0, alpha0 = gains[0:4], gains[4:8], gains[8:12]
-    D00, Da0 = c[0], c[1:5]
-    J = ca.reshape(c[5:30], 5, 5)
-    r0, rq, rdq = c[30], c[31:36], c[36:41]
+    lam_a, lam0, alpha0 = _surface(gains)
+    D00, Da0, dD, r0, rq, rdq = (GAIT_NUMBERS.part(c, n) for n in GAIT_NUMBERS.names)
+    J = ca.reshape(dD, 5, 5)
     den = D00 - ca.dot(Da0, alpha0)
     dden = (J[0, :] - ca.mtimes(alpha0.T, J[1:5, :])).T
     w = rdq[:4] - Da0 * lam_a
@@ -143,7 +154,7 @@ def torso_row_expr(c, gains):
 
 
 def _structured_A(row, gains):
-    lam_a, lam0, alpha0 = gains[0:4], gains[4:8], gains[8:12]
+    lam_a, lam0, alpha0 = _surface(gains)
     A = ca.SX.zeros(N_STATES, N_STATES)
     for i in range(4):
         A[i, i] = -lam_a[i]
@@ -170,7 +181,7 @@ def structured_charpoly_expr(row, gains, sigma=0):
     det = prod_j (u + lam_j) (u^2 - a5 u - a4) + sum_i a_i (lam0_i + alpha0_i u) prod_{j != i} (u + lam_j),
     a = ``row``. About 100 operations instead of Faddeev-LeVerrier's dense products (tested against numpy.poly).
     """
-    lam_a, lam0, alpha0 = gains[0:4], gains[4:8], gains[8:12]
+    lam_a, lam0, alpha0 = _surface(gains)
     lin = [[lam_a[j] - sigma, 1] for j in range(4)]
     p = [sigma ** 2 + row[5] * sigma - row[4], -(row[5] + 2 * sigma), 1]
     for j in range(4):
@@ -231,15 +242,14 @@ class Stability:
             ca.vec(D), ca.vec(ca.jacobian(ca.vec(D), qr)), f, ca.vec(ca.jacobian(f, qr)), ca.vec(ca.jacobian(f, dqr)))])
         data = ca.vertcat(taylor(q_d, dq_d), ddq_d, q_d[4])
         self.N_DATA = int(data.numel())
+        if self.N_DATA != TAYLOR.size:
+            raise ParameterError(f"stability data has {self.N_DATA} numbers, TAYLOR lays out {TAYLOR.size}")
         self.data_fun = ca.Function("stability_data", [t], [data], ["t"], ["p"])
 
         p = ca.SX.sym("p", self.N_DATA)
-        D0 = ca.reshape(p[0:25], 5, 5)
-        dD = ca.reshape(p[25:150], 25, 5)
-        f0 = p[150:155]
-        dfq = ca.reshape(p[155:180], 5, 5)
-        dfdq = ca.reshape(p[180:205], 5, 5)
-        ddq_d_p = p[205:210]
+        tp = TAYLOR.split(p)
+        D0, dD, f0 = ca.reshape(tp["D"], 5, 5), ca.reshape(tp["dD"], 25, 5), tp["f"]
+        dfq, dfdq, ddq_d_p = ca.reshape(tp["df_dq"], 5, 5), ca.reshape(tp["df_ddq"], 5, 5), tp["ddq_d"]
         F_lin, law = _reduced_field(
             self.model, x, g, None, None, ddq_d_p,
             D_fun=lambda e: D0 + ca.reshape(ca.mtimes(dD, e), 5, 5),
@@ -408,7 +418,7 @@ class Stability:
         Da0 = np.array(self._mapped(self.model.mass_matrix, n)(q.T)).reshape(5, n, 5)[:4, :, 4]
         alpha0 = _as_gains(gains).alpha0
         scale = np.abs(D00 - np.asarray(alpha0) @ Da0)
-        res = self._result(A, t, q[:, 4], gains, "walk", step=step, scale=scale)
+        res = self._result(A, t, q[:, Q0], gains, "walk", step=step, scale=scale)
         res.t_step = t_step
         return res
 

@@ -33,6 +33,7 @@ import numpy as np
 from .control import SurfaceGains, sliding_mode_law
 from .errors import ParameterError
 from .gait import Gait
+from .layout import GAINS, SURFACE
 from .model import Biped
 from .stability import (
     N_COEF,
@@ -45,6 +46,10 @@ from .stability import (
 
 __all__ = ["tune", "TuneResult", "TuneStart", "TuneProblem", "TuneBounds", "eta_rule",
            "add_cli"]
+
+#: the NLP's decision vector: the surface parameters (the first _NZ gains, SURFACE), then the margin sigma
+_NZ = SURFACE.size
+_SIGMA = _NZ
 
 _SAMPLE_GAINS = SurfaceGains.paper()
 
@@ -107,7 +112,7 @@ class TuneProblem:
         z = ca.SX.sym("z", 12)
         sigma = ca.SX.sym("sigma")
         c = ca.SX.sym("c", N_COEF)
-        gains = ca.vertcat(z, ca.DM(_SAMPLE_GAINS.as_vector()[12:]))  # eta, phi, F0 do not enter A
+        gains = ca.vertcat(z, ca.DM(_SAMPLE_GAINS.as_vector()[_NZ:]))  # eta, phi, F0 do not enter A
         row, det_M = torso_row_expr(c, gains)
         scale = ca.DM([omega ** -(6 - k) for k in (6, 5, 4, 3, 2, 1, 0)])
         b = structured_charpoly_expr(row, gains, sigma) * scale
@@ -115,16 +120,16 @@ class TuneProblem:
         self.n_per_slot = int(cons.numel())
         self.n_hurwitz = self.n_per_slot - 1
         sample = ca.Function("tune_slot", [c, z, sigma], [cons])
-        X = ca.MX.sym("x", 13)
+        X = ca.MX.sym("x", _NZ + 1)
         P = ca.MX.sym("p", N_COEF * M + 1)
         Cs = ca.reshape(P[:N_COEF * M], N_COEF, M)
-        G = sample.map(M, "serial")(Cs, X[:12], X[12])
+        G = sample.map(M, "serial")(Cs, X[:_NZ], X[_SIGMA])
         G = ca.vertcat(G[:self.n_hurwitz, :], P[-1] * G[self.n_hurwitz, :])
-        g = ca.vertcat(ca.vec(G), X[4:8] * X[8:12])
+        g = ca.vertcat(ca.vec(G), X[SURFACE["lam0"]] * X[SURFACE["alpha0"]])
         opts = {"ipopt.print_level": 0, "print_time": False, "ipopt.sb": "yes", "ipopt.max_iter": int(max_iter),
                 "ipopt.tol": tol, "ipopt.acceptable_tol": 1e-4, "ipopt.hessian_approximation": hessian,
                 "ipopt.mu_strategy": "adaptive"}
-        nlp = {"x": X, "p": P, "f": -X[12], "g": g}
+        nlp = {"x": X, "p": P, "f": -X[_SIGMA], "g": g}
         solver = ca.nlpsol("tune", "ipopt", nlp, opts)
         self.compiled, self.message = False, "CasADi interpreter"
         if compiled:
@@ -247,7 +252,7 @@ def eta_rule(gains: SurfaceGains, gait: Gait | None = None, model: Biped | None 
     t = ca.SX.sym("t")
     q = ca.SX.sym("q", 5)
     dq = ca.SX.sym("dq", 5)
-    gv = ca.SX.sym("g", 21)
+    gv = ca.SX.sym("g", GAINS.size)
     q_d, dq_d, ddq_d = gait.reference(t)
     D = model.mass_matrix(q)
     f = model.coriolis(q, dq) + model.gravity(q)
@@ -304,15 +309,15 @@ class _Grid:
         self._coef_dm = ca.DM(self.coef)
         self._A = S.margin_functions(samples)["A"]
         self._det = S.det_M_compact.map(samples)
-        self._rest = _SAMPLE_GAINS.as_vector()[12:]
+        self._rest = _SAMPLE_GAINS.as_vector()[_NZ:]
 
     def sigmas(self, z) -> np.ndarray:
-        gv = np.r_[z[:12], self._rest]
+        gv = np.r_[z[:_NZ], self._rest]
         A = np.array(self._A(self._coef_dm, gv)).reshape(6, self.n, 6).transpose(1, 0, 2)
         return margin_of_matrices(A)
 
     def dets(self, z) -> np.ndarray:
-        return np.array(self._det(self._coef_dm, np.r_[z[:12], self._rest])).ravel()
+        return np.array(self._det(self._coef_dm, np.r_[z[:_NZ], self._rest])).ravel()
 
 
 def _solve_on_grid(prob: TuneProblem, grid: _Grid, g0, lo, hi, det_M_min, same_sign, max_rounds: int = 10):
@@ -349,8 +354,8 @@ def _solve_on_grid(prob: TuneProblem, grid: _Grid, g0, lo, hi, det_M_min, same_s
         if not ok:
             return x, status, False, iters, elapsed, rounds
         sig = grid.sigmas(x)
-        tol = 1e-4 * (1.0 + abs(x[12]))
-        bad = sig < x[12] - tol
+        tol = 1e-4 * (1.0 + abs(x[_SIGMA]))
+        bad = sig < x[_SIGMA] - tol
         if det_M_min is not None:
             bad |= det_sign * grid.dets(x) < det_M_min - 1e-6
         bad[active] = False  # active samples are Ipopt's own (feasible to its tolerance)
@@ -361,7 +366,7 @@ def _solve_on_grid(prob: TuneProblem, grid: _Grid, g0, lo, hi, det_M_min, same_s
         if new.size == 0:
             return x, "Grid_Not_Satisfied", False, iters, elapsed, rounds
         active = np.union1d(active, new)
-        x0 = np.r_[x[:12], min(x[12], sig[active].min()) - 1e-3 * (1.0 + abs(x[12]))]
+        x0 = np.r_[x[:_NZ], min(x[_SIGMA], sig[active].min()) - 1e-3 * (1.0 + abs(x[_SIGMA]))]
     if ok:
         status, ok = "Grid_Not_Satisfied", False
     return x, status, ok, iters, elapsed, max_rounds
@@ -401,12 +406,12 @@ def tune(gait: Gait | None = None, model: Biped | None = None, samples: int = 20
     build_time += time.perf_counter() - t0
     say(f"tune: NLP ready ({build_time:.2f} s; {prob.message})")
     margin_dense = S.margin_fn(dense_samples)
-    rest = _SAMPLE_GAINS.as_vector()[12:]
-    paper = SurfaceGains.paper().as_vector()[:12]
+    rest = _SAMPLE_GAINS.as_vector()[_NZ:]
+    paper = SurfaceGains.paper().as_vector()[:_NZ]
     rng = np.random.default_rng(seed)
     points = [np.clip(paper, lo, hi), np.clip(paper * np.r_[np.ones(4), -np.ones(8)], lo, hi)]
     if x0 is not None:
-        points[0] = np.clip(np.asarray(x0, dtype=float).ravel()[:12], lo, hi)
+        points[0] = np.clip(np.asarray(x0, dtype=float).ravel()[:_NZ], lo, hi)
     while len(points) < starts:
         points.append(_random_start(rng, lo, hi, same_sign))
     points = points[:starts]
@@ -416,13 +421,13 @@ def tune(gait: Gait | None = None, model: Biped | None = None, samples: int = 20
         gains = None
         dense = float("nan")
         try:
-            gains = SurfaceGains(zz[0:4], zz[4:8], zz[8:12], rest[0:4], rest[4:8], float(rest[8]), check_sign=False)
+            gains = SurfaceGains.from_vector(np.r_[zz[:_NZ], rest], check_sign=False)
             dense = margin_dense(gains.as_vector())
         except ParameterError:
             ok = False
-        records.append(TuneStart(g0, status, ok, iters, el, float(zz[12]), dense, gains, rounds))
+        records.append(TuneStart(g0, status, ok, iters, el, float(zz[_SIGMA]), dense, gains, rounds))
         say(f"tune: start {i + 1}/{len(points)}: {status}, {iters} iterations in {rounds} exchange round(s), "
-            f"{el:.2f} s, sigma {zz[12]:+.4g}, dense margin {dense:+.4g} 1/s")
+            f"{el:.2f} s, sigma {zz[_SIGMA]:+.4g}, dense margin {dense:+.4g} 1/s")
     paper_margin = margin_dense(SurfaceGains.paper().as_vector())
     good = [r for r in records if r.success and np.isfinite(r.margin_dense)]
     if not good:

@@ -19,7 +19,10 @@ time (and the impulse or the foot's depth, which carry information).
 
 from __future__ import annotations
 
-__all__ = ["STATUSES", "DETAILS", "walk_message"]
+__all__ = ["STATUSES", "DETAILS", "GROUND_TOL", "walk_message"]
+
+#: At t_step = 0 the new swing foot is on the ground if within this height (m): the impact's rounding.
+GROUND_TOL = 1e-9
 
 #: Every status a walk can end with, and what it means.
 STATUSES = {

@@ -24,7 +24,7 @@
  *
  * No allocation: every work array lives on the stack or is passed in (the reference table of the sample grids);
  * the function is re-entrant (thread-safe).
- * Layouts of the output arrays are documented in fastwalk.py (FastWalk docstring); keep the two in sync.
+ * The layouts of every array passed in or out are generated into fastwalk_layout.h from workbench/layout.py.
  */
 #include <float.h>
 #include <limits.h>
@@ -33,43 +33,17 @@
 
 #include "fastwalk_model.h"
 
-#define NX 10
-#define NQ 5
-#define NR 15 /* reference r = [q_d, dq_d, ddq_d] */
-#define NEV 5 /* event values: height, ahead, hip_y, grf_y, foot_vy */
-#define ABI_VERSION 5
-/* a new swing foot with height >= -GROUND_TOL at t_step = 0 is on the ground */
-#define GROUND_TOL 1e-9
+/* ABI_VERSION, NX, NQ, NR, NEV, NG, the buffers' column offsets (SMP_*, STP_*, SCF_*, INF_*, STA_*, TRC_*), the
+ * option indices O_*, the status, detail and sample-kind codes S_*, D_*, K_* and GROUND_TOL: generated from
+ * workbench/layout.py, the one place they are written */
+#include "fastwalk_layout.h"
 
-/* options (double array) */
-enum {
-    O_RTOL, O_ATOL, O_H0, O_HMAX, O_HMIN, O_DT_OUT, O_FINE_SPAN, O_DT_FINE, O_TMAX, O_TMIN, O_HIP_MIN, O_Q0_MAX,
-    O_PINNED, O_T_REF, O_EVT_TOL, O_MAX_INT, O_SAMPLES, O_VEL_TOL, N_OPT
-};
-/* status codes */
-enum { S_COMPLETED, S_FELL, S_LIFT_OFF, S_NO_TOUCHDOWN, S_EARLY_TOUCHDOWN, S_DIVERGED, S_TRIPPED };
-/* returned (and in info[0]) when an input is out of range; info[5] is the index of the offending option */
-#define S_INVALID (-1)
-/* detail codes of info[4] */
-enum {
-    D_NONE, D_HIP, D_TORSO_FWD, D_TORSO_BACK, D_GRF, D_TMAX, D_TMIN, D_NAN, D_UNDERFLOW, D_MAX_INT, D_SAMPLES,
-    D_SCUFFS, D_IMPULSE, D_TRIP, D_INVALID
-};
-/* sample kinds */
-enum { K_GRID, K_FINE, K_TOUCHDOWN, K_STOP };
 /* event kinds */
 /* E_TRIP: g = -ahead, the swing foot passing the stance foot; it is a trip when the foot is below the ground
  * there. Armed only while the foot is below the ground (a scuff in progress, or begun in the same step), so a
  * normal swing above the ground costs nothing; the passing is a slow, monotone crossing, so unlike the brief
  * excursion below the ground ahead it cannot hide inside one integration step. */
 enum { E_HEIGHT, E_HIP, E_TORSO_FWD, E_TORSO_BACK, E_GRF, E_TRIP, N_EVT };
-
-#define SAMPLE_W 24 /* t, t_step, step, kind, x(10), tau(4), s(4), grf(2) */
-#define STEP_W 29   /* step, t_start, t_touchdown, duration, x_pre(10), x_post(10), impulse(2), length, n_acc, n_rej */
-#define SCUFF_W 5   /* step, t, t_step, depth, ahead */
-#define INFO_W 8    /* status, t, t_step, step, detail, value, n_samples_dropped, n_scuffs_dropped */
-#define STATS_W 8   /* accepted, rejected, rhs, jac, lu, out, evt, event iterations */
-#define TRACE_W 6   /* t, t_step, h, err, accepted, step (one row per attempted integration step) */
 
 #define MAXI(a, b) ((a) > (b) ? (a) : (b))
 #define W_SZ0 MAXI(MAXI(fastwalk_rhs0_SZ_W, fastwalk_jac0_SZ_W), MAXI(fastwalk_evt0_SZ_W, fastwalk_out0_SZ_W))
@@ -134,7 +108,7 @@ static const double RH[3][NS] = {
 typedef struct {
     const double *gains;
     const double *opt;
-    long stats[STATS_W];
+    long stats[STA_W];
     int trip_armed; /* the swing foot is (or has gone) below the ground in the current integration step */
 } Ctx;
 
@@ -164,9 +138,9 @@ static int callx(Ctx *c, int which, const double *x, const double *r, double cou
     for (i = 0; i < 6; ++i) rr[i] = res[i];
     /* couple == 0 (nearly always): the couple-free variants, which skip the couple's D^-1 e5 */
     switch (which) {
-    case 0: c->stats[2]++; return couple == 0.0 ? fastwalk_rhs0(arg, rr, iw, w, 0) : fastwalk_rhs(arg, rr, iw, w, 0);
-    case 2: c->stats[6]++; return couple == 0.0 ? fastwalk_evt0(arg, rr, iw, w, 0) : fastwalk_evt(arg, rr, iw, w, 0);
-    default: c->stats[5]++; return couple == 0.0 ? fastwalk_out0(arg, rr, iw, w, 0) : fastwalk_out(arg, rr, iw, w, 0);
+    case 0: c->stats[STA_RHS]++; return couple == 0.0 ? fastwalk_rhs0(arg, rr, iw, w, 0) : fastwalk_rhs(arg, rr, iw, w, 0);
+    case 2: c->stats[STA_EVENTS]++; return couple == 0.0 ? fastwalk_evt0(arg, rr, iw, w, 0) : fastwalk_evt(arg, rr, iw, w, 0);
+    default: c->stats[STA_OUTPUTS]++; return couple == 0.0 ? fastwalk_out0(arg, rr, iw, w, 0) : fastwalk_out(arg, rr, iw, w, 0);
     }
 }
 
@@ -210,7 +184,7 @@ static void base_eval(Ctx *c, Base *b) {
     res[3] = b->ev;
     res[4] = b->sg;
     res[5] = b->dsg;
-    c->stats[3]++;
+    c->stats[STA_JACOBIAN]++;
     if (b->couple == 0.0)
         fastwalk_jac0(arg, res, iw, w, 0);
     else
@@ -263,7 +237,7 @@ static int lin_factor(Ctx *c, Lin *L, const double *jab, double a) {
     for (i = 0; i < NQ; ++i)
         for (j = 0; j < NQ; ++j)
             L->s[i * NQ + j] = (i == j ? a : 0.0) - jab[i + NQ * (NQ + j)] - jab[i + NQ * j] / a;
-    c->stats[4]++;
+    c->stats[STA_LU]++;
     for (k = 0; k < NQ; ++k) {
         int p = k;
         double m = fabs(L->s[k * NQ + k]);
@@ -325,7 +299,7 @@ static int ros_step(Ctx *c, const Base *b, double h, Trial *out) {
     Lin L;
     double k[NS][NX], y[NX], f[NX], r[NX], rs[NR];
     const double *x = b->x;
-    const double rtol = c->opt[O_RTOL], atol = c->opt[O_ATOL], vf = c->opt[O_VEL_TOL];
+    const double rtol = c->opt[O_RTOL], atol = c->opt[O_ATOL], vf = c->opt[O_VELOCITY_TOL];
     double err = 0.0;
     int i, j, st;
     if (lin_factor(c, &L, b->jab, 1.0 / (GAM * h))) return -1;
@@ -386,12 +360,12 @@ static void dense(const Base *b, const Trial *tr, double theta, double *x) {
 /* Event function g (touchdown or stop condition is g crossing from > 0 to <= 0). */
 static double evt_g(const Ctx *c, int kind, const double *ev, const double *x) {
     switch (kind) {
-    case E_HEIGHT: return ev[0];
-    case E_HIP: return ev[2] - c->opt[O_HIP_MIN];
-    case E_TORSO_FWD: return c->opt[O_Q0_MAX] - x[4];
-    case E_TORSO_BACK: return c->opt[O_Q0_MAX] + x[4];
-    case E_TRIP: return -ev[1];
-    default: return ev[3];
+    case E_HEIGHT: return ev[EV_HEIGHT];
+    case E_HIP: return ev[EV_HIP_Y] - c->opt[O_HIP_MIN];
+    case E_TORSO_FWD: return c->opt[O_Q0_MAX] - x[X_Q + Q_Q0];
+    case E_TORSO_BACK: return c->opt[O_Q0_MAX] + x[X_Q + Q_Q0];
+    case E_TRIP: return -ev[EV_AHEAD];
+    default: return ev[EV_GRF_Y];
     }
 }
 
@@ -415,7 +389,7 @@ static double locate(Ctx *c, const Base *b, const Trial *tr, int kind, double h,
     int side = 0, it;
     Trial t2;
     double ev[NEV];
-    const double tol = c->opt[O_EVT_TOL];
+    const double tol = c->opt[O_EVENT_TOL];
     memcpy(xs, tr->xnew, NX * sizeof(double));
     /* 1. on the dense output */
     {
@@ -457,7 +431,7 @@ static double locate(Ctx *c, const Base *b, const Trial *tr, int kind, double h,
         /* keep the bracket shrinking from both sides */
         if (tau - lo < 0.25 * tol) tau = lo + 0.5 * tol;
         if (hi - tau < 0.25 * tol) tau = hi - 0.5 * tol;
-        c->stats[7]++;
+        c->stats[STA_EVENT_ITERATIONS]++;
         if (ros_step(c, b, tau, &t2)) break;
         events(c, b->t + tau, t2.xnew, t2.r, b->couple, ev);
         g = evt_g(c, kind, ev, t2.xnew);
@@ -500,13 +474,13 @@ static void put_sample(Ctx *c, Samples *S, double t0, double ts, int step, int k
         S->dropped++;
         return;
     }
-    row = S->buf + (long)S->n * SAMPLE_W;
-    row[0] = t0 + ts;
-    row[1] = ts;
-    row[2] = step;
-    row[3] = kind;
-    memcpy(row + 4, x, NX * sizeof(double));
-    outputs(c, ts, x, r, couple, row + 14, row + 18, row + 22);
+    row = S->buf + (long)S->n * SMP_W;
+    row[SMP_T] = t0 + ts;
+    row[SMP_T_STEP] = ts;
+    row[SMP_STEP] = step;
+    row[SMP_KIND] = kind;
+    memcpy(row + SMP_X, x, NX * sizeof(double));
+    outputs(c, ts, x, r, couple, row + SMP_TAU, row + SMP_S, row + SMP_GRF);
     S->n++;
 }
 
@@ -555,7 +529,7 @@ static int earliest_crossing(Ctx *c, const Base *b, const Trial *tr, int first, 
         if (!(g_prev[i] > 0 && gnew[i] <= 0)) continue;
         memcpy(evi, ev, sizeof evi);
         tau = locate(c, b, tr, i, h, g_prev[i], gnew[i], xi, evi);
-        if (i == E_TRIP && !(evi[0] < 0)) continue; /* passed above the ground: no trip */
+        if (i == E_TRIP && !(evi[EV_HEIGHT] < 0)) continue; /* passed above the ground: no trip */
         if (tau < *tau_best) {
             *tau_best = tau;
             kind = i;
@@ -593,8 +567,17 @@ typedef struct {
 
 int fastwalk_abi_version(void) { return ABI_VERSION; }
 
+/* The sizes this library was compiled with, in the order of workbench.fastwalk._LAYOUT_CHECK (checked at load). */
+int fastwalk_layout(int *out, int n) {
+    const int v[] = {ABI_VERSION, NX, NR, NG, NEV, N_OPT, PSH_W, CNT_W, SMP_W, STP_W, SCF_W, INF_W, STA_W, TRC_W};
+    const int count = (int)(sizeof v / sizeof v[0]);
+    int i;
+    for (i = 0; i < n && i < count; ++i) out[i] = v[i];
+    return count;
+}
+
 static int stop_detail(int kind) {
-    return kind == E_HIP ? D_HIP : kind == E_TORSO_FWD ? D_TORSO_FWD : kind == E_TORSO_BACK ? D_TORSO_BACK
+    return kind == E_HIP ? D_HIP : kind == E_TORSO_FWD ? D_TORSO_FORWARD : kind == E_TORSO_BACK ? D_TORSO_BACKWARD
          : kind == E_TRIP ? D_TRIP : D_GRF;
 }
 
@@ -604,7 +587,8 @@ static int stop_status(int kind) {
 
 /* the reported value: the quantity whose limit was crossed (the swing foot's height for a trip) */
 static double stop_value(int kind, const double *ev, const double *x) {
-    return kind == E_HIP ? ev[2] : kind == E_GRF ? ev[3] : kind == E_TRIP ? ev[0] : x[4];
+    return kind == E_HIP ? ev[EV_HIP_Y] : kind == E_GRF ? ev[EV_GRF_Y] : kind == E_TRIP ? ev[EV_HEIGHT]
+                                                                                   : x[X_Q + Q_Q0];
 }
 
 /* Range checks of every input the driver turns into an integer or divides by (Python checks them first; this
@@ -613,22 +597,23 @@ static double stop_value(int kind, const double *ev, const double *x) {
 static int check_inputs(const double *push, const double *opt, int n_steps, int cap_samples, int cap_scuffs,
                         int cap_trace, int cap_table) {
     int i;
-    const int positive[] = {O_RTOL, O_ATOL, O_H0, O_HMAX, O_HMIN, O_DT_OUT, O_TMAX, O_Q0_MAX, O_T_REF, O_EVT_TOL,
-                            O_VEL_TOL};
+    const int positive[] = {O_RTOL, O_ATOL, O_H_INIT, O_H_MAX, O_H_MIN, O_DT_OUT, O_MAX_STEP_TIME, O_Q0_MAX, O_T_REF, O_EVENT_TOL,
+                            O_VELOCITY_TOL};
     for (i = 0; i < N_OPT; ++i)
         if (!isfinite(opt[i])) return i;
     for (i = 0; i < (int)(sizeof positive / sizeof positive[0]); ++i)
         if (!(opt[positive[i]] > 0)) return positive[i];
     if (!(opt[O_FINE_SPAN] >= 0)) return O_FINE_SPAN;
     if (opt[O_FINE_SPAN] > 0 && !(opt[O_DT_FINE] > 0)) return O_DT_FINE;
-    if (!(opt[O_TMIN] >= 0)) return O_TMIN;
-    if (!(opt[O_MAX_INT] >= 1 && opt[O_MAX_INT] <= 1e15)) return O_MAX_INT;
+    if (!(opt[O_MIN_STEP_TIME] >= 0)) return O_MIN_STEP_TIME;
+    if (!(opt[O_MAX_STEPS] >= 1 && opt[O_MAX_STEPS] <= 1e15)) return O_MAX_STEPS;
     /* the sample grids' indices are longs */
-    if (!(opt[O_TMAX] / opt[O_DT_OUT] < 1e15)) return O_DT_OUT;
+    if (!(opt[O_MAX_STEP_TIME] / opt[O_DT_OUT] < 1e15)) return O_DT_OUT;
     if (opt[O_FINE_SPAN] > 0 && !(opt[O_FINE_SPAN] / opt[O_DT_FINE] < 1e15)) return O_DT_FINE;
-    if (!(isfinite(push[0]) && isfinite(push[1]) && isfinite(push[3]) && push[1] >= 0 && push[3] >= 0))
+    if (!(isfinite(push[PSH_MAGNITUDE]) && isfinite(push[PSH_DURATION]) && isfinite(push[PSH_OFFSET]) &&
+          push[PSH_DURATION] >= 0 && push[PSH_OFFSET] >= 0))
         return N_OPT + 1;
-    if (!(push[2] >= 0 && push[2] <= (double)INT_MAX)) return N_OPT + 1;
+    if (!(push[PSH_STEP] >= 0 && push[PSH_STEP] <= (double)INT_MAX)) return N_OPT + 1;
     if (n_steps < 1 || cap_samples < 0 || cap_scuffs < 0 || cap_trace < 0 || cap_table < 0) return N_OPT + 2;
     return -1;
 }
@@ -645,22 +630,22 @@ int fastwalk_run(const double *x0, const double *gains, const double *push, cons
     Sched q;
     Dip dip;
     double x[NX], ev[NEV], t0 = 0.0;
-    const double T = opt[O_T_REF], tmax = opt[O_TMAX], hmax = opt[O_HMAX], hmin = opt[O_HMIN];
-    const double p_mag = push[0], p_dur = push[1], p_off = push[3];
+    const double T = opt[O_T_REF], tmax = opt[O_MAX_STEP_TIME], hmax = opt[O_H_MAX], hmin = opt[O_H_MIN];
+    const double p_mag = push[PSH_MAGNITUDE], p_dur = push[PSH_DURATION], p_off = push[PSH_OFFSET];
     int p_step;
     int status = S_COMPLETED, detail = D_NONE, step, n_scuffs = 0, scuffs_dropped = 0, i, n_trace = 0;
     double value = 0.0, t_stop = 0.0, ts_stop = 0.0, h;
     int stop_step = 0;
     const int bad = check_inputs(push, opt, n_steps, cap_samples, cap_scuffs, cap_trace, cap_table);
 
-    memset(info, 0, INFO_W * sizeof(double));
+    memset(info, 0, INF_W * sizeof(double));
     if (bad >= 0) {
-        info[0] = S_INVALID;
-        info[4] = D_INVALID;
-        info[5] = bad;
+        info[INF_STATUS] = S_INVALID;
+        info[INF_DETAIL] = D_INVALID;
+        info[INF_VALUE] = bad;
         return S_INVALID;
     }
-    p_step = (int)push[2];
+    p_step = (int)push[PSH_STEP];
 
     memset(&c, 0, sizeof c);
     c.gains = gains;
@@ -670,7 +655,7 @@ int fastwalk_run(const double *x0, const double *gains, const double *push, cons
     S.n = 0;
     S.dropped = 0;
     memcpy(x, x0, sizeof x);
-    h = opt[O_H0];
+    h = opt[O_H_INIT];
     q.dt = opt[O_DT_OUT];
     q.dtf = opt[O_DT_FINE];
     q.nf = (opt[O_DT_FINE] > 0 && opt[O_FINE_SPAN] > 0) ? (long)floor(opt[O_FINE_SPAN] / opt[O_DT_FINE] + 1e-9) : 0;
@@ -750,16 +735,16 @@ int fastwalk_run(const double *x0, const double *gains, const double *push, cons
              * arms once the foot is above the ground. */
             if (g_prev[E_HEIGHT] >= -GROUND_TOL) {
                 if (!(g_prev[E_HEIGHT] > 0)) g_prev[E_HEIGHT] = DBL_MIN;
-            } else if (!(ev[1] > 0)) {
+            } else if (!(ev[EV_AHEAD] > 0)) {
                 if (n_scuffs < cap_scuffs) {
-                    double *row = scuffs + (long)n_scuffs * SCUFF_W;
-                    row[0] = step;
-                    row[1] = t0;
-                    row[2] = 0.0;
-                    row[3] = -ev[0];
-                    row[4] = ev[1];
+                    double *row = scuffs + (long)n_scuffs * SCF_W;
+                    row[SCF_STEP] = step;
+                    row[SCF_T] = t0;
+                    row[SCF_T_STEP] = 0.0;
+                    row[SCF_DEPTH] = -ev[EV_HEIGHT];
+                    row[SCF_AHEAD] = ev[EV_AHEAD];
                     dip.active = 1;
-                    dip.min_height = ev[0];
+                    dip.min_height = ev[EV_HEIGHT];
                     dip.index = n_scuffs;
                     n_scuffs++;
                 } else {
@@ -799,7 +784,7 @@ int fastwalk_run(const double *x0, const double *gains, const double *push, cons
                     tau += fmax(1e-12, 1e-7 * tau);
                     /* entering the layer starts a transient exp(-(k/phi) t) in s: the step after the kink
                      * starts at a fraction of the transient's time constant phi / |ds/dt| */
-                    hk = sg[i] > 0 ? KINK_H * gains[16 + i] / fabs(dsg[i]) : INFINITY;
+                    hk = sg[i] > 0 ? KINK_H * gains[G_PHI + i] / fabs(dsg[i]) : INFINITY;
                     if (ts + tau < tb) {
                         tb = ts + tau;
                         jump = 0;
@@ -811,9 +796,9 @@ int fastwalk_run(const double *x0, const double *gains, const double *push, cons
             }
             /* attempt steps until one is accepted */
             for (;;) {
-                if (++n_int > (long)opt[O_MAX_INT]) {
+                if (++n_int > (long)opt[O_MAX_STEPS]) {
                     status = S_DIVERGED;
-                    detail = D_MAX_INT;
+                    detail = D_MAX_STEPS;
                     break;
                 }
                 if (h > hmax) h = hmax;
@@ -827,13 +812,13 @@ int fastwalk_run(const double *x0, const double *gains, const double *push, cons
                     int ok = ros_step(&c, b, hh, &tr) == 0;
                     if (!ok) tr.err = INFINITY;
                     if (trace && n_trace < cap_trace) {
-                        double *row = trace + (long)n_trace * TRACE_W;
-                        row[0] = t0 + ts;
-                        row[1] = ts;
-                        row[2] = hh;
-                        row[3] = tr.err;
-                        row[4] = tr.err <= 1.0;
-                        row[5] = step;
+                        double *row = trace + (long)n_trace * TRC_W;
+                        row[TRC_T] = t0 + ts;
+                        row[TRC_T_STEP] = ts;
+                        row[TRC_H] = hh;
+                        row[TRC_ERR] = tr.err;
+                        row[TRC_ACCEPTED] = tr.err <= 1.0;
+                        row[TRC_STEP] = step;
                         n_trace++;
                     }
                 }
@@ -853,7 +838,7 @@ int fastwalk_run(const double *x0, const double *gains, const double *push, cons
                     h_acc = hh;
                     err_acc = fmax(1e-2, tr.err);
                     n_acc++;
-                    c.stats[0]++;
+                    c.stats[STA_ACCEPTED]++;
                     break;
                 }
                 {
@@ -863,7 +848,7 @@ int fastwalk_run(const double *x0, const double *gains, const double *push, cons
                     h = hh / fac;
                     rejected = 1;
                     n_rej++;
-                    c.stats[1]++;
+                    c.stats[STA_REJECTED]++;
                     if (h < hmin) {
                         status = S_DIVERGED;
                         detail = isfinite(e) ? D_UNDERFLOW : D_NAN;
@@ -904,21 +889,21 @@ int fastwalk_run(const double *x0, const double *gains, const double *push, cons
                     for (i = 0; i < NEV; ++i) ev[i] = NAN;
                 }
                 for (i = 0; i < N_EVT; ++i) gnew[i] = evt_g(&c, i, ev, tr.xnew);
-                if (!finite) gnew[0] = NAN;
+                if (!finite) gnew[E_HEIGHT] = NAN;
                 for (i = 0; i < N_EVT; ++i)
-                    if (isnan(gnew[i])) gnew[0] = NAN; /* a NaN ground force (or any event value) is divergence */
+                    if (isnan(gnew[i])) gnew[E_HEIGHT] = NAN; /* a NaN ground force (or any event value) is divergence */
                 /* crossings in this step: the earliest one is handled */
                 c.trip_armed = !(g_prev[E_HEIGHT] > 0);
                 kind_best = earliest_crossing(&c, b, &tr, 0, hh, g_prev, gnew, ev, &tau_best, xs, evs);
                 /* a dip below the ground behind the stance foot is a scuff, not an impact */
-                if (kind_best == E_HEIGHT && !(evs[1] > 0)) {
+                if (kind_best == E_HEIGHT && !(evs[EV_AHEAD] > 0)) {
                     if (n_scuffs < cap_scuffs) {
-                        double *row = scuffs + (long)n_scuffs * SCUFF_W;
-                        row[0] = step;
-                        row[1] = t0 + ts + tau_best;
-                        row[2] = ts + tau_best;
-                        row[3] = 0.0;
-                        row[4] = evs[1];
+                        double *row = scuffs + (long)n_scuffs * SCF_W;
+                        row[SCF_STEP] = step;
+                        row[SCF_T] = t0 + ts + tau_best;
+                        row[SCF_T_STEP] = ts + tau_best;
+                        row[SCF_DEPTH] = 0.0;
+                        row[SCF_AHEAD] = evs[EV_AHEAD];
                         dip.active = 1;
                         dip.min_height = 0.0;
                         dip.index = n_scuffs;
@@ -932,7 +917,7 @@ int fastwalk_run(const double *x0, const double *gains, const double *push, cons
                 }
                 if (dip.active) {
                     if (gnew[E_HEIGHT] < dip.min_height) dip.min_height = gnew[E_HEIGHT];
-                    if (dip.index < cap_scuffs) scuffs[dip.index * SCUFF_W + 3] = -dip.min_height;
+                    if (dip.index < cap_scuffs) scuffs[dip.index * SCF_W + SCF_DEPTH] = -dip.min_height;
                     if (gnew[E_HEIGHT] >= 0) dip.active = 0;
                 }
                 if (kind_best < 0) {
@@ -947,12 +932,12 @@ int fastwalk_run(const double *x0, const double *gains, const double *push, cons
                         b = bn;
                         bn = tmp;
                     }
-                    if (!finite || !isfinite(gnew[0])) {
+                    if (!finite || !isfinite(gnew[E_HEIGHT])) {
                         status = S_DIVERGED;
                         detail = D_NAN;
                     } else if (ts >= tmax) {
                         status = S_NO_TOUCHDOWN;
-                        detail = D_TMAX;
+                        detail = D_MAX_STEP_TIME;
                         value = tmax;
                     }
                     if (status != S_COMPLETED) {
@@ -970,30 +955,30 @@ int fastwalk_run(const double *x0, const double *gains, const double *push, cons
                     emit_between(&c, &S, &q, b, &tr, hh, t_ev, 1, t0, step);
                     memcpy(x, xs, sizeof x);
                     if (kind_best == E_HEIGHT) {
-                        double *row = steps_out + (long)(step - 1) * STEP_W;
+                        double *row = steps_out + (long)(step - 1) * STP_W;
                         if (c.opt[O_SAMPLES]) put_sample(&c, &S, t0, t_ev, step, K_TOUCHDOWN, x, 0, couple);
-                        row[0] = step;
-                        row[1] = t0;
-                        row[2] = t0 + t_ev;
-                        row[3] = t_ev;
-                        memcpy(row + 4, x, NX * sizeof(double));
-                        impact(&c, x, row + 14, row + 24);
-                        row[26] = evs[1];
-                        row[27] = (double)n_acc;
-                        row[28] = (double)n_rej;
-                        memcpy(x, row + 14, sizeof x);
-                        if (t_ev < opt[O_TMIN]) {
+                        row[STP_STEP] = step;
+                        row[STP_T_START] = t0;
+                        row[STP_T_TOUCHDOWN] = t0 + t_ev;
+                        row[STP_DURATION] = t_ev;
+                        memcpy(row + STP_X_PRE, x, NX * sizeof(double));
+                        impact(&c, x, row + STP_X_POST, row + STP_IMPULSE);
+                        row[STP_LENGTH] = evs[EV_AHEAD];
+                        row[STP_N_ACCEPTED] = (double)n_acc;
+                        row[STP_N_REJECTED] = (double)n_rej;
+                        memcpy(x, row + STP_X_POST, sizeof x);
+                        if (t_ev < opt[O_MIN_STEP_TIME]) {
                             status = S_EARLY_TOUCHDOWN;
-                            detail = D_TMIN;
+                            detail = D_MIN_STEP_TIME;
                             value = t_ev;
-                        } else if (!isfinite(row[24]) || !isfinite(row[25])) {
+                        } else if (!isfinite(row[STP_IMPULSE]) || !isfinite(row[STP_IMPULSE + 1])) {
                             status = S_DIVERGED;
                             detail = D_NAN;
-                        } else if (!(row[25] > 0) && !opt[O_PINNED]) {
+                        } else if (!(row[STP_IMPULSE + 1] > 0) && !opt[O_PINNED]) {
                             /* the new stance foot would have to be pulled down onto the ground */
                             status = S_LIFT_OFF;
                             detail = D_IMPULSE;
-                            value = row[25];
+                            value = row[STP_IMPULSE + 1];
                         }
                         if (status != S_COMPLETED) {
                             t_stop = t0 + t_ev;
@@ -1001,7 +986,7 @@ int fastwalk_run(const double *x0, const double *gains, const double *push, cons
                             stop_step = step;
                         }
                         t0 += t_ev;
-                        counts[1] = step;
+                        counts[CNT_STEPS] = step;
                     } else {
                         status = stop_status(kind_best);
                         detail = stop_detail(kind_best);
@@ -1013,7 +998,7 @@ int fastwalk_run(const double *x0, const double *gains, const double *push, cons
                     }
                     done = 1;
                     /* the first step after an impact starts small */
-                    h = opt[O_H0];
+                    h = opt[O_H_INIT];
                 }
             }
         }
@@ -1026,20 +1011,20 @@ int fastwalk_run(const double *x0, const double *gains, const double *push, cons
     }
     if (S.dropped) {
         /* never silent: a truncated sample record is reported (the capacity is computed by the caller) */
-        detail = status == S_COMPLETED ? D_SAMPLES : detail;
+        detail = status == S_COMPLETED ? D_SAMPLES_TRUNCATED : detail;
     }
-    counts[0] = S.n;
-    counts[2] = n_scuffs;
-    counts[3] = n_trace;
-    info[0] = status;
-    info[1] = t_stop;
-    info[2] = ts_stop;
-    info[3] = stop_step;
-    info[4] = detail;
-    info[5] = value;
-    info[6] = S.dropped;
-    info[7] = scuffs_dropped;
-    for (i = 0; i < STATS_W; ++i) stats[i] = c.stats[i];
+    counts[CNT_SAMPLES] = S.n;
+    counts[CNT_SCUFFS] = n_scuffs;
+    counts[CNT_TRACE] = n_trace;
+    info[INF_STATUS] = status;
+    info[INF_T] = t_stop;
+    info[INF_T_STEP] = ts_stop;
+    info[INF_STEP] = stop_step;
+    info[INF_DETAIL] = detail;
+    info[INF_VALUE] = value;
+    info[INF_SAMPLES_DROPPED] = S.dropped;
+    info[INF_SCUFFS_DROPPED] = scuffs_dropped;
+    for (i = 0; i < STA_W; ++i) stats[i] = c.stats[i];
     memcpy(x_end, x, sizeof x);
     return status;
 }

@@ -1,0 +1,161 @@
+"""The packed vectors, named once: every slice of a state, reference, gain or driver buffer comes from here.
+
+A :class:`Layout` is an ordered list of named blocks. Python code slices with ``GAINS["lam0"]`` (a ``slice``) or
+``GAINS.part(v, "lam0")``; the compiled walk's C driver gets the same offsets as ``#define`` lines generated from these
+objects (:func:`driver_header`), so the driver's ABI is written in this one place.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+from .verdict import GROUND_TOL
+
+__all__ = ["Layout", "STATE", "Q", "Q0", "FLOATING", "REFERENCE", "GAINS", "SURFACE", "EVENTS", "PUSH", "COUNTS",
+           "SAMPLE", "STEP", "SCUFF", "INFO", "STATS", "TRACE", "DRIVER_OPTIONS", "DRIVER_STATUS", "DRIVER_DETAILS",
+           "SAMPLE_KINDS", "DRIVER_ABI", "driver_header"]
+
+
+@dataclass(frozen=True)
+class Layout:
+    """Named contiguous blocks of a flat vector: ``Layout("gains", [("lam_a", 4), ...])``."""
+
+    name: str
+    blocks: tuple[tuple[str, int], ...]
+
+    def __init__(self, name: str, blocks: Sequence[tuple[str, int]]):
+        object.__setattr__(self, "name", name)
+        object.__setattr__(self, "blocks", tuple((str(n), int(k)) for n, k in blocks))
+        names = [n for n, _ in self.blocks]
+        if len(set(names)) != len(names):
+            raise ValueError(f"layout {name}: duplicate block names {names}")
+
+    @property
+    def size(self) -> int:
+        return sum(k for _, k in self.blocks)
+
+    @property
+    def names(self) -> tuple[str, ...]:
+        return tuple(n for n, _ in self.blocks)
+
+    def offset(self, name: str) -> int:
+        start = 0
+        for n, k in self.blocks:
+            if n == name:
+                return start
+            start += k
+        raise KeyError(f"layout {self.name} has no block {name!r}; blocks: {list(self.names)}")
+
+    def width(self, name: str) -> int:
+        if name not in self.names:
+            raise KeyError(f"layout {self.name} has no block {name!r}; blocks: {list(self.names)}")
+        return dict(self.blocks)[name]
+
+    def __getitem__(self, name: str) -> slice:
+        start = self.offset(name)
+        return slice(start, start + dict(self.blocks)[name])
+
+    def index(self, name: str) -> int:
+        """The position of a one-wide block."""
+        if dict(self.blocks).get(name) != 1:
+            raise KeyError(f"block {name!r} of layout {self.name} is not a scalar")
+        return self.offset(name)
+
+    def part(self, v, name: str):
+        """Block ``name`` of ``v``: the last axis of a numpy array (a scalar block drops it), the rows of a casadi
+        column vector."""
+        s = self[name]
+        scalar = s.stop - s.start == 1
+        if _is_casadi(v):
+            return v[s.start] if scalar else v[s]
+        return v[..., s.start] if scalar else v[..., s]
+
+    def split(self, v) -> dict:
+        return {n: self.part(v, n) for n in self.names}
+
+    def c_defines(self, prefix: str) -> list[str]:
+        """``#define PREFIX_BLOCK offset`` for each block and ``#define PREFIX_W size``."""
+        lines = [f"#define {prefix}_{n.upper()} {self.offset(n)}" for n in self.names]
+        return lines + [f"#define {prefix}_W {self.size}"]
+
+
+def _is_casadi(v) -> bool:
+    return type(v).__module__.startswith("casadi")
+
+
+#: q = [q1 stance knee, q2 stance hip, q3 swing hip, q4 swing knee, q0 torso] (see docs/conventions.md)
+Q = Layout("q", [("q1", 1), ("q2", 1), ("q3", 1), ("q4", 1), ("q0", 1)])
+#: the torso angle's index in q
+Q0 = Q.index("q0")
+#: the state x = [q, dq]
+STATE = Layout("state", [("q", 5), ("dq", 5)])
+#: the impact's floating coordinates q_c = [q (5), stance foot (x, y)] (and their rates)
+FLOATING = Layout("floating", [("q", 5), ("foot", 2)])
+#: the reference r = [q_d, dq_d, ddq_d] at one time
+REFERENCE = Layout("reference", [("q_d", 5), ("dq_d", 5), ("ddq_d", 5)])
+#: the surface gains of ``SurfaceGains.as_vector()`` (eqs 27-35)
+GAINS = Layout("gains", [("lam_a", 4), ("lam0", 4), ("alpha0", 4), ("eta", 4), ("phi", 4), ("F0", 1)])
+#: the surface parameters (the first blocks of GAINS): all the frozen-time analysis and the tuner depend on
+SURFACE = Layout("surface", GAINS.blocks[:3])
+#: the event values the generated ``evt``/``jac`` functions give the driver
+EVENTS = Layout("events", [("height", 1), ("ahead", 1), ("hip_y", 1), ("grf_y", 1), ("foot_vy", 1)])
+
+# ----------------------------------------------------------------------------------- the compiled walk's buffers
+#: the push of one walk, as the driver reads it
+PUSH = Layout("push", [("magnitude", 1), ("duration", 1), ("step", 1), ("offset", 1)])
+#: how many rows the driver filled in each buffer
+COUNTS = Layout("counts", [("samples", 1), ("steps", 1), ("scuffs", 1), ("trace", 1)])
+#: one output sample (row of the sample buffer)
+SAMPLE = Layout("sample", [("t", 1), ("t_step", 1), ("step", 1), ("kind", 1), ("x", 10), ("tau", 4), ("s", 4),
+                           ("grf", 2)])
+#: one recorded step (row of the step buffer)
+STEP = Layout("step", [("step", 1), ("t_start", 1), ("t_touchdown", 1), ("duration", 1), ("x_pre", 10),
+                       ("x_post", 10), ("impulse", 2), ("length", 1), ("n_accepted", 1), ("n_rejected", 1)])
+#: one scuff
+SCUFF = Layout("scuff", [("step", 1), ("t", 1), ("t_step", 1), ("depth", 1), ("ahead", 1)])
+#: how the walk ended
+INFO = Layout("info", [("status", 1), ("t", 1), ("t_step", 1), ("step", 1), ("detail", 1), ("value", 1),
+                       ("samples_dropped", 1), ("scuffs_dropped", 1)])
+#: counters of the run
+STATS = Layout("stats", [("accepted", 1), ("rejected", 1), ("rhs", 1), ("jacobian", 1), ("lu", 1), ("outputs", 1),
+                         ("events", 1), ("event_iterations", 1)])
+#: one attempted integration step, when traced
+TRACE = Layout("trace", [("t", 1), ("t_step", 1), ("h", 1), ("err", 1), ("accepted", 1), ("step", 1)])
+#: the driver's option vector, in order
+DRIVER_OPTIONS = ("rtol", "atol", "h_init", "h_max", "h_min", "dt_out", "fine_span", "dt_fine", "max_step_time",
+                  "min_step_time", "hip_min", "q0_max", "pinned", "t_ref", "event_tol", "max_steps", "samples",
+                  "velocity_tol")
+#: status names, indexed by the driver's return code (-1: an input out of range)
+DRIVER_STATUS = ("completed", "fell", "lift_off", "no_touchdown", "early_touchdown", "diverged", "tripped")
+#: detail names, indexed by info["detail"]
+DRIVER_DETAILS = ("", "hip", "torso_forward", "torso_backward", "grf", "max_step_time", "min_step_time", "nan",
+                  "underflow", "max_steps", "samples_truncated", "scuffs_truncated", "impulse", "trip", "invalid")
+#: sample kinds, indexed by sample["kind"]
+SAMPLE_KINDS = ("grid", "fine", "touchdown", "stop")
+#: bump when anything above that the driver reads changes
+DRIVER_ABI = 6
+
+
+def _enum(prefix: str, names: Sequence[str]) -> list[str]:
+    return [f"#define {prefix}_{(n or 'none').upper()} {i}" for i, n in enumerate(names)]
+
+
+def driver_header() -> str:
+    """``fastwalk_layout.h``: every offset, width and code the C driver shares with ``workbench.fastwalk``."""
+    lines = ["/* Generated by workbench/layout.py (driver_header): the compiled walk's ABI. Do not edit. */",
+             "#ifndef FASTWALK_LAYOUT_H", "#define FASTWALK_LAYOUT_H", f"#define ABI_VERSION {DRIVER_ABI}",
+             f"#define NX {STATE.size}", f"#define NQ {STATE.width('q')}", f"#define NR {REFERENCE.size}",
+             f"#define NEV {EVENTS.size}", f"#define NG {GAINS.size}", f"#define Q_Q0 {Q.index('q0')}",
+             f"#define GROUND_TOL {GROUND_TOL!r}"]
+    lines += STATE.c_defines("X") + REFERENCE.c_defines("R") + GAINS.c_defines("G") + EVENTS.c_defines("EV")
+    buffers = ((PUSH, "PSH"), (COUNTS, "CNT"), (SAMPLE, "SMP"), (STEP, "STP"), (SCUFF, "SCF"), (INFO, "INF"),
+               (STATS, "STA"), (TRACE, "TRC"))
+    for layout, prefix in buffers:
+        lines += layout.c_defines(prefix)
+    lines += [f"#define O_{n.upper()} {i}" for i, n in enumerate(DRIVER_OPTIONS)]
+    lines += [f"#define N_OPT {len(DRIVER_OPTIONS)}"]
+    lines += _enum("S", DRIVER_STATUS) + ["#define S_INVALID (-1)"]
+    lines += _enum("D", DRIVER_DETAILS) + _enum("K", SAMPLE_KINDS)
+    lines += ["#endif", ""]
+    return "\n".join(lines)
