@@ -14,18 +14,10 @@ import numpy as np
 
 from ._version import __version__
 from .errors import ParameterError, WorkbenchError
+from .verdict import STATUSES
 
 __all__ = ["STATUSES", "StepRecords", "WalkResult", "ResultFileError"]
 
-STATUSES = {
-    "completed": "all requested steps were walked",
-    "fell": "the hip dropped below `min_hip_height` or the torso passed `max_torso_angle`",
-    "lift_off": "the stance foot would have to pull on the ground (vertical GRF or impulse below zero)",
-    "early_touchdown": "the swing foot touched down before `min_step_time`",
-    "no_touchdown": "the swing foot did not reach the ground ahead within `max_step_time`",
-    "tripped": "the swing foot is below the ground ahead of the stance foot without having come down onto it",
-    "diverged": "the integrator failed or the state became non-finite",
-}
 
 
 
