@@ -20,8 +20,40 @@ _CONFIG_SECTIONS = {"plant": BipedParams, "model": BipedParams, "gait": GaitPara
 
 
 def load_config(path: str | Path) -> dict[str, Any]:
-    """Read a TOML walk configuration: top-level ``steps`` and the sections plant, model, gait, gains, push, options
-    (each field of the dataclass of that name). Unknown sections or keys are an error."""
+    """Read a TOML walk configuration, checking every key and value before anything is built.
+
+    The file holds a top-level ``steps`` (default 120) and the tables ``[plant]`` and ``[model]`` (``BipedParams``:
+    the robot simulated and the controller's estimate of it), ``[gait]`` (``GaitParams``), ``[gains]``
+    (``SurfaceGains``), ``[push]`` (``PushParams``) and ``[options]`` (``SimOptions``), each holding fields of that
+    dataclass. Unknown tables or keys are an error.
+
+    Parameters
+    ----------
+    path : str or pathlib.Path
+        The TOML file.
+
+    Returns
+    -------
+    dict
+        ``"steps"`` (int) and one dataclass instance per table present, keyed by the table's name.
+
+    Raises
+    ------
+    ConfigError
+        The file cannot be read or parsed, or has an unknown table or key, or a value of the wrong type.
+    ParameterError
+        A value of the right type out of its range (``steps`` included).
+
+    Examples
+    --------
+    >>> import pathlib, tempfile
+    >>> with tempfile.TemporaryDirectory() as folder:
+    ...     path = pathlib.Path(folder, "walk.toml")
+    ...     _ = path.write_text("steps = 50\\n[gains]\\nF0 = 1500.0\\n[options]\\npinned = true\\n")
+    ...     cfg = load_config(path)
+    >>> cfg["steps"], cfg["gains"].F0, cfg["options"].pinned
+    (50, 1500.0, True)
+    """
     from .errors import ConfigError
     from .params import from_dict
 
@@ -64,6 +96,13 @@ def _config_steps(data: dict[str, Any], path: Path) -> int:
 
 
 def add_cli(sub) -> None:
+    """Add the ``simulate`` command to the ``workbench`` command line.
+
+    Parameters
+    ----------
+    sub : argparse._SubParsersAction
+        What ``ArgumentParser.add_subparsers()`` returned.
+    """
     from .cli import finite_float, positive_int
 
     p = sub.add_parser("simulate", help="walk the biped and print the summary",

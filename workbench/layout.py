@@ -19,7 +19,45 @@ __all__ = ["Layout", "STATE", "Q", "Q0", "FLOATING", "REFERENCE", "GAINS", "SURF
 
 @dataclass(frozen=True)
 class Layout:
-    """Named contiguous blocks of a flat vector: ``Layout("gains", [("lam_a", 4), ...])``."""
+    """Named contiguous blocks of a flat vector: ``Layout("gains", [("lam_a", 4), ...])``.
+
+    Frozen; block names are unique. Index with a block's name to get its ``slice``; :meth:`part` and :meth:`split`
+    cut numpy arrays (on the last axis) and CasADi column vectors alike, so Python and generated code slice the same
+    way, and :meth:`c_defines` gives the same offsets to C.
+
+    Parameters
+    ----------
+    name : str
+        The vector's name, for messages.
+    blocks : sequence of (str, int)
+        Each block's name and width, in order.
+
+    Attributes
+    ----------
+    name : str
+        The vector's name.
+    blocks : tuple of (str, int)
+        The blocks, in order.
+
+    Raises
+    ------
+    ValueError
+        Two blocks with the same name.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> gains = Layout("gains", [("lam_a", 4), ("lam0", 4), ("F0", 1)])
+    >>> gains.size, gains.names
+    (9, ('lam_a', 'lam0', 'F0'))
+    >>> gains["lam0"]
+    slice(4, 8, None)
+    >>> v = np.arange(9.0)
+    >>> gains.part(v, "lam0").tolist(), float(gains.part(v, "F0"))   # a one-wide block drops its axis
+    ([4.0, 5.0, 6.0, 7.0], 8.0)
+    >>> gains.c_defines("G")
+    ['#define G_LAM_A 0', '#define G_LAM0 4', '#define G_F0 8', '#define G_W 9']
+    """
 
     name: str
     blocks: tuple[tuple[str, int], ...]
@@ -33,13 +71,32 @@ class Layout:
 
     @property
     def size(self) -> int:
+        """The vector's length: the sum of the widths."""
         return sum(k for _, k in self.blocks)
 
     @property
     def names(self) -> tuple[str, ...]:
+        """The blocks' names, in order."""
         return tuple(n for n, _ in self.blocks)
 
     def offset(self, name: str) -> int:
+        """Where a block starts.
+
+        Parameters
+        ----------
+        name : str
+            The block.
+
+        Returns
+        -------
+        int
+            Its first index in the vector.
+
+        Raises
+        ------
+        KeyError
+            No such block (the message lists the blocks).
+        """
         start = 0
         for n, k in self.blocks:
             if n == name:
@@ -48,6 +105,23 @@ class Layout:
         raise KeyError(f"layout {self.name} has no block {name!r}; blocks: {list(self.names)}")
 
     def width(self, name: str) -> int:
+        """How many entries a block has.
+
+        Parameters
+        ----------
+        name : str
+            The block.
+
+        Returns
+        -------
+        int
+            Its width.
+
+        Raises
+        ------
+        KeyError
+            No such block.
+        """
         if name not in self.names:
             raise KeyError(f"layout {self.name} has no block {name!r}; blocks: {list(self.names)}")
         return dict(self.blocks)[name]
@@ -57,14 +131,42 @@ class Layout:
         return slice(start, start + dict(self.blocks)[name])
 
     def index(self, name: str) -> int:
-        """The position of a one-wide block."""
+        """The position of a one-wide block.
+
+        Parameters
+        ----------
+        name : str
+            The block.
+
+        Returns
+        -------
+        int
+            Its index in the vector.
+
+        Raises
+        ------
+        KeyError
+            No such block, or one wider than 1.
+        """
         if dict(self.blocks).get(name) != 1:
             raise KeyError(f"block {name!r} of layout {self.name} is not a scalar")
         return self.offset(name)
 
     def part(self, v, name: str):
-        """Block ``name`` of ``v``: the last axis of a numpy array (a scalar block drops it), the rows of a casadi
-        column vector."""
+        """Block ``name`` of ``v``: the last axis of a numpy array, the rows of a CasADi column vector.
+
+        Parameters
+        ----------
+        v : numpy.ndarray or casadi.SX, casadi.MX, casadi.DM
+            The packed vector (numpy: any leading axes, the layout on the last one).
+        name : str
+            The block.
+
+        Returns
+        -------
+        numpy.ndarray or casadi.SX, casadi.MX, casadi.DM
+            The block's entries; a one-wide block drops the axis (a numpy scalar, a CasADi scalar).
+        """
         s = self[name]
         scalar = s.stop - s.start == 1
         if _is_casadi(v):
@@ -72,10 +174,33 @@ class Layout:
         return v[..., s.start] if scalar else v[..., s]
 
     def split(self, v) -> dict:
+        """Every block of ``v``, by name (as :meth:`part`).
+
+        Parameters
+        ----------
+        v : numpy.ndarray or casadi.SX, casadi.MX, casadi.DM
+            The packed vector.
+
+        Returns
+        -------
+        dict
+            Block name to its part of ``v``.
+        """
         return {n: self.part(v, n) for n in self.names}
 
     def c_defines(self, prefix: str) -> list[str]:
-        """``#define PREFIX_BLOCK offset`` for each block and ``#define PREFIX_W size``."""
+        """The layout as C preprocessor lines: each block's offset, then the size.
+
+        Parameters
+        ----------
+        prefix : str
+            Prefix of the macro names (``"G"`` gives ``G_LAM0``).
+
+        Returns
+        -------
+        list of str
+            ``#define PREFIX_BLOCK offset`` for each block and ``#define PREFIX_W size``.
+        """
         lines = [f"#define {prefix}_{n.upper()} {self.offset(n)}" for n in self.names]
         return lines + [f"#define {prefix}_W {self.size}"]
 
@@ -142,7 +267,13 @@ def _enum(prefix: str, names: Sequence[str]) -> list[str]:
 
 
 def driver_header() -> str:
-    """``fastwalk_layout.h``: every offset, width and code the C driver shares with ``workbench.fastwalk``."""
+    """The C header ``fastwalk_layout.h``: every offset, width and code the driver shares with ``workbench.fastwalk``.
+
+    Returns
+    -------
+    str
+        The header's text; its ``ABI_VERSION`` is ``DRIVER_ABI``.
+    """
     lines = ["/* Generated by workbench/layout.py (driver_header): the compiled walk's ABI. Do not edit. */",
              "#ifndef FASTWALK_LAYOUT_H", "#define FASTWALK_LAYOUT_H", f"#define ABI_VERSION {DRIVER_ABI}",
              f"#define NX {STATE.size}", f"#define NQ {STATE.width('q')}", f"#define NR {REFERENCE.size}",

@@ -27,7 +27,28 @@ __all__ = ["PushParams", "SimOptions", "METHODS"]
 
 @dataclass(frozen=True)
 class PushParams:
-    """A pure couple on the torso (+ pitches it forward) during one step (the paper's section 6.1)."""
+    """A pure couple on the torso (+ pitches it forward) during one step (the paper's section 6.1).
+
+    The controller does not see it; ``SurfaceGains.F0`` is its bound. Frozen and checked at construction
+    (``ParameterError``).
+
+    Parameters
+    ----------
+    torque : float
+        The couple (N m), |.| <= ``TORQUE_MAX``; the paper's 700.
+    duration : float
+        How long it acts (s, > 0): 0.02.
+    step : int
+        The step it acts in (1-based): 4.
+    start : float
+        When it starts, after the start of that step (s, >= 0): 0.10.
+
+    Examples
+    --------
+    >>> from dataclasses import replace
+    >>> replace(PushParams.paper(), torque=300.0)
+    PushParams(torque=300.0, duration=0.02, step=4, start=0.1)
+    """
 
     torque: float = 700.0  # N m
     duration: float = 0.02  # s
@@ -36,6 +57,13 @@ class PushParams:
 
     @classmethod
     def paper(cls) -> PushParams:
+        """The paper's push: 700 N m for 0.02 s from 0.10 s into step 4.
+
+        Returns
+        -------
+        PushParams
+            ``PushParams()``: the defaults are the paper's.
+        """
         return cls()
 
     def __post_init__(self) -> None:
@@ -53,7 +81,46 @@ METHODS = {"compiled": 3e-7, "cvodes": 1e-10}
 
 @dataclass(frozen=True)
 class SimOptions:
-    """Integration accuracy, sampling and the failure criteria of a walk."""
+    """Integration accuracy, sampling and the failure criteria of a walk.
+
+    Frozen and checked at construction (``ParameterError``); the limits are the constants of
+    ``workbench.validate``. What each failure status means is in ``workbench.verdict``.
+
+    Parameters
+    ----------
+    method : {"compiled", "cvodes"}
+        ``"compiled"``: the whole hybrid loop generated as C with a Rosenbrock driver (``workbench.fastwalk``);
+        ``"cvodes"``: CasADi's CVODES driven from Python. The same results within the tolerances.
+    rtol, atol : float or None
+        Integration tolerances in [``TOL_MIN``, ``TOL_MAX``]; None: the method's default (``METHODS``).
+    chunk : float
+        Longest integration interval between checks (s), in [``CHUNK_MIN``, ``CHUNK_MAX``]: 0.05.
+    samples_per_chunk : int
+        Output samples per chunk: 50 (1 ms at the default chunk).
+    impact_window : float
+        The span after each touchdown sampled 10x finer, for the ground force's peaks (s), <= ``chunk``: 0.005.
+    min_hip_height : float
+        The walk has ``fell`` when the hip drops below this (m): 0.5.
+    max_torso_angle : float
+        The walk has ``fell`` when |q0| exceeds this (rad, < pi): 1.0.
+    min_step_time : float
+        A touchdown earlier than this into the step is ``early_touchdown`` (s): 0.1.
+    max_step_time_factor : float
+        No touchdown within this many times the gait's step time is ``no_touchdown``: 2
+        (<= ``MAX_STEP_TIME_FACTOR``).
+    pinned : bool
+        Continue when the stance foot would lift off (vertical force or touchdown impulse below zero), as if it were
+        pinned; the walk records the lift-off samples instead of stopping.
+
+    Examples
+    --------
+    >>> SimOptions(method="cvodes").rtol is None       # the method's default, METHODS["cvodes"]
+    True
+    >>> SimOptions(impact_window=0.1)
+    Traceback (most recent call last):
+    ...
+    workbench.errors.ParameterError: `impact_window`=0.1 s must be a finite number in [1e-06, 0.05] ...
+    """
 
     method: str = "compiled"  # "compiled" (C, fastwalk) or "cvodes" (CasADi's CVODES from Python)
     rtol: float | None = None  # None: the method's default (compiled 3e-7, cvodes 1e-10)

@@ -23,7 +23,25 @@ __all__ = ["STATUSES", "StepRecords", "WalkResult", "ResultFileError"]
 
 @dataclass
 class StepRecords:
-    """One row per touchdown (numpy arrays)."""
+    """What each touchdown recorded: one row per completed step (K of them), numpy arrays.
+
+    Attributes
+    ----------
+    touchdown_time : numpy.ndarray
+        (K,) walk time of the touchdown (s).
+    step_time : numpy.ndarray
+        (K,) the step's duration (s).
+    step_length : numpy.ndarray
+        (K,) the swing foot's x relative to the stance foot at touchdown (m).
+    q_minus, dq_minus : numpy.ndarray
+        (K, 5) the state just before the impact, in the old labelling.
+    q_plus, dq_plus : numpy.ndarray
+        (K, 5) the state just after the impact, in the new labelling (the next step's initial state).
+    impulse : numpy.ndarray
+        (K, 2) the impact's impulse on the new stance foot (x, y; N s).
+    trailing_foot_velocity : numpy.ndarray
+        (K, 2) the old stance foot's velocity just after the impact (m/s); y < 0 would push it into the ground.
+    """
 
     touchdown_time: np.ndarray  # walk time of the touchdown (s)
     step_time: np.ndarray  # duration of the step (s)
@@ -37,6 +55,13 @@ class StepRecords:
 
     @classmethod
     def empty(cls) -> StepRecords:
+        """Records of no step (K = 0), with the right shapes.
+
+        Returns
+        -------
+        StepRecords
+            Every array with zero rows.
+        """
         return cls(np.zeros(0), np.zeros(0), np.zeros(0), *(np.zeros((0, 5)),) * 4, np.zeros((0, 2)),
                    np.zeros((0, 2)))
 
@@ -51,10 +76,41 @@ _SERIES = ("t", "t_step", "step", "q", "dq", "tau", "s", "grf", "couple", "stanc
 class WalkResult:
     """What a walk computed, up to its end (numpy only).
 
-    Time series (one row per sample): ``t`` walk time, ``t_step`` time since the last touchdown, ``step`` (1-based),
-    ``q``/``dq`` (N, 5) in the step's own labelling, ``tau`` (N, 4), ``s`` (N, 4) sliding variables, ``grf`` (N, 2)
-    stance-foot force (x, y) on the robot, ``couple`` the torso disturbance, ``stance_x`` world x of the stance foot.
-    Samples at a touchdown appear twice: pre-impact (end of a step) and post-impact (start of the next).
+    A failure is a status with the data up to it, never an exception. The time series have one row per sample (N);
+    samples at a touchdown appear twice: pre-impact (the end of a step) and post-impact (the start of the next).
+
+    Attributes
+    ----------
+    t : numpy.ndarray
+        (N,) walk time (s).
+    t_step : numpy.ndarray
+        (N,) time since the last touchdown (s), the reference's clock.
+    step : numpy.ndarray
+        (N,) the step each sample belongs to (1-based).
+    q, dq : numpy.ndarray
+        (N, 5) the state, each in its step's own labelling (rad, rad/s).
+    tau : numpy.ndarray
+        (N, 4) the torques (N m).
+    s : numpy.ndarray
+        (N, 4) the sliding variables.
+    grf : numpy.ndarray
+        (N, 2) the stance-foot force (x, y) on the robot (N).
+    couple : numpy.ndarray
+        (N,) the external couple on the torso (N m; the push).
+    stance_x : numpy.ndarray
+        (N,) world x of the stance foot (m).
+    steps : StepRecords
+        One row per touchdown.
+    scuffs : list of dict
+        Each time the swing foot dipped below the ground behind the stance foot: its step, time and depth.
+    status : str
+        How the walk ended: a key of ``STATUSES`` (``"completed"`` when every step requested was walked).
+    message : str
+        One line saying how and when it ended, naming the limit crossed.
+    meta : dict
+        The inputs: parameters of the plant, model, gait, gains, push and options, the engine used, ...
+    wall_time : float
+        Seconds the walk took.
     """
 
     t: np.ndarray
@@ -76,21 +132,53 @@ class WalkResult:
 
     @property
     def success(self) -> bool:
+        """Whether every step requested was walked (``status == "completed"``)."""
         return self.status == "completed"
 
     @property
     def steps_completed(self) -> int:
+        """How many touchdowns the walk made."""
         return len(self.steps)
 
     def step_slice(self, k: int) -> slice:
-        """Samples of step k (1-based)."""
+        """The samples of one step.
+
+        Parameters
+        ----------
+        k : int
+            The step (1-based).
+
+        Returns
+        -------
+        slice
+            Into the time series (``walk.q[walk.step_slice(3)]``).
+
+        Raises
+        ------
+        ParameterError
+            The walk has no sample of step ``k``.
+        """
         idx = np.flatnonzero(self.step == k)
         if idx.size == 0:
             raise ParameterError(f"`k`={k} is not a step of this walk (steps 1..{int(self.step.max(initial=0))})")
         return slice(int(idx[0]), int(idx[-1]) + 1)
 
     def summary(self, last: int = 20) -> dict[str, Any]:
-        """Headline numbers; averages over the last ``last`` complete steps."""
+        """Headline numbers of the walk, JSON-friendly.
+
+        Parameters
+        ----------
+        last : int, optional
+            Averages (torso angle, speed) are over the last ``last`` complete steps (default 20).
+
+        Returns
+        -------
+        dict
+            ``steps_completed``, ``status``, ``message`` and, when there are samples: the mean and range of the
+            torso angle (deg), the last step's time (s) and length (m), the mean speed (m/s), peak torques (N m),
+            vertical and horizontal ground forces (N), the friction needed in single support and at the impacts,
+            the smallest vertical impulse (N s), scuffs, lift-off samples and the wall time (s).
+        """
         n = self.steps_completed
         out: dict[str, Any] = {"steps_completed": n, "status": self.status, "message": self.message}
         if self.t.size == 0:
@@ -129,6 +217,16 @@ class WalkResult:
         ``path`` is a file name, never a stem: ``.npz`` is appended unless the name already ends with it, so no text is
         dropped (``run.1`` -> ``run.1.npz`` + ``run.1.json``). Each file is written atomically, the .npz first; a kill
         between the two leaves a pair whose hash disagrees, which :meth:`load` refuses.
+
+        Parameters
+        ----------
+        path : str or pathlib.Path
+            The file name (folders are created if missing).
+
+        Returns
+        -------
+        pathlib.Path
+            The ``.npz`` written (the ``.json`` is beside it).
         """
         from .fileio import atomic_write_bytes, atomic_write_json, npz_bytes
 
@@ -153,7 +251,23 @@ class WalkResult:
 
         The arrays' sha256 is recomputed and compared with the one in the .json: a pair from two different walks (a
         copy gone wrong, a run killed between its two writes) raises ``ResultFileError``, as do missing or unreadable
-        files."""
+        files.
+
+        Parameters
+        ----------
+        path : str or pathlib.Path
+            The ``.npz``, the ``.json``, or the name given to ``save``.
+
+        Returns
+        -------
+        WalkResult
+            The walk as saved.
+
+        Raises
+        ------
+        ResultFileError
+            A file is missing or unreadable, or the arrays do not match the hash in the ``.json``.
+        """
         npz, js = _pair(path, loading=True)
         try:
             with np.load(npz, allow_pickle=False) as data:
