@@ -15,9 +15,42 @@ __all__ = ["closed_loop_expressions", "closed_loop_function", "guard_function", 
 
 
 def closed_loop_expressions(plant: Biped, controller: Controller, x, r, gains, couple=None, passive: bool = False):
-    """(xdot, tau, s, grf, foot) of the loop at state x with the reference r = [q_d, dq_d, ddq_d] (15): the one
-    composition of controller and plant, used by ``closed_loop_function`` and by the compiled walk. ``couple=None``
-    is the couple-free loop."""
+    """The loop at state x with the reference r: the one composition of controller and plant.
+
+    Used by :func:`closed_loop_function` and by the compiled walk. When the plant is the controller's model
+    (:func:`same_model`) the plant's 5x5 solve is skipped: the controller's own accelerations are the plant's.
+
+    Parameters
+    ----------
+    plant : Biped
+        The robot simulated.
+    controller : Controller
+        The controller (its own model may differ from ``plant``).
+    x : casadi.SX
+        The state [q, dq] (10, ``layout.STATE``) in the current step's labelling.
+    r : casadi.SX
+        The reference [q_d, dq_d, ddq_d] at the same time (15, ``layout.REFERENCE``).
+    gains : casadi.SX
+        The packed gains (21).
+    couple : casadi.SX or float, optional
+        An external couple on the torso (N m, + pitches it forward) that the controller does not see; None: the
+        couple-free loop.
+    passive : bool, optional
+        True switches the controller off (tau = 0; s is still computed): the unforced plant.
+
+    Returns
+    -------
+    xdot : casadi.SX
+        [dq, ddq] (10).
+    tau : casadi.SX
+        The torques applied (4, N m).
+    s : casadi.SX
+        The sliding surfaces (4).
+    grf : casadi.SX
+        The plant's stance-foot force (x, y) on the robot (2, N).
+    foot : casadi.SX
+        The swing foot's [x, y, vx, vy] (4).
+    """
     q, dq = STATE.part(x, "q"), STATE.part(x, "dq")
     law = controller.law_expressions(q, dq, r, gains)
     tau, s = law["tau"], law["s"]
@@ -39,16 +72,55 @@ def closed_loop_expressions(plant: Biped, controller: Controller, x, r, gains, c
 
 
 def same_model(plant: Biped, model: Biped) -> bool:
-    """The plant is the controller's model (the same object, or equal parameters)."""
+    """Whether the plant is the controller's model (the same object, or equal parameters).
+
+    Parameters
+    ----------
+    plant, model : Biped
+        The robot simulated and the controller's model.
+
+    Returns
+    -------
+    bool
+        True when the two give the same dynamics.
+    """
     return plant is model or (type(plant) is type(model) and plant.params == model.params)
 
 
 def closed_loop_function(plant: Biped, controller: Controller, passive: bool = False) -> ca.Function:
-    """``closed_loop(t, x, gains, torso_couple) -> (xdot, tau, s, grf, foot)``.
+    """The closed loop as one Function: ``closed_loop(t, x, gains, torso_couple) -> (xdot, tau, s, grf, foot)``.
 
-    ``passive=True`` switches the controller off (tau = 0; s is still reported): the unforced plant.
-    ``torso_couple`` is an external couple on the torso (+ pitches it forward), which the controller does not see;
-    ``grf`` is the plant's stance-foot force (x, y); ``foot`` = [x, y, vx, vy] of the swing foot.
+    t (s) is the time since the last touchdown (the reference's clock), x = [q, dq] (10), ``torso_couple`` an
+    external couple on the torso (N m, + pitches it forward) that the controller does not see. The outputs are those
+    of :func:`closed_loop_expressions`.
+
+    Parameters
+    ----------
+    plant : Biped
+        The robot simulated.
+    controller : Controller
+        The controller, with its reference gait and its own model.
+    passive : bool, optional
+        True switches the controller off (tau = 0; s is still reported): the unforced plant.
+
+    Returns
+    -------
+    casadi.Function
+        ``closed_loop(t, x, gains, torso_couple) -> (xdot, tau, s, grf, foot)``.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from workbench.control import Controller, SurfaceGains
+    >>> ctrl = Controller()
+    >>> loop = closed_loop_function(ctrl.model, ctrl)
+    >>> q_d, dq_d, _ = ctrl.gait.reference(0.2)
+    >>> x = np.r_[np.array(q_d).ravel(), np.array(dq_d).ravel()]
+    >>> xdot, tau, s, grf, foot = loop(0.2, x, SurfaceGains.paper().as_vector(), 0.0)
+    >>> round(float(xdot[9]), 4)    # on the reference the unactuated torso still accelerates (ddq0_d = 0)
+    -0.0213
+    >>> round(float(grf[1]), 1)     # vertical ground force (N), the robot's weight is 785 N
+    669.1
     """
     t = ca.SX.sym("t")
     x = ca.SX.sym("x", 10)
@@ -61,8 +133,33 @@ def closed_loop_function(plant: Biped, controller: Controller, passive: bool = F
 
 
 def guard_function(plant: Biped) -> ca.Function:
-    """``guard(x) -> (height, ahead, descent)``: swing-foot height, its x ahead of the stance foot, and its vertical
-    velocity. Touchdown: ``height`` crosses zero going down (``descent`` < 0) while ``ahead`` > 0."""
+    """The touchdown guard: ``guard(x) -> (height, ahead, descent)``.
+
+    The swing foot's height (m), its x ahead of the stance foot (m) and its vertical velocity (m/s) at the state x.
+    Touchdown is ``height`` crossing zero going down (``descent`` < 0) while ``ahead`` > 0; a dip below the ground
+    behind the stance foot is a scuff.
+
+    Parameters
+    ----------
+    plant : Biped
+        The robot simulated.
+
+    Returns
+    -------
+    casadi.Function
+        ``guard(x) -> (height, ahead, descent)``.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from workbench.gait import Gait
+    >>> from workbench.model import Biped
+    >>> gait, guard = Gait(), guard_function(Biped())
+    >>> q, dq, _ = gait.reference(gait.step_time)          # the reference's end: the planned touchdown
+    >>> height, ahead, descent = (float(v) for v in guard(np.r_[np.array(q).ravel(), np.array(dq).ravel()]))
+    >>> abs(height) < 1e-12, round(ahead, 6), descent < 0
+    (True, 0.45, True)
+    """
     x = ca.SX.sym("x", 10)
     p, v = plant.swing_foot(STATE.part(x, "q"), STATE.part(x, "dq"))
     return ca.Function("guard", [x], [p[1], p[0], v[1]], ["x"], ["height", "ahead", "descent"])

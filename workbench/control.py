@@ -51,11 +51,42 @@ def _vec4(name: str, value, lo: float | None = None, hi: float | None = None, *,
 
 @dataclass(frozen=True)
 class SurfaceGains:
-    """Surface parameters and robustness gains of eqs 27-35.
+    """Surface parameters and robustness gains of eqs 27-35, one per actuated joint.
 
-    ``lam_a``: diagonal of lambda_a (1/s, > 0); ``lam0`` (1/s) and ``alpha0`` (-): torso error weights; ``eta``
-    (1/s^2, > 0): reaching rates of eq 29; ``phi`` (1/s, > 0): boundary layers of sat(s/phi); ``F0`` (N m, >= 0): the
-    bound of eq 35 on the torso's model error and disturbance. Scalars are broadcast to the four joints.
+    Frozen and checked at construction (``ParameterError``): a scalar is broadcast to the four joints, every gain is
+    finite with |.| <= ``GAIN_MAX``. ``as_vector()`` packs them into the 21-vector ``gains`` that the controller's
+    Functions take at run time (``layout.GAINS``), so a tuner or the C export changes gains without rebuilding.
+
+    Parameters
+    ----------
+    lam_a : float or sequence of 4 floats
+        Diagonal of lambda_a (1/s, > 0): the actuated position errors' weights in s (eq 27); (35, 7, 7, 7).
+    lam0 : float or sequence of 4 floats
+        The torso position error's weight in each s (1/s), 143.
+    alpha0 : float or sequence of 4 floats
+        The torso VELOCITY error's weight in each s (dimensionless, as pinned in the spec), 14.
+    eta : float or sequence of 4 floats
+        Reaching rates of eq 29 (1/s^2, > 0), 40.
+    phi : float or sequence of 4 floats
+        Boundary-layer widths of sat(s/phi) replacing sgn(s) (1/s, >= ``PHI_MIN``), 0.01.
+    F0 : float
+        The bound of eq 35 on the torso's model error and disturbance (N m, in [0, ``TORQUE_MAX``]); 0 for the
+        nominal walk, 1500 for the paper's push.
+    check_sign : bool
+        Warn (``UserWarning``) when lam0[i] and alpha0[i] differ in sign, against the paper's guideline for a stable
+        torso; False for a tuner exploring. Not compared, not in the repr.
+
+    Examples
+    --------
+    >>> g = SurfaceGains.paper(F0=1500)
+    >>> g.lam_a, g.alpha0
+    ((35.0, 7.0, 7.0, 7.0), (14.0, 14.0, 14.0, 14.0))
+    >>> g.as_vector().shape                   # the packed `gains` input of the controller's Functions
+    (21,)
+    >>> SurfaceGains.from_vector(g.as_vector()) == g
+    True
+    >>> SurfaceGains(lam0=100.0).lam0         # a scalar is broadcast
+    (100.0, 100.0, 100.0, 100.0)
     """
 
     lam_a: tuple = (35.0, 7.0, 7.0, 7.0)
@@ -68,7 +99,18 @@ class SurfaceGains:
 
     @classmethod
     def paper(cls, F0: float = 0.0) -> SurfaceGains:
-        """Section 6: eta = 40, lam0 = 143, lam_a = diag(35, 7, 7, 7), alpha0 = 14, phi = 0.01."""
+        """Section 6's gains: eta = 40, lam0 = 143, lam_a = diag(35, 7, 7, 7), alpha0 = 14, phi = 0.01.
+
+        Parameters
+        ----------
+        F0 : float, optional
+            The disturbance bound (N m): 0 (the nominal walk) or 1500 (the push of section 6.1).
+
+        Returns
+        -------
+        SurfaceGains
+            The paper's gains with this ``F0``.
+        """
         return cls(F0=F0)
 
     def __post_init__(self) -> None:
@@ -89,11 +131,36 @@ class SurfaceGains:
                         f"same sign for a stable torso", UserWarning, stacklevel=3)
 
     def as_vector(self) -> np.ndarray:
-        """Packed parameter vector [lam_a, lam0, alpha0, eta, phi, F0] (the controller Function's ``gains``)."""
+        """The packed vector [lam_a, lam0, alpha0, eta, phi, F0]: the controller Functions' ``gains`` input.
+
+        Returns
+        -------
+        numpy.ndarray
+            21 floats in the order of ``layout.GAINS``.
+        """
         return np.concatenate([self.lam_a, self.lam0, self.alpha0, self.eta, self.phi, [self.F0]])
 
     @classmethod
     def from_vector(cls, v, check_sign: bool = True) -> SurfaceGains:
+        """The gains of a packed vector (the inverse of :meth:`as_vector`).
+
+        Parameters
+        ----------
+        v : array_like
+            21 numbers in the order of ``layout.GAINS``.
+        check_sign : bool, optional
+            As the field of the same name.
+
+        Returns
+        -------
+        SurfaceGains
+            The gains, checked as at construction.
+
+        Raises
+        ------
+        ParameterError
+            ``v`` does not have 21 entries, or a gain is out of range.
+        """
         v = np.asarray(v, dtype=float).ravel()
         if v.size != N_GAIN_PARAMS:
             raise ParameterError(f"`gains` vector has {v.size} entries, expected {N_GAIN_PARAMS}")
@@ -102,24 +169,88 @@ class SurfaceGains:
                    check_sign=check_sign)
 
     def to_dict(self) -> dict:
+        """The gains as a JSON-friendly dict (the form of a gains file and of a config's ``[gains]`` table).
+
+        Returns
+        -------
+        dict
+            ``lam_a``, ``lam0``, ``alpha0``, ``eta``, ``phi`` as lists of 4 floats and ``F0`` as a float.
+        """
         return {"lam_a": list(self.lam_a), "lam0": list(self.lam0), "alpha0": list(self.alpha0),
                 "eta": list(self.eta), "phi": list(self.phi), "F0": self.F0}
 
     @classmethod
     def from_dict(cls, data: dict, where: str = "gains") -> SurfaceGains:
-        """From ``to_dict()``'s form; types are checked first (``ConfigError`` naming ``where`` and the key)."""
+        """The gains of a dict in ``to_dict()``'s form; types are checked first.
+
+        Parameters
+        ----------
+        data : dict
+            Field name to value (a scalar is broadcast); a missing field keeps its default, an unknown key is an
+            error.
+        where : str, optional
+            What the messages call the table (default ``"gains"``).
+
+        Returns
+        -------
+        SurfaceGains
+            The gains.
+
+        Raises
+        ------
+        ConfigError
+            An unknown key or a value of the wrong type, naming ``where`` and the key.
+        ParameterError
+            A value out of range.
+        """
         from .params import from_dict
 
         return from_dict(cls, data, where=where)
 
     def save(self, path) -> Path:
-        """Write ``to_dict()`` as JSON, atomically (a kill leaves the old file or the new one, never half of one):
-        the file ``workbench simulate/reproduce/export --gains`` read."""
+        """Write ``to_dict()`` as JSON, atomically: the file ``workbench simulate/reproduce/export --gains`` read.
+
+        A kill at any moment leaves the old file or the new one, never half of one.
+
+        Parameters
+        ----------
+        path : str or os.PathLike
+            The file to write (its folder is created if missing).
+
+        Returns
+        -------
+        pathlib.Path
+            ``path``.
+
+        Examples
+        --------
+        >>> import os, tempfile
+        >>> with tempfile.TemporaryDirectory() as folder:
+        ...     path = SurfaceGains.paper(F0=1500).save(os.path.join(folder, "gains.json"))
+        ...     SurfaceGains.load(path).F0
+        1500.0
+        """
         return atomic_write_json(path, self.to_dict())
 
     @classmethod
     def load(cls, path) -> SurfaceGains:
-        """Read a gains JSON file written by ``save`` (unknown keys are an error)."""
+        """Read a gains JSON file written by :meth:`save` (or by ``workbench tune``).
+
+        Parameters
+        ----------
+        path : str or os.PathLike
+            The JSON file.
+
+        Returns
+        -------
+        SurfaceGains
+            The gains it holds.
+
+        Raises
+        ------
+        ConfigError
+            The file cannot be read as JSON, does not hold an object, or has an unknown key or a mistyped value.
+        """
         path = Path(path)
         try:
             data = json.loads(path.read_text())
@@ -146,11 +277,40 @@ def surface_coupling(D, alpha0):
 
 
 def sliding_mode_law(D, f, e, de, ddq_d, gains, robust: bool = True, robust_gain: str = "eq34"):
-    """Symbolic eqs 27-34: returns dict with s, M, det_M, u, ddq0, tau, k (all SX).
+    """The control law of eqs 27-34 as CasADi expressions: the one place the formula is written.
 
-    ``D`` (5x5) and ``f`` = C + G (5) are the controller's model at the measured state; ``e``/``de`` the tracking
-    errors; ``ddq_d`` the reference acceleration; ``gains`` the packed vector. ``robust=False`` drops the
-    k sat(s/phi) term (the sliding-phase dynamics of eq 37).
+    ``Controller`` composes it with its model and the reference; ``workbench.stability`` differentiates it (with
+    ``robust=False``) for A(t).
+
+    Parameters
+    ----------
+    D : casadi.SX
+        The controller's model's mass matrix at the measured q (5x5).
+    f : casadi.SX
+        C + G of the controller's model at the measured state (5, N m).
+    e, de : casadi.SX
+        The tracking errors q - q_d and dq - dq_d (5 each).
+    ddq_d : casadi.SX
+        The reference acceleration (5).
+    gains : casadi.SX
+        The packed gains (21, ``layout.GAINS``; ``SurfaceGains.as_vector()``).
+    robust : bool, optional
+        False drops the k sat(s/phi) term: the law in the sliding phase (eq 37), used by the stability analysis.
+    robust_gain : {"eq34", "coupled"}, optional
+        How k is sized from F0: ``"eq34"``, the paper's k = eta + |alpha0| F0 / D00; ``"coupled"``, a k that also
+        covers how a torso disturbance reaches the actuated joints through eqs 25-26 (see the comment in the code).
+
+    Returns
+    -------
+    dict of casadi.SX
+        ``s`` (4) the surfaces of eq 27; ``M`` (4x4) of eq 31 and ``det_M`` its determinant; ``u`` (4) the
+        actuated accelerations of eq 30; ``ddq0`` the torso's acceleration of eq 25; ``tau`` (4, N m) the torques
+        of eq 26; ``k`` (4) the robustness gains of eq 34.
+
+    Raises
+    ------
+    ParameterError
+        An unknown ``robust_gain``.
     """
     lam_a, lam0, alpha0, eta, phi, F0 = unpack_gains(gains)
     Daa, Da0, D00 = D[:4, :4], D[:4, 4], D[4, 4]
@@ -182,16 +342,49 @@ def sliding_mode_law(D, f, e, de, ddq_d, gains, robust: bool = True, robust_gain
 class Controller:
     """The sliding-mode controller as ``casadi.Function`` objects, built on the controller's own model.
 
-    ``model`` is the estimate ("hat") of the paper; the plant simulated may differ (a mass or inertia error).
+    The gains are a run-time input (the packed vector of ``SurfaceGains.as_vector()``), so tuning and the C export
+    change them without rebuilding anything.
 
-    - ``law(t, q, dq, gains) -> (tau, s, u, k, det_M)``: t is the time in the step, ``gains`` the packed vector of
-      ``SurfaceGains.as_vector()`` so gains are runtime parameters (tuning, C export).
-    - ``law_expressions(q, dq, r, gains)``: the law's symbolic pieces (``sliding_mode_law``'s dict) for a given
-      reference r = [q_d, dq_d, ddq_d] (15), on this controller's model and ``robust_gain``.
-    - ``M(q, gains) -> M``: eq 31, checked along the gait by ``check_gains``.
+    Parameters
+    ----------
+    gait : Gait, optional
+        The reference to track; default ``Gait()``.
+    model : Biped, optional
+        The controller's model, the estimate ("hat") of the paper; default ``Biped(gait.biped)``. The plant
+        simulated may differ (a mass or inertia error).
+    robust_gain : {"eq34", "coupled"}, optional
+        How the robustness gain k is sized from F0 (see ``sliding_mode_law``).
 
-    ``robust_gain``: "eq34" (the paper's k) or "coupled" (a k that covers how a torso disturbance actually reaches
-    ds/dt through eqs 25-26; see ``sliding_mode_law``).
+    Attributes
+    ----------
+    gait : Gait
+        The reference tracked.
+    model : Biped
+        The controller's model.
+    robust_gain : str
+        ``"eq34"`` or ``"coupled"``.
+    law : casadi.Function
+        ``law(t, q, dq, gains) -> (tau, s, u, k, det_M)``: t (s) the time in the step, (q, dq) the measured state;
+        the torques (4, N m), the surfaces (4), the actuated accelerations commanded (4), the robustness gains (4)
+        and det M of eq 31.
+    M : casadi.Function
+        ``M(q, gains) -> M``: eq 31 on the model (4x4), checked along the gait by :meth:`check_gains`.
+
+    Raises
+    ------
+    ParameterError
+        An unknown ``robust_gain``.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> ctrl = Controller()
+    >>> q_d, dq_d, _ = ctrl.gait.reference(0.2)
+    >>> tau, s, u, k, det_M = ctrl.law(0.2, q_d, dq_d, SurfaceGains.paper().as_vector())
+    >>> bool(np.allclose(np.array(s), 0.0))          # on the reference every surface is zero
+    True
+    >>> ctrl.check_gains(SurfaceGains.paper()) < CONDITION_LIMIT
+    True
     """
 
     def __init__(self, gait: Gait | None = None, model: Biped | None = None, robust_gain: str = "eq34"):
@@ -213,13 +406,52 @@ class Controller:
         self.M = ca.Function("surface_coupling", [q, gains], [M], ["q", "gains"], ["M"])
 
     def law_expressions(self, q, dq, r, gains) -> dict:
+        """The law's symbolic pieces on this controller's model and ``robust_gain``, for a given reference.
+
+        What ``law`` is built from, and what the closed loop and the compiled walk compose with the plant.
+
+        Parameters
+        ----------
+        q, dq : casadi.SX
+            The measured state (5 each).
+        r : casadi.SX
+            The reference [q_d, dq_d, ddq_d] at the same time (15, ``layout.REFERENCE``).
+        gains : casadi.SX
+            The packed gains (21).
+
+        Returns
+        -------
+        dict of casadi.SX
+            As ``sliding_mode_law``: s, M, det_M, u, ddq0, tau, k.
+        """
         m = self.model
         q_d, dq_d, ddq_d = (REFERENCE.part(r, n) for n in REFERENCE.names)
         return sliding_mode_law(m.mass_matrix(q), m.coriolis(q, dq) + m.gravity(q), q - q_d, dq - dq_d, ddq_d, gains,
                                 robust_gain=self.robust_gain)
 
     def check_gains(self, gains: SurfaceGains, samples: int = 201) -> float:
-        """Largest condition number of M (eq 31) along the reference; raises if M is singular or nearly so."""
+        """Largest condition number of M (eq 31) along the reference; raises if M is singular or nearly so.
+
+        M must be inverted at every instant (eq 30); with alpha0 != 0 its determinant 1 - alpha0 . Da0 / D00 can
+        cross zero during the step, which a walk would only show as a blow-up.
+
+        Parameters
+        ----------
+        gains : SurfaceGains
+            The gains to check (only alpha0 enters M).
+        samples : int, optional
+            Sample times over [0, T] (default 201); a sign change of det M between two samples is caught too.
+
+        Returns
+        -------
+        float
+            The largest condition number of M over the samples.
+
+        Raises
+        ------
+        SingularMatrixError
+            det M changes sign along the gait, or the condition number exceeds ``CONDITION_LIMIT``.
+        """
         T = self.gait.step_time
         ts = np.linspace(0.0, T, samples)
         q_d = np.array(self.gait.reference.map(samples)(ts)[0])

@@ -42,8 +42,30 @@ def _fsync_dir(folder: Path) -> None:
 
 @contextlib.contextmanager
 def atomic_path(path: str | os.PathLike) -> Iterator[Path]:
-    """Yield a temporary path beside ``path``; on normal exit it is fsync'ed and renamed onto ``path``, on an
-    exception it is removed. For writers that want a file name (``savefig``, ``np.savez``)."""
+    """A context manager for writers that want a file name (``savefig``, ``np.savez``): write there, then publish.
+
+    The temporary file is in ``path``'s folder (created if missing), so the final rename is atomic; on normal exit it
+    is fsync'ed and renamed onto ``path``, on an exception it is removed and ``path`` is untouched.
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        The file to (re)write.
+
+    Yields
+    ------
+    pathlib.Path
+        The temporary file to write to (it ends with ``path``'s suffix, which some writers look at).
+
+    Examples
+    --------
+    >>> import os, tempfile
+    >>> with tempfile.TemporaryDirectory() as folder:
+    ...     with atomic_path(os.path.join(folder, "table.csv")) as tmp:
+    ...         _ = tmp.write_text("t,q0\\n0,0.087\\n")
+    ...     sorted(os.listdir(folder))
+    ['table.csv']
+    """
     path = Path(path)
     folder = path.parent if str(path.parent) else Path(".")
     folder.mkdir(parents=True, exist_ok=True)
@@ -63,22 +85,85 @@ def atomic_path(path: str | os.PathLike) -> Iterator[Path]:
 
 
 def atomic_write_bytes(path: str | os.PathLike, data: bytes) -> Path:
-    """Write ``data`` to ``path`` atomically; returns ``path``."""
+    """Write ``data`` to ``path`` atomically: a kill leaves the old file or the new one.
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        The file.
+    data : bytes
+        Its new content.
+
+    Returns
+    -------
+    pathlib.Path
+        ``path``.
+    """
     with atomic_path(path) as tmp:
         tmp.write_bytes(data)
     return Path(path)
 
 
 def atomic_write_text(path: str | os.PathLike, text: str) -> Path:
+    """Write ``text`` (UTF-8) to ``path`` atomically.
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        The file.
+    text : str
+        Its new content.
+
+    Returns
+    -------
+    pathlib.Path
+        ``path``.
+    """
     return atomic_write_bytes(path, text.encode())
 
 
 def atomic_write_json(path: str | os.PathLike, obj: Any, **dump_kwargs) -> Path:
+    """Write ``obj`` as JSON (indented by 2 unless told otherwise, newline-terminated) to ``path`` atomically.
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        The file.
+    obj : object
+        Anything ``json.dumps`` takes.
+    **dump_kwargs
+        Passed to ``json.dumps`` (``default=``, ``indent=``, ...).
+
+    Returns
+    -------
+    pathlib.Path
+        ``path``.
+
+    Examples
+    --------
+    >>> import json, os, tempfile
+    >>> with tempfile.TemporaryDirectory() as folder:
+    ...     path = atomic_write_json(os.path.join(folder, "summary.json"), {"steps": 120})
+    ...     json.loads(path.read_text())
+    {'steps': 120}
+    """
     dump_kwargs.setdefault("indent", 2)
     return atomic_write_text(path, json.dumps(obj, **dump_kwargs) + "\n")
 
 
 def sha256_file(path: str | os.PathLike) -> str:
+    """The sha256 of a file's bytes, read in 1 MiB chunks.
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        The file.
+
+    Returns
+    -------
+    str
+        The hex digest.
+    """
     h = hashlib.sha256()
     with open(path, "rb") as fh:
         for chunk in iter(lambda: fh.read(1 << 20), b""):
@@ -87,11 +172,41 @@ def sha256_file(path: str | os.PathLike) -> str:
 
 
 def sha256_bytes(data: bytes) -> str:
+    """The sha256 of some bytes.
+
+    Parameters
+    ----------
+    data : bytes
+        The bytes.
+
+    Returns
+    -------
+    str
+        The hex digest.
+    """
     return hashlib.sha256(data).hexdigest()
 
 
 def check_writable_dir(folder: str | os.PathLike, what: str = "--out") -> Path:
-    """Create ``folder`` if missing and check that files can be created in it, before any work starts."""
+    """Create ``folder`` if missing and check that files can be created in it, before any work starts.
+
+    Parameters
+    ----------
+    folder : str or os.PathLike
+        The destination folder.
+    what : str, optional
+        What the messages call it (the command-line option, default ``"--out"``).
+
+    Returns
+    -------
+    pathlib.Path
+        ``folder``.
+
+    Raises
+    ------
+    OutputError
+        ``folder`` is a file, or cannot be created or written in.
+    """
     folder = Path(folder)
     if folder.exists() and not folder.is_dir():
         raise OutputError(f"`{what}`={str(folder)!r} exists and is not a folder")
@@ -106,7 +221,25 @@ def check_writable_dir(folder: str | os.PathLike, what: str = "--out") -> Path:
 
 
 def check_writable_file(path: str | os.PathLike, what: str = "--out") -> Path:
-    """Check that ``path`` names a file that can be (re)written: not a folder, its folder writable."""
+    """Check that ``path`` names a file that can be (re)written: not a folder, its folder writable.
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        The destination file.
+    what : str, optional
+        What the messages call it (default ``"--out"``).
+
+    Returns
+    -------
+    pathlib.Path
+        ``path``.
+
+    Raises
+    ------
+    OutputError
+        ``path`` is a folder, is not writable, or its folder cannot be written in.
+    """
     path = Path(path)
     if path.is_dir():
         raise OutputError(f"`{what}`={str(path)!r} is a folder; give a file name")
@@ -166,6 +299,33 @@ def staged_folder(final: str | os.PathLike, owned: tuple[str, ...] | list[str] =
     moved; ``final`` is the working folder; its parent is not writable), the old manifest is removed, each file is
     renamed into place and the new manifest last, and :func:`read_manifest` tells a consistent set from an
     interrupted one. On an exception ``final`` is untouched. Staging folders of killed runs are removed by the next.
+
+    Parameters
+    ----------
+    final : str or os.PathLike
+        The destination folder (created if missing).
+    owned : sequence of str, optional
+        File names that belong to the run's set even when this run does not write them.
+
+    Yields
+    ------
+    pathlib.Path
+        The staging folder to write the run's files into (files only: sub-folders are not published).
+
+    Raises
+    ------
+    OutputError
+        ``final`` is a file or cannot be created.
+
+    Examples
+    --------
+    >>> import os, tempfile
+    >>> with tempfile.TemporaryDirectory() as folder:
+    ...     out = os.path.join(folder, "run")
+    ...     with staged_folder(out) as stage:
+    ...         _ = (stage / "walk.json").write_text("{}")
+    ...     sorted(read_manifest(out))
+    ['walk.json']
     """
     final = Path(final)
     if final.exists() and not final.is_dir():
@@ -219,12 +379,29 @@ def staged_folder(final: str | os.PathLike, owned: tuple[str, ...] | list[str] =
         shutil.rmtree(stage, ignore_errors=True)
 
 
+#: The manifest file :func:`staged_folder` writes last: each published file's name and sha256.
 MANIFEST = "MANIFEST.json"
 
 
 def read_manifest(folder: str | os.PathLike) -> dict[str, str]:
-    """The manifest of a folder written by :func:`staged_folder`, checked: raises ``OutputError`` naming the first
-    file whose content differs from it (a run interrupted while publishing)."""
+    """The manifest of a folder written by :func:`staged_folder`, checked against the files.
+
+    Parameters
+    ----------
+    folder : str or os.PathLike
+        The published folder.
+
+    Returns
+    -------
+    dict
+        File name to sha256 of every file of the set.
+
+    Raises
+    ------
+    OutputError
+        The manifest cannot be read, or names a file that is missing or whose content differs (a run interrupted
+        while publishing).
+    """
     folder = Path(folder)
     try:
         files = json.loads((folder / MANIFEST).read_text())["files"]
@@ -238,7 +415,18 @@ def read_manifest(folder: str | os.PathLike) -> dict[str, str]:
 
 
 def npz_bytes(arrays: dict) -> bytes:
-    """``np.savez_compressed`` into memory (so the file itself can be written atomically)."""
+    """``np.savez_compressed`` into memory, so the file itself can be written atomically.
+
+    Parameters
+    ----------
+    arrays : dict
+        Name to array.
+
+    Returns
+    -------
+    bytes
+        The ``.npz`` file's content (for :func:`atomic_write_bytes`).
+    """
     import numpy as np
 
     buf = io.BytesIO()

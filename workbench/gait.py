@@ -26,7 +26,28 @@ _CHECK_SAMPLES = 2001
 
 
 def quintic_coefficients(t0, tf, x0, v0, a0, xf, vf, af) -> np.ndarray:
-    """a0..a5 of x(t) = sum a_i t^i meeting position, velocity and acceleration at t0 and tf (eqs 8-9)."""
+    """The quintic x(t) = sum c_i t^i meeting a position, velocity and acceleration at t0 and at tf (eqs 8-9).
+
+    Parameters
+    ----------
+    t0, tf : float
+        The two times (s), t0 != tf.
+    x0, v0, a0 : float
+        Position, velocity and acceleration at t0.
+    xf, vf, af : float
+        Position, velocity and acceleration at tf.
+
+    Returns
+    -------
+    numpy.ndarray
+        The six coefficients c_0..c_5, lowest power first.
+
+    Examples
+    --------
+    >>> c = quintic_coefficients(0.0, 1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0)   # rest to rest over [0, 1]
+    >>> [round(float(v), 9) + 0.0 for v in c]
+    [0.0, 0.0, 0.0, 10.0, -15.0, 6.0]
+    """
     rows = []
     for t in (t0, tf):
         rows.append([t**i for i in range(6)])
@@ -38,10 +59,33 @@ def quintic_coefficients(t0, tf, x0, v0, a0, xf, vf, af) -> np.ndarray:
 
 
 def leg_inverse_kinematics(x, y, L1, L2, swing: bool):
-    """(knee, femur angle) of a two-link leg reaching (x, y) (eqs 19-22), knee flexed the human way.
+    """Knee and femur angles of a two-link leg reaching (x, y) (eqs 19-22), the knee flexed the human way.
 
-    Stance leg (eqs 19-20): (x, y) is the hip relative to the foot; returns (q1, q0 + q2).
-    Swing leg (eqs 21-22): (x, y) is the foot relative to the hip; returns (q4, q3 - q0).
+    Parameters
+    ----------
+    x, y : float or casadi.SX
+        Stance leg (eqs 19-20): the hip relative to the foot. Swing leg (eqs 21-22): the foot relative to the hip (m).
+    L1, L2 : float
+        Tibia and femur lengths (m).
+    swing : bool
+        Which leg: eq 21's atan2 (its denominator's sign corrected, see the spec) for the swing leg, eq 20's for the
+        stance leg.
+
+    Returns
+    -------
+    knee : float or casadi.SX
+        q1 (stance) or q4 (swing), in [0, pi] (rad).
+    femur : float or casadi.SX
+        The femur's absolute angle: q0 + q2 (stance, "up" from the knee) or q3 - q0 (swing, "down" from the hip).
+    cos_knee : float or casadi.SX
+        The knee's cosine before ``acos``: within [-1, 1] exactly when (x, y) is within reach (``Gait`` checks this
+        before it builds the reference).
+
+    Examples
+    --------
+    >>> knee, femur, cos_knee = leg_inverse_kinematics(0.1, 0.75, 0.40, 0.41, swing=False)
+    >>> round(float(knee), 4), round(float(femur), 4)   # q1, and q0 + q2: the femur leans back
+    (0.7301, -0.2278)
     """
     cos_knee = (x * x + y * y - L1**2 - L2**2) / (2 * L1 * L2)
     knee = ca.acos(cos_knee)
@@ -92,16 +136,57 @@ class _FiniteInputFunction(ca.Function):
 
 
 class Gait:
-    """Reference trajectories q_d(t), dq_d(t), ddq_d(t) for one step (clock restarts at each touchdown).
+    """Reference trajectories q_d(t), dq_d(t), ddq_d(t) for one step (the clock restarts at each touchdown).
 
-    Functions (``casadi.Function``):
+    Checked at construction: the gait must be one the biped can follow over the whole step.
 
-    - ``reference(t) -> (q_d, dq_d, ddq_d)``, valid for all t >= 0 (continued beyond T).
-    - ``task_space(t) -> (x_e, y_e, x_h, y_h)`` for t in [0, T]: swing foot and hip relative to the stance foot.
-    - ``inverse_kinematics(x_h, y_h, x_e, y_e) -> q``: eqs 19-22 at the gait's torso angle.
+    Parameters
+    ----------
+    params : GaitParams, optional
+        The gait; default section 3's (``GaitParams.paper()``).
+    biped : BipedParams, optional
+        The robot the gait is planned for (its leg lengths L1, L2); default Table I.
 
-    Raises ``GaitError`` at construction when the gait cannot be followed: the hip or the swing foot out of the leg's
-    reach, a knee that would have to hyperextend, or the swing foot below the ground during the step.
+    Attributes
+    ----------
+    params : GaitParams
+        The gait's parameters.
+    biped : BipedParams
+        The robot's parameters the gait was planned with.
+    coefficients : numpy.ndarray
+        The quintic x_e(t) of eqs 8-9: six coefficients, lowest power first (``quintic_coefficients``).
+    task_space : casadi.Function
+        ``task_space(t) -> (x_e, y_e, x_h, y_h)`` for t in [0, T]: the swing foot (eqs 8-11) and the hip (eqs 12-13)
+        relative to the stance foot (m).
+    inverse_kinematics : casadi.Function
+        ``inverse_kinematics(x_h, y_h, x_e, y_e) -> q``: eqs 19-22 at the gait's torso angle (q, 5).
+    reference : casadi.Function
+        ``reference(t) -> (q_d, dq_d, ddq_d)``: rad, rad/s, rad/s^2 (5 each), valid for every finite t >= 0
+        (beyond T continued with the position and velocity at T; C1 and never NaN). A NaN or infinite numeric t
+        raises ``ParameterError``; symbolic t passes, so the Function composes and generates code as any other.
+
+    Raises
+    ------
+    GaitError
+        The gait cannot be followed: the hip or the swing foot out of the leg's reach, a knee that would have to
+        hyperextend, the swing foot below the ground during the step or at or above the hip.
+
+    Examples
+    --------
+    >>> gait = Gait()
+    >>> q_d, dq_d, ddq_d = gait.reference(0.2)
+    >>> q_d.shape
+    (5, 1)
+    >>> [round(float(v), 6) for v in gait.task_space(0.0)]    # starts: swing foot at -L, hip at -L/2, 0.74 m high
+    [-0.45, 0.0, -0.225, 0.74]
+    >>> gait.reference(float("nan"))
+    Traceback (most recent call last):
+    ...
+    workbench.errors.ParameterError: `t`=nan s must be a finite time (the reference is continued beyond T, ...)
+    >>> Gait(GaitParams(hip_height_mid=0.9))
+    Traceback (most recent call last):
+    ...
+    workbench.errors.GaitError: `hip_height_mid`=0.9 m is out of reach: the stance leg spans at most 0.81 m ...
     """
 
     def __init__(self, params: GaitParams | None = None, biped: BipedParams | None = None):
@@ -185,6 +270,7 @@ class Gait:
 
     @property
     def step_time(self) -> float:
+        """T (s), the duration of one step: ``params.step_time``."""
         return self.params.step_time
 
     def __repr__(self) -> str:

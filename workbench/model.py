@@ -17,7 +17,10 @@ from .params import BipedParams
 
 __all__ = ["Biped", "Kinematics", "symbolic_kinematics", "LINKS", "COORDINATES"]
 
+#: Names of q's entries, in order: q1 stance knee, q2 stance hip, q3 swing hip, q4 swing knee (relative angles), q0
+#: torso (absolute, from the upward vertical, positive leaning forward).
 COORDINATES = ("q1", "q2", "q3", "q4", "q0")
+#: The links, in the order of ``Kinematics.coms`` and ``Kinematics.angles_ccw`` (and of ``kinematics``'s ``coms``).
 LINKS = ("torso", "stance_femur", "stance_tibia", "swing_femur", "swing_tibia")
 
 
@@ -31,7 +34,21 @@ def _down(a):
 
 @dataclass(frozen=True)
 class Kinematics:
-    """Symbolic positions of the joints and link centres of mass, and each link's counter-clockwise angle."""
+    """Symbolic positions of the joints and link centres of mass, and each link's counter-clockwise angle.
+
+    What :func:`symbolic_kinematics` returns; every entry is a CasADi expression in the ``q`` (and ``base``) it was
+    given. Positions are 2x1 (x forward, y up, m) in the world frame, the stance foot at ``base``.
+
+    Attributes
+    ----------
+    stance_foot, stance_knee, hip, swing_knee, swing_foot, torso_top : casadi.SX
+        The joints along the chain, stance foot to swing foot, and the torso's top end.
+    coms : tuple of casadi.SX
+        Each link's centre of mass, in the order of ``LINKS``.
+    angles_ccw : tuple of casadi.SX
+        Each link's counter-clockwise absolute angle (up to a constant), in the order of ``LINKS``: their rates are
+        the links' angular velocities in the kinetic energy.
+    """
 
     stance_foot: ca.SX
     stance_knee: ca.SX
@@ -44,7 +61,31 @@ class Kinematics:
 
 
 def symbolic_kinematics(p: BipedParams, q: ca.SX, base: ca.SX | None = None) -> Kinematics:
-    """Forward kinematics (eqs 15-18 extended to every joint and COM) with the stance foot at ``base``."""
+    """Forward kinematics (eqs 15-18 extended to every joint and COM) with the stance foot at ``base``.
+
+    Parameters
+    ----------
+    p : BipedParams
+        Link lengths and centre-of-mass distances.
+    q : casadi.SX
+        The 5 coordinates [q1, q2, q3, q4, q0] (rad), see ``COORDINATES``.
+    base : casadi.SX, optional
+        The stance foot's position (2); None: the origin (single support). The floating model of the impact passes
+        its (x_s, y_s).
+
+    Returns
+    -------
+    Kinematics
+        The joints' and centres of mass' positions and the links' angles as expressions in ``q`` and ``base``.
+
+    Examples
+    --------
+    >>> q = ca.SX.sym("q", 5)
+    >>> kin = symbolic_kinematics(BipedParams.paper(), q)
+    >>> hip = ca.Function("hip", [q], [kin.hip])
+    >>> [round(float(v), 6) for v in hip([0, 0, 0, 0, 0]).full().ravel()]   # straight legs, upright: hip at L1 + L2
+    [0.0, 0.81]
+    """
     q1, q2, q3, q4, q0 = (q[i] for i in range(5))
     base = ca.SX.zeros(2) if base is None else base
     L1, L2 = p.len_tibia, p.len_femur
@@ -108,19 +149,82 @@ def _lagrange(kinetic, potential, x, dx):
 class Biped:
     """Symbolic model of the biped: single support (5 DOF), the floating 7-DOF model and the impact map.
 
-    Attributes are ``casadi.Function`` objects, callable with numpy arrays, differentiable, embeddable in an NLP and
-    ready for code generation:
+    Built once from the energies by the Lagrangian (nothing typed by hand). Every attribute but ``params`` is a
+    ``casadi.Function``: callable with numpy arrays (it returns ``casadi.DM``), differentiable, embeddable in an NLP
+    and ready for code generation. q = [q1, q2, q3, q4, q0] (rad) and dq (rad/s) are 5-vectors (``COORDINATES``);
+    qc = [q, x_s, y_s] are the floating model's 7 coordinates (``layout.FLOATING``), the stance foot at (x_s, y_s).
 
-    - ``mass_matrix(q) -> D``, ``coriolis(q, dq) -> C``, ``gravity(q) -> G`` (eq 1)
-    - ``energy(q, dq) -> (kinetic, potential)``
-    - ``forward_dynamics(q, dq, tau, torso_couple) -> ddq``: D ddq + C + G = [tau, torso_couple]
-    - ``ground_reaction(q, dq, ddq) -> grf``: stance-foot force (x, y) on the robot
-    - ``kinematics(q) -> (stance_knee, hip, swing_knee, swing_foot, torso_top, coms, com)``
-    - ``hip(q, dq) -> (p, v)``, ``swing_foot(q, dq) -> (p, v)``
-    - ``angular_momentum(q, dq, point) -> h`` (counter-clockwise, about ``point``)
-    - ``floating_mass_matrix(qc) -> Dc`` and ``swing_foot_jacobian(qc) -> J`` (eqs 2-5)
-    - ``impact_map(q, dq) -> (dqc_plus, impulse)`` (eq 7, before relabelling, 7-vector velocity)
-    - ``relabel(q, dq) -> (q_new, dq_new)`` and ``impact(q, dq) -> (q_plus, dq_plus, impulse)`` (eq 7 then relabelling)
+    Parameters
+    ----------
+    params : BipedParams, optional
+        The robot's geometry and inertia; default Table I (``BipedParams.paper()``).
+
+    Attributes
+    ----------
+    params : BipedParams
+        The parameters the model was built with.
+    mass_matrix : casadi.Function
+        ``mass_matrix(q) -> D``: D(q) of eq 1 (5x5, symmetric positive definite, kg m^2).
+    coriolis : casadi.Function
+        ``coriolis(q, dq) -> C``: the Coriolis and centrifugal VECTOR of eq 1 (5, N m), not a matrix.
+    gravity : casadi.Function
+        ``gravity(q) -> G``: the gravity vector of eq 1 (5, N m).
+    energy : casadi.Function
+        ``energy(q, dq) -> (kinetic, potential)`` (J); the potential is zero at the stance foot's height.
+    forward_dynamics : casadi.Function
+        ``forward_dynamics(q, dq, tau, torso_couple) -> ddq``: solves D ddq + C + G = [tau, torso_couple]; ``tau``
+        (4, N m) are the couples at q1..q4, ``torso_couple`` (N m) an external couple on the torso (+ pitches it
+        forward).
+    ground_reaction : casadi.Function
+        ``ground_reaction(q, dq, ddq) -> grf``: the stance-foot force (x, y) on the robot (N), total mass times the
+        centre of mass's acceleration plus gravity; grf[1] < 0 means a point foot would lift off.
+    kinematics : casadi.Function
+        ``kinematics(q) -> (stance_knee, hip, swing_knee, swing_foot, torso_top, coms, com)``: positions (m, 2x1);
+        ``coms`` is 2x5 in the order of ``LINKS``, ``com`` the whole robot's centre of mass.
+    hip : casadi.Function
+        ``hip(q, dq) -> (p, v)``: the hip's position (m) and velocity (m/s).
+    swing_foot : casadi.Function
+        ``swing_foot(q, dq) -> (p, v)``: the swing foot's position (m) and velocity (m/s); p[1] is its height.
+    angular_momentum : casadi.Function
+        ``angular_momentum(q, dq, point) -> h``: about ``point`` (2, m), counter-clockwise (kg m^2/s).
+    floating_mass_matrix : casadi.Function
+        ``floating_mass_matrix(qc) -> Dc``: the 7x7 mass matrix of the floating model (eqs 2-3).
+    floating_bias : casadi.Function
+        ``floating_bias(qc, dqc) -> f``: Cc + Gc of the floating model (7).
+    swing_foot_jacobian : casadi.Function
+        ``swing_foot_jacobian(qc) -> J``: d(swing foot position)/d qc (2x7), the constraint of eqs 4-6.
+    stance_foot_jacobian : casadi.Function
+        ``stance_foot_jacobian(qc) -> J``: d(stance foot position)/d qc (2x7).
+    floating_angular_momentum : casadi.Function
+        ``floating_angular_momentum(qc, dqc, point) -> h``: as ``angular_momentum``, on the floating model.
+    floating_energy : casadi.Function
+        ``floating_energy(qc, dqc) -> (kinetic, potential)``: as ``energy``, on the floating model.
+    impact_map : casadi.Function
+        ``impact_map(q, dq) -> (dqc_plus, impulse)``: eq 7 before relabelling; ``dqc_plus`` is the floating model's
+        post-impact velocity (7), ``impulse`` (2, N s) the one on the new stance foot.
+    relabel : casadi.Function
+        ``relabel(q, dq) -> (q_new, dq_new)``: the legs exchange roles (``impact.RELABEL``).
+    impact : casadi.Function
+        ``impact(q, dq) -> (q_plus, dq_plus, impulse)``: eq 7, then relabelling: the state the next step starts from.
+
+    See Also
+    --------
+    workbench.impact : the impact map's equations.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> biped = Biped()
+    >>> q, dq = np.zeros(5), np.zeros(5)       # upright, both legs straight, at rest
+    >>> D = np.array(biped.mass_matrix(q))
+    >>> D.shape, bool(np.allclose(D, D.T))
+    ((5, 5), True)
+    >>> kinetic, potential = biped.energy(q, dq)
+    >>> float(kinetic), round(float(potential), 3)
+    (0.0, 670.376)
+    >>> ddq = biped.forward_dynamics(q, dq, np.zeros(4), 0.0)     # released: every joint accelerates
+    >>> ddq.shape
+    (5, 1)
     """
 
     def __init__(self, params: BipedParams | None = None):

@@ -26,7 +26,27 @@ class PoincareError(WorkbenchError, RuntimeError):
 
 
 def step_map(walker: Walker, gains: SurfaceGains, x_plus: np.ndarray) -> np.ndarray:
-    """P(x+): walk one step from the post-impact state ``x_plus`` and return the next post-impact state."""
+    """P(x+): walk one step from the post-impact state ``x_plus`` and return the next post-impact state.
+
+    Parameters
+    ----------
+    walker : Walker
+        The plant, controller and integration options to walk with.
+    gains : SurfaceGains
+        The gains.
+    x_plus : numpy.ndarray
+        A post-impact state [q, dq] (10), in the new step's labelling.
+
+    Returns
+    -------
+    numpy.ndarray
+        The state just after the next touchdown (10), in that step's labelling.
+
+    Raises
+    ------
+    PoincareError
+        The step does not end in a touchdown (a fall, a lift-off, ...).
+    """
     r = walker.walk(1, gains, x0=x_plus)
     if not r.success:
         raise PoincareError(f"the step from the given state ended with `{r.status}`: {r.message}")
@@ -35,6 +55,22 @@ def step_map(walker: Walker, gains: SurfaceGains, x_plus: np.ndarray) -> np.ndar
 
 @dataclass
 class PoincareResult:
+    """The walking cycle's fixed point and the step-to-step map's linearisation there.
+
+    Attributes
+    ----------
+    fixed_point : numpy.ndarray
+        x* (10): the post-impact state [q, dq] of the limit cycle (the state after ``settle_steps`` steps).
+    residual : float
+        |P(x*) - x*|: how far the walk had settled.
+    jacobian : numpy.ndarray
+        dP/dx at x* (10, 10), by central differences of whole steps.
+    multipliers : numpy.ndarray
+        The Jacobian's eigenvalues, the Floquet multipliers (10, complex), by decreasing modulus.
+    settle_steps : int
+        Steps walked from the default initial state to reach x*.
+    """
+
     fixed_point: np.ndarray  # (10,) post-impact state of the limit cycle
     residual: float  # |P(x*) - x*|
     jacobian: np.ndarray  # (10, 10) dP/dx at x*
@@ -43,13 +79,22 @@ class PoincareResult:
 
     @property
     def spectral_radius(self) -> float:
+        """The largest |multiplier|: below 1, the walking cycle is locally exponentially stable."""
         return float(np.abs(self.multipliers).max())
 
     @property
     def stable(self) -> bool:
+        """Whether every Floquet multiplier lies inside the unit circle."""
         return self.spectral_radius < 1.0
 
     def summary(self) -> dict:
+        """The headline numbers, JSON-friendly.
+
+        Returns
+        -------
+        dict
+            ``spectral_radius``, ``stable``, ``residual``, ``settle_steps`` and ``multipliers_abs`` (the moduli).
+        """
         return {"spectral_radius": self.spectral_radius, "stable": self.stable, "residual": self.residual,
                 "settle_steps": self.settle_steps,
                 "multipliers_abs": [float(v) for v in np.abs(self.multipliers)]}
@@ -57,7 +102,31 @@ class PoincareResult:
 
 def floquet(gains: SurfaceGains | None = None, walker: Walker | None = None, settle_steps: int = 120,
             eps: float = 1e-6) -> PoincareResult:
-    """Walk ``settle_steps`` steps to the limit cycle, then linearise the step-to-step map there."""
+    """Walk ``settle_steps`` steps to the limit cycle, then linearise the step-to-step map there.
+
+    Costs 1 + settle_steps + 20 steps of walking (a central difference per state coordinate).
+
+    Parameters
+    ----------
+    gains : SurfaceGains, optional
+        The gains; default the paper's.
+    walker : Walker, optional
+        The plant, controller and options; default ``Walker()`` (the paper's robot, compiled).
+    settle_steps : int, optional
+        Steps walked before linearising (default 120, the paper's walk).
+    eps : float, optional
+        Relative size of the central-difference perturbation of each coordinate (default 1e-6).
+
+    Returns
+    -------
+    PoincareResult
+        The fixed point, the Jacobian and the multipliers.
+
+    Raises
+    ------
+    PoincareError
+        The settling walk or a perturbed step fails.
+    """
     walker = walker or Walker()
     gains = gains or SurfaceGains.paper()
     r = walker.walk(settle_steps, gains)

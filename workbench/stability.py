@@ -46,7 +46,9 @@ __all__ = [
 
 #: the reduced state on s = 0 (eq 36)
 REDUCED = Layout("reduced", [("e_a", 4), ("e0", 1), ("de0", 1)])
+#: Size of the reduced state, 6.
 N_STATES = REDUCED.size
+#: Number of Hurwitz quantities h1..h13.
 N_HURWITZ = 13
 #: h1..h7 = b6..b0, h8..h13 = c1, c2, d1, d2, e1, f1 (Routh rows of the spec).
 HURWITZ_LABELS = ("b6", "b5", "b4", "b3", "b2", "b1", "b0", "c1", "c2", "d1", "d2", "e1", "f1")
@@ -57,6 +59,7 @@ ROUTH_FIRST_COLUMN = (0, 1, 7, 9, 11, 12, 6)
 STATE_LABELS = ("e1", "e2", "e3", "e4", "e0", "de0")
 #: Gait-only numbers per sample of the closed form of A: D00, Da0 (4), d[D00, Da0]/dq (5x5), r0, dr/dq, dr/ddq.
 GAIT_NUMBERS = Layout("gait_numbers", [("D00", 1), ("Da0", 4), ("dD", 25), ("r0", 1), ("dr_dq", 5), ("dr_ddq", 5)])
+#: Number of gait numbers per sample of the closed form (``torso_row_expr``), 41.
 N_COEF = GAIT_NUMBERS.size
 #: the Taylor data of one sample for ``A_from_data``: D, dD/dq, f, df/dq, df/ddq, ddq_d (and q0_d)
 TAYLOR = Layout("taylor", [("D", 25), ("dD", 125), ("f", 5), ("df_dq", 25), ("df_ddq", 25), ("ddq_d", 5),
@@ -68,9 +71,26 @@ TAYLOR = Layout("taylor", [("D", 25), ("dD", 125), ("f", 5), ("df_dq", 25), ("df
 # ---------------------------------------------------------------------------------------------------------------
 
 def charpoly_expr(A):
-    """Monic characteristic polynomial [b_n, ..., b_0] (b_n = 1) of a square SX/MX matrix, by Faddeev-LeVerrier.
+    """Monic characteristic polynomial of a square matrix, by Faddeev-LeVerrier.
 
-    det(sI - A) = sum_k b_k s^k, exact in exact arithmetic (only products and traces, no divisions but by k).
+    det(sI - A) = sum_k b_k s^k, exact in exact arithmetic (only products and traces, no divisions but by k), so it
+    is a smooth expression of A's entries that CasADi differentiates.
+
+    Parameters
+    ----------
+    A : casadi.SX, casadi.MX or casadi.DM
+        A square n x n matrix.
+
+    Returns
+    -------
+    casadi.SX, casadi.MX or casadi.DM
+        [b_n, ..., b_0] (n + 1), b_n = 1.
+
+    Examples
+    --------
+    >>> A = ca.DM([[0, 1], [-2, -3]])           # eigenvalues -1 and -2: s^2 + 3 s + 2
+    >>> np.array(charpoly_expr(A)).ravel().tolist()
+    [1.0, 3.0, 2.0]
     """
     n = A.shape[0]
     coeffs = [ca.DM(1.0)]
@@ -84,7 +104,25 @@ def charpoly_expr(A):
 
 
 def routh_expr(b):
-    """h1..h13 of a degree-6 polynomial [b6..b0] exactly as pinned in the spec (Routh rows, eqs 42-43)."""
+    """The 13 Hurwitz quantities of a degree-6 polynomial, exactly as pinned in the spec (Routh rows, eqs 42-43).
+
+    Parameters
+    ----------
+    b : casadi.SX, casadi.MX or casadi.DM
+        The coefficients [b6, ..., b0] (7).
+
+    Returns
+    -------
+    casadi.SX, casadi.MX or casadi.DM
+        h1..h13 = b6..b0, c1, c2, d1, d2, e1, f1 (13, ``HURWITZ_LABELS``); the polynomial is Hurwitz when all are
+        > 0 (``hurwitz_verdict``).
+
+    Examples
+    --------
+    >>> h = np.array(routh_expr(ca.DM([1, 6, 15, 20, 15, 6, 1]))).ravel()    # (s + 1)^6
+    >>> bool(hurwitz_verdict(h))
+    True
+    """
     b6, b5, b4, b3, b2, b1, b0 = (b[i] for i in range(7))
     c1 = (b5 * b4 - b6 * b3) / b5
     c2 = (b5 * b2 - b6 * b1) / b5
@@ -96,13 +134,40 @@ def routh_expr(b):
 
 
 def hurwitz_verdict(h) -> np.ndarray:
-    """True where all 13 quantities are strictly positive (and finite): the polynomial is Hurwitz."""
+    """True where all 13 quantities are strictly positive (and finite): the polynomial is Hurwitz.
+
+    Parameters
+    ----------
+    h : array_like
+        h1..h13 along the last axis, (..., 13).
+
+    Returns
+    -------
+    numpy.ndarray of bool
+        The verdict per row, shape (...).
+    """
     h = np.asarray(h, dtype=float)
     return np.all(np.isfinite(h) & (h > 0), axis=-1)
 
 
 def margin_of_matrices(A) -> np.ndarray:
-    """sigma = -max Re eig(A) for a stack (..., 6, 6) of matrices (numpy, batched LAPACK)."""
+    """The eigenvalue margin sigma = -max Re eig(A) of each matrix of a stack (numpy, batched LAPACK).
+
+    Parameters
+    ----------
+    A : array_like
+        A stack of square matrices, (..., n, n).
+
+    Returns
+    -------
+    numpy.ndarray
+        sigma (1/s), shape (...); > 0 where the matrix is Hurwitz.
+
+    Examples
+    --------
+    >>> float(margin_of_matrices(np.diag([-1.0, -2.0])))
+    1.0
+    """
     return -np.linalg.eigvals(np.asarray(A, dtype=float)).real.max(axis=-1)
 
 
@@ -134,7 +199,7 @@ def _reduced_field(model: Biped, x, gains, q_d, dq_d, ddq_d, D_fun=None, f_fun=N
 
 
 def torso_row_expr(c, gains):
-    """The last row of A (d dde0 / dx at x = 0) in closed form from the ``N_COEF`` gait numbers ``c`` of a sample.
+    """The last row of A (d dde0 / dx at x = 0) in closed form from the ``N_COEF`` gait numbers of a sample.
 
     On s = 0 the law makes the actuated accelerations ddq_a = ddq_a^d + dde_a with dde_a = -lam_a de_a - lam0 de0
     - alpha0 dde0 (eq 36 differentiated), and the torso row of the dynamics, Da0 . ddq_a + D00 ddq0 + f0 = 0, then
@@ -142,6 +207,20 @@ def torso_row_expr(c, gains):
     r = f0 + D[0, :] ddq_d. Differentiating at x = 0 (where de_a = 0) needs only the numbers
     c = [D00, Da0 (4), d[D00, Da0]/dq (5x5, column-major), r0, dr/dq (5), dr/ddq (5)] of the sample. This is an
     independent route to ``A_from_data`` (which differentiates ``sliding_mode_law`` itself); the tests hold them equal.
+
+    Parameters
+    ----------
+    c : casadi.SX
+        The gait numbers of the sample (``N_COEF``, ``GAIT_NUMBERS`` layout; ``Stability.coefficients``).
+    gains : casadi.SX
+        The packed gains (21); only lam_a, lam0 and alpha0 enter.
+
+    Returns
+    -------
+    row : casadi.SX
+        The last row of A (6).
+    det_M : casadi.SX
+        den / D00 = det M of eq 31 at the sample.
     """
     lam_a, lam0, alpha0 = _surface(gains)
     D00, Da0, dD, r0, rq, rdq = (GAIT_NUMBERS.part(c, n) for n in GAIT_NUMBERS.names)
@@ -180,6 +259,21 @@ def structured_charpoly_expr(row, gains, sigma=0):
     Eliminating e_i = -(lam0_i + alpha0_i u) e0 / (u + lam_i) from (u I - A) v = 0, u = s - sigma:
     det = prod_j (u + lam_j) (u^2 - a5 u - a4) + sum_i a_i (lam0_i + alpha0_i u) prod_{j != i} (u + lam_j),
     a = ``row``. About 100 operations instead of Faddeev-LeVerrier's dense products (tested against numpy.poly).
+
+    Parameters
+    ----------
+    row : casadi.SX
+        The last row of A (6), e.g. from ``torso_row_expr``.
+    gains : casadi.SX
+        The packed gains (21); lam_a, lam0 and alpha0 fill rows 1-4.
+    sigma : casadi.SX or float, optional
+        The shift (1/s); 0 gives A's own polynomial. All roots of the shifted polynomial in the left half-plane
+        means every eigenvalue of A has Re < -sigma.
+
+    Returns
+    -------
+    casadi.SX
+        [b6, ..., b0] (7), monic.
     """
     lam_a, lam0, alpha0 = _surface(gains)
     lin = [[lam_a[j] - sigma, 1] for j in range(4)]
@@ -198,18 +292,73 @@ def structured_charpoly_expr(row, gains, sigma=0):
 class Stability:
     """A(t), its characteristic polynomial and the Hurwitz quantities as ``casadi.Function`` objects.
 
-    Functions (``gains`` is the packed 21-vector of ``SurfaceGains.as_vector()``; only lam_a, lam0, alpha0 enter):
+    Build it with :func:`stability_analysis` (cached per parameter set). In every Function ``gains`` is the packed
+    21-vector of ``SurfaceGains.as_vector()`` (only lam_a, lam0, alpha0 enter), t the time in the step (s), x the
+    reduced state [e_a (4), e0, de0] (6) and A the 6x6 Jacobian of the reduced field.
 
-    - ``field(t, x, gains) -> dx``: the reduced field (t = time in the step).
-    - ``jacobian(t, x, gains) -> A``: its Jacobian at any x; ``A_reference(t, gains) -> A`` at x = 0.
-    - ``A_state(t, q, dq, gains) -> A``: at the error state x = [q_a - q_a^d, q0 - q0^d, dq0 - dq0^d] of a walk
-      (the walk's de_a is not used: on s = 0 it is fixed by eq 36).
-    - ``data(t) -> p``: the gait-only numbers of one sample (``N_DATA`` of them);
-      ``A_from_data(p, gains) -> A``: the same A as ``A_reference`` from those numbers (the fast path).
-    - ``charpoly(A) -> b`` (b6..b0, monic), ``routh(b) -> h`` (h1..h13), ``hurwitz(p, gains, sigma) -> (b, h)``
-      for A + sigma I (sigma = 0: A itself), ``scale(p, gains) -> |D00 det M|`` (the positive factor that clears
-      A's denominator; multiply b and h by it to see the paper's configuration-dependent b6).
-    - ``det_M(p, gains) -> det M`` (eq 31) at the sample.
+    Parameters
+    ----------
+    gait : Gait, optional
+        The reference; default ``Gait()``.
+    model : Biped, optional
+        The controller's model (A(t) is computed with the plant equal to it); default ``Biped(gait.biped)``.
+
+    Attributes
+    ----------
+    gait : Gait
+        The reference.
+    model : Biped
+        The controller's model.
+    field : casadi.Function
+        ``field(t, x, gains) -> dx``: the reduced field on s = 0 (eqs 36-37).
+    jacobian : casadi.Function
+        ``jacobian(t, x, gains) -> A``: its Jacobian at any x.
+    A_reference : casadi.Function
+        ``A_reference(t, gains) -> A``: at x = 0, along the reference.
+    A_state : casadi.Function
+        ``A_state(t, q, dq, gains) -> A``: at the error state of a walk's (q, dq) (the walk's de_a is not used: on
+        s = 0 it is fixed by eq 36).
+    error_state : casadi.Function
+        ``error_state(t, q, dq) -> x``: that error state, [q_a - q_a^d, q0 - q0^d, dq0 - dq0^d].
+    N_DATA : int
+        How many gait-only numbers one sample has (``TAYLOR`` layout: D, dD/dq, f, df/dq, df/ddq, ddq_d, q0_d).
+    data_fun : casadi.Function
+        ``data_fun(t) -> p``: those numbers at time t (``N_DATA``); :meth:`data` maps it over many times.
+    A_from_data : casadi.Function
+        ``A_from_data(p, gains) -> A``: the same A as ``A_reference`` from those numbers (the fast path).
+    det_M : casadi.Function
+        ``det_M(p, gains) -> det_M``: det M of eq 31 at the sample.
+    scale : casadi.Function
+        ``scale(p, gains) -> scale``: |D00 det M| > 0, the factor that clears A's denominator; multiply b and h by
+        it to see the paper's configuration-dependent b6.
+    charpoly : casadi.Function
+        ``charpoly(A) -> b``: [b6..b0], monic (``charpoly_expr``).
+    routh : casadi.Function
+        ``routh(b) -> h``: h1..h13 (``routh_expr``).
+    hurwitz : casadi.Function
+        ``hurwitz(p, gains, sigma) -> (b, h)``: polynomial and Hurwitz quantities of A + sigma I (sigma = 0: A).
+    coef_fun : casadi.Function
+        ``coef_fun(t) -> c``: the ``N_COEF`` gait numbers of the closed form (``GAIT_NUMBERS``) at time t.
+    A_compact : casadi.Function
+        ``A_compact(c, gains) -> A``: A in closed form from those numbers (``torso_row_expr``).
+    det_M_compact : casadi.Function
+        ``det_M_compact(c, gains) -> det_M``: det M of eq 31 from the same numbers.
+    charpoly_compact : casadi.Function
+        ``charpoly_compact(c, gains, sigma) -> b``: the polynomial of A + sigma I (``structured_charpoly_expr``).
+    routh_column : casadi.Function
+        ``routh_column(c, gains, sigma) -> r``: the Routh array's first column (b5, c1, d1, e1, f1, b0) of
+        A + sigma I: all > 0 exactly when every eigenvalue of A has Re < -sigma.
+
+    Examples
+    --------
+    >>> from workbench.control import SurfaceGains
+    >>> stab = stability_analysis()
+    >>> g = SurfaceGains.paper().as_vector()
+    >>> A = np.array(stab.A_reference(0.2, g))
+    >>> A.shape
+    (6, 6)
+    >>> bool(np.allclose(stab.matrices(stab.data(0.2), g)[0], A))   # the fast path gives the same A
+    True
     """
 
     def __init__(self, gait: Gait | None = None, model: Biped | None = None):
@@ -290,6 +439,23 @@ class Stability:
 
     # ---- numeric helpers -------------------------------------------------------------------------------------
     def sample_times(self, samples: int) -> np.ndarray:
+        """Equally spaced times over one step of the reference, both ends included.
+
+        Parameters
+        ----------
+        samples : int
+            How many (>= 2).
+
+        Returns
+        -------
+        numpy.ndarray
+            ``samples`` times in [0, T] (s).
+
+        Raises
+        ------
+        ParameterError
+            ``samples`` is not an integer >= 2.
+        """
         samples = _check_samples(samples)
         return np.linspace(0.0, self.gait.step_time, samples)
 
@@ -300,18 +466,53 @@ class Stability:
         return self._maps[key]
 
     def data(self, ts) -> np.ndarray:
-        """Per-sample gait numbers, shape (N_DATA, len(ts)) (column k for t_k)."""
+        """The gait-only numbers of the fast path at each time (``data_fun`` mapped).
+
+        Parameters
+        ----------
+        ts : float or array_like
+            Times in the step (s).
+
+        Returns
+        -------
+        numpy.ndarray
+            Shape (N_DATA, len(ts)); column k for ts[k].
+        """
         ts = np.atleast_1d(np.asarray(ts, dtype=float))
         return np.array(self._mapped(self.data_fun, ts.size)(ts))
 
     def matrices(self, data: np.ndarray, gains) -> np.ndarray:
-        """A at each column of ``data``, shape (N, 6, 6)."""
+        """A at each sample of ``data`` for the given gains (``A_from_data`` mapped).
+
+        Parameters
+        ----------
+        data : numpy.ndarray
+            (N_DATA, N) from :meth:`data`.
+        gains : SurfaceGains or array_like
+            The gains, or their packed 21-vector.
+
+        Returns
+        -------
+        numpy.ndarray
+            Shape (N, 6, 6).
+        """
         n = data.shape[1]
         A = np.array(self._mapped(self.A_from_data, n)(data, _gain_vector(gains)))
         return A.reshape(N_STATES, n, N_STATES).transpose(1, 0, 2)
 
     def coefficients(self, ts) -> np.ndarray:
-        """The ``N_COEF`` gait numbers of the closed form at each time, shape (N_COEF, len(ts))."""
+        """The ``N_COEF`` gait numbers of the closed form at each time (``coef_fun`` mapped).
+
+        Parameters
+        ----------
+        ts : float or array_like
+            Times in the step (s).
+
+        Returns
+        -------
+        numpy.ndarray
+            Shape (N_COEF, len(ts)).
+        """
         ts = np.atleast_1d(np.asarray(ts, dtype=float))
         return np.array(self._mapped(self.coef_fun, ts.size)(ts))
 
@@ -320,6 +521,17 @@ class Stability:
 
         The generated code holds no number of the model or the gait (those come in as the ``c`` input), so one build
         serves every gait with n samples. Without a compiler the CasADi maps are used (one warning says so).
+
+        Parameters
+        ----------
+        n : int
+            The number of samples the maps run over.
+
+        Returns
+        -------
+        dict
+            ``"A"``: ``A_compact`` mapped over n samples; ``"routh"``: ``routh_column`` mapped; ``"library"``: the
+            compiled library holding both.
         """
         if n not in self._margin_libs:
             from .codegen import compile_library
@@ -341,6 +553,26 @@ class Stability:
         eigenvalue margins computed is returned. The value is always an eigenvalue margin of one of the samples, and
         it is the minimum unless the Routh test misjudges a sample by more than delta = 1e-6 (1 + |sigma_c|) 1/s
         (tests compare with ``method="eig"`` on random gains).
+
+        Parameters
+        ----------
+        samples : int, optional
+            Equally spaced reference samples over the step (default 200).
+        method : {"certified", "eig"}, optional
+            How the minimum is found (above); the same value.
+        ts : array_like, optional
+            The sample times (s) instead of ``samples`` equally spaced ones.
+
+        Returns
+        -------
+        callable
+            ``margin(gains) -> float``: the minimum eigenvalue margin (1/s) for ``SurfaceGains`` or a packed
+            21-vector.
+
+        Raises
+        ------
+        ParameterError
+            An unknown ``method``.
         """
         if method not in ("certified", "eig"):
             raise ParameterError(f"`method`={method!r} must be 'certified' or 'eig'")
@@ -388,6 +620,22 @@ class Stability:
                              scale=np.ones(n) if scale is None else np.asarray(scale, float))
 
     def along_reference(self, gains=None, samples: int = 200, ts=None) -> HurwitzResult:
+        """A(t), b, h and eigenvalues along the reference (x = 0).
+
+        Parameters
+        ----------
+        gains : SurfaceGains or array_like, optional
+            The gains (or their packed 21-vector); default the paper's.
+        samples : int, optional
+            Equally spaced times over the step (default 200).
+        ts : array_like, optional
+            The times (s) instead of ``samples`` equally spaced ones.
+
+        Returns
+        -------
+        HurwitzResult
+            With ``source="reference"``.
+        """
         ts = self.sample_times(samples) if ts is None else np.asarray(ts, dtype=float).ravel()
         gains = SurfaceGains.paper() if gains is None else gains
         data = self.data(ts)
@@ -396,6 +644,31 @@ class Stability:
         return self._result(A, ts, data[-1], gains, "reference", scale=scale)
 
     def along_walk(self, t, q, dq, step, gains=None, t_step=None) -> HurwitzResult:
+        """A, b, h and eigenvalues at the states of a simulated walk (the paper's Fig. 2).
+
+        Parameters
+        ----------
+        t : array_like
+            Walk time of each sample (N, s).
+        q, dq : array_like
+            The states (N, 5 each), each in its step's labelling.
+        step : array_like
+            The step of each sample (N, int).
+        gains : SurfaceGains or array_like, optional
+            The gains the walk used; default the paper's.
+        t_step : array_like, optional
+            Time in the step of each sample (N, s); default the time since the first sample of each step.
+
+        Returns
+        -------
+        HurwitzResult
+            With ``source="walk"``, ``step`` and ``t_step`` filled.
+
+        Raises
+        ------
+        ParameterError
+            Arrays of inconsistent shapes, or no sample.
+        """
         t = np.asarray(t, dtype=float).ravel()
         q = np.asarray(q, dtype=float)
         dq = np.asarray(dq, dtype=float)
@@ -457,12 +730,44 @@ def _gain_vector(gains) -> np.ndarray:
 
 @dataclass
 class HurwitzResult:
-    """A(t), b, h and eigenvalues at a sequence of samples (reference or walk).
+    """A(t), b, h and eigenvalues at a sequence of N samples (along the reference or a walk).
 
-    Arrays: ``t`` (s; time in the step for the reference, in the walk for a walk), ``q0`` (rad, torso angle),
-    ``A`` (N, 6, 6), ``b`` (N, 7: b6..b0, monic), ``h`` (N, 13: h1..h13 of the monic polynomial), ``eigenvalues``
-    (N, 6, complex, 1/s), ``sigma`` (N, 1/s: -max Re eig), ``scale`` (N: |D00 det M| > 0, multiply b or h by it for
-    the paper's denominator-cleared polynomial), ``step`` (N, walk only), ``t_step`` (walk only).
+    Attributes
+    ----------
+    t : numpy.ndarray
+        (N,) s: the time in the step for the reference, the walk's time for a walk.
+    q0 : numpy.ndarray
+        (N,) the torso angle (rad).
+    A : numpy.ndarray
+        (N, 6, 6) the frozen-time matrices.
+    b : numpy.ndarray
+        (N, 7) their characteristic polynomials b6..b0, monic.
+    h : numpy.ndarray
+        (N, 13) h1..h13 of the monic polynomials.
+    eigenvalues : numpy.ndarray
+        (N, 6) complex (1/s).
+    sigma : numpy.ndarray
+        (N,) -max Re eig (1/s): > 0 where A is Hurwitz.
+    gains : SurfaceGains
+        The gains analysed.
+    source : str
+        ``"reference"`` or ``"walk"``.
+    step : numpy.ndarray or None
+        (N,) the step of each sample (walk only).
+    scale : numpy.ndarray or None
+        (N,) |D00 det M| > 0; multiply b or h by it for the paper's denominator-cleared polynomial.
+    t_step : numpy.ndarray or None
+        (N,) time in the step (s), walk only.
+    units : dict
+        The units of ``t``, ``q0``, ``sigma`` and ``eigenvalues``.
+
+    Examples
+    --------
+    >>> res = hurwitz_along_reference(samples=50)
+    >>> res.A.shape, res.h.shape
+    ((50, 6, 6), (50, 13))
+    >>> res.agree           # the Routh-Hurwitz verdict and the eigenvalues agree at every sample
+    True
     """
 
     t: np.ndarray
@@ -486,6 +791,7 @@ class HurwitzResult:
 
     @property
     def argmin(self) -> int:
+        """Index of the sample with the smallest sigma (where the margin is)."""
         return int(np.argmin(self.sigma))
 
     @property
@@ -499,10 +805,23 @@ class HurwitzResult:
         return bool(np.all(self.hurwitz == (self.sigma > 0)))
 
     def h_scaled(self) -> np.ndarray:
-        """h1..h13 times the positive factor |D00 det M| (same signs; h1 then varies like the paper's b6)."""
+        """h1..h13 times the positive factor |D00 det M| (same signs; h1 then varies like the paper's b6).
+
+        Returns
+        -------
+        numpy.ndarray
+            (N, 13).
+        """
         return self.h * self.scale[:, None]
 
     def summary(self) -> str:
+        """A few lines for a person: the margin and where, the eigenvalues there, the Routh-Hurwitz verdicts.
+
+        Returns
+        -------
+        str
+            The text, lines separated by newlines.
+        """
         k = self.argmin
         where = f"t = {self.t[k]:.4g} s" + (f" (step {self.step[k]})" if self.step is not None else "")
         frac = float(np.mean(self.hurwitz))
@@ -520,6 +839,13 @@ class HurwitzResult:
         return "\n".join(lines)
 
     def save(self, path) -> None:
+        """Write the arrays, the source and the gains to one ``.npz`` file (read back by :meth:`load`).
+
+        Parameters
+        ----------
+        path : str or os.PathLike
+            The file; numpy appends ``.npz`` when the name lacks it.
+        """
         arrays = {k: getattr(self, k) for k in ("t", "q0", "A", "b", "h", "eigenvalues", "sigma", "scale")}
         if self.step is not None:
             arrays["step"] = self.step
@@ -529,6 +855,18 @@ class HurwitzResult:
 
     @classmethod
     def load(cls, path) -> HurwitzResult:
+        """Read a result written by :meth:`save`.
+
+        Parameters
+        ----------
+        path : str or os.PathLike
+            The ``.npz`` file.
+
+        Returns
+        -------
+        HurwitzResult
+            The result as saved.
+        """
         with np.load(path, allow_pickle=False) as z:
             kw = {k: z[k] for k in z.files if k not in ("source", "gains")}
             return cls(source=str(z["source"]), gains=SurfaceGains.from_dict(json.loads(str(z["gains"]))), **kw)
@@ -545,28 +883,119 @@ def _cached(gait_params, biped_params, model_params) -> Stability:
 
 
 def stability_analysis(gait: Gait | None = None, model: Biped | None = None) -> Stability:
-    """The ``Stability`` Functions for a gait and controller model (built once per parameter set, then reused)."""
+    """The ``Stability`` Functions for a gait and controller model, built once per parameter set, then reused.
+
+    Parameters
+    ----------
+    gait : Gait, optional
+        The reference; default ``Gait()``.
+    model : Biped, optional
+        The controller's model; default one with the gait's ``BipedParams``.
+
+    Returns
+    -------
+    Stability
+        Shared between calls with equal parameters (the last 4 sets are kept).
+    """
     gait = gait or Gait()
     model_params = model.params if model is not None else gait.biped
     return _cached(gait.params, gait.biped, model_params)
 
 
 def hurwitz_along_reference(gains=None, samples: int = 200, gait=None, model=None) -> HurwitzResult:
-    """A(t), b, h and eigenvalues at ``samples`` times of one step along the reference (x = 0)."""
+    """A(t), b, h and eigenvalues at ``samples`` times of one step along the reference (x = 0).
+
+    Parameters
+    ----------
+    gains : SurfaceGains or array_like, optional
+        The gains (or their packed 21-vector); default the paper's.
+    samples : int, optional
+        Equally spaced times over the step (default 200).
+    gait : Gait, optional
+        The reference; default ``Gait()``.
+    model : Biped, optional
+        The controller's model; default the gait's robot.
+
+    Returns
+    -------
+    HurwitzResult
+        With ``source="reference"``.
+    """
     return stability_analysis(gait, model).along_reference(gains, samples)
 
 
 def hurwitz_margin(gains=None, samples: int = 200, gait=None, model=None) -> float:
-    """min over the step of sigma(t) = -max Re eig A(t) along the reference (1/s); gains default: the paper's."""
+    """The frozen-time margin: the minimum over the step of sigma(t) = -max Re eig A(t) along the reference.
+
+    Parameters
+    ----------
+    gains : SurfaceGains or array_like, optional
+        The gains (or their packed 21-vector); default the paper's.
+    samples : int, optional
+        Equally spaced times over the step (default 200).
+    gait : Gait, optional
+        The reference; default ``Gait()``.
+    model : Biped, optional
+        The controller's model; default the gait's robot.
+
+    Returns
+    -------
+    float
+        The margin (1/s); > 0 means every frozen A(t) is Hurwitz.
+
+    Examples
+    --------
+    >>> round(hurwitz_margin(), 2)     # the paper's gains: some frozen A(t) has an eigenvalue with Re > 0
+    -3.45
+    """
     return stability_analysis(gait, model).along_reference(gains, samples).margin
 
 
 def hurwitz_along_walk(t, q, dq, step, gains=None, t_step=None, gait=None, model=None) -> HurwitzResult:
-    """A, b, h and eigenvalues at the states of a simulated walk (arrays of a WalkResult: t, q (N,5), dq (N,5),
-    step (N,)); ``t_step`` (time in the step) defaults to the time since the first sample of each step."""
+    """A, b, h and eigenvalues at the states of a simulated walk (the arrays of a ``WalkResult``).
+
+    Parameters
+    ----------
+    t : array_like
+        Walk time of each sample (N, s).
+    q, dq : array_like
+        The states (N, 5 each).
+    step : array_like
+        The step of each sample (N, int).
+    gains : SurfaceGains or array_like, optional
+        The gains the walk used; default the paper's.
+    t_step : array_like, optional
+        Time in the step (N, s); default the time since the first sample of each step.
+    gait : Gait, optional
+        The reference; default ``Gait()``.
+    model : Biped, optional
+        The controller's model; default the gait's robot.
+
+    Returns
+    -------
+    HurwitzResult
+        With ``source="walk"``.
+    """
     return stability_analysis(gait, model).along_walk(t, q, dq, step, gains, t_step)
 
 
 def hurwitz_of_walk(walk, gains=None, gait=None, model=None) -> HurwitzResult:
-    """``hurwitz_along_walk`` on a WalkResult (uses its ``t_step`` when it has one)."""
+    """:func:`hurwitz_along_walk` on a ``WalkResult`` (its ``t_step`` is used when it has one).
+
+    Parameters
+    ----------
+    walk : WalkResult
+        The walk.
+    gains : SurfaceGains or array_like, optional
+        The gains the walk used; default the paper's.
+    gait : Gait, optional
+        The reference; default ``Gait()``.
+    model : Biped, optional
+        The controller's model; default the gait's robot.
+
+    Returns
+    -------
+    HurwitzResult
+        With ``source="walk"``.
+    """
     return hurwitz_along_walk(walk.t, walk.q, walk.dq, walk.step, gains, getattr(walk, "t_step", None), gait, model)

@@ -43,10 +43,12 @@ MAX_STEP_TIME_FACTOR = 20.0
 #: ``samples_per_chunk`` bounds: two points make a chunk's grid; each chunk is one integrator call with that many
 #: output times (and a map of that size in the CVODES path), so 1000 (1 us at the finest chunk) is the ceiling.
 SAMPLES_PER_CHUNK_MIN = 2
+#: Most output samples per chunk (see ``SAMPLES_PER_CHUNK_MIN``).
 SAMPLES_PER_CHUNK_MAX = 1000
 #: ``chunk`` bounds (s): below 0.1 ms the walk is per-call overhead (t_max / chunk calls a step); above 1 s a step
 #: (0.45 s in the paper) would be a single chunk whose samples are the only checks of a fall.
 CHUNK_MIN = 1e-4
+#: Longest ``chunk`` (s), see ``CHUNK_MIN``.
 CHUNK_MAX = 1.0
 #: Shortest ``impact_window`` (s): its grid impact_window / samples_per_chunk must stay well above the integrators'
 #: smallest steps; the window must also not exceed ``chunk`` (it is meant to be sampled finer than a chunk).
@@ -54,6 +56,7 @@ IMPACT_WINDOW_MIN = 1e-6
 #: Integration tolerance bounds (``rtol``, ``atol``): below 1e-14 (about 50 eps) double precision cannot meet the
 #: error test and the integrators give up; 0.1 (10 %) is already too coarse to place a touchdown.
 TOL_MIN = 1e-14
+#: Loosest integration tolerance, see ``TOL_MIN``.
 TOL_MAX = 0.1
 #: Smallest boundary layer ``phi`` (1/s). The layer's rate k/phi (k of eq 34) must stay representable and the
 #: integrator's step bounded: a subnormal phi makes k/phi overflow to inf and sat(s/phi) NaN-prone, and any phi
@@ -68,7 +71,23 @@ TORQUE_MAX = 1e7
 
 
 def is_real(value: Any) -> bool:
-    """A real number: int, float, numpy integer or floating scalar (or a 0-d array of them); not a bool."""
+    """Whether ``value`` is a real number: int, float, a numpy integer or floating scalar (or a 0-d array of them).
+
+    Parameters
+    ----------
+    value : object
+        Anything.
+
+    Returns
+    -------
+    bool
+        False for a bool, a complex number, a string, None and arrays with more than one element.
+
+    Examples
+    --------
+    >>> is_real(np.float32(3)), is_real(True), is_real("1")
+    (True, False, False)
+    """
     if isinstance(value, (bool, np.bool_)):
         return False
     if isinstance(value, np.ndarray):
@@ -77,7 +96,18 @@ def is_real(value: Any) -> bool:
 
 
 def is_integer(value: Any) -> bool:
-    """An integer: int or numpy integer; not a bool, not a float (not even 2.0)."""
+    """Whether ``value`` is an integer: an int or a numpy integer; not a bool, not a float (not even 2.0).
+
+    Parameters
+    ----------
+    value : object
+        Anything.
+
+    Returns
+    -------
+    bool
+        The verdict.
+    """
     return isinstance(value, numbers.Integral) and not isinstance(value, (bool, np.bool_))
 
 
@@ -116,8 +146,43 @@ def check_real(name: str, value: Any, lo: float | None = None, hi: float | None 
                limit: str = "") -> float | None:
     """``value`` as a float after checking it is a real number (finite unless ``finite=False``) within the bounds.
 
-    ``optional``: None is accepted (and returned). ``unit`` follows the value in the message; ``limit`` names the
-    constant that sets a bound (e.g. "PHI_MIN").
+    Parameters
+    ----------
+    name : str
+        The parameter's name, as the messages show it.
+    value : object
+        The value received.
+    lo, hi : float, optional
+        The bounds; None: unbounded on that side.
+    lo_open, hi_open : bool, optional
+        Whether a bound itself is excluded (default: included).
+    finite : bool, optional
+        Whether infinities are refused (default True; NaN always is).
+    optional : bool, optional
+        Whether None is accepted (and returned).
+    unit : str, optional
+        Follows the value in the message (``"N m"``).
+    limit : str, optional
+        Names the constant(s) that set a bound, in the message (``"PHI_MIN"``).
+
+    Returns
+    -------
+    float or None
+        ``float(value)``, or None when ``optional`` and ``value`` is None.
+
+    Raises
+    ------
+    ParameterError
+        Naming the parameter, the value and the limit.
+
+    Examples
+    --------
+    >>> check_real("phi", 0.01, PHI_MIN, GAIN_MAX)
+    0.01
+    >>> check_real("phi", True)
+    Traceback (most recent call last):
+    ...
+    workbench.errors.ParameterError: `phi`=True must be a real number (got bool)
     """
     if value is None and optional:
         return None
@@ -134,7 +199,36 @@ def check_real(name: str, value: Any, lo: float | None = None, hi: float | None 
 
 
 def check_int(name: str, value: Any, lo: int | None = None, hi: int | None = None, *, limit: str = "") -> int:
-    """``value`` as an int after checking it is an integer (not a bool, not a float) within [lo, hi]."""
+    """``value`` as an int after checking it is an integer (not a bool, not a float) within [lo, hi].
+
+    Parameters
+    ----------
+    name : str
+        The parameter's name, as the messages show it.
+    value : object
+        The value received.
+    lo, hi : int, optional
+        The inclusive bounds; None: unbounded on that side.
+    limit : str, optional
+        Names the constant(s) that set a bound, in the message.
+
+    Returns
+    -------
+    int
+        ``int(value)``.
+
+    Raises
+    ------
+    ParameterError
+        Not an integer (``2.0`` neither), or out of range.
+
+    Examples
+    --------
+    >>> check_int("steps", 2.0)
+    Traceback (most recent call last):
+    ...
+    workbench.errors.ParameterError: `steps`=2.0 must be an integer (got float)
+    """
     _, lim = _suffix("", limit)
     rng = _range_text(lo, hi, False, False)
     what = "an integer" + (f" {rng}" if rng else "")
@@ -147,14 +241,59 @@ def check_int(name: str, value: Any, lo: int | None = None, hi: int | None = Non
 
 
 def check_bool(name: str, value: Any) -> bool:
-    """``value`` as a bool after checking it is one (bool or numpy bool; not "false", not 0 or 1)."""
+    """``value`` as a bool after checking it is one (bool or numpy bool; not "false", not 0 or 1).
+
+    Parameters
+    ----------
+    name : str
+        The parameter's name, as the messages show it.
+    value : object
+        The value received.
+
+    Returns
+    -------
+    bool
+        ``bool(value)``.
+
+    Raises
+    ------
+    ParameterError
+        Anything but a bool.
+    """
     if not isinstance(value, (bool, np.bool_)):
         raise ParameterError(f"`{name}`={value!r} must be true or false (got {_kind(value)})")
     return bool(value)
 
 
 def check_choice(name: str, value: Any, choices: Iterable[str]) -> str:
-    """``value`` after checking it is a string among ``choices``."""
+    """``value`` after checking it is a string among ``choices``.
+
+    Parameters
+    ----------
+    name : str
+        The parameter's name, as the messages show it.
+    value : object
+        The value received.
+    choices : iterable of str
+        The allowed strings.
+
+    Returns
+    -------
+    str
+        ``value``.
+
+    Raises
+    ------
+    ParameterError
+        Listing the choices.
+
+    Examples
+    --------
+    >>> check_choice("method", "lsoda", ("compiled", "cvodes"))
+    Traceback (most recent call last):
+    ...
+    workbench.errors.ParameterError: `method`='lsoda' must be one of ['compiled', 'cvodes']
+    """
     choices = list(choices)
     if not (isinstance(value, str) and value in choices):
         got = "" if isinstance(value, str) else f" (got {_kind(value)})"
@@ -167,6 +306,42 @@ def check_vector(name: str, value: Any, n: int, lo: float | None = None, hi: flo
     """``value`` as a tuple of ``n`` finite floats within the bounds; a real scalar is broadcast to all ``n``.
 
     A scalar's errors name ``name``; a sequence's name the entry (``name[i]``) and show the whole value.
+
+    Parameters
+    ----------
+    name : str
+        The parameter's name, as the messages show it.
+    value : object
+        A real number or a sequence of ``n`` of them.
+    n : int
+        The length wanted.
+    lo, hi : float, optional
+        The bounds of every entry; None: unbounded on that side.
+    lo_open, hi_open : bool, optional
+        Whether a bound itself is excluded (default: included).
+    unit : str, optional
+        Follows the value in the message.
+    limit : str, optional
+        Names the constant(s) that set a bound, in the message.
+
+    Returns
+    -------
+    tuple of float
+        ``n`` floats.
+
+    Raises
+    ------
+    ParameterError
+        Not a number nor a sequence of numbers, the wrong length, or an entry out of range.
+
+    Examples
+    --------
+    >>> check_vector("eta", 40, 4)
+    (40.0, 40.0, 40.0, 40.0)
+    >>> check_vector("eta", (1, 2, -3, 4), 4, 0.0, lo_open=True)
+    Traceback (most recent call last):
+    ...
+    workbench.errors.ParameterError: `eta[2]`=-3 must be a finite number > 0; eta=(1, 2, -3, 4)
     """
     if is_real(value):
         return (check_real(name, value, lo, hi, lo_open=lo_open, hi_open=hi_open, unit=unit, limit=limit),) * n
@@ -195,6 +370,22 @@ def check_type(name: str, value: Any, hint: Any) -> None:
     """Check the TYPE of ``value`` against a dataclass field's type hint (ranges are the dataclass's business).
 
     Handles float, int, bool, str, tuple (a number or a sequence of numbers), ``Literal[...]`` and ``X | None``.
+
+    Parameters
+    ----------
+    name : str
+        The field's name, as the messages show it.
+    value : object
+        The value received (from a config file, a JSON object).
+    hint : type or typing construct
+        The field's resolved type hint (``typing.get_type_hints``).
+
+    Raises
+    ------
+    ParameterError
+        ``value`` is not of that type (a bool for a float, a float for an int, a string for a bool, ...).
+    TypeError
+        A type hint this function does not handle (a programming error, not a user's).
     """
     origin = typing.get_origin(hint)
     if origin in (typing.Union, types.UnionType):
@@ -229,8 +420,25 @@ def check_type(name: str, value: Any, hint: Any) -> None:
 
 
 def validate_steps(steps: Any) -> int:
-    """The number of steps of a walk as an int in [1, MAX_STEPS]; called by ``Walker.walk``, ``FastWalk.walk`` and
-    ``load_config`` before any allocation."""
+    """The number of steps of a walk as an int in [1, MAX_STEPS], checked before anything is allocated.
+
+    Called by ``Walker.walk``, ``FastWalk.walk`` and ``load_config``.
+
+    Parameters
+    ----------
+    steps : object
+        The value received.
+
+    Returns
+    -------
+    int
+        ``steps``.
+
+    Raises
+    ------
+    ParameterError
+        Not an integer, or outside [1, MAX_STEPS].
+    """
     return check_int("steps", steps, 1, MAX_STEPS, limit="MAX_STEPS")
 
 
@@ -239,6 +447,29 @@ def validate_allocation(what: str, count: int, item_bytes: int, hint: str = "") 
 
     For the walk engines' buffers sized from user input (the compiled walk's samples: steps x samples per step x
     24 doubles), so the user gets a message naming the sizes and the limit instead of numpy's MemoryError.
+
+    Parameters
+    ----------
+    what : str
+        The buffer, as the message names it (``"the sample buffer"``).
+    count : int
+        How many items.
+    item_bytes : int
+        Bytes per item.
+    hint : str, optional
+        What to do instead, appended to the message.
+
+    Raises
+    ------
+    ParameterError
+        ``count * item_bytes`` exceeds MAX_ALLOCATION_BYTES.
+
+    Examples
+    --------
+    >>> validate_allocation("the sample buffer", 10**9, 192, hint="walk fewer steps")
+    Traceback (most recent call last):
+    ...
+    workbench.errors.ParameterError: the sample buffer of 1000000000 x 192 bytes (179 GiB) exceeds ...
     """
     total = int(count) * int(item_bytes)
     if total > MAX_ALLOCATION_BYTES:

@@ -55,9 +55,42 @@ DETAILS = {
 
 def walk_message(status: str, detail: str, *, t: float, step: int, t_step: float, steps_done: int,
                  value: float = float("nan"), options: dict | None = None, extra: str = "") -> str:
-    """The message of a walk that ended with ``status`` (``detail`` its cause) at walk time ``t``, in ``step``
-    (1-based) at ``t_step`` into it. ``options`` holds the limits by their ``SimOptions`` names
-    (``min_hip_height``, ``max_torso_angle``, ``min_step_time``, ``max_step_time`` in s)."""
+    """The one-line message of a walk that ended with ``status``; both walk engines call it.
+
+    Parameters
+    ----------
+    status : str
+        A key of ``STATUSES``.
+    detail : str
+        Its cause, a key of ``DETAILS`` ('' for ``completed``).
+    t : float
+        Walk time of the end (s), the located crossing.
+    step : int
+        The step it happened in (1-based).
+    t_step : float
+        Time into that step (s).
+    steps_done : int
+        Steps completed.
+    value : float, optional
+        The quantity that carries information, by status: the touchdown impulse's vertical component (N s) for
+        ``lift_off``/``impulse``, the step's duration (s) for ``early_touchdown``, the swing foot's height (m,
+        negative) for ``tripped``.
+    options : dict, optional
+        The limits by their ``SimOptions`` names: ``min_hip_height`` (m), ``max_torso_angle`` (rad),
+        ``min_step_time`` and ``max_step_time`` (s).
+    extra : str, optional
+        Appended after "; ".
+
+    Returns
+    -------
+    str
+        The message.
+
+    Examples
+    --------
+    >>> walk_message("fell", "hip", t=1.2, step=3, t_step=0.3, steps_done=2, options={"min_hip_height": 0.5})
+    'fell: the hip dropped below min_hip_height = 0.5 m at t = 1.2000 s, step 3 (t_step = 0.3000 s)'
+    """
     o = options or {}
     at = f"at t = {t:.4f} s, step {step} (t_step = {t_step:.4f} s)"
     if status == "completed":
