@@ -11,9 +11,11 @@
 # %% [markdown]
 # # A walk under the sliding-mode law
 # Walk the paper's biped, look at the summary, then see what a 10 % mass error in the controller's model does.
-# Set `WORKBENCH_SHORT=1` for a quick run (the test suite does).
+# Set `WORKBENCH_SHORT=1` for a quick run (the test suite does). The workbench's plots return figures (made outside
+# pyplot, so they work under any backend): a cell shows one when it is the cell's value.
 
 # %%
+# %matplotlib inline
 import os
 
 import numpy as np
@@ -32,10 +34,10 @@ print(walk.status, walk.message)
 walk.summary()
 
 # %%
-fig = plots.torso_plots(walk, walk.summary()["mean_torso_angle_deg"])
+plots.torso_plots(walk, walk.summary()["mean_torso_angle_deg"])
 
 # %%
-fig = plots.stick_figure(walk, walker.plant, range(1, min(STEPS, 4) + 1))
+plots.stick_figure(walk, walker.plant, range(1, min(STEPS, 4) + 1))
 
 # %% [markdown]
 # ## A model error: the controller believes the torso is 10 % lighter than it is

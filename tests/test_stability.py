@@ -153,7 +153,7 @@ def test_bad_inputs_name_the_parameter(S):
 
 
 def test_fig2_png(S, tmp_path):
-    from workbench.stability_plots import plot_hurwitz_fig2
+    from workbench.plots import plot_hurwitz_fig2
 
     ts = np.linspace(0, S.gait.step_time, 20)
     ref = S.gait.reference.map(20)(ts)

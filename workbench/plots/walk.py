@@ -1,23 +1,23 @@
-"""The paper's figures (Figs 3-10) from walk results. Plots take results, not models (plus a ``Biped`` for the
-stick figures' kinematics). Each function returns a matplotlib Figure; ``save_figure`` writes it as PNG.
+"""The paper's figures of walks (Figs 3-10) from walk results. Plots take results, not models (plus a ``Biped`` for
+the stick figures' kinematics). Each function returns a matplotlib ``Figure`` made outside pyplot (``new_figure``).
 """
 
 from __future__ import annotations
 
-from pathlib import Path
+from typing import TYPE_CHECKING
 
-import matplotlib
+import numpy as np
+from matplotlib import colormaps
 
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
+from ..errors import ParameterError
+from .figure import new_figure
 
-from .errors import ParameterError  # noqa: E402
-from .model import Biped  # noqa: E402
-from .simulate import WalkResult  # noqa: E402
+if TYPE_CHECKING:
+    from ..model import Biped
+    from ..results import WalkResult
 
 __all__ = ["stick_figure", "phase_plots", "torso_plots", "torque_plots", "grf_plots", "reaching_plots",
-           "push_torso_plot", "save_figure"]
+           "push_torso_plot"]
 
 _JOINTS = ("q1 stance knee", "q2 stance hip", "q3 swing hip", "q4 swing knee")
 
@@ -26,20 +26,6 @@ def _broken(step: np.ndarray, *arrays):
     """Copies of ``arrays`` with a NaN row between steps, so lines are not drawn across the impacts."""
     cut = np.flatnonzero(np.diff(step) != 0) + 1
     return [np.insert(np.asarray(a, dtype=float), cut, np.nan, axis=0) for a in arrays]
-
-
-def save_figure(fig, path: str | Path) -> Path:
-    """Write ``fig`` to ``path`` (format from the suffix, PNG by default) atomically, so a kill mid-write never
-    leaves a truncated image; the figure is closed either way."""
-    from .fileio import atomic_path
-
-    path = Path(path)
-    try:
-        with atomic_path(path) as tmp:
-            fig.savefig(tmp, dpi=120, bbox_inches="tight", format=path.suffix.lstrip(".").lower() or "png")
-    finally:
-        plt.close(fig)
-    return path
 
 
 def _pose_points(biped: Biped, q: np.ndarray, stance_x: np.ndarray):
@@ -52,7 +38,33 @@ def _pose_points(biped: Biped, q: np.ndarray, stance_x: np.ndarray):
 
 
 def stick_figure(result: WalkResult, biped: Biped, steps, every: float = 0.05, title: str = "", mark_push=True):
-    """Fig 3 / Fig 10: the biped every ``every`` seconds over the given steps; the stance leg dotted."""
+    """Fig 3 / Fig 10: the biped every ``every`` seconds over the given steps; the stance leg dotted.
+
+    Parameters
+    ----------
+    result : WalkResult
+        The walk.
+    biped : Biped
+        The plant, for the kinematics of the poses.
+    steps : iterable of int
+        The steps (1-based) drawn.
+    every : float
+        Seconds between two poses.
+    title : str
+        The axes' title (default: the steps and ``every``).
+    mark_push : bool
+        Draw the poses during a push thicker, the torso red.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+        One axes, x and y in m, equal aspect.
+
+    Raises
+    ------
+    ParameterError
+        If none of ``steps`` is in the walk.
+    """
     steps = list(steps)
     sel = np.isin(result.step, steps)
     idx = np.flatnonzero(sel)
@@ -65,8 +77,8 @@ def stick_figure(result: WalkResult, biped: Biped, steps, every: float = 0.05, t
             picks.append(i)
     picks = np.array(picks)
     pts = _pose_points(biped, result.q[picks], result.stance_x[picks])
-    fig, ax = plt.subplots(figsize=(14, 4.2))
-    cmap = plt.get_cmap("viridis")
+    fig, ax = new_figure(figsize=(14, 4.2))
+    cmap = colormaps["viridis"]
     for j, (i, p) in enumerate(zip(picks, pts)):
         c = cmap(j / max(len(picks) - 1, 1))
         pushed = mark_push and result.couple[i] != 0
@@ -84,8 +96,19 @@ def stick_figure(result: WalkResult, biped: Biped, steps, every: float = 0.05, t
 
 
 def phase_plots(result: WalkResult):
-    """Fig 4: phase plots of q1..q4 over the whole walk (omega_i = dq_i); the last step highlighted."""
-    fig, axes = plt.subplots(2, 2, figsize=(9, 7))
+    """Fig 4: phase plots of q1..q4 over the whole walk (omega_i = dq_i); the last step highlighted.
+
+    Parameters
+    ----------
+    result : WalkResult
+        The walk.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+        Four axes (q1..q4), each with the whole walk (broken at the impacts) and the last step.
+    """
+    fig, axes = new_figure(2, 2, figsize=(9, 7))
     last = result.step == result.step.max()
     q, dq = _broken(result.step, result.q, result.dq)
     for i, ax in enumerate(axes.flat):
@@ -102,8 +125,21 @@ def phase_plots(result: WalkResult):
 
 
 def torso_plots(result: WalkResult, mean_deg: float | None = None):
-    """Fig 5: torso angle history (a) and its phase plot (b)."""
-    fig, (a, b) = plt.subplots(1, 2, figsize=(12, 4))
+    """Fig 5: torso angle history (a) and its phase plot (b).
+
+    Parameters
+    ----------
+    result : WalkResult
+        The walk.
+    mean_deg : float, optional
+        A mean torso angle (deg) drawn as a dashed line in (a), e.g. the summary's ``mean_torso_angle_deg``.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+        Two axes: q0 (deg) against t (s); omega0 (deg/s) against q0 (deg).
+    """
+    fig, (a, b) = new_figure(1, 2, figsize=(12, 4))
     a.plot(result.t, np.degrees(result.q[:, 4]), lw=0.6)
     if mean_deg is not None:
         a.axhline(mean_deg, color="tab:red", ls="--", lw=1, label=f"mean over the last 20 steps {mean_deg:.2f} deg")
@@ -123,9 +159,22 @@ def torso_plots(result: WalkResult, mean_deg: float | None = None):
 
 
 def torque_plots(result: WalkResult, steps: int = 10):
-    """Fig 6: the four actuator torques over the first ``steps`` steps."""
+    """Fig 6: the four actuator torques over the first ``steps`` steps.
+
+    Parameters
+    ----------
+    result : WalkResult
+        The walk.
+    steps : int
+        The number of steps shown, from the first.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+        Four axes, tau1..tau4 (N m) against t (s).
+    """
     sel = result.step <= steps
-    fig, axes = plt.subplots(4, 1, figsize=(10, 8), sharex=True)
+    fig, axes = new_figure(4, 1, figsize=(10, 8), sharex=True)
     names = ("tau1 stance knee", "tau2 stance hip", "tau3 swing hip", "tau4 swing knee")
     for i, ax in enumerate(axes):
         ax.plot(result.t[sel], result.tau[sel, i], lw=0.8)
@@ -138,9 +187,22 @@ def torque_plots(result: WalkResult, steps: int = 10):
 
 
 def grf_plots(result: WalkResult, steps: int = 10):
-    """Fig 7: horizontal (top) and vertical (bottom) ground reaction force, with the friction needed."""
+    """Fig 7: horizontal (top) and vertical (bottom) ground reaction force, with the friction needed.
+
+    Parameters
+    ----------
+    result : WalkResult
+        The walk.
+    steps : int
+        Steps 1..``steps`` are drawn; the title's peaks and friction are over them.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+        Two axes, F_x and F_y (N) against t (s); the title gives the peaks and max |F_x| / F_y.
+    """
     sel = result.step <= steps
-    fig, (a, b) = plt.subplots(2, 1, figsize=(10, 6), sharex=True)
+    fig, (a, b) = new_figure(2, 1, figsize=(10, 6), sharex=True)
     t, f = result.t[sel], result.grf[sel]
     a.plot(t, f[:, 0], lw=0.8)
     a.set_ylabel("F_x (N)")
@@ -160,12 +222,29 @@ def grf_plots(result: WalkResult, steps: int = 10):
 
 def reaching_plots(result: WalkResult, reference, steps=(2, 3), phi=None):
     """Fig 8: reaching and sliding phases in the given steps: phase plots against the reference (top) and the
-    sliding variables with the boundary layer (bottom). ``reference`` is ``Gait.reference``."""
+    sliding variables with the boundary layer (bottom).
+
+    Parameters
+    ----------
+    result : WalkResult
+        The walk.
+    reference : casadi.Function
+        ``Gait.reference``, ``reference(t) -> (q_d, dq_d, ddq_d)``, drawn over the first step's duration.
+    steps : tuple of int
+        The steps (1-based) drawn.
+    phi : sequence of float, optional
+        The boundary layers (1/s), shaded in the bottom row.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+        2 x 4 axes: omega_i against q_i (top), s_i against t on a symlog scale (bottom).
+    """
     sel = np.isin(result.step, steps)
     one = result.step == steps[0]
     ts = result.t_step[one]
     qd, dqd = (np.array(v).T for v in reference.map(int(one.sum()))(ts)[:2])
-    fig, axes = plt.subplots(2, 4, figsize=(15, 6.5))
+    fig, axes = new_figure(2, 4, figsize=(15, 6.5))
     for i in range(4):
         ax = axes[0, i]
         for k in steps:
@@ -193,8 +272,23 @@ def reaching_plots(result: WalkResult, reference, steps=(2, 3), phi=None):
 
 
 def push_torso_plot(result: WalkResult, push, nominal_mean_deg: float | None = None):
-    """Fig 9: torso angle over the push walk, the push interval shaded."""
-    fig, ax = plt.subplots(figsize=(11, 4))
+    """Fig 9: torso angle over the push walk, the push interval shaded.
+
+    Parameters
+    ----------
+    result : WalkResult
+        The walk with the push.
+    push : PushParams
+        The push (its torque, duration and step label the shaded interval).
+    nominal_mean_deg : float, optional
+        The undisturbed walk's mean torso angle (deg), drawn dashed.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+        One axes, q0 (deg) against t (s).
+    """
+    fig, ax = new_figure(figsize=(11, 4))
     ax.plot(result.t, np.degrees(result.q[:, 4]), lw=0.6)
     on = np.flatnonzero(result.couple != 0)
     if on.size:

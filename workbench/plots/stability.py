@@ -7,13 +7,10 @@ makes h1 vary with the configuration like the paper's b6 (a monic h1 would be th
 
 from __future__ import annotations
 
-from pathlib import Path
+import numpy as np
 
-import matplotlib
-
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
+from ..errors import ParameterError
+from .figure import new_figure, save_figure
 
 __all__ = ["plot_hurwitz_fig2"]
 
@@ -26,13 +23,34 @@ def _segments(res):
 
 
 def plot_hurwitz_fig2(reference=None, walk=None, path=None, which=(1, 11), scaled: bool = True):
-    """Fig. 2: h_i (i in ``which``, 1-based) against q0 (deg). ``reference``/``walk``: HurwitzResult (either may be
-    None). Each step of the walk is drawn as its own line, so the impacts show as jumps. Saves a PNG to ``path``."""
-    if reference is None and walk is None:
-        from .errors import ParameterError
+    """Fig. 2: h_i (i in ``which``, 1-based) against q0 (deg), along the reference and along a walk.
 
+    Each step of the walk is drawn as its own line, so the impacts show as jumps (dotted red).
+
+    Parameters
+    ----------
+    reference, walk : HurwitzResult, optional
+        ``stability.hurwitz_along_reference`` / ``hurwitz_of_walk``; either may be None, not both.
+    path : str or os.PathLike, optional
+        Also save the figure there (``save_figure``).
+    which : tuple of int
+        The Hurwitz quantities drawn (1-based), one axes each.
+    scaled : bool
+        Draw ``h_scaled()`` (times |D00 det M|) rather than the monic polynomial's h.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+        One axes per entry of ``which``.
+
+    Raises
+    ------
+    ParameterError
+        If ``reference`` and ``walk`` are both None.
+    """
+    if reference is None and walk is None:
         raise ParameterError("`reference` and `walk` are both None: give at least one HurwitzResult")
-    fig, axes = plt.subplots(len(which), 1, figsize=(7.0, 3.0 * len(which)), squeeze=False)
+    fig, axes = new_figure(len(which), 1, figsize=(7.0, 3.0 * len(which)), squeeze=False)
     for ax, i in zip(axes[:, 0], which):
         for res, style, label in ((walk, dict(color="tab:blue", lw=0.7), "walk"),
                                   (reference, dict(color="k", lw=2.0, ls="--"), "reference")):
@@ -55,7 +73,5 @@ def plot_hurwitz_fig2(reference=None, walk=None, path=None, which=(1, 11), scale
     fig.suptitle(f"Hurwitz quantities (Fig. 2); min margin {src.margin:+.3g} 1/s ({src.source})", fontsize=10)
     fig.tight_layout()
     if path is not None:
-        path = Path(path)
-        path.parent.mkdir(parents=True, exist_ok=True)
-        fig.savefig(path, dpi=120)
+        save_figure(fig, path)
     return fig
