@@ -146,12 +146,3 @@ def test_duplicate_names_and_bad_identifiers_are_rejected():
         codegen.generate_source([f, f], "dup")
     with pytest.raises(ValueError, match="`name`='a-b' must be a C identifier"):
         codegen.generate_source([f], "a-b")
-
-
-@needs_cc
-def test_bench_dynamics_returns_figures(tmp_path):
-    out = codegen.bench_dynamics(repeats=2, inner=200, python_inner=20, cache_dir=tmp_path)
-    assert not out["fallback"]
-    for key in ("c_loop_ns", "external_map_ns", "interpreter_map_ns", "external_python_ns", "interpreter_python_ns"):
-        assert out[key] > 0, key
-    assert out["c_loop_max_abs_difference"] == 0.0 or out["c_loop_max_abs_difference"] < 1e-9

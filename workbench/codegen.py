@@ -48,15 +48,12 @@ A C driver compiled into the same library calls the generated functions through 
 ``closed_loop(arg, res, iw, w, 0)`` with work arrays sized by ``closed_loop_work(&sz_arg, &sz_res, &sz_iw, &sz_w)``
 (or ``Function.sz_arg()``... from Python), and is itself reached from Python with ``ctypes.CDLL(lib.path)``.
 
-Benchmarks (plain dicts, no assertions): :func:`bench_dynamics` times one evaluation of ``forward_dynamics``
-compiled (a C timing loop built into the cache, and ``casadi.external`` from Python) against CasADi's SX
-interpreter; :func:`bench_compile` times cold builds.
+Benchmarks of the compiled code (``workbench bench``) live in ``workbench.bench.dynamics``.
 """
 
 from __future__ import annotations
 
 import contextlib
-import ctypes
 import hashlib
 import json
 import os
@@ -65,7 +62,6 @@ import re
 import shutil
 import signal
 import socket
-import statistics
 import subprocess
 import tempfile
 import time
@@ -75,7 +71,6 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import casadi as ca
-import numpy as np
 
 from .errors import WorkbenchError
 from .fileio import _exchange, atomic_write_json, sha256_file
@@ -83,7 +78,7 @@ from .fileio import _exchange, atomic_write_json, sha256_file
 __all__ = [
     "CompiledLibrary", "CodegenFallbackWarning", "CompileError", "DEFAULT_FLAGS", "CACHE_ENV", "COMPILER_ENV",
     "compile_library", "compile_functions", "generate_source", "find_compiler", "compiler_version",
-    "default_cache_dir", "bench_dynamics", "bench_compile",
+    "default_cache_dir",
 ]
 
 #: Flags of every cached build (recorded on the result and in ``build.json``).
@@ -509,135 +504,3 @@ def compile_functions(functions: Sequence[ca.Function], name: str, **kwargs) -> 
     lib = compile_library(functions, name, **kwargs)
     return [lib.functions[f.name()] for f in functions]
 
-
-# ---------------------------------------------------------------------------------------------------------------
-# Benchmarks: plain dicts, called by ``workbench bench``; nothing here asserts a timing.
-
-_HARNESS = r"""
-#define _POSIX_C_SOURCE 199309L
-#include <time.h>
-#include "{header}"
-
-/* Wall time in ns per call of {symbol} over n calls (inputs fixed, work arrays from the caller). The call crosses a
-   translation unit (no LTO), so the compiler cannot drop or hoist it. */
-double {name}_time_{fn}(long long n, const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w) {{
-  struct timespec t0, t1;
-  long long i;
-  clock_gettime(CLOCK_MONOTONIC, &t0);
-  for (i = 0; i < n; ++i) {symbol}(arg, res, iw, w, 0);
-  clock_gettime(CLOCK_MONOTONIC, &t1);
-  return ((double)(t1.tv_sec - t0.tv_sec) * 1e9 + (double)(t1.tv_nsec - t0.tv_nsec)) / (double)n;
-}}
-"""
-
-
-def _median_ns(call, n: int, repeats: int) -> list[float]:
-    out = []
-    for _ in range(repeats):
-        t0 = time.perf_counter_ns()
-        for _ in range(n):
-            call()
-        out.append((time.perf_counter_ns() - t0) / n)
-    return out
-
-
-def _random_inputs(fn: ca.Function, rng) -> list[np.ndarray]:
-    return [rng.uniform(-0.5, 0.5, fn.size_in(i)) for i in range(fn.n_in())]
-
-
-def bench_dynamics(repeats: int = 7, inner: int = 20000, python_inner: int = 2000, cache_dir=None,
-                   seed: int = 0, function: ca.Function | None = None) -> dict:
-    """One evaluation of ``forward_dynamics`` (or ``function``): compiled C vs CasADi's SX interpreter.
-
-    Figures (ns per evaluation, median over ``repeats``):
-
-    - ``c_loop_ns``: the compiled function called from a C loop (the cost of the code itself);
-    - ``external_map_ns`` / ``interpreter_map_ns``: ``Function.map(inner)`` of the compiled external / the original
-      SX Function, one call from Python evaluating ``inner`` times inside CasADi (no Python per evaluation);
-    - ``external_python_ns`` / ``interpreter_python_ns``: one Python call per evaluation (what a Python loop pays).
-    """
-    if function is None:
-        from .model import Biped
-
-        function = Biped().forward_dynamics
-    fn = function
-    rng = np.random.default_rng(seed)
-    header = "bench_dyn.h"
-    harness = _HARNESS.format(header=header, name="bench_dyn", fn=fn.name(), symbol=fn.name())
-    lib = compile_library([fn], "bench_dyn", extra_sources=[("harness.c", harness)], cache_dir=cache_dir)
-    ins = _random_inputs(fn, rng)
-    result = {
-        "function": fn.name(), "instructions": int(fn.n_instructions()), "repeats": repeats, "inner": inner,
-        "python_inner": python_inner, "compiler": lib.compiler, "compiler_version": lib.compiler_version.split("\n")[0],
-        "flags": list(lib.flags), "fallback": lib.fallback, "cached": lib.cached, "compile_time_s": lib.build_time,
-        "casadi": ca.__version__, "machine": platform.machine(), "processor": platform.processor(),
-    }
-    interp_map = fn.map(inner, "serial")
-    big = [np.tile(np.reshape(x, (-1, 1)), (1, inner)) for x in ins]
-    result["interpreter_map_ns"] = statistics.median(
-        _median_ns(lambda: interp_map(*big), 1, repeats)) / inner
-    result["interpreter_python_ns"] = statistics.median(_median_ns(lambda: fn(*ins), python_inner, repeats))
-    if lib.fallback:
-        result["message"] = lib.message
-        return result
-    ext = lib.functions[fn.name()]
-    err = max(float(np.max(np.abs(np.array(a) - np.array(b)))) for a, b in
-              zip(_as_list(ext(*ins)), _as_list(fn(*ins))))
-    result["max_abs_difference"] = err
-    ext_map = ext.map(inner, "serial")
-    result["external_map_ns"] = statistics.median(_median_ns(lambda: ext_map(*big), 1, repeats)) / inner
-    result["external_python_ns"] = statistics.median(_median_ns(lambda: ext(*ins), python_inner, repeats))
-
-    clib = ctypes.CDLL(str(lib.path))
-    timer = getattr(clib, f"bench_dyn_time_{fn.name()}")
-    timer.restype = ctypes.c_double
-    dbl_p = ctypes.POINTER(ctypes.c_double)
-    in_arrays = [np.ascontiguousarray(x, dtype=float) for x in ins]
-    out_arrays = [np.zeros(fn.nnz_out(i)) for i in range(fn.n_out())]
-    arg = (dbl_p * max(fn.sz_arg(), 1))(*[a.ctypes.data_as(dbl_p) for a in in_arrays])
-    res = (dbl_p * max(fn.sz_res(), 1))(*[a.ctypes.data_as(dbl_p) for a in out_arrays])
-    iw = (ctypes.c_longlong * max(fn.sz_iw(), 1))()
-    w = (ctypes.c_double * max(fn.sz_w(), 1))()
-    timer.argtypes = [ctypes.c_longlong, type(arg), type(res), type(iw), type(w)]
-    timer(1000, arg, res, iw, w)  # warm up
-    c_ns = [timer(inner, arg, res, iw, w) for _ in range(repeats)]
-    result["c_loop_ns"] = statistics.median(c_ns)
-    result["c_loop_ns_all"] = c_ns
-    expected = np.array(_as_list(fn(*ins))[0]).ravel(order="F")
-    result["c_loop_max_abs_difference"] = float(np.max(np.abs(out_arrays[0] - expected)))
-    result["speedup_c_vs_interpreter_map"] = result["interpreter_map_ns"] / result["c_loop_ns"]
-    result["speedup_external_vs_interpreter_python"] = result["interpreter_python_ns"] / result["external_python_ns"]
-    return result
-
-
-def _as_list(v):
-    return list(v) if isinstance(v, (list, tuple)) else [v]
-
-
-def bench_compile(cache_dir=None, sets: dict | None = None) -> dict:
-    """Cold code-generation and compile times (s) of the workbench's Function sets, in a fresh temporary cache.
-
-    ``sets`` maps a label to a list of Functions; by default the dynamics (mass_matrix, coriolis, gravity,
-    forward_dynamics), the controller (sliding_mode_law) and the closed loop (closed_loop, guard, impact).
-    """
-    if sets is None:
-        from .closed_loop import closed_loop_function, guard_function
-        from .control import Controller
-        from .model import Biped
-
-        biped = Biped()
-        ctrl = Controller(model=biped)
-        sets = {
-            "dynamics": [biped.mass_matrix, biped.coriolis, biped.gravity, biped.forward_dynamics],
-            "controller": [ctrl.law],
-            "closed_loop": [closed_loop_function(biped, ctrl), guard_function(biped), biped.impact],
-        }
-    out = {}
-    with tempfile.TemporaryDirectory() as tmp:
-        for label, fns in sets.items():
-            lib = compile_library(fns, f"bench_{label}", cache_dir=cache_dir or tmp, force=True)
-            out[label] = {"functions": [f.name() for f in fns],
-                          "instructions": int(sum(f.n_instructions() for f in fns)),
-                          "codegen_time_s": lib.codegen_time, "compile_time_s": lib.compile_time,
-                          "flags": list(lib.flags), "compiler": lib.compiler, "fallback": lib.fallback}
-    return out

@@ -1,6 +1,8 @@
 """``workbench export``: the model, the controller and the stability quantities as a self-contained C library.
 
-``export_c(out_dir, gains=None, ...)`` writes into ``out_dir`` (nothing else is touched)::
+``export_c(out_dir, gains=None, ...)`` writes into ``out_dir`` (nothing else is touched), as one set: the files are
+staged and published together with ``MANIFEST.json`` (``fileio.staged_folder``), so a run killed at any moment leaves
+the previous export complete; files of ``out_dir`` that are not the export's are kept::
 
     biped.h          one header: every function's signature, inputs/outputs (dense, column-major) and work sizes
     biped.c          CasADi-generated code (needs no CasADi to build; only <math.h>), symbols prefixed ``biped_``
@@ -41,16 +43,18 @@ from ._version import __version__
 from .closed_loop import closed_loop_function, guard_function
 from .codegen import CompileError, generate_source
 from .control import N_GAIN_PARAMS, Controller, SurfaceGains
+from .fileio import staged_folder
 from .gait import Gait
 from .layout import GAINS
 from .model import Biped
 from .params import BipedParams, GaitParams, to_dict
 
-__all__ = ["export_c", "export_functions", "build_export", "bench_export", "ExportResult", "add_cli", "GOLDEN_RTOL"]
+__all__ = ["export_c", "export_functions", "build_export", "ExportResult", "add_cli", "GOLDEN_RTOL"]
 
 #: Relative tolerance of the C golden test (scaled by each output's largest entry).
 GOLDEN_RTOL = 1e-12
 _LIB = "biped"
+_PREFIX = f"{_LIB}_"  # of every exported symbol; the templates, header and golden test are written for it
 
 _IO_DOC = {
     "q": "joint angles [q1 q2 q3 q4 q0] (rad): stance knee, stance hip, swing hip, swing knee, torso",
@@ -479,16 +483,14 @@ def _load_gains(gains) -> SurfaceGains:
 
 
 def export_c(out_dir, gains=None, *, biped: BipedParams | None = None, gait: GaitParams | None = None,
-             prefix: str = "biped_", golden_cases: int = 3, seed: int = 0, stability: bool = True,
-             overwrite: bool = True) -> ExportResult:
+             golden_cases: int = 3, seed: int = 0, stability: bool = True, overwrite: bool = True) -> ExportResult:
     """Write the self-contained C library into ``out_dir`` (see the module docstring).
 
     ``gains``: None (the paper's), a ``SurfaceGains``, its ``to_dict()`` dict, a path to that dict as JSON, or the
     21-vector; it sets ``BIPED_GAINS_DEFAULT`` and the golden vectors' gains, never the generated functions.
-    ``golden_cases`` random states per function (seeded by ``seed``) go into ``golden_data.h``.
+    ``golden_cases`` random states per function (seeded by ``seed``) go into ``golden_data.h``. The files are
+    published into ``out_dir`` as one set (``fileio.staged_folder``); ``overwrite=False`` refuses a non-empty folder.
     """
-    if prefix != "biped_":
-        raise ValueError(f"`prefix`={prefix!r}: only 'biped_' is supported (the templates and header use it)")
     if int(golden_cases) < 1:
         raise ValueError(f"`golden_cases`={golden_cases} must be >= 1")
     surface = _load_gains(gains)
@@ -500,11 +502,10 @@ def export_c(out_dir, gains=None, *, biped: BipedParams | None = None, gait: Gai
         raise FileExistsError(f"`out_dir`={str(out)!r} exists and is not a folder")
     if out.is_dir() and any(out.iterdir()) and not overwrite:
         raise FileExistsError(f"`out_dir`={str(out)!r} is not empty; pass overwrite=True to replace the export")
-    out.mkdir(parents=True, exist_ok=True)
 
     fns, notes = export_functions(biped, gait_params, stability=stability)
     originals = {f.name(): f for f in fns}
-    src, _casadi_header, symbols = generate_source(fns, _LIB, prefix)
+    src, _casadi_header, symbols = generate_source(fns, _LIB, _PREFIX)
     work = {f.name(): {"sz_arg": int(f.sz_arg()), "sz_res": int(f.sz_res()), "sz_iw": int(f.sz_iw()),
                        "sz_w": int(f.sz_w())} for f in fns}
     doc, guard = _header(fns, symbols, work, gains_vec, biped, gait_params, notes)
@@ -512,7 +513,7 @@ def export_c(out_dir, gains=None, *, biped: BipedParams | None = None, gait: Gai
     gait_obj = Gait(gait_params, biped)
     golden, n_cases = _golden(fns, originals, symbols, gait_obj, gains_vec, int(golden_cases), seed)
     manifest = {
-        "workbench": __version__, "casadi": ca.__version__, "prefix": prefix,
+        "workbench": __version__, "casadi": ca.__version__, "prefix": _PREFIX,
         "functions": {f.name(): {"symbol": symbols[f.name()], "doc": _FN_DOC.get(f.name(), ""),
                                  "inputs": {n: list(f.size_in(i)) for i, n in enumerate(f.name_in())},
                                  "outputs": {n: list(f.size_out(i)) for i, n in enumerate(f.name_out())},
@@ -531,8 +532,9 @@ def export_c(out_dir, gains=None, *, biped: BipedParams | None = None, gait: Gai
         "CMakeLists.txt": _CMAKE,
         "export.json": json.dumps(manifest, indent=1) + "\n",
     }
-    for fname, text in files.items():
-        (out / fname).write_text(text)
+    with staged_folder(out) as stage:
+        for fname, text in files.items():
+            (stage / fname).write_text(text)
     return ExportResult(out_dir=out, files=tuple(files), functions=symbols, work=work, golden_cases=n_cases,
                         stability=any(n.startswith("A_") for n in symbols), notes=notes)
 
@@ -541,7 +543,9 @@ def build_export(out_dir, targets=("test", "run-example"), make: str | None = No
                  timeout: float = 600) -> subprocess.CompletedProcess:
     """Run ``make`` in an export folder (default: build, run the golden test and the example).
 
-    Raises ``CompileError`` with make's output if make is missing or a target fails.
+    This function writes no file itself; make writes its targets in place (and removes a half-written one when it is
+    interrupted, though not after SIGKILL). Raises ``CompileError`` with make's output if make is missing or a target
+    fails.
     """
     make = make or shutil.which("make")
     if not make:
@@ -554,26 +558,6 @@ def build_export(out_dir, targets=("test", "run-example"), make: str | None = No
     return proc
 
 
-def bench_export(out_dir=None, cflags: str | None = None) -> dict:
-    """Seconds to generate the export and to build it with its Makefile (default flags unless ``cflags``), and
-    whether its golden test passed; a plain dict for ``workbench bench``. Uses a temporary folder by default."""
-    import tempfile
-    import time
-
-    with tempfile.TemporaryDirectory() as tmp:
-        out = Path(out_dir) if out_dir is not None else Path(tmp) / "export"
-        t0 = time.perf_counter()
-        result = export_c(out)
-        t1 = time.perf_counter()
-        targets = ((f"CFLAGS={cflags}",) if cflags else ()) + ("all",)
-        build_export(out, targets=targets)
-        t2 = time.perf_counter()
-        proc = build_export(out, targets=("test",))
-        return {"functions": len(result.functions), "source_bytes": (out / f"{_LIB}.c").stat().st_size,
-                "generate_time_s": t1 - t0, "make_time_s": t2 - t1, "cflags": cflags or "Makefile default",
-                "golden_passed": " 0 failures" in proc.stdout, "golden_cases": result.golden_cases}
-
-
 #: Upper bound of ``workbench export --golden-cases``: golden_data.h grows ~13 kB and ~5 ms per case (1000 cases:
 #: ~13 MB, ~5 s to write, slow to compile); beyond it the command refuses up front instead of running without bound.
 GOLDEN_CASES_MAX = 1000
@@ -582,20 +566,18 @@ GOLDEN_CASES_MAX = 1000
 def _run_cli(args: argparse.Namespace) -> int:
     """Inputs, destination and (with --check) make are checked before the work; the files are staged and published
     into --out as one set (fileio.staged_folder), so an interrupted export leaves the previous one complete."""
-    import dataclasses
     import sys
 
     from .cli import EXIT_FAILED, EXIT_OK
-    from .fileio import check_writable_dir, staged_folder
+    from .fileio import check_writable_dir
 
     gains = _load_gains(args.gains)
     if args.check and not shutil.which("make"):
         raise CompileError("--check: `make` was not found on PATH")
     out = check_writable_dir(args.out)
-    with staged_folder(out) as stage:
-        result = export_c(stage, gains=gains, golden_cases=args.golden_cases, seed=args.seed,
-                          stability=not args.no_stability)
-    print(dataclasses.replace(result, out_dir=out).summary())
+    result = export_c(out, gains=gains, golden_cases=args.golden_cases, seed=args.seed,
+                      stability=not args.no_stability)
+    print(result.summary())
     if args.check:
         try:
             proc = build_export(out)
