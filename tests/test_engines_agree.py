@@ -12,7 +12,7 @@ import pytest
 
 from workbench.control import SurfaceGains
 from workbench.errors import ParameterError
-from workbench.options import PushParams, SimOptions
+from workbench.options import DriverOptions, PushParams, SimOptions
 from workbench.simulate import Walker
 
 pytestmark = pytest.mark.codegen
@@ -59,7 +59,7 @@ def _masked(message: str) -> str:
 def assert_same_verdict(a, b, tol=TOUCHDOWN_TOL):
     where = f"compiled: {a.status} ({a.message}) | cvodes: {b.status} ({b.message})"
     assert a.status == b.status, where
-    assert a.meta["detail"] == b.meta["detail"], where
+    assert a.detail == b.detail == a.meta["detail"], where
     assert a.steps_completed == b.steps_completed, where
     assert _masked(a.message) == _masked(b.message), where
     dt = np.abs(a.steps.touchdown_time - b.steps.touchdown_time)
@@ -73,12 +73,12 @@ def assert_same_verdict(a, b, tol=TOUCHDOWN_TOL):
 def test_negative_touchdown_impulse_is_lift_off_on_both_engines(engines):
     a, b = (w.walk(3, IMPULSE_CASE) for w in engines)
     assert_same_verdict(a, b)
-    assert a.status == "lift_off" and a.meta["detail"] == "impulse", a.message
+    assert a.status == "lift_off" and a.detail == "impulse", a.message
     assert a.steps.impulse[-1, 1] <= 0 and np.all(a.steps.impulse[:-1, 1] > 0)
     assert "touchdown impulse" in a.message and f"{a.steps.impulse[-1, 1]:.3f} N s" in a.message
     # pinned, the stance foot is held: the same walk goes on
     pinned = Walker(options=SimOptions(pinned=True)).walk(3, IMPULSE_CASE)
-    assert pinned.meta["detail"] != "impulse", pinned.message
+    assert pinned.detail != "impulse", pinned.message
 
 
 def test_trip_is_seen_by_both_engines(engines):
@@ -122,7 +122,7 @@ def test_push_walk_verdicts_agree(engines):
     """A push that a point foot cannot hold: lift_off located at F_y = 0 on both engines, at the same time."""
     a, b = (w.walk(6, SurfaceGains.paper(F0=1500), PushParams()) for w in engines)
     assert_same_verdict(a, b)
-    assert a.status == "lift_off" and a.meta["detail"] == "grf", a.message
+    assert a.status == "lift_off" and a.detail == "grf", a.message
     assert abs(a.grf[-1, 1]) < 1e-3 and abs(b.grf[-1, 1]) < 1e-3
 
 
@@ -135,25 +135,33 @@ def fast(engines):
 
 
 def test_driver_inputs_are_range_checked_in_python(fast):
+    """Every input the driver turns into an integer or divides by is checked by the options objects first."""
+    nan, inf = float("nan"), float("inf")
+    for cls, kwargs, name in ((DriverOptions, {"velocity_tol": 0.0}, "velocity_tol"),
+                              (DriverOptions, {"max_steps": 10**30}, "max_steps"),
+                              (DriverOptions, {"samples": "false"}, "samples"),
+                              (SimOptions, {"max_torso_angle": -1.0}, "max_torso_angle"),
+                              (SimOptions, {"min_step_time": nan}, "min_step_time"),
+                              (SimOptions, {"min_hip_height": inf}, "min_hip_height"),
+                              (SimOptions, {"pinned": "false"}, "pinned"),
+                              (PushParams, {"step": 2**31}, "push.step")):
+        with pytest.raises(ParameterError, match=f"`{re.escape(name)}`"):
+            cls(**kwargs)
     g = SurfaceGains.paper()
-    for kwargs, name in (({"velocity_tol": 0.0}, "velocity_tol"), ({"max_steps": 10**30}, "max_steps"),
-                         ({"q0_max": -1.0}, "q0_max"), ({"min_step_time": float("nan")}, "min_step_time"),
-                         ({"hip_min": float("inf")}, "hip_min"), ({"pinned": "false"}, "pinned"),
-                         ({"steps": 10**9}, "steps"), ({"steps": True}, "steps")):
-        steps = kwargs.pop("steps", 2)
-        with pytest.raises(ParameterError, match=f"`{name}`"):
-            fast.walk(g, steps, **kwargs)
-    with pytest.raises(ParameterError, match=r"`push.step`"):
-        fast.walk(g, 2, push={"magnitude": 1.0, "step": 2**31})
-    with pytest.raises(ParameterError, match=r"`gains`"):
-        fast.walk(np.r_[g.as_vector()[:-1], np.nan], 2)
+    for steps in (10**9, True, 2.0):
+        with pytest.raises(ParameterError, match="`steps`"):
+            fast.walk(g, steps)
+    with pytest.raises(ParameterError, match="`gains`"):
+        fast.walk(g.as_vector(), 2)
+    with pytest.raises(ParameterError, match="`push`"):
+        fast.walk(g, 2, push=700.0)
 
 
 def test_driver_refuses_out_of_range_input_itself(fast):
     """The C entry point checks what it converts to integers or divides by, for any caller (no undefined
     behaviour): a bad option comes back as an error naming it, not as a walk."""
     g = SurfaceGains.paper().as_vector()
-    good = fast.walk(g, 1)["options"]
+    good = fast.walk(SurfaceGains.paper(), 1).engine["options"]
     good = {k: v for k, v in good.items() if k != "push"}
     for name, value in (("velocity_tol", 0.0), ("max_steps", 1e30), ("h_min", 0.0), ("rtol", np.nan)):
         with pytest.raises(ParameterError, match=f"refused `{name}`"):
@@ -167,6 +175,6 @@ def test_nan_ground_force_is_divergence_not_lift_off(fast):
     that is `diverged`, never a `lift_off` verdict."""
     g = SurfaceGains.paper().as_vector()
     g[20] = np.nan
-    opts = {k: v for k, v in fast.walk(SurfaceGains.paper(), 1)["options"].items() if k != "push"}
+    opts = {k: v for k, v in fast.walk(SurfaceGains.paper(), 1).engine["options"].items() if k != "push"}
     r = fast._execute(fast.x_reference.copy(), g, np.zeros(4), opts, 2)
     assert r["status"] == "diverged" and r["detail"] == "nan", r["message"]

@@ -10,9 +10,11 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
-from workbench.closed_loop import closed_loop_function, guard_function
+from workbench.closed_loop import closed_loop_expressions, closed_loop_function, guard_function
 from workbench.control import SurfaceGains
-from workbench.fastwalk import STATUS, FastWalk, FastWalkUnavailable, fast_walk
+from workbench.errors import ParameterError
+from workbench.fastwalk import STATUS, FastWalk, FastWalkUnavailable
+from workbench.options import DriverOptions, PushParams, SimOptions
 
 pytestmark = [pytest.mark.codegen,
               pytest.mark.skipif(shutil.which("gcc") is None and shutil.which("cc") is None,
@@ -20,6 +22,25 @@ pytestmark = [pytest.mark.codegen,
 
 NOMINAL = SurfaceGains.paper()
 ROBUST = SurfaceGains.paper(F0=1500.0)
+NO_SAMPLES = DriverOptions(samples=False)
+PINNED = SimOptions(pinned=True)
+
+
+def x_of(r):
+    """The sampled states [q, dq] of a walk."""
+    return np.hstack([r.q, r.dq])
+
+
+def pre(r):
+    return np.hstack([r.steps.q_minus, r.steps.dq_minus])
+
+
+def post(r):
+    return np.hstack([r.steps.q_plus, r.steps.dq_plus])
+
+
+def step_start(r):
+    return r.steps.touchdown_time - r.steps.step_time
 
 
 @pytest.fixture(scope="module")
@@ -45,7 +66,7 @@ def reference_walk(plant, controller, gains, steps, push=None, rtol=1e-10, atol=
     T = controller.gait.step_time
     q, dq, _ = controller.gait.reference(0.0)
     y = np.r_[np.ravel(np.array(q)), np.ravel(np.array(dq))].astype(float)
-    mag, dur, pstep, off = (push["magnitude"], push["duration"], push["step"], push["offset"]) if push else (0,) * 4
+    mag, dur, pstep, off = (push.torque, push.duration, push.step, push.start) if push else (0,) * 4
 
     def height(tt, yy):
         return float(guard(yy)[0])
@@ -119,7 +140,7 @@ def test_compiled_functions_match_casadi(fw, biped, controller, rng):
         xd, jab, ft, ev2, sigma, dsigma = (np.array(v) for v in jac(x, r, rdot, g, c))
         np.testing.assert_array_equal(xd.ravel(), np.ravel(np.array(rhs(x, r, g, c))))
         np.testing.assert_array_equal(ev2.ravel(), ev)
-        np.testing.assert_allclose(sigma.ravel(), np.abs(s) - g[16:20], rtol=1e-12, atol=1e-12)
+        np.testing.assert_allclose(sigma.ravel(), np.abs(s) - ROBUST.phi, rtol=1e-12, atol=1e-12)
         e = 1e-6
 
         def rhs_np(xx, rr, c=c):
@@ -140,10 +161,10 @@ def test_compiled_functions_match_casadi(fw, biped, controller, rng):
 def test_library_is_cached_and_reused(fw, biped, controller, cache):
     again = FastWalk(biped, controller, cache_dir=cache)
     assert again.path == fw.path and not again.built and again.compile_time == 0.0
-    a = again.walk(NOMINAL, 2, samples=False)
-    b = again.walk(SurfaceGains(eta=60.0), 2, samples=False)  # gains are runtime inputs: no rebuild
-    assert a["status"] == b["status"] == "completed"
-    assert abs(a["touchdown_time"][1] - b["touchdown_time"][1]) > 1e-6, "changing eta did not change the walk"
+    a = again.walk(NOMINAL, 2, driver=NO_SAMPLES)
+    b = again.walk(SurfaceGains(eta=60.0), 2, driver=NO_SAMPLES)  # gains are runtime inputs: no rebuild
+    assert a.status == b.status == "completed"
+    assert abs(a.steps.touchdown_time[1] - b.steps.touchdown_time[1]) > 1e-6, "changing eta did not change the walk"
 
 
 def test_missing_compiler_raises(biped, controller, tmp_path):
@@ -155,24 +176,24 @@ def test_missing_compiler_raises(biped, controller, tmp_path):
 
 def test_touchdown_times_match_reference_nominal(fw, biped, controller):
     ref = reference_walk(biped, controller, NOMINAL, 3)
-    r = fw.walk(NOMINAL, 3, samples=False)
-    assert r["status"] == "completed", r["message"]
-    _compare(r["touchdown_time"], ref, "nominal walk")
+    r = fw.walk(NOMINAL, 3, driver=NO_SAMPLES)
+    assert r.status == "completed", r.message
+    _compare(r.steps.touchdown_time, ref, "nominal walk")
 
 
 def test_touchdown_times_match_reference_push(fw, biped, controller):
-    push = {"magnitude": 300.0, "duration": 0.02, "step": 2, "offset": 0.10}
+    push = PushParams(torque=300.0, duration=0.02, step=2, start=0.10)
     ref = reference_walk(biped, controller, ROBUST, 3, push=push)
-    r = fw.walk(ROBUST, 3, push=push, pinned=True, samples=False)
-    assert r["status"] == "completed", r["message"]
-    _compare(r["touchdown_time"], ref, "push walk, F0 = 1500")
+    r = fw.walk(ROBUST, 3, push=push, options=PINNED, driver=NO_SAMPLES)
+    assert r.status == "completed", r.message
+    _compare(r.steps.touchdown_time, ref, "push walk, F0 = 1500")
 
 
 def test_impact_times_converge_under_tolerance_refinement(fw):
-    tight = fw.walk(ROBUST, 4, rtol=1e-11, atol=1e-11, samples=False)["touchdown_time"]
+    tight = fw.walk(ROBUST, 4, options=SimOptions(rtol=1e-11, atol=1e-11), driver=NO_SAMPLES).steps.touchdown_time
     errs = []
     for tol in (1e-5, 1e-6, 1e-7, 1e-8, 1e-9):
-        td = fw.walk(ROBUST, 4, rtol=tol, atol=tol, samples=False)["touchdown_time"]
+        td = fw.walk(ROBUST, 4, options=SimOptions(rtol=tol, atol=tol), driver=NO_SAMPLES).steps.touchdown_time
         errs.append(np.abs(td - tight).max())
     errs = np.array(errs)
     assert np.all(np.diff(np.log10(errs)) < -0.5), f"touchdown errors do not shrink with the tolerance: {errs}"
@@ -183,149 +204,138 @@ def test_impact_times_converge_under_tolerance_refinement(fw):
 
 def test_completed_walk_records(fw, biped):
     r = fw.walk(NOMINAL, 4)
-    assert r["status"] == "completed" and r["success"] and r["status_code"] == 0, r["message"]
-    assert list(r["step_index"]) == [1, 2, 3, 4]
-    np.testing.assert_allclose(r["step_start"][1:], r["touchdown_time"][:-1], atol=0)
-    np.testing.assert_allclose(r["touchdown_time"] - r["step_start"], r["step_duration"], atol=1e-15)
+    assert r.status == "completed" and r.success and r.engine["status_code"] == 0, r.message
+    assert r.steps_completed == 4 and list(np.unique(r.step)) == [1, 2, 3, 4]
+    np.testing.assert_allclose(step_start(r)[1:], r.steps.touchdown_time[:-1], atol=1e-15)
+    x_pre = pre(r)
     for k in range(4):
-        p, _ = biped.swing_foot(r["x_pre"][k, :5], r["x_pre"][k, 5:])
+        p, _ = biped.swing_foot(x_pre[k, :5], x_pre[k, 5:])
         assert abs(float(p[1])) < 1e-10, f"step {k + 1}: swing foot height {float(p[1]):.2e} m at touchdown"
-        assert abs(float(p[0]) - r["step_length"][k]) < 1e-12
-        assert 0.3 < r["step_length"][k] < 0.6, f"step {k + 1}: step length {r['step_length'][k]}"
-        assert r["impulse"][k, 1] > 0, f"step {k + 1}: vertical impulse {r['impulse'][k, 1]} <= 0"
-    np.testing.assert_allclose(r["x_end"], r["x_post"][-1])
+        assert abs(float(p[0]) - r.steps.step_length[k]) < 1e-12
+        assert 0.3 < r.steps.step_length[k] < 0.6, f"step {k + 1}: step length {r.steps.step_length[k]}"
+        assert r.steps.impulse[k, 1] > 0, f"step {k + 1}: vertical impulse {r.steps.impulse[k, 1]} <= 0"
+    np.testing.assert_allclose(r.engine["x_end"], post(r)[-1])
 
 
 def test_samples_layout(fw):
-    r = fw.walk(NOMINAL, 3, dt_out=1e-3, fine_span=3e-3, dt_fine=1e-4)
-    t, ts, step, kind = r["t"], r["t_step"], r["step"], r["kind"]
+    """Samples on the walk options' grids (every chunk / samples_per_chunk s, impact_window / samples_per_chunk
+    over the first impact_window of each step), the touchdown (pre-impact) and the next step's post-impact start."""
+    opt = SimOptions(chunk=0.05, samples_per_chunk=50, impact_window=0.005)
+    dt, dt_fine = 1e-3, 1e-4
+    r = fw.walk(NOMINAL, 3, options=opt)
+    t, ts, step, kind, x = r.t, r.t_step, r.step, r.engine["kind"], x_of(r)
     assert np.all(np.diff(t) >= 0), "samples are not in time order"
     for k in (1, 2, 3):
         m = step == k
         grid = ts[m & (kind == 0)]
-        np.testing.assert_allclose(grid, 1e-3 * np.arange(grid.size), atol=1e-12, err_msg=f"step {k} grid")
+        np.testing.assert_allclose(grid, dt * np.arange(grid.size), atol=1e-12, err_msg=f"step {k} grid")
         fine = ts[m & (kind == 1)]
-        assert fine.size == 30 - 3 and fine.max() <= 3e-3 + 1e-12, f"step {k}: fine grid {fine}"
+        assert fine.size == 50 - 5 and fine.max() <= 5e-3 + 1e-12, f"step {k}: fine grid {fine}"
+        np.testing.assert_allclose(np.diff(fine)[np.diff(fine) < 1.5 * dt_fine], dt_fine, atol=1e-12)
         td = np.nonzero(m & (kind == 2))[0]
         assert td.size == 1, f"step {k}: {td.size} touchdown samples"
-        np.testing.assert_allclose(r["x"][td[0]], r["x_pre"][k - 1], atol=0)
-        assert t[td[0]] == r["touchdown_time"][k - 1]
+        np.testing.assert_allclose(x[td[0]], pre(r)[k - 1], atol=0)
+        assert t[td[0]] == r.steps.touchdown_time[k - 1]
         first = np.nonzero(m)[0][0]
-        expected = r["options"]["push"] and None
-        assert ts[first] == 0.0 and expected is None
+        assert ts[first] == 0.0
         if k > 1:
-            np.testing.assert_allclose(r["x"][first], r["x_post"][k - 2], atol=0)
-    np.testing.assert_allclose(t, r["step_start"][step - 1] + ts, atol=1e-12)
-    assert r["x"].shape == (t.size, 10) and r["tau"].shape == (t.size, 4) and r["grf"].shape == (t.size, 2)
-    assert np.abs(r["s"][(ts > 0.3) & (kind == 0)]).max() < 1e-2, "the walk is not sliding inside the layer"
+            np.testing.assert_allclose(x[first], post(r)[k - 2], atol=0)
+    np.testing.assert_allclose(t, np.r_[0.0, r.steps.touchdown_time][step - 1] + ts, atol=1e-12)
+    assert x.shape == (t.size, 10) and r.tau.shape == (t.size, 4) and r.grf.shape == (t.size, 2)
+    assert np.abs(r.s[(ts > 0.3) & (kind == 0)]).max() < 1e-2, "the walk is not sliding inside the layer"
 
 
 def test_scuffs_are_recorded_not_impacts(fw):
     r = fw.walk(NOMINAL, 3)
-    assert r["status"] == "completed"
-    if r["scuff_step"].size:
-        assert np.all(r["scuff_depth"] >= 0) and np.all(r["scuff_ahead"] <= 0)
-        assert np.all(r["scuff_t_step"] < 0.1), "scuffs are expected only right after an impact"
+    assert r.status == "completed"
+    assert r.scuffs, "the paper's walk scuffs right after each impact"
+    assert all(s["depth"] >= 0 and s["t_step"] < 0.1 for s in r.scuffs), r.scuffs
+    assert np.all(r.engine["scuff_ahead"] <= 0), "a scuff is behind the stance foot"
 
 
 def test_fell_returns_data(fw, biped):
-    push = {"magnitude": 700.0, "step": 2}
-    r = fw.walk(NOMINAL, 10, push=push, pinned=True)
-    assert r["status"] == "fell" and r["detail"] == "hip" and not r["success"], r["message"]
-    assert "below min_hip_height = 0.5 m" in r["message"]
-    assert r["t"].size and r["t"][-1] == pytest.approx(r["t_end"]) and r["kind"][-1] == 3
-    p, _ = biped.hip(r["x_end"][:5], r["x_end"][5:])
+    r = fw.walk(NOMINAL, 10, push=PushParams(torque=700.0, step=2), options=PINNED)
+    assert r.status == "fell" and r.detail == "hip" and not r.success, r.message
+    assert "below min_hip_height = 0.5 m" in r.message
+    assert r.t.size and r.t[-1] == pytest.approx(r.engine["t_end"]) and r.engine["kind"][-1] == 3
+    x_end = r.engine["x_end"]
+    p, _ = biped.hip(x_end[:5], x_end[5:])
     assert abs(float(p[1]) - 0.5) < 1e-9, f"hip height {float(p[1])} at the located fall"
 
 
 def test_lift_off_unless_pinned(fw):
-    push = {"magnitude": 700.0, "step": 2}
+    push = PushParams(torque=700.0, step=2)
     r = fw.walk(ROBUST, 10, push=push)
-    assert r["status"] == "lift_off", r["message"]
-    assert abs(r["detail_value"]) < 1e-3, f"the lift-off is not located at grf_y = 0 ({r['detail_value']} N)"
-    assert r["step_end"] == 2 and r["t_step_end"] >= 0.10
-    pinned = fw.walk(ROBUST, 10, push=push, pinned=True)
-    assert pinned["status"] != "lift_off"
+    assert r.status == "lift_off", r.message
+    value = r.engine["detail_value"]
+    assert abs(value) < 1e-3, f"the lift-off is not located at grf_y = 0 ({value} N)"
+    assert r.engine["step_end"] == 2 and r.engine["t_step_end"] >= 0.10
+    pinned = fw.walk(ROBUST, 10, push=push, options=PINNED)
+    assert pinned.status != "lift_off"
 
 
 def test_no_touchdown_and_early_touchdown(fw):
-    r = fw.walk(NOMINAL, 3, max_step_time=0.3)
-    assert r["status"] == "no_touchdown" and r["t_step_end"] == pytest.approx(0.3) and r["step_end"] == 1
-    r = fw.walk(NOMINAL, 3, min_step_time=0.46)
-    assert r["status"] == "early_touchdown" and r["step_end"] == 1, r["message"]
-    assert r["touchdown_time"].size == 1 and r["touchdown_time"][0] < 0.46
+    r = fw.walk(NOMINAL, 3, options=SimOptions(max_step_time_factor=0.3 / 0.45))
+    assert r.status == "no_touchdown" and r.engine["t_step_end"] == pytest.approx(0.3), r.message
+    assert r.engine["step_end"] == 1
+    r = fw.walk(NOMINAL, 3, options=SimOptions(min_step_time=0.46))
+    assert r.status == "early_touchdown" and r.engine["step_end"] == 1, r.message
+    assert r.steps.touchdown_time.size == 1 and r.steps.touchdown_time[0] < 0.46
 
 
 def test_diverged(fw, controller):
     x0 = fw.x_reference.copy()
     x0[7] = np.nan
     r = fw.walk(NOMINAL, 3, x0=x0)
-    assert r["status"] == "diverged" and r["detail"] == "nan", r["message"]
-    r = fw.walk(NOMINAL, 3, max_steps=5)
-    assert r["status"] == "diverged" and r["detail"] == "max_steps", r["message"]
+    assert r.status == "diverged" and r.detail == "nan", r.message
+    r = fw.walk(NOMINAL, 3, driver=DriverOptions(max_steps=5))
+    assert r.status == "diverged" and r.detail == "max_steps", r.message
     assert set(STATUS) == {"completed", "fell", "lift_off", "no_touchdown", "early_touchdown", "diverged", "tripped"}
 
 
 def test_push_window(fw):
-    """The push acts only while t_step is in [offset, offset + duration) of its own step: a window that would run
-    past the touchdown ends with the step (as in workbench.simulate), and a push starting after the touchdown never
+    """The push acts only while t_step is in [start, start + duration) of its own step: a window that would run
+    past the touchdown ends with the step (as in the CVODES engine), and a push starting after the touchdown never
     acts."""
-    late = fw.walk(NOMINAL, 3, push={"magnitude": 200.0, "duration": 0.05, "step": 2, "offset": 0.44})
+    late = fw.walk(NOMINAL, 3, push=PushParams(torque=200.0, duration=0.05, step=2, start=0.44))
     base0 = fw.walk(NOMINAL, 3)
-    assert late["step_duration"][1] < 0.49, "the test needs the push to outlast step 2"
-    assert np.abs(late["x_pre"][1] - base0["x_pre"][1]).max() > 1e-4, "the late push did not act in step 2"
-    never = fw.walk(NOMINAL, 3, push={"magnitude": 200.0, "duration": 0.05, "step": 2, "offset": 0.6})
-    np.testing.assert_allclose(never["touchdown_time"], base0["touchdown_time"], atol=1e-9,
+    assert late.steps.step_time[1] < 0.49, "the test needs the push to outlast step 2"
+    assert np.abs(pre(late)[1] - pre(base0)[1]).max() > 1e-4, "the late push did not act in step 2"
+    never = fw.walk(NOMINAL, 3, push=PushParams(torque=200.0, duration=0.05, step=2, start=0.6))
+    np.testing.assert_allclose(never.steps.touchdown_time, base0.steps.touchdown_time, atol=1e-9,
                                err_msg="a push starting after its step's touchdown acted")
     # step 3 is unpushed: the same as a fresh walk from step 3's start state
-    restart = fw.walk(NOMINAL, 1, x0=late["x_post"][1])
-    np.testing.assert_allclose(late["touchdown_time"][2] - late["step_start"][2], restart["step_duration"][0],
-                               atol=1e-9, err_msg="the push leaked into step 3")
-    base = fw.walk(NOMINAL, 3, dt_out=1e-3)
-    pushed = fw.walk(NOMINAL, 3, push={"magnitude": 20.0, "duration": 0.02, "step": 2, "offset": 0.1}, dt_out=1e-3)
-    t0 = base["step_start"][1]
-    before = base["t"] <= t0 + 0.1
+    restart = fw.walk(NOMINAL, 1, x0=post(late)[1])
+    np.testing.assert_allclose(late.steps.step_time[2], restart.steps.step_time[0], atol=1e-9,
+                               err_msg="the push leaked into step 3")
+    base = fw.walk(NOMINAL, 3)
+    pushed = fw.walk(NOMINAL, 3, push=PushParams(torque=20.0, duration=0.02, step=2, start=0.1))
+    t0 = step_start(base)[1]
+    before = base.t <= t0 + 0.1
     n = int(before.sum())
     # before the push the walks agree to the tolerance (the push's breakpoints only change the step sequence)
-    np.testing.assert_allclose(base["x"][:n], pushed["x"][:n], atol=1e-6)
-    assert np.abs(base["x"][n + 30] - pushed["x"][n + 30]).max() > 1e-3, "the push did not act"
+    np.testing.assert_allclose(x_of(base)[:n], x_of(pushed)[:n], atol=1e-6)
+    assert np.abs(x_of(base)[n + 30] - x_of(pushed)[n + 30]).max() > 1e-3, "the push did not act"
+    on = pushed.couple != 0
+    assert set(np.unique(pushed.step[on])) == {2} and pushed.t_step[on].min() >= 0.1
 
 
-def test_fast_walk_function_and_errors(biped, controller, cache):
-    r = fast_walk(biped, controller, NOMINAL, 2, cache_dir=cache, samples=False)
-    assert r["status"] == "completed"
-    r2 = fast_walk(biped, controller, NOMINAL.as_vector(), 2, samples=False)
-    np.testing.assert_array_equal(r["touchdown_time"], r2["touchdown_time"])
-    with pytest.raises(ValueError, match="`gains` has 3 entries"):
-        fast_walk(biped, controller, [1, 2, 3], 2)
-    with pytest.raises(ValueError, match="unknown keys"):
-        fast_walk(biped, controller, NOMINAL, 2, push={"magnitude": 1.0, "begin": 0.1})
-    with pytest.raises(ValueError, match="`steps`=0"):
-        fast_walk(biped, controller, NOMINAL, 0)
+def test_walk_refuses_bad_inputs(fw):
+    with pytest.raises(ParameterError, match="`gains`.*must be a SurfaceGains"):
+        fw.walk(NOMINAL.as_vector(), 2)
+    with pytest.raises(ParameterError, match="`push` must be a workbench.options.PushParams"):
+        fw.walk(NOMINAL, 2, push={"torque": 1.0})
+    with pytest.raises(ParameterError, match="`steps`=0"):
+        fw.walk(NOMINAL, 0)
+    with pytest.raises(ParameterError, match="`x0` has 3 entries"):
+        fw.walk(NOMINAL, 1, x0=[1, 2, 3])
 
 
-def test_push_vector_never_fills_in_silently():
+def test_push_vector_follows_the_layout():
     from workbench.fastwalk import _push_vector
-    from workbench.simulate import PushParams
 
     np.testing.assert_array_equal(_push_vector(PushParams()), [700.0, 0.02, 4, 0.10])
-    np.testing.assert_array_equal(_push_vector({"torque": 5.0}), [5.0, 0.02, 4, 0.10])
     np.testing.assert_array_equal(_push_vector(None), [0, 0, 0, 0])
-
-    class NoOffset:
-        magnitude, duration, step = 100.0, 0.02, 4
-
-    class NoMagnitude:
-        duration, step, start = 0.02, 4, 0.1
-
-    with pytest.raises(ValueError, match="has no attribute `offset` or `start`"):
-        _push_vector(NoOffset())
-    with pytest.raises(ValueError, match="has no attribute `magnitude` or `torque`"):
-        _push_vector(NoMagnitude())
-    with pytest.raises(ValueError, match="has no key `magnitude` or `torque`"):
-        _push_vector({"duration": 0.1})
-    with pytest.raises(ValueError, match="gives both `magnitude`=1.0 and `torque`=2.0"):
-        _push_vector({"magnitude": 1.0, "torque": 2.0})
 
 
 def test_scuff_from_the_start_does_not_depend_on_rounding(fw, biped):
@@ -333,8 +343,8 @@ def test_scuff_from_the_start_does_not_depend_on_rounding(fw, biped):
     so the height is +-1e-12 m gives the same scuffs and touchdowns."""
     from workbench.closed_loop import guard_function
 
-    base = fw.walk(NOMINAL, 3, samples=False)
-    x0 = base["x_post"][0]
+    base = fw.walk(NOMINAL, 3, driver=NO_SAMPLES)
+    x0 = post(base)[0]
     guard = guard_function(biped)
     walks = []
     for target in (1e-12, -1e-12):
@@ -346,10 +356,10 @@ def test_scuff_from_the_start_does_not_depend_on_rounding(fw, biped):
             xe[0] += e
             x[0] -= (h - target) / ((float(guard(xe)[0]) - h) / e)
         assert abs(float(guard(x)[0]) - target) < 1e-14
-        walks.append(fw.walk(NOMINAL, 2, x0=x, samples=False))
+        walks.append(fw.walk(NOMINAL, 2, x0=x, driver=NO_SAMPLES))
     a, b = walks
-    assert a["scuff_step"].size == b["scuff_step"].size, (a["scuff_t_step"], b["scuff_t_step"])
-    np.testing.assert_allclose(a["touchdown_time"], b["touchdown_time"], atol=1e-9)
+    assert len(a.scuffs) == len(b.scuffs), (a.scuffs, b.scuffs)
+    np.testing.assert_allclose(a.steps.touchdown_time, b.steps.touchdown_time, atol=1e-9)
 
 
 # --- long checks -------------------------------------------------------------------------------------------------
@@ -358,14 +368,14 @@ def test_scuff_from_the_start_does_not_depend_on_rounding(fw, biped):
 @pytest.mark.parametrize("case", ["nominal", "push"])
 def test_120_steps_match_reference(fw, biped, controller, case):
     if case == "nominal":
-        gains, push, kw = NOMINAL, None, {}
+        gains, push, opt = NOMINAL, None, SimOptions()
     else:
-        gains, push, kw = ROBUST, {"magnitude": 300.0, "duration": 0.02, "step": 4, "offset": 0.10}, {"pinned": True}
-    r = fw.walk(gains, 120, push=push, samples=False, **kw)
-    assert r["status"] == "completed", r["message"]
+        gains, push, opt = ROBUST, PushParams(torque=300.0, duration=0.02, step=4, start=0.10), PINNED
+    r = fw.walk(gains, 120, push=push, options=opt, driver=NO_SAMPLES)
+    assert r.status == "completed", r.message
     ref = reference_walk(biped, controller, gains, 120, push=push)
-    err = _compare(r["touchdown_time"], ref, f"120 steps, {case}")
-    print(f"\n{case}: max |touchdown - reference| over 120 steps = {err.max():.3e} s; wall {r['wall_time']:.4f} s")
+    err = _compare(r.steps.touchdown_time, ref, f"120 steps, {case}")
+    print(f"\n{case}: max |touchdown - reference| over 120 steps = {err.max():.3e} s; wall {r.wall_time:.4f} s")
 
 
 # --- against the simulator's CVODES walk (workbench.simulate) ----------------------------------------------------
@@ -383,24 +393,24 @@ def test_touchdown_times_agree_with_cvodes(walker, cache, F0):
     gains = SurfaceGains.paper(F0=F0)
     ref = walker.walk(6, gains)
     out = fwk.walk(gains, 6)
-    assert out["status"] == "completed" == ref.status, out["message"]
-    err = np.max(np.abs(out["touchdown_time"] - ref.steps.touchdown_time))
+    assert out.status == "completed" == ref.status, out.message
+    err = np.max(np.abs(out.steps.touchdown_time - ref.steps.touchdown_time))
     assert err < 1e-6, f"compiled walk touchdown times differ from CVODES by {err:.2e} s (F0={F0})"
-    np.testing.assert_allclose(out["impulse"], ref.steps.impulse, rtol=1e-5, atol=1e-6)
+    np.testing.assert_allclose(out.steps.impulse, ref.steps.impulse, rtol=1e-5, atol=1e-6)
 
 
 def test_push_walk_agrees_with_cvodes_until_the_fall(cache):
-    from workbench.simulate import PushParams, SimOptions, Walker
+    from workbench.simulate import Walker
 
-    pinned = Walker(options=SimOptions(pinned=True))
+    pinned = Walker(options=PINNED)
     fwp = FastWalk(pinned.plant, pinned.controller, cache_dir=cache)
     gains, push = SurfaceGains.paper(F0=1500.0), PushParams()
     ref = pinned.walk(8, gains, push)
-    out = fwp.walk(gains, 8, push=push, pinned=True)
+    out = fwp.walk(gains, 8, push=push, options=PINNED)
     assert ref.status == "fell", ref.message
-    assert out["status"] == "fell", out["message"]
+    assert out.status == "fell", out.message
     n = len(ref.steps)
-    err = np.max(np.abs(out["touchdown_time"][:n] - ref.steps.touchdown_time))
+    err = np.max(np.abs(out.steps.touchdown_time[:n] - ref.steps.touchdown_time))
     assert err < 1e-6, f"push walk: touchdown times differ by {err:.2e} s"
 
 
@@ -420,7 +430,6 @@ def test_couple_free_variants_and_model_mismatch(fw, biped, controller, rng):
     import dataclasses
 
     import workbench as wb
-    from workbench.fastwalk import _closed_loop_of_reference
 
     g = ROBUST.as_vector()
     ref, refd = fw.external("ref"), fw.external("refd")
@@ -440,7 +449,7 @@ def test_couple_free_variants_and_model_mismatch(fw, biped, controller, rng):
     other = wb.Biped(dataclasses.replace(biped.params, **{fields[0]: 1.1 * getattr(biped.params, fields[0])}))
     cl = closed_loop_function(other, controller)
     xs, rs, gs, cs = ca.SX.sym("x", 10), ca.SX.sym("r", 15), ca.SX.sym("g", g.size), ca.SX.sym("c")
-    f = ca.Function("f", [xs, rs, gs, cs], [_closed_loop_of_reference(other, controller, rs, xs, gs, cs)[0]])
+    f = ca.Function("f", [xs, rs, gs, cs], [closed_loop_expressions(other, controller, xs, rs, gs, cs)[0]])
     t = 0.2
     x = np.r_[controller.gait.reference(t)[0].full().ravel() + 0.01, np.zeros(5)]
     np.testing.assert_allclose(np.ravel(np.array(f(x, ref(t), g, 5.0))), np.ravel(np.array(cl(t, x, g, 5.0)[0])),

@@ -228,3 +228,26 @@ def test_coupled_robust_gain_runs_the_same_on_both_paths():
     assert a.success and b.success, (a.message, b.message)
     np.testing.assert_allclose(a.steps.touchdown_time, b.steps.touchdown_time, atol=1e-6)
     np.testing.assert_allclose(np.abs(a.tau).max(axis=0), np.abs(b.tau).max(axis=0), rtol=1e-3)
+
+
+@pytest.mark.parametrize("method", ["compiled", "cvodes"])
+def test_progress_reports_are_one_shape(method):
+    """Every engine reports through ``workbench.progress``: one Progress argument (print works), with steps done."""
+    from workbench.progress import Progress
+
+    seen = []
+    r = Walker(options=SimOptions(method=method)).walk(3, progress=seen.append)
+    assert r.success and seen and all(isinstance(p, Progress) for p in seen)
+    assert seen[-1].done == 3 and seen[-1].total == 3 and str(seen[-1]) == seen[-1].message
+
+
+def test_walk_options_are_per_walk():
+    """A walk's options are the walk's: the same Walker walks pinned and not, without being rebuilt."""
+    from workbench.control import SurfaceGains
+
+    w = Walker()
+    gains, push = SurfaceGains.paper(F0=1500.0), PushParams()
+    free = w.walk(6, gains, push)
+    held = w.walk(6, gains, push, options=SimOptions(pinned=True))
+    assert free.status == "lift_off" and held.status != "lift_off", (free.message, held.message)
+    assert held.meta["options"]["pinned"] and not free.meta["options"]["pinned"]

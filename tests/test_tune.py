@@ -33,8 +33,11 @@ def test_hurwitz_determinants_agree_with_routh(rng):
 
 
 def test_small_tune_is_rechecked_by_eigenvalues(gait, biped):
-    res = tn.tune(gait, biped, samples=12, starts=2, seed=1, dense_samples=300, max_iter=150)
+    # 150 iterations were too few for either start here (both Maximum_Iterations_Exceeded): the checks below never
+    # ran; with 400 one start converges (measured: margin +2.149 1/s, paper's -3.446 1/s)
+    res = tn.tune(gait, biped, tn.TuneOptions(samples=12, starts=2, seed=1, dense_samples=300, max_iter=400))
     assert len(res.starts) == 2
+    assert res.success, res.message
     if res.success:
         S = st.stability_analysis(gait, biped)
         dense = S.margin_fn(300)(res.gains)
@@ -45,11 +48,13 @@ def test_small_tune_is_rechecked_by_eigenvalues(gait, biped):
         assert np.all(v >= lo - 1e-6) and np.all(v <= hi + 1e-6), "gains within the bounds"
         assert np.all(np.asarray(res.gains.lam0) * np.asarray(res.gains.alpha0) >= -1e-6), "same-sign constraint"
         assert res.det_M_range[0] >= 0.5 - 1e-6 or res.det_M_range[1] <= -0.5 + 1e-6, "|det M| bound"
-    assert "tune:" in res.summary()
+    summary = res.summary()
+    assert summary["starts"] == 2 and summary["success"] == res.success and "tune:" in res.report()
+    assert np.array_equal([summary["margin"]], [res.margin], equal_nan=True)
 
 
 def test_failed_solve_is_a_status(gait, biped):
-    res = tn.tune(gait, biped, samples=12, starts=1, max_iter=2, dense_samples=50)
+    res = tn.tune(gait, biped, tn.TuneOptions(samples=12, starts=1, max_iter=2, dense_samples=50))
     assert not res.success and res.gains is None and res.status == "failed"
     assert "Maximum_Iterations_Exceeded" in res.message
     with pytest.raises(ParameterError, match="`gains` is None"):
@@ -63,16 +68,22 @@ def test_gains_json_round_trip(tmp_path):
 
 
 def test_eta_rule(gait, biped):
-    eta, info = tn.eta_rule(SurfaceGains.paper(), gait, biped, reach_fraction=0.2)
+    eta, info = tn.eta_rule(SurfaceGains.paper(), gait, biped, tn.EtaRule(reach_fraction=0.2))
     assert eta.shape == (4,) and np.all(eta >= 5.0) and np.all(eta <= 400.0)
     assert info["peak_robust_torque_Nm"] <= 200.0 + 1e-6 or np.all(eta == 5.0)
     with pytest.raises(ParameterError, match="`reach_fraction`=0"):
-        tn.eta_rule(SurfaceGains.paper(), gait, biped, reach_fraction=0.0)
+        tn.EtaRule(reach_fraction=0.0)
+    with pytest.raises(ParameterError, match="`eta_max`=1"):
+        tn.EtaRule(eta_min=5.0, eta_max=1.0)
 
 
 def test_bad_arguments():
     with pytest.raises(ParameterError, match="`starts`=0"):
-        tn.tune(starts=0)
+        tn.TuneOptions(starts=0)
+    with pytest.raises(ParameterError, match="`hessian`"):
+        tn.TuneOptions(hessian="bfgs")
+    with pytest.raises(ParameterError, match="`options` must be a TuneOptions"):
+        tn.tune(options={"starts": 2})
     with pytest.raises(ParameterError, match="`bounds.lam_a`"):
         tn.TuneBounds(lam_a=(0.0, 10.0))
 

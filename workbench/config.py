@@ -144,14 +144,20 @@ def _run_cli(args) -> int:
         cfg["push"] = replace(cfg.get("push") or PushParams.paper(), torque=args.push)
     if args.pinned:
         cfg["options"] = replace(cfg.get("options") or SimOptions(), pinned=True)
+    created = not Path(args.out).exists()
     out = check_writable_dir(args.out)
 
-    def progress(k, n):
-        if k % 10 == 0 or k == n:
-            print(f"  step {k}/{n}", flush=True)
+    def progress(p):
+        if p.done is None or p.done % 10 == 0 or p.done == p.total:
+            print(f"  {p}", flush=True)
 
-    result = simulate(cfg["steps"], cfg.get("gains"), cfg.get("push"), cfg.get("plant"), cfg.get("gait"),
-                      cfg.get("model"), cfg.get("options"), progress=progress)
+    try:
+        result = simulate(cfg["steps"], cfg.get("gains"), cfg.get("push"), cfg.get("plant"), cfg.get("gait"),
+                          cfg.get("model"), cfg.get("options"), progress=progress)
+    except BaseException:
+        if created and out.is_dir() and not any(out.iterdir()):
+            out.rmdir()  # a refused input (an unreachable gait, ...) leaves no empty destination behind
+        raise
     with staged_folder(out, owned=SIMULATE_FILES) as stage:
         result.save(stage / SIMULATE_FILES[0])
     print(json.dumps(result.summary(), indent=2))

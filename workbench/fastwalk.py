@@ -97,7 +97,7 @@ import os
 import platform
 import time
 import warnings
-import weakref
+from dataclasses import asdict
 from importlib import resources
 from pathlib import Path
 
@@ -106,22 +106,23 @@ import numpy as np
 
 from . import layout as L
 from .closed_loop import closed_loop_expressions
-from .codegen import CodegenFallbackWarning, CompiledLibrary, compile_library
+from .codegen import DEFAULT_FLAGS, CodegenFallbackWarning, CompiledLibrary, compile_library
 from .control import N_GAIN_PARAMS, Controller, SurfaceGains
 from .errors import ParameterError, WorkbenchError
 from .model import Biped
-from .validate import check_bool, check_int, check_real, validate_allocation, validate_steps
+from .options import METHODS, DriverOptions, PushParams, SimOptions
+from .results import StepRecords, WalkResult
+from .validate import validate_allocation, validate_steps
 from .verdict import walk_message
 
-__all__ = ["FastWalk", "FastWalkUnavailable", "fast_walk", "model_functions", "STATUS", "SAMPLE_KINDS",
-           "DEFAULT_FLAGS"]
+__all__ = ["FastWalk", "FastWalkUnavailable", "model_functions", "STATUS", "SAMPLE_KINDS", "FLAGS"]
 
 #: Status names, indexed by the driver's status code.
 STATUS = L.DRIVER_STATUS
 #: Names of the sample kinds in ``result["kind"]``.
 SAMPLE_KINDS = L.SAMPLE_KINDS
 #: Compiler flags (``-march=native`` is added when ``native=True``; the CPU then enters the cache key).
-DEFAULT_FLAGS = ("-O3", "-fPIC", "-shared", "-std=c99", "-Wall", "-fno-semantic-interposition", "-fno-math-errno")
+FLAGS = DEFAULT_FLAGS + ("-std=c99", "-Wall", "-fno-semantic-interposition", "-fno-math-errno")
 _OPTS = L.DRIVER_OPTIONS
 #: what the driver must report from ``fastwalk_layout``
 _LAYOUT_CHECK = (L.DRIVER_ABI, L.STATE.size, L.REFERENCE.size, L.GAINS.size, L.EVENTS.size, len(L.DRIVER_OPTIONS),
@@ -130,19 +131,10 @@ _LAYOUT_CHECK = (L.DRIVER_ABI, L.STATE.size, L.REFERENCE.size, L.GAINS.size, L.E
 _PREFIX = "fastwalk_"
 _INVALID = -1  # the driver's return code for an out-of-range input
 _INT_MAX = 2**31 - 1  # the driver's push step is a C int
-#: Largest integration-step budget per walking step (the driver counts in a C long).
-MAX_INTEGRATION_STEPS = 10**12
-MAX_TRACE = 10**8
 
 
 class FastWalkUnavailable(WorkbenchError, RuntimeError):
     """The compiled walk cannot be built here (no C compiler, or compilation failed)."""
-
-
-def _closed_loop_of_reference(plant: Biped, controller: Controller, r, x, g, c):
-    """The loop with the reference r = [q_d, dq_d, ddq_d] (15) as an input instead of the step time (the driver
-    evaluates the reference once per distinct time); ``c=None`` is the couple-free loop."""
-    return closed_loop_expressions(plant, controller, x, r, g, c)
 
 
 def model_functions(plant: Biped, controller: Controller) -> dict[str, ca.Function]:
@@ -177,9 +169,9 @@ def model_functions(plant: Biped, controller: Controller) -> dict[str, ca.Functi
     q_d, dq_d, ddq_d = controller.gait.reference(t)
     ref = ca.vertcat(q_d, dq_d, ddq_d)
     refdot = ca.vertcat(dq_d, ddq_d, ca.jacobian(ddq_d, t))
-    xdot, tau, s, grf, foot = _closed_loop_of_reference(plant, controller, r, x, g, c)
+    xdot, tau, s, grf, foot = closed_loop_expressions(plant, controller, x, r, g, c)
     # couple-free variants (the driver calls them whenever the push's couple is zero: nearly always)
-    xdot0, tau0, s0, grf0, foot0 = _closed_loop_of_reference(plant, controller, r, x, g, None)
+    xdot0, tau0, s0, grf0, foot0 = closed_loop_expressions(plant, controller, x, r, g, None)
     top = ca.jacobian(L.STATE.part(xdot, "q"), x)
     if not (top.is_constant() and np.array_equal(np.array(ca.DM(top)), np.hstack([np.zeros((5, 5)), np.eye(5)]))):
         raise WorkbenchError("closed_loop's xdot[:5] is not dq: the fast walk's linear algebra needs xdot = [dq, ddq]")
@@ -251,59 +243,25 @@ def _driver_source() -> str:
     return resources.files("workbench").joinpath("csrc", "fastwalk_driver.c").read_text()
 
 
-_PUSH_ALIASES = {"magnitude": ("magnitude", "torque"), "duration": ("duration",), "step": ("step",),
-                 "offset": ("offset", "start")}
-_PUSH_DEFAULTS = {"duration": 0.02, "step": 4, "offset": 0.10}
-
-
-def _push_vector(push) -> np.ndarray:
-    """[magnitude, duration, step, offset] from None, a number (the magnitude, with the defaults duration 0.02 s,
-    step 4, offset 0.10 s), a 4-sequence in that order, a mapping (``magnitude``/``torque`` required, the others
-    default as above) or an object (``workbench.simulate.PushParams``), which must carry all four fields (``torque``
-    and ``start`` are accepted for magnitude and offset): a missing field raises, nothing is silently zero."""
+def _push_vector(push: PushParams | None) -> np.ndarray:
+    """The driver's push vector (``layout.PUSH``) of a ``PushParams`` (None: no push)."""
     if push is None:
-        return np.array([0.0, 0.0, 0.0, 0.0])
-    known = {a for names in _PUSH_ALIASES.values() for a in names}
-    if isinstance(push, (int, float)):
-        spec = dict(_PUSH_DEFAULTS, magnitude=push)
-    elif isinstance(push, (list, tuple, np.ndarray)):
-        if len(push) != 4:
-            raise ParameterError(f"`push`={push!r} as a sequence must be [magnitude, duration, step, offset]")
-        spec = dict(zip(("magnitude", "duration", "step", "offset"), push))
-    else:
-        if isinstance(push, dict):
-            unknown = set(push) - known
-            if unknown:
-                raise ParameterError(f"`push` has unknown keys {sorted(unknown)}; expected magnitude (or torque), "
-                                     f"duration, step, offset (or start)")
-            get, has, what = push.get, push.__contains__, "key"
-        else:
-            get, has, what = (lambda n: getattr(push, n)), (lambda n: hasattr(push, n)), "attribute"
-        spec = {}
-        for key, names in _PUSH_ALIASES.items():
-            found = [n for n in names if has(n)]
-            if len(found) > 1 and get(found[0]) != get(found[1]):
-                raise ParameterError(f"`push` gives both `{found[0]}`={get(found[0])!r} and `{found[1]}`="
-                                     f"{get(found[1])!r}; give one")
-            if found:
-                spec[key] = get(found[0])
-            elif isinstance(push, dict) and key in _PUSH_DEFAULTS:
-                spec[key] = _PUSH_DEFAULTS[key]
-            else:
-                raise ParameterError(f"`push`={push!r} has no {what} {' or '.join(f'`{n}`' for n in names)}")
-    try:
-        mag, dur, step, off = (float(spec[k]) for k in ("magnitude", "duration", "step", "offset"))
-    except (TypeError, ValueError) as exc:
-        raise ParameterError(f"`push`={spec} needs numbers for magnitude, duration, step and offset") from exc
-    if not (math.isfinite(mag) and math.isfinite(dur) and dur >= 0 and math.isfinite(off) and off >= 0):
-        raise ParameterError(f"`push`={spec} needs a finite magnitude, duration >= 0 and offset >= 0")
-    if not (math.isfinite(step) and step == int(step) and 1 <= step <= _INT_MAX):
-        raise ParameterError(f"`push.step`={spec['step']!r} must be a step number in [1, {_INT_MAX}] (1-based)")
-    return np.array([mag, dur, step, off])
+        return np.zeros(L.PUSH.size)
+    if not isinstance(push, PushParams):
+        raise ParameterError(f"`push` must be a workbench.options.PushParams or None, got a {type(push).__name__}")
+    return np.array([float(getattr(push, n)) for n in L.PUSH.names])
 
 
 def _vp(a: np.ndarray) -> int:
     return a.ctypes.data
+
+
+def _q(x):
+    return L.STATE.part(x, "q")
+
+
+def _dq(x):
+    return L.STATE.part(x, "dq")
 
 
 class FastWalk:
@@ -316,9 +274,10 @@ class FastWalk:
 
     def __init__(self, plant: Biped, controller: Controller, *, cache_dir: str | os.PathLike | None = None,
                  compiler: str | None = None, native: bool = True):
+        self.plant = plant
         self.step_time = float(controller.gait.step_time)
         self.functions = model_functions(plant, controller)
-        flags = tuple(DEFAULT_FLAGS) + (("-march=native",) if native else ())
+        flags = FLAGS + (("-march=native",) if native else ())
         self.flags = flags
         self.library = _build_library(self.functions, _driver_source(), cache_dir=cache_dir, compiler=compiler,
                                       flags=flags)
@@ -354,54 +313,75 @@ class FastWalk:
         ``casadi.external`` from the walk's library."""
         return self.library.functions[_PREFIX + name]
 
-    def walk(self, gains, steps: int = 120, x0=None, push=None, *, rtol: float = 3e-7, atol: float = 3e-7,
-             dt_out: float = 2e-3, fine_span: float = 3e-3, dt_fine: float = 5e-5, max_step_time: float | None = None,
-             min_step_time: float = 0.1, hip_min: float = 0.5, q0_max: float = 1.0, pinned: bool = False,
-             h_init: float = 1e-5, h_max: float = 0.05, h_min: float = 1e-13, event_tol: float = 1e-13,
-             max_steps: int = 1_000_000, samples: bool = True, velocity_tol: float = 1.0, trace: int = 0) -> dict:
-        """Walk ``steps`` steps from ``x0`` (default: the reference at t = 0). See the module docstring for the
-        result's keys. ``gains``: ``SurfaceGains`` or the packed 21-vector; ``push``: None, a magnitude (N m, with
-        duration 0.02 s, step 4, offset 0.10 s), or a mapping/object with ``magnitude``, ``duration``, ``step``,
-        ``offset``; ``samples=False`` skips the sampled outputs (per-step records and status only); ``trace`` > 0
-        records up to that many integration attempts in ``result["trace"]`` (rows t, t_step, h, err, accepted,
-        step) for profiling the step-size selection; ``velocity_tol`` scales the error scale of the velocity components
-        (1: as the angles; larger values save steps but cost accuracy: 10 gives 2.7e-7 s nominal at rtol 1e-7)."""
-        g = gains.as_vector() if isinstance(gains, SurfaceGains) else np.asarray(gains, dtype=float).ravel()
-        if g.size != N_GAIN_PARAMS:
-            raise ParameterError(f"`gains` has {g.size} entries, expected {N_GAIN_PARAMS} (SurfaceGains.as_vector())")
-        if not np.all(np.isfinite(g)):
-            raise ParameterError(f"`gains`={g.tolist()} must be finite")
-        g = np.ascontiguousarray(g, dtype=float)
+    def walk(self, gains: SurfaceGains, steps: int = 120, x0=None, push: PushParams | None = None,
+             options: SimOptions | None = None, driver: DriverOptions | None = None) -> WalkResult:
+        """Walk ``steps`` steps from ``x0`` (default: the reference at t = 0) and return the ``WalkResult``.
+
+        ``options`` are the walk's options, shared with the CVODES engine (tolerances, sampling, failure
+        thresholds, ``pinned``; ``method`` is ignored: this is the compiled method); ``driver`` the Rosenbrock
+        integrator's own knobs. ``result.engine`` holds this engine's diagnostics: ``kind`` per sample (0 grid,
+        1 fine grid, 2 touchdown, 3 stop point), ``x_end``, ``t_end``, ``t_step_end``, ``step_end``,
+        ``detail_value``, ``stats``, ``n_accepted``/``n_rejected`` per step, ``scuff_ahead``, ``trace``, ``options``
+        (the driver's option vector by name) and ``wall_time`` of the C run.
+        """
+        options = options or SimOptions()
+        driver = driver or DriverOptions()
+        if not isinstance(gains, SurfaceGains):
+            raise ParameterError(f"`gains` must be a SurfaceGains, got a {type(gains).__name__} "
+                                 f"(SurfaceGains.from_vector(v) packs a vector)")
+        g = np.ascontiguousarray(gains.as_vector(), dtype=float)
         steps = validate_steps(steps)
         x = self.x_reference.copy() if x0 is None else np.array(x0, dtype=float).ravel().copy()
-        if x.size != 10:
-            raise ParameterError(f"`x0` has {x.size} entries, expected 10 ([q (5), dq (5)])")
-        tmax = 2.0 * self.step_time if max_step_time is None else check_real("max_step_time", max_step_time, 0,
-                                                                               lo_open=True, unit="s")
-        for name, v in (("rtol", rtol), ("atol", atol), ("dt_out", dt_out), ("h_init", h_init), ("h_max", h_max),
-                        ("h_min", h_min), ("event_tol", event_tol), ("velocity_tol", velocity_tol)):
-            check_real(name, v, 0, lo_open=True)
-        check_real("q0_max", q0_max, 0, math.pi, lo_open=True, unit="rad")
-        check_real("hip_min", hip_min, 0, lo_open=True, unit="m")
-        check_real("min_step_time", min_step_time, 0, unit="s")
-        check_real("fine_span", fine_span, 0, unit="s")
-        if fine_span > 0:
-            check_real("dt_fine", dt_fine, 0, lo_open=True, unit="s")
-        max_steps = check_int("max_steps", max_steps, 1, MAX_INTEGRATION_STEPS, limit="MAX_INTEGRATION_STEPS")
-        trace = check_int("trace", trace, 0, MAX_TRACE, limit="MAX_TRACE")
-        pinned, samples = check_bool("pinned", pinned), check_bool("samples", samples)
-        opts = {"rtol": rtol, "atol": atol, "h_init": h_init, "h_max": h_max, "h_min": h_min, "dt_out": dt_out,
-                "fine_span": fine_span, "dt_fine": dt_fine, "max_step_time": tmax, "min_step_time": min_step_time,
-                "hip_min": hip_min, "q0_max": q0_max, "pinned": float(bool(pinned)), "t_ref": self.step_time,
-                "event_tol": event_tol, "max_steps": float(max_steps), "samples": float(bool(samples)),
-                "velocity_tol": velocity_tol}
-        return self._execute(x, g, _push_vector(push), opts, steps, trace)
+        if x.size != L.STATE.size:
+            raise ParameterError(f"`x0` has {x.size} entries, expected {L.STATE.size} ([q (5), dq (5)])")
+        tol = METHODS["compiled"]
+        n = options.samples_per_chunk
+        opts = {"rtol": options.rtol or tol, "atol": options.atol or tol, "h_init": driver.h_init,
+                "h_max": driver.h_max, "h_min": driver.h_min, "dt_out": options.chunk / n,
+                "impact_window": options.impact_window, "dt_fine": options.impact_window / n,
+                "max_step_time": options.max_step_time_factor * self.step_time,
+                "min_step_time": options.min_step_time, "min_hip_height": options.min_hip_height,
+                "max_torso_angle": options.max_torso_angle, "pinned": float(options.pinned),
+                "step_time": self.step_time, "event_tol": driver.event_tol, "max_steps": float(driver.max_steps),
+                "samples": float(driver.samples), "velocity_tol": driver.velocity_tol}
+        raw = self._execute(x, g, _push_vector(push), opts, steps, driver.trace)
+        return self._to_result(raw, push, options)
+
+    def _to_result(self, out: dict, push: PushParams | None, options: SimOptions) -> WalkResult:
+        """The ``WalkResult`` of the driver's buffers (``_result``'s dict)."""
+        step = out["step"].astype(int)
+        x = out["x"]
+        lengths = out["step_length"]
+        stance = np.concatenate([[0.0], np.cumsum(lengths)])
+        couple = np.zeros(len(step))
+        if push is not None:
+            on = (step == push.step) & (out["t_step"] >= push.start) & (out["t_step"] < push.start + push.duration)
+            couple[on] = push.torque
+        k = len(out["touchdown_time"])
+        x_pre, x_post = out["x_pre"].reshape(k, L.STATE.size), out["x_post"].reshape(k, L.STATE.size)
+        trailing = np.zeros((k, 2))
+        if k:
+            dqc = np.array(self.plant.impact_map.map(k)(_q(x_pre).T, _dq(x_pre).T)[0])
+            trailing = L.FLOATING.part(dqc.T, "foot")
+        steps = StepRecords(out["touchdown_time"], out["step_duration"], lengths, _q(x_pre), _dq(x_pre),
+                            _q(x_post), _dq(x_post), out["impulse"].reshape(k, 2), trailing)
+        scuffs = [{"step": int(a), "t_start": float(b), "t_step": float(c), "depth": float(d)}
+                  for a, b, c, d in zip(out["scuff_step"], out["scuff_time"], out["scuff_t_step"], out["scuff_depth"])]
+        engine = {key: out[key] for key in ("kind", "x_end", "t_end", "t_step_end", "step_end", "detail_value",
+                                            "status_code", "stats", "n_accepted", "n_rejected", "scuff_ahead",
+                                            "options", "wall_time")}
+        if "trace" in out:
+            engine["trace"] = out["trace"]
+        return WalkResult(out["t"], out["t_step"], step, _q(x), _dq(x), out["tau"], out["s"], out["grf"], couple,
+                          stance[np.clip(step - 1, 0, len(stance) - 1)], steps, scuffs, out["status"], out["message"],
+                          meta={"method": "compiled", "options": asdict(options)}, wall_time=out["wall_time"],
+                          detail=out["detail"], engine=engine)
 
     def _execute(self, x, g, pv, opts: dict, steps: int, trace: int = 0) -> dict:
         """Allocate the buffers and call the driver (inputs already checked; the driver checks them again)."""
         opt = np.array([opts[k] for k in _OPTS], dtype=float)
         samples, tmax, dt_out = bool(opts["samples"]), opts["max_step_time"], opts["dt_out"]
-        fine_span, dt_fine = opts["fine_span"], opts["dt_fine"]
+        fine_span, dt_fine = opts["impact_window"], opts["dt_fine"]
         n_fine = int(math.floor(fine_span / dt_fine + 1e-9)) if fine_span > 0 else 0
         per_step = int(math.floor(tmax / dt_out)) + n_fine + 4
         cap = steps * per_step + 4 if samples else 0
@@ -466,8 +446,7 @@ class FastWalk:
     @staticmethod
     def _message(r: dict, m: int, dropped: int, scuffs_dropped: int) -> str:
         o = r["options"]
-        limits = {"min_hip_height": o["hip_min"], "max_torso_angle": o["q0_max"], "min_step_time": o["min_step_time"],
-                  "max_step_time": o["max_step_time"]}
+        limits = {k: o[k] for k in ("min_hip_height", "max_torso_angle", "min_step_time", "max_step_time")}
         extra = []
         if dropped:
             extra.append(f"{dropped} samples dropped (buffer full)")
@@ -475,18 +454,3 @@ class FastWalk:
             extra.append(f"{scuffs_dropped} scuffs not recorded (buffer full)")
         return walk_message(r["status"], r["detail"], t=r["t_end"], step=r["step_end"], t_step=r["t_step_end"],
                             steps_done=m, value=r["detail_value"], options=limits, extra="; ".join(extra))
-
-
-_CACHE: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
-
-
-def fast_walk(plant: Biped, controller: Controller, gains, steps: int = 120, x0=None, push=None, **options) -> dict:
-    """``FastWalk(plant, controller).walk(gains, steps, x0, push, **options)``, building (or loading) the library
-    once per (plant, controller) pair in this process. Build options (``cache_dir``, ``compiler``, ``native``) are
-    taken at the first call."""
-    build = {k: options.pop(k) for k in ("cache_dir", "compiler", "native") if k in options}
-    per_plant = _CACHE.setdefault(controller, weakref.WeakKeyDictionary())
-    fw = per_plant.get(plant)
-    if fw is None:
-        fw = per_plant[plant] = FastWalk(plant, controller, **build)
-    return fw.walk(gains, steps, x0, push, **options)

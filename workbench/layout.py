@@ -228,7 +228,7 @@ EVENTS = Layout("events", [("height", 1), ("ahead", 1), ("hip_y", 1), ("grf_y", 
 
 # ----------------------------------------------------------------------------------- the compiled walk's buffers
 #: the push of one walk, as the driver reads it
-PUSH = Layout("push", [("magnitude", 1), ("duration", 1), ("step", 1), ("offset", 1)])
+PUSH = Layout("push", [("torque", 1), ("duration", 1), ("step", 1), ("start", 1)])
 #: how many rows the driver filled in each buffer
 COUNTS = Layout("counts", [("samples", 1), ("steps", 1), ("scuffs", 1), ("trace", 1)])
 #: one output sample (row of the sample buffer)
@@ -248,9 +248,9 @@ STATS = Layout("stats", [("accepted", 1), ("rejected", 1), ("rhs", 1), ("jacobia
 #: one attempted integration step, when traced
 TRACE = Layout("trace", [("t", 1), ("t_step", 1), ("h", 1), ("err", 1), ("accepted", 1), ("step", 1)])
 #: the driver's option vector, in order
-DRIVER_OPTIONS = ("rtol", "atol", "h_init", "h_max", "h_min", "dt_out", "fine_span", "dt_fine", "max_step_time",
-                  "min_step_time", "hip_min", "q0_max", "pinned", "t_ref", "event_tol", "max_steps", "samples",
-                  "velocity_tol")
+DRIVER_OPTIONS = ("rtol", "atol", "h_init", "h_max", "h_min", "dt_out", "impact_window", "dt_fine", "max_step_time",
+                  "min_step_time", "min_hip_height", "max_torso_angle", "pinned", "step_time", "event_tol",
+                  "max_steps", "samples", "velocity_tol")
 #: status names, indexed by the driver's return code (-1: an input out of range)
 DRIVER_STATUS = ("completed", "fell", "lift_off", "no_touchdown", "early_touchdown", "diverged", "tripped")
 #: detail names, indexed by info["detail"]

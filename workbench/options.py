@@ -22,7 +22,7 @@ from .validate import (
     check_real,
 )
 
-__all__ = ["PushParams", "SimOptions", "METHODS"]
+__all__ = ["PushParams", "SimOptions", "DriverOptions", "METHODS"]
 
 
 @dataclass(frozen=True)
@@ -156,3 +156,52 @@ class SimOptions:
             "max_step_time_factor", self.max_step_time_factor, 0, MAX_STEP_TIME_FACTOR, lo_open=True,
             limit="MAX_STEP_TIME_FACTOR: every step's sample buffer is sized for the longest step"))
         _set(self, "pinned", check_bool("pinned", self.pinned))
+
+
+@dataclass(frozen=True)
+class DriverOptions:
+    """Knobs of the compiled engine's Rosenbrock integrator (``workbench.fastwalk``) that the CVODES engine does not
+    have; the defaults are the measured choices.
+
+    Attributes
+    ----------
+    h_init : float
+        First step size after each impact (s).
+    h_max, h_min : float
+        Largest step (s); a step size below ``h_min`` ends the walk as ``diverged`` (detail ``underflow``).
+    event_tol : float
+        Touchdown and stop crossings are located to this time (s).
+    max_steps : int
+        More integration steps than this in one walking step is ``diverged`` (detail ``max_steps``).
+    velocity_tol : float
+        Scale of the velocities' error weight relative to the angles' (1: the same; larger is faster, less accurate).
+    samples : bool
+        False records only per-step data and the verdict (no time series): the fastest way to classify a walk.
+    trace : int
+        Record up to this many integration attempts in ``WalkResult.engine["trace"]`` (t, t_step, h, err,
+        accepted, step), for profiling the step-size selection.
+    """
+
+    h_init: float = 1e-5
+    h_max: float = 0.05
+    h_min: float = 1e-13
+    event_tol: float = 1e-13
+    max_steps: int = 1_000_000
+    velocity_tol: float = 1.0
+    samples: bool = True
+    trace: int = 0
+
+    def __post_init__(self) -> None:
+        _set = object.__setattr__
+        for name in ("h_init", "h_max", "h_min", "event_tol", "velocity_tol"):
+            _set(self, name, check_real(name, getattr(self, name), 0, lo_open=True))
+        _set(self, "max_steps", check_int("max_steps", self.max_steps, 1, MAX_INTEGRATION_STEPS,
+                                          limit="MAX_INTEGRATION_STEPS"))
+        _set(self, "samples", check_bool("samples", self.samples))
+        _set(self, "trace", check_int("trace", self.trace, 0, MAX_TRACE, limit="MAX_TRACE"))
+
+
+#: Largest integration-step budget of one walking step (the driver counts in a C long).
+MAX_INTEGRATION_STEPS = 10**12
+#: Largest number of traced integration attempts.
+MAX_TRACE = 10**8

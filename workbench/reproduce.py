@@ -22,6 +22,7 @@ import numpy as np
 from .control import SurfaceGains
 from .errors import ParameterError
 from .fileio import atomic_write_text, check_writable_dir, staged_folder
+from .progress import notify
 from .simulate import PushParams, SimOptions, Walker, WalkResult
 
 __all__ = ["reproduce", "recovery", "push_applied", "check_arguments", "largest_recovered_push",
@@ -101,7 +102,7 @@ def largest_recovered_push(walker: Walker, gains: SurfaceGains, limit_deg: float
         r = walker.walk(steps, gains, replace(push, torque=torque))
         good = recovery(r, push, limit_deg)[0]
         if progress:
-            progress(f"  push {torque:8.1f} N m: {'recovered' if good else r.status}")
+            notify(progress, f"  push {torque:8.1f} N m: {'recovered' if good else r.status}")
         return good
 
     walks = 0
@@ -132,7 +133,9 @@ def reproduce(out: str | Path = "results", steps: int = 120, push_steps: int = 5
     ``MANIFEST.json``): a run killed at any moment leaves ``out`` with the previous complete set or the new one."""
     from . import plots
 
-    say = progress or (lambda *_: None)
+    def say(message: str) -> None:
+        notify(progress, message)
+
     push = PushParams.paper()
     check_arguments(steps, push_steps, push)
     out = check_writable_dir(out)
@@ -181,7 +184,7 @@ def reproduce(out: str | Path = "results", steps: int = 120, push_steps: int = 5
     if bisect:
         say("largest recovered push (bisection, foot pinned):")
         summary["largest_recovered_push_Nm"], walks = largest_recovered_push(pinned, push_gains, limit_deg, push,
-                                                                             progress=say)
+                                                                             progress=progress)
         summary["largest_recovered_push_walks"] = walks
     summary["limit_cycle_torso_angle_deg"] = limit_deg
     if nominal.success:
@@ -225,12 +228,12 @@ def reproduce(out: str | Path = "results", steps: int = 120, push_steps: int = 5
 
 def _stability_summary(nominal: WalkResult, gains: SurfaceGains, say) -> tuple[dict, object]:
     """The frozen-time Hurwitz margins along the reference and along the walk, and Fig 2 (not yet written)."""
-    from . import stability, stability_plots
+    from . import plots, stability
 
     say("stability along the reference and the walk (Fig 2)")
     ref = stability.hurwitz_along_reference(gains, samples=2000)
     walk = stability.hurwitz_of_walk(nominal, gains)
-    fig = stability_plots.plot_hurwitz_fig2(reference=ref, walk=walk)
+    fig = plots.plot_hurwitz_fig2(reference=ref, walk=walk)
     say(f"  min margin: reference {ref.margin:+.4g} 1/s, walk {walk.margin:+.4g} 1/s")
     return {"hurwitz_margin_reference": float(ref.margin), "hurwitz_margin_walk": float(walk.margin),
             "hurwitz_all_positive_reference": bool(np.all(ref.hurwitz)),
@@ -238,9 +241,9 @@ def _stability_summary(nominal: WalkResult, gains: SurfaceGains, say) -> tuple[d
 
 
 def _progress(say, started):
-    def report(k, n):
-        if k % 10 == 0 or k == n:
-            say(f"  step {k:4d}/{n}  ({time.perf_counter() - started:6.1f} s)")
+    def report(p):
+        if p.done is None or p.done % 10 == 0 or p.done == p.total:
+            say(f"  step {p.done:4d}/{p.total}  ({time.perf_counter() - started:6.1f} s)")
     return report
 
 

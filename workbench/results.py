@@ -111,6 +111,10 @@ class WalkResult:
         The inputs: parameters of the plant, model, gait, gains, push and options, the engine used, ...
     wall_time : float
         Seconds the walk took.
+    detail : str
+        The status's cause, a key of ``verdict.DETAILS`` ('' when completed).
+    engine : dict
+        What the walk engine reports besides (the compiled driver's counters, and its trace when asked for).
     """
 
     t: np.ndarray
@@ -129,6 +133,8 @@ class WalkResult:
     message: str = ""
     meta: dict = field(default_factory=dict)
     wall_time: float = 0.0
+    detail: str = ""
+    engine: dict = field(default_factory=dict)
 
     @property
     def success(self) -> bool:
@@ -232,7 +238,8 @@ class WalkResult:
 
         npz, js = _pair(path)
         arrays = self._arrays()
-        meta = {"status": self.status, "message": self.message, "scuffs": self.scuffs, "wall_time": self.wall_time,
+        meta = {"status": self.status, "detail": self.detail, "message": self.message, "scuffs": self.scuffs,
+                "wall_time": self.wall_time, "engine": self.engine,
                 "meta": self.meta, "sha256": _arrays_sha256(arrays), "summary": self.summary(),
                 "versions": {"workbench": __version__, "casadi": ca.__version__, "numpy": np.__version__}}
         npz.parent.mkdir(parents=True, exist_ok=True)
@@ -287,7 +294,8 @@ class WalkResult:
                                   "(files from different walks, or a save that was interrupted)")
         steps = StepRecords(**{f.name: arrays[f"steps_{f.name}"] for f in fields(StepRecords)})
         return cls(**{k: arrays[k] for k in _SERIES}, steps=steps, scuffs=meta["scuffs"], status=meta["status"],
-                   message=meta["message"], meta=meta["meta"], wall_time=meta["wall_time"])
+                   message=meta["message"], meta=meta["meta"], wall_time=meta["wall_time"],
+                   detail=meta.get("detail", ""), engine=meta.get("engine", {}))
 
 
 class ResultFileError(WorkbenchError, ValueError):

@@ -35,6 +35,7 @@ from .errors import ParameterError
 from .gait import Gait
 from .layout import GAINS, SURFACE
 from .model import Biped
+from .progress import notify
 from .stability import (
     N_COEF,
     Stability,
@@ -43,8 +44,9 @@ from .stability import (
     structured_charpoly_expr,
     torso_row_expr,
 )
+from .validate import check_bool, check_choice, check_int, check_real
 
-__all__ = ["tune", "TuneResult", "TuneStart", "TuneProblem", "TuneBounds", "eta_rule",
+__all__ = ["tune", "TuneOptions", "EtaRule", "TuneResult", "TuneStart", "TuneProblem", "TuneBounds", "eta_rule",
            "add_cli"]
 
 #: the NLP's decision vector: the surface parameters (the first _NZ gains, SURFACE), then the margin sigma
@@ -75,6 +77,108 @@ class TuneBounds:
         lo = np.r_[[self.lam_a[0]] * 4, [self.lam0[0]] * 4, [self.alpha0[0]] * 4]
         hi = np.r_[[self.lam_a[1]] * 4, [self.lam0[1]] * 4, [self.alpha0[1]] * 4]
         return lo, hi
+
+
+@dataclass(frozen=True)
+class EtaRule:
+    """How ``eta_rule`` picks eta after the solve (eta does not enter A(t); see the module docstring).
+
+    Attributes
+    ----------
+    reach_fraction : float
+        The surfaces are reached within this fraction of the step time after the impact's jump (0, 1].
+    robust_torque_max : float
+        eta is scaled down so the robustness term's peak torque over the gait stays below this (N m).
+    eta_min, eta_max : float
+        eta is kept within these (1/s^2).
+    samples : int
+        Gait samples for the peak torque.
+    """
+
+    reach_fraction: float = 0.2
+    robust_torque_max: float = 200.0
+    eta_min: float = 5.0
+    eta_max: float = 400.0
+    samples: int = 101
+
+    def __post_init__(self) -> None:
+        _set = object.__setattr__
+        _set(self, "reach_fraction", check_real("reach_fraction", self.reach_fraction, 0, 1, lo_open=True,
+                                                limit="a fraction of the step time"))
+        _set(self, "robust_torque_max", check_real("robust_torque_max", self.robust_torque_max, 0, lo_open=True,
+                                                   unit="N m"))
+        _set(self, "eta_min", check_real("eta_min", self.eta_min, 0, lo_open=True))
+        _set(self, "eta_max", check_real("eta_max", self.eta_max, self.eta_min, limit="`eta_min`"))
+        _set(self, "samples", check_int("samples", self.samples, 2, 100_000))
+
+
+@dataclass(frozen=True)
+class TuneOptions:
+    """The frozen-time tuner's settings (``tune``).
+
+    Attributes
+    ----------
+    samples : int
+        Gait samples N the margin is maximised over.
+    starts : int
+        Starts of the multi-start: the paper's gains, the paper's with lam0 and alpha0 negated, then seeded random
+        points.
+    seed : int
+        Seed of the random starts.
+    same_sign : bool
+        Constrain lam0_i alpha0_i >= 0 (the paper's guideline).
+    det_M_min : float or None
+        Constrain |det M| >= this at every sample, on the side of det M's sign at the start (None: off).
+    bounds : TuneBounds
+        Bounds on every tuned gain.
+    dense_samples : int
+        The best start is re-checked by eigenvalues on this many samples.
+    frequency_scale : float
+        omega (1/s) scaling the characteristic polynomial's coefficients to O(1).
+    hessian : str
+        "exact" or "limited-memory" (Ipopt).
+    max_iter : int
+        Ipopt iterations per solve.
+    eta : EtaRule
+        How eta is chosen after the solve.
+    slots : int
+        Sample slots of the NLP solved by sample exchange.
+    compiled : bool
+        Evaluate the NLP's functions as cached C.
+    """
+
+    samples: int = 200
+    starts: int = 4
+    seed: int = 0
+    same_sign: bool = True
+    det_M_min: float | None = 0.5
+    bounds: TuneBounds = field(default_factory=lambda: TuneBounds())
+    dense_samples: int = 2000
+    frequency_scale: float = 10.0
+    hessian: str = "exact"
+    max_iter: int = 300
+    eta: EtaRule = field(default_factory=lambda: EtaRule())
+    slots: int = 64
+    compiled: bool = True
+
+    def __post_init__(self) -> None:
+        _set = object.__setattr__
+        _set(self, "samples", check_int("samples", self.samples, 2, 100_000, limit="sample times over one step"))
+        _set(self, "starts", check_int("starts", self.starts, 1, 10_000))
+        _set(self, "seed", check_int("seed", self.seed, 0, 2**63 - 1))
+        _set(self, "same_sign", check_bool("same_sign", self.same_sign))
+        _set(self, "det_M_min", check_real("det_M_min", self.det_M_min, 0, optional=True))
+        _set(self, "dense_samples", check_int("dense_samples", self.dense_samples, 2, 1_000_000))
+        _set(self, "frequency_scale", check_real("frequency_scale", self.frequency_scale, 0, lo_open=True,
+                                                 unit="1/s"))
+        check_choice("hessian", self.hessian, ("exact", "limited-memory"))
+        _set(self, "max_iter", check_int("max_iter", self.max_iter, 1, 1_000_000))
+        _set(self, "slots", check_int("slots", self.slots, 2, 100_000))
+        _set(self, "compiled", check_bool("compiled", self.compiled))
+        if not isinstance(self.bounds, TuneBounds):
+            raise ParameterError(f"`bounds` must be a TuneBounds, got a {type(self.bounds).__name__}")
+        if not isinstance(self.eta, EtaRule):
+            raise ParameterError(f"`eta` must be an EtaRule, got a {type(self.eta).__name__}")
 
 
 def _hurwitz_determinants(b):
@@ -211,7 +315,17 @@ class TuneResult:
     def solve_times(self) -> list:
         return [s.time for s in self.starts]
 
-    def summary(self) -> str:
+    def summary(self) -> dict:
+        """The headline numbers (JSON-ready); ``report()`` formats them."""
+        g = self.gains
+        return {"status": self.status, "success": self.success, "message": self.message, "margin": self.margin,
+                "sigma": self.sigma, "paper_margin": self.paper_margin, "samples": self.samples,
+                "dense_samples": self.dense_samples, "starts": len(self.starts), "build_time_s": self.build_time,
+                "solve_time_s": self.solve_times, "det_M_range": list(self.det_M_range),
+                "gains": g.to_dict() if g is not None else None, "eta_rule": self.eta_info}
+
+    def report(self) -> str:
+        """``summary()`` as text, one line per start."""
         lines = [f"tune: {self.status}: {self.message}",
                  f"  samples N = {self.samples}, starts = {len(self.starts)}, NLP build {self.build_time:.2f} s, "
                  f"solve time per start {np.mean(self.solve_times) if self.starts else float('nan'):.2f} s "
@@ -238,14 +352,15 @@ class TuneResult:
         self.gains.save(path)
 
 
-def eta_rule(gains: SurfaceGains, gait: Gait | None = None, model: Biped | None = None, reach_fraction: float = 0.2,
-             robust_torque_max: float = 200.0, eta_min: float = 5.0, eta_max: float = 400.0, samples: int = 101):
+def eta_rule(gains: SurfaceGains, gait: Gait | None = None, model: Biped | None = None,
+             rule: EtaRule | None = None):
     """eta from the reaching time after the impact jump, capped by the robustness term's peak torque (see module).
 
     Returns (eta (4,), info dict with s_plus, reach time, peak robust torque).
     """
-    if not 0 < reach_fraction <= 1:
-        raise ParameterError(f"`reach_fraction`={reach_fraction} must be in (0, 1] (fraction of the step time)")
+    rule = rule or EtaRule()
+    reach_fraction, robust_torque_max = rule.reach_fraction, rule.robust_torque_max
+    eta_min, eta_max, samples = rule.eta_min, rule.eta_max, rule.samples
     gait = gait or Gait()
     model = model or Biped(gait.biped)
     T = gait.step_time
@@ -372,35 +487,33 @@ def _solve_on_grid(prob: TuneProblem, grid: _Grid, g0, lo, hi, det_M_min, same_s
     return x, status, ok, iters, elapsed, max_rounds
 
 
-def tune(gait: Gait | None = None, model: Biped | None = None, samples: int = 200, starts: int = 4, seed: int = 0,
-         same_sign: bool = True, det_M_min: float | None = 0.5, bounds: TuneBounds | None = None,
-         dense_samples: int = 2000, frequency_scale: float = 10.0, hessian: str = "exact", max_iter: int = 300,
-         eta_options: dict | None = None, verbose: bool = False, progress=None, slots: int = 64,
-         compiled: bool = True, x0=None) -> TuneResult:
-    """Maximise the minimum frozen-time margin over ``samples`` gait samples (Ipopt), multi-start.
+def tune(gait: Gait | None = None, model: Biped | None = None, options: TuneOptions | None = None, x0=None,
+         progress=None) -> TuneResult:
+    """Maximise the minimum frozen-time margin over ``options.samples`` gait samples (Ipopt), multi-start.
 
-    Starts: the paper's gains (clipped into ``bounds``), the paper's with lam0 and alpha0 negated, then seeded random
-    points; ``starts`` counts them all (``x0``, 12 gains, replaces the first). Switchable constraints: ``same_sign``
-    (lam0_i alpha0_i >= 0), ``det_M_min`` (|det M| >= det_M_min at every sample, on the side of det M's sign at the
-    start; None: off), ``bounds`` (every gain). Each start solves the N-sample problem by sample exchange in an NLP
-    of ``slots`` samples (``_solve_on_grid``; ``compiled``: its functions as cached C). The best converged start is
-    re-checked by eigenvalues on ``dense_samples`` samples.
+    Starts: the paper's gains (clipped into ``options.bounds``), the paper's with lam0 and alpha0 negated, then
+    seeded random points; ``options.starts`` counts them all (``x0``, 12 gains, replaces the first). Switchable
+    constraints: ``same_sign`` (lam0_i alpha0_i >= 0), ``det_M_min`` (|det M| >= det_M_min at every sample, on the
+    side of det M's sign at the start; None: off), ``bounds`` (every gain). Each start solves the N-sample problem by
+    sample exchange in an NLP of ``slots`` samples (``_solve_on_grid``; ``compiled``: its functions as cached C). The
+    best converged start is re-checked by eigenvalues on ``dense_samples`` samples, and eta is set by ``eta_rule``
+    with ``options.eta``. ``progress``: a ``workbench.progress`` callback (``print`` works), after each phase and
+    start.
     """
-    if not isinstance(starts, (int, np.integer)) or starts < 1:
-        raise ParameterError(f"`starts`={starts!r} must be an integer >= 1")
-    if hessian not in ("exact", "limited-memory"):
-        raise ParameterError(f"`hessian`={hessian!r} must be 'exact' or 'limited-memory'")
-    if det_M_min is not None and not det_M_min >= 0:
-        raise ParameterError(f"`det_M_min`={det_M_min} must be >= 0 or None")
-    if not isinstance(samples, (int, np.integer)) or samples < 2:
-        raise ParameterError(f"`samples`={samples!r} must be an integer >= 2 (sample times over one step)")
-    say = progress or ((lambda msg: print(msg, file=sys.stderr, flush=True)) if verbose else (lambda msg: None))
+    o = options or TuneOptions()
+    if not isinstance(o, TuneOptions):
+        raise ParameterError(f"`options` must be a TuneOptions, got a {type(o).__name__}")
+    samples, starts, seed, same_sign, det_M_min = o.samples, o.starts, o.seed, o.same_sign, o.det_M_min
+    bounds, dense_samples, slots = o.bounds, o.dense_samples, o.slots
+
+    def say(message: str, done: int | None = None, total: int | None = None) -> None:
+        notify(progress, message, done, total)
+
     gait = gait or Gait()
     S = stability_analysis(gait, model)
-    bounds = bounds or TuneBounds()
     lo, hi = bounds.arrays()
     say(f"tune: building the NLP ({slots} sample slots) ...")
-    prob, build_time = _problem(S, slots, frequency_scale, hessian, max_iter, compiled)
+    prob, build_time = _problem(S, slots, o.frequency_scale, o.hessian, o.max_iter, o.compiled)
     t0 = time.perf_counter()
     grid = _Grid(S, samples)
     build_time += time.perf_counter() - t0
@@ -427,7 +540,7 @@ def tune(gait: Gait | None = None, model: Biped | None = None, samples: int = 20
             ok = False
         records.append(TuneStart(g0, status, ok, iters, el, float(zz[_SIGMA]), dense, gains, rounds))
         say(f"tune: start {i + 1}/{len(points)}: {status}, {iters} iterations in {rounds} exchange round(s), "
-            f"{el:.2f} s, sigma {zz[_SIGMA]:+.4g}, dense margin {dense:+.4g} 1/s")
+            f"{el:.2f} s, sigma {zz[_SIGMA]:+.4g}, dense margin {dense:+.4g} 1/s", i + 1, len(points))
     paper_margin = margin_dense(SurfaceGains.paper().as_vector())
     good = [r for r in records if r.success and np.isfinite(r.margin_dense)]
     if not good:
@@ -435,7 +548,7 @@ def tune(gait: Gait | None = None, model: Biped | None = None, samples: int = 20
                           "no start converged: " + "; ".join(r.status for r in records), 0, records, samples,
                           dense_samples, paper_margin, build_time=build_time)
     best = max(good, key=lambda r: r.margin_dense)
-    eta, info = eta_rule(best.gains, gait, S.model, **(eta_options or {}))
+    eta, info = eta_rule(best.gains, gait, S.model, o.eta)
     gains = dataclasses.replace(best.gains, eta=tuple(eta))
     dets = np.array(S.det_M_compact.map(dense_samples)(S.coefficients(S.sample_times(dense_samples)),
                                                       gains.as_vector())).ravel()
@@ -478,9 +591,10 @@ def _run_cli(args) -> int:
     from .fileio import atomic_write_json, check_writable_file
 
     out = check_writable_file(args.out)
-    res = tune(samples=args.samples, starts=args.starts, seed=args.seed, same_sign=not args.no_same_sign,
-               det_M_min=None if args.det_min < 0 else args.det_min, verbose=True)
-    print(res.summary())
+    opts = TuneOptions(samples=args.samples, starts=args.starts, seed=args.seed, same_sign=not args.no_same_sign,
+                       det_M_min=None if args.det_min < 0 else args.det_min)
+    res = tune(options=opts, progress=lambda p: print(p, file=sys.stderr, flush=True))
+    print(res.report())
     if not res.success:
         return EXIT_FAILED
     atomic_write_json(out, res.gains.to_dict())
@@ -494,45 +608,3 @@ def _run_cli(args) -> int:
         print(walk.summary())
         return EXIT_OK if walk.success else EXIT_FAILED
     return EXIT_OK
-
-
-def bench_tune(quick: bool = False, progress=None, repeats: int | None = None) -> dict:
-    """Timings of the tuner (one start from the paper's gains) at N = 50, 100, 200 and of one margin evaluation.
-
-    Returns a plain dict: ``build_s`` (NLP build or cache load, first call), per N the median solve time over
-    ``repeats`` (default 3, quick 1), status, iterations, exchange rounds and the dense margin; ``margin_eval`` the
-    median time of one ``margin_fn(200)`` evaluation (certified route) and of the all-eigenvalue route.
-    """
-    import statistics
-
-    say = progress or (lambda msg: None)
-    repeats = repeats or (1 if quick else 3)
-    S = stability_analysis()
-    t0 = time.perf_counter()
-    _problem(S, 64, 10.0, "exact", 300)
-    out: dict = {"build_s": time.perf_counter() - t0, "tune": {}}
-    for n in (50, 100, 200):
-        times, res = [], None
-        for _ in range(repeats):
-            res = tune(samples=n, starts=1)
-            times.append(res.starts[0].time)
-        s0 = res.starts[0]
-        out["tune"][str(n)] = {"solve_s": statistics.median(times), "times_s": times, "status": s0.status,
-                               "success": s0.success, "iterations": s0.iterations, "rounds": s0.rounds,
-                               "margin_checked": res.margin}
-        say(f"tune N = {n}: {statistics.median(times):.2f} s, {s0.status}, {s0.iterations} it, "
-            f"margin {res.margin:+.3f}")
-    paper = SurfaceGains.paper().as_vector()
-    for method in ("certified", "eig"):
-        fn = S.margin_fn(200, method=method)
-        fn(paper)
-        per = []
-        for _ in range(max(3, repeats)):
-            t0 = time.perf_counter()
-            for _ in range(200):
-                fn(paper)
-            per.append((time.perf_counter() - t0) / 200)
-        out.setdefault("margin_eval", {})[method] = {"samples": 200, "median_s": statistics.median(per),
-                                                     "margin_paper_gains": fn(paper)}
-        say(f"margin_fn(200) [{method}]: {statistics.median(per) * 1e3:.3f} ms")
-    return out

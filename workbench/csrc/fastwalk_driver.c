@@ -361,9 +361,9 @@ static void dense(const Base *b, const Trial *tr, double theta, double *x) {
 static double evt_g(const Ctx *c, int kind, const double *ev, const double *x) {
     switch (kind) {
     case E_HEIGHT: return ev[EV_HEIGHT];
-    case E_HIP: return ev[EV_HIP_Y] - c->opt[O_HIP_MIN];
-    case E_TORSO_FWD: return c->opt[O_Q0_MAX] - x[X_Q + Q_Q0];
-    case E_TORSO_BACK: return c->opt[O_Q0_MAX] + x[X_Q + Q_Q0];
+    case E_HIP: return ev[EV_HIP_Y] - c->opt[O_MIN_HIP_HEIGHT];
+    case E_TORSO_FWD: return c->opt[O_MAX_TORSO_ANGLE] - x[X_Q + Q_Q0];
+    case E_TORSO_BACK: return c->opt[O_MAX_TORSO_ANGLE] + x[X_Q + Q_Q0];
     case E_TRIP: return -ev[EV_AHEAD];
     default: return ev[EV_GRF_Y];
     }
@@ -597,21 +597,21 @@ static double stop_value(int kind, const double *ev, const double *x) {
 static int check_inputs(const double *push, const double *opt, int n_steps, int cap_samples, int cap_scuffs,
                         int cap_trace, int cap_table) {
     int i;
-    const int positive[] = {O_RTOL, O_ATOL, O_H_INIT, O_H_MAX, O_H_MIN, O_DT_OUT, O_MAX_STEP_TIME, O_Q0_MAX, O_T_REF, O_EVENT_TOL,
+    const int positive[] = {O_RTOL, O_ATOL, O_H_INIT, O_H_MAX, O_H_MIN, O_DT_OUT, O_MAX_STEP_TIME, O_MAX_TORSO_ANGLE, O_STEP_TIME, O_EVENT_TOL,
                             O_VELOCITY_TOL};
     for (i = 0; i < N_OPT; ++i)
         if (!isfinite(opt[i])) return i;
     for (i = 0; i < (int)(sizeof positive / sizeof positive[0]); ++i)
         if (!(opt[positive[i]] > 0)) return positive[i];
-    if (!(opt[O_FINE_SPAN] >= 0)) return O_FINE_SPAN;
-    if (opt[O_FINE_SPAN] > 0 && !(opt[O_DT_FINE] > 0)) return O_DT_FINE;
+    if (!(opt[O_IMPACT_WINDOW] >= 0)) return O_IMPACT_WINDOW;
+    if (opt[O_IMPACT_WINDOW] > 0 && !(opt[O_DT_FINE] > 0)) return O_DT_FINE;
     if (!(opt[O_MIN_STEP_TIME] >= 0)) return O_MIN_STEP_TIME;
     if (!(opt[O_MAX_STEPS] >= 1 && opt[O_MAX_STEPS] <= 1e15)) return O_MAX_STEPS;
     /* the sample grids' indices are longs */
     if (!(opt[O_MAX_STEP_TIME] / opt[O_DT_OUT] < 1e15)) return O_DT_OUT;
-    if (opt[O_FINE_SPAN] > 0 && !(opt[O_FINE_SPAN] / opt[O_DT_FINE] < 1e15)) return O_DT_FINE;
-    if (!(isfinite(push[PSH_MAGNITUDE]) && isfinite(push[PSH_DURATION]) && isfinite(push[PSH_OFFSET]) &&
-          push[PSH_DURATION] >= 0 && push[PSH_OFFSET] >= 0))
+    if (opt[O_IMPACT_WINDOW] > 0 && !(opt[O_IMPACT_WINDOW] / opt[O_DT_FINE] < 1e15)) return O_DT_FINE;
+    if (!(isfinite(push[PSH_TORQUE]) && isfinite(push[PSH_DURATION]) && isfinite(push[PSH_START]) &&
+          push[PSH_DURATION] >= 0 && push[PSH_START] >= 0))
         return N_OPT + 1;
     if (!(push[PSH_STEP] >= 0 && push[PSH_STEP] <= (double)INT_MAX)) return N_OPT + 1;
     if (n_steps < 1 || cap_samples < 0 || cap_scuffs < 0 || cap_trace < 0 || cap_table < 0) return N_OPT + 2;
@@ -630,8 +630,8 @@ int fastwalk_run(const double *x0, const double *gains, const double *push, cons
     Sched q;
     Dip dip;
     double x[NX], ev[NEV], t0 = 0.0;
-    const double T = opt[O_T_REF], tmax = opt[O_MAX_STEP_TIME], hmax = opt[O_H_MAX], hmin = opt[O_H_MIN];
-    const double p_mag = push[PSH_MAGNITUDE], p_dur = push[PSH_DURATION], p_off = push[PSH_OFFSET];
+    const double T = opt[O_STEP_TIME], tmax = opt[O_MAX_STEP_TIME], hmax = opt[O_H_MAX], hmin = opt[O_H_MIN];
+    const double p_mag = push[PSH_TORQUE], p_dur = push[PSH_DURATION], p_off = push[PSH_START];
     int p_step;
     int status = S_COMPLETED, detail = D_NONE, step, n_scuffs = 0, scuffs_dropped = 0, i, n_trace = 0;
     double value = 0.0, t_stop = 0.0, ts_stop = 0.0, h;
@@ -658,7 +658,7 @@ int fastwalk_run(const double *x0, const double *gains, const double *push, cons
     h = opt[O_H_INIT];
     q.dt = opt[O_DT_OUT];
     q.dtf = opt[O_DT_FINE];
-    q.nf = (opt[O_DT_FINE] > 0 && opt[O_FINE_SPAN] > 0) ? (long)floor(opt[O_FINE_SPAN] / opt[O_DT_FINE] + 1e-9) : 0;
+    q.nf = (opt[O_DT_FINE] > 0 && opt[O_IMPACT_WINDOW] > 0) ? (long)floor(opt[O_IMPACT_WINDOW] / opt[O_DT_FINE] + 1e-9) : 0;
     q.ng = (long)floor(tmax / q.dt + 1e-9) + 1;
     q.tab = 0;
     if (opt[O_SAMPLES] && ref_table && q.ng + q.nf <= cap_table) {
