@@ -13,8 +13,10 @@ from __future__ import annotations
 
 import json
 import math
+import string
 import time
 from dataclasses import asdict, replace
+from importlib import resources
 from pathlib import Path
 
 import numpy as np
@@ -193,8 +195,10 @@ def reproduce(out: str | Path = "results", steps: int = 120, push_steps: int = 5
         say("step-to-step map at the limit cycle (Floquet multipliers)")
         summary["poincare"] = floquet(gains, walker, settle_steps=steps).summary()
         say(f"  spectral radius {summary['poincare']['spectral_radius']:.4f}")
-    stab, figures["fig2_hurwitz.png"] = _stability_summary(nominal, gains, say)
+    stab, figures["fig2_hurwitz.png"], ref = _stability_summary(nominal, gains, say)
     summary.update(stab)
+    summary["context"] = paper_context(walker, gains, nominal, ref)
+    summary["paper"] = dict(PAPER)
 
     say("figures")
     b = walker.plant
@@ -221,13 +225,14 @@ def reproduce(out: str | Path = "results", steps: int = 120, push_steps: int = 5
             plots.save_figure(figures.pop(name), stage / name)
         summary["wall_time_s"] = round(time.perf_counter() - started, 1)
         atomic_write_text(stage / "summary.json", json.dumps(summary, indent=2, default=float) + "\n")
-        atomic_write_text(stage / "README.md", _readme(summary))
+        atomic_write_text(stage / "README.md", render_readme(summary))
     say(f"wrote {out}/ in {summary['wall_time_s']} s")
     return summary
 
 
-def _stability_summary(nominal: WalkResult, gains: SurfaceGains, say) -> tuple[dict, object]:
-    """The frozen-time Hurwitz margins along the reference and along the walk, and Fig 2 (not yet written)."""
+def _stability_summary(nominal: WalkResult, gains: SurfaceGains, say) -> tuple[dict, object, object]:
+    """The frozen-time Hurwitz margins along the reference and along the walk, Fig 2 (not yet written) and the
+    reference's analysis."""
     from . import plots, stability
 
     say("stability along the reference and the walk (Fig 2)")
@@ -237,7 +242,7 @@ def _stability_summary(nominal: WalkResult, gains: SurfaceGains, say) -> tuple[d
     say(f"  min margin: reference {ref.margin:+.4g} 1/s, walk {walk.margin:+.4g} 1/s")
     return {"hurwitz_margin_reference": float(ref.margin), "hurwitz_margin_walk": float(walk.margin),
             "hurwitz_all_positive_reference": bool(np.all(ref.hurwitz)),
-            "hurwitz_all_positive_walk": bool(np.all(walk.hurwitz))}, fig
+            "hurwitz_all_positive_walk": bool(np.all(walk.hurwitz))}, fig, ref
 
 
 def _progress(say, started):
@@ -247,101 +252,107 @@ def _progress(say, started):
     return report
 
 
-def _fmt(v, nd=2):
-    if v is None:
-        return "-"
-    if isinstance(v, float):
-        return f"{v:.{nd}f}"
-    return str(v)
+#: The figures' captions in the generated README (words only: every number comes from the summary).
+_FIGURE_CAPTIONS = {
+    "fig2_hurwitz.png": ("Fig 2", "h1 and h11 against the torso angle, along the walk and the reference"),
+    "fig3_stick_figure.png": ("Fig 3", "four steps, stance leg dotted"),
+    "fig4_phase_plots.png": ("Fig 4", "phase plots of q1..q4 over the walk"),
+    "fig5_torso.png": ("Fig 5", "torso angle history and phase plot"),
+    "fig6_torques.png": ("Fig 6", "the four torques over the first steps"),
+    "fig7_grf.png": ("Fig 7", "horizontal and vertical GRF over the first steps"),
+    "fig8_reaching_sliding.png": ("Fig 8", "reaching and sliding phases, steps 2-3"),
+    "fig9_push_torso.png": ("Fig 9", "torso angle over the push walk"),
+    "fig10_push_stick_figure.png": ("Fig 10", "the steps around the push"),
+}
 
 
-def _readme(s: dict) -> str:
-    p = s.get("push", {})
-    rows = [
-        ("Walk length (steps)", PAPER["steps"], f"{s['steps_completed']} ({s['status']})",
-         "Same."),
-        ("Mean torso angle, limit cycle (deg), Fig 5", PAPER["mean_torso_angle_deg"],
-         _fmt(s.get("mean_torso_angle_deg")),
-         "Within 0.05 deg. Not isolated; the hip-height parabola of eq 13 (not given numerically, pinned by the "
-         "spec) and the Table I reading are the unknowns that move it."),
-        ("Torso angle range (deg), Fig 5", "-", " to ".join(_fmt(v) for v in s.get("torso_angle_range_deg", [])),
-         ""),
-        ("Peak vertical GRF (N), Fig 7", f"about {PAPER['peak_grf_vertical_N']:.0f}",
-         _fmt(s.get("peak_grf_vertical_N"), 0),
-         "F_y jumps at each touchdown (the reaching phase: the velocity jump of the impact throws s off the "
-         "surfaces, Fig 8) and decays over ~0.15 s; the rest of the step it stays below the weight (785 N), down to "
-         "the minimum below. The paper does not say how it sampled."),
-        ("Min vertical GRF (N)", "> 0", _fmt(s.get("min_grf_vertical_N"), 0), "Same conclusion: the foot stays down."),
-        ("Peak horizontal GRF (N), Fig 7", f"about {PAPER['peak_grf_horizontal_N']:.0f}",
-         _fmt(s.get("peak_grf_horizontal_N"), 0), ""),
-        ("Friction coefficient needed", f"> {PAPER['required_friction']}", _fmt(s.get("required_friction")),
-         "max |F_x|/F_y in single support; the impact impulse alone needs "
-         f"{_fmt(s.get('required_friction_impact'))} (the paper does not report it)."),
-        ("Step time, last step (s)", 0.45, _fmt(s.get("step_time_s"), 4), "The time-based reference has T = 0.45 s; "
-         "touchdown comes where the swing foot actually meets the ground."),
-        ("Step length, last step (m)", 0.45, _fmt(s.get("step_length_m"), 3),
-         "The swing foot meets the ground before the reference's +L; the tracking error left by each impact's "
-         "velocity jump is the likely cause (not isolated). Mean speed over the last 20 steps: "
-         f"{_fmt(s.get('mean_speed_m_s'), 3)} m/s (reference 1.0)."),
-        ("Peak torques (N m), Fig 6", "not stated", ", ".join(_fmt(v, 0) for v in s.get("peak_torque_Nm", [])),
-         "Peaks at the reaching phase after each impact."),
-        ("Push: 700 N m, 0.02 s, step 4; recovered", "yes, within a few steps",
-         f"{p.get('recovered')} (steps to recover: {_fmt(p.get('steps_to_recover'))})" if p.get("applied", True)
-         else f"not applied: the push walk ended in step {p.get('steps_completed', 0) + 1}, before it",
-         f"Pinned foot: {p.get('status')} ({p.get('message')}); min F_y = {_fmt(p.get('min_grf_vertical_N'), 0)}"
-         f" N. Point foot: {p.get('status_point_foot')} ({p.get('message_point_foot')}). Not reproduced. One cause "
-         "found: with tau from eq 26 and the model's ddq0 of eq 25, a torso disturbance d also leaks into the "
-         "actuated rows and reaches ds/dt as (alpha0 - Daa^-1 Da0) d / (D00 - Da0^T Daa^-1 Da0), up to ~36x what "
-         "eq 34's k = eta + alpha0 F0 / D00 budgets for, so the reaching condition is not guaranteed."),
-        ("Push walk with robust_gain='coupled'", "-",
-         f"{s.get('push_coupled_gain', {}).get('status')}, recovered: "
-         f"{s.get('push_coupled_gain', {}).get('recovered')}",
-         "k = eta + abs(alpha0 - Daa^-1 Da0) F0 / (D00 - Da0^T Daa^-1 Da0) meets the reaching condition for any "
-         "torso couple up to F0 (tested); the price is peak torques of "
-         + ", ".join(_fmt(v, 0) for v in s.get("push_coupled_gain", {}).get("peak_torque_Nm", []))
-         + " N m, far beyond any real actuator."),
-        ("Largest recovered push (N m)", "not stated", _fmt(s.get("largest_recovered_push_Nm"), 0),
-         "Bisection, same duration and timing, F0 = 1500 N m, foot pinned."),
-        ("Min Hurwitz margin along the reference (1/s), Fig 2", "positive h's",
-         _fmt(s.get("hurwitz_margin_reference"), 3),
-         "Frozen-time margin sigma = -max Re eig A(t) of the reduced system (spec's pinned reading): one real "
-         "eigenvalue is positive all along the step (3.29 to 3.45 1/s, close to sqrt(g / r_com) = 3.42 to 3.46 1/s of "
-         "the whole robot as an inverted pendulum on its point foot), and h11 < 0 (Fig 2), yet the walk reaches a "
-         "limit cycle: the frozen-time test is neither necessary here nor, per `workbench tune --verify`, "
-         "sufficient."),
-        ("Min Hurwitz margin along the walk (1/s), Fig 2", "positive h's", _fmt(s.get("hurwitz_margin_walk"), 3), ""),
-        ("Walking cycle: largest Floquet multiplier of the step-to-step map", "not computed",
-         _fmt(s.get("poincare", {}).get("spectral_radius"), 4),
-         "Central differences of whole steps at the limit cycle's post-impact state (fixed-point residual "
-         f"{s.get('poincare', {}).get('residual', float('nan')):.1e}): "
-         + ("below 1, so the cycle is locally exponentially stable, which the frozen-time test above could not "
-            "show." if s.get("poincare", {}).get("stable") else "not below 1: the cycle is not shown stable.")),
-    ]
-    lines = [
-        "# Results of `workbench reproduce`",
-        "",
-        "Written by `workbench reproduce` (do not edit by hand). Paper: \"Robust control of underactuated bipeds using "
-        "sliding modes\", section 6. Figures are the PNG files beside this page; `summary.json` has every number.",
-        "",
-        f"Wall time of the run: {s.get('wall_time_s')} s.",
-        "",
-        "| quantity | paper | this workbench | why they differ |",
-        "|---|---|---|---|",
-    ]
-    lines += [f"| {a} | {b} | {c} | {d} |" for a, b, c, d in rows]
-    lines += ["", "## Figures", ""]
-    figs = [("Fig 2", "fig2_hurwitz.png", "h1 and h11 against the torso angle, along the walk and the reference"),
-            ("Fig 3", "fig3_stick_figure.png", "four steps, stance leg dotted"),
-            ("Fig 4", "fig4_phase_plots.png", "phase plots of q1..q4 over the walk"),
-            ("Fig 5", "fig5_torso.png", "torso angle history and phase plot"),
-            ("Fig 6", "fig6_torques.png", "the four torques over 10 steps"),
-            ("Fig 7", "fig7_grf.png", "horizontal and vertical GRF, 10 steps"),
-            ("Fig 8", "fig8_reaching_sliding.png", "reaching and sliding phases, steps 2-3"),
-            ("Fig 9", "fig9_push_torso.png", "torso angle over the 50-step push walk"),
-            ("Fig 10", "fig10_push_stick_figure.png", "the steps around the push")]
-    written = s.get("figures", [f for _, f, _ in figs])
-    lines += [f"- {a}: [{f}]({f}) — {d}" for a, f, d in figs if f in written]
-    return "\n".join(lines) + "\n"
+class _SummaryFormatter(string.Formatter):
+    """``str.format`` for the README template: a value missing from the summary, or None, is "-"; a list is its
+    items formatted with the field's spec and joined by ", "."""
+
+    def get_field(self, field_name, args, kwargs):
+        try:
+            return super().get_field(field_name, args, kwargs)
+        except (KeyError, IndexError, TypeError):
+            return None, field_name
+
+    def format_field(self, value, format_spec):
+        if value is None:
+            return "-"
+        if isinstance(value, (list, tuple)):
+            return ", ".join(self.format_field(v, format_spec) for v in value)
+        if isinstance(value, bool) or isinstance(value, str):
+            return str(value)
+        return super().format_field(value, format_spec)
+
+
+def _dash(v) -> str:
+    return "-" if v is None else str(v)
+
+
+def render_readme(summary: dict) -> str:
+    """results/README.md from ``summary`` through ``templates/results_readme.md``: every number comes from the
+    summary (the template holds words and placeholders only)."""
+    template = resources.files("workbench").joinpath("templates", "results_readme.md").read_text()
+    s = summary
+    push, poincare = s.get("push", {}), s.get("poincare", {})
+    paper_torso = s.get("paper", {}).get("mean_torso_angle_deg")
+    ours = s.get("mean_torso_angle_deg")
+    derived = {
+        "torso_diff": abs(ours - paper_torso) if ours is not None and paper_torso is not None else None,
+        "push_cell": (f"{push.get('recovered')} (steps to recover: {_dash(push.get('steps_to_recover'))})"
+                      if push.get("applied", True) else
+                      f"not applied: the push walk ended in step {push.get('steps_completed', 0) + 1}, before it"),
+        "length_note": ("Same." if s.get("steps_completed") == s.get("paper", {}).get("steps")
+                        and s.get("status") == "completed" else
+                        "A shorter run (`--steps`)." if s.get("status") == "completed" else
+                        f"The walk ended early: {s.get('message')}"),
+        "grf_note": ("Same conclusion: the foot stays down." if (s.get("min_grf_vertical_N") or -1) > 0 else
+                     "The stance foot would lift off: see the status."),
+        "poincare_verdict": ("below 1, so the cycle is locally exponentially stable, which the frozen-time test "
+                             "above could not show." if poincare.get("stable") else
+                             "not below 1: the cycle is not shown stable." if poincare else "not computed."),
+        "figures": "\n".join(f"- {_FIGURE_CAPTIONS[f][0]}: [{f}]({f}) — {_FIGURE_CAPTIONS[f][1]}"
+                             for f in s.get("figures", []) if f in _FIGURE_CAPTIONS),
+    }
+    return _SummaryFormatter().format(template, s=s, paper=s.get("paper", {}), d=derived)
+
+
+def paper_context(walker: Walker, gains: SurfaceGains, nominal: WalkResult, reference) -> dict:
+    """The numbers the README's explanations quote, measured here so none is typed into prose: the robot's weight,
+    the gait's step time, length and speed, how long F_y stays above the weight after a touchdown, how far eq 34
+    under-budgets a torso disturbance along the gait, and the frozen-time instability next to the inverted-pendulum
+    rate sqrt(g / r_com)."""
+    b, gait = walker.plant, walker.gait
+    p = walker.plant_params
+    weight = p.total_mass * p.gravity
+    n = 401
+    ts = np.linspace(0.0, gait.step_time, n)
+    q = np.array(gait.reference.map(n)(ts)[0])
+    alpha0 = np.abs(np.asarray(gains.alpha0))
+    ratio = []
+    for i in range(n):
+        D = np.array(b.mass_matrix(q[:, i]))
+        Daa, Da0, D00 = D[:4, :4], D[:4, 4], D[4, 4]
+        w = np.linalg.solve(Daa, Da0)
+        ratio.append(np.abs(np.asarray(gains.alpha0) - w) / (D00 - Da0 @ w) / (alpha0 / D00))
+    ratio = np.array(ratio)
+    com = np.array(b.kinematics.map(n)(q=q)["com"])
+    pendulum = np.sqrt(p.gravity / np.linalg.norm(com, axis=0))
+    settle = []
+    for k in range(2, nominal.steps_completed + 1):
+        sl = nominal.step_slice(k)
+        above = nominal.grf[sl, 1] > weight
+        if above[0]:
+            first_below = int(np.argmin(above)) if not above.all() else len(above) - 1
+            settle.append(float(nominal.t_step[sl][first_below]))
+    largest = -np.asarray(reference.sigma)
+    return {"weight_N": weight, "step_time_s": gait.step_time, "step_length_m": walker.gait_params.step_length,
+            "reference_speed_m_s": walker.gait_params.step_length / gait.step_time,
+            "grf_settle_s": float(np.median(settle)) if settle else None,
+            "eq34_underbudget_max": float(ratio.max()), "eq34_underbudget_min": float(ratio.min()),
+            "largest_eigenvalue_range_per_s": [float(largest.min()), float(largest.max())],
+            "pendulum_rate_range_per_s": [float(pendulum.min()), float(pendulum.max())]}
 
 
 def add_cli(sub) -> None:
