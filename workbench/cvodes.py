@@ -40,10 +40,31 @@ _STOP = {"hip": ("fell", "hip"), "torso_forward": ("fell", "torso_forward"),
 
 
 class CvodesWalk:
-    """The CVODES engine of one plant and controller (``passive``: zero torques); ``walk`` as ``FastWalk.walk``.
+    """The CVODES engine of one plant and controller; ``walk`` as ``FastWalk.walk``.
 
     The integrators depend on the tolerances and the samples per chunk; they are built on first use for each
     combination and kept.
+
+    Parameters
+    ----------
+    plant : Biped
+        The simulated robot.
+    controller : Controller
+        The sliding-mode controller (on its own model of the robot).
+    gait : Gait
+        The reference gait (the controller's).
+    passive : bool
+        Zero torques (the bare plant), for checks of the model.
+
+    Attributes
+    ----------
+    plant, controller, gait, passive
+        As given.
+    closed_loop : casadi.Function
+        ``closed_loop(t, x, gains, torso_couple) -> (xdot, tau, s, grf, foot)`` (``workbench.closed_loop``).
+    guard : casadi.Function
+        ``guard(x) -> (height, ahead, descent)``: the swing foot's height, how far it is ahead of the stance foot,
+        and its vertical velocity.
     """
 
     def __init__(self, plant: Biped, controller: Controller, gait: Gait, passive: bool = False):
@@ -53,7 +74,19 @@ class CvodesWalk:
         self._integrators: dict = {}
 
     def integrators(self, opt: SimOptions):
-        """(chunk integrator with ``samples_per_chunk`` outputs, single-interval integrator) for ``opt``."""
+        """The CVODES integrators for ``opt``'s tolerances and sampling (built once per combination).
+
+        Parameters
+        ----------
+        opt : SimOptions
+            The walk's options.
+
+        Returns
+        -------
+        tuple
+            (chunk integrator with ``samples_per_chunk`` outputs over [0, 1], single-interval integrator), both
+            time-scaled: x' = h f(t_a + tau h, x) with p = [gains, couple, t_a, h].
+        """
         tol = METHODS["cvodes"]
         key = (opt.rtol or tol, opt.atol or tol, opt.samples_per_chunk)
         if key not in self._integrators:
@@ -73,7 +106,28 @@ class CvodesWalk:
 
     def walk(self, gains: SurfaceGains, steps: int, x0: np.ndarray, push: PushParams | None = None,
              options: SimOptions | None = None, progress=None) -> WalkResult:
-        """Walk ``steps`` steps from ``x0``; ``progress`` (a ``workbench.progress`` callback) after each touchdown."""
+        """Walk ``steps`` steps from ``x0``.
+
+        Parameters
+        ----------
+        gains : SurfaceGains
+            The controller's gains.
+        steps : int
+            Steps to walk.
+        x0 : array_like
+            Start state [q, dq] (10).
+        push : PushParams, optional
+            A torso couple during one step.
+        options : SimOptions, optional
+            The walk's options (tolerances, sampling, failure thresholds, ``pinned``).
+        progress : callable, optional
+            A ``workbench.progress`` callback, after each touchdown.
+
+        Returns
+        -------
+        WalkResult
+            The walk up to its end, with the verdict of ``workbench.verdict``.
+        """
         options = options or SimOptions(method="cvodes")
         run = _Run(self, gains, push, options)
         run.go(np.asarray(x0, dtype=float).ravel().copy(), steps, progress)

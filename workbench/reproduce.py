@@ -28,7 +28,7 @@ from .progress import notify
 from .simulate import PushParams, SimOptions, Walker, WalkResult
 
 __all__ = ["reproduce", "recovery", "push_applied", "check_arguments", "largest_recovered_push",
-           "per_step_torso_mean", "PAPER", "OUTPUT_FILES"]
+           "per_step_torso_mean", "render_readme", "paper_context", "PAPER", "OUTPUT_FILES"]
 
 #: Numbers stated in the paper's text (section 6).
 PAPER = {
@@ -47,7 +47,18 @@ OUTPUT_FILES = (*_FIGURE_ORDER, "summary.json", "README.md")
 
 
 def per_step_torso_mean(result: WalkResult) -> np.ndarray:
-    """Time-averaged torso angle (deg) of each complete step."""
+    """Time-averaged torso angle (deg) of each complete step.
+
+    Parameters
+    ----------
+    result : WalkResult
+        A walk.
+
+    Returns
+    -------
+    numpy.ndarray
+        (steps_completed,) mean q0 over each step, in degrees.
+    """
     out = []
     for k in range(1, result.steps_completed + 1):
         sl = result.step_slice(k)
@@ -57,16 +68,47 @@ def per_step_torso_mean(result: WalkResult) -> np.ndarray:
 
 
 def push_applied(result: WalkResult, push: PushParams) -> bool:
-    """Whether the walk reached the push: it has samples of step ``push.step`` from ``push.start`` on."""
+    """Whether the walk reached the push: it has samples of step ``push.step`` from ``push.start`` on.
+
+    Parameters
+    ----------
+    result : WalkResult
+        The push walk.
+    push : PushParams
+        Its push.
+
+    Returns
+    -------
+    bool
+        True when the couple acted (a walk that ended before it never saw it).
+    """
     return bool(np.any((result.step == push.step) & (result.t_step >= push.start)))
 
 
 def recovery(result: WalkResult, push: PushParams, limit_deg: float, tol_deg: float = RECOVERY_TOL_DEG):
-    """(recovered, steps_to_recover): the push walk completed and, from some step on, every step's mean torso angle
-    stays within ``tol_deg`` of the undisturbed limit cycle's ``limit_deg``.
+    """Whether the push walk recovered: it completed and, from some step on, every step's mean torso angle stays
+    within ``tol_deg`` of the undisturbed limit cycle's ``limit_deg``.
 
     A push that did not happen, or a walk that ended before or at the push step (no step after it to judge), is never
-    "recovered": (False, None)."""
+    "recovered".
+
+    Parameters
+    ----------
+    result : WalkResult
+        The push walk.
+    push : PushParams
+        Its push.
+    limit_deg : float
+        Mean torso angle (deg) of a step of the undisturbed limit cycle.
+    tol_deg : float
+        How close (deg) a recovered step's mean must be.
+
+    Returns
+    -------
+    tuple
+        (recovered, steps_to_recover): a bool, and the steps after the push until the walk stays within
+        ``tol_deg`` (None when not recovered).
+    """
     if not result.success or result.steps_completed <= push.step or not push_applied(result, push):
         return False, None
     means = per_step_torso_mean(result)
@@ -80,8 +122,24 @@ def recovery(result: WalkResult, push: PushParams, limit_deg: float, tol_deg: fl
 
 def check_arguments(steps, push_steps, push: PushParams | None = None,
                     names: tuple[str, str] = ("`steps`", "`push_steps`")) -> None:
-    """Refuse, before any walking, combinations that cannot produce the summary: the push walk must go on past the
-    push step so its recovery can be judged. ``names`` are how the caller calls the two arguments."""
+    """Refuse, before any walking, combinations that cannot produce the summary.
+
+    Parameters
+    ----------
+    steps : int
+        Steps of the nominal walk (>= 1).
+    push_steps : int
+        Steps of the push walk: it must go on past the push step so its recovery can be judged.
+    push : PushParams, optional
+        The push (default: the paper's).
+    names : tuple of str
+        How the caller names the two arguments in its messages (the CLI's flags).
+
+    Raises
+    ------
+    ParameterError
+        Naming the argument, its value and the limit.
+    """
     push = push or PushParams.paper()
     if not (isinstance(steps, int) and not isinstance(steps, bool) and steps >= 1):
         raise ParameterError(f"{names[0]}={steps!r} must be an integer >= 1")
@@ -96,7 +154,29 @@ def largest_recovered_push(walker: Walker, gains: SurfaceGains, limit_deg: float
                            progress=None) -> tuple[float, int]:
     """Bisection on the push magnitude (same duration, step and start) for the largest the walk recovers from.
 
-    Returns (torque, walks simulated). Each trial walks ``push.step + settle_steps`` steps.
+    Parameters
+    ----------
+    walker : Walker
+        The walker (its options decide pinned or point foot).
+    gains : SurfaceGains
+        The controller's gains (with the F0 it is told).
+    limit_deg : float
+        The undisturbed limit cycle's mean torso angle per step (deg), for ``recovery``.
+    push : PushParams
+        The push whose torque is searched (its duration, step and start are kept).
+    settle_steps : int
+        Each trial walks ``push.step + settle_steps`` steps.
+    resolution : float
+        Bisection stops when the bracket is narrower than this (N m).
+    upper : float
+        The search gives up doubling here (N m).
+    progress : callable, optional
+        A ``workbench.progress`` callback, after each trial.
+
+    Returns
+    -------
+    tuple
+        (largest recovered torque in N m, walks simulated).
     """
     steps = push.step + settle_steps
 
@@ -132,7 +212,28 @@ def reproduce(out: str | Path = "results", steps: int = 120, push_steps: int = 5
 
     The arguments and the destination are checked before any walking (``ParameterError``, ``OutputError``). The
     files are written into a staging folder and published into ``out`` as one set (``fileio.staged_folder``, with
-    ``MANIFEST.json``): a run killed at any moment leaves ``out`` with the previous complete set or the new one."""
+    ``MANIFEST.json``): a run killed at any moment leaves ``out`` with the previous complete set or the new one.
+
+    Parameters
+    ----------
+    out : str or Path
+        Output folder (created if missing; the run's files are published into it as one set).
+    steps : int
+        Steps of the nominal walk (the paper: 120).
+    push_steps : int
+        Steps of the push walk (the paper: 50); must go on past the push step.
+    bisect : bool
+        Also search the largest recovered push (about 20 walks).
+    gains : SurfaceGains, optional
+        The gains of the nominal walk (default: the paper's); the push walks use them with F0 = 1500 N m.
+    progress : callable, optional
+        A ``workbench.progress`` callback (default ``print``).
+
+    Returns
+    -------
+    dict
+        The summary written to ``summary.json``.
+    """
     from . import plots
 
     def say(message: str) -> None:
@@ -291,8 +392,18 @@ def _dash(v) -> str:
 
 
 def render_readme(summary: dict) -> str:
-    """results/README.md from ``summary`` through ``templates/results_readme.md``: every number comes from the
-    summary (the template holds words and placeholders only)."""
+    """results/README.md from ``summary`` through ``templates/results_readme.md``.
+
+    Parameters
+    ----------
+    summary : dict
+        What ``reproduce`` writes to summary.json; a missing value renders as "-".
+
+    Returns
+    -------
+    str
+        The page: every number on it is a value of ``summary`` (the template holds words and placeholders only).
+    """
     template = resources.files("workbench").joinpath("templates", "results_readme.md").read_text()
     s = summary
     push, poincare = s.get("push", {}), s.get("poincare", {})
@@ -319,10 +430,28 @@ def render_readme(summary: dict) -> str:
 
 
 def paper_context(walker: Walker, gains: SurfaceGains, nominal: WalkResult, reference) -> dict:
-    """The numbers the README's explanations quote, measured here so none is typed into prose: the robot's weight,
-    the gait's step time, length and speed, how long F_y stays above the weight after a touchdown, how far eq 34
-    under-budgets a torso disturbance along the gait, and the frozen-time instability next to the inverted-pendulum
-    rate sqrt(g / r_com)."""
+    """The numbers the README's explanations quote, measured here so none is typed into prose.
+
+    Parameters
+    ----------
+    walker : Walker
+        The nominal walk's walker (plant, gait).
+    gains : SurfaceGains
+        The nominal gains.
+    nominal : WalkResult
+        The nominal walk.
+    reference : HurwitzResult
+        The frozen-time analysis along the reference.
+
+    Returns
+    -------
+    dict
+        ``weight_N``, the gait's ``step_time_s``, ``step_length_m`` and ``reference_speed_m_s``, ``grf_settle_s``
+        (median time after a touchdown until F_y is back below the weight), ``eq34_underbudget_max``/``_min`` (how
+        many times more a torso couple reaches ds/dt through eqs 25-26 than eq 34's k budgets, along the gait), and
+        the ranges along the step of the largest eigenvalue real part of A(t) and of sqrt(g / r_com), the whole robot
+        as an inverted pendulum on its point foot.
+    """
     b, gait = walker.plant, walker.gait
     p = walker.plant_params
     weight = p.total_mass * p.gravity
