@@ -246,3 +246,19 @@ def test_process_dying_while_publishing_leaves_old_or_new_set(tmp_path, point, e
     with staged_folder(final):  # the next run removes the staging folder the dead one left
         pass
     assert [p.name for p in tmp_path.iterdir()] == ["out"]
+
+
+def test_staged_folder_keeps_executables_executable(tmp_path):
+    """A built program published with its sources keeps its execute bit (the C export's test binaries)."""
+    import os
+    import stat
+
+    from workbench.fileio import staged_folder
+
+    with staged_folder(tmp_path / "out") as stage:
+        (stage / "data.txt").write_text("x")
+        prog = stage / "run_me"
+        prog.write_text("#!/bin/sh\necho ok\n")
+        prog.chmod(0o700)
+    assert os.stat(tmp_path / "out" / "run_me").st_mode & stat.S_IXUSR
+    assert not os.stat(tmp_path / "out" / "data.txt").st_mode & stat.S_IXUSR

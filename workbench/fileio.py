@@ -347,7 +347,8 @@ def staged_folder(final: str | os.PathLike, owned: tuple[str, ...] | list[str] =
         for item in sorted(stage.iterdir()):
             if item.is_file():
                 manifest[item.name] = sha256_file(item)
-                os.chmod(item, 0o644)
+                # readable by all, as an ordinary file; an executable (a built test program) stays executable
+                os.chmod(item, 0o755 if os.stat(item).st_mode & 0o100 else 0o644)
                 with open(item, "rb+") as fh:
                     os.fsync(fh.fileno())
         atomic_write_json(stage / MANIFEST, {"files": manifest})
