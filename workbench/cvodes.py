@@ -95,7 +95,8 @@ class CvodesWalk:
             p = ca.SX.sym("p", GAINS.size + 3)  # gains, couple, t_a, h
             tau = ca.SX.sym("tau")
             h = p[GAINS.size + 2]
-            xdot = self.closed_loop(p[GAINS.size + 1] + tau * h, x, p[:GAINS.size], p[GAINS.size])[0]
+            xdot = self.closed_loop(t=p[GAINS.size + 1] + tau * h, x=x, gains=p[:GAINS.size],
+                                    torso_couple=p[GAINS.size])["xdot"]
             dae = {"t": tau, "x": x, "p": p, "ode": h * xdot}
             iopts = {"abstol": key[1], "reltol": key[0], "max_num_steps": 200000}
             n = opt.samples_per_chunk
@@ -185,7 +186,8 @@ class _Run:
 
     def outputs(self, ts, X, couple):
         """tau, s, grf (arrays, one row per sample) of the closed loop at the samples."""
-        _, tau, s, grf, _ = (np.array(v).T for v in self.w.closed_loop.map(len(ts))(ts, X.T, self.g, couple))
+        out = self.w.closed_loop.map(len(ts))(t=ts, x=X.T, gains=self.g, torso_couple=couple)
+        tau, s, grf = (np.array(out[k]).T for k in ("tau", "s", "grf"))
         return tau, s, grf
 
     def record(self, k, ts, X, couple, outs=None):
@@ -231,7 +233,8 @@ class _Run:
         height, ahead, hip, torso_forward, torso_backward, grf, trip (-ahead: the swing foot passing the stance
         foot, a trip if below the ground there; see ``workbench.verdict``)."""
         opt = self.opt
-        height, ahead, _ = (np.array(v).ravel() for v in self.w.guard.map(len(ts))(X.T))
+        g = self.w.guard.map(len(ts))(x=X.T)
+        height, ahead = (np.array(g[k]).ravel() for k in ("height", "ahead"))
         hip = self.hip_heights(X)
         return {"height": height, "ahead": ahead, "hip": hip - opt.min_hip_height,
                 "torso_forward": opt.max_torso_angle - _q(X)[:, Q0],
@@ -379,7 +382,7 @@ class _Run:
                 t_e, x_e = self.locate(k, t_lo, x_lo, t_hi, g_lo["height"], g_hi["height"])
             else:
                 t_e, x_e = self.locate_event(kind, k, t_lo, x_lo, t_hi, g_lo[kind], g_hi[kind], couple)
-                if kind == "trip" and not float(self.w.guard(x_e)[0]) < 0:
+                if kind == "trip" and not float(self.w.guard(x=x_e)["height"]) < 0:
                     continue
             found.append((t_e, kind, x_e))
         return found
@@ -413,8 +416,7 @@ class _Run:
         return scuff
 
     def hip_heights(self, X):
-        hip = self.w.plant.kinematics.map(len(X))(_q(X).T)[1]
-        return np.array(hip)[1]
+        return np.array(self.w.plant.kinematics.map(len(X))(q=_q(X).T)["hip"])[1]
 
     def locate(self, k, t_lo, x_lo, t_hi, h_lo, h_hi):
         """Touchdown time and state: safeguarded Newton on the foot height, bracket [t_lo, t_hi]."""
@@ -424,7 +426,8 @@ class _Run:
         x = x_lo
         for _ in range(40):
             x = self.integrate(x_lo, k, t_lo, dt, single=True).ravel() if dt > 0 else x_lo
-            height, _, vy = (float(v) for v in self.w.guard(x))
+            g = self.w.guard(x=x)
+            height, vy = float(g["height"]), float(g["descent"])
             if height > 0:
                 a, ha = dt, height
             else:
@@ -445,8 +448,8 @@ class _Run:
         self.record(k, np.array([t_td]), x_minus[None, :], couple, outs)
         q, dq = _q(x_minus), _dq(x_minus)
         q_plus, dq_plus, impulse = (np.array(v).ravel() for v in w.plant.impact(q, dq))
-        dqc_plus = np.array(w.plant.impact_map(q, dq)[0]).ravel()
-        foot = np.array(w.plant.swing_foot(q, dq)[0]).ravel()
+        dqc_plus = np.array(w.plant.impact_map(q=q, dq=dq)["dqc_plus"]).ravel()
+        foot = np.array(w.plant.swing_foot(q=q, dq=dq)["p"]).ravel()
         rec = self.steps
         rec["touchdown_time"].append(self.t_walk0 + t_td)
         rec["step_time"].append(t_td)
