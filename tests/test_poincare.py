@@ -1,5 +1,7 @@
 """The step-to-step map: the paper's walk is a stable fixed point, and the linearisation predicts perturbations."""
 
+import json
+
 import numpy as np
 import pytest
 
@@ -24,6 +26,13 @@ def test_paper_walk_is_a_stable_fixed_point(cycle):
     assert cycle.stable and cycle.spectral_radius < 0.95, f"spectral radius {cycle.spectral_radius:.3f}"
     # every post-impact state lies on the touchdown surface: one multiplier vanishes
     assert np.abs(cycle.multipliers).min() < 1e-4
+
+
+def test_summary_is_json_ready_and_report_formats_it(cycle):
+    s = cycle.summary()
+    assert json.loads(json.dumps(s, allow_nan=False)) == s
+    assert s["stable"] is True and s["spectral_radius"] == cycle.spectral_radius and len(s["multipliers_abs"]) == 10
+    assert f"spectral radius {s['spectral_radius']:.4f}" in cycle.report() and ": stable," in cycle.report()
 
 
 def test_linearisation_predicts_a_perturbation_over_steps(walker, cycle):

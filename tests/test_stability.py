@@ -2,10 +2,13 @@
 
 from __future__ import annotations
 
+import json
+
 import casadi as ca
 import numpy as np
 import pytest
 
+from workbench import hurwitz, reduced
 from workbench import stability as st
 from workbench.control import SurfaceGains
 from workbench.errors import ParameterError
@@ -104,8 +107,8 @@ def test_fast_path_equals_reference_path(S, rng):
 
 def test_walk_path_at_reference_states_equals_reference(S):
     ts = np.linspace(0, S.gait.step_time, 7)
-    ref = S.gait.reference.map(7)(ts)
-    q, dq = np.array(ref[0]).T, np.array(ref[1]).T
+    ref = S.gait.reference.map(7)(t=ts)
+    q, dq = np.array(ref["q_d"]).T, np.array(ref["dq_d"]).T
     res_w = S.along_walk(ts, q, dq, np.ones(7, int))
     res_r = S.along_reference(ts=ts)
     np.testing.assert_allclose(res_w.A, res_r.A, rtol=1e-10, atol=1e-9)
@@ -125,7 +128,7 @@ def test_margin_shift_and_monotonic(S):
     sig, h_shift = r.margin, []
     p = S.data(S.sample_times(50))[:, r.argmin]
     for s in (sig - 1.0, sig - 1e-3, sig + 1e-3, sig + 1.0):
-        h = np.array(S.hurwitz(p, r.gains.as_vector(), s)[1]).ravel()
+        h = np.array(S.hurwitz(p=p, gains=r.gains.as_vector(), sigma=s)["h"]).ravel()
         h_shift.append(bool(st.hurwitz_verdict(h)))
     assert h_shift == [True, True, False, False], f"A + sigma I Hurwitz exactly for sigma < margin; got {h_shift}"
     fast = S.margin_fn(50)
@@ -136,7 +139,14 @@ def test_paper_gains_result_and_io(S, tmp_path):
     r = st.hurwitz_along_reference(SurfaceGains.paper(), samples=60)
     assert r.agree and r.h.shape == (60, 13) and r.b.shape == (60, 7)
     assert np.all(r.scale > 0)
-    assert "margin sigma_min" in r.summary()
+    s = r.summary()
+    assert json.loads(json.dumps(s, allow_nan=False)) == s, "summary() is JSON-ready"
+    assert s["margin"] == r.margin and s["argmin"] == r.argmin and s["samples"] == 60 and s["step_min"] is None
+    assert s["all_hurwitz"] is False and s["agree"] is True and s["gains"] == r.gains.to_dict()
+    assert list(s["h_min"]) == [f"h{i}" for i in range(1, 14)]
+    report = r.report()
+    assert f"margin sigma_min = {r.margin:+.4g} 1/s at t = {r.t[r.argmin]:.4g} s" in report
+    assert "some frozen A(t) has an eigenvalue with Re >= 0" in report
     r.save(tmp_path / "h.npz")
     r2 = st.HurwitzResult.load(tmp_path / "h.npz")
     np.testing.assert_array_equal(r2.h, r.h)
@@ -156,9 +166,12 @@ def test_fig2_png(S, tmp_path):
     from workbench.plots import plot_hurwitz_fig2
 
     ts = np.linspace(0, S.gait.step_time, 20)
-    ref = S.gait.reference.map(20)(ts)
-    q, dq = np.array(ref[0]).T, np.array(ref[1]).T
+    ref = S.gait.reference.map(20)(t=ts)
+    q, dq = np.array(ref["q_d"]).T, np.array(ref["dq_d"]).T
     walk = S.along_walk(np.r_[ts, ts + ts[-1]], np.r_[q, q], np.r_[dq, dq], np.r_[np.ones(20), 2 * np.ones(20)])
+    s = walk.summary()
+    assert s["source"] == "walk" and s["step_min"] == int(walk.step[walk.argmin]) and s["samples"] == 40
+    assert f"(step {s['step_min']})" in walk.report()
     fig = plot_hurwitz_fig2(S.along_reference(samples=20), walk, tmp_path / "fig2.png")
     assert (tmp_path / "fig2.png").stat().st_size > 1000 and len(fig.axes) == 2
 
@@ -195,3 +208,18 @@ def test_certified_margin_equals_all_eigenvalues(S, rng):
             g[:12] = np.r_[rng.uniform(1, 60, 4), rng.uniform(-300, 300, 4), rng.uniform(-40, 40, 4)]
         assert fast(g) == pytest.approx(full(g), abs=1e-9), f"certified margin differs for gains {g[:12]}"
     assert full(SurfaceGains.paper()) == pytest.approx(st.hurwitz_margin(samples=200), abs=1e-9)
+
+
+def test_names_moved_out_are_still_importable_from_stability():
+    """The split into reduced.py and hurwitz.py keeps ``from workbench.stability import X`` for every old name."""
+    for name in st.__all__:
+        assert hasattr(st, name), name
+    for module in (hurwitz, reduced):
+        for name in set(st.__all__) & set(module.__all__):
+            assert getattr(st, name) is getattr(module, name), name
+
+
+def test_charpoly_and_routh_functions_are_shared(S):
+    charpoly, routh = hurwitz.polynomial_functions()
+    assert S.charpoly is charpoly and S.routh is routh
+    assert (S.charpoly.name_in(), S.charpoly.name_out(), S.routh.name_out()) == (["A"], ["b"], ["h"])

@@ -454,7 +454,7 @@ class Controller:
         """
         T = self.gait.step_time
         ts = np.linspace(0.0, T, samples)
-        q_d = np.array(self.gait.reference.map(samples)(ts)[0])
+        q_d = np.array(self.gait.reference.map(samples)(t=ts)["q_d"])
         Ms = self.M.map(samples)(q_d, gains.as_vector())
         Ms = np.array(Ms).reshape(4, samples, 4).transpose(1, 0, 2)
         conds = np.linalg.cond(Ms)

@@ -95,9 +95,23 @@ class PoincareResult:
         dict
             ``spectral_radius``, ``stable``, ``residual``, ``settle_steps`` and ``multipliers_abs`` (the moduli).
         """
-        return {"spectral_radius": self.spectral_radius, "stable": self.stable, "residual": self.residual,
-                "settle_steps": self.settle_steps,
+        return {"spectral_radius": self.spectral_radius, "stable": self.stable, "residual": float(self.residual),
+                "settle_steps": int(self.settle_steps),
                 "multipliers_abs": [float(v) for v in np.abs(self.multipliers)]}
+
+    def report(self) -> str:
+        """:meth:`summary` as text for a person.
+
+        Returns
+        -------
+        str
+            Two lines: the verdict with the spectral radius, then the moduli of the multipliers.
+        """
+        s = self.summary()
+        verdict = "stable" if s["stable"] else "not stable"
+        return (f"walking cycle after {s['settle_steps']} steps: {verdict}, spectral radius "
+                f"{s['spectral_radius']:.4f} (|P(x*) - x*| = {s['residual']:.2e})\n"
+                "  |Floquet multipliers|: " + ", ".join(f"{v:.4f}" for v in s["multipliers_abs"]))
 
 
 def floquet(gains: SurfaceGains | None = None, walker: Walker | None = None, settle_steps: int = 120,
