@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import ctypes
+import json
 import warnings
 
 import casadi as ca
@@ -52,6 +53,14 @@ def test_compiled_functions_agree_with_interpreter(library, rng):
                 err = np.max(np.abs(a - b)) / scale
                 assert err <= 1e-12, (f"{fn.name()} output {fn.name_out(k)} case {case}: compiled differs from the "
                                       f"interpreter by {err:.3g} (relative)")
+
+
+def test_summary_is_a_json_ready_dict_and_report_formats_it(library):
+    _, lib, _ = library
+    summary = lib.summary()
+    assert json.loads(json.dumps(summary)) == summary
+    assert summary["functions"] == list(lib.functions) and summary["fallback"] == lib.fallback
+    assert lib.report().startswith(f"{lib.name}: ") and (lib.fallback or str(lib.path) in lib.report())
 
 
 @needs_cc

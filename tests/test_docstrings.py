@@ -43,18 +43,8 @@ import workbench
 #: doctests) once they leave this list. An entry also covers its sub-modules (a ``plots/`` package). The lead
 #: empties this list when that work has landed; nothing is meant to stay on it.
 NOT_YET_CHECKED = (
-    "workbench.simulate",
-    "workbench.fastwalk",
-    "workbench.tune",
-    "workbench.export",
-    "workbench.codegen",
-    "workbench.bench",
-    "workbench.plots",
-    "workbench.stability_plots",
     "workbench.reproduce",
-    "workbench.cli",
     "workbench.cvodes",  # new, from the same work on the walk engines
-    "workbench.progress",  # new, from the same work
 )
 
 

@@ -7,6 +7,7 @@ import ctypes
 import json
 import shutil
 import subprocess
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -14,7 +15,7 @@ import pytest
 from workbench import cli, codegen
 from workbench.control import SurfaceGains
 from workbench.errors import ConfigError
-from workbench.export import GOLDEN_RTOL, build_export, export_c, export_functions
+from workbench.export import GOLDEN_RTOL, ExportResult, build_export, export_c, export_functions
 
 pytestmark = pytest.mark.codegen
 
@@ -135,3 +136,14 @@ def test_bad_gains_file_is_a_config_error(tmp_path):
     path.write_text("[1, 2]")
     with pytest.raises(ConfigError, match="JSON object"):
         export_c(tmp_path / "out", gains=path)
+
+
+def test_export_summary_is_a_json_ready_dict_and_report_formats_it():
+    work = {"gravity": {"sz_arg": 1, "sz_res": 1, "sz_iw": 0, "sz_w": 7}}
+    res = ExportResult(out_dir=Path("out"), files=("biped.c", "biped.h"), functions={"gravity": "biped_gravity"},
+                       work=work, golden_cases=3, stability=False, notes=("stability functions not exported",))
+    summary = res.summary()
+    assert json.loads(json.dumps(summary)) == summary and summary["work"] == work and summary["out_dir"] == "out"
+    report = res.report()
+    assert "biped_gravity" in report and "make -C out test" in report
+    assert report.endswith("stability functions not exported")

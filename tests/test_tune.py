@@ -17,8 +17,10 @@ tn = importlib.import_module("workbench.tune")  # `workbench.tune` the attribute
 def test_hurwitz_determinants_agree_with_routh(rng):
     import casadi as ca
 
+    from workbench.tune_nlp import hurwitz_determinants
+
     b = ca.SX.sym("b", 7)
-    dets = ca.Function("d", [b], [tn._hurwitz_determinants(b)])
+    dets = ca.Function("d", [b], [hurwitz_determinants(b)])
     routh = ca.Function("r", [b], [st.routh_expr(b)])
     for _ in range(500):
         pairs = [complex(rng.uniform(-5, 1), rng.uniform(0, 9)) for _ in range(2)]

@@ -22,14 +22,19 @@ from ._version import __version__
 __all__ = ["main", "build_parser", "COMMAND_MODULES", "EXIT_OK", "EXIT_INTERNAL", "EXIT_USAGE", "EXIT_FAILED",
            "EXIT_INTERRUPTED", "positive_int", "bounded_int", "finite_float"]
 
+#: Modules of ``workbench`` that each register subcommands with their ``add_cli(subparsers)``.
 COMMAND_MODULES: tuple[str, ...] = ("config", "reproduce", "tune", "export", "bench")
 
-#: Exit statuses of every command.
-EXIT_OK = 0  # done; a walk completed
-EXIT_INTERNAL = 1  # a bug: Python's traceback
-EXIT_USAGE = 2  # a usage or input error, found before the work where possible: one line on stderr
-EXIT_FAILED = 3  # the work ran and its verdict is a failure (a walk that fell, no gains found, a failed build)
-EXIT_INTERRUPTED = 130  # Ctrl-C
+#: Exit status: done; a walk completed.
+EXIT_OK = 0
+#: Exit status: a bug (Python's traceback is printed).
+EXIT_INTERNAL = 1
+#: Exit status: a usage or input error, found before the work where possible: one line on stderr.
+EXIT_USAGE = 2
+#: Exit status: the work ran and its verdict is a failure (a walk that fell, no gains found, a failed build).
+EXIT_FAILED = 3
+#: Exit status: interrupted (Ctrl-C).
+EXIT_INTERRUPTED = 130
 
 EPILOG = f"""exit status:
   {EXIT_OK}    done (a walk completed)
@@ -56,12 +61,45 @@ class _Parser(argparse.ArgumentParser):
 
 
 def positive_int(text: str) -> int:
-    """argparse type: an integer >= 1."""
+    """argparse type: an integer >= 1.
+
+    Parameters
+    ----------
+    text : str
+        The flag's value.
+
+    Returns
+    -------
+    int
+        The integer; otherwise ``argparse.ArgumentTypeError`` with the reason.
+    """
     return bounded_int(1)(text)
 
 
 def bounded_int(low: int, high: int | None = None):
-    """argparse type: an integer in [low, high]; the message names the limit."""
+    """argparse type: an integer in [low, high]; the message names the limit.
+
+    Parameters
+    ----------
+    low : int
+        Smallest value allowed.
+    high : int, optional
+        Largest value allowed (None: no limit).
+
+    Returns
+    -------
+    callable
+        ``parse(text) -> int``, raising ``argparse.ArgumentTypeError`` outside the range.
+
+    Examples
+    --------
+    >>> bounded_int(1, 10)("7")
+    7
+    >>> bounded_int(1, 10)("70")
+    Traceback (most recent call last):
+    ...
+    argparse.ArgumentTypeError: 70 must be an integer in 1..10
+    """
 
     def parse(text: str) -> int:
         try:
@@ -78,7 +116,18 @@ def bounded_int(low: int, high: int | None = None):
 
 
 def finite_float(text: str) -> float:
-    """argparse type: a finite number."""
+    """argparse type: a finite number.
+
+    Parameters
+    ----------
+    text : str
+        The flag's value.
+
+    Returns
+    -------
+    float
+        The number; otherwise ``argparse.ArgumentTypeError`` (not a number, or inf, nan).
+    """
     try:
         value = float(text)
     except ValueError:
@@ -89,6 +138,13 @@ def finite_float(text: str) -> float:
 
 
 def build_parser() -> argparse.ArgumentParser:
+    """The ``workbench`` parser with every subcommand of ``COMMAND_MODULES`` registered.
+
+    Returns
+    -------
+    argparse.ArgumentParser
+        Its usage errors are one line ``workbench: error: ...`` and exit status ``EXIT_USAGE``.
+    """
     parser = _Parser(
         prog="workbench", epilog=EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter,
         description="Sliding-mode walking control of a five-link underactuated planar biped (CasADi + Ipopt).")
@@ -114,7 +170,24 @@ def _one_line(exc: BaseException) -> str:
 
 
 def main(argv: list[str] | None = None) -> int:
-    """Run one command; returns its exit status (see ``EPILOG``)."""
+    """Run one command, as ``workbench`` on the command line does.
+
+    Parameters
+    ----------
+    argv : list of str, optional
+        The arguments (default: ``sys.argv[1:]``).
+
+    Returns
+    -------
+    int
+        The exit status (``EXIT_*``, see ``EPILOG``); user errors are reported on stderr, not raised.
+
+    Examples
+    --------
+    >>> main(["--version"])  # doctest: +ELLIPSIS
+    workbench ...
+    0
+    """
     from .errors import WorkbenchError
 
     parser = build_parser()

@@ -1,28 +1,14 @@
 """Compile ``casadi.Function`` objects to C once, cache the shared library, load it with ``casadi.external``.
 
-One place in the package turns Functions into native code::
+One place in the package turns Functions into native code (:func:`compile_library`)::
 
     lib = compile_library([biped.forward_dynamics, biped.impact], "dynamics")
     fd = lib.functions["forward_dynamics"]        # casadi.external, same inputs/outputs as the original
     lib.path, lib.compile_time, lib.flags, lib.cached, lib.fallback
 
-``compile_library(functions, name, *, prefix="", extra_sources=(), extra_headers=(), cache_dir=None,
-compiler=None, flags=DEFAULT_FLAGS, force=False)``:
-
-- generates ``<name>.c`` and ``<name>.h`` with casadi's ``CodeGenerator`` (its internal helpers carry the prefix
-  ``<name>_``; each Function's own symbols are ``prefix + function.name()``; with the default ``prefix=""`` the loaded
-  Functions have exactly the original names);
-- compiles them, together with ``extra_sources`` (hand-written C, each a path or a ``(filename, text)`` pair; they
-  may ``#include "<name>.h"`` and any ``extra_headers``, given the same way), with the system C compiler into
-  ``lib<name>.so`` using ``flags`` (default ``-O3 -fPIC -shared``) and ``-lm``;
-- keys the build folder ``<cache>/<name>-<key[:20]>`` by the sha256 of the generated and extra sources, the CasADi
-  version, the compiler's path and ``--version`` text, the flags and the platform, so a stale library is never
-  loaded. A second call with the same inputs loads the existing library (``cached=True``, ``compile_time=0``;
-  ``build_time`` is the original compile);
-- returns a :class:`CompiledLibrary`: ``.path`` (the ``.so``, for ``ctypes`` and hand-written drivers),
-  ``.directory``, ``.header``, ``.functions`` (name -> ``casadi.external``), ``.compile_time``, ``.codegen_time``,
-  ``.flags``, ``.command``, ``.compiler``, ``.key``, ``.cached``, ``.fallback``, ``.message`` (why it fell back, or
-  which damaged entry was rebuilt).
+The build folder ``<cache>/<name>-<key[:20]>`` is keyed by the sha256 of the generated and extra sources, the CasADi
+version, the compiler's path and ``--version`` text, the flags and the platform, so a stale library is never loaded;
+a second call with the same inputs loads the existing library (``cached=True``).
 
 The cache entry is trusted only whole. A build runs in a fresh temporary folder ``<cache>/.<name>-XXXXXXXX`` and is
 published by renaming that folder into place, so no process ever loads a partial library; ``build.json`` records the
@@ -34,21 +20,14 @@ entry is ever modified in place, since other processes may have it mapped. Sever
 at once each build, the first rename wins and the others load the winner's (identical) library. The temporary
 folder is removed on any exception (Ctrl-C included; the compiler's whole process group is killed first, as it is
 after ``COMPILE_TIMEOUT``); one left by a killed build is removed by a later build of the same name (see ``_sweep``).
-``force=True`` rebuilds and replaces the entry the same way.
 
 If no compiler is found, or compiling or loading fails (a damaged entry whose rebuild fails too, a cache folder that
 cannot be written), the result holds the original Functions instead (``fallback=True``, ``path=None``) and ONE
 :class:`CodegenFallbackWarning` says why.
 
-Cache location: the ``cache_dir`` argument, else ``$WORKBENCH_CACHE_DIR``, else ``$XDG_CACHE_HOME/biped-workbench``,
-else ``~/.cache/biped-workbench``. Compiler: the ``compiler`` argument, else ``$WORKBENCH_CC``, else ``$CC``, else the
-first of ``cc``, ``gcc``, ``clang`` on ``PATH``.
-
-A C driver compiled into the same library calls the generated functions through casadi's C API, e.g.
-``closed_loop(arg, res, iw, w, 0)`` with work arrays sized by ``closed_loop_work(&sz_arg, &sz_res, &sz_iw, &sz_w)``
-(or ``Function.sz_arg()``... from Python), and is itself reached from Python with ``ctypes.CDLL(lib.path)``.
-
-Benchmarks of the compiled code (``workbench bench``) live in ``workbench.bench.dynamics``.
+A C driver compiled into the same library (``extra_sources``) calls the generated functions through casadi's C API,
+e.g. ``closed_loop(arg, res, iw, w, 0)`` with work arrays sized by ``closed_loop_work(&sz_arg, &sz_res, &sz_iw,
+&sz_w)``, and is reached from Python with ``ctypes.CDLL(lib.path)``. Benchmarks: ``workbench.bench.dynamics``.
 """
 
 from __future__ import annotations
@@ -58,7 +37,6 @@ import hashlib
 import json
 import os
 import platform
-import re
 import shutil
 import signal
 import socket
@@ -72,6 +50,7 @@ from pathlib import Path
 
 import casadi as ca
 
+from .csource import COMPILER_ENV, compiler_version, find_compiler, generate_source, missing_compiler, source_files
 from .errors import WorkbenchError
 from .fileio import _exchange, atomic_write_json, sha256_file
 
@@ -85,9 +64,8 @@ __all__ = [
 DEFAULT_FLAGS: tuple[str, ...] = ("-O3", "-fPIC", "-shared")
 #: Libraries linked after the sources.
 LINK_LIBS: tuple[str, ...] = ("-lm",)
+#: Environment variable naming the cache folder (see ``default_cache_dir``).
 CACHE_ENV = "WORKBENCH_CACHE_DIR"
-COMPILER_ENV = "WORKBENCH_CC"
-_CANDIDATES = ("cc", "gcc", "clang")
 _CACHE_LAYOUT = "1"  # bump when the folder layout or the post-processing changes
 #: Seconds one compiler run may take before it is killed (and the build falls back).
 COMPILE_TIMEOUT = 600.0
@@ -106,7 +84,35 @@ class CompileError(WorkbenchError, RuntimeError):
 
 @dataclass(frozen=True)
 class CompiledLibrary:
-    """A shared library built from casadi Functions (or, with ``fallback``, the original Functions)."""
+    """A shared library built from casadi Functions (or, with ``fallback``, the original Functions).
+
+    ``lib[name]`` is ``lib.functions[name]``.
+
+    Attributes
+    ----------
+    name : str
+        The library's name (``lib<name>.so``).
+    functions : dict
+        Function name -> ``casadi.external`` (the original Function on fallback), same inputs and outputs.
+    path, directory, header : pathlib.Path or None
+        The ``.so``, its cache folder and the generated header (None on fallback).
+    compile_time, build_time, codegen_time : float
+        Seconds compiling in this call (0 for a cache hit), of the cached build when it was made, generating C.
+    flags, command : tuple of str
+        The compiler flags, and the whole command of the build.
+    compiler, compiler_version : str
+        The compiler's absolute path (None on fallback) and its ``--version`` text.
+    key : str
+        The sha256 cache key.
+    cached : bool
+        Loaded from an existing cache entry.
+    fallback : bool
+        Compiled evaluation is unavailable; ``functions`` are the originals.
+    message : str
+        Why it fell back, or which damaged entry was rebuilt ('' otherwise).
+    symbols : dict
+        Function name -> C symbol.
+    """
 
     name: str
     functions: dict
@@ -129,110 +135,51 @@ class CompiledLibrary:
     def __getitem__(self, name: str) -> ca.Function:
         return self.functions[name]
 
-    def summary(self) -> str:
-        if self.fallback:
-            return f"{self.name}: CasADi interpreter (fallback): {self.message}"
-        how = "cache hit" if self.cached else f"compiled in {self.compile_time:.2f} s"
-        return (f"{self.name}: {len(self.functions)} functions, {how} ({' '.join(self.flags)}, {self.compiler}), "
-                f"{self.path}" + (f" ({self.message})" if self.message else ""))
+    def summary(self) -> dict:
+        """What was built and how; ``report()`` formats it.
+
+        Returns
+        -------
+        dict
+            JSON-ready: name, functions (names), path and directory (str or None), compile_time_s, build_time_s,
+            codegen_time_s, flags, compiler, key, cached, fallback, message.
+        """
+        return {"name": self.name, "functions": list(self.functions), "path": str(self.path) if self.path else None,
+                "directory": str(self.directory) if self.directory else None, "compile_time_s": self.compile_time,
+                "build_time_s": self.build_time, "codegen_time_s": self.codegen_time, "flags": list(self.flags),
+                "compiler": self.compiler, "key": self.key, "cached": self.cached, "fallback": self.fallback,
+                "message": self.message}
+
+    def report(self) -> str:
+        """``summary()`` as one line.
+
+        Returns
+        -------
+        str
+            ``<name>: N functions, compiled in ... s (<flags>, <compiler>), <path>``, or the fallback's reason.
+        """
+        s = self.summary()
+        if s["fallback"]:
+            return f"{s['name']}: CasADi interpreter (fallback): {s['message']}"
+        how = "cache hit" if s["cached"] else f"compiled in {s['compile_time_s']:.2f} s"
+        return (f"{s['name']}: {len(s['functions'])} functions, {how} ({' '.join(s['flags'])}, {s['compiler']}), "
+                f"{s['path']}" + (f" ({s['message']})" if s["message"] else ""))
 
 
 def default_cache_dir() -> Path:
-    """``$WORKBENCH_CACHE_DIR``, else ``$XDG_CACHE_HOME/biped-workbench``, else ``~/.cache/biped-workbench``."""
+    """The build cache's folder (not created here).
+
+    Returns
+    -------
+    pathlib.Path
+        ``$WORKBENCH_CACHE_DIR``, else ``$XDG_CACHE_HOME/biped-workbench``, else ``~/.cache/biped-workbench``.
+    """
     env = os.environ.get(CACHE_ENV)
     if env:
         return Path(env).expanduser()
     xdg = os.environ.get("XDG_CACHE_HOME")
     base = Path(xdg).expanduser() if xdg else Path.home() / ".cache"
     return base / "biped-workbench"
-
-
-def find_compiler(compiler: str | None = None) -> str | None:
-    """Absolute path of the C compiler to use, or None: ``compiler``, ``$WORKBENCH_CC``, ``$CC``, cc/gcc/clang."""
-    for cand in (compiler, os.environ.get(COMPILER_ENV), os.environ.get("CC")):
-        if cand:
-            found = shutil.which(cand)
-            return os.path.realpath(found) if found else None
-    for cand in _CANDIDATES:
-        found = shutil.which(cand)
-        if found:
-            return os.path.realpath(found)
-    return None
-
-
-def compiler_version(path: str) -> str:
-    """The compiler's ``--version`` text (part of the cache key)."""
-    out = subprocess.run([path, "--version"], capture_output=True, text=True, timeout=30)
-    return (out.stdout or out.stderr).strip()
-
-
-_BODY_OPEN = re.compile(
-    r"^(static int casadi_f\d+\(const casadi_real\*\* arg, casadi_real\*\* res, casadi_int\* iw, "
-    r"casadi_real\* w, int mem\) \{)$", re.MULTILINE)
-
-
-_RELEASE_OPEN = re.compile(r"^(CASADI_SYMBOL_EXPORT void \w+_release\(int mem\) \{)$", re.MULTILINE)
-
-
-def _postprocess(text: str) -> str:
-    # casadi's bodies need not use every work pointer (nor ``_release`` its argument); -Wextra -Werror rejects
-    # unused parameters, so mark them used.
-    text = _BODY_OPEN.sub(r"\1\n  (void)arg; (void)res; (void)iw; (void)w; (void)mem;", text)
-    return _RELEASE_OPEN.sub(r"\1\n  (void)mem;", text)
-
-
-def _renamed(fn: ca.Function, new: str) -> ca.Function:
-    if fn.name() == new:
-        return fn
-    if fn.is_a("SXFunction"):
-        return fn.expand(new, {})  # an exact copy for SX: same instructions, new name
-    args = fn.mx_in()
-    return ca.Function(new, args, fn.call(args), fn.name_in(), fn.name_out())
-
-
-def generate_source(functions: Sequence[ca.Function], name: str, prefix: str = "") -> tuple[str, str, dict]:
-    """C source and header text for ``functions`` (symbols ``prefix + f.name()``) and the map name -> symbol.
-
-    Internal helpers get the prefix ``<name>_``; the text is post-processed so it compiles with
-    ``-std=c99 -Wall -Wextra -Werror``.
-    """
-    if not re.fullmatch(r"[A-Za-z_][A-Za-z0-9_]*", name):
-        raise ValueError(f"`name`={name!r} must be a C identifier")
-    if prefix and not re.fullmatch(r"[A-Za-z_][A-Za-z0-9_]*", prefix):
-        raise ValueError(f"`prefix`={prefix!r} must be a C identifier prefix")
-    names = [f.name() for f in functions]
-    dup = sorted({n for n in names if names.count(n) > 1})
-    if dup:
-        raise ValueError(f"`functions` holds several Functions named {dup}; names must be unique")
-    if not functions:
-        raise ValueError("`functions` is empty")
-    cg = ca.CodeGenerator(f"{name}.c", {"prefix": f"{name}_", "with_header": True})
-    symbols = {}
-    for f in functions:
-        symbols[f.name()] = prefix + f.name()
-        cg.add(_renamed(f, prefix + f.name()))
-    with tempfile.TemporaryDirectory() as tmp:
-        cg.generate(tmp + os.sep)
-        src = (Path(tmp) / f"{name}.c").read_text()
-        hdr = (Path(tmp) / f"{name}.h").read_text()
-    return _postprocess(src), hdr, symbols
-
-
-def _as_files(items: Iterable, what: str) -> list[tuple[str, str]]:
-    files = []
-    for item in items:
-        if isinstance(item, (str, os.PathLike)):
-            p = Path(item)
-            if not p.is_file():
-                raise FileNotFoundError(f"`{what}` entry {str(p)!r} is not a file")
-            files.append((p.name, p.read_text()))
-        else:
-            fname, text = item
-            files.append((str(fname), str(text)))
-    for fname, _ in files:
-        if os.sep in fname or fname.startswith("."):
-            raise ValueError(f"`{what}` file name {fname!r} must be a plain file name")
-    return files
 
 
 def _fallback(name, functions, message, codegen_time=0.0, flags=DEFAULT_FLAGS, key="") -> CompiledLibrary:
@@ -391,21 +338,47 @@ def compile_library(functions: Sequence[ca.Function], name: str, *, prefix: str 
                     extra_sources: Iterable = (), extra_headers: Iterable = (), cache_dir: str | Path | None = None,
                     compiler: str | None = None, flags: Sequence[str] = DEFAULT_FLAGS,
                     force: bool = False) -> CompiledLibrary:
-    """Generate, compile (once) and load ``functions`` as ``lib<name>.so``; see the module docstring."""
+    """Generate, compile (once) and load ``functions`` as ``lib<name>.so``; see the module docstring for the cache.
+
+    Parameters
+    ----------
+    functions : sequence of casadi.Function
+        The Functions, with unique names.
+    name : str
+        A C identifier: the library's name and the prefix of casadi's internal helpers.
+    prefix : str
+        Prepended to each Function's name for its C symbol; with the default "" the loaded Functions have exactly
+        the original names.
+    extra_sources : iterable
+        Hand-written C compiled into the library, each a path or a ``(filename, text)`` pair; it may
+        ``#include "<name>.h"`` and any ``extra_headers``.
+    extra_headers : iterable
+        Headers placed beside the sources, given the same way.
+    cache_dir : str or os.PathLike, optional
+        The cache folder (default: ``default_cache_dir()``).
+    compiler : str, optional
+        The C compiler (default: ``find_compiler()``'s choice).
+    flags : sequence of str
+        Compiler flags (``-lm`` is linked after the sources).
+    force : bool
+        Rebuild and replace the cache entry even if it is valid.
+
+    Returns
+    -------
+    CompiledLibrary
+        The loaded library, or (``fallback=True``, after one ``CodegenFallbackWarning``) the original Functions.
+    """
     functions = list(functions)
     flags = tuple(flags)
     t0 = time.perf_counter()
     src, hdr, symbols = generate_source(functions, name, prefix)
-    extras = _as_files(extra_sources, "extra_sources")
-    headers = _as_files(extra_headers, "extra_headers")
+    extras = source_files(extra_sources, "extra_sources")
+    headers = source_files(extra_headers, "extra_headers")
     codegen_time = time.perf_counter() - t0
 
     cc = find_compiler(compiler)
     if cc is None:
-        asked = compiler or os.environ.get(COMPILER_ENV) or os.environ.get("CC")
-        why = (f"the C compiler {asked!r} was not found" if asked else
-               f"no C compiler ({', '.join(_CANDIDATES)}) on PATH; install one or set ${COMPILER_ENV}")
-        return _fallback(name, functions, why, codegen_time, flags)
+        return _fallback(name, functions, missing_compiler(compiler), codegen_time, flags)
     try:
         version = compiler_version(cc)
     except (OSError, subprocess.SubprocessError) as exc:
@@ -500,7 +473,22 @@ def compile_library(functions: Sequence[ca.Function], name: str, *, prefix: str 
 
 
 def compile_functions(functions: Sequence[ca.Function], name: str, **kwargs) -> list[ca.Function]:
-    """The compiled counterparts of ``functions`` in their order (originals on fallback); see ``compile_library``."""
+    """The compiled counterparts of ``functions``, in their order.
+
+    Parameters
+    ----------
+    functions : sequence of casadi.Function
+        As for ``compile_library``.
+    name : str
+        As for ``compile_library``.
+    **kwargs
+        ``compile_library``'s keyword arguments.
+
+    Returns
+    -------
+    list of casadi.Function
+        The ``casadi.external`` Functions (the originals on fallback).
+    """
     lib = compile_library(functions, name, **kwargs)
     return [lib.functions[f.name()] for f in functions]
 

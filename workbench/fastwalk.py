@@ -5,8 +5,7 @@ gait as a separate function of the step time), its exact Jacobian (CasADi AD), t
 (``model_functions``), compiles it once together with the driver ``csrc/fastwalk_driver.c``
 into one shared library (cached on disk, keyed by a hash of all sources, the CasADi version, the compiler and its
 flags), and then runs any number of walks with different gains, pushes, start states and step counts: those are
-runtime inputs. ``fast_walk(plant, controller, gains, steps, ...)`` does the same with an in-process cache of the
-built object per (plant, controller) pair.
+runtime inputs. ``workbench.simulate.Walker`` builds one on its first compiled walk and keeps it.
 
 Method. Rodas5P (Steinebach 2023): an 8-stage Rosenbrock method of order 5 with an embedded order-4 solution,
 L-stable and stiffly accurate, with the exact Jacobian d xdot / dx and d xdot / dt from CasADi. Being linearly
@@ -53,7 +52,8 @@ Hybrid semantics (the same as ``workbench.simulate``):
 Sampling default: ``dt_out`` = 2 ms (the uniform grid) plus the fine grid ``dt_fine`` = 50 us over the first
 ``fine_span`` = 3 ms of every step; each sample costs one evaluation of the outputs (about 0.5 us).
 
-Returned dict (plain numpy arrays; n samples, m recorded steps, k scuffs):
+The driver's output (``FastWalk._execute``: plain numpy arrays; n samples, m recorded steps, k scuffs), which
+``FastWalk.walk`` turns into a ``WalkResult`` (the engine's own parts in ``WalkResult.engine``):
 
 samples, on the uniform grid t_step = i dt_out of every step, plus a fine grid j dt_fine in (0, fine_span] after
 every step start (the GRF peaks within ~2 ms of an impact), plus the touchdown point (pre-impact state) and the stop
@@ -83,32 +83,26 @@ foot's height at a trip, the step time or step size concerned),
 ``stats`` (dict: accepted, rejected, rhs, jacobian, lu, outputs, events, event_iterations), ``wall_time`` [s] of
 the compiled run, ``options`` (dict of the options used).
 
-Build: ``_build_library`` hands the generated model and the driver to ``workbench.codegen.compile_library`` (one
-library, ``libfastwalk_model.so``, in its cache). Without a C compiler (codegen's fallback) ``FastWalk`` raises
-``FastWalkUnavailable``: the Python simulator is the fallback.
+Build: ``workbench.fastwalk_model`` generates the model's Functions (``model_functions``) and hands them with the
+driver to ``workbench.codegen.compile_library`` (one library, ``libfastwalk_model.so``, in its cache). Without a C
+compiler (codegen's fallback) ``FastWalk`` raises ``FastWalkUnavailable``: the CVODES engine is the fallback.
 """
 
 from __future__ import annotations
 
 import ctypes
-import hashlib
 import math
 import os
-import platform
 import time
-import warnings
 from dataclasses import asdict
-from importlib import resources
-from pathlib import Path
 
 import casadi as ca
 import numpy as np
 
 from . import layout as L
-from .closed_loop import closed_loop_expressions
-from .codegen import DEFAULT_FLAGS, CodegenFallbackWarning, CompiledLibrary, compile_library
-from .control import N_GAIN_PARAMS, Controller, SurfaceGains
+from .control import Controller, SurfaceGains
 from .errors import ParameterError, WorkbenchError
+from .fastwalk_model import FLAGS, PREFIX, build_library, model_functions
 from .model import Biped
 from .options import METHODS, DriverOptions, PushParams, SimOptions
 from .results import StepRecords, WalkResult
@@ -121,126 +115,17 @@ __all__ = ["FastWalk", "FastWalkUnavailable", "model_functions", "STATUS", "SAMP
 STATUS = L.DRIVER_STATUS
 #: Names of the sample kinds in ``result["kind"]``.
 SAMPLE_KINDS = L.SAMPLE_KINDS
-#: Compiler flags (``-march=native`` is added when ``native=True``; the CPU then enters the cache key).
-FLAGS = DEFAULT_FLAGS + ("-std=c99", "-Wall", "-fno-semantic-interposition", "-fno-math-errno")
 _OPTS = L.DRIVER_OPTIONS
 #: what the driver must report from ``fastwalk_layout``
 _LAYOUT_CHECK = (L.DRIVER_ABI, L.STATE.size, L.REFERENCE.size, L.GAINS.size, L.EVENTS.size, len(L.DRIVER_OPTIONS),
                  L.PUSH.size, L.COUNTS.size, L.SAMPLE.size, L.STEP.size, L.SCUFF.size, L.INFO.size, L.STATS.size,
                  L.TRACE.size)
-_PREFIX = "fastwalk_"
 _INVALID = -1  # the driver's return code for an out-of-range input
 _INT_MAX = 2**31 - 1  # the driver's push step is a C int
 
 
 class FastWalkUnavailable(WorkbenchError, RuntimeError):
     """The compiled walk cannot be built here (no C compiler, or compilation failed)."""
-
-
-def model_functions(plant: Biped, controller: Controller) -> dict[str, ca.Function]:
-    """The casadi Functions the driver calls (names carry the ``fastwalk_`` prefix), built with common-subexpression
-    elimination. The reference gait (eqs 8-22 and their time derivatives: about a third of one evaluation of the
-    loop) is a separate Function of the step time; the loop takes its value ``r`` = [q_d, dq_d, ddq_d] (15), so the
-    driver evaluates it once per distinct time (the Rosenbrock stages at c = 1 and the next step's base point share
-    one) and from a per-walk table on the sample grids (the same times in every step).
-
-    - ``ref(t) -> r`` and ``refd(t) -> (r, rdot)``: rdot = dr/dt = [dq_d, ddq_d, dddq_d]
-    - ``rhs(x, r, gains, torso_couple) -> xdot``
-    - ``jac(x, r, rdot, gains, torso_couple) -> (xdot, jab, ft, ev, sigma, dsigma)``: everything the driver needs at
-      the base point of an integration step, from one evaluation: jab = d ddq / d[q, dq] (5x10), ft = d ddq / dt (the
-      top half of d xdot / dx is [0 I], checked here, which the driver's linear solve relies on); ``ev`` as ``evt``;
-      sigma = |s| - phi (4) and its rate along xdot (4): the driver ends a step at the predicted zero of sigma, so no
-      step straddles a kink of sat(s / phi)
-    - ``evt(x, r, gains, torso_couple) -> ev`` = [swing-foot height, ahead, hip height, vertical grf, swing-foot
-      vertical velocity]
-    - ``out(x, r, gains, torso_couple) -> (tau, s, grf)``
-    - ``impact(x) -> (x_plus, impulse)``
-    - ``rhs0``, ``jac0``, ``evt0``, ``out0``: the same with the couple fixed at zero (its input ignored), which the
-      driver calls whenever the couple is zero. When the plant is the controller's model, ddq is the controller's
-      own accelerations [u, ddq0] (+ c D^-1 e5), not the plant's 5x5 solve of [tau, c] - C - G: the same values,
-      with about half the Jacobian's and the RHS's operations (a mismatched plant keeps its forward dynamics).
-    """
-    t = ca.SX.sym("t")
-    x = ca.SX.sym("x", 10)
-    r = ca.SX.sym("r", 15)
-    rd = ca.SX.sym("rdot", 15)
-    g = ca.SX.sym("gains", N_GAIN_PARAMS)
-    c = ca.SX.sym("torso_couple")
-    q_d, dq_d, ddq_d = controller.gait.reference(t)
-    ref = ca.vertcat(q_d, dq_d, ddq_d)
-    refdot = ca.vertcat(dq_d, ddq_d, ca.jacobian(ddq_d, t))
-    xdot, tau, s, grf, foot = closed_loop_expressions(plant, controller, x, r, g, c)
-    # couple-free variants (the driver calls them whenever the push's couple is zero: nearly always)
-    xdot0, tau0, s0, grf0, foot0 = closed_loop_expressions(plant, controller, x, r, g, None)
-    top = ca.jacobian(L.STATE.part(xdot, "q"), x)
-    if not (top.is_constant() and np.array_equal(np.array(ca.DM(top)), np.hstack([np.zeros((5, 5)), np.eye(5)]))):
-        raise WorkbenchError("closed_loop's xdot[:5] is not dq: the fast walk's linear algebra needs xdot = [dq, ddq]")
-    q, dq = L.STATE.part(x, "q"), L.STATE.part(x, "dq")
-    hip, _ = plant.hip(q, dq)
-    phi = L.GAINS.part(g, "phi")
-    ins, names, opts = [x, r, g, c], ["x", "r", "gains", "torso_couple"], {"cse": True}
-    q_plus, dq_plus, impulse = plant.impact(q, dq)
-    ref, refdot, impulse = (ca.densify(v) for v in (ref, refdot, impulse))
-    x_plus = ca.densify(ca.vertcat(q_plus, dq_plus))
-    fns = {
-        "ref": ca.Function(_PREFIX + "ref", [t], [ref], ["t"], ["r"], opts),
-        "refd": ca.Function(_PREFIX + "refd", [t], [ref, refdot], ["t"], ["r", "rdot"], opts),
-        "impact": ca.Function(_PREFIX + "impact", [x], [x_plus, impulse], ["x"],
-                              ["x_plus", "impulse"], opts),
-    }
-    for suffix, (xd, tau_, s_, grf_, foot_) in (("", (xdot, tau, s, grf, foot)),
-                                                 ("0", (xdot0, tau0, s0, grf0, foot0))):
-        ddq = L.STATE.part(xd, "dq")
-        jab = ca.densify(ca.jacobian(ddq, x))
-        ft = ca.densify(ca.jtimes(ddq, r, rd))
-        values = {"height": foot_[1], "ahead": foot_[0], "hip_y": hip[1], "grf_y": grf_[1], "foot_vy": foot_[3]}
-        ev = ca.vertcat(*(values[n] for n in L.EVENTS.names))
-        # distance of each |s_i| from its boundary layer, and its rate along xdot: predicts the kinks of sat(s/phi)
-        sigma = ca.fabs(s_) - phi
-        dsigma = ca.sign(s_) * (ca.jtimes(s_, x, xd) + ca.jtimes(s_, r, rd))
-        # dense outputs: the driver reads every output as a dense array (the reference has structural zeros)
-        xd, tau_, s_, grf_, ev, sigma, dsigma = (ca.densify(v) for v in (xd, tau_, s_, grf_, ev, sigma, dsigma))
-        fns["rhs" + suffix] = ca.Function(_PREFIX + "rhs" + suffix, ins, [xd], names, ["xdot"], opts)
-        fns["jac" + suffix] = ca.Function(_PREFIX + "jac" + suffix, [x, r, rd, g, c],
-                                          [xd, jab, ft, ev, sigma, dsigma],
-                                          ["x", "r", "rdot", "gains", "torso_couple"],
-                                          ["xdot", "jab", "ft", "ev", "sigma", "dsigma"], opts)
-        fns["evt" + suffix] = ca.Function(_PREFIX + "evt" + suffix, ins, [ev], names, ["ev"], opts)
-        fns["out" + suffix] = ca.Function(_PREFIX + "out" + suffix, ins, [tau_, s_, grf_], names,
-                                          ["tau", "s", "grf"], opts)
-    return fns
-
-
-def _cpu_fingerprint() -> str:
-    try:
-        text = Path("/proc/cpuinfo").read_text()
-    except OSError:
-        return platform.processor()
-    keep = [ln for ln in text.splitlines() if ln.startswith(("model name", "flags"))][:2]
-    return hashlib.sha256("\n".join(keep).encode()).hexdigest()[:16]
-
-
-def _build_library(functions: dict[str, ca.Function], driver: str, *, cache_dir, compiler: str | None,
-                   flags: tuple) -> CompiledLibrary:
-    """Generate and compile the model Functions with the driver into one library through ``workbench.codegen``'s
-    build cache (keyed by every source, the CasADi version, the compiler and the flags; with ``-march=native`` the
-    CPU's fingerprint enters the driver's text, hence the key). Raises ``FastWalkUnavailable`` on a fallback."""
-    if "-march=native" in flags:
-        driver = f"/* built for cpu {_cpu_fingerprint()} */\n" + driver
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", CodegenFallbackWarning)  # the exception below says it once
-        lib = compile_library(list(functions.values()), "fastwalk_model",
-                              extra_sources=[("fastwalk_driver.c", driver)],
-                              extra_headers=[("fastwalk_layout.h", L.driver_header())], cache_dir=cache_dir,
-                              compiler=compiler,
-                              flags=flags)
-    if lib.fallback:
-        raise FastWalkUnavailable(f"the compiled walk cannot be built: {lib.message}; use the Python simulator")
-    return lib
-
-
-def _driver_source() -> str:
-    return resources.files("workbench").joinpath("csrc", "fastwalk_driver.c").read_text()
 
 
 def _push_vector(push: PushParams | None) -> np.ndarray:
@@ -267,9 +152,42 @@ def _dq(x):
 class FastWalk:
     """The compiled hybrid walk of one plant and controller; build once, call ``walk`` many times.
 
-    Built with ``workbench.codegen.compile_library`` (``cache_dir``, ``compiler``: see there); ``native`` adds
-    ``-march=native``. Attributes: ``library`` (the ``CompiledLibrary``), ``path`` (the shared library),
-    ``compile_time`` (s, 0 when loaded from the cache), ``built`` (compiled now), ``functions`` (the Functions).
+    Built with ``workbench.codegen.compile_library``; raises ``FastWalkUnavailable`` when it cannot be built or
+    loaded (no C compiler, a failed build, a library of another layout).
+
+    Parameters
+    ----------
+    plant : Biped
+        The simulated robot.
+    controller : Controller
+        The sliding-mode law (its model may differ from the plant) and its reference gait.
+    cache_dir : str or os.PathLike, optional
+        The build cache (default: ``codegen.default_cache_dir()``).
+    compiler : str, optional
+        The C compiler (default: ``codegen.find_compiler()``'s choice).
+    native : bool
+        Add ``-march=native`` (the CPU then enters the cache key).
+
+    Attributes
+    ----------
+    plant : Biped
+        As given.
+    step_time : float
+        The gait's step time T (s).
+    functions : dict
+        ``model_functions(plant, controller)``.
+    flags : tuple of str
+        The compiler flags of the build.
+    library : CompiledLibrary
+        The built (or cached) library.
+    path : pathlib.Path
+        The shared library.
+    compile_time : float
+        Seconds compiling now (0 when loaded from the cache).
+    built : bool
+        Compiled now (not a cache hit).
+    x_reference : numpy.ndarray
+        (10,) the reference's state at t = 0, the default start.
     """
 
     def __init__(self, plant: Biped, controller: Controller, *, cache_dir: str | os.PathLike | None = None,
@@ -279,8 +197,10 @@ class FastWalk:
         self.functions = model_functions(plant, controller)
         flags = FLAGS + (("-march=native",) if native else ())
         self.flags = flags
-        self.library = _build_library(self.functions, _driver_source(), cache_dir=cache_dir, compiler=compiler,
-                                      flags=flags)
+        self.library = build_library(self.functions, cache_dir=cache_dir, compiler=compiler, flags=flags)
+        if self.library.fallback:
+            raise FastWalkUnavailable(f"the compiled walk cannot be built: {self.library.message}; "
+                                      "use the Python simulator")
         self.path, self.compile_time, self.built = self.library.path, self.library.compile_time, not self.library.cached
         try:
             self._lib = ctypes.CDLL(str(self.path))
@@ -300,7 +220,13 @@ class FastWalk:
         self.x_reference = np.concatenate([np.array(q_d, dtype=float).ravel(), np.array(dq_d, dtype=float).ravel()])
 
     def compiled_layout(self) -> tuple[int, ...]:
-        """The ABI version and sizes the loaded driver was compiled with (``fastwalk_layout``)."""
+        """The ABI version and sizes the loaded driver was compiled with (``fastwalk_layout``).
+
+        Returns
+        -------
+        tuple of int
+            ``layout.DRIVER_ABI``, then the sizes of the state, reference, gains, events, options and buffers.
+        """
         fn = self._lib.fastwalk_layout
         fn.restype, fn.argtypes = ctypes.c_int, [ctypes.c_void_p, ctypes.c_int]
         n = fn(None, 0)
@@ -309,20 +235,48 @@ class FastWalk:
         return tuple(int(v) for v in out)
 
     def external(self, name: str) -> ca.Function:
-        """One of the compiled model Functions (``rhs``, ``jac``, ``evt``, ``out``, ``impact``), loaded with
-        ``casadi.external`` from the walk's library."""
-        return self.library.functions[_PREFIX + name]
+        """One of the compiled model Functions, loaded with ``casadi.external`` from the walk's library.
+
+        Parameters
+        ----------
+        name : str
+            A key of ``functions``: ``ref``, ``refd``, ``rhs``, ``jac``, ``evt``, ``out``, ``impact`` (or the ``0``
+            variants).
+
+        Returns
+        -------
+        casadi.Function
+            The compiled ``fastwalk_<name>``, with the original's inputs and outputs.
+        """
+        return self.library.functions[PREFIX + name]
 
     def walk(self, gains: SurfaceGains, steps: int = 120, x0=None, push: PushParams | None = None,
              options: SimOptions | None = None, driver: DriverOptions | None = None) -> WalkResult:
-        """Walk ``steps`` steps from ``x0`` (default: the reference at t = 0) and return the ``WalkResult``.
+        """Walk ``steps`` steps from ``x0`` and return the ``WalkResult``.
 
-        ``options`` are the walk's options, shared with the CVODES engine (tolerances, sampling, failure
-        thresholds, ``pinned``; ``method`` is ignored: this is the compiled method); ``driver`` the Rosenbrock
-        integrator's own knobs. ``result.engine`` holds this engine's diagnostics: ``kind`` per sample (0 grid,
-        1 fine grid, 2 touchdown, 3 stop point), ``x_end``, ``t_end``, ``t_step_end``, ``step_end``,
-        ``detail_value``, ``stats``, ``n_accepted``/``n_rejected`` per step, ``scuff_ahead``, ``trace``, ``options``
-        (the driver's option vector by name) and ``wall_time`` of the C run.
+        Parameters
+        ----------
+        gains : SurfaceGains
+            The controller's gains (runtime inputs: no rebuild).
+        steps : int
+            Steps to walk (1 to ``validate.MAX_STEPS``).
+        x0 : array_like, optional
+            Start state [q, dq] (10); default: the reference at t = 0.
+        push : PushParams, optional
+            A torso couple during one step.
+        options : SimOptions, optional
+            The walk's options, shared with the CVODES engine (tolerances, sampling, failure thresholds,
+            ``pinned``; ``method`` is ignored: this is the compiled method).
+        driver : DriverOptions, optional
+            The Rosenbrock integrator's own knobs.
+
+        Returns
+        -------
+        WalkResult
+            The walk; ``result.engine`` holds this engine's diagnostics: ``kind`` per sample (0 grid, 1 fine grid,
+            2 touchdown, 3 stop point), ``x_end``, ``t_end``, ``t_step_end``, ``step_end``, ``detail_value``,
+            ``stats``, ``n_accepted``/``n_rejected`` per step, ``scuff_ahead``, ``trace``, ``options`` (the
+            driver's option vector by name) and ``wall_time`` of the C run.
         """
         options = options or SimOptions()
         driver = driver or DriverOptions()

@@ -33,11 +33,28 @@ class Progress:
         return self.message
 
 
+#: The type of a progress callback: called with one :class:`Progress`, its return value ignored.
 ProgressCallback = Callable[[Progress], None]
 
 
 def notify(progress: ProgressCallback | None, message: str, done: int | None = None,
            total: int | None = None) -> None:
-    """Call ``progress`` (if any) with a :class:`Progress`."""
+    """Call ``progress`` (if any) with a :class:`Progress`.
+
+    Parameters
+    ----------
+    progress : callable or None
+        The callback; None: nothing happens.
+    message : str
+        One line.
+    done, total : int, optional
+        Units finished and expected.
+
+    Examples
+    --------
+    >>> notify(print, "start 1/4 done", 1, 4)
+    start 1/4 done
+    >>> notify(None, "nobody listens")
+    """
     if progress is not None:
         progress(Progress(message, done, total))

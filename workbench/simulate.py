@@ -42,15 +42,50 @@ __all__ = ["CompiledWalkFallback", "METHODS", "PushParams", "SimOptions", "Drive
 class Walker:
     """A plant, a controller and their walk engines, built once and walked many times.
 
-    ``plant``: the simulated biped; ``model``: the controller's estimate (defaults to the plant's parameters);
-    ``gait``: the reference; ``options``: the default ``SimOptions`` of this walker's walks (each ``walk`` may pass
-    its own); ``passive=True`` switches the controller off (zero torques, CVODES only), for checks on the bare plant;
-    ``robust_gain`` chooses how k is sized from F0 (``Controller``: "eq34", the paper's, or "coupled").
-
     The engine is chosen per walk by ``options.method``, like ``scipy.integrate.solve_ivp``'s ``method``:
     "compiled" (``workbench.fastwalk.FastWalk``, built on first use; without a C compiler it falls back to CVODES with
     one ``CompiledWalkFallback`` warning) or "cvodes" (``workbench.cvodes.CvodesWalk``). Both take the same options,
     return the same ``WalkResult`` and apply the same verdict rules (``workbench.verdict``).
+
+    Parameters
+    ----------
+    plant : BipedParams, optional
+        The simulated biped (default: Table I).
+    gait : GaitParams, optional
+        The reference gait (default: the paper's).
+    model : BipedParams, optional
+        The controller's estimate of the plant (default: the plant's parameters, an exact model).
+    options : SimOptions, optional
+        The default options of this walker's walks (each ``walk`` may pass its own).
+    passive : bool
+        Switch the controller off (zero torques, CVODES only), for checks on the bare plant.
+    robust_gain : str
+        How k is sized from F0 (``Controller``): "eq34", the paper's, or "coupled".
+
+    Attributes
+    ----------
+    plant_params, model_params, gait_params : BipedParams, BipedParams, GaitParams
+        The parameters, defaults filled in.
+    options : SimOptions
+        The default options of ``walk``.
+    plant : Biped
+        The simulated robot's model.
+    gait : Gait
+        The reference, built for the controller's model.
+    controller : Controller
+        The sliding-mode law on the controller's model.
+    passive : bool
+        As given.
+    cvodes : CvodesWalk
+        The CVODES engine (the compiled one is built on the first compiled walk).
+    closed_loop, guard : casadi.Function
+        The CVODES engine's closed loop and touchdown guard (``CvodesWalk``).
+
+    Examples
+    --------
+    >>> w = Walker()
+    >>> w.initial_state().shape       # [q, dq] of the reference at t = 0
+    (10,)
     """
 
     def __init__(self, plant: BipedParams | None = None, gait: GaitParams | None = None,
@@ -70,7 +105,13 @@ class Walker:
         self._fast = None  # the compiled engine, built on first use; False when unavailable
 
     def initial_state(self) -> np.ndarray:
-        """The reference's state at t = 0 (the default start of a walk)."""
+        """The reference's state at t = 0 (the default start of a walk).
+
+        Returns
+        -------
+        numpy.ndarray
+            (10,) [q (rad), dq (rad/s)].
+        """
         q_d, dq_d, _ = self.gait.reference(0.0)
         return np.concatenate([np.array(q_d).ravel(), np.array(dq_d).ravel()])
 
@@ -155,16 +196,39 @@ def simulate(steps: int = 120, gains: SurfaceGains | None = None, push: PushPara
              options: SimOptions | None = None, x0=None, progress=None) -> WalkResult:
     """Walk the biped ``steps`` steps under the sliding-mode law (see the module docstring for what is guaranteed).
 
-    ``plant`` is the simulated robot, ``model`` the controller's estimate of it (default: exact). ``push`` adds the
-    torso disturbance of section 6.1; remember to give the controller a bound, ``SurfaceGains(F0=...)``.
-    Failures come back as ``WalkResult.status`` with a message and the data up to them, never as exceptions.
+    One ``Walker(plant, gait, model, options).walk(...)``; build a ``Walker`` to walk the same robot many times.
+
+    Parameters
+    ----------
+    steps, gains, push, x0, progress
+        As for ``Walker.walk``; with a ``push`` (the torso disturbance of section 6.1) give the controller a bound
+        too, ``SurfaceGains(F0=...)``.
+    plant, gait, model, options
+        As for ``Walker``: the simulated robot, the reference gait, the controller's estimate of the robot (default:
+        exact) and the walk's options (default: ``SimOptions()``, compiled).
+
+    Returns
+    -------
+    WalkResult
+        Failures come back as its ``status`` with a message and the data up to them, never as exceptions.
     """
     walker = Walker(plant, gait, model, options)
     return walker.walk(steps, gains, push, x0, progress)
 
 
 def load_config(path):
-    """See ``workbench.config.load_config``."""
+    """Read a TOML walk configuration: ``workbench.config.load_config``, here for ``from workbench.simulate import``.
+
+    Parameters
+    ----------
+    path : str or pathlib.Path
+        The TOML file.
+
+    Returns
+    -------
+    dict
+        ``"steps"`` and one dataclass instance per table (see ``workbench.config.load_config``).
+    """
     from .config import load_config as _load
 
     return _load(path)
