@@ -68,7 +68,7 @@ def test_surface_dynamics_exact_with_exact_model(closed_loop, gait, rng, F0):
 def test_gain_k_formula(controller, biped, gait, rng):
     gains = SurfaceGains.paper(F0=1500.0)
     t, q, dq = _near_reference(gait, rng)
-    k = vec(controller.law(t, q, dq, gains.as_vector())[3])
+    k = vec(controller.law(t=t, q=q, dq=dq, gains=gains.as_vector())["k"])
     D00 = np.array(biped.mass_matrix(q))[4, 4]
     assert np.allclose(k, np.array(gains.eta) + np.abs(gains.alpha0) * 1500.0 / D00), f"k={k} != eta + |a0| F0/D00"
 
@@ -197,7 +197,7 @@ def test_sign_warning():
 
 def _alpha_singular(controller, t):
     """alpha0 = a (1, 1, 1, 1) with det M = 1 - alpha0 . Da0 / D00 = 0 at time t of the reference."""
-    q = vec(controller.gait.reference(t)[0])
+    q = vec(controller.gait.reference(t=t)["q_d"])
     D = np.array(controller.model.mass_matrix(q))
     return 1.0 / (D[:4, 4].sum() / D[4, 4])
 
@@ -212,7 +212,8 @@ def test_singular_M_refused(controller, where):
         warnings.simplefilter("ignore")
         gains = SurfaceGains(alpha0=a)
     # det M does cross zero along the gait (it is not a tangency)
-    dets = [float(controller.law(t, vec(controller.gait.reference(t)[0]), np.zeros(5), gains.as_vector())[4])
+    dets = [float(controller.law(t=t, q=vec(controller.gait.reference(t=t)["q_d"]), dq=np.zeros(5),
+                             gains=gains.as_vector())["det_M"])
             for t in (ts[90], ts[110])]
     assert dets[0] * dets[1] < 0, f"test construction: det M does not change sign: {dets}"
     with pytest.raises(wb.SingularMatrixError, match=r"M of eq 31 is singular .*change `alpha0`="):

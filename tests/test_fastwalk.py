@@ -59,7 +59,7 @@ def reference_walk(plant, controller, gains, steps, push=None, rtol=1e-10, atol=
     foot ahead, a crossing behind it is a scuff; no stop conditions, as with ``pinned``)."""
     cl = closed_loop_function(plant, controller)
     t, x, c = ca.SX.sym("t"), ca.SX.sym("x", 10), ca.SX.sym("c")
-    xdot = cl(t, x, ca.DM(gains.as_vector()), c)[0]
+    xdot = cl(t=t, x=x, gains=ca.DM(gains.as_vector()), torso_couple=c)["xdot"]
     fun = ca.Function("f", [t, x, c], [xdot])
     jac = ca.Function("j", [t, x, c], [ca.jacobian(xdot, x)])
     guard = guard_function(plant)
@@ -69,7 +69,7 @@ def reference_walk(plant, controller, gains, steps, push=None, rtol=1e-10, atol=
     mag, dur, pstep, off = (push.torque, push.duration, push.step, push.start) if push else (0,) * 4
 
     def height(tt, yy):
-        return float(guard(yy)[0])
+        return float(guard(x=yy)["height"])
 
     down = lambda tt, yy: height(tt, yy)  # noqa: E731
     down.terminal, down.direction = True, -1
@@ -93,7 +93,7 @@ def reference_walk(plant, controller, gains, steps, push=None, rtol=1e-10, atol=
                 ts, y = later[0], sol.y[:, -1]
                 continue
             te, ye = sol.t_events[0][0], sol.y_events[0][0]
-            if armed and float(guard(ye)[1]) > 0:
+            if armed and float(guard(x=ye)["ahead"]) > 0:
                 touchdowns.append(t0 + te)
                 qp, dqp, _ = plant.impact(ye[:5], ye[5:])
                 y = np.r_[np.ravel(np.array(qp)), np.ravel(np.array(dqp))].astype(float)
@@ -122,12 +122,12 @@ def test_compiled_functions_match_casadi(fw, biped, controller, rng):
     g = ROBUST.as_vector()
     for _ in range(5):
         t = rng.uniform(0, 0.9)
-        x = np.r_[controller.gait.reference(min(t, 0.45))[0].full().ravel() + rng.normal(0, 0.05, 5),
+        x = np.r_[controller.gait.reference(t=min(t, 0.45))["q_d"].full().ravel() + rng.normal(0, 0.05, 5),
                   rng.normal(0, 1, 5)]
         c = rng.normal(0, 300)
         xdot, tau, s, grf, _ = (np.ravel(np.array(v)) for v in cl(t, x, g, c))
         r = ref(t)
-        np.testing.assert_array_equal(np.ravel(np.array(r)), np.ravel(np.array(refd(t)[0])))
+        np.testing.assert_array_equal(np.ravel(np.array(r)), np.ravel(np.array(refd(t=t)["r"])))
         np.testing.assert_allclose(np.ravel(np.array(rhs(x, r, g, c))), xdot, rtol=1e-12, atol=1e-9,
                                    err_msg="rhs")
         for got, want, name in zip(out(x, r, g, c), (tau, s, grf), ("tau", "s", "grf")):
@@ -136,7 +136,7 @@ def test_compiled_functions_match_casadi(fw, biped, controller, rng):
         ev = np.ravel(np.array(evt(x, r, g, c)))
         np.testing.assert_allclose(ev[[0, 1, 3, 4]], [height, ahead, grf[1], descent], rtol=1e-12, atol=1e-12)
         # the fused base-point function against finite differences (the oracle) and the separate functions
-        rdot = refd(t)[1]
+        rdot = refd(t=t)["rdot"]
         xd, jab, ft, ev2, sigma, dsigma = (np.array(v) for v in jac(x, r, rdot, g, c))
         np.testing.assert_array_equal(xd.ravel(), np.ravel(np.array(rhs(x, r, g, c))))
         np.testing.assert_array_equal(ev2.ravel(), ev)
@@ -350,12 +350,12 @@ def test_scuff_from_the_start_does_not_depend_on_rounding(fw, biped):
     for target in (1e-12, -1e-12):
         x = x0.copy()
         for _ in range(3):  # move the stance knee so that the swing-foot height is `target`
-            h = float(guard(x)[0])
+            h = float(guard(x=x)["height"])
             e = 1e-7
             xe = x.copy()
             xe[0] += e
-            x[0] -= (h - target) / ((float(guard(xe)[0]) - h) / e)
-        assert abs(float(guard(x)[0]) - target) < 1e-14
+            x[0] -= (h - target) / ((float(guard(x=xe)["height"]) - h) / e)
+        assert abs(float(guard(x=x)["height"]) - target) < 1e-14
         walks.append(fw.walk(NOMINAL, 2, x0=x, driver=NO_SAMPLES))
     a, b = walks
     assert len(a.scuffs) == len(b.scuffs), (a.scuffs, b.scuffs)
@@ -435,7 +435,7 @@ def test_couple_free_variants_and_model_mismatch(fw, biped, controller, rng):
     ref, refd = fw.external("ref"), fw.external("refd")
     for _ in range(3):
         t = rng.uniform(0, 0.9)
-        x = np.r_[controller.gait.reference(min(t, 0.45))[0].full().ravel() + rng.normal(0, 0.05, 5),
+        x = np.r_[controller.gait.reference(t=min(t, 0.45))["q_d"].full().ravel() + rng.normal(0, 0.05, 5),
                   rng.normal(0, 1, 5)]
         r, rdot = refd(t)
         for name, args in (("rhs", (x, r, g, 0.0)), ("out", (x, r, g, 0.0)), ("evt", (x, r, g, 0.0)),
@@ -451,6 +451,7 @@ def test_couple_free_variants_and_model_mismatch(fw, biped, controller, rng):
     xs, rs, gs, cs = ca.SX.sym("x", 10), ca.SX.sym("r", 15), ca.SX.sym("g", g.size), ca.SX.sym("c")
     f = ca.Function("f", [xs, rs, gs, cs], [closed_loop_expressions(other, controller, xs, rs, gs, cs)[0]])
     t = 0.2
-    x = np.r_[controller.gait.reference(t)[0].full().ravel() + 0.01, np.zeros(5)]
-    np.testing.assert_allclose(np.ravel(np.array(f(x, ref(t), g, 5.0))), np.ravel(np.array(cl(t, x, g, 5.0)[0])),
+    x = np.r_[controller.gait.reference(t=t)["q_d"].full().ravel() + 0.01, np.zeros(5)]
+    np.testing.assert_allclose(np.ravel(np.array(f(x, ref(t), g, 5.0))),
+                               np.ravel(np.array(cl(t=t, x=x, gains=g, torso_couple=5.0)["xdot"])),
                                rtol=1e-11, atol=1e-9)

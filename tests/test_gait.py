@@ -21,10 +21,10 @@ def _times(gait, n=101):
 def test_forward_kinematics_reproduces_task_space(biped, gait):
     worst = 0.0
     for t in _times(gait, 201):
-        q_d = vec(gait.reference(t)[0])
+        q_d = vec(gait.reference(t=t)["q_d"])
         x_e, y_e, x_h, y_h = (float(v) for v in gait.task_space(t))
-        hip = vec(biped.kinematics(q_d)[1])
-        foot = vec(biped.kinematics(q_d)[3])
+        hip = vec(biped.kinematics(q=q_d)["hip"])
+        foot = vec(biped.kinematics(q=q_d)["swing_foot"])
         err = max(np.max(np.abs(hip - [x_h, y_h])), np.max(np.abs(foot - [x_e, y_e])))
         worst = max(worst, err)
         assert err < 1e-12, f"t={t:.4f} s: FK(q_d) hip {hip} vs ({x_h}, {y_h}), foot {foot} vs ({x_e}, {y_e})"
@@ -44,7 +44,7 @@ def test_inverse_kinematics_round_trip_random_targets(biped, gait, rng):
         a_e = rng.uniform(-1.0, 1.0)
         x_e, y_e = x_h + r_e * np.sin(a_e), y_h - r_e * np.cos(a_e)
         q = vec(gait.inverse_kinematics(x_h, y_h, x_e, y_e))
-        hip, foot = vec(biped.kinematics(q)[1]), vec(biped.kinematics(q)[3])
+        hip, foot = vec(biped.kinematics(q=q)["hip"]), vec(biped.kinematics(q=q)["swing_foot"])
         err = max(np.max(np.abs(hip - [x_h, y_h])), np.max(np.abs(foot - [x_e, y_e])))
         worst = max(worst, err)
         assert err < 1e-12, f"target {k} (hip ({x_h:.3f}, {y_h:.3f}), foot ({x_e:.3f}, {y_e:.3f})): FK error {err:.3g}"
@@ -57,14 +57,14 @@ def test_eq21_as_printed_is_wrong(biped, gait):
     L1, L2 = p.len_tibia, p.len_femur
     t = 0.3 * gait.step_time
     x_e, y_e, x_h, y_h = (float(v) for v in gait.task_space(t))
-    q_d = vec(gait.reference(t)[0])
+    q_d = vec(gait.reference(t=t)["q_d"])
     x, y = x_e - x_h, y_e - y_h
     q4 = q_d[3]
     A, B = L2 + L1 * np.cos(q4), L1 * np.sin(q4)
     q3_printed = np.arctan((A * x - B * y) / (-x * B + y * A)) + q_d[4]
     q_bad = q_d.copy()
     q_bad[2] = q3_printed
-    foot_bad = vec(biped.kinematics(q_bad)[3])
+    foot_bad = vec(biped.kinematics(q=q_bad)["swing_foot"])
     assert np.linalg.norm(foot_bad - [x_e, y_e]) > 0.1, "eq 21 as printed unexpectedly reproduces the foot"
     knee, femur, _ = leg_inverse_kinematics(x, y, L1, L2, swing=True)
     assert float(femur) + q_d[4] == pytest.approx(q_d[2], abs=1e-14), "leg_inverse_kinematics vs reference q3"
@@ -73,11 +73,11 @@ def test_eq21_as_printed_is_wrong(biped, gait):
 def test_feet_on_the_ground_at_step_ends(biped, gait):
     L = gait.params.step_length
     for t, x_expected in ((0.0, -L), (gait.step_time, L)):
-        q_d = vec(gait.reference(t)[0])
-        foot = vec(biped.kinematics(q_d)[3])
+        q_d = vec(gait.reference(t=t)["q_d"])
+        foot = vec(biped.kinematics(q=q_d)["swing_foot"])
         assert np.allclose(foot, [x_expected, 0.0], atol=1e-12), (
             f"t={t}: swing foot at {foot}, expected ({x_expected}, 0)")
-        hip = vec(biped.kinematics(q_d)[1])
+        hip = vec(biped.kinematics(q=q_d)["hip"])
         assert hip[1] == pytest.approx(gait.params.hip_height_end, abs=1e-12), f"t={t}: hip height {hip[1]}"
         assert hip[0] == pytest.approx(x_expected / 2, abs=1e-12), f"t={t}: hip not centred between the feet"
     x_e, y_e, x_h, y_h = (float(v) for v in gait.task_space(gait.step_time / 2))
@@ -87,8 +87,8 @@ def test_feet_on_the_ground_at_step_ends(biped, gait):
 
 
 def test_relabelled_end_pose_is_start_pose(gait):
-    q_0 = vec(gait.reference(0.0)[0])
-    q_T = vec(gait.reference(gait.step_time)[0])
+    q_0 = vec(gait.reference(t=0.0)["q_d"])
+    q_T = vec(gait.reference(t=gait.step_time)["q_d"])
     assert np.allclose(RELABEL @ q_T, q_0, atol=1e-12), f"relabel(q_d(T)) = {RELABEL @ q_T} != q_d(0) = {q_0}"
 
 
@@ -98,8 +98,8 @@ def test_reference_derivatives_match_finite_differences(gait):
     worst_v = worst_a = 0.0
     for t in np.linspace(2e-3, T - 2e-3, 41):
         q, dq, ddq = (vec(v) for v in gait.reference(t))
-        fd_v = (vec(gait.reference(t + h)[0]) - vec(gait.reference(t - h)[0])) / (2 * h)
-        fd_a = (vec(gait.reference(t + h)[1]) - vec(gait.reference(t - h)[1])) / (2 * h)
+        fd_v = (vec(gait.reference(t=t + h)["q_d"]) - vec(gait.reference(t=t - h)["q_d"])) / (2 * h)
+        fd_a = (vec(gait.reference(t=t + h)["dq_d"]) - vec(gait.reference(t=t - h)["dq_d"])) / (2 * h)
         ev = np.max(np.abs(dq - fd_v)) / (1 + np.max(np.abs(dq)))
         ea = np.max(np.abs(ddq - fd_a)) / (1 + np.max(np.abs(ddq)))
         worst_v, worst_a = max(worst_v, ev), max(worst_a, ea)
@@ -115,7 +115,7 @@ def test_task_space_velocities_through_kinematics(biped, gait):
     dpath = ca.Function("dpath", [t], [ca.jacobian(ca.vertcat(x_e, y_e, x_h, y_h), t)])
     for tk in np.linspace(0.01, gait.step_time - 0.01, 11):
         q, dq, _ = (vec(v) for v in gait.reference(tk))
-        v_foot, v_hip = vec(biped.swing_foot(q, dq)[1]), vec(biped.hip(q, dq)[1])
+        v_foot, v_hip = vec(biped.swing_foot(q=q, dq=dq)["v"]), vec(biped.hip(q=q, dq=dq)["v"])
         d = vec(dpath(tk))
         assert np.allclose(np.r_[v_foot, v_hip], d, atol=1e-10), f"t={tk:.3f}: task-space velocity mismatch"
 
@@ -134,7 +134,7 @@ def test_reference_beyond_T_is_finite_continuous_and_C1(gait):
     assert np.max(np.abs(q_p - q_m)) < 10 * eps * (1 + np.max(np.abs(dq_T))), "q_d jumps at T"
     assert np.max(np.abs(dq_p - dq_m)) < 1e-4, f"dq_d jumps at T: {dq_m} -> {dq_p}"
     # C1 from the left at T itself (if_else, not fmin: no 1/2 factor at the tie)
-    fd_left = (q_T - vec(gait.reference(T - 1e-6)[0])) / 1e-6
+    fd_left = (q_T - vec(gait.reference(t=T - 1e-6)["q_d"])) / 1e-6
     assert np.allclose(dq_T, fd_left, rtol=1e-4, atol=1e-4), f"dq_d(T)={dq_T} vs left FD {fd_left}"
 
 
@@ -166,7 +166,7 @@ def test_gait_quintic_with_other_foot_speed():
     assert np.max(np.abs(g.coefficients[2:])) > 1e-3, "foot_speed != 2L/T must give a non-linear quintic"
     # the Function's x_e agrees with the coefficients, with AD derivatives at the ends
     t = ca.SX.sym("t")
-    x_e = g.task_space(t)[0]
+    x_e = g.task_space(t=t)["x_e"]
     f = ca.Function("xe", [t], [x_e, ca.jacobian(x_e, t), ca.hessian(x_e, t)[0]])
     for tk, (x, v) in ((0.0, (-L, 3.0)), (T, (L, 3.0))):
         xv = [float(y) for y in f(tk)]
@@ -193,7 +193,7 @@ def test_accepted_gaits_are_continuous():
     for kw in ({"step_height": 0.6}, {"foot_speed": 4.0}, {"hip_height_mid": 0.8, "hip_height_end": 0.77}):
         g = wb.Gait(wb.GaitParams(**kw))
         ts = np.linspace(0.0, g.step_time, 2001)
-        q = np.array(g.reference.map(ts.size)(ts)[0])
+        q = np.array(g.reference.map(ts.size)(t=ts)["q_d"])
         assert np.all(np.isfinite(q)), f"{kw}: reference not finite"
         jump = np.max(np.abs(np.diff(q, axis=1)))
         assert jump < 0.05, f"{kw}: q_d jumps by {jump:.3g} rad between samples"

@@ -71,7 +71,7 @@ def test_mass_matrix_with_com_reading_is_spd(rng):
 def test_kinetic_energy_is_half_dq_D_dq(biped, rng):
     for k in range(20):
         q, dq = random_state(rng)
-        kin = float(biped.energy(q, dq)[0])
+        kin = float(biped.energy(q=q, dq=dq)["kinetic"])
         quad = 0.5 * dq @ np.array(biped.mass_matrix(q)) @ dq
         assert kin == pytest.approx(quad, rel=1e-13), f"T != dq^T D dq / 2 at sample {k}"
 
@@ -132,11 +132,12 @@ def test_gravity_is_gradient_of_potential(biped, rng):
     for k in range(20):
         q, _ = random_state(rng)
         G = vec(biped.gravity(q))
-        fd = np.array([(float(biped.energy(q + h * e, np.zeros(5))[1]) - float(biped.energy(q - h * e, np.zeros(5))[1]))
+        fd = np.array([(float(biped.energy(q=q + h * e, dq=np.zeros(5))["potential"])
+                    - float(biped.energy(q=q - h * e, dq=np.zeros(5))["potential"]))
                        / (2 * h) for e in np.eye(5)])
         assert np.max(np.abs(G - fd)) <= 1e-6, f"G != dV/dq (FD) at sample {k}: {G} vs {fd}"
-        com = vec(biped.kinematics(q)[6])
-        V = float(biped.energy(q, np.zeros(5))[1])
+        com = vec(biped.kinematics(q=q)["com"])
+        V = float(biped.energy(q=q, dq=np.zeros(5))["potential"])
         assert V == pytest.approx(biped.params.total_mass * 9.81 * com[1], rel=1e-12), "V != m g y_com"
 
 
@@ -159,7 +160,7 @@ def test_unforced_motion_conserves_energy(biped, k):
                     atol=1e-11, dense_output=False)
     assert sol.success, f"state {k}: {sol.message}"
     E = np.array([_total_energy(biped, x[:5], x[5:]) for x in sol.y.T])
-    kin = np.array([float(biped.energy(x[:5], x[5:])[0]) for x in sol.y.T])
+    kin = np.array([float(biped.energy(q=x[:5], dq=x[5:])["kinetic"]) for x in sol.y.T])
     scale = max(abs(E[0]), kin.max())
     drift = np.max(np.abs(E - E[0])) / scale
     print(f"\nenergy drift, state {k}: max |E(t) - E(0)| / {scale:.1f} J = {drift:.2e} over 1 s ({sol.nfev} evals,"
@@ -226,7 +227,7 @@ def test_angular_momentum_balance(biped, rng):
     for k in range(100):
         qk, dqk = random_state(rng)
         tk, mk = 100 * rng.standard_normal(4), 300 * rng.standard_normal()
-        x_com = vec(biped.kinematics(qk)[6])[0]
+        x_com = vec(biped.kinematics(q=qk)["com"])[0]
         lhs = float(dHdt(qk, dqk, tk, mk))
         assert lhs == pytest.approx(-mg * x_com - mk, rel=1e-9, abs=1e-8), (
             f"sample {k}: dH/dt={lhs} but external moment -m g x_com - M = {-mg * x_com - mk}")
@@ -302,8 +303,8 @@ def test_hip_and_swing_foot_velocities_are_jacobian_products(biped, rng):
     for k in range(20):
         q, dq = random_state(rng)
         for name, fun in (("hip", biped.hip), ("swing_foot", biped.swing_foot)):
-            v = vec(fun(q, dq)[1])
-            fd = (vec(fun(q + h * dq, dq)[0]) - vec(fun(q - h * dq, dq)[0])) / (2 * h)
+            v = vec(fun(q=q, dq=dq)["v"])
+            fd = (vec(fun(q=q + h * dq, dq=dq)["p"]) - vec(fun(q=q - h * dq, dq=dq)["p"])) / (2 * h)
             assert np.allclose(v, fd, atol=1e-7), f"{name} velocity != FD of position at sample {k}"
 
 

@@ -282,13 +282,13 @@ def test_reference_keeps_numeric_and_symbolic_paths(gait):
         out = [np.array(v, dtype=float).ravel() for v in gait.reference(t)]
         assert all(np.all(np.isfinite(v)) for v in out), f"t={t}: reference not finite"
     ts = np.linspace(0, 2 * T, 5)
-    mapped = np.array(gait.reference.map(5)(ts)[0])
-    assert np.allclose(mapped[:, 2], np.array(gait.reference(ts[2])[0]).ravel())
+    mapped = np.array(gait.reference.map(5)(t=ts)["q_d"])
+    assert np.allclose(mapped[:, 2], np.array(gait.reference(t=ts[2])["q_d"]).ravel())
     for sym in (ca.SX.sym("t"), ca.MX.sym("t")):
         q_d, dq_d, ddq_d = gait.reference(sym)
         assert isinstance(q_d, type(sym)), f"symbolic {type(sym).__name__} input gave {type(q_d).__name__}"
         f = ca.Function("f", [sym], [q_d])
-        assert np.allclose(np.array(f(0.1)), np.array(gait.reference(0.1)[0]))
+        assert np.allclose(np.array(f(0.1)), np.array(gait.reference(t=0.1)["q_d"]))
     assert gait.reference.is_a("SXFunction") and gait.reference.name() == "reference"
 
 
