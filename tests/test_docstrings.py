@@ -42,10 +42,7 @@ import workbench
 #: Modules whose docstrings other work in progress is rewriting now: reported as skipped, checked (docstrings and
 #: doctests) once they leave this list. An entry also covers its sub-modules (a ``plots/`` package). The lead
 #: empties this list when that work has landed; nothing is meant to stay on it.
-NOT_YET_CHECKED = (
-    "workbench.reproduce",
-    "workbench.cvodes",  # new, from the same work on the walk engines
-)
+NOT_YET_CHECKED: tuple[str, ...] = ()
 
 
 def _modules() -> list[str]:

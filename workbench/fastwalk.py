@@ -315,7 +315,7 @@ class FastWalk:
         x_pre, x_post = out["x_pre"].reshape(k, L.STATE.size), out["x_post"].reshape(k, L.STATE.size)
         trailing = np.zeros((k, 2))
         if k:
-            dqc = np.array(self.plant.impact_map.map(k)(_q(x_pre).T, _dq(x_pre).T)[0])
+            dqc = np.array(self.plant.impact_map.map(k)(q=_q(x_pre).T, dq=_dq(x_pre).T)["dqc_plus"])
             trailing = L.FLOATING.part(dqc.T, "foot")
         steps = StepRecords(out["touchdown_time"], out["step_duration"], lengths, _q(x_pre), _dq(x_pre),
                             _q(x_post), _dq(x_post), out["impulse"].reshape(k, 2), trailing)

@@ -13,10 +13,8 @@ from __future__ import annotations
 
 import json
 import math
-import string
 import time
 from dataclasses import asdict, replace
-from importlib import resources
 from pathlib import Path
 
 import numpy as np
@@ -25,6 +23,7 @@ from .control import SurfaceGains
 from .errors import ParameterError
 from .fileio import atomic_write_text, check_writable_dir, staged_folder
 from .progress import notify
+from .results_page import paper_context, render_readme
 from .simulate import PushParams, SimOptions, Walker, WalkResult
 
 __all__ = ["reproduce", "recovery", "push_applied", "check_arguments", "largest_recovered_push",
@@ -351,137 +350,6 @@ def _progress(say, started):
         if p.done is None or p.done % 10 == 0 or p.done == p.total:
             say(f"  step {p.done:4d}/{p.total}  ({time.perf_counter() - started:6.1f} s)")
     return report
-
-
-#: The figures' captions in the generated README (words only: every number comes from the summary).
-_FIGURE_CAPTIONS = {
-    "fig2_hurwitz.png": ("Fig 2", "h1 and h11 against the torso angle, along the walk and the reference"),
-    "fig3_stick_figure.png": ("Fig 3", "four steps, stance leg dotted"),
-    "fig4_phase_plots.png": ("Fig 4", "phase plots of q1..q4 over the walk"),
-    "fig5_torso.png": ("Fig 5", "torso angle history and phase plot"),
-    "fig6_torques.png": ("Fig 6", "the four torques over the first steps"),
-    "fig7_grf.png": ("Fig 7", "horizontal and vertical GRF over the first steps"),
-    "fig8_reaching_sliding.png": ("Fig 8", "reaching and sliding phases, steps 2-3"),
-    "fig9_push_torso.png": ("Fig 9", "torso angle over the push walk"),
-    "fig10_push_stick_figure.png": ("Fig 10", "the steps around the push"),
-}
-
-
-class _SummaryFormatter(string.Formatter):
-    """``str.format`` for the README template: a value missing from the summary, or None, is "-"; a list is its
-    items formatted with the field's spec and joined by ", "."""
-
-    def get_field(self, field_name, args, kwargs):
-        try:
-            return super().get_field(field_name, args, kwargs)
-        except (KeyError, IndexError, TypeError):
-            return None, field_name
-
-    def format_field(self, value, format_spec):
-        if value is None:
-            return "-"
-        if isinstance(value, (list, tuple)):
-            return ", ".join(self.format_field(v, format_spec) for v in value)
-        if isinstance(value, bool) or isinstance(value, str):
-            return str(value)
-        return super().format_field(value, format_spec)
-
-
-def _dash(v) -> str:
-    return "-" if v is None else str(v)
-
-
-def render_readme(summary: dict) -> str:
-    """results/README.md from ``summary`` through ``templates/results_readme.md``.
-
-    Parameters
-    ----------
-    summary : dict
-        What ``reproduce`` writes to summary.json; a missing value renders as "-".
-
-    Returns
-    -------
-    str
-        The page: every number on it is a value of ``summary`` (the template holds words and placeholders only).
-    """
-    template = resources.files("workbench").joinpath("templates", "results_readme.md").read_text()
-    s = summary
-    push, poincare = s.get("push", {}), s.get("poincare", {})
-    paper_torso = s.get("paper", {}).get("mean_torso_angle_deg")
-    ours = s.get("mean_torso_angle_deg")
-    derived = {
-        "torso_diff": abs(ours - paper_torso) if ours is not None and paper_torso is not None else None,
-        "push_cell": (f"{push.get('recovered')} (steps to recover: {_dash(push.get('steps_to_recover'))})"
-                      if push.get("applied", True) else
-                      f"not applied: the push walk ended in step {push.get('steps_completed', 0) + 1}, before it"),
-        "length_note": ("Same." if s.get("steps_completed") == s.get("paper", {}).get("steps")
-                        and s.get("status") == "completed" else
-                        "A shorter run (`--steps`)." if s.get("status") == "completed" else
-                        f"The walk ended early: {s.get('message')}"),
-        "grf_note": ("Same conclusion: the foot stays down." if (s.get("min_grf_vertical_N") or -1) > 0 else
-                     "The stance foot would lift off: see the status."),
-        "poincare_verdict": ("below 1, so the cycle is locally exponentially stable, which the frozen-time test "
-                             "above could not show." if poincare.get("stable") else
-                             "not below 1: the cycle is not shown stable." if poincare else "not computed."),
-        "figures": "\n".join(f"- {_FIGURE_CAPTIONS[f][0]}: [{f}]({f}) — {_FIGURE_CAPTIONS[f][1]}"
-                             for f in s.get("figures", []) if f in _FIGURE_CAPTIONS),
-    }
-    return _SummaryFormatter().format(template, s=s, paper=s.get("paper", {}), d=derived)
-
-
-def paper_context(walker: Walker, gains: SurfaceGains, nominal: WalkResult, reference) -> dict:
-    """The numbers the README's explanations quote, measured here so none is typed into prose.
-
-    Parameters
-    ----------
-    walker : Walker
-        The nominal walk's walker (plant, gait).
-    gains : SurfaceGains
-        The nominal gains.
-    nominal : WalkResult
-        The nominal walk.
-    reference : HurwitzResult
-        The frozen-time analysis along the reference.
-
-    Returns
-    -------
-    dict
-        ``weight_N``, the gait's ``step_time_s``, ``step_length_m`` and ``reference_speed_m_s``, ``grf_settle_s``
-        (median time after a touchdown until F_y is back below the weight), ``eq34_underbudget_max``/``_min`` (how
-        many times more a torso couple reaches ds/dt through eqs 25-26 than eq 34's k budgets, along the gait), and
-        the ranges along the step of the largest eigenvalue real part of A(t) and of sqrt(g / r_com), the whole robot
-        as an inverted pendulum on its point foot.
-    """
-    b, gait = walker.plant, walker.gait
-    p = walker.plant_params
-    weight = p.total_mass * p.gravity
-    n = 401
-    ts = np.linspace(0.0, gait.step_time, n)
-    q = np.array(gait.reference.map(n)(ts)[0])
-    alpha0 = np.abs(np.asarray(gains.alpha0))
-    ratio = []
-    for i in range(n):
-        D = np.array(b.mass_matrix(q[:, i]))
-        Daa, Da0, D00 = D[:4, :4], D[:4, 4], D[4, 4]
-        w = np.linalg.solve(Daa, Da0)
-        ratio.append(np.abs(np.asarray(gains.alpha0) - w) / (D00 - Da0 @ w) / (alpha0 / D00))
-    ratio = np.array(ratio)
-    com = np.array(b.kinematics.map(n)(q=q)["com"])
-    pendulum = np.sqrt(p.gravity / np.linalg.norm(com, axis=0))
-    settle = []
-    for k in range(2, nominal.steps_completed + 1):
-        sl = nominal.step_slice(k)
-        above = nominal.grf[sl, 1] > weight
-        if above[0]:
-            first_below = int(np.argmin(above)) if not above.all() else len(above) - 1
-            settle.append(float(nominal.t_step[sl][first_below]))
-    largest = -np.asarray(reference.sigma)
-    return {"weight_N": weight, "step_time_s": gait.step_time, "step_length_m": walker.gait_params.step_length,
-            "reference_speed_m_s": walker.gait_params.step_length / gait.step_time,
-            "grf_settle_s": float(np.median(settle)) if settle else None,
-            "eq34_underbudget_max": float(ratio.max()), "eq34_underbudget_min": float(ratio.min()),
-            "largest_eigenvalue_range_per_s": [float(largest.min()), float(largest.max())],
-            "pendulum_rate_range_per_s": [float(pendulum.min()), float(pendulum.max())]}
 
 
 def add_cli(sub) -> None:

@@ -226,7 +226,7 @@ def eta_rule(gains: SurfaceGains, gait: Gait | None = None, model: Biped | None 
     gvec = gains.as_vector()
     qT, dqT, _ = gait.reference(T)
     q_plus, dq_plus, _ = model.impact(qT, dqT)
-    s_plus = np.abs(np.array(s_fun(0.0, q_plus, dq_plus, gvec, gait.reference(0.0)[2])).ravel())
+    s_plus = np.abs(np.array(s_fun(0.0, q_plus, dq_plus, gvec, gait.reference(t=0.0)["ddq_d"])).ravel())
     eta = np.maximum(s_plus / (reach_fraction * T), eta_min)
     ts = np.linspace(0.0, T, samples)
     ref = gait.reference.map(samples)(ts)
