@@ -374,22 +374,24 @@ class FastWalk:
     def _result(self, code, sample_buf, step_buf, scuff_buf, counts, info, stats, x_end, wall, opts, pv) -> dict:
         c = L.COUNTS.split(counts)
         n, m, k = int(c["samples"]), int(c["steps"]), int(c["scuffs"])
-        smp, stp, scf = (L.SAMPLE.split(sample_buf[:n]), L.STEP.split(step_buf[:m]), L.SCUFF.split(scuff_buf[:k]))
+        # one copy of the filled rows (the buffers are sized for the longest possible walk), then views of it
+        smp, stp, scf = (L.SAMPLE.split(sample_buf[:n].copy()), L.STEP.split(step_buf[:m].copy()),
+                         L.SCUFF.split(scuff_buf[:k].copy()))
         inf = {key: float(v) for key, v in L.INFO.split(info).items()}
         status = STATUS[code] if 0 <= code < len(STATUS) else f"unknown({code})"
         out = {
-            "t": smp["t"].copy(), "t_step": smp["t_step"].copy(), "step": smp["step"].astype(int),
-            "kind": smp["kind"].astype(np.int8), "x": smp["x"].copy(), "tau": smp["tau"].copy(),
-            "s": smp["s"].copy(), "grf": smp["grf"].copy(),
-            "step_index": stp["step"].astype(int), "step_start": stp["t_start"].copy(),
-            "touchdown_time": stp["t_touchdown"].copy(), "step_duration": stp["duration"].copy(),
-            "x_pre": stp["x_pre"].copy(), "x_post": stp["x_post"].copy(), "impulse": stp["impulse"].copy(),
-            "step_length": stp["length"].copy(), "n_accepted": stp["n_accepted"].astype(int),
+            "t": smp["t"], "t_step": smp["t_step"], "step": smp["step"].astype(int),
+            "kind": smp["kind"].astype(np.int8), "x": smp["x"], "tau": smp["tau"],
+            "s": smp["s"], "grf": smp["grf"],
+            "step_index": stp["step"].astype(int), "step_start": stp["t_start"],
+            "touchdown_time": stp["t_touchdown"], "step_duration": stp["duration"],
+            "x_pre": stp["x_pre"], "x_post": stp["x_post"], "impulse": stp["impulse"],
+            "step_length": stp["length"], "n_accepted": stp["n_accepted"].astype(int),
             "n_rejected": stp["n_rejected"].astype(int),
-            "scuff_step": scf["step"].astype(int), "scuff_time": scf["t"].copy(), "scuff_t_step": scf["t_step"].copy(),
-            "scuff_depth": scf["depth"].copy(), "scuff_ahead": scf["ahead"].copy(),
+            "scuff_step": scf["step"].astype(int), "scuff_time": scf["t"], "scuff_t_step": scf["t_step"],
+            "scuff_depth": scf["depth"], "scuff_ahead": scf["ahead"],
             "status": status, "status_code": int(code), "success": code == 0,
-            "t_end": inf["t"], "t_step_end": inf["t_step"], "step_end": int(inf["step"]), "x_end": x_end.copy(),
+            "t_end": inf["t"], "t_step_end": inf["t_step"], "step_end": int(inf["step"]), "x_end": x_end,
             "detail": L.DRIVER_DETAILS[int(inf["detail"])], "detail_value": inf["value"],
             "stats": {key: int(v) for key, v in L.STATS.split(stats).items()},
             "wall_time": wall, "options": dict(opts, push=pv.tolist()),

@@ -103,6 +103,7 @@ class Walker:
         self.cvodes = CvodesWalk(self.plant, self.controller, self.gait, passive)
         self.closed_loop, self.guard = self.cvodes.closed_loop, self.cvodes.guard
         self._fast = None  # the compiled engine, built on first use; False when unavailable
+        self._checked_gains: set = set()
 
     def initial_state(self) -> np.ndarray:
         """The reference's state at t = 0 (the default start of a walk).
@@ -148,7 +149,9 @@ class Walker:
             raise ParameterError(f"`options`={opt!r} must be a SimOptions")
         if push is not None and not isinstance(push, PushParams):
             raise ParameterError(f"`push`={push!r} must be a PushParams or None")
-        self.controller.check_gains(gains)
+        if gains not in self._checked_gains:  # M of eq 31 along the gait: once per gain set, not per walk
+            self.controller.check_gains(gains)
+            self._checked_gains.add(gains)
         x = self.initial_state() if x0 is None else np.asarray(x0, dtype=float).ravel().copy()
         if x.shape != (STATE.size,) or not np.all(np.isfinite(x)):
             raise ParameterError(f"`x0` must be {STATE.size} finite numbers [q, dq], got shape {x.shape}")

@@ -153,7 +153,9 @@ def bench_walk(steps: int = 120, repeats: int = 3, walker: Walker | None = None,
     Returns
     -------
     dict
-        Per label ("nominal", "F0_1500"): ``compiled_median_s``, ``compiled_times_s``, ``compiled_status``,
+        Per label ("nominal", "F0_1500"): ``compiled_median_s`` (``Walker.walk``, all included),
+        ``compiled_driver_s`` (the C run alone, last repeat), ``compiled_samples``, ``compiled_times_s``,
+        ``compiled_status``,
         ``cvodes_s``, ``cvodes_status``, ``steps_compared``, ``max_touchdown_time_difference_s``,
         ``cvodes_over_compiled``; "nominal" also ``lsoda_s``, ``lsoda_rhs_calls``, ``lsoda_steps``,
         ``lsoda_over_compiled``.
@@ -176,6 +178,8 @@ def bench_walk(steps: int = 120, repeats: int = 3, walker: Walker | None = None,
         diff = np.abs(fast.steps.touchdown_time[:n] - ref.steps.touchdown_time[:n])
         err = float(np.max(diff)) if n else None
         walks[label] = {"compiled_median_s": med, "compiled_times_s": times, "compiled_status": fast.status,
+                        "compiled_driver_s": float(fast.engine.get("wall_time", float("nan"))),
+                        "compiled_samples": int(fast.t.size),
                         "cvodes_s": t_cvodes, "cvodes_status": ref.status, "steps_compared": n,
                         "max_touchdown_time_difference_s": err,
                         "cvodes_over_compiled": t_cvodes / med if med > 0 else None}
