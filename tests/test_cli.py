@@ -92,13 +92,34 @@ USER_ERRORS = {
     "export missing gains": (lambda tmp: ["export", "--out", str(tmp / "e"), "--gains", str(tmp / "none.json")],
                              r"none\.json"),
     "reproduce push walk too short": (lambda tmp: ["reproduce", "--push-steps", "1", "--out", str(tmp / "r")],
-                                      r"--push-steps=1 must be an integer >= 5: the push is due in step 4"),
+                                      r"--push-steps=1 must be an integer in \[5, 100000\]: the push is due in step 4"),
     "reproduce --out under a file": (lambda tmp: ["reproduce", "--steps", "1", "--push-steps", "5", "--out",
                                                   str(tmp / "f" / "r")], r"not a writable folder"),
     "reproduce missing gains": (lambda tmp: ["reproduce", "--gains", str(tmp / "none.json"), "--out",
                                              str(tmp / "r")], r"none\.json"),
     "unknown command": (lambda tmp: ["walk"], r"invalid choice: 'walk'"),
+    # found by review
+    "export negative seed": (lambda tmp: ["export", "--out", str(tmp / "e"), "--seed", "-5"],
+                             r"--seed: -5 must be an integer in 0\.\."),
+    "gains file not UTF-8": (lambda tmp: ["simulate", "--gains", _binary(tmp, "g.json", b'{"F0":1}\xff')],
+                             r"cannot be read as JSON"),
+    "config not UTF-8": (lambda tmp: ["simulate", "--config", _binary(tmp, "c.toml", b"steps = 3\n\xff")],
+                         r"cannot read config"),
+    "gait step time absurd": (lambda tmp: ["simulate", "--config", _toml(tmp, "[gait]\nstep_time = 1e-300\n")],
+                              r"`step_time`=1e-300 s must be a finite number in \[0\.01, 100\]"),
+    "gait foot speed absurd": (lambda tmp: ["simulate", "--config", _toml(tmp, "[gait]\nfoot_speed = 1e308\n")],
+                               r"`foot_speed`=1e\+308 m/s must be"),
+    "bench repeats unbounded": (lambda tmp: ["bench", "--out", str(tmp / "b.json"), "--repeats", "100000000"],
+                                r"--repeats: 100000000 must be an integer in 1\.\.1000"),
+    "reproduce push walk too long": (lambda tmp: ["reproduce", "--push-steps", "100000000", "--out", str(tmp / "r")],
+                                     r"--push-steps=100000000 must be an integer in \[5, 100000\]"),
 }
+
+
+def _binary(tmp_path, name: str, data: bytes) -> str:
+    path = tmp_path / name
+    path.write_bytes(data)
+    return str(path)
 
 
 @pytest.mark.parametrize("case", list(USER_ERRORS))

@@ -178,3 +178,38 @@ def test_nan_ground_force_is_divergence_not_lift_off(fast):
     opts = {k: v for k, v in fast.walk(SurfaceGains.paper(), 1).engine["options"].items() if k != "push"}
     r = fast._execute(fast.x_reference.copy(), g, np.zeros(4), opts, 2)
     assert r["status"] == "diverged" and r["detail"] == "nan", r["message"]
+
+
+def test_scuff_records_have_one_shape(engines):
+    """Both engines describe a scuff with the same keys (the CVODES one at its samples, the compiled one where the
+    foot crosses: their times differ by less than a sample)."""
+    a, b = (w.walk(2) for w in engines)
+    assert a.scuffs and b.scuffs and len(a.scuffs) == len(b.scuffs)
+    for sa, sb in zip(a.scuffs, b.scuffs):
+        assert set(sa) == set(sb) == {"step", "t_start", "t_step", "depth"}
+        assert sa["step"] == sb["step"] and abs(sa["t_start"] - sb["t_start"]) <= 1e-3 + 1e-9
+
+
+def test_inconsistent_walk_options_are_refused(engines):
+    nan = float("nan")
+    for kwargs, match in (({"h_min": 1.0}, r"`h_min`=1.0 s must be"), ({"event_tol": 1.0}, r"`event_tol`=1.0 s"),
+                          ({"h_init": 1e-20}, r"`h_init`"), ({"velocity_tol": 1e9}, r"`velocity_tol`"),
+                          ({"event_tol": nan}, r"`event_tol`")):
+        with pytest.raises(ParameterError, match=match):
+            DriverOptions(**kwargs)
+    for w in engines:
+        with pytest.raises(ParameterError, match=r"`min_step_time`=1e\+300 s must be below the longest step"):
+            w.walk(1, options=SimOptions(method=w.options.method, min_step_time=1e300))
+        with pytest.raises(ParameterError, match=r"`gains` must be a SurfaceGains, got a dict"):
+            w.walk(1, {"lam_a": 1.0})
+        with pytest.raises(ParameterError, match=r"`options` must be a SimOptions"):
+            w.walk(1, options={"pinned": True})
+
+
+def test_cvodes_engine_checks_its_inputs(engines):
+    cv = engines[1].cvodes
+    x0 = engines[1].initial_state()
+    with pytest.raises(ParameterError, match="`steps`=0"):
+        cv.walk(SurfaceGains.paper(), 0, x0)
+    with pytest.raises(ParameterError, match="`x0` must be 10 finite numbers"):
+        cv.walk(SurfaceGains.paper(), 1, x0[:3])

@@ -262,3 +262,28 @@ def test_staged_folder_keeps_executables_executable(tmp_path):
         prog.chmod(0o700)
     assert os.stat(tmp_path / "out" / "run_me").st_mode & stat.S_IXUSR
     assert not os.stat(tmp_path / "out" / "data.txt").st_mode & stat.S_IXUSR
+
+
+def test_load_refuses_a_truncated_or_incomplete_pair(tmp_path):
+    """A half-written .npz (a copy cut short) or metadata without its keys is a ResultFileError naming the file."""
+    import json
+
+    import pytest
+
+    from workbench.results import ResultFileError
+    from workbench.simulate import Walker
+
+    walk = Walker().walk(1)
+    npz = walk.save(tmp_path / "a")
+    data = npz.read_bytes()
+    cut = tmp_path / "b.npz"
+    cut.write_bytes(data[: len(data) // 2])
+    (tmp_path / "b.json").write_text((tmp_path / "a.json").read_text())
+    with pytest.raises(ResultFileError, match=r"b\.npz` cannot be read"):
+        type(walk).load(cut)
+    meta = json.loads((tmp_path / "a.json").read_text())
+    del meta["scuffs"]
+    (tmp_path / "a.json").write_text(json.dumps(meta))
+    with pytest.raises(ResultFileError, match=r"a\.json` cannot be read .*scuffs"):
+        type(walk).load(npz)
+    assert walk.save(tmp_path / "c.json") == tmp_path / "c.npz", "a .json name means the same pair"

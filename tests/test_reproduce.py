@@ -47,11 +47,13 @@ def test_no_recovery_when_the_push_step_is_cut_short(pinned):
 
 
 @pytest.mark.parametrize("steps, push_steps, match", [
-    (120, 1, r"`push_steps`=1 must be an integer >= 5: the push is due in step 4"),
-    (5, 3, r"`push_steps`=3 must be an integer >= 5"),
-    (5, 4, r"`push_steps`=4 must be an integer >= 5"),
-    (0, 50, r"`steps`=0 must be an integer >= 1"),
-    (2.5, 50, r"`steps`=2.5 must be an integer >= 1"),
+    (120, 1, r"`push_steps`=1 must be an integer in \[5, 100000\]: the push is due in step 4"),
+    (5, 3, r"`push_steps`=3 must be an integer in \[5, "),
+    (5, 4, r"`push_steps`=4 must be an integer in \[5, "),
+    (5, 10**8, r"`push_steps`=100000000 must be an integer in \[5, 100000\].*MAX_STEPS"),
+    (0, 50, r"`steps`=0 must be an integer in \[1, 100000\]"),
+    (2.5, 50, r"`steps`=2.5 must be an integer in \[1, "),
+    (True, 50, r"`steps`=True must be an integer"),
 ])
 def test_impossible_arguments_are_refused(steps, push_steps, match):
     with pytest.raises(ParameterError, match=match):

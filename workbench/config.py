@@ -64,7 +64,7 @@ def load_config(path: str | Path) -> dict[str, Any]:
     path = Path(path)
     try:
         data = tomllib.loads(path.read_text())
-    except (OSError, tomllib.TOMLDecodeError) as err:
+    except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError) as err:
         raise ConfigError(f"cannot read config `{path}`: {err}") from None
     unknown = sorted(set(data) - set(_CONFIG_SECTIONS) - {"steps"})
     if unknown:
@@ -128,14 +128,11 @@ SIMULATE_FILES = ("walk.npz", "walk.json")
 def _run_cli(args) -> int:
     """Inputs first, then the destination, then the walk; the pair of files is published as one set."""
     from .cli import EXIT_FAILED, EXIT_OK
-    from .errors import ConfigError
     from .fileio import check_writable_dir, staged_folder
 
     cfg = load_config(args.config) if args.config else {"steps": 120}
     if args.steps is not None:
         cfg["steps"] = args.steps
-    if not (isinstance(cfg["steps"], int) and cfg["steps"] >= 1):
-        raise ConfigError(f"`steps`={cfg['steps']!r} in `{args.config}` must be an integer >= 1")
     if args.gains:
         cfg["gains"] = SurfaceGains.load(args.gains)
     if args.F0 is not None:

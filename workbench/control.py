@@ -254,7 +254,7 @@ class SurfaceGains:
         path = Path(path)
         try:
             data = json.loads(path.read_text())
-        except (OSError, json.JSONDecodeError) as exc:
+        except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
             raise ConfigError(f"`gains` file {str(path)!r} cannot be read as JSON ({exc})") from None
         if not isinstance(data, dict):
             raise ConfigError(f"`gains` file {str(path)!r} must hold a JSON object (SurfaceGains.to_dict())")

@@ -22,12 +22,14 @@ import numpy as np
 
 from .closed_loop import closed_loop_function, guard_function
 from .control import Controller, SurfaceGains
+from .errors import ParameterError
 from .gait import Gait
 from .layout import FLOATING, GAINS, Q0, STATE
 from .model import Biped
-from .options import METHODS, PushParams, SimOptions
+from .options import METHODS, PushParams, SimOptions, check_walk_inputs
 from .progress import notify
 from .results import _SERIES, StepRecords, WalkResult
+from .validate import validate_steps
 from .verdict import GROUND_TOL, walk_message
 
 __all__ = ["CvodesWalk"]
@@ -130,6 +132,13 @@ class CvodesWalk:
             The walk up to its end, with the verdict of ``workbench.verdict``.
         """
         options = options or SimOptions(method="cvodes")
+        check_walk_inputs(options, self.gait.step_time, push)
+        steps = validate_steps(steps)
+        if not isinstance(gains, SurfaceGains):
+            raise ParameterError(f"`gains` must be a SurfaceGains, got a {type(gains).__name__}")
+        x0 = np.asarray(x0, dtype=float).ravel()
+        if x0.shape != (STATE.size,) or not np.all(np.isfinite(x0)):
+            raise ParameterError(f"`x0` must be {STATE.size} finite numbers [q, dq], got shape {x0.shape}")
         run = _Run(self, gains, push, options)
         run.go(np.asarray(x0, dtype=float).ravel().copy(), steps, progress)
         result = run.result()
@@ -407,9 +416,8 @@ class _Run:
         for t, hgt, a in zip(ts, height, ahead):
             if hgt < 0 and a <= 0:
                 if scuff is None:
-                    scuff = {"step": k, "t_start": float(self.t_walk0 + t), "depth": 0.0}
+                    scuff = {"step": k, "t_start": float(self.t_walk0 + t), "t_step": float(t), "depth": 0.0}
                     self.scuffs.append(scuff)
-                scuff["t_end"] = float(self.t_walk0 + t)
                 scuff["depth"] = max(scuff["depth"], float(-hgt))
             else:
                 scuff = None

@@ -354,7 +354,7 @@ def add_cli(subparsers) -> None:
     p.add_argument("--gains", default=None, help="JSON file of SurfaceGains.to_dict() (default: the paper's gains)")
     p.add_argument("--golden-cases", type=bounded_int(1, GOLDEN_CASES_MAX), default=3,
                    help=f"random golden test states per function, 1..{GOLDEN_CASES_MAX} (default 3)")
-    p.add_argument("--seed", type=int, default=0, help="seed of the golden test states")
+    p.add_argument("--seed", type=bounded_int(0, 2**63 - 1), default=0, help="seed of the golden test states")
     p.add_argument("--no-stability", action="store_true", help="leave out A(t) and the Hurwitz quantities")
     p.add_argument("--check", action="store_true", help="build with make and run the golden test and example")
     p.set_defaults(func=_run_cli)

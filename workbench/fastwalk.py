@@ -21,7 +21,7 @@ breakpoints (never stepped over): t = T (the reference's continuation joins ther
 step after it evaluates the right limit), the push's start and end, the predicted kinks of sat(s/phi) and the
 maximum step time.
 
-Hybrid semantics (the same as ``workbench.simulate``):
+Hybrid semantics (the same as the CVODES engine, ``workbench.cvodes``; the rules are ``workbench.verdict``'s):
 
 - each step integrates from t_step = 0 (the step clock, the reference's time) until touchdown: the swing foot
   ``height`` crosses zero going down while ``ahead`` > 0. The crossing is located to ``event_tol`` (1e-13 s): the
@@ -34,28 +34,32 @@ Hybrid semantics (the same as ``workbench.simulate``):
   >= -1e-9 m counts as on it, and the guard is armed as from just above, so a dip from t_step = 0 is always seen
   (whatever the sign of the rounding of the impact's height); a foot starting clearly below the ground behind the
   stance foot (a user's ``x0``) starts a scuff at t_step = 0.
-- push: a couple ``magnitude`` (N m, + pitches the torso forward) on the torso while t_step is in [``offset``,
-  ``offset`` + ``duration``) of step ``step`` (1-based), and only in that step: if the step ends first, the push
-  ends with it (the window of ``workbench.simulate``).
+- push (``PushParams``): a couple ``torque`` (N m, + pitches the torso forward) on the torso while t_step is in
+  [``start``, ``start`` + ``duration``) of step ``step`` (1-based), and only in that step: if the step ends first,
+  the push ends with it (the window of the CVODES engine).
 - stop conditions (the rules of ``workbench.verdict``, shared with the CVODES path), located like touchdown
   (crossings at accepted steps; a condition already violated at a step's start stops at once): ``fell`` (hip height
-  below ``hip_min`` or |q0| above ``q0_max``), ``lift_off`` (vertical ground force below zero, or a touchdown
-  impulse whose vertical component is <= 0, unless ``pinned``), ``tripped`` (the swing foot passes the stance foot,
+  below ``min_hip_height`` or |q0| above ``max_torso_angle``), ``lift_off`` (vertical ground force below zero, or a
+  touchdown impulse whose vertical component is <= 0, unless ``pinned``), ``tripped`` (the swing foot passes the
+  stance foot,
   ``ahead`` crossing zero upward, while below the ground: watched only while a scuff is in progress, since passing
   is a slow crossing that cannot hide inside a step, unlike the brief dip below the ground ahead), ``no_touchdown``
   (step clock reaches ``max_step_time``), ``early_touchdown`` (a touchdown before ``min_step_time``; that step is
   recorded, with its impact), ``diverged`` (a NaN in the state or in an event value such as the ground force, the
-  step size below ``h_min``, or more than ``max_steps`` integration steps in one walking step).
+  step size below ``DriverOptions.h_min``, or more than ``DriverOptions.max_steps`` integration steps in one walking
+  step).
 - inputs: every option is range-checked here and again by the driver (which returns -1, reported as a
   ``ParameterError`` naming the option), so no value reaches an integer conversion or a division out of range.
 
-Sampling default: ``dt_out`` = 2 ms (the uniform grid) plus the fine grid ``dt_fine`` = 50 us over the first
-``fine_span`` = 3 ms of every step; each sample costs one evaluation of the outputs (about 0.5 us).
+Sampling (``SimOptions``, the same as the CVODES engine's): the uniform grid ``dt_out`` = ``chunk`` /
+``samples_per_chunk`` (1 ms by default) plus the fine grid ``dt_fine`` = ``impact_window`` / ``samples_per_chunk``
+(0.1 ms) over the first ``impact_window`` (5 ms) of every step; each sample costs one evaluation of the outputs
+(about 0.5 us). ``DriverOptions(samples=False)`` records only the steps and the verdict.
 
 The driver's output (``FastWalk._execute``: plain numpy arrays; n samples, m recorded steps, k scuffs), which
 ``FastWalk.walk`` turns into a ``WalkResult`` (the engine's own parts in ``WalkResult.engine``):
 
-samples, on the uniform grid t_step = i dt_out of every step, plus a fine grid j dt_fine in (0, fine_span] after
+samples, on the uniform grid t_step = i dt_out of every step, plus a fine grid j dt_fine in (0, impact_window] after
 every step start (the GRF peaks within ~2 ms of an impact), plus the touchdown point (pre-impact state) and the stop
 point:
 
@@ -104,7 +108,7 @@ from .control import Controller, SurfaceGains
 from .errors import ParameterError, WorkbenchError
 from .fastwalk_model import FLAGS, PREFIX, build_library, model_functions
 from .model import Biped
-from .options import METHODS, DriverOptions, PushParams, SimOptions
+from .options import METHODS, DriverOptions, PushParams, SimOptions, check_walk_inputs
 from .results import StepRecords, WalkResult
 from .validate import validate_allocation, validate_steps
 from .verdict import walk_message
@@ -200,7 +204,7 @@ class FastWalk:
         self.library = build_library(self.functions, cache_dir=cache_dir, compiler=compiler, flags=flags)
         if self.library.fallback:
             raise FastWalkUnavailable(f"the compiled walk cannot be built: {self.library.message}; "
-                                      "use the Python simulator")
+                                      "use SimOptions(method='cvodes')")
         self.path, self.compile_time, self.built = self.library.path, self.library.compile_time, not self.library.cached
         try:
             self._lib = ctypes.CDLL(str(self.path))
@@ -288,6 +292,7 @@ class FastWalk:
         x = self.x_reference.copy() if x0 is None else np.array(x0, dtype=float).ravel().copy()
         if x.size != L.STATE.size:
             raise ParameterError(f"`x0` has {x.size} entries, expected {L.STATE.size} ([q (5), dq (5)])")
+        check_walk_inputs(options, self.step_time, push)
         tol = METHODS["compiled"]
         n = options.samples_per_chunk
         opts = {"rtol": options.rtol or tol, "atol": options.atol or tol, "h_init": driver.h_init,

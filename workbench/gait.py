@@ -194,7 +194,14 @@ class Gait:
         self.biped = b = biped or BipedParams.paper()
         L, H, T = g.step_length, g.step_height, g.step_time
         L1, L2 = b.len_tibia, b.len_femur
-        self.coefficients = quintic_coefficients(0.0, T, -L, g.foot_speed, 0.0, L, g.foot_speed, 0.0)
+        try:
+            self.coefficients = quintic_coefficients(0.0, T, -L, g.foot_speed, 0.0, L, g.foot_speed, 0.0)
+        except np.linalg.LinAlgError as exc:
+            raise GaitError(f"the swing foot's quintic (eqs 8-9) has no solution for `step_time`={T!r} s and "
+                            f"`foot_speed`={g.foot_speed!r} m/s ({exc})") from None
+        if not np.all(np.isfinite(self.coefficients)):
+            raise GaitError(f"the swing foot's quintic (eqs 8-9) is not finite for `step_time`={T!r} s and "
+                            f"`foot_speed`={g.foot_speed!r} m/s")
 
         t = ca.SX.sym("t")
         x_e = sum(float(a) * t**i for i, a in enumerate(self.coefficients))

@@ -22,7 +22,7 @@ from .validate import (
     check_real,
 )
 
-__all__ = ["PushParams", "SimOptions", "DriverOptions", "METHODS"]
+__all__ = ["PushParams", "SimOptions", "DriverOptions", "METHODS", "check_walk_inputs"]
 
 
 @dataclass(frozen=True)
@@ -193,15 +193,57 @@ class DriverOptions:
 
     def __post_init__(self) -> None:
         _set = object.__setattr__
-        for name in ("h_init", "h_max", "h_min", "event_tol", "velocity_tol"):
-            _set(self, name, check_real(name, getattr(self, name), 0, lo_open=True))
+        _set(self, "h_max", check_real("h_max", self.h_max, 0, lo_open=True, unit="s"))
+        _set(self, "h_min", check_real("h_min", self.h_min, 0, self.h_max, lo_open=True, unit="s", limit="`h_max`"))
+        _set(self, "h_init", check_real("h_init", self.h_init, self.h_min, self.h_max, unit="s",
+                                        limit="`h_min`, `h_max`"))
+        # a touchdown located coarser than EVENT_TOL_MAX would move the walk, not just its report
+        _set(self, "event_tol", check_real("event_tol", self.event_tol, 0, EVENT_TOL_MAX, lo_open=True, unit="s",
+                                           limit="EVENT_TOL_MAX"))
+        _set(self, "velocity_tol", check_real("velocity_tol", self.velocity_tol, 0, VELOCITY_TOL_MAX, lo_open=True,
+                                              limit="VELOCITY_TOL_MAX"))
         _set(self, "max_steps", check_int("max_steps", self.max_steps, 1, MAX_INTEGRATION_STEPS,
                                           limit="MAX_INTEGRATION_STEPS"))
         _set(self, "samples", check_bool("samples", self.samples))
         _set(self, "trace", check_int("trace", self.trace, 0, MAX_TRACE, limit="MAX_TRACE"))
 
 
+#: Coarsest event location a walk accepts (s).
+EVENT_TOL_MAX = 1e-6
+#: Largest weight ratio of the velocities' error to the angles' (beyond it the velocities are not controlled).
+VELOCITY_TOL_MAX = 1e3
 #: Largest integration-step budget of one walking step (the driver counts in a C long).
 MAX_INTEGRATION_STEPS = 10**12
 #: Largest number of traced integration attempts.
 MAX_TRACE = 10**8
+
+
+def check_walk_inputs(options, step_time: float, push=None) -> None:
+    """What both walk engines check before a walk: option types and the limits that need the gait's step time.
+
+    Parameters
+    ----------
+    options : SimOptions
+        The walk's options.
+    step_time : float
+        The reference gait's step time T (s).
+    push : PushParams or None
+        The walk's push.
+
+    Raises
+    ------
+    ParameterError
+        ``options`` or ``push`` of the wrong type, or ``min_step_time`` not below the longest step
+        (``max_step_time_factor`` T): every touchdown would be early.
+    """
+    from .errors import ParameterError
+
+    if not isinstance(options, SimOptions):
+        raise ParameterError(f"`options` must be a SimOptions, got a {type(options).__name__}")
+    if push is not None and not isinstance(push, PushParams):
+        raise ParameterError(f"`push` must be a workbench.options.PushParams or None, got a {type(push).__name__}")
+    longest = options.max_step_time_factor * step_time
+    if not options.min_step_time < longest:
+        raise ParameterError(f"`min_step_time`={options.min_step_time!r} s must be below the longest step, "
+                             f"`max_step_time_factor` x T = {longest:.4g} s")
+

@@ -23,6 +23,11 @@ def _positive(obj: Any, *names: str) -> None:
         object.__setattr__(obj, name, check_real(name, getattr(obj, name), 0, lo_open=True))
 
 
+#: Shortest and longest step time a gait may have (s).
+STEP_TIME_MIN, STEP_TIME_MAX = 0.01, 100.0
+#: Fastest swing-foot speed at the step ends a gait may ask for (m/s).
+FOOT_SPEED_MAX = 100.0
+
 @dataclass(frozen=True)
 class BipedParams:
     """Geometry and inertia of the five-link biped (Table I of the paper).
@@ -203,7 +208,12 @@ class GaitParams:
 
     def __post_init__(self) -> None:
         _positive(self, "step_length", "step_height", "step_time", "hip_height_mid", "hip_height_end")
-        object.__setattr__(self, "foot_speed", check_real("foot_speed", self.foot_speed, unit="m/s"))
+        # a step shorter than STEP_TIME_MIN or a foot faster than FOOT_SPEED_MAX is no walk, and makes the quintic's
+        # boundary-condition matrix (eqs 8-9) singular or its coefficients overflow
+        object.__setattr__(self, "step_time", check_real("step_time", self.step_time, STEP_TIME_MIN, STEP_TIME_MAX,
+                                                         unit="s", limit="STEP_TIME_MIN, STEP_TIME_MAX"))
+        object.__setattr__(self, "foot_speed", check_real("foot_speed", self.foot_speed, -FOOT_SPEED_MAX,
+                                                          FOOT_SPEED_MAX, unit="m/s", limit="FOOT_SPEED_MAX"))
         q0 = check_real("torso_angle", self.torso_angle, unit="rad")
         if not abs(q0) < math.pi / 2:
             raise ParameterError(f"`torso_angle`={self.torso_angle!r} rad must be within (-pi/2, pi/2)")

@@ -53,6 +53,9 @@ def step_map(walker: Walker, gains: SurfaceGains, x_plus: np.ndarray) -> np.ndar
     return np.concatenate([r.steps.q_plus[-1], r.steps.dq_plus[-1]])
 
 
+#: A post-impact state counts as the cycle's fixed point when one step moves it less than this (rad, rad/s).
+FIXED_POINT_TOL = 1e-6
+
 @dataclass
 class PoincareResult:
     """The walking cycle's fixed point and the step-to-step map's linearisation there.
@@ -84,8 +87,9 @@ class PoincareResult:
 
     @property
     def stable(self) -> bool:
-        """Whether every Floquet multiplier lies inside the unit circle."""
-        return self.spectral_radius < 1.0
+        """Whether every Floquet multiplier lies inside the unit circle, at a settled fixed point (|P(x*) - x*| below
+        ``FIXED_POINT_TOL``: multipliers taken away from the cycle say nothing about it)."""
+        return self.spectral_radius < 1.0 and float(self.residual) < FIXED_POINT_TOL
 
     def summary(self) -> dict:
         """The headline numbers, JSON-friendly.

@@ -25,6 +25,7 @@ from .fileio import atomic_write_text, check_writable_dir, staged_folder
 from .progress import notify
 from .results_page import paper_context, render_readme
 from .simulate import PushParams, SimOptions, Walker, WalkResult
+from .validate import MAX_STEPS, is_integer
 
 __all__ = ["reproduce", "recovery", "push_applied", "check_arguments", "largest_recovered_push",
            "per_step_torso_mean", "render_readme", "paper_context", "PAPER", "OUTPUT_FILES"]
@@ -140,12 +141,12 @@ def check_arguments(steps, push_steps, push: PushParams | None = None,
         Naming the argument, its value and the limit.
     """
     push = push or PushParams.paper()
-    if not (isinstance(steps, int) and not isinstance(steps, bool) and steps >= 1):
-        raise ParameterError(f"{names[0]}={steps!r} must be an integer >= 1")
     low = push.step + 1
-    if not (isinstance(push_steps, int) and not isinstance(push_steps, bool) and push_steps >= low):
-        raise ParameterError(f"{names[1]}={push_steps!r} must be an integer >= {low}: the push is due in step "
-                             f"{push.step} and its recovery is judged on the steps after it")
+    if not (is_integer(steps) and 1 <= steps <= MAX_STEPS):
+        raise ParameterError(f"{names[0]}={steps!r} must be an integer in [1, {MAX_STEPS}] (MAX_STEPS)")
+    if not (is_integer(push_steps) and low <= push_steps <= MAX_STEPS):
+        raise ParameterError(f"{names[1]}={push_steps!r} must be an integer in [{low}, {MAX_STEPS}]: the push is due "
+                             f"in step {push.step} and its recovery is judged on the steps after it (MAX_STEPS)")
 
 
 def largest_recovered_push(walker: Walker, gains: SurfaceGains, limit_deg: float, push: PushParams,
@@ -247,9 +248,10 @@ def reproduce(out: str | Path = "results", steps: int = 120, push_steps: int = 5
     figures: dict = {}
 
     walker = Walker()
-    say(f"nominal walk: {steps} steps, paper gains, exact model")
+    say(f"nominal walk: {steps} steps, {'the paper' if gains == SurfaceGains.paper() else 'the given'} gains, "
+        f"exact model")
     nominal = walker.walk(steps, gains, progress=_progress(say, started))
-    say(f"  {nominal.status}: {nominal.message}")
+    say(f"  {nominal.message}")
     summary = nominal.summary()
     limit_deg = float(per_step_torso_mean(nominal)[-1]) if nominal.steps_completed else math.nan
 
@@ -257,7 +259,7 @@ def reproduce(out: str | Path = "results", steps: int = 120, push_steps: int = 5
     say(f"push walk: {push_steps} steps, {push.torque:.0f} N m for {push.duration * 1000:.0f} ms in step {push.step}, "
         f"F0 = {PUSH_F0:.0f} N m, stance foot pinned")
     pushed = pinned.walk(push_steps, push_gains, push, progress=_progress(say, started))
-    say(f"  {pushed.status}: {pushed.message}")
+    say(f"  {pushed.message}")
     strict = walker.walk(push_steps, push_gains, push)
     recovered, to_recover = recovery(pushed, push, limit_deg)
     neg = np.flatnonzero(pushed.grf[:, 1] < 0)
@@ -282,7 +284,7 @@ def reproduce(out: str | Path = "results", steps: int = 120, push_steps: int = 5
         "peak_torque_Nm": [float(v) for v in np.abs(coupled.tau).max(axis=0)],
         "min_grf_vertical_N": float(coupled.grf[:, 1].min()) if coupled.t.size else None,
     }
-    say(f"  {coupled.status}: {coupled.message}")
+    say(f"  {coupled.message}")
     if bisect:
         say("largest recovered push (bisection, foot pinned):")
         summary["largest_recovered_push_Nm"], walks = largest_recovered_push(pinned, push_gains, limit_deg, push,
@@ -347,7 +349,9 @@ def _stability_summary(nominal: WalkResult, gains: SurfaceGains, say) -> tuple[d
 
 def _progress(say, started):
     def report(p):
-        if p.done is None or p.done % 10 == 0 or p.done == p.total:
+        if p.done is None:
+            say(f"  {p}")
+        elif p.done % 10 == 0 or p.done == p.total:
             say(f"  step {p.done:4d}/{p.total}  ({time.perf_counter() - started:6.1f} s)")
     return report
 

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import zipfile
 from dataclasses import dataclass, field, fields
 from pathlib import Path
 from typing import Any
@@ -102,7 +103,9 @@ class WalkResult:
     steps : StepRecords
         One row per touchdown.
     scuffs : list of dict
-        Each time the swing foot dipped below the ground behind the stance foot: its step, time and depth.
+        Each time the swing foot dipped below the ground behind the stance foot: ``step``, ``t_start`` (walk time,
+        s), ``t_step`` (into the step, s) and ``depth`` (m, the deepest point); the same keys on both engines (the
+        CVODES engine sees a dip at its output samples, the compiled one where it crosses).
     status : str
         How the walk ended: a key of ``STATUSES`` (``"completed"`` when every step requested was walked).
     message : str
@@ -190,6 +193,7 @@ class WalkResult:
         if self.t.size == 0:
             return out
         first = max(1, n - last + 1)
+        out["averaged_over_steps"] = n - first + 1 if n else 0
         sel = (self.step >= first) & (self.step <= max(n, 1))
         q0 = np.degrees(self.q[sel, 4])
         out["mean_torso_angle_deg"] = float(np.trapezoid(q0, self.t[sel]) / np.ptp(self.t[sel])) \
@@ -221,8 +225,9 @@ class WalkResult:
         same name with ``.json`` for ``.npz``; returns the .npz path.
 
         ``path`` is a file name, never a stem: ``.npz`` is appended unless the name already ends with it, so no text is
-        dropped (``run.1`` -> ``run.1.npz`` + ``run.1.json``). Each file is written atomically, the .npz first; a kill
-        between the two leaves a pair whose hash disagrees, which :meth:`load` refuses.
+        dropped (``run.1`` -> ``run.1.npz`` + ``run.1.json``; ``run.json`` names the same pair as ``run.npz``).
+        Each file is written atomically, the .npz first; a kill between the two leaves a pair whose hash disagrees,
+        which :meth:`load` refuses.
 
         Parameters
         ----------
@@ -279,11 +284,14 @@ class WalkResult:
         try:
             with np.load(npz, allow_pickle=False) as data:
                 arrays = {k: data[k] for k in data.files}
-        except (OSError, ValueError) as exc:
-            raise ResultFileError(f"walk arrays `{npz}` cannot be read ({exc})") from None
+        except (OSError, ValueError, EOFError, zipfile.BadZipFile) as exc:
+            raise ResultFileError(f"walk arrays `{npz}` cannot be read ({type(exc).__name__}: {exc})") from None
         try:
             meta = json.loads(js.read_text())
             digest = meta["sha256"]
+            missing = [k for k in ("scuffs", "status", "message", "meta", "wall_time") if k not in meta]
+            if missing:
+                raise KeyError(f"no {missing}")
         except (OSError, ValueError, KeyError, TypeError) as exc:
             raise ResultFileError(f"walk metadata `{js}` cannot be read ({type(exc).__name__}: {exc})") from None
         names = set(_SERIES) | {f"steps_{f.name}" for f in fields(StepRecords)}
@@ -305,7 +313,7 @@ class ResultFileError(WorkbenchError, ValueError):
 def _pair(path: str | Path, loading: bool = False) -> tuple[Path, Path]:
     """(.npz, .json) of a saved walk: ``.npz`` appended unless already there (``load`` also takes the .json)."""
     path = Path(path)
-    if loading and path.suffix == ".json":
+    if path.suffix == ".json":  # the pair's other name: save("a.json") and load("a.json") both mean a.npz + a.json
         path = path.with_suffix(".npz")
     if path.suffix != ".npz":
         path = path.with_name(path.name + ".npz")

@@ -46,8 +46,10 @@ class _SummaryFormatter(string.Formatter):
             return "-"
         if isinstance(value, (list, tuple)):
             return ", ".join(self.format_field(v, format_spec) for v in value)
-        if isinstance(value, bool) or isinstance(value, str):
-            return str(value)
+        if isinstance(value, bool):
+            return "yes" if value else "no"
+        if isinstance(value, str):
+            return value
         return super().format_field(value, format_spec)
 
 
@@ -75,7 +77,8 @@ def render_readme(summary: dict) -> str:
     ours = s.get("mean_torso_angle_deg")
     derived = {
         "torso_diff": abs(ours - paper_torso) if ours is not None and paper_torso is not None else None,
-        "push_cell": (f"{push.get('recovered')} (steps to recover: {_dash(push.get('steps_to_recover'))})"
+        "push_cell": (f"{'yes' if push.get('recovered') else 'no'} (steps to recover: "
+                      f"{_dash(push.get('steps_to_recover'))})"
                       if push.get("applied", True) else
                       f"not applied: the push walk ended in step {push.get('steps_completed', 0) + 1}, before it"),
         "length_note": ("Same." if s.get("steps_completed") == s.get("paper", {}).get("steps")

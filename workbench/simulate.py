@@ -29,7 +29,7 @@ from .errors import ParameterError
 from .gait import Gait
 from .layout import STATE
 from .model import Biped
-from .options import METHODS, DriverOptions, PushParams, SimOptions
+from .options import METHODS, DriverOptions, PushParams, SimOptions, check_walk_inputs
 from .params import BipedParams, GaitParams, to_dict
 from .progress import notify
 from .results import STATUSES, StepRecords, WalkResult
@@ -143,12 +143,12 @@ class Walker:
             that falls is a result, never an exception.
         """
         steps = validate_steps(steps)
-        gains = gains or SurfaceGains.paper()
+        gains = SurfaceGains.paper() if gains is None else gains
+        if not isinstance(gains, SurfaceGains):
+            raise ParameterError(f"`gains` must be a SurfaceGains, got a {type(gains).__name__} "
+                                 f"(SurfaceGains.from_vector(v) packs a vector)")
         opt = options or self.options
-        if not isinstance(opt, SimOptions):
-            raise ParameterError(f"`options`={opt!r} must be a SimOptions")
-        if push is not None and not isinstance(push, PushParams):
-            raise ParameterError(f"`push`={push!r} must be a PushParams or None")
+        check_walk_inputs(opt, self.gait.step_time, push)
         if gains not in self._checked_gains:  # M of eq 31 along the gait: once per gain set, not per walk
             self.controller.check_gains(gains)
             self._checked_gains.add(gains)

@@ -1,7 +1,7 @@
 """How a walk ends: the statuses, what each detail means, and the one message both walk engines give.
 
-Both engines (the compiled driver and the CVODES path of ``workbench.simulate``) apply the same checks, in the same
-order, and locate each crossing in time (not on the output samples):
+Both engines (the compiled driver, ``workbench.fastwalk``, and CVODES, ``workbench.cvodes``) apply the same
+checks, in the same order, and locate each crossing in time (not on the output samples):
 
 1. a NaN anywhere in the state or in an event value: ``diverged`` (detail ``nan``);
 2. at the start of a step, a stop condition already violated (hip, torso, vertical ground force): that stop at once;
@@ -50,6 +50,7 @@ DETAILS = {
     "max_steps": "diverged: too many integration steps in one walking step",
     "integrator": "diverged: the integrator reported a failure",
     "samples_truncated": "completed, but the sample buffer was full",
+    "invalid": "an input out of the compiled driver's range (reported as a ParameterError, never as a walk)",
 }
 
 

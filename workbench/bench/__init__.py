@@ -59,6 +59,9 @@ def machine_info() -> dict:
     return info
 
 
+#: Most repeats of one timing (each repeat of the section (a) walk costs about 0.1 s).
+MAX_REPEATS = 1000
+
 def bench(out: str | Path | None = "results/bench.json", quick: bool = False, repeats: int | None = None,
           progress=print) -> dict:
     """Run every section and write the figures as JSON.
@@ -109,7 +112,7 @@ def add_cli(sub) -> None:
     sub : argparse._SubParsersAction
         The ``workbench`` parser's subcommands.
     """
-    from ..cli import positive_int
+    from ..cli import bounded_int
 
     p = sub.add_parser("bench", help="measure the compiled walk, the baseline, dynamics, tuner and compile times",
                        description="Measure the compiled walk, the baseline, dynamics, tuner and compile times; write "
@@ -118,7 +121,8 @@ def add_cli(sub) -> None:
     p.add_argument("--out", default="results/bench.json", metavar="FILE",
                    help="JSON output file (default results/bench.json)")
     p.add_argument("--quick", action="store_true", help="10-step walks and single repeats")
-    p.add_argument("--repeats", type=positive_int, help="repeats per timing (default 3, quick 1)")
+    p.add_argument("--repeats", type=bounded_int(1, MAX_REPEATS),
+                   help=f"repeats per timing (default 3, quick 1; at most {MAX_REPEATS})")
     p.set_defaults(func=_run_cli)
 
 
