@@ -73,9 +73,9 @@ def test_compiled_driver_reports_the_layout(controller, biped):
 def test_no_hand_slicing_of_packed_vectors():
     """grep: gain blocks ([0:4], [4:8], ...), the gain count and state halves are sliced only in layout.py."""
     root = Path(workbench.__file__).parent
-    bad = re.compile(r"\[(0:4|4:8|8:12|12:16|16:20)\]|\bg\[16|\bgains\[\d|\[:5\], \w+\[5:\]")
+    bad = re.compile(r"\[(0:4|4:8|8:12|12:16|16:20)\]|\bg\[16|\bgains\[\d|\[:5\], \w+\[5:\]|\.q\[[^,\]]*, 4\]")
     offenders = []
-    for path in sorted(root.glob("*.py")):
+    for path in sorted(root.rglob("*.py")):
         if path.name == "layout.py":
             continue
         for n, line in enumerate(path.read_text().splitlines(), 1):

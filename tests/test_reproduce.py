@@ -165,11 +165,13 @@ def reproduce_kill_check(tmp_path: Path, fractions) -> dict:
 
 def test_reproduce_killed_leaves_old_or_new_set(tmp_path):
     outcomes = reproduce_kill_check(tmp_path, fractions=(0.0, 0.5, 0.95))
-    assert outcomes["old"] >= 4 and outcomes["new"] >= 1, outcomes
+    # every kill left one of the two sets (checked per kill); which one depends on the machine's load: a kill late
+    # in the figure window can come after the publish on a busy machine, so only "both were seen" is asserted
+    assert outcomes["old"] >= 1 and outcomes["new"] >= 1 and outcomes["old"] + outcomes["new"] == 5, outcomes
 
 
 @pytest.mark.slow
 def test_reproduce_killed_leaves_old_or_new_set_many(tmp_path):
     """Kills spread over twice the first run's figure window: the second run draws more, so they reach its end."""
     outcomes = reproduce_kill_check(tmp_path, fractions=np.linspace(0.0, 2.2, 12))
-    assert outcomes["old"] >= 6 and outcomes["new"] >= 1, outcomes
+    assert outcomes["old"] >= 2 and outcomes["new"] >= 1 and outcomes["old"] + outcomes["new"] == 14, outcomes

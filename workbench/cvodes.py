@@ -409,7 +409,7 @@ class _Run:
 
     @staticmethod
     def _value(kind, ev, X, i):
-        return {"hip": ev["hip"][i], "torso_forward": X[i, 4], "torso_backward": X[i, 4], "grf": ev["grf"][i],
+        return {"hip": ev["hip"][i], "torso_forward": X[i, Q0], "torso_backward": X[i, Q0], "grf": ev["grf"][i],
                 "trip": ev["height"][i]}[kind]
 
     def track_scuffs(self, k, ts, height, ahead, scuff):

@@ -22,6 +22,7 @@ import numpy as np
 from .control import SurfaceGains
 from .errors import ParameterError
 from .fileio import atomic_write_text, check_writable_dir, staged_folder
+from .layout import Q0
 from .progress import notify
 from .results_page import paper_context, render_readme
 from .simulate import PushParams, SimOptions, Walker, WalkResult
@@ -62,7 +63,7 @@ def per_step_torso_mean(result: WalkResult) -> np.ndarray:
     out = []
     for k in range(1, result.steps_completed + 1):
         sl = result.step_slice(k)
-        t, q0 = result.t[sl], np.degrees(result.q[sl, 4])
+        t, q0 = result.t[sl], np.degrees(result.q[sl, Q0])
         out.append(np.trapezoid(q0, t) / (t[-1] - t[0]) if t[-1] > t[0] else q0.mean())
     return np.array(out)
 

@@ -15,6 +15,7 @@ import numpy as np
 
 from ._version import __version__
 from .errors import ParameterError, WorkbenchError
+from .layout import Q0
 from .verdict import STATUSES
 
 __all__ = ["STATUSES", "StepRecords", "WalkResult", "ResultFileError"]
@@ -195,7 +196,7 @@ class WalkResult:
         first = max(1, n - last + 1)
         out["averaged_over_steps"] = n - first + 1 if n else 0
         sel = (self.step >= first) & (self.step <= max(n, 1))
-        q0 = np.degrees(self.q[sel, 4])
+        q0 = np.degrees(self.q[sel, Q0])
         out["mean_torso_angle_deg"] = float(np.trapezoid(q0, self.t[sel]) / np.ptp(self.t[sel])) \
             if np.ptp(self.t[sel]) > 0 else float(q0.mean())
         out["torso_angle_range_deg"] = [float(q0.min()), float(q0.max())]

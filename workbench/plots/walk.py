@@ -10,6 +10,7 @@ import numpy as np
 from matplotlib import colormaps
 
 from ..errors import ParameterError
+from ..layout import Q0
 from .figure import new_figure
 
 if TYPE_CHECKING:
@@ -140,7 +141,7 @@ def torso_plots(result: WalkResult, mean_deg: float | None = None):
         Two axes: q0 (deg) against t (s); omega0 (deg/s) against q0 (deg).
     """
     fig, (a, b) = new_figure(1, 2, figsize=(12, 4))
-    a.plot(result.t, np.degrees(result.q[:, 4]), lw=0.6)
+    a.plot(result.t, np.degrees(result.q[:, Q0]), lw=0.6)
     if mean_deg is not None:
         a.axhline(mean_deg, color="tab:red", ls="--", lw=1, label=f"mean over the last 20 steps {mean_deg:.2f} deg")
         a.legend(fontsize=8)
@@ -149,7 +150,7 @@ def torso_plots(result: WalkResult, mean_deg: float | None = None):
     a.set_title("(a) torso angle")
     a.grid(alpha=0.3)
     q, dq = _broken(result.step, result.q, result.dq)
-    b.plot(np.degrees(q[:, 4]), np.degrees(dq[:, 4]), lw=0.4)
+    b.plot(np.degrees(q[:, Q0]), np.degrees(dq[:, Q0]), lw=0.4)
     b.set_xlabel("q0 (deg)")
     b.set_ylabel("omega0 (deg/s)")
     b.set_title("(b) torso phase plot")
@@ -289,7 +290,7 @@ def push_torso_plot(result: WalkResult, push, nominal_mean_deg: float | None = N
         One axes, q0 (deg) against t (s).
     """
     fig, ax = new_figure(figsize=(11, 4))
-    ax.plot(result.t, np.degrees(result.q[:, 4]), lw=0.6)
+    ax.plot(result.t, np.degrees(result.q[:, Q0]), lw=0.6)
     on = np.flatnonzero(result.couple != 0)
     if on.size:
         ax.axvspan(result.t[on[0]], result.t[on[-1]], color="crimson", alpha=0.3,
