@@ -6,6 +6,7 @@ import re
 import numpy as np
 import pytest
 
+from workbench.config import load_config
 from workbench.control import SurfaceGains
 from workbench.errors import ConfigError, ParameterError
 from workbench.simulate import (
@@ -14,7 +15,6 @@ from workbench.simulate import (
     SimOptions,
     Walker,
     WalkResult,
-    load_config,
     simulate,
 )
 

@@ -36,7 +36,7 @@ from .results import STATUSES, StepRecords, WalkResult
 from .validate import validate_steps
 
 __all__ = ["CompiledWalkFallback", "METHODS", "PushParams", "SimOptions", "DriverOptions", "WalkResult",
-           "StepRecords", "Walker", "simulate", "load_config", "STATUSES"]
+           "StepRecords", "Walker", "simulate", "STATUSES"]
 
 
 class Walker:
@@ -217,21 +217,3 @@ def simulate(steps: int = 120, gains: SurfaceGains | None = None, push: PushPara
     """
     walker = Walker(plant, gait, model, options)
     return walker.walk(steps, gains, push, x0, progress)
-
-
-def load_config(path):
-    """Read a TOML walk configuration: ``workbench.config.load_config``, here for ``from workbench.simulate import``.
-
-    Parameters
-    ----------
-    path : str or pathlib.Path
-        The TOML file.
-
-    Returns
-    -------
-    dict
-        ``"steps"`` and one dataclass instance per table (see ``workbench.config.load_config``).
-    """
-    from .config import load_config as _load
-
-    return _load(path)
