@@ -166,9 +166,24 @@ def test_config_files(tmp_path):
     bad.write_text("[gains]\nlambda = 3\n")
     with pytest.raises(ConfigError, match=r"unknown key\(s\) \['lambda'\] in \[gains\]"):
         load_config(bad)
-    bad.write_text("[controller]\neta = 3\n")
-    with pytest.raises(ConfigError, match=r"unknown key\(s\) \['controller'\]"):
+    bad.write_text("[controler]\neta = 3\n")
+    with pytest.raises(ConfigError, match=r"unknown key\(s\) \['controler'\]"):
         load_config(bad)
+
+
+def test_config_controller_table(tmp_path):
+    path = tmp_path / "walk.toml"
+    path.write_text("steps = 2\n[controller]\nrobust_gain = 'coupled'\ntorso_acceleration = 'measured'\n")
+    cfg = load_config(path)
+    assert (cfg["controller"].robust_gain, cfg["controller"].torso_acceleration) == ("coupled", "measured")
+    for text, error, pattern in (
+            ("[controller]\ntorso_acceleration = 'imu'\n", ParameterError,
+             r"\[controller\] of .*`torso_acceleration`='imu' must be one of \['model', 'measured'\]"),
+            ("[controller]\nrobust_gain = 2\n", ConfigError, r"\[controller\] of .*`robust_gain`"),
+            ("[controller]\neta = 3\n", ConfigError, r"unknown key\(s\) \['eta'\] in \[controller\]")):
+        path.write_text(text)
+        with pytest.raises(error, match=pattern):
+            load_config(path)
 
 
 def test_simulate_function_defaults_walk():

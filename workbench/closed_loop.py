@@ -7,7 +7,7 @@ from __future__ import annotations
 
 import casadi as ca
 
-from .control import N_GAIN_PARAMS, Controller
+from .control import N_GAIN_PARAMS, Controller, measured_torso_pair
 from .layout import STATE
 from .model import Biped
 
@@ -19,6 +19,11 @@ def closed_loop_expressions(plant: Biped, controller: Controller, x, r, gains, c
 
     Used by :func:`closed_loop_function` and by the compiled walk. When the plant is the controller's model
     (:func:`same_model`) the plant's 5x5 solve is skipped: the controller's own accelerations are the plant's.
+
+    With ``controller.torso_acceleration == "measured"`` eq 26 reads the plant's own ddq0, so the torques and the
+    accelerations solve the linear pair of ``control.measured_torso_pair`` (exactly, symbolically). With the plant
+    equal to the model that pair is block triangular (its pivot is D00): ddq_a = u, ddq0 = ddq0_model + c / D00
+    and tau = Daa u + f_a + Da0 ddq0, so the couple reaches the torques but not the actuated accelerations.
 
     Parameters
     ----------
@@ -57,6 +62,15 @@ def closed_loop_expressions(plant: Biped, controller: Controller, x, r, gains, c
     if passive:
         tau = ca.SX.zeros(4)
         ddq = plant.forward_dynamics(q, dq, tau, 0.0 if couple is None else couple)
+    elif controller.torso_acceleration == "measured":
+        if same_model(plant, controller.model):
+            # measured_torso_pair with Dp = D and h = Da0: Daa ddq_a = Daa u, D00 ddq0 = c - f0 - Da0^T u
+            ddq0 = law["ddq0"] if couple is None else law["ddq0"] + couple / controller.model.mass_matrix(q)[4, 4]
+            ddq = ca.vertcat(law["u"], ddq0)
+            tau = law["tau"] if couple is None else law["tau_base"] + law["tau_ddq0"] * ddq0
+        else:
+            ddq, tau, _ = measured_torso_pair(plant.mass_matrix(q), plant.coriolis(q, dq) + plant.gravity(q),
+                                              law["tau_base"], law["tau_ddq0"], 0.0 if couple is None else couple)
     elif same_model(plant, controller.model):
         # the controller's accelerations a = [u, ddq0] satisfy D a + C + G = [tau, 0] on its own model, so with the
         # plant equal to that model D^-1 ([tau, c] - C - G) = a + c D^-1 e5: the same ddq without the plant's 5x5

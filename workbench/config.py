@@ -1,5 +1,5 @@
-"""Walk configurations (TOML files with ``steps`` and the tables plant, model, gait, gains, push, options) and the
-``workbench simulate`` command that runs one."""
+"""Walk configurations (TOML files with ``steps`` and the tables plant, model, gait, gains, push, options,
+controller) and the ``workbench simulate`` command that runs one."""
 
 from __future__ import annotations
 
@@ -8,7 +8,7 @@ from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
-from .control import SurfaceGains
+from .control import ROBUST_GAINS, TORSO_ACCELERATIONS, ControllerOptions, SurfaceGains
 from .options import PushParams, SimOptions
 from .params import BipedParams, GaitParams
 from .simulate import simulate
@@ -16,7 +16,7 @@ from .simulate import simulate
 __all__ = ["load_config", "add_cli"]
 
 _CONFIG_SECTIONS = {"plant": BipedParams, "model": BipedParams, "gait": GaitParams, "gains": SurfaceGains,
-                    "push": PushParams, "options": SimOptions}
+                    "push": PushParams, "options": SimOptions, "controller": ControllerOptions}
 
 
 def load_config(path: str | Path) -> dict[str, Any]:
@@ -24,8 +24,9 @@ def load_config(path: str | Path) -> dict[str, Any]:
 
     The file holds a top-level ``steps`` (default 120) and the tables ``[plant]`` and ``[model]`` (``BipedParams``:
     the robot simulated and the controller's estimate of it), ``[gait]`` (``GaitParams``), ``[gains]``
-    (``SurfaceGains``), ``[push]`` (``PushParams``) and ``[options]`` (``SimOptions``), each holding fields of that
-    dataclass. Unknown tables or keys are an error.
+    (``SurfaceGains``), ``[push]`` (``PushParams``), ``[options]`` (``SimOptions``) and ``[controller]``
+    (``ControllerOptions``: ``robust_gain`` "eq34" or "coupled", ``torso_acceleration`` "model" or "measured"), each
+    holding fields of that dataclass. Unknown tables or keys are an error.
 
     Parameters
     ----------
@@ -110,12 +111,18 @@ def add_cli(sub) -> None:
                                    "--out: walk.npz (arrays) and walk.json (parameters, status, summary, the arrays' "
                                    "sha256), published together. Exit 0 if the walk completed, 3 if it ended in a "
                                    "failure status, 2 on a usage or input error.")
-    p.add_argument("--config", help="TOML file: steps and [plant], [model], [gait], [gains], [push], [options]")
+    p.add_argument("--config", help="TOML file: steps and [plant], [model], [gait], [gains], [push], [options], "
+                                    "[controller]")
     p.add_argument("--steps", type=positive_int, help="number of steps (overrides the config; default 120)")
     p.add_argument("--gains", help="gains JSON (SurfaceGains.to_dict format, e.g. from `workbench tune`)")
     p.add_argument("--push", type=finite_float, metavar="NM", help="push the torso with this couple (N m) in step 4")
     p.add_argument("--F0", type=finite_float, help="the controller's disturbance bound F0 (N m)")
     p.add_argument("--pinned", action="store_true", help="continue as if the stance foot were pinned")
+    p.add_argument("--robust-gain", choices=ROBUST_GAINS,
+                   help="how k is sized from F0 (overrides [controller]; default eq34, the paper's)")
+    p.add_argument("--torso-acceleration", choices=TORSO_ACCELERATIONS,
+                   help="eq 26's torso acceleration: the model's eq 25 prediction or the plant's measured one "
+                        "(overrides [controller]; default model)")
     p.add_argument("--out", default="walk", metavar="DIR",
                    help="output folder, created if missing (default: walk/ -> walk/walk.npz, walk/walk.json)")
     p.set_defaults(func=_run_cli)
@@ -141,6 +148,11 @@ def _run_cli(args) -> int:
         cfg["push"] = replace(cfg.get("push") or PushParams.paper(), torque=args.push)
     if args.pinned:
         cfg["options"] = replace(cfg.get("options") or SimOptions(), pinned=True)
+    controller = cfg.get("controller") or ControllerOptions()
+    if args.robust_gain is not None:
+        controller = replace(controller, robust_gain=args.robust_gain)
+    if args.torso_acceleration is not None:
+        controller = replace(controller, torso_acceleration=args.torso_acceleration)
     created = not Path(args.out).exists()
     out = check_writable_dir(args.out)
 
@@ -150,7 +162,8 @@ def _run_cli(args) -> int:
 
     try:
         result = simulate(cfg["steps"], cfg.get("gains"), cfg.get("push"), cfg.get("plant"), cfg.get("gait"),
-                          cfg.get("model"), cfg.get("options"), progress=progress)
+                          cfg.get("model"), cfg.get("options"), progress=progress,
+                          robust_gain=controller.robust_gain, torso_acceleration=controller.torso_acceleration)
     except BaseException:
         if created and out.is_dir() and not any(out.iterdir()):
             out.rmdir()  # a refused input (an unreachable gait, ...) leaves no empty destination behind

@@ -16,6 +16,9 @@ Partitioning D = [[Daa, Da0], [Da0^T, D00]] and f = C + G (eq 23), taking u = dd
 
 With the plant equal to the controller's model this gives ds/dt = -k sat(s/phi) exactly; a torso disturbance d with
 |d| <= F0 is rejected (|alpha0| in eq 34 keeps k positive for either sign of alpha0).
+
+``torso_acceleration="measured"`` reads ddq0 in eq 26 from the plant (an IMU) instead of eq 25's prediction; with the
+plant in the loop the torques and the torso acceleration then solve a linear pair, :func:`measured_torso_pair`.
 """
 
 from __future__ import annotations
@@ -35,10 +38,14 @@ from .layout import GAINS, REFERENCE
 from .model import Biped
 from .validate import GAIN_MAX, PHI_MIN, TORQUE_MAX, check_bool, check_real, check_vector
 
-__all__ = ["SurfaceGains", "Controller", "sliding_mode_law", "ROBUST_GAINS", "N_GAIN_PARAMS", "CONDITION_LIMIT"]
+__all__ = ["SurfaceGains", "Controller", "ControllerOptions", "sliding_mode_law", "measured_torso_pair",
+           "check_measured_pair", "ROBUST_GAINS", "TORSO_ACCELERATIONS", "N_GAIN_PARAMS", "CONDITION_LIMIT",
+           "PAIR_LIMIT"]
 
 #: Largest condition number of M (eq 31) along the gait that the controller accepts.
 CONDITION_LIMIT = 1e6
+#: Smallest |pivot| / D00 of the measured-acceleration pair (``measured_torso_pair``) along the gait accepted.
+PAIR_LIMIT = 1e-6
 #: Length of the packed gain vector: lam_a, lam0, alpha0, eta, phi (4 each) and F0.
 N_GAIN_PARAMS = GAINS.size
 
@@ -268,6 +275,45 @@ def unpack_gains(g: ca.SX):
 
 #: How the robustness gain k is sized from F0: "eq34" (the paper) or "coupled" (see ``sliding_mode_law``).
 ROBUST_GAINS = ("eq34", "coupled")
+#: Where eq 26 takes the torso's acceleration ddq0 from: "model" (eq 25's prediction) or "measured" (the plant's).
+TORSO_ACCELERATIONS = ("model", "measured")
+
+
+def _check_choice(name: str, value, choices: tuple) -> str:
+    if not isinstance(value, str) or value not in choices:
+        raise ParameterError(f"`{name}`={value!r} must be one of {list(choices)}")
+    return value
+
+
+@dataclass(frozen=True)
+class ControllerOptions:
+    """The controller's variants: the ``[controller]`` table of a walk config and ``Controller``'s keywords.
+
+    Parameters
+    ----------
+    robust_gain : {"eq34", "coupled"}
+        How k is sized from F0 (``sliding_mode_law``).
+    torso_acceleration : {"model", "measured"}
+        Where eq 26 takes ddq0 from: eq 25's prediction on the model, or the plant's measured torso acceleration
+        (``measured_torso_pair``).
+
+    Raises
+    ------
+    ParameterError
+        A value not among the choices, naming the field.
+
+    Examples
+    --------
+    >>> ControllerOptions(torso_acceleration="measured").robust_gain
+    'eq34'
+    """
+
+    robust_gain: str = "eq34"
+    torso_acceleration: str = "model"
+
+    def __post_init__(self) -> None:
+        _check_choice("robust_gain", self.robust_gain, ROBUST_GAINS)
+        _check_choice("torso_acceleration", self.torso_acceleration, TORSO_ACCELERATIONS)
 
 
 def surface_coupling(D, alpha0):
@@ -276,7 +322,7 @@ def surface_coupling(D, alpha0):
     return ca.SX.eye(4) - ca.mtimes(alpha0, Da0.T) / D00, 1 - ca.dot(alpha0, Da0) / D00
 
 
-def sliding_mode_law(D, f, e, de, ddq_d, gains, robust: bool = True, robust_gain: str = "eq34"):
+def sliding_mode_law(D, f, e, de, ddq_d, gains, robust: bool = True, robust_gain: str = "eq34", ddq0_measured=None):
     """The control law of eqs 27-34 as CasADi expressions: the one place the formula is written.
 
     ``Controller`` composes it with its model and the reference; ``workbench.stability`` differentiates it (with
@@ -299,13 +345,17 @@ def sliding_mode_law(D, f, e, de, ddq_d, gains, robust: bool = True, robust_gain
     robust_gain : {"eq34", "coupled"}, optional
         How k is sized from F0: ``"eq34"``, the paper's k = eta + |alpha0| F0 / D00; ``"coupled"``, a k that also
         covers how a torso disturbance reaches the actuated joints through eqs 25-26 (see the comment in the code).
+    ddq0_measured : casadi.SX, optional
+        The measured torso acceleration (rad/s^2): eq 26 then reads it instead of eq 25's ``ddq0`` (u of eq 30 is
+        unchanged). None (default): eq 26 with eq 25's prediction.
 
     Returns
     -------
     dict of casadi.SX
         ``s`` (4) the surfaces of eq 27; ``M`` (4x4) of eq 31 and ``det_M`` its determinant; ``u`` (4) the
-        actuated accelerations of eq 30; ``ddq0`` the torso's acceleration of eq 25; ``tau`` (4, N m) the torques
-        of eq 26; ``k`` (4) the robustness gains of eq 34.
+        actuated accelerations of eq 30; ``ddq0`` the torso's acceleration predicted by eq 25; ``tau`` (4, N m) the
+        torques of eq 26; ``k`` (4) the robustness gains of eq 34; ``tau_base`` (4) = Daa u + f_a and ``tau_ddq0``
+        (4) = Da0, so that eq 26 reads tau = tau_base + tau_ddq0 ddq0 for any torso acceleration ddq0.
 
     Raises
     ------
@@ -335,8 +385,115 @@ def sliding_mode_law(D, f, e, de, ddq_d, gains, robust: bool = True, robust_gain
         rhs = rhs - k * ca.fmin(ca.fmax(s / phi, -1), 1)
     u = ca.solve(M, rhs)
     ddq0 = -(f0 + ca.dot(Da0, u)) / D00
-    tau = Da0 * ddq0 + ca.mtimes(Daa, u) + fa
-    return {"s": s, "M": M, "det_M": det_M, "u": u, "ddq0": ddq0, "tau": tau, "k": k}
+    tau = Da0 * (ddq0 if ddq0_measured is None else ddq0_measured) + ca.mtimes(Daa, u) + fa
+    return {"s": s, "M": M, "det_M": det_M, "u": u, "ddq0": ddq0, "tau": tau, "k": k,
+            "tau_base": ca.mtimes(Daa, u) + fa, "tau_ddq0": Da0}
+
+
+def measured_torso_pair(D_plant, f_plant, tau_base, tau_ddq0, couple=0.0):
+    """The plant and eq 26 with the measured torso acceleration, solved together exactly (symbolic).
+
+    With ``torso_acceleration="measured"`` the torques depend on the torso's actual acceleration and that
+    acceleration on the torques. Both relations are linear in (ddq, tau):
+
+        plant (eq 1):    D ddq + C + G = [tau; c]          (D, C + G the PLANT's, c the couple on the torso)
+        law (eq 26):     tau = b + h ddq0                  (b = Daa u + f_a and h = Da0 on the controller's model,
+                                                            u from eq 30: neither depends on ddq0)
+
+    Substituting the law into the plant's four actuated rows gives Dp_aa ddq_a = b - fp_a - (Dp_a0 - h) ddq0, so
+    ddq_a = w_b - w_h ddq0 with [w_b, w_h] = Dp_aa^-1 [b - fp_a, Dp_a0 - h] (one 4x4 solve, two right-hand sides);
+    the torso row Dp_a0^T ddq_a + Dp_00 ddq0 + fp_0 = c then gives
+
+        ddq0 = (c - fp_0 - Dp_a0^T w_b) / p,    p = Dp_00 - Dp_a0^T Dp_aa^-1 (Dp_a0 - h),
+
+    and tau = b + h ddq0. This is the 5x5 system (Dp - [0 h; 0 0]) ddq = [b; c] - fp by its Schur complement:
+    det = det(Dp_aa) p with Dp_aa positive definite, so the pair is singular exactly when the pivot p is zero.
+    With the plant equal to the model (h = Dp_a0) p = D00 > 0: never singular, and ddq_a = u exactly. A model
+    error can make p small or change its sign (``check_measured_pair`` checks it along the gait); at p = 0 no
+    torque satisfies both equations and the walk diverges.
+
+    Parameters
+    ----------
+    D_plant : casadi.SX
+        The plant's mass matrix at the state (5x5).
+    f_plant : casadi.SX
+        The plant's C + G at the state (5, N m).
+    tau_base, tau_ddq0 : casadi.SX
+        ``sliding_mode_law``'s b and h (4 each): tau = b + h ddq0.
+    couple : casadi.SX or float, optional
+        The external couple on the torso (N m).
+
+    Returns
+    -------
+    ddq : casadi.SX
+        The plant's accelerations (5).
+    tau : casadi.SX
+        The torques applied (4, N m).
+    pivot : casadi.SX
+        p (kg m^2): the pair's Schur pivot, zero where it is singular.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from workbench.model import Biped
+    >>> b, q, dq = Biped(), np.full(5, 0.1), np.zeros(5)
+    >>> D, f = b.mass_matrix(q), b.coriolis(q, dq) + b.gravity(q)
+    >>> ddq, tau, p = measured_torso_pair(D, f, ca.DM([1.0, 2.0, 3.0, 4.0]), D[:4, 4], 10.0)
+    >>> bool(np.allclose(np.array(D @ ddq + f).ravel(), np.r_[np.array(tau).ravel(), 10.0]))
+    True
+    >>> bool(np.isclose(float(p), float(D[4, 4])))    # plant = model: p = D00
+    True
+    """
+    Dpaa, Dpa0, Dp00 = D_plant[:4, :4], D_plant[:4, 4], D_plant[4, 4]
+    w = ca.solve(Dpaa, ca.horzcat(tau_base - f_plant[:4], Dpa0 - tau_ddq0))
+    pivot = Dp00 - ca.dot(Dpa0, w[:, 1])
+    ddq0 = (couple - f_plant[4] - ca.dot(Dpa0, w[:, 0])) / pivot
+    return ca.vertcat(w[:, 0] - w[:, 1] * ddq0, ddq0), tau_base + tau_ddq0 * ddq0, pivot
+
+
+def check_measured_pair(plant: Biped, model: Biped, gait: Gait, samples: int = 201) -> float:
+    """The smallest |p| / Dp_00 of ``measured_torso_pair`` along the reference; raises where the pair is singular.
+
+    p depends on q only (the plant's and the model's mass matrices), so the check is made once per plant and model.
+
+    Parameters
+    ----------
+    plant, model : Biped
+        The robot simulated and the controller's model.
+    gait : Gait
+        The reference whose q_d(t) over [0, T] is sampled.
+    samples : int, optional
+        Sample times (default 201); a sign change of p between two samples is caught too.
+
+    Returns
+    -------
+    float
+        min |p| / Dp_00 over the samples (1 when the plant is the model).
+
+    Raises
+    ------
+    ParameterError
+        p changes sign along the gait, or |p| / Dp_00 falls below ``PAIR_LIMIT``: with
+        ``torso_acceleration="measured"`` this model cannot control this plant.
+    """
+    T = gait.step_time
+    ts = np.linspace(0.0, T, samples)
+    q = ca.SX.sym("q", 5)
+    Dp, Dm = plant.mass_matrix(q), model.mass_matrix(q)
+    w = ca.solve(Dp[:4, :4], Dp[:4, 4] - Dm[:4, 4])
+    ratio_fn = ca.Function("pair_pivot", [q], [(Dp[4, 4] - ca.dot(Dp[:4, 4], w)) / Dp[4, 4]])
+    q_d = np.array(gait.reference.map(samples)(t=ts)["q_d"])
+    ratio = np.array(ratio_fn.map(samples)(q_d)).ravel()
+    flips = np.flatnonzero(np.sign(ratio[:-1]) * np.sign(ratio[1:]) <= 0)
+    k = int(np.argmin(np.abs(ratio)))
+    if flips.size or not np.all(np.isfinite(ratio)) or abs(ratio[k]) < PAIR_LIMIT:
+        where = (f"between t = {ts[flips[0]]:.4g} and {ts[flips[0] + 1]:.4g} s" if flips.size
+                 else f"at t = {ts[k]:.4g} s")
+        raise ParameterError(
+            f"`torso_acceleration`='measured': the pair of plant and eq 26 is singular along the gait ({where}: "
+            f"pivot p / D00 = {ratio[k]:.3g}, limit {PAIR_LIMIT:.0e}); the model's Da0 is too far from the "
+            f"plant's (use torso_acceleration='model' or a closer `model`)")
+    return float(np.min(np.abs(ratio)))
 
 
 class Controller:
@@ -354,6 +511,10 @@ class Controller:
         simulated may differ (a mass or inertia error).
     robust_gain : {"eq34", "coupled"}, optional
         How the robustness gain k is sized from F0 (see ``sliding_mode_law``).
+    torso_acceleration : {"model", "measured"}, optional
+        Where eq 26 takes the torso's acceleration from: ``"model"`` (default), eq 25's prediction on the model;
+        ``"measured"``, the plant's actual ddq0 (an IMU's reading). With "measured", ``law`` takes ddq0 as a fifth
+        input and the closed loop solves plant and law together (``measured_torso_pair``).
 
     Attributes
     ----------
@@ -363,17 +524,20 @@ class Controller:
         The controller's model.
     robust_gain : str
         ``"eq34"`` or ``"coupled"``.
+    torso_acceleration : str
+        ``"model"`` or ``"measured"``.
     law : casadi.Function
         ``law(t, q, dq, gains) -> (tau, s, u, k, det_M)``: t (s) the time in the step, (q, dq) the measured state;
         the torques (4, N m), the surfaces (4), the actuated accelerations commanded (4), the robustness gains (4)
-        and det M of eq 31.
+        and det M of eq 31. With ``torso_acceleration="measured"``: ``law(t, q, dq, gains, ddq0)``, ddq0 the
+        measured torso acceleration (rad/s^2).
     M : casadi.Function
         ``M(q, gains) -> M``: eq 31 on the model (4x4), checked along the gait by :meth:`check_gains`.
 
     Raises
     ------
     ParameterError
-        An unknown ``robust_gain``.
+        An unknown ``robust_gain`` or ``torso_acceleration``.
 
     Examples
     --------
@@ -387,25 +551,29 @@ class Controller:
     True
     """
 
-    def __init__(self, gait: Gait | None = None, model: Biped | None = None, robust_gain: str = "eq34"):
-        if robust_gain not in ROBUST_GAINS:
-            raise ParameterError(f"`robust_gain`={robust_gain!r} must be one of {list(ROBUST_GAINS)}")
-        self.robust_gain = robust_gain
+    def __init__(self, gait: Gait | None = None, model: Biped | None = None, robust_gain: str = "eq34",
+                 torso_acceleration: str = "model"):
+        options = ControllerOptions(robust_gain, torso_acceleration)
+        self.robust_gain, self.torso_acceleration = options.robust_gain, options.torso_acceleration
         self.gait = gait or Gait()
         self.model = model or Biped(self.gait.biped)
         t = ca.SX.sym("t")
         q = ca.SX.sym("q", 5)
         dq = ca.SX.sym("dq", 5)
         gains = ca.SX.sym("gains", N_GAIN_PARAMS)
-        law = self.law_expressions(q, dq, ca.vertcat(*self.gait.reference(t)), gains)
+        ins, names = [t, q, dq, gains], ["t", "q", "dq", "gains"]
+        ddq0 = None
+        if self.torso_acceleration == "measured":
+            ddq0 = ca.SX.sym("ddq0")
+            ins, names = ins + [ddq0], names + ["ddq0"]
+        law = self.law_expressions(q, dq, ca.vertcat(*self.gait.reference(t)), gains, ddq0)
         outs = ["tau", "s", "u", "k", "det_M"]
-        self.law = ca.Function("sliding_mode_law", [t, q, dq, gains], [law[k] for k in outs],
-                               ["t", "q", "dq", "gains"], outs)
+        self.law = ca.Function("sliding_mode_law", ins, [law[k] for k in outs], names, outs)
         lam_a, lam0, alpha0, *_ = unpack_gains(gains)
         M, _ = surface_coupling(self.model.mass_matrix(q), alpha0)
         self.M = ca.Function("surface_coupling", [q, gains], [M], ["q", "gains"], ["M"])
 
-    def law_expressions(self, q, dq, r, gains) -> dict:
+    def law_expressions(self, q, dq, r, gains, ddq0=None) -> dict:
         """The law's symbolic pieces on this controller's model and ``robust_gain``, for a given reference.
 
         What ``law`` is built from, and what the closed loop and the compiled walk compose with the plant.
@@ -418,16 +586,21 @@ class Controller:
             The reference [q_d, dq_d, ddq_d] at the same time (15, ``layout.REFERENCE``).
         gains : casadi.SX
             The packed gains (21).
+        ddq0 : casadi.SX, optional
+            The measured torso acceleration, used by eq 26 when ``torso_acceleration`` is "measured" (ignored with
+            "model"); None: ``tau`` is eq 26 with eq 25's prediction, and the closed loop solves the pair from
+            ``tau_base`` and ``tau_ddq0`` (``measured_torso_pair``).
 
         Returns
         -------
         dict of casadi.SX
-            As ``sliding_mode_law``: s, M, det_M, u, ddq0, tau, k.
+            As ``sliding_mode_law``: s, M, det_M, u, ddq0, tau, k, tau_base, tau_ddq0.
         """
         m = self.model
         q_d, dq_d, ddq_d = (REFERENCE.part(r, n) for n in REFERENCE.names)
+        measured = ddq0 if self.torso_acceleration == "measured" else None
         return sliding_mode_law(m.mass_matrix(q), m.coriolis(q, dq) + m.gravity(q), q - q_d, dq - dq_d, ddq_d, gains,
-                                robust_gain=self.robust_gain)
+                                robust_gain=self.robust_gain, ddq0_measured=measured)
 
     def check_gains(self, gains: SurfaceGains, samples: int = 201) -> float:
         """Largest condition number of M (eq 31) along the reference; raises if M is singular or nearly so.

@@ -23,7 +23,7 @@ from dataclasses import asdict
 
 import numpy as np
 
-from .control import Controller, SurfaceGains
+from .control import Controller, SurfaceGains, check_measured_pair
 from .cvodes import CvodesWalk
 from .errors import ParameterError
 from .gait import Gait
@@ -61,6 +61,11 @@ class Walker:
         Switch the controller off (zero torques, CVODES only), for checks on the bare plant.
     robust_gain : str
         How k is sized from F0 (``Controller``): "eq34", the paper's, or "coupled".
+    torso_acceleration : str
+        Where eq 26 takes ddq0 from (``Controller``): "model", eq 25's prediction, or "measured", the plant's own
+        (both engines then solve plant and law together, ``control.measured_torso_pair``). With "measured" and a
+        model that differs from the plant, the pair's pivot is checked along the gait first
+        (``control.check_measured_pair``, a ``ParameterError`` where it is singular).
 
     Attributes
     ----------
@@ -90,7 +95,7 @@ class Walker:
 
     def __init__(self, plant: BipedParams | None = None, gait: GaitParams | None = None,
                  model: BipedParams | None = None, options: SimOptions | None = None, passive: bool = False,
-                 robust_gain: str = "eq34"):
+                 robust_gain: str = "eq34", torso_acceleration: str = "model"):
         self.plant_params = plant or BipedParams.paper()
         self.model_params = model or self.plant_params
         self.gait_params = gait or GaitParams.paper()
@@ -98,7 +103,9 @@ class Walker:
         self.plant = Biped(self.plant_params)
         self.gait = Gait(self.gait_params, self.model_params)
         model_biped = self.plant if self.model_params == self.plant_params else Biped(self.model_params)
-        self.controller = Controller(self.gait, model_biped, robust_gain)
+        self.controller = Controller(self.gait, model_biped, robust_gain, torso_acceleration)
+        if torso_acceleration == "measured" and model_biped is not self.plant:
+            check_measured_pair(self.plant, model_biped, self.gait)
         self.passive = passive
         self.cvodes = CvodesWalk(self.plant, self.controller, self.gait, passive)
         self.closed_loop, self.guard = self.cvodes.closed_loop, self.cvodes.guard
@@ -168,7 +175,8 @@ class Walker:
             "gait": to_dict(self.gait_params), "gains": gains.to_dict(),
             "push": asdict(push) if push else None, "options": asdict(opt), "steps_requested": steps,
             "method": result.meta.get("method"), "passive": self.passive,
-            "robust_gain": self.controller.robust_gain, "detail": result.detail,
+            "robust_gain": self.controller.robust_gain,
+            "torso_acceleration": self.controller.torso_acceleration, "detail": result.detail,
         }
         return result
 
@@ -196,7 +204,8 @@ class CompiledWalkFallback(RuntimeWarning):
 
 def simulate(steps: int = 120, gains: SurfaceGains | None = None, push: PushParams | None = None,
              plant: BipedParams | None = None, gait: GaitParams | None = None, model: BipedParams | None = None,
-             options: SimOptions | None = None, x0=None, progress=None) -> WalkResult:
+             options: SimOptions | None = None, x0=None, progress=None, robust_gain: str = "eq34",
+             torso_acceleration: str = "model") -> WalkResult:
     """Walk the biped ``steps`` steps under the sliding-mode law (see the module docstring for what is guaranteed).
 
     One ``Walker(plant, gait, model, options).walk(...)``; build a ``Walker`` to walk the same robot many times.
@@ -209,11 +218,13 @@ def simulate(steps: int = 120, gains: SurfaceGains | None = None, push: PushPara
     plant, gait, model, options
         As for ``Walker``: the simulated robot, the reference gait, the controller's estimate of the robot (default:
         exact) and the walk's options (default: ``SimOptions()``, compiled).
+    robust_gain, torso_acceleration : str
+        The controller's variants, as for ``Walker`` (defaults "eq34" and "model").
 
     Returns
     -------
     WalkResult
         Failures come back as its ``status`` with a message and the data up to them, never as exceptions.
     """
-    walker = Walker(plant, gait, model, options)
+    walker = Walker(plant, gait, model, options, robust_gain=robust_gain, torso_acceleration=torso_acceleration)
     return walker.walk(steps, gains, push, x0, progress)
