@@ -21,6 +21,8 @@ gait (``reference``), the sliding-mode law with the gains as a runtime 21-vector
 loop and touchdown guard (``closed_loop``, ``guard``) and, from ``workbench.stability``, A(t) and the Hurwitz
 quantities (``A_reference``, ``A_state``, ``hurwitz_reference``). The model's parameters (Table I, the gait) are
 constants of the generated code; the gains are not: the ``--gains`` file only sets ``BIPED_GAINS_DEFAULT``.
+``--torso-acceleration measured`` exports the controller whose eq 26 reads the measured torso acceleration:
+``sliding_mode_law(t, q, dq, gains, ddq0)`` (``BIPED_TORSO_ACCELERATION_MEASURED`` is 1 in the header).
 
 The generated code uses no malloc: the caller provides arg/res pointer arrays and the iw/w work arrays, whose
 lengths are the header's ``BIPED_<NAME>_SZ_*`` macros (and ``BIPED_SZ_*_MAX`` over all functions).
@@ -44,7 +46,7 @@ import casadi as ca
 from ._version import __version__
 from .closed_loop import closed_loop_function, guard_function
 from .codegen import CompileError
-from .control import N_GAIN_PARAMS, Controller, SurfaceGains
+from .control import N_GAIN_PARAMS, TORSO_ACCELERATIONS, Controller, ControllerOptions, SurfaceGains
 from .csource import generate_source
 from .export_files import CMAKELISTS, EXAMPLE_C, FUNCTION_DOCS, LIB, MAKEFILE, PREFIX, header_text
 from .export_golden import GOLDEN_RTOL, TEST_GOLDEN_C, golden_data
@@ -139,7 +141,7 @@ def _stability_functions(gait: Gait, model: Biped) -> tuple[list, str]:
 
 
 def export_functions(biped: BipedParams | None = None, gait: GaitParams | None = None,
-                     stability: bool = True) -> tuple[list, tuple]:
+                     stability: bool = True, torso_acceleration: str = "model") -> tuple[list, tuple]:
     """The Functions ``export_c`` generates, with dense outputs.
 
     Parameters
@@ -150,6 +152,9 @@ def export_functions(biped: BipedParams | None = None, gait: GaitParams | None =
         The reference gait's (default: the paper's).
     stability : bool
         Include A(t) and the Hurwitz quantities (``A_reference``, ``A_state``, ``hurwitz_reference``).
+    torso_acceleration : {"model", "measured"}, optional
+        The controller's variant (``Controller``): with "measured", ``sliding_mode_law`` takes the measured torso
+        acceleration ``ddq0`` as its fifth input and ``closed_loop`` solves plant and law together.
 
     Returns
     -------
@@ -161,7 +166,7 @@ def export_functions(biped: BipedParams | None = None, gait: GaitParams | None =
     biped = biped or BipedParams.paper()
     g = Gait(gait or GaitParams.paper(), biped)
     model = Biped(biped)
-    ctrl = Controller(g, model)
+    ctrl = Controller(g, model, torso_acceleration=torso_acceleration)
     fns = [model.mass_matrix, model.coriolis, model.gravity, model.forward_dynamics, model.ground_reaction,
            model.kinematics, model.hip, model.swing_foot, model.impact, model.relabel, g.reference, ctrl.law,
            closed_loop_function(model, ctrl), guard_function(model)]
@@ -189,7 +194,8 @@ def _load_gains(gains) -> SurfaceGains:
 
 
 def export_c(out_dir, gains=None, *, biped: BipedParams | None = None, gait: GaitParams | None = None,
-             golden_cases: int = 3, seed: int = 0, stability: bool = True, overwrite: bool = True) -> ExportResult:
+             golden_cases: int = 3, seed: int = 0, stability: bool = True, overwrite: bool = True,
+             torso_acceleration: str = "model") -> ExportResult:
     """Write the self-contained C library into ``out_dir`` (see the module docstring).
 
     Parameters
@@ -212,6 +218,8 @@ def export_c(out_dir, gains=None, *, biped: BipedParams | None = None, gait: Gai
         Include the stability functions.
     overwrite : bool
         False: refuse a non-empty ``out_dir`` (``FileExistsError``).
+    torso_acceleration : {"model", "measured"}, optional
+        ``export_functions``' option; recorded in ``export.json`` and as ``BIPED_TORSO_ACCELERATION_MEASURED``.
 
     Returns
     -------
@@ -220,6 +228,7 @@ def export_c(out_dir, gains=None, *, biped: BipedParams | None = None, gait: Gai
     """
     if int(golden_cases) < 1:
         raise ValueError(f"`golden_cases`={golden_cases} must be >= 1")
+    ControllerOptions(torso_acceleration=torso_acceleration)  # a bad value is refused before any work
     surface = _load_gains(gains)
     gains_vec = surface.as_vector()
     biped = biped or BipedParams.paper()
@@ -230,11 +239,11 @@ def export_c(out_dir, gains=None, *, biped: BipedParams | None = None, gait: Gai
     if out.is_dir() and any(out.iterdir()) and not overwrite:
         raise FileExistsError(f"`out_dir`={str(out)!r} is not empty; pass overwrite=True to replace the export")
 
-    fns, notes = export_functions(biped, gait_params, stability=stability)
+    fns, notes = export_functions(biped, gait_params, stability=stability, torso_acceleration=torso_acceleration)
     src, casadi_header, symbols = generate_source(fns, LIB, PREFIX)
     work = {f.name(): {"sz_arg": int(f.sz_arg()), "sz_res": int(f.sz_res()), "sz_iw": int(f.sz_iw()),
                        "sz_w": int(f.sz_w())} for f in fns}
-    doc, guard = header_text(fns, symbols, work, gains_vec, biped, gait_params, notes)
+    doc, guard = header_text(fns, symbols, work, gains_vec, biped, gait_params, notes, torso_acceleration)
     header = doc + "\n" + casadi_header + f"\n#endif /* {guard} */\n"
     gait_obj = Gait(gait_params, biped)
     golden, n_cases = golden_data(fns, symbols, gait_obj, gains_vec, int(golden_cases), seed)
@@ -245,6 +254,7 @@ def export_c(out_dir, gains=None, *, biped: BipedParams | None = None, gait: Gai
                                  "outputs": {n: list(f.size_out(i)) for i, n in enumerate(f.name_out())},
                                  "work": work[f.name()]} for f in fns},
         "gains": surface.to_dict(), "biped": to_dict(biped), "gait": to_dict(gait_params),
+        "torso_acceleration": torso_acceleration,
         "golden": {"cases_per_function": int(golden_cases), "seed": seed, "rtol": GOLDEN_RTOL},
         "notes": list(notes),
     }
@@ -320,7 +330,7 @@ def _run_cli(args: argparse.Namespace) -> int:
         raise CompileError("--check: `make` was not found on PATH")
     out = check_writable_dir(args.out)
     result = export_c(out, gains=gains, golden_cases=args.golden_cases, seed=args.seed,
-                      stability=not args.no_stability)
+                      stability=not args.no_stability, torso_acceleration=args.torso_acceleration)
     print(result.report())
     if args.check:
         try:
@@ -356,5 +366,8 @@ def add_cli(subparsers) -> None:
                    help=f"random golden test states per function, 1..{GOLDEN_CASES_MAX} (default 3)")
     p.add_argument("--seed", type=bounded_int(0, 2**63 - 1), default=0, help="seed of the golden test states")
     p.add_argument("--no-stability", action="store_true", help="leave out A(t) and the Hurwitz quantities")
+    p.add_argument("--torso-acceleration", choices=TORSO_ACCELERATIONS, default="model",
+                   help="eq 26's torso acceleration: the model's eq 25 prediction (default) or the measured one, "
+                        "which biped_sliding_mode_law then takes as its fifth input ddq0")
     p.add_argument("--check", action="store_true", help="build with make and run the golden test and example")
     p.set_defaults(func=_run_cli)

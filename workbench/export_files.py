@@ -45,6 +45,7 @@ _IO_DOC = {
     "impulse": "impulse on the new stance foot (x, y) (N s)",
     "q_new": "relabelled angles", "dq_new": "relabelled velocities",
     "q_d": "reference angles", "dq_d": "reference velocities", "ddq_d": "reference accelerations",
+    "ddq0": "measured torso acceleration (rad/s^2, e.g. an IMU's), read by eq 26 (--torso-acceleration measured)",
     "s": "sliding variables (4)", "u": "commanded actuated accelerations (4)", "k": "switching gains k (4)",
     "det_M": "det M of eq 31 (keep away from 0)",
     "xdot": "state derivative [dq, ddq]", "foot": "swing foot [x, y, vx, vy]",
@@ -71,7 +72,8 @@ FUNCTION_DOCS = {
     "impact": "Rigid impact at touchdown (eq 7) followed by the exchange of the legs.",
     "relabel": "Exchange of the legs' roles (applied twice: the identity).",
     "reference": "Reference gait q_d(t), dq_d(t), ddq_d(t) (eqs 8-22), continued smoothly beyond T.",
-    "sliding_mode_law": "One control step: the sliding-mode law of eqs 27-34 (includes the reference gait).",
+    "sliding_mode_law": "One control step: the sliding-mode law of eqs 27-34 (includes the reference gait); with "
+                        "BIPED_TORSO_ACCELERATION_MEASURED, eq 26 reads the measured torso acceleration ddq0.",
     "closed_loop": "Closed-loop right-hand side (plant = controller model), for on-board simulation.",
     "guard": "Touchdown guard: height crosses 0 going down while ahead > 0.",
     "A_reference": "A(t) at x = 0 along the reference (paper section 5).",
@@ -115,7 +117,7 @@ def c_array(values) -> str:
 
 
 def header_text(fns, symbols: dict, work: dict, gains_vec, biped: BipedParams, gait: GaitParams,
-                notes) -> tuple[str, str]:
+                notes, torso_acceleration: str = "model") -> tuple[str, str]:
     """The documentation part of ``biped.h``: conventions, parameters, gain offsets and every function's I/O and work.
 
     Parameters
@@ -132,6 +134,8 @@ def header_text(fns, symbols: dict, work: dict, gains_vec, biped: BipedParams, g
         The parameters the code was generated with (recorded in the comment).
     notes : sequence of str
         Notes on what was left out.
+    torso_acceleration : {"model", "measured"}, optional
+        The controller's variant (``BIPED_TORSO_ACCELERATION_MEASURED``).
 
     Returns
     -------
@@ -165,6 +169,9 @@ def header_text(fns, symbols: dict, work: dict, gains_vec, biped: BipedParams, g
     for note in notes:
         lines.append(f" * Note: {note}")
     lines += [" */", f"#ifndef {guard}", f"#define {guard}", "",
+              "/* 1: eq 26 of biped_sliding_mode_law reads the MEASURED torso acceleration ddq0 (its fifth input, e.g.",
+              " * an IMU's); biped_closed_loop then solves plant and law together. 0: eq 25's model prediction. */",
+              f"#define {P}_TORSO_ACCELERATION_MEASURED {int(torso_acceleration == 'measured')}", "",
               "/* ---- gains: a runtime parameter vector of every controller function ---- */",
               f"#define {P}_N_GAINS {GAINS.size}"]
     lines += [f"#define {P}_GAIN_{n.upper()} {GAINS.offset(n)}  /* {n}[{GAINS.width(n)}], {_GAIN_DOC[n]} */"
@@ -218,6 +225,11 @@ int main(void) {
   for (i = 0; i < 5; ++i) { q[i] = q_d[i] + 0.01; dq[i] = dq_d[i] - 0.1; }
 
   arg[0] = &t; arg[1] = q; arg[2] = dq; arg[3] = gains;
+#if BIPED_TORSO_ACCELERATION_MEASURED
+  /* the torso's measured acceleration (rad/s^2): on a robot, the IMU's reading at this instant */
+  const casadi_real ddq0_measured = ddq_d[4];
+  arg[4] = &ddq0_measured;
+#endif
   res[0] = tau; res[1] = s; res[2] = u; res[3] = k; res[4] = &det_M;
   if (biped_sliding_mode_law(arg, res, iw, w, 0)) return 1;
 

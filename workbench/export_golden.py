@@ -27,7 +27,8 @@ def _inputs(fn: ca.Function, gait: Gait, gains: np.ndarray, rng) -> list[np.ndar
     dq = dq_d + rng.normal(0.0, 0.3, 5)
     values = {"t": np.array([t]), "q": q, "dq": dq, "x": np.concatenate([q, dq]), "gains": gains,
               "tau": rng.normal(0.0, 50.0, 4), "torso_couple": np.array([rng.normal(0.0, 100.0)]),
-              "ddq": rng.normal(0.0, 5.0, 5), "point": rng.uniform(-0.5, 0.5, 2)}
+              "ddq": rng.normal(0.0, 5.0, 5), "point": rng.uniform(-0.5, 0.5, 2),
+              "ddq0": np.array([rng.normal(0.0, 5.0)])}
     out = []
     for i, name in enumerate(fn.name_in()):
         n = fn.nnz_in(i)
