@@ -16,6 +16,7 @@ from workbench import cli, codegen
 from workbench.control import SurfaceGains
 from workbench.errors import ConfigError
 from workbench.export import GOLDEN_RTOL, ExportResult, build_export, export_c, export_functions
+from workbench.model import Biped
 
 pytestmark = pytest.mark.codegen
 
@@ -78,6 +79,29 @@ def test_export_builds_strict_and_golden_test_passes(exported):
     assert run.returncode == 0, run.stdout[-2000:]
 
 
+def _assert_c_matches_python(lib, f, ins):
+    """Call ``biped_<name>`` of the built library through ctypes with ``ins`` and compare with ``f.call(ins)``."""
+    dbl_p = ctypes.POINTER(ctypes.c_double)
+    outs = [np.zeros(f.nnz_out(i)) for i in range(f.n_out())]
+    arg = (dbl_p * f.sz_arg())(*[a.ctypes.data_as(dbl_p) for a in ins])
+    res = (dbl_p * f.sz_res())(*[o.ctypes.data_as(dbl_p) for o in outs])
+    iw = (ctypes.c_longlong * max(f.sz_iw(), 1))()
+    w = (ctypes.c_double * max(f.sz_w(), 1))()
+    name = f.name()
+    assert getattr(lib, f"biped_{name}")(arg, res, iw, w, 0) == 0
+    for k, expected in enumerate(f.call(ins)):
+        e = np.array(expected, dtype=float).ravel(order="F")
+        err = np.max(np.abs(outs[k] - e)) / max(np.max(np.abs(e)), 1e-300)
+        assert err <= GOLDEN_RTOL, f"biped_{name} output {f.name_out(k)}: C differs by {err:.3g} (relative)"
+
+
+def _random_inputs(f, gains, rng):
+    ins = [rng.uniform(-0.4, 0.4, f.nnz_in(i)) for i in range(f.n_in())]
+    if "gains" in f.name_in():
+        ins[f.name_in().index("gains")] = gains.as_vector()
+    return ins
+
+
 @needs_make
 def test_exported_library_matches_python_at_new_states(exported, rng):
     out, gains = exported
@@ -85,24 +109,44 @@ def test_exported_library_matches_python_at_new_states(exported, rng):
     lib = ctypes.CDLL(str(out / "libbiped.so"))
     fns, _ = export_functions()
     by_name = {f.name(): f for f in fns}
-    dbl_p = ctypes.POINTER(ctypes.c_double)
     for name in ("forward_dynamics", "sliding_mode_law", "impact", "A_reference"):
-        if name not in by_name:
-            continue
-        f = by_name[name]
-        ins = [rng.uniform(-0.4, 0.4, f.nnz_in(i)) for i in range(f.n_in())]
-        if "gains" in f.name_in():
-            ins[f.name_in().index("gains")] = gains.as_vector()
-        outs = [np.zeros(f.nnz_out(i)) for i in range(f.n_out())]
-        arg = (dbl_p * f.sz_arg())(*[a.ctypes.data_as(dbl_p) for a in ins])
-        res = (dbl_p * f.sz_res())(*[o.ctypes.data_as(dbl_p) for o in outs])
-        iw = (ctypes.c_longlong * max(f.sz_iw(), 1))()
-        w = (ctypes.c_double * max(f.sz_w(), 1))()
-        assert getattr(lib, f"biped_{name}")(arg, res, iw, w, 0) == 0
-        for k, expected in enumerate(f.call(ins)):
-            e = np.array(expected, dtype=float).ravel(order="F")
-            err = np.max(np.abs(outs[k] - e)) / max(np.max(np.abs(e)), 1e-300)
-            assert err <= GOLDEN_RTOL, f"biped_{name} output {f.name_out(k)}: C differs by {err:.3g} (relative)"
+        if name in by_name:
+            _assert_c_matches_python(lib, by_name[name], _random_inputs(by_name[name], gains, rng))
+
+
+@pytest.fixture(scope="module")
+def exported_measured(tmp_path_factory):
+    out = tmp_path_factory.mktemp("export_measured")
+    assert cli.main(["export", "--out", str(out), "--golden-cases", "2", "--no-stability",
+                     "--torso-acceleration", "measured"]) == 0
+    return out
+
+
+def test_export_records_the_torso_acceleration(exported_measured, exported):
+    manifest = json.loads((exported_measured / "export.json").read_text())
+    assert manifest["torso_acceleration"] == "measured"
+    assert list(manifest["functions"]["sliding_mode_law"]["inputs"]) == ["t", "q", "dq", "gains", "ddq0"]
+    assert "#define BIPED_TORSO_ACCELERATION_MEASURED 1" in (exported_measured / "biped.h").read_text()
+    assert "#define BIPED_TORSO_ACCELERATION_MEASURED 0" in (exported[0] / "biped.h").read_text()
+
+
+@needs_make
+def test_exported_measured_controller_matches_python(exported_measured, rng):
+    """--torso-acceleration measured: the golden test (C vs the Python Functions) and the example pass, the C law
+    and closed loop equal the Python ones at new states, and the law is eq 26 with the given ddq0."""
+    proc = build_export(exported_measured, targets=(TEST_CFLAGS, "all", "test", "run-example"))
+    assert " 0 failures" in proc.stdout and "tau1 =" in proc.stdout, proc.stdout[-2000:]
+    lib = ctypes.CDLL(str(exported_measured / "libbiped.so"))
+    fns, _ = export_functions(stability=False, torso_acceleration="measured")
+    by_name = {f.name(): f for f in fns}
+    gains = SurfaceGains.paper(F0=1500.0)
+    for name in ("sliding_mode_law", "closed_loop"):
+        for _ in range(5):
+            _assert_c_matches_python(lib, by_name[name], _random_inputs(by_name[name], gains, rng))
+    law = by_name["sliding_mode_law"]
+    t, q, dq, g = 0.2, np.full(5, 0.1), np.zeros(5), gains.as_vector()
+    dtau = np.array(law(t, q, dq, g, 1.0)[0]).ravel() - np.array(law(t, q, dq, g, 0.0)[0]).ravel()
+    np.testing.assert_allclose(dtau, np.array(Biped().mass_matrix(q))[:4, 4], rtol=1e-9)
 
 
 @needs_make

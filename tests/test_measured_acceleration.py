@@ -4,7 +4,6 @@ exactly (``control.measured_torso_pair``), on both walk engines, in the config a
 from __future__ import annotations
 
 import dataclasses
-import shutil
 import warnings
 
 import casadi as ca
@@ -15,7 +14,6 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 import workbench as wb
-from workbench import codegen
 from workbench.closed_loop import closed_loop_function
 from workbench.control import (
     N_GAIN_PARAMS,
@@ -224,62 +222,6 @@ def test_compiled_library_key_includes_the_option():
         warnings.simplefilter("error")
         keys = {ta: Walker(torso_acceleration=ta)._fast_walk().library.key for ta in ("model", "measured")}
     assert keys["model"] != keys["measured"]
-
-
-@pytest.fixture(scope="module")
-def exported_measured(tmp_path_factory):
-    from workbench import cli
-
-    out = tmp_path_factory.mktemp("export_measured")
-    assert cli.main(["export", "--out", str(out), "--golden-cases", "2", "--no-stability",
-                     "--torso-acceleration", "measured"]) == 0
-    return out
-
-
-def test_export_records_the_option(exported_measured):
-    import json
-
-    manifest = json.loads((exported_measured / "export.json").read_text())
-    assert manifest["torso_acceleration"] == "measured"
-    assert list(manifest["functions"]["sliding_mode_law"]["inputs"]) == ["t", "q", "dq", "gains", "ddq0"]
-    assert "#define BIPED_TORSO_ACCELERATION_MEASURED 1" in (exported_measured / "biped.h").read_text()
-
-
-@pytest.mark.codegen
-@pytest.mark.skipif(codegen.find_compiler() is None or shutil.which("make") is None,
-                    reason="needs a C compiler and make")
-def test_exported_measured_controller_matches_python(exported_measured, rng):
-    """The golden test (C vs the Python Functions) passes, and the C law with ddq0 as input equals the Python one."""
-    import ctypes
-
-    from workbench.export import GOLDEN_RTOL, build_export, export_functions
-
-    proc = build_export(exported_measured, targets=("CFLAGS=-std=c99 -O1", "all", "test", "run-example"))
-    assert " 0 failures" in proc.stdout and "tau1 =" in proc.stdout, proc.stdout[-2000:]
-    lib = ctypes.CDLL(str(exported_measured / "libbiped.so"))
-    fns, _ = export_functions(stability=False, torso_acceleration="measured")
-    dbl_p = ctypes.POINTER(ctypes.c_double)
-    for name in ("sliding_mode_law", "closed_loop"):
-        f = next(fn for fn in fns if fn.name() == name)
-        for _ in range(5):
-            ins = [rng.uniform(-0.4, 0.4, f.nnz_in(i)) for i in range(f.n_in())]
-            ins[f.name_in().index("gains")] = SurfaceGains.paper(F0=1500.0).as_vector()
-            outs = [np.zeros(f.nnz_out(i)) for i in range(f.n_out())]
-            arg = (dbl_p * f.sz_arg())(*[a.ctypes.data_as(dbl_p) for a in ins])
-            res = (dbl_p * f.sz_res())(*[o.ctypes.data_as(dbl_p) for o in outs])
-            iw = (ctypes.c_longlong * max(f.sz_iw(), 1))()
-            w = (ctypes.c_double * max(f.sz_w(), 1))()
-            assert getattr(lib, f"biped_{name}")(arg, res, iw, w, 0) == 0
-            for k, expected in enumerate(f.call(ins)):
-                e = np.array(expected, dtype=float).ravel(order="F")
-                err = np.max(np.abs(outs[k] - e)) / max(np.max(np.abs(e)), 1e-300)
-                assert err <= GOLDEN_RTOL, f"biped_{name} output {f.name_out(k)}: C differs by {err:.3g}"
-    # the exported law is eq 26 with the given ddq0: tau moves by Da0 per unit of ddq0
-    law = next(fn for fn in fns if fn.name() == "sliding_mode_law")
-    t, q, dq = 0.2, np.full(5, 0.1), np.zeros(5)
-    g = SurfaceGains.paper().as_vector()
-    dtau = vec(law(t, q, dq, g, 1.0)[0]) - vec(law(t, q, dq, g, 0.0)[0])
-    np.testing.assert_allclose(dtau, np.array(wb.Biped().mass_matrix(q))[:4, 4], rtol=1e-9)
 
 
 def test_export_refuses_a_bad_option(tmp_path):
