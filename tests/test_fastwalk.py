@@ -455,3 +455,81 @@ def test_couple_free_variants_and_model_mismatch(fw, biped, controller, rng):
     np.testing.assert_allclose(np.ravel(np.array(f(x, ref(t), g, 5.0))),
                                np.ravel(np.array(cl(t=t, x=x, gains=g, torso_couple=5.0)["xdot"])),
                                rtol=1e-11, atol=1e-9)
+
+
+# --- the batch API (walk_many) -----------------------------------------------------------------------------------
+
+def _batch_cases():
+    """Pushes of both signs and sizes (point foot and pinned): completed, lift_off, fell, tripped, ... walks."""
+    from dataclasses import replace
+
+    pushes = [None] + [replace(PushParams(), torque=t, step=2) for t in (-700.0, -250.0, 150.0, 400.0, 700.0)]
+    return pushes
+
+
+@pytest.mark.parametrize("pinned", [False, True])
+def test_walk_many_gives_the_single_walks_verdicts(fw, pinned):
+    """walk_many runs the same driver on the same inputs as walk: the same statuses, details, touchdown times and
+    end states (bit for bit), with one or two worker threads, with and without samples; the sampled extremes equal
+    those of the WalkResult."""
+    pushes = _batch_cases()
+    opt = SimOptions(pinned=pinned)
+    gains = [ROBUST, NOMINAL] * 3
+    singles = [fw.walk(g, 4, push=p, options=opt) for g, p in zip(gains, pushes)]
+    assert len({r.status for r in singles}) >= 2, [r.status for r in singles]
+    for workers, driver in ((1, None), (2, None), (2, DriverOptions(samples=True))):
+        batch = fw.walk_many(gains, 4, push=pushes, options=opt, driver=driver, workers=workers)
+        assert len(batch) == len(pushes)
+        for i, r in enumerate(singles):
+            m = r.steps_completed
+            assert (batch.status[i], batch.detail[i]) == (r.status, r.detail), (i, workers, r.message)
+            assert batch.steps_completed[i] == m
+            np.testing.assert_array_equal(batch.touchdown_time[i, :m], r.steps.touchdown_time)
+            assert np.isnan(batch.touchdown_time[i, m:]).all()
+            np.testing.assert_array_equal(batch.x_end[i], r.engine["x_end"])
+            assert batch.row(i)["message"] == r.message
+            if driver is None:
+                assert np.isnan(batch.min_grf_y[i]) and np.isnan(batch.peak_tau[i]).all()
+            else:
+                assert batch.min_grf_y[i] == r.grf[:, 1].min()
+                np.testing.assert_array_equal(batch.peak_tau[i], np.abs(r.tau).max(axis=0))
+                assert batch.max_abs_torso[i] == np.abs(r.q[:, 4]).max()
+
+
+def test_walk_many_broadcasts_and_tabulates(fw):
+    x0 = fw.walk(NOMINAL, 1, driver=NO_SAMPLES).engine["x_end"]
+    batch = fw.walk_many(NOMINAL, 2, x0=[fw.x_reference, x0])
+    one = fw.walk(NOMINAL, 2, x0=x0, driver=NO_SAMPLES)
+    np.testing.assert_array_equal(batch.touchdown_time[1], one.steps.touchdown_time)
+    assert fw.walk_many(NOMINAL, 2).status.tolist() == ["completed"]  # one value everywhere: a batch of one
+    cols = batch.columns()
+    assert all(len(v) == 2 for v in cols.values())
+    assert {"status", "detail", "steps_completed", "touchdown_time_1", "touchdown_time_2", "peak_tau_4"} <= set(cols)
+    assert batch.success.all() and batch.walks_per_second > 0
+    with pytest.raises(ParameterError, match="`i`=2 is not a walk"):
+        batch.row(2)
+
+
+def test_walk_many_refuses_bad_inputs(fw):
+    with pytest.raises(ParameterError, match="different lengths.*`gains` 2.*`push` 3"):
+        fw.walk_many([NOMINAL, ROBUST], 2, push=[None, None, PushParams()])
+    with pytest.raises(ParameterError, match=r"`gains\[1\]` must be a SurfaceGains"):
+        fw.walk_many([NOMINAL, NOMINAL.as_vector()], 2)
+    with pytest.raises(ParameterError, match="`push` must be a PushParams or a sequence"):
+        fw.walk_many(NOMINAL, 2, push=700.0)
+    with pytest.raises(ParameterError, match="different lengths.*`gains` 2.*`x0` 3"):
+        fw.walk_many([NOMINAL, ROBUST], 2, x0=np.zeros((3, 10)))
+    with pytest.raises(ParameterError, match=r"`x0` must have shape \(10,\) or \(2, 10\)"):
+        fw.walk_many([NOMINAL, ROBUST], 2, x0=np.zeros((2, 9)))
+    with pytest.raises(ParameterError, match="`x0` of walk 0 is not finite"):
+        fw.walk_many(NOMINAL, 2, x0=np.full(10, np.nan))
+    with pytest.raises(ParameterError, match="the batch is empty"):
+        fw.walk_many([], 2)
+    with pytest.raises(ParameterError, match="`workers`=0"):
+        fw.walk_many(NOMINAL, 2, workers=0)
+    with pytest.raises(ParameterError, match="`driver.trace`=5"):
+        fw.walk_many(NOMINAL, 2, driver=DriverOptions(trace=5))
+    with pytest.raises(ParameterError, match="`options` must be a SimOptions"):
+        fw.walk_many(NOMINAL, 2, options={"pinned": True})
+    with pytest.raises(ParameterError, match="`steps`=0"):
+        fw.walk_many(NOMINAL, 0)

@@ -87,6 +87,15 @@ foot's height at a trip, the step time or step size concerned),
 ``stats`` (dict: accepted, rejected, rhs, jacobian, lu, outputs, events, event_iterations), ``wall_time`` [s] of
 the compiled run, ``options`` (dict of the options used).
 
+Batches (``FastWalk.walk_many``): many walks of one ``SimOptions`` and ``DriverOptions`` (gains, pushes and start
+states per walk), checked and packed once, one C call per walk into buffers allocated once per worker, one summary
+row per walk (``WalkBatch``: status, detail, touchdown times, end state, counters, and with samples the smallest
+vertical ground force, the peak torques and the largest torso angle) and no ``WalkResult``. The driver is
+re-entrant and ctypes releases the GIL during the call, so ``workers=2`` runs two walks at once on two cores. The
+same driver on the same inputs: the verdicts and touchdown times equal ``walk``'s bit for bit. ``walk`` itself
+checks and packs each (options, driver) pair once (cached) and hands out views of its freshly allocated buffers
+instead of copies.
+
 Build: ``workbench.fastwalk_model`` generates the model's Functions (``model_functions``) and hands them with the
 driver to ``workbench.codegen.compile_library`` (one library, ``libfastwalk_model.so``, in its cache). Without a C
 compiler (codegen's fallback) ``FastWalk`` raises ``FastWalkUnavailable``: the CVODES engine is the fallback.
@@ -95,10 +104,12 @@ compiler (codegen's fallback) ``FastWalk`` raises ``FastWalkUnavailable``: the C
 from __future__ import annotations
 
 import ctypes
+import itertools
 import math
 import os
+import threading
 import time
-from dataclasses import asdict
+from dataclasses import asdict, dataclass
 
 import casadi as ca
 import numpy as np
@@ -110,10 +121,11 @@ from .fastwalk_model import FLAGS, PREFIX, build_library, model_functions
 from .model import Biped
 from .options import METHODS, DriverOptions, PushParams, SimOptions, check_walk_inputs
 from .results import StepRecords, WalkResult
-from .validate import validate_allocation, validate_steps
+from .validate import check_int, validate_allocation, validate_steps
 from .verdict import walk_message
 
-__all__ = ["FastWalk", "FastWalkUnavailable", "model_functions", "STATUS", "SAMPLE_KINDS", "FLAGS"]
+__all__ = ["FastWalk", "FastWalkUnavailable", "WalkBatch", "model_functions", "STATUS", "SAMPLE_KINDS", "FLAGS",
+           "MAX_WORKERS"]
 
 #: Status names, indexed by the driver's status code.
 STATUS = L.DRIVER_STATUS
@@ -222,6 +234,8 @@ class FastWalk:
         self._run = run
         q_d, dq_d, _ = controller.gait.reference(0.0)
         self.x_reference = np.concatenate([np.array(q_d, dtype=float).ravel(), np.array(dq_d, dtype=float).ravel()])
+        self._plans: dict = {}  # (SimOptions, DriverOptions) -> _Plan: options checked and packed once
+        self._impact_maps: dict = {}  # k -> the impact map over k touchdowns
 
     def compiled_layout(self) -> tuple[int, ...]:
         """The ABI version and sizes the loaded driver was compiled with (``fastwalk_layout``).
@@ -258,6 +272,8 @@ class FastWalk:
              options: SimOptions | None = None, driver: DriverOptions | None = None) -> WalkResult:
         """Walk ``steps`` steps from ``x0`` and return the ``WalkResult``.
 
+        Many walks of the same options: ``walk_many`` (a summary row per walk, no ``WalkResult``).
+
         Parameters
         ----------
         gains : SurfaceGains
@@ -292,23 +308,200 @@ class FastWalk:
         x = self.x_reference.copy() if x0 is None else np.array(x0, dtype=float).ravel().copy()
         if x.size != L.STATE.size:
             raise ParameterError(f"`x0` has {x.size} entries, expected {L.STATE.size} ([q (5), dq (5)])")
-        check_walk_inputs(options, self.step_time, push)
-        tol = METHODS["compiled"]
-        n = options.samples_per_chunk
-        opts = {"rtol": options.rtol or tol, "atol": options.atol or tol, "h_init": driver.h_init,
-                "h_max": driver.h_max, "h_min": driver.h_min, "dt_out": options.chunk / n,
-                "impact_window": options.impact_window, "dt_fine": options.impact_window / n,
-                "max_step_time": options.max_step_time_factor * self.step_time,
-                "min_step_time": options.min_step_time, "min_hip_height": options.min_hip_height,
-                "max_torso_angle": options.max_torso_angle, "pinned": float(options.pinned),
-                "step_time": self.step_time, "event_tol": driver.event_tol, "max_steps": float(driver.max_steps),
-                "samples": float(driver.samples), "velocity_tol": driver.velocity_tol}
-        raw = self._execute(x, g, _push_vector(push), opts, steps, driver.trace)
+        plan = self._plan(options, driver)
+        if push is not None and not isinstance(push, PushParams):
+            raise ParameterError(f"`push` must be a workbench.options.PushParams or None, got a {type(push).__name__}")
+        raw = self._execute(x, g, _push_vector(push), plan.opts, steps, driver.trace, plan=plan)
         return self._to_result(raw, push, options)
+
+    def walk_many(self, gains: SurfaceGains | list, steps: int = 10, x0=None, push=None,
+                  options: SimOptions | None = None, driver: DriverOptions | None = None, *,
+                  workers: int = 1) -> WalkBatch:
+        """Walk a batch of walks with one set of options and return one summary row per walk (no ``WalkResult``).
+
+        The lean path for sweeps: the inputs are checked and packed once per batch, the driver's buffers are
+        allocated once per worker and reused, and each walk costs one C call plus a few array writes. The walks are
+        the same as ``walk``'s (the same driver on the same inputs: identical statuses, details and touchdown times,
+        bit for bit). Without samples (the default here, ``DriverOptions(samples=False)``) the rows hold the
+        verdict and the per-step figures; with ``driver=DriverOptions(samples=True)`` they also hold the sampled
+        extremes (``min_grf_y``, ``peak_tau``, ``max_abs_torso``).
+
+        Parameters
+        ----------
+        gains : SurfaceGains or sequence of SurfaceGains
+            One gain set for every walk, or one per walk.
+        steps : int
+            Steps of every walk (1 to ``validate.MAX_STEPS``).
+        x0 : array_like, optional
+            Start states: (10,) for every walk or (n, 10), one per walk; default: the reference at t = 0.
+        push : PushParams or None or sequence of them, optional
+            One push for every walk, or one per walk (None: no push).
+        options : SimOptions, optional
+            The options of every walk (as ``walk``).
+        driver : DriverOptions, optional
+            The integrator's knobs (default ``DriverOptions(samples=False)``); ``trace`` is refused (use ``walk``).
+        workers : int
+            Threads running walks side by side (1 to ``MAX_WORKERS``): the C driver is re-entrant and runs without
+            the GIL, so two workers use two cores from one process.
+
+        Returns
+        -------
+        WalkBatch
+            One row per walk, in input order.
+
+        Raises
+        ------
+        ParameterError
+            A wrong type, sequences of different lengths, a start state of the wrong shape or not finite, a trace
+            asked for, ``workers`` out of range, or outputs beyond ``validate.MAX_ALLOCATION_BYTES``.
+        """
+        started = time.perf_counter()
+        options = options or SimOptions()
+        driver = driver or DriverOptions(samples=False)
+        steps = validate_steps(steps)
+        workers = check_int("workers", workers, 1, MAX_WORKERS, limit="MAX_WORKERS")
+        if not isinstance(driver, DriverOptions):
+            raise ParameterError(f"`driver` must be a DriverOptions, got a {type(driver).__name__}")
+        if driver.trace:
+            raise ParameterError(f"`driver.trace`={driver.trace} is not recorded by walk_many; trace one walk with "
+                                 "FastWalk.walk")
+        plan = self._plan(options, driver)
+        gain_list = _as_list("gains", gains, SurfaceGains, "SurfaceGains.from_vector(v) packs a vector")
+        push_list = _as_list("push", push, PushParams, "or None", optional=True)
+        x_arr = None if x0 is None else np.asarray(x0, dtype=float)
+        n_x = None if x_arr is None or x_arr.ndim == 1 else len(x_arr)
+        lengths = {k: v for k, v in (("gains", None if isinstance(gains, SurfaceGains) else len(gain_list)),
+                                     ("push", None if push is None or isinstance(push, PushParams)
+                                      else len(push_list)), ("x0", n_x)) if v is not None}
+        if len(set(lengths.values())) > 1:
+            raise ParameterError("the per-walk inputs have different lengths ("
+                                 + ", ".join(f"`{k}` {v}" for k, v in lengths.items())
+                                 + "): give one value for every walk or sequences of one length")
+        n = next(iter(lengths.values())) if lengths else 1
+        if n == 0:
+            raise ParameterError("the batch is empty: " + ", ".join(f"`{k}` has no entries" for k in lengths))
+        validate_allocation(f"the batch's summary rows ({n} walks of {steps} steps)", n,
+                            8 * (steps + 2 * L.STATE.size + L.INFO.size + L.STATS.size + 12),
+                            "walk fewer or shorter walks per batch")
+        if x_arr is None:
+            xs = np.broadcast_to(self.x_reference, (n, L.STATE.size))
+        elif x_arr.shape == (L.STATE.size,) or x_arr.shape == (n, L.STATE.size):
+            xs = np.broadcast_to(x_arr, (n, L.STATE.size))
+        else:
+            raise ParameterError(f"`x0` must have shape ({L.STATE.size},) or ({n}, {L.STATE.size}) "
+                                 f"([q (5), dq (5)] per walk), got {x_arr.shape}")
+        if not np.all(np.isfinite(xs)):
+            bad = int(np.flatnonzero(~np.all(np.isfinite(xs), axis=1))[0])
+            raise ParameterError(f"`x0` of walk {bad} is not finite: {xs[bad].tolist()}")
+        xs = np.ascontiguousarray(xs, dtype=float)
+        gs = _pack(gain_list, n, lambda v: v.as_vector(), L.GAINS.size)
+        ps = _pack(push_list, n, _push_vector, L.PUSH.size)
+        batch = WalkBatch.empty(n, steps, plan)
+        if n < 2 * _BLOCK:
+            workers = 1
+        blocks = itertools.count(0, _BLOCK)  # next() on a count is atomic under the GIL: the workers share it
+        errors: list = []
+        if workers == 1:
+            self._run_blocks(plan, steps, xs, gs, ps, batch, blocks, errors)
+        else:
+            threads = [threading.Thread(target=self._run_blocks, args=(plan, steps, xs, gs, ps, batch, blocks,
+                                                                        errors), daemon=True)
+                       for _ in range(workers)]
+            for th in threads:
+                th.start()
+            for th in threads:
+                th.join()
+        if errors:
+            raise errors[0]
+        batch.wall_time = time.perf_counter() - started
+        return batch
+
+    def _run_blocks(self, plan: _Plan, steps: int, xs, gs, ps, batch: WalkBatch, blocks, errors: list) -> None:
+        """One worker of ``walk_many``: its own buffers, then blocks of walks until none is left."""
+        try:
+            n = len(batch)
+            cap, cap_scuffs, n_table = plan.capacity(steps), 16 * steps + 16, plan.n_table
+            sample_buf = np.empty((max(cap, 1), L.SAMPLE.size))
+            step_buf = np.zeros((steps, L.STEP.size))
+            scuff_buf = np.zeros((cap_scuffs, L.SCUFF.size))
+            table = np.empty((max(n_table, 1), L.REFERENCE.size))
+            run, opt_p = self._run, _vp(plan.opt)
+            smp_p, stp_p, scf_p, tab_p = _vp(sample_buf), _vp(step_buf), _vp(scuff_buf), _vp(table)
+            tab_p = tab_p if n_table else None
+            bx, bg, bp = (_vp(a) for a in (xs, gs, ps))
+            cnt, inf, sta, xend = batch.counts, batch.info, batch.stats, batch.x_end
+            bc, bi, bs, be = (_vp(a) for a in (cnt, inf, sta, xend))
+            sx, sg, sp = 8 * L.STATE.size, 8 * L.GAINS.size, 8 * L.PUSH.size
+            sc, si, ss = cnt.strides[0], inf.strides[0], sta.strides[0]
+            codes, td = batch.status_code, batch.touchdown_time
+            col_td = L.STEP["t_touchdown"].start
+            sampled = plan.samples
+            if sampled:
+                s_grf, s_tau, s_q0 = (L.SAMPLE["grf"].start + 1, L.SAMPLE["tau"], L.SAMPLE["x"].start + L.Q0)
+                min_fy, peak_tau, max_q0 = batch.min_grf_y, batch.peak_tau, batch.max_abs_torso
+            while True:
+                lo = next(blocks)
+                if lo >= n:
+                    return
+                for i in range(lo, min(lo + _BLOCK, n)):
+                    code = run(bx + i * sx, bg + i * sg, bp + i * sp, opt_p, steps, smp_p, cap, stp_p, scf_p,
+                               cap_scuffs, bc + i * sc, bi + i * si, bs + i * ss, be + i * sx, None, 0, tab_p,
+                               n_table)
+                    if code == _INVALID:
+                        raise self._invalid(inf[i], plan.opt, ps[i], steps)
+                    codes[i] = code
+                    m = cnt[i, 1]
+                    if m:
+                        td[i, :m] = step_buf[:m, col_td]
+                    if sampled:
+                        k = cnt[i, 0]
+                        if k:
+                            rows = sample_buf[:k]
+                            min_fy[i] = rows[:, s_grf].min()
+                            peak_tau[i] = np.abs(rows[:, s_tau]).max(axis=0)
+                            max_q0[i] = np.abs(rows[:, s_q0]).max()
+        except BaseException as err:  # noqa: BLE001 - handed to walk_many's thread, which raises it
+            errors.append(err)
+
+    def _plan(self, options: SimOptions, driver: DriverOptions) -> _Plan:
+        """The option vector and buffer sizes of (options, driver), checked once and cached per pair."""
+        if not isinstance(options, SimOptions):
+            raise ParameterError(f"`options` must be a SimOptions, got a {type(options).__name__}")
+        if not isinstance(driver, DriverOptions):
+            raise ParameterError(f"`driver` must be a DriverOptions, got a {type(driver).__name__}")
+        key = (options, driver)
+        plan = self._plans.get(key)
+        if plan is None:
+            check_walk_inputs(options, self.step_time)
+            tol = METHODS["compiled"]
+            n = options.samples_per_chunk
+            opts = {"rtol": options.rtol or tol, "atol": options.atol or tol, "h_init": driver.h_init,
+                    "h_max": driver.h_max, "h_min": driver.h_min, "dt_out": options.chunk / n,
+                    "impact_window": options.impact_window, "dt_fine": options.impact_window / n,
+                    "max_step_time": options.max_step_time_factor * self.step_time,
+                    "min_step_time": options.min_step_time, "min_hip_height": options.min_hip_height,
+                    "max_torso_angle": options.max_torso_angle, "pinned": float(options.pinned),
+                    "step_time": self.step_time, "event_tol": driver.event_tol,
+                    "max_steps": float(driver.max_steps), "samples": float(driver.samples),
+                    "velocity_tol": driver.velocity_tol}
+            plan = _Plan(opts)
+            if len(self._plans) >= _MAX_PLANS:
+                self._plans.clear()
+            self._plans[key] = plan
+        return plan
+
+    def _impact_map(self, k: int) -> ca.Function:
+        """The plant's impact map over ``k`` touchdowns (built once per ``k``)."""
+        fn = self._impact_maps.get(k)
+        if fn is None:
+            if len(self._impact_maps) >= _MAX_PLANS:
+                self._impact_maps.clear()
+            fn = self._impact_maps[k] = self.plant.impact_map.map(k)
+        return fn
 
     def _to_result(self, out: dict, push: PushParams | None, options: SimOptions) -> WalkResult:
         """The ``WalkResult`` of the driver's buffers (``_result``'s dict)."""
-        step = out["step"].astype(int)
+        step = out["step"]
         x = out["x"]
         lengths = out["step_length"]
         stance = np.concatenate([[0.0], np.cumsum(lengths)])
@@ -320,7 +513,7 @@ class FastWalk:
         x_pre, x_post = out["x_pre"].reshape(k, L.STATE.size), out["x_post"].reshape(k, L.STATE.size)
         trailing = np.zeros((k, 2))
         if k:
-            dqc = np.array(self.plant.impact_map.map(k)(q=_q(x_pre).T, dq=_dq(x_pre).T)["dqc_plus"])
+            dqc = np.array(self._impact_map(k)(q=_q(x_pre).T, dq=_dq(x_pre).T)["dqc_plus"])
             trailing = L.FLOATING.part(dqc.T, "foot")
         steps = StepRecords(out["touchdown_time"], out["step_duration"], lengths, _q(x_pre), _dq(x_pre),
                             _q(x_post), _dq(x_post), out["impulse"].reshape(k, 2), trailing)
@@ -336,28 +529,26 @@ class FastWalk:
                           meta={"method": "compiled", "options": asdict(options)}, wall_time=out["wall_time"],
                           detail=out["detail"], engine=engine)
 
-    def _execute(self, x, g, pv, opts: dict, steps: int, trace: int = 0) -> dict:
-        """Allocate the buffers and call the driver (inputs already checked; the driver checks them again)."""
-        opt = np.array([opts[k] for k in _OPTS], dtype=float)
-        samples, tmax, dt_out = bool(opts["samples"]), opts["max_step_time"], opts["dt_out"]
-        fine_span, dt_fine = opts["impact_window"], opts["dt_fine"]
-        n_fine = int(math.floor(fine_span / dt_fine + 1e-9)) if fine_span > 0 else 0
-        per_step = int(math.floor(tmax / dt_out)) + n_fine + 4
-        cap = steps * per_step + 4 if samples else 0
-        validate_allocation(f"the sample buffer ({steps} steps of up to {tmax:.4g} s every {dt_out:.4g} s)", cap,
-                            L.SAMPLE.size * 8, "walk fewer steps, sample less often, or pass samples=False")
-        if cap > np.iinfo(np.intc).max:
-            raise ParameterError(f"the sample buffer needs {cap} rows, above the driver's C int limit")
-        cap_scuffs = 16 * steps + 16
+    def _execute(self, x, g, pv, opts: dict, steps: int, trace: int = 0, plan: _Plan | None = None) -> dict:
+        """Allocate the buffers and call the driver (inputs already checked; the driver checks them again).
+
+        ``plan`` (from ``_plan``) carries ``opts`` already packed; without it ``opts`` (a dict by option name) is
+        packed here.
+        """
+        plan = plan or _Plan(opts)
+        opt = plan.opt
+        cap = plan.capacity(steps)
+        cap_scuffs, n_table = 16 * steps + 16, plan.n_table
+        # fresh buffers, never copied: the result's arrays are views of them (the sample buffer is sized for the
+        # longest possible walk, but its pages beyond the filled rows are never touched, so never resident)
         sample_buf = np.empty((max(cap, 1), L.SAMPLE.size))
-        step_buf = np.zeros((steps, L.STEP.size))
-        scuff_buf = np.zeros((cap_scuffs, L.SCUFF.size))
+        step_buf = np.empty((steps, L.STEP.size))
+        scuff_buf = np.empty((cap_scuffs, L.SCUFF.size))
         counts = np.zeros(L.COUNTS.size, dtype=np.intc)
         trace_buf = np.zeros((max(int(trace), 1), L.TRACE.size))
         info = np.zeros(L.INFO.size)
         stats = np.zeros(L.STATS.size, dtype=np.int_)
         x_end = np.zeros(L.STATE.size)
-        n_table = (int(math.floor(tmax / dt_out + 1e-9)) + 1 + n_fine) if samples else 0
         table = np.empty((max(n_table, 1), L.REFERENCE.size))  # the reference on the sample grids (the driver fills)
         t0 = time.perf_counter()
         code = self._run(_vp(x), _vp(g), _vp(pv), _vp(opt), steps, _vp(sample_buf), cap, _vp(step_buf),
@@ -365,23 +556,28 @@ class FastWalk:
                          _vp(trace_buf) if trace else None, int(trace), _vp(table), n_table)
         wall = time.perf_counter() - t0
         if code == _INVALID:  # the driver's own range check (Python checks first, so this is a bug if reached)
-            bad = int(L.INFO.part(info, "value"))
-            if bad < len(_OPTS):
-                what, value = _OPTS[bad], opt[bad]
-            else:
-                what, value = ("push", pv.tolist()) if bad == len(_OPTS) + 1 else ("steps or a buffer size", steps)
-            raise ParameterError(f"the compiled walk refused `{what}`={value!r} (out of the driver's range)")
-        out = self._result(code, sample_buf, step_buf, scuff_buf, counts, info, stats, x_end, wall, opts, pv)
+            raise self._invalid(info, opt, pv, steps)
+        out = self._result(code, sample_buf, step_buf, scuff_buf, counts, info, stats, x_end, wall, plan.opts, pv)
         if trace:
-            out["trace"] = trace_buf[:int(L.COUNTS.part(counts, "trace"))].copy()
+            out["trace"] = trace_buf[:int(L.COUNTS.part(counts, "trace"))]
         return out
+
+    @staticmethod
+    def _invalid(info, opt, pv, steps) -> ParameterError:
+        """The error of the driver's refusal (its return code -1, the refused input's index in ``info``)."""
+        bad = int(L.INFO.part(info, "value"))
+        if bad < len(_OPTS):
+            what, value = _OPTS[bad], opt[bad]
+        else:
+            what, value = ("push", np.asarray(pv).tolist()) if bad == len(_OPTS) + 1 else ("steps or a buffer size",
+                                                                                          steps)
+        return ParameterError(f"the compiled walk refused `{what}`={value!r} (out of the driver's range)")
 
     def _result(self, code, sample_buf, step_buf, scuff_buf, counts, info, stats, x_end, wall, opts, pv) -> dict:
         c = L.COUNTS.split(counts)
         n, m, k = int(c["samples"]), int(c["steps"]), int(c["scuffs"])
-        # one copy of the filled rows (the buffers are sized for the longest possible walk), then views of it
-        smp, stp, scf = (L.SAMPLE.split(sample_buf[:n].copy()), L.STEP.split(step_buf[:m].copy()),
-                         L.SCUFF.split(scuff_buf[:k].copy()))
+        # views of the filled rows of the (fresh, walk-owned) buffers
+        smp, stp, scf = L.SAMPLE.split(sample_buf[:n]), L.STEP.split(step_buf[:m]), L.SCUFF.split(scuff_buf[:k])
         inf = {key: float(v) for key, v in L.INFO.split(info).items()}
         status = STATUS[code] if 0 <= code < len(STATUS) else f"unknown({code})"
         out = {
@@ -399,7 +595,7 @@ class FastWalk:
             "t_end": inf["t"], "t_step_end": inf["t_step"], "step_end": int(inf["step"]), "x_end": x_end,
             "detail": L.DRIVER_DETAILS[int(inf["detail"])], "detail_value": inf["value"],
             "stats": {key: int(v) for key, v in L.STATS.split(stats).items()},
-            "wall_time": wall, "options": dict(opts, push=pv.tolist()),
+            "wall_time": wall, "options": dict(opts, push=np.asarray(pv).tolist()),
         }
         out["message"] = self._message(out, m, int(inf["samples_dropped"]), int(inf["scuffs_dropped"]))
         return out
@@ -415,3 +611,208 @@ class FastWalk:
             extra.append(f"{scuffs_dropped} scuffs not recorded (buffer full)")
         return walk_message(r["status"], r["detail"], t=r["t_end"], step=r["step_end"], t_step=r["t_step_end"],
                             steps_done=m, value=r["detail_value"], options=limits, extra="; ".join(extra))
+
+
+#: Most threads of one ``walk_many`` call.
+MAX_WORKERS = 256
+_BLOCK = 8  # walks a worker takes at a time
+_MAX_PLANS = 64  # cached option plans / impact maps per FastWalk
+
+
+class _Plan:
+    """The driver's option vector of one (SimOptions, DriverOptions) pair and the buffer sizes it implies."""
+
+    __slots__ = ("opts", "opt", "samples", "n_fine", "per_step", "n_table")
+
+    def __init__(self, opts: dict):
+        self.opts = opts
+        self.opt = np.array([opts[k] for k in _OPTS], dtype=float)
+        self.samples = bool(opts["samples"])
+        tmax, dt_out, fine_span, dt_fine = opts["max_step_time"], opts["dt_out"], opts["impact_window"], opts["dt_fine"]
+        self.n_fine = int(math.floor(fine_span / dt_fine + 1e-9)) if fine_span > 0 else 0
+        self.per_step = int(math.floor(tmax / dt_out)) + self.n_fine + 4
+        self.n_table = (int(math.floor(tmax / dt_out + 1e-9)) + 1 + self.n_fine) if self.samples else 0
+
+    def capacity(self, steps: int) -> int:
+        """Rows of the sample buffer for ``steps`` steps (checked against the allocation and C int limits)."""
+        if not self.samples:
+            return 0
+        cap = steps * self.per_step + 4
+        validate_allocation(f"the sample buffer ({steps} steps of up to {self.opts['max_step_time']:.4g} s every "
+                            f"{self.opts['dt_out']:.4g} s)", cap, L.SAMPLE.size * 8,
+                            "walk fewer steps, sample less often, or pass samples=False")
+        if cap > np.iinfo(np.intc).max:
+            raise ParameterError(f"the sample buffer needs {cap} rows, above the driver's C int limit")
+        return cap
+
+
+@dataclass
+class WalkBatch:
+    """One summary row per walk of ``FastWalk.walk_many``, as numpy columns (n walks, each of ``steps`` steps).
+
+    Attributes
+    ----------
+    status_code : numpy.ndarray
+        (n,) int, the index of each walk's status in ``STATUS`` (0 ``completed``).
+    touchdown_time : numpy.ndarray
+        (n, steps) walk time of each touchdown (s); NaN after the last one.
+    counts, info, stats : numpy.ndarray
+        (n, 4), (n, 8), (n, 8): the driver's ``layout.COUNTS``, ``layout.INFO`` and ``layout.STATS`` rows.
+    x_end : numpy.ndarray
+        (n, 10) the state at the stop (post-impact after the last step).
+    min_grf_y, max_abs_torso : numpy.ndarray
+        (n,) the smallest vertical ground force (N) and the largest |q0| (rad) over the samples; NaN without samples.
+    peak_tau : numpy.ndarray
+        (n, 4) the largest |tau| per joint over the samples (N m); NaN without samples.
+    options : dict
+        The driver's options by name (shared by every walk).
+    wall_time : float
+        Seconds of the whole ``walk_many`` call.
+    """
+
+    status_code: np.ndarray
+    touchdown_time: np.ndarray
+    counts: np.ndarray
+    info: np.ndarray
+    stats: np.ndarray
+    x_end: np.ndarray
+    min_grf_y: np.ndarray
+    peak_tau: np.ndarray
+    max_abs_torso: np.ndarray
+    options: dict
+    wall_time: float = 0.0
+
+    @classmethod
+    def empty(cls, n: int, steps: int, plan: _Plan) -> WalkBatch:
+        """Rows for ``n`` walks of ``steps`` steps, to be filled by the driver.
+
+        Parameters
+        ----------
+        n : int
+            Walks.
+        steps : int
+            Steps per walk.
+        plan : _Plan
+            The batch's options.
+
+        Returns
+        -------
+        WalkBatch
+            Touchdown times and sampled extremes NaN, counters zero.
+        """
+        nan = np.full
+        return cls(np.zeros(n, dtype=np.int8), nan((n, steps), np.nan), np.zeros((n, L.COUNTS.size), dtype=np.intc),
+                   np.zeros((n, L.INFO.size)), np.zeros((n, L.STATS.size), dtype=np.int_),
+                   np.zeros((n, L.STATE.size)), nan(n, np.nan), nan((n, 4), np.nan), nan(n, np.nan),
+                   dict(plan.opts))
+
+    def __len__(self) -> int:
+        return len(self.status_code)
+
+    @property
+    def status(self) -> np.ndarray:
+        """(n,) each walk's status name (``STATUS``)."""
+        return np.array(STATUS, dtype=object)[self.status_code]
+
+    @property
+    def detail(self) -> np.ndarray:
+        """(n,) each walk's detail name (``layout.DRIVER_DETAILS``; '' when completed)."""
+        return np.array(L.DRIVER_DETAILS, dtype=object)[self.info[:, L.INFO.index("detail")].astype(int)]
+
+    @property
+    def success(self) -> np.ndarray:
+        """(n,) bool, every step walked."""
+        return self.status_code == 0
+
+    @property
+    def steps_completed(self) -> np.ndarray:
+        """(n,) touchdowns each walk made."""
+        return self.counts[:, L.COUNTS.index("steps")].astype(int)
+
+    @property
+    def walks_per_second(self) -> float:
+        """Walks of the batch per second of ``wall_time``."""
+        return len(self) / self.wall_time if self.wall_time > 0 else float("nan")
+
+    def columns(self) -> dict[str, np.ndarray]:
+        """The rows as flat columns (one value per walk), for a table (pandas, polars, Parquet).
+
+        Returns
+        -------
+        dict
+            ``status``, ``detail``, ``status_code``, ``steps_completed``, ``t_end``, ``t_step_end``, ``step_end``,
+            ``detail_value``, ``scuffs``, ``accepted``, ``rejected``, ``min_grf_y``, ``max_abs_torso``,
+            ``peak_tau_1`` .. ``peak_tau_4``, ``touchdown_time_1`` .. ``touchdown_time_<steps>``.
+        """
+        inf, sta = L.INFO.split(self.info), L.STATS.split(self.stats)
+        cols = {"status": self.status, "detail": self.detail, "status_code": self.status_code.astype(int),
+                "steps_completed": self.steps_completed, "t_end": inf["t"], "t_step_end": inf["t_step"],
+                "step_end": inf["step"].astype(int), "detail_value": inf["value"],
+                "scuffs": self.counts[:, L.COUNTS.index("scuffs")].astype(int), "accepted": sta["accepted"],
+                "rejected": sta["rejected"], "min_grf_y": self.min_grf_y, "max_abs_torso": self.max_abs_torso}
+        cols.update({f"peak_tau_{j + 1}": self.peak_tau[:, j] for j in range(self.peak_tau.shape[1])})
+        cols.update({f"touchdown_time_{j + 1}": self.touchdown_time[:, j] for j in range(self.touchdown_time.shape[1])})
+        return cols
+
+    def row(self, i: int) -> dict:
+        """Walk ``i``'s row, JSON-friendly, with its one-line message.
+
+        Parameters
+        ----------
+        i : int
+            The walk (0-based, in input order).
+
+        Returns
+        -------
+        dict
+            ``columns()``'s values for walk ``i`` (touchdown times as one list, NaN-free) and ``message``.
+
+        Raises
+        ------
+        ParameterError
+            ``i`` outside the batch.
+        """
+        n = len(self)
+        if not (isinstance(i, (int, np.integer)) and -n <= i < n):
+            raise ParameterError(f"`i`={i!r} is not a walk of this batch (0..{n - 1})")
+        i = int(i) % n
+        cols = self.columns()
+        row = {k: (v[i].item() if hasattr(v[i], "item") else v[i]) for k, v in cols.items()
+               if not k.startswith("touchdown_time_")}
+        m = row["steps_completed"]
+        row["touchdown_time"] = self.touchdown_time[i, :m].tolist()
+        inf = L.INFO.split(self.info[i])
+        row["message"] = FastWalk._message(dict(row, options=self.options), m, int(inf["samples_dropped"]),
+                                           int(inf["scuffs_dropped"]))
+        return row
+
+
+def _as_list(name: str, value, kind: type, hint: str, optional: bool = False) -> list:
+    """``value`` as a list of ``kind`` (a single ``kind`` (or None if ``optional``) is a list of one)."""
+    if value is None and optional:
+        return [None]
+    if isinstance(value, kind):
+        return [value]
+    if isinstance(value, (str, bytes, dict)) or not hasattr(value, "__len__"):
+        raise ParameterError(f"`{name}` must be a {kind.__name__} or a sequence of them, got a {type(value).__name__}"
+                             f" ({hint})")
+    items = list(value)
+    for i, v in enumerate(items):
+        if not (isinstance(v, kind) or (optional and v is None)):
+            raise ParameterError(f"`{name}[{i}]` must be a {kind.__name__}{' or None' if optional else ''}, got a "
+                                 f"{type(v).__name__} ({hint})")
+    return items
+
+
+def _pack(items: list, n: int, vector, width: int) -> np.ndarray:
+    """(n, width) rows of ``vector(item)``, a single item broadcast; each distinct object packed once."""
+    if len(items) == 1:
+        return np.ascontiguousarray(np.broadcast_to(np.asarray(vector(items[0]), dtype=float), (n, width)))
+    out = np.empty((n, width))
+    seen: dict = {}
+    for i, item in enumerate(items):
+        v = seen.get(id(item))
+        if v is None:
+            v = seen[id(item)] = np.asarray(vector(item), dtype=float)
+        out[i] = v
+    return out
