@@ -175,3 +175,22 @@ def test_reproduce_killed_leaves_old_or_new_set_many(tmp_path):
     """Kills spread over twice the first run's figure window: the second run draws more, so they reach its end."""
     outcomes = reproduce_kill_check(tmp_path, fractions=np.linspace(0.0, 2.2, 12))
     assert outcomes["old"] >= 2 and outcomes["new"] >= 1 and outcomes["old"] + outcomes["new"] == 14, outcomes
+
+
+def test_push_step_table_reports_each_step_and_the_next_touchdown():
+    from workbench.reproduce import push_step_table
+
+    walk = Walker(torso_acceleration="measured").walk(6, SurfaceGains.paper(F0=PUSH_F0), PUSH)
+    rows = push_step_table(walk, PUSH)
+    assert [r["step"] for r in rows] == list(range(PUSH.step - 1, min(PUSH.step + 3, int(walk.step.max())) + 1))
+    for r in rows:
+        sl = walk.step == r["step"]
+        assert r["min_grf_vertical_N"] == walk.grf[sl, 1].min()
+        np.testing.assert_array_equal(r["peak_torque_Nm"], np.abs(walk.tau[sl]).max(axis=0))
+        if r["touchdown"]:
+            assert r["step_time_s"] == walk.steps.step_time[r["step"] - 1] and r["ended"] is None
+        else:
+            assert r["step_time_s"] is None and r["ended"] == walk.status
+    push_row = next(r for r in rows if r["step"] == PUSH.step)
+    on = (walk.step == PUSH.step) & (walk.couple != 0)
+    assert on.any() and push_row["peak_torque_push_Nm"] == list(np.abs(walk.tau[on]).max(axis=0))

@@ -57,3 +57,29 @@ def test_missing_values_are_dashes_not_errors():
     page = render_readme({"steps_completed": 3, "status": "fell", "figures": []})
     assert "| 3 (fell) |" in page and "| - |" in page
     assert "not computed." in page
+
+
+def test_measured_push_rows_and_step_tables_come_from_the_summary():
+    s = _summary()
+    row = {"step": 4, "min_grf_vertical_N": 431.96, "min_grf_t_step_s": 0.44021, "peak_torque_Nm": [1.0, 2.0, 3.0, 4.0],
+           "touchdown": True, "step_time_s": 0.44023, "impulse_vertical_Ns": 4.9612, "ended": None,
+           "peak_torque_push_Nm": [264.4, 632.2, 85.1, 11.3]}
+    after = {"step": 5, "min_grf_vertical_N": -4.6e-8, "min_grf_t_step_s": 0.03271, "peak_torque_Nm": [5.0] * 4,
+             "touchdown": False, "step_time_s": None, "impulse_vertical_Ns": None, "ended": "lift_off"}
+    s["push"]["step"] = 4
+    s["push_measured_acceleration"] = {
+        "pinned": {"status": "completed", "message": "walked", "applied": True, "recovered": True,
+                   "steps_to_recover": 7, "steps_completed": 50, "min_grf_vertical_N": -195.06,
+                   "peak_torque_Nm": [831.8, 2249.9, 1885.3, 565.4], "steps": [row]},
+        "point_foot": {"status": "lift_off", "message": "lift_off: it lifted", "applied": True, "recovered": False,
+                       "steps_to_recover": None, "steps_completed": 4, "min_grf_vertical_N": -4.6e-8,
+                       "peak_torque_Nm": [1.0] * 4, "steps": [row, after]}}
+    s["largest_recovered_push_by_variant_Nm"] = {"model_pinned": 317.2, "measured_point_foot": 525.0}
+    page = render_readme(s)
+    for expected in ("completed, recovered: yes (steps to recover: 7)", "lift_off, recovered: no", "Min F_y = -195 N",
+                     "832, 2250, 1885, 565 N m (while pushed: 264, 632, 85, 11)", "at 0.4402 s into the push step",
+                     "vertical impulse 4.96 N s", "F_y falls to 0 N at 0.0327 s, where the walk ends (lift_off)",
+                     "model, pinned 317; measured, point foot 525", "| 4 | 432 | 0.4402 |", "| 5 | 0 | 0.0327 |",
+                     "lift_off: it lifted"):
+        assert expected in page, f"{expected!r} missing from the rendered README"
+    assert "-0 " not in page

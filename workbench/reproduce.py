@@ -2,7 +2,9 @@
 
 Runs the nominal 120-step walk (exact model, F0 = 0) and the 50-step push walk (700 N m for 0.02 s in step 4, the
 controller told F0 = 1500 N m), finds the largest push the controller recovers from by bisection, and writes Figs 2-10
-as PNG, ``summary.json`` and ``README.md`` (paper vs this model) into the output folder.
+as PNG, ``summary.json`` and ``README.md`` (paper vs this model) into the output folder. The push walk is repeated
+with ``robust_gain="coupled"`` and with ``torso_acceleration="measured"`` (eq 26 with the plant's own torso
+acceleration, pinned and as a point foot, step by step: ``push_step_table``; Fig 11).
 
 The paper models the stance foot as a pivot and does not report the ground force during the push; the push walks
 here therefore run with the foot pinned (``SimOptions(pinned=True)``) and the summary says whether, and when, a
@@ -29,7 +31,7 @@ from .simulate import PushParams, SimOptions, Walker, WalkResult
 from .validate import MAX_STEPS, is_integer
 
 __all__ = ["reproduce", "recovery", "push_applied", "check_arguments", "largest_recovered_push",
-           "per_step_torso_mean", "render_readme", "paper_context", "PAPER", "OUTPUT_FILES"]
+           "per_step_torso_mean", "push_step_table", "render_readme", "paper_context", "PAPER", "OUTPUT_FILES"]
 
 #: Numbers stated in the paper's text (section 6).
 PAPER = {
@@ -42,7 +44,9 @@ PUSH_F0 = 1500.0
 
 _FIGURE_ORDER = ["fig2_hurwitz.png", "fig3_stick_figure.png", "fig4_phase_plots.png", "fig5_torso.png",
                  "fig6_torques.png", "fig7_grf.png", "fig8_reaching_sliding.png", "fig9_push_torso.png",
-                 "fig10_push_stick_figure.png"]
+                 "fig10_push_stick_figure.png", "fig11_push_measured.png"]
+#: Steps after the push step that ``push_step_table`` reports.
+STEPS_AFTER_PUSH = 3
 #: Every file a run may write: a figure this run could not draw is removed, never left over from an older run.
 OUTPUT_FILES = (*_FIGURE_ORDER, "summary.json", "README.md")
 
@@ -119,6 +123,87 @@ def recovery(result: WalkResult, push: PushParams, limit_deg: float, tol_deg: fl
         return False, None
     last_off = int(np.flatnonzero(off)[-1]) + 1 if off.any() else push.step  # 1-based step
     return True, max(0, last_off + 1 - push.step)
+
+
+def push_step_table(result: WalkResult, push: PushParams, after: int = STEPS_AFTER_PUSH) -> list[dict]:
+    """The push walk step by step, from the step before the push to ``after`` steps after it (those walked).
+
+    Parameters
+    ----------
+    result : WalkResult
+        The push walk.
+    push : PushParams
+        Its push.
+    after : int, optional
+        Steps after the push step to report (default ``STEPS_AFTER_PUSH``).
+
+    Returns
+    -------
+    list of dict
+        One per step: ``step``; ``min_grf_vertical_N`` and the time into the step where it occurs
+        (``min_grf_t_step_s``); ``peak_torque_Nm`` (4, max |tau| over the step); ``touchdown`` (whether the step
+        ended in one), then ``step_time_s`` and ``impulse_vertical_Ns`` of that touchdown (None without one);
+        ``ended`` the walk's status if it ended in this step, else None. The push step's row also has
+        ``peak_torque_push_Nm``, max |tau| while the couple acts.
+    """
+    rows = []
+    last = int(result.step.max()) if result.step.size else 0
+    for k in range(max(1, push.step - 1), min(push.step + after, last) + 1):
+        sl = result.step == k
+        if not sl.any():
+            continue
+        fy, ts = result.grf[sl, 1], result.t_step[sl]
+        i = int(np.argmin(fy))
+        td = k <= result.steps_completed
+        row = {"step": k, "min_grf_vertical_N": float(fy[i]), "min_grf_t_step_s": float(ts[i]),
+               "peak_torque_Nm": [float(v) for v in np.abs(result.tau[sl]).max(axis=0)], "touchdown": td,
+               "step_time_s": float(result.steps.step_time[k - 1]) if td else None,
+               "impulse_vertical_Ns": float(result.steps.impulse[k - 1][1]) if td else None,
+               "ended": None if td or k < last else result.status}
+        if k == push.step:
+            on = sl & (result.couple != 0)
+            row["peak_torque_push_Nm"] = [float(v) for v in np.abs(result.tau[on]).max(axis=0)] if on.any() else None
+        rows.append(row)
+    return rows
+
+
+def _push_record(result: WalkResult, push: PushParams, limit_deg: float) -> dict:
+    """The summary's record of one push walk (status, recovery, GRF and torques, the step-by-step table)."""
+    ok, n_rec = recovery(result, push, limit_deg)
+    return {"status": result.status, "message": result.message, "applied": push_applied(result, push),
+            "recovered": ok, "steps_to_recover": n_rec, "steps_completed": result.steps_completed,
+            "min_grf_vertical_N": float(result.grf[:, 1].min()) if result.t.size else None,
+            "peak_torque_Nm": [float(v) for v in np.abs(result.tau).max(axis=0)] if result.t.size else None,
+            "steps": push_step_table(result, push)}
+
+
+def _measured_push_figure(walks: dict, push: PushParams, limit_deg: float):
+    """Fig 11: torso angle and vertical GRF around the push, model vs measured torso acceleration."""
+    from .plots import new_figure
+
+    fig, (ax_q, ax_f) = new_figure(2, 1, figsize=(11, 6.5), sharex=True)
+    for i, (label, r) in enumerate(walks.items()):
+        sl = (r.step >= push.step - 1) & (r.step <= push.step + STEPS_AFTER_PUSH)
+        style = {"lw": 0.9 if i < 2 else 1.4, "ls": "-" if i < 2 else ":"}  # the point foot on top, dotted
+        ax_q.plot(r.t[sl], np.degrees(r.q[sl, Q0]), label=f"{label}: {r.status}", **style)
+        ax_f.plot(r.t[sl], r.grf[sl, 1], label=label, **style)
+    first = next(iter(walks.values()))
+    on = np.flatnonzero(first.couple != 0)
+    for ax in (ax_q, ax_f):
+        if on.size:
+            ax.axvspan(first.t[on[0]], first.t[on[-1]], color="crimson", alpha=0.3)
+        ax.grid(alpha=0.3)
+    ax_q.axhline(limit_deg, color="k", ls="--", lw=0.8, label="undisturbed mean")
+    ax_f.axhline(0.0, color="k", lw=0.8)
+    ax_q.set_ylabel("q0 (deg)")
+    ax_f.set_ylabel("vertical GRF F_y (N)")
+    ax_f.set_xlabel("t (s)")
+    ax_q.set_title(f"Push of {push.torque:.0f} N m in step {push.step} (shaded): eq 26 with the model's (eq 25) or "
+                   f"the measured torso acceleration")
+    ax_q.legend(fontsize=8)
+    ax_f.legend(fontsize=8)
+    fig.tight_layout()
+    return fig
 
 
 def check_arguments(steps, push_steps, push: PushParams | None = None,
@@ -286,11 +371,32 @@ def reproduce(out: str | Path = "results", steps: int = 120, push_steps: int = 5
         "min_grf_vertical_N": float(coupled.grf[:, 1].min()) if coupled.t.size else None,
     }
     say(f"  {coupled.message}")
+    summary["push"]["steps"] = push_step_table(pushed, push)
+    summary["push"]["steps_point_foot"] = push_step_table(strict, push)
+    say("push walk again with torso_acceleration='measured' (eq 26 reads the plant's torso acceleration)")
+    measured_walkers = {"pinned": Walker(options=SimOptions(pinned=True), torso_acceleration="measured"),
+                        "point_foot": Walker(torso_acceleration="measured")}
+    measured = {}
+    fig11 = {"model, pinned": pushed}
+    for foot, w in measured_walkers.items():
+        r = w.walk(push_steps, push_gains, push, progress=_progress(say, started))
+        measured[foot] = _push_record(r, push, limit_deg)
+        fig11[f"measured, {foot.replace('_', ' ')}"] = r
+        say(f"  {foot}: {r.message}")
+    summary["push_measured_acceleration"] = measured
+    figures["fig11_push_measured.png"] = _measured_push_figure(fig11, push, limit_deg)
     if bisect:
         say("largest recovered push (bisection, foot pinned):")
         summary["largest_recovered_push_Nm"], walks = largest_recovered_push(pinned, push_gains, limit_deg, push,
                                                                              progress=progress)
         summary["largest_recovered_push_walks"] = walks
+        largest = {}
+        for label, w in (("model_point_foot", walker), ("measured_pinned", measured_walkers["pinned"]),
+                         ("measured_point_foot", measured_walkers["point_foot"])):
+            say(f"largest recovered push (bisection, {label.replace('_', ' ')}):")
+            largest[label] = largest_recovered_push(w, push_gains, limit_deg, push, progress=progress)[0]
+        summary["largest_recovered_push_by_variant_Nm"] = {"model_pinned": summary["largest_recovered_push_Nm"],
+                                                           **largest}
     summary["limit_cycle_torso_angle_deg"] = limit_deg
     if nominal.success:
         from .poincare import floquet

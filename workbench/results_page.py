@@ -28,6 +28,8 @@ _FIGURE_CAPTIONS = {
     "fig8_reaching_sliding.png": ("Fig 8", "reaching and sliding phases, steps 2-3"),
     "fig9_push_torso.png": ("Fig 9", "torso angle over the push walk"),
     "fig10_push_stick_figure.png": ("Fig 10", "the steps around the push"),
+    "fig11_push_measured.png": ("Fig 11", "torso angle and vertical GRF around the push: eq 26 with the model's or "
+                                "the measured torso acceleration"),
 }
 
 
@@ -50,11 +52,89 @@ class _SummaryFormatter(string.Formatter):
             return "yes" if value else "no"
         if isinstance(value, str):
             return value
-        return super().format_field(value, format_spec)
+        return _no_negative_zero(super().format_field(value, format_spec))
 
 
 def _dash(v) -> str:
     return "-" if v is None else str(v)
+
+
+def _no_negative_zero(text: str) -> str:
+    """"-0" or "-0.00" (a negative value that rounds to zero, as a lift-off's F_y) without its sign."""
+    return text[1:] if text.startswith("-") and not text.strip("-0.") else text
+
+
+def _num(v, spec: str) -> str:
+    return "-" if v is None else _no_negative_zero(format(v, spec))
+
+
+def _push_row(record: dict, step: int) -> dict:
+    return next((r for r in record.get("steps") or [] if r.get("step") == step), {})
+
+
+def _recovered_cell(record: dict) -> str:
+    if not record:
+        return "-"
+    if not record.get("applied", True):
+        return f"not applied: the walk ended in step {record.get('steps_completed', 0) + 1}, before the push"
+    return (f"{record.get('status')}, recovered: {'yes' if record.get('recovered') else 'no'} (steps to recover: "
+            f"{_dash(record.get('steps_to_recover'))})")
+
+
+def _next_touchdown(record: dict, push_step) -> str:
+    """What the push step's touchdown and the step after it did, in words, from the step-by-step rows."""
+    row, after = _push_row(record, push_step), _push_row(record, (push_step or 0) + 1)
+    if not row:
+        return "-"
+    if not row.get("touchdown"):
+        return f"none: the walk ended in the push step ({row.get('ended')})"
+    text = (f"at {_num(row.get('step_time_s'), '.4f')} s into the push step, vertical impulse "
+            f"{_num(row.get('impulse_vertical_Ns'), '.2f')} N s")
+    if after:
+        text += (f"; in the step after it F_y falls to {_num(after.get('min_grf_vertical_N'), '.0f')} N at "
+                 f"{_num(after.get('min_grf_t_step_s'), '.4f')} s"
+                 + (f", where the walk ends ({after['ended']})" if after.get("ended") else ""))
+    return text
+
+
+def _step_table(title: str, record_steps) -> str:
+    """A markdown table of ``reproduce.push_step_table``'s rows."""
+    if not record_steps:
+        return f"{title}: -"
+    lines = [f"**{title}**", "",
+             "| step | min F_y (N) | at t_step (s) | peak torques (N m) | touchdown: step time (s) | vertical impulse "
+             "(N s) | walk ended |", "|---|---|---|---|---|---|---|"]
+    for r in record_steps:
+        peak = ", ".join(_num(v, ".0f") for v in r.get("peak_torque_Nm") or [])
+        if r.get("peak_torque_push_Nm"):
+            peak += " (while pushed: " + ", ".join(_num(v, ".0f") for v in r["peak_torque_push_Nm"]) + ")"
+        lines.append(f"| {r.get('step')} | {_num(r.get('min_grf_vertical_N'), '.0f')} | "
+                     f"{_num(r.get('min_grf_t_step_s'), '.4f')} | {peak} | {_num(r.get('step_time_s'), '.4f')} | "
+                     f"{_num(r.get('impulse_vertical_Ns'), '.2f')} | {_dash(r.get('ended'))} |")
+    return "\n".join(lines)
+
+
+def _push_derived(s: dict) -> dict:
+    """The README's cells for the measured-acceleration push and the step-by-step tables."""
+    push, measured = s.get("push", {}), s.get("push_measured_acceleration", {})
+    step = push.get("step")
+    out = {}
+    for foot in ("pinned", "point_foot"):
+        rec = measured.get(foot, {})
+        out[f"measured_{foot}_cell"] = _recovered_cell(rec)
+        out[f"measured_{foot}_touchdown"] = _next_touchdown(rec, step)
+        out[f"measured_{foot}_push_torque"] = ", ".join(
+            _num(v, ".0f") for v in _push_row(rec, step).get("peak_torque_push_Nm") or []) or "-"
+    largest = s.get("largest_recovered_push_by_variant_Nm") or {}
+    names = {"model_pinned": "model, pinned", "model_point_foot": "model, point foot",
+             "measured_pinned": "measured, pinned", "measured_point_foot": "measured, point foot"}
+    out["largest_by_variant"] = "; ".join(f"{names.get(k, k)} {_num(v, '.0f')}" for k, v in largest.items()) or "-"
+    tables = [("eq 25's (model) torso acceleration, foot pinned", push.get("steps")),
+              ("eq 25's (model) torso acceleration, point foot", push.get("steps_point_foot")),
+              ("measured torso acceleration, foot pinned", measured.get("pinned", {}).get("steps")),
+              ("measured torso acceleration, point foot", measured.get("point_foot", {}).get("steps"))]
+    out["push_step_tables"] = "\n\n".join(_step_table(t, r) for t, r in tables)
+    return out
 
 
 def render_readme(summary: dict) -> str:
@@ -90,6 +170,7 @@ def render_readme(summary: dict) -> str:
         "poincare_verdict": ("below 1, so the cycle is locally exponentially stable, which the frozen-time test "
                              "above could not show." if poincare.get("stable") else
                              "not below 1: the cycle is not shown stable." if poincare else "not computed."),
+        **_push_derived(s),
         "figures": "\n".join(f"- {_FIGURE_CAPTIONS[f][0]}: [{f}]({f}) — {_FIGURE_CAPTIONS[f][1]}"
                              for f in s.get("figures", []) if f in _FIGURE_CAPTIONS),
     }
