@@ -24,6 +24,7 @@ from .codegen import DEFAULT_FLAGS, CodegenFallbackWarning, CompiledLibrary, com
 from .control import N_GAIN_PARAMS, Controller
 from .errors import WorkbenchError
 from .model import Biped
+from .variational import variational_functions
 
 __all__ = ["model_functions", "build_library", "FLAGS", "PREFIX"]
 
@@ -52,6 +53,8 @@ def model_functions(plant: Biped, controller: Controller) -> dict[str, ca.Functi
       vertical velocity]
     - ``out(x, r, gains, torso_couple) -> (tau, s, grf)``
     - ``impact(x) -> (x_plus, impulse)``
+    - ``var``, ``varx``, ``touchdown``: the Jacobians of the variational equations and of the touchdown
+      (``workbench.variational``), for the step map's exact linearisation (``workbench.orbit``)
     - ``rhs0``, ``jac0``, ``evt0``, ``out0``: the same with the couple fixed at zero (its input ignored), which the
       driver calls whenever the couple is zero. When the plant is the controller's model, ddq is the controller's
       own accelerations [u, ddq0] (+ c D^-1 e5), not the plant's 5x5 solve of [tau, c] - C - G: the same values,
@@ -117,6 +120,7 @@ def model_functions(plant: Biped, controller: Controller) -> dict[str, ca.Functi
         fns["evt" + suffix] = ca.Function(PREFIX + "evt" + suffix, ins, [ev], names, ["ev"], opts)
         fns["out" + suffix] = ca.Function(PREFIX + "out" + suffix, ins, [tau_, s_, grf_], names,
                                           ["tau", "s", "grf"], opts)
+    fns.update(variational_functions(plant, controller, PREFIX))  # for fastwalk_run_sens (workbench.orbit)
     return fns
 
 

@@ -14,7 +14,8 @@ from .verdict import GROUND_TOL
 
 __all__ = ["Layout", "STATE", "Q", "Q0", "FLOATING", "REFERENCE", "GAINS", "SURFACE", "EVENTS", "PUSH", "COUNTS",
            "SAMPLE", "STEP", "SCUFF", "INFO", "STATS", "TRACE", "DRIVER_OPTIONS", "DRIVER_STATUS", "DRIVER_DETAILS",
-           "SAMPLE_KINDS", "DRIVER_ABI", "driver_header"]
+           "SAMPLE_KINDS", "DRIVER_ABI", "SENS_COLUMNS", "SENS_STEP", "SENS_OPTIONS", "SENS_MESH",
+           "driver_header"]
 
 
 @dataclass(frozen=True)
@@ -247,6 +248,22 @@ STATS = Layout("stats", [("accepted", 1), ("rejected", 1), ("rhs", 1), ("jacobia
                          ("events", 1), ("event_iterations", 1)])
 #: one attempted integration step, when traced
 TRACE = Layout("trace", [("t", 1), ("t_step", 1), ("h", 1), ("err", 1), ("accepted", 1), ("step", 1)])
+#: the columns of the variational equations' sensitivity matrix (``fastwalk_run_sens``): d/d of the step's start
+#: state, of the gains (GAINS' order) and of the amplitude of a torso couple over the disturbance window
+SENS_COLUMNS = Layout("sens_columns", [("x", STATE.size), ("gains", GAINS.size), ("couple", 1)])
+#: one step's linearisation (row of the sensitivity buffer), each matrix column-major (10 x SENS_COLUMNS.size):
+#: the post-impact state's, the pre-impact state's (touchdown time's variation included), the step time's and the
+#: step length's
+SENS_STEP = Layout("sens_step", [("dx_plus", STATE.size * SENS_COLUMNS.size),
+                                 ("dx_minus", STATE.size * SENS_COLUMNS.size),
+                                 ("duration", SENS_COLUMNS.size), ("length", SENS_COLUMNS.size)])
+#: one point of the sensitivity's record along the walk (the start of each step and the end of every accepted
+#: integration step): Phi = d x(t_step) / d SENS_COLUMNS, column-major, before the touchdown-time correction
+SENS_MESH = Layout("sens_mesh", [("step", 1), ("t_step", 1), ("x", STATE.size),
+                                 ("phi", STATE.size * SENS_COLUMNS.size)])
+#: the disturbance window (step time) of the couple column, and how many leading columns to compute (the state's
+#: alone, STATE.size, or all, SENS_COLUMNS.size; the others are left zero)
+SENS_OPTIONS = Layout("sens_options", [("d_start", 1), ("d_duration", 1), ("columns", 1)])
 #: the driver's option vector, in order
 DRIVER_OPTIONS = ("rtol", "atol", "h_init", "h_max", "h_min", "dt_out", "impact_window", "dt_fine", "max_step_time",
                   "min_step_time", "min_hip_height", "max_torso_angle", "pinned", "step_time", "event_tol",
@@ -259,7 +276,7 @@ DRIVER_DETAILS = ("", "hip", "torso_forward", "torso_backward", "grf", "max_step
 #: sample kinds, indexed by sample["kind"]
 SAMPLE_KINDS = ("grid", "fine", "touchdown", "stop")
 #: bump when anything above that the driver reads changes
-DRIVER_ABI = 6
+DRIVER_ABI = 7
 
 
 def _enum(prefix: str, names: Sequence[str]) -> list[str]:
@@ -281,7 +298,8 @@ def driver_header() -> str:
              f"#define GROUND_TOL {GROUND_TOL!r}"]
     lines += STATE.c_defines("X") + REFERENCE.c_defines("R") + GAINS.c_defines("G") + EVENTS.c_defines("EV")
     buffers = ((PUSH, "PSH"), (COUNTS, "CNT"), (SAMPLE, "SMP"), (STEP, "STP"), (SCUFF, "SCF"), (INFO, "INF"),
-               (STATS, "STA"), (TRACE, "TRC"))
+               (STATS, "STA"), (TRACE, "TRC"), (SENS_COLUMNS, "SNC"), (SENS_STEP, "SNS"), (SENS_OPTIONS, "SNO"),
+               (SENS_MESH, "SNM"))
     for layout, prefix in buffers:
         lines += layout.c_defines(prefix)
     lines += [f"#define O_{n.upper()} {i}" for i, n in enumerate(DRIVER_OPTIONS)]

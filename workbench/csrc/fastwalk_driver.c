@@ -9,6 +9,10 @@
  *   fastwalk_evt(x, r, gains, couple)     -> ev = [height, ahead, hip_y, grf_y, foot_vy]
  *   fastwalk_out(x, r, gains, couple)     -> tau (4), s (4), grf (2)
  *   fastwalk_impact(x)                    -> x_plus (10), impulse (2)
+ *   fastwalk_var(x, r, gains, couple)     -> d ddq/dx (5x10), d ddq/d gains (5xNG), d ddq/d couple (5)
+ *   fastwalk_varx(x, r, gains, couple)    -> d ddq/dx (5x10)
+ *   fastwalk_touchdown(x)                 -> d height/dx, d ahead/dx (10 each), d x_plus/dx (10x10)
+ * (var, varx and touchdown: for fastwalk_run_sens)
  * (every output dense). One fastwalk_jac call per accepted step gives everything at its base point; it is made at
  * the end point of the previous step, whose event values it also gives.
  *
@@ -52,8 +56,10 @@ enum { E_HEIGHT, E_HIP, E_TORSO_FWD, E_TORSO_BACK, E_GRF, E_TRIP, N_EVT };
                   MAXI(MAXI(fastwalk_impact_SZ_W, fastwalk_ref_SZ_W), MAXI(fastwalk_refd_SZ_W, 1)))
 #define IW_SZ1 MAXI(MAXI(MAXI(fastwalk_rhs_SZ_IW, fastwalk_jac_SZ_IW), MAXI(fastwalk_evt_SZ_IW, fastwalk_out_SZ_IW)), \
                    MAXI(MAXI(fastwalk_impact_SZ_IW, fastwalk_ref_SZ_IW), MAXI(fastwalk_refd_SZ_IW, 1)))
-#define W_SZ MAXI(W_SZ0, W_SZ1)
-#define IW_SZ MAXI(IW_SZ0, IW_SZ1)
+#define W_SZ2 MAXI(MAXI(fastwalk_var_SZ_W, fastwalk_varx_SZ_W), fastwalk_touchdown_SZ_W)
+#define IW_SZ2 MAXI(MAXI(fastwalk_var_SZ_IW, fastwalk_varx_SZ_IW), fastwalk_touchdown_SZ_IW)
+#define W_SZ MAXI(MAXI(W_SZ0, W_SZ1), W_SZ2)
+#define IW_SZ MAXI(MAXI(IW_SZ0, IW_SZ1), IW_SZ2)
 #define ARG_SZ MAXI(MAXI(MAXI(fastwalk_rhs_SZ_ARG, fastwalk_jac_SZ_ARG), MAXI(fastwalk_evt_SZ_ARG, fastwalk_out_SZ_ARG)), \
                     MAXI(MAXI(fastwalk_rhs0_SZ_ARG, fastwalk_jac0_SZ_ARG), MAXI(fastwalk_evt0_SZ_ARG, fastwalk_out0_SZ_ARG)))
 #define RES_SZ MAXI(MAXI(MAXI(fastwalk_rhs_SZ_RES, fastwalk_jac_SZ_RES), MAXI(fastwalk_evt_SZ_RES, fastwalk_out_SZ_RES)), \
@@ -357,6 +363,217 @@ static void dense(const Base *b, const Trial *tr, double theta, double *x) {
         x[i] = b->x[i] * s1 + theta * (tr->xnew[i] + s1 * (tr->d[0][i] + theta * (tr->d[1][i] + theta * tr->d[2][i])));
 }
 
+/* ------------------------------------------------------------------------------------------------------------
+ * The variational equations (fastwalk_run_sens): the step-to-step map's exact linearisation.
+ *
+ * Phi(t) = d x(t) / d p, p = [x(0) of the step (NX), gains (NG), the amplitude of a torso couple acting over the
+ * disturbance window (1)] (layout SENS_COLUMNS), obeys d/dt Phi = A(t) Phi + B(t), A = d xdot/dx along the walk,
+ * B = [0 | d xdot/d gains | d xdot/d couple x window]. It is integrated over every accepted step of the walk
+ * with the 3-stage Radau IA method (order 5 like the walk's Rodas5P, L-stable: the boundary layer's fast rate
+ * k/phi needs no small steps), A and B evaluated at its nodes on the step's dense output. The integration steps never straddle
+ * a jump of A or B: the push's and the disturbance window's ends and t = T are breakpoints, and the driver ends a
+ * step at the predicted kink of sat(s_i/phi_i) (|s_i| = phi_i).
+ *
+ * Why the kinks need no jump correction: sat is continuous, so xdot is continuous (only its derivative A jumps)
+ * across |s_i| = phi_i. The saltation matrix of a crossing of a surface where the field jumps from f- to f+ is
+ * I + (f+ - f-) n^T / (n^T f-), here I: Phi is continuous and the variational equations with the one-sided A on
+ * each side are exact (transversal crossings; a grazing one is not C1, and is not seen on a walking cycle).
+ * Touchdown is different: the crossing time t_d of height(x) = 0 moves with p and the state is reset there, so
+ *   d t_d/dp = -(height_x Phi) / (height_x f-),   d x-/dp = Phi + f- d t_d/dp,   d x+/dp = Delta_x d x-/dp,
+ * with Delta the impact map with the relabelling (eq 7). The next step's clock restarts at 0, so this is the
+ * whole step map's derivative at the post-impact section.
+ * ------------------------------------------------------------------------------------------------------------ */
+#define NPAR SNC_W
+typedef struct {
+    double phi[NX * NPAR]; /* column-major, within the current walking step */
+    double d_on, d_off;    /* the couple column's window (step time) */
+    double *out;           /* one SNS_W row per recorded step */
+    double *mesh;          /* SNM_W rows: Phi along the walk (optional) */
+    long cap_mesh, n_mesh;
+    int ncols; /* the leading columns advanced: NX (the state's) or NPAR (all) */
+} Sens;
+
+/* 3-stage Radau IA (order 5, L-stable). Its nodes are c = 0 and two interior points, never the step's end: a
+ * step ends at a breakpoint or just past a predicted kink of sat(s/phi), where A already has the next regime's
+ * value; the start (the base point, evaluated at the right limit) has this step's. */
+#define NSG 3
+static const double RR_C[NSG] = {0.0, 0.3550510257216822, 0.8449489742783178};
+static const double RR_A[NSG][NSG] = {{0.1111111111111111, -0.1916383190435099, 0.08052720793239877},
+                                      {0.1111111111111111, 0.29207341166522843, -0.048133497054657366},
+                                      {0.1111111111111111, 0.5370223859435462, 0.19681547722366044}};
+static const double RR_B[NSG] = {0.1111111111111111, 0.5124858261884216, 0.37640306270046725};
+
+static void sens_reset(Sens *sn) {
+    int i;
+    memset(sn->phi, 0, sizeof sn->phi);
+    for (i = 0; i < NX; ++i) sn->phi[i + NX * (SNC_X + i)] = 1.0;
+}
+
+static void sens_record(Sens *sn, int step, double t, const double *x) {
+    double *row;
+    if (!sn->mesh) return;
+    if (sn->n_mesh >= sn->cap_mesh) { /* counted, not written: the caller sees n_mesh > cap_mesh */
+        sn->n_mesh++;
+        return;
+    }
+    row = sn->mesh + sn->n_mesh * SNM_W;
+    row[SNM_STEP] = step;
+    row[SNM_T_STEP] = t;
+    memcpy(row + SNM_X, x, NX * sizeof(double));
+    memcpy(row + SNM_PHI, sn->phi, sizeof sn->phi);
+    sn->n_mesh++;
+}
+
+/* the accelerations' Jacobians at x: d ddq/dx always, d ddq/d gains and d ddq/d couple when full */
+static void var_eval(Ctx *c, int full, const double *x, const double *r, double couple, double *jx, double *jg,
+                     double *jc) {
+    const double *arg[MAXI(fastwalk_var_SZ_ARG, fastwalk_varx_SZ_ARG) > 4 ? MAXI(fastwalk_var_SZ_ARG,
+                                                                              fastwalk_varx_SZ_ARG) : 4];
+    double *res[fastwalk_var_SZ_RES > 3 ? fastwalk_var_SZ_RES : 3];
+    casadi_int iw[IW_SZ];
+    double w[W_SZ];
+    arg[0] = x;
+    arg[1] = r;
+    arg[2] = c->gains;
+    arg[3] = &couple;
+    res[0] = jx;
+    res[1] = jg;
+    res[2] = jc;
+    if (full)
+        fastwalk_var(arg, res, iw, w, 0);
+    else
+        fastwalk_varx(arg, res, iw, w, 0);
+}
+
+/* Advance Phi over [b->t, b->t + tau] of the accepted step (b, tr) of size hh (tau <= hh: a touchdown inside it).
+ * Radau IA stages K_i = A_i (Phi + tau sum_j a_ij K_j) + B_i with A_i = [[0, I], [Jq_i, Jv_i]], B_i = [0; Bv_i]:
+ * the top halves are Ku_i = Phi_v + tau sum_j a_ij Kv_j, which leaves the 15x15 system in (Kv_1, Kv_2, Kv_3)
+ *   Kv_i - tau^2 sum_l (a^2)_il Jq_i Kv_l - tau sum_l a_il Jv_i Kv_l = Jq_i (Phi_q + tau c_i Phi_v) + Jv_i Phi_v + Bv_i.
+ * L-stability matters: with a push gain F0 the layer's rate k/phi reaches 2e5 1/s, tau k/phi >> 1 on the walk's
+ * mesh, and an A-stable but not L-stable method (Gauss) would carry an undamped fast mode in Phi.
+ * Only the first sn->ncols columns are advanced (the state's alone for Newton on the fixed point). */
+static void sens_advance(Ctx *c, Sens *sn, const Base *b, const Trial *tr, double hh, double tau) {
+    enum { N3 = NSG * NQ };
+    double jx[NSG][NQ * NX], jg[NSG][NQ * NG], jc[NSG][NQ], xn[NX], rn[NR], a2[NSG][NSG];
+    double m[N3][N3];
+    int piv[N3], i, j, k, l, p;
+    const int window = b->t >= sn->d_on && b->t < sn->d_off, full = sn->ncols > NX;
+    if (!(tau > 0)) return;
+    for (i = 0; i < NSG; ++i) {
+        dense(b, tr, RR_C[i] * tau / hh, xn);
+        reference(b->te + RR_C[i] * tau, rn, 0);
+        var_eval(c, full, xn, rn, b->couple, jx[i], jg[i], jc[i]);
+    }
+    for (i = 0; i < NSG; ++i)
+        for (l = 0; l < NSG; ++l) {
+            a2[i][l] = 0.0;
+            for (j = 0; j < NSG; ++j) a2[i][l] += RR_A[i][j] * RR_A[j][l];
+        }
+    for (i = 0; i < NSG; ++i)
+        for (k = 0; k < NQ; ++k)
+            for (l = 0; l < NSG; ++l)
+                for (j = 0; j < NQ; ++j)
+                    m[i * NQ + k][l * NQ + j] = (i == l && k == j) - tau * tau * a2[i][l] * jx[i][k + NQ * j]
+                                                - tau * RR_A[i][l] * jx[i][k + NQ * (NQ + j)];
+    for (k = 0; k < N3; ++k) {
+        int q = k;
+        double big = fabs(m[k][k]);
+        for (i = k + 1; i < N3; ++i)
+            if (fabs(m[i][k]) > big) {
+                big = fabs(m[i][k]);
+                q = i;
+            }
+        piv[k] = q;
+        if (big == 0.0 || !isfinite(big)) {
+            for (i = 0; i < NX * NPAR; ++i) sn->phi[i] = NAN;
+            return;
+        }
+        if (q != k)
+            for (j = 0; j < N3; ++j) {
+                double t = m[k][j];
+                m[k][j] = m[q][j];
+                m[q][j] = t;
+            }
+        for (i = k + 1; i < N3; ++i) {
+            const double f = m[i][k] / m[k][k];
+            m[i][k] = f;
+            for (j = k + 1; j < N3; ++j) m[i][j] -= f * m[k][j];
+        }
+    }
+    for (p = 0; p < sn->ncols; ++p) {
+        double v[N3], *col = sn->phi + NX * p;
+        for (i = 0; i < NSG; ++i)
+            for (k = 0; k < NQ; ++k) {
+                double acc = 0.0;
+                for (j = 0; j < NQ; ++j)
+                    acc += jx[i][k + NQ * j] * (col[j] + tau * RR_C[i] * col[NQ + j]) + jx[i][k + NQ * (NQ + j)] * col[NQ + j];
+                if (p >= SNC_GAINS && p < SNC_GAINS + NG) acc += jg[i][k + NQ * (p - SNC_GAINS)];
+                if (p == SNC_COUPLE && window) acc += jc[i][k];
+                v[i * NQ + k] = acc;
+            }
+        for (i = 0; i < N3; ++i) {
+            if (piv[i] != i) {
+                const double t = v[i];
+                v[i] = v[piv[i]];
+                v[piv[i]] = t;
+            }
+            for (j = 0; j < i; ++j) v[i] -= m[i][j] * v[j];
+        }
+        for (i = N3 - 1; i >= 0; --i) {
+            for (j = i + 1; j < N3; ++j) v[i] -= m[i][j] * v[j];
+            v[i] /= m[i][i];
+        }
+        /* Phi_new = Phi + tau sum_l b_l K_l, with Ku_l = Phi_v + tau sum_j a_lj Kv_j */
+        for (k = 0; k < NQ; ++k) {
+            double ku = 0.0, kv = 0.0;
+            for (l = 0; l < NSG; ++l) {
+                double kul = col[NQ + k];
+                for (j = 0; j < NSG; ++j) kul += tau * RR_A[l][j] * v[j * NQ + k];
+                ku += RR_B[l] * kul;
+                kv += RR_B[l] * v[l * NQ + k];
+            }
+            col[k] += tau * ku;
+            col[NQ + k] += tau * kv;
+        }
+    }
+}
+
+/* The touchdown-time correction and the impact's Jacobian at the located pre-impact state x (step time t). */
+static void sens_touchdown(Ctx *c, Sens *sn, const double *x, double t, double couple, double *row) {
+    const double *arg[fastwalk_touchdown_SZ_ARG > 1 ? fastwalk_touchdown_SZ_ARG : 1];
+    double *res[fastwalk_touchdown_SZ_RES > 3 ? fastwalk_touchdown_SZ_RES : 3];
+    casadi_int iw[IW_SZ];
+    double w[W_SZ], hx[NX], ax[NX], dxp[NX * NX], f[NX], rt[NR], hf = 0.0;
+    int k, l, p;
+    reference(t, rt, 0);
+    rhs(c, x, rt, couple, f);
+    arg[0] = x;
+    res[0] = hx;
+    res[1] = ax;
+    res[2] = dxp;
+    fastwalk_touchdown(arg, res, iw, w, 0);
+    for (k = 0; k < NX; ++k) hf += hx[k] * f[k];
+    if (!(hf < 0)) hf = NAN; /* not a transversal downward crossing: no derivative */
+    for (p = 0; p < sn->ncols; ++p) {
+        const double *col = sn->phi + NX * p;
+        double hp = 0.0, dt;
+        for (k = 0; k < NX; ++k) hp += hx[k] * col[k];
+        dt = -hp / hf;
+        row[SNS_DURATION + p] = dt;
+        hp = 0.0;
+        for (k = 0; k < NX; ++k) {
+            row[SNS_DX_MINUS + k + NX * p] = col[k] + f[k] * dt;
+            hp += ax[k] * row[SNS_DX_MINUS + k + NX * p];
+        }
+        row[SNS_LENGTH + p] = hp;
+        for (k = 0; k < NX; ++k) {
+            double acc = 0.0;
+            for (l = 0; l < NX; ++l) acc += dxp[k + NX * l] * row[SNS_DX_MINUS + l + NX * p];
+            row[SNS_DX_PLUS + k + NX * p] = acc;
+        }
+    }
+}
+
 /* Event function g (touchdown or stop condition is g crossing from > 0 to <= 0). */
 static double evt_g(const Ctx *c, int kind, const double *ev, const double *x) {
     switch (kind) {
@@ -618,11 +835,12 @@ static int check_inputs(const double *push, const double *opt, int n_steps, int 
     return -1;
 }
 
-/* Run a walk. See FastWalk (fastwalk.py) for every argument's layout. Returns the status code. */
-int fastwalk_run(const double *x0, const double *gains, const double *push, const double *opt, int n_steps,
-                 double *samples, int cap_samples, double *steps_out, double *scuffs, int cap_scuffs, int *counts,
-                 double *info, long *stats, double *x_end, double *trace, int cap_trace, double *ref_table,
-                 int cap_table) {
+/* Run a walk (and, with sn, its variational equations). See FastWalk (fastwalk.py) for every argument's layout.
+ * Returns the status code. */
+static int run_walk(const double *x0, const double *gains, const double *push, const double *opt, int n_steps,
+                    double *samples, int cap_samples, double *steps_out, double *scuffs, int cap_scuffs, int *counts,
+                    double *info, long *stats, double *x_end, double *trace, int cap_trace, double *ref_table,
+                    int cap_table, Sens *sn) {
     Ctx c;
     Samples S;
     Base bases[2], *b = &bases[0], *bn = &bases[1];
@@ -753,6 +971,11 @@ int fastwalk_run(const double *x0, const double *gains, const double *push, cons
             }
         }
 
+        if (sn) {
+            sens_reset(sn);
+            sens_record(sn, step, 0.0, x);
+        }
+
         while (!done) {
             double tb = tmax, hh = 0.0, couple, gnew[N_EVT], tau_best = INFINITY, evs[NEV], xs[NX];
             int hit, kind_best = -1, rejected = 0, jump = 0;
@@ -760,6 +983,8 @@ int fastwalk_run(const double *x0, const double *gains, const double *push, cons
             if (T > ts && T < tb) tb = T;
             if (p_on_s > ts && p_on_s < tb) tb = p_on_s;
             if (p_off_s > ts && p_off_s < tb) tb = p_off_s;
+            if (sn && sn->d_on > ts && sn->d_on < tb) tb = sn->d_on; /* B's couple column switches on and off */
+            if (sn && sn->d_off > ts && sn->d_off < tb) tb = sn->d_off;
             /* the right-hand side jumps at T (the reference's continuation) and at the push's ends */
             jump = tb == T || tb == p_on_s || tb == p_off_s;
             couple = (ts >= p_on_s && ts < p_off_s) ? p_mag : 0.0;
@@ -922,6 +1147,10 @@ int fastwalk_run(const double *x0, const double *gains, const double *push, cons
                 }
                 if (kind_best < 0) {
                     /* a plain accepted step */
+                    if (sn) {
+                        sens_advance(&c, sn, b, &tr, hh, hh);
+                        sens_record(sn, step, tnew, tr.xnew);
+                    }
                     emit_between(&c, &S, &q, b, &tr, hh, tnew, 0, t0, step);
                     memcpy(x, tr.xnew, sizeof x);
                     memcpy(g_prev, gnew, sizeof g_prev);
@@ -957,6 +1186,11 @@ int fastwalk_run(const double *x0, const double *gains, const double *push, cons
                     if (kind_best == E_HEIGHT) {
                         double *row = steps_out + (long)(step - 1) * STP_W;
                         if (c.opt[O_SAMPLES]) put_sample(&c, &S, t0, t_ev, step, K_TOUCHDOWN, x, 0, couple);
+                        if (sn) {
+                            sens_advance(&c, sn, b, &tr, hh, tau_best);
+                            sens_record(sn, step, t_ev, x);
+                            sens_touchdown(&c, sn, x, t_ev, b->couple, sn->out + (long)(step - 1) * SNS_W);
+                        }
                         row[STP_STEP] = step;
                         row[STP_T_START] = t0;
                         row[STP_T_TOUCHDOWN] = t0 + t_ev;
@@ -1027,4 +1261,45 @@ int fastwalk_run(const double *x0, const double *gains, const double *push, cons
     for (i = 0; i < STA_W; ++i) stats[i] = c.stats[i];
     memcpy(x_end, x, sizeof x);
     return status;
+}
+
+int fastwalk_run(const double *x0, const double *gains, const double *push, const double *opt, int n_steps,
+                 double *samples, int cap_samples, double *steps_out, double *scuffs, int cap_scuffs, int *counts,
+                 double *info, long *stats, double *x_end, double *trace, int cap_trace, double *ref_table,
+                 int cap_table) {
+    return run_walk(x0, gains, push, opt, n_steps, samples, cap_samples, steps_out, scuffs, cap_scuffs, counts, info,
+                    stats, x_end, trace, cap_trace, ref_table, cap_table, 0);
+}
+
+/* fastwalk_run, with the variational equations: sens_out gets one SNS_W row per recorded step (n_steps rows);
+ * sens_opt is SENS_OPTIONS (the couple column's window in step time); mesh (optional, cap_mesh rows) gets Phi
+ * along the walk (SENS_MESH), *n_mesh the rows it needed (more than cap_mesh: the rest were not written). A failed Radau solve or a non-transversal
+ * touchdown makes that step's row NaN (the caller checks). */
+int fastwalk_run_sens(const double *x0, const double *gains, const double *push, const double *opt, int n_steps,
+                      double *samples, int cap_samples, double *steps_out, double *scuffs, int cap_scuffs,
+                      int *counts, double *info, long *stats, double *x_end, double *trace, int cap_trace,
+                      double *ref_table, int cap_table, const double *sens_opt, double *sens_out, double *mesh,
+                      long cap_mesh, long *n_mesh) {
+    int code;
+    Sens sn;
+    memset(&sn, 0, sizeof sn);
+    if (!(isfinite(sens_opt[SNO_D_START]) && isfinite(sens_opt[SNO_D_DURATION]) && sens_opt[SNO_D_START] >= 0 &&
+          sens_opt[SNO_D_DURATION] >= 0 && (sens_opt[SNO_COLUMNS] == NX || sens_opt[SNO_COLUMNS] == NPAR))) {
+        memset(info, 0, INF_W * sizeof(double));
+        info[INF_STATUS] = S_INVALID;
+        info[INF_DETAIL] = D_INVALID;
+        info[INF_VALUE] = N_OPT + 3;
+        return S_INVALID;
+    }
+    sn.d_on = sens_opt[SNO_D_DURATION] > 0 ? sens_opt[SNO_D_START] : INFINITY;
+    sn.d_off = sens_opt[SNO_D_DURATION] > 0 ? sens_opt[SNO_D_START] + sens_opt[SNO_D_DURATION] : INFINITY;
+    sn.ncols = (int)sens_opt[SNO_COLUMNS];
+    sn.out = sens_out;
+    sn.mesh = mesh;
+    sn.cap_mesh = mesh ? cap_mesh : 0;
+    if (n_steps > 0) memset(sens_out, 0, (size_t)n_steps * SNS_W * sizeof(double));
+    code = run_walk(x0, gains, push, opt, n_steps, samples, cap_samples, steps_out, scuffs, cap_scuffs, counts, info,
+                    stats, x_end, trace, cap_trace, ref_table, cap_table, &sn);
+    *n_mesh = sn.n_mesh;
+    return code;
 }
