@@ -23,7 +23,8 @@ __all__ = ["main", "build_parser", "COMMAND_MODULES", "EXIT_OK", "EXIT_INTERNAL"
            "EXIT_INTERRUPTED", "positive_int", "bounded_int", "finite_float"]
 
 #: Modules of ``workbench`` that each register subcommands with their ``add_cli(subparsers)``.
-COMMAND_MODULES: tuple[str, ...] = ("config", "reproduce", "tune", "export", "bench", "notebook_run", "sweep")
+COMMAND_MODULES: tuple[str, ...] = ("config", "reproduce", "tune", "export", "bench", "notebook_run", "sweep",
+                                    "stability_report")
 
 #: Exit status: done; a walk completed.
 EXIT_OK = 0

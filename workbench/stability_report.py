@@ -1,0 +1,198 @@
+"""``workbench stability``: every stability and robustness figure of one gain set, side by side.
+
+The frozen-time margin (section 5's criterion) along the reference and along the walk, the walking cycle's exact
+Floquet multipliers, spectral radius and Gait Sensitivity Norm (``workbench.orbit``), the 120-step walk's outcome
+with the torques and ground forces it needed, and the largest recovered push (the paper's push: a 0.02 s torso
+couple from 0.10 s into step 4; bisection on its magnitude) with the stance foot pinned and as a point foot.
+``gain_set_report`` computes them for scripts (and ``workbench reproduce``'s comparison); the command prints one
+line per figure, or JSON.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+from .control import SurfaceGains
+from .errors import WorkbenchError
+from .options import PushParams, SimOptions
+from .orbit import OrbitError, StepMap
+from .progress import notify
+from .reproduce import largest_recovered_push
+from .robustness import limit_cycle_torso_deg
+from .simulate import Walker
+from .stability import hurwitz_margin, hurwitz_of_walk
+from .validate import check_int
+
+__all__ = ["gain_set_report", "report_lines", "add_cli"]
+
+
+def gain_set_report(gains: SurfaceGains | None = None, steps: int = 120, pushes: bool = True,
+                    walker: Walker | None = None, step_map: StepMap | None = None, progress=None) -> dict:
+    """The stability and robustness figures of one gain set.
+
+    Parameters
+    ----------
+    gains : SurfaceGains, optional
+        The gains (default the paper's); their F0 is the controller's push budget.
+    steps : int, optional
+        Steps of the undisturbed walk from the reference start (default 120, the paper's).
+    pushes : bool, optional
+        Also bisect for the largest recovered push, pinned and point foot (about 30 walks of 18 steps each).
+    walker : Walker, optional
+        The point-foot walker (default ``Walker()``); the pinned one shares its plant and gait.
+    step_map : StepMap, optional
+        The exact linearisation (default ``StepMap(walker)``).
+    progress : callable, optional
+        A ``workbench.progress`` callback.
+
+    Returns
+    -------
+    dict
+        JSON-friendly: ``gains``, ``frozen_margin_reference`` and ``frozen_margin_walk`` (1/s), ``floquet``
+        (``Orbit.summary()`` or ``{"error": ...}``), ``walk`` (status, message, steps, peak torques, min vertical
+        ground force, friction needed), ``largest_push_Nm`` (``pinned``, ``point_foot``; None when not searched or
+        the walk fails) and ``times_s``.
+    """
+    gains = gains or SurfaceGains.paper()
+    if not isinstance(gains, SurfaceGains):
+        raise WorkbenchError(f"`gains` must be a SurfaceGains, got a {type(gains).__name__}")
+    steps = check_int("steps", steps, 1, 100_000)
+    walker = walker or Walker()
+    times = {}
+    t0 = time.perf_counter()
+    out: dict = {"gains": gains.to_dict()}
+    out["frozen_margin_reference"] = float(hurwitz_margin(gains, gait=walker.gait, model=walker.controller.model))
+    times["frozen"] = time.perf_counter() - t0
+    notify(progress, f"frozen-time margin along the reference: {out['frozen_margin_reference']:+.4g} 1/s")
+
+    t0 = time.perf_counter()
+    walk = walker.walk(steps, gains)
+    s = walk.summary()
+    out["walk"] = {"status": walk.status, "message": walk.message, "steps": int(s.get("steps_completed", 0) or 0),
+                   "success": bool(walk.success), "peak_torque_Nm": s.get("peak_torque_Nm"),
+                   "min_grf_vertical_N": s.get("min_grf_vertical_N"), "required_friction": s.get("required_friction"),
+                   "mean_torso_angle_deg": s.get("mean_torso_angle_deg")}
+    out["frozen_margin_walk"] = float(hurwitz_of_walk(walk, gains, gait=walker.gait,
+                                                      model=walker.controller.model).margin) if walk.t.size else None
+    times["walk"] = time.perf_counter() - t0
+    notify(progress, f"{steps}-step walk: {walk.status}")
+
+    t0 = time.perf_counter()
+    try:
+        step_map = step_map or StepMap(walker)
+        out["floquet"] = step_map.linearise(gains).summary()
+    except OrbitError as exc:
+        out["floquet"] = {"error": str(exc)}
+    times["floquet"] = time.perf_counter() - t0
+    notify(progress, "Floquet multipliers: " + (f"spectral radius {out['floquet']['spectral_radius']:.4f}"
+                                                if "error" not in out["floquet"] else out["floquet"]["error"]))
+
+    out["largest_push_Nm"] = {"pinned": None, "point_foot": None}
+    push = PushParams.paper()
+    out["push"] = {"duration": push.duration, "step": push.step, "start": push.start, "F0": gains.F0}
+    if pushes and walk.success:
+        t0 = time.perf_counter()
+        pinned = Walker(walker.plant_params, walker.gait_params, walker.model_params,
+                        SimOptions(pinned=True), robust_gain=walker.controller.robust_gain)
+        for label, w in (("pinned", pinned), ("point_foot", walker)):
+            limit = limit_cycle_torso_deg(w, gains)
+            if math.isfinite(limit):
+                out["largest_push_Nm"][label] = float(largest_recovered_push(w, gains, limit, push)[0])
+            notify(progress, f"largest recovered push, {label.replace('_', ' ')}: {out['largest_push_Nm'][label]}")
+        times["pushes"] = time.perf_counter() - t0
+    out["times_s"] = {k: round(v, 3) for k, v in times.items()}
+    return out
+
+
+def report_lines(report: dict) -> list[str]:
+    """``gain_set_report``'s figures as text, one line each.
+
+    Parameters
+    ----------
+    report : dict
+        ``gain_set_report``'s result.
+
+    Returns
+    -------
+    list of str
+        One line per figure.
+    """
+    fr, fw = report["frozen_margin_reference"], report["frozen_margin_walk"]
+    lines = [f"frozen-time margin along the reference: {fr:+.4g} 1/s "
+             f"({'every frozen A(t) Hurwitz' if fr > 0 else 'some frozen A(t) not Hurwitz'})",
+             "frozen-time margin along the walk: " + ("n/a (no samples)" if fw is None else f"{fw:+.4g} 1/s")]
+    f = report["floquet"]
+    if "error" in f:
+        lines += [f"Floquet multipliers: none ({f['error']})", "gait sensitivity norm: n/a"]
+    else:
+        lines.append(f"Floquet multipliers: spectral radius {f['spectral_radius']:.4f} "
+                     f"({'stable' if f['stable'] else 'NOT stable'} cycle, step {f['step_time']:.4f} s, "
+                     f"{f['step_length']:.4f} m); |mu| = " + ", ".join(f"{v:.4f}" for v in f["multipliers_abs"][:6]))
+        d = f["disturbance"]
+        lines.append(f"gait sensitivity norm: {f['gsn']:.4g} per N m (torso couple {d['start']:g}-"
+                     f"{d['start'] + d['duration']:g} s into a step; step time, step length, torso angle at touchdown)")
+    w = report["walk"]
+    extra = ""
+    if w["peak_torque_Nm"]:
+        extra = (f"; peak |tau| {max(w['peak_torque_Nm']):.0f} N m, min F_y {w['min_grf_vertical_N']:.0f} N, "
+                 f"friction needed {w['required_friction']:.3f}")
+    lines.append(f"walk: {w['status']} ({w['message']}){extra}")
+    p, lp = report["push"], report["largest_push_Nm"]
+
+    def fmt(v):
+        return "not searched" if v is None else f"{v:.0f} N m"
+
+    lines.append(f"largest recovered push ({p['duration']:g} s couple from {p['start']:g} s into step {p['step']}, "
+                 f"F0 = {p['F0']:g} N m): pinned {fmt(lp['pinned'])}, point foot {fmt(lp['point_foot'])}")
+    return lines
+
+
+def add_cli(subparsers) -> None:
+    """Register ``workbench stability``.
+
+    Parameters
+    ----------
+    subparsers : argparse._SubParsersAction
+        The ``workbench`` parser's subcommands.
+    """
+    from .cli import bounded_int
+
+    p = subparsers.add_parser(
+        "stability", help="frozen-time margin, exact Floquet multipliers, GSN, walk and largest push of a gain set",
+        formatter_class=argparse.ArgumentDefaultsHelpFormatter,
+        description="Every stability figure of one gain set: the frozen-time Hurwitz margin along the reference and "
+                    "the walk, the walking cycle's exact Floquet multipliers and spectral radius, the gait "
+                    "sensitivity norm, the walk's outcome, and the largest recovered push pinned and as a point "
+                    "foot. Exit 0, or 3 if the walk fails.")
+    p.add_argument("--gains", type=Path, default=None, metavar="FILE",
+                   help="gains JSON (SurfaceGains.to_dict format, e.g. from `workbench tune`); default the paper's")
+    p.add_argument("--steps", type=bounded_int(1, 100_000), default=120, help="steps of the walk")
+    p.add_argument("--no-push", action="store_true", help="skip the push bisection (about 30 walks)")
+    p.add_argument("--json", action="store_true", help="print the figures as JSON (for scripts)")
+    p.set_defaults(func=_run_cli)
+
+
+def _run_cli(args) -> int:
+    from .cli import EXIT_FAILED, EXIT_OK
+
+    gains = SurfaceGains.load(args.gains) if args.gains else SurfaceGains.paper()
+    report = gain_set_report(gains, steps=args.steps, pushes=not args.no_push,
+                             progress=None if args.json else lambda m: print(f"  {m}", file=sys.stderr, flush=True))
+    if args.json:
+        print(json.dumps(report, indent=2, default=_json_default))
+    else:
+        print("\n".join(report_lines(report)))
+    return EXIT_OK if report["walk"]["success"] else EXIT_FAILED
+
+
+def _json_default(v):
+    if isinstance(v, np.generic):
+        return v.item()
+    raise TypeError(f"not JSON: {type(v).__name__}")
