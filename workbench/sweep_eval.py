@@ -61,11 +61,12 @@ _fast: OrderedDict = OrderedDict()
 _limits: OrderedDict = OrderedDict()
 _margins: OrderedDict = OrderedDict()
 _specs: OrderedDict = OrderedDict()
+_tables: OrderedDict = OrderedDict()
 
 
 def clear_caches() -> None:
     """Forget the walkers, compiled walks and limit cycles this process keeps between batches."""
-    for cache in (_walkers, _fast, _limits, _margins, _specs):
+    for cache in (_walkers, _fast, _limits, _margins, _specs, _tables):
         cache.clear()
 
 
@@ -221,6 +222,22 @@ def _margin(walker, vectors: np.ndarray) -> np.ndarray:
     return np.asarray(batch(vectors), dtype=float)
 
 
+def _point_config(spec, values: dict) -> dict:
+    """``spec.point_config(values)`` with each distinct table built once per process (a grid repeats them)."""
+    from .sweep_spec import build_table
+
+    out = {}
+    for name, data in spec.point_tables(values).items():
+        key = _key(name, data)
+        if key in _tables:
+            out[name] = _tables[key]
+            continue
+        out[name] = _tables[key] = build_table(name, data, f"[{name}]")
+        while len(_tables) > 64:
+            _tables.popitem(last=False)
+    return out
+
+
 def _spec(payload: dict):
     from .sweep_spec import SweepSpec
 
@@ -257,7 +274,7 @@ def evaluate_batch(payload: dict, points: list) -> list[dict]:
         t0 = time.perf_counter()
         row = _empty_row(k, spec.steps)
         try:
-            cfg = spec.point_config(values)
+            cfg = _point_config(spec, values)
             entry = _walker(cfg)
             walker = entry.walker
             gains = cfg.get("gains") or SurfaceGains.paper()
