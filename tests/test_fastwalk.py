@@ -422,6 +422,8 @@ def test_bench_quick_writes_figures(tmp_path):
     assert (tmp_path / "bench.json").exists()
     assert res["walk"]["nominal"]["compiled_status"] == "completed"
     assert res["walk"]["nominal"]["max_touchdown_time_difference_s"] < 1e-6
+    assert res["throughput"]["agrees_with_walk"] and set(res["throughput"]["processes"]) == {1, 2}
+    assert res["walk"]["F0_1500"]["long_walk"]["stats"]["accepted"] > 0
 
 
 def test_couple_free_variants_and_model_mismatch(fw, biped, controller, rng):
@@ -533,3 +535,15 @@ def test_walk_many_refuses_bad_inputs(fw):
         fw.walk_many(NOMINAL, 2, options={"pinned": True})
     with pytest.raises(ParameterError, match="`steps`=0"):
         fw.walk_many(NOMINAL, 0)
+
+
+def test_bench_throughput_section_reports_rates():
+    """Section (f) of the bench on a few walks: rates per thread count, the scaling and the check against walk (the
+    figures themselves are never asserted)."""
+    from workbench.bench.walk import bench_throughput
+
+    res = bench_throughput(24, processes=False)
+    assert set(res["threads"]) == {1, 2} and res["agrees_with_walk"]
+    assert res["threads"][1]["statuses"] == ["lift_off"]  # the paper's push lifts the point foot off
+    assert res["scaling_threads"] > 0 and res["single_walk_s"] > 0
+    assert sum(res["mixed"][2]["statuses"].values()) == res["mixed"]["n_walks"]

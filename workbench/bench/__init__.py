@@ -4,12 +4,15 @@
 CVODES path; (b) the same closed loop with ``scipy.integrate.solve_ivp`` (LSODA, the CasADi Functions called from
 Python, events for the guard: what a user would write without the workbench) and the ratio (both ``bench.walk``);
 (c) one evaluation of the dynamics, compiled vs CasADi's interpreter; (e) compile times (both ``bench.dynamics``);
-(d) the tuner at N = 50, 100, 200 and one margin evaluation (``bench.tuner``). ``bench.export`` times the C export
-(not part of the run). Speed targets are ratios and figures in this file, never assertions in the tests.
+(d) the tuner at N = 50, 100, 200 and one margin evaluation (``bench.tuner``); (f) the batch throughput of
+``FastWalk.walk_many``: 10,000 ten-step push walks on 1 and 2 threads and processes (``bench.walk``).
+``bench.export`` times the C export (not part of the run). Speed targets are ratios and figures in this file, never
+assertions in the tests.
 
 ``bench(out, quick, repeats)`` returns the figures as one dict and writes it atomically as JSON to ``out``:
 ``machine``, ``quick``, ``repeats``, ``walk_steps``, ``compile_fastwalk_cold_s``, ``walk`` (per gain set
-"nominal" / "F0_1500"), ``dynamics``, ``compile`` and ``tune``; each section's function documents its keys.
+"nominal" / "F0_1500"), ``throughput``, ``dynamics``, ``compile`` and ``tune``; each section's function documents its
+keys.
 """
 
 from __future__ import annotations
@@ -29,9 +32,10 @@ from . import sweep  # noqa: F401 - the sweep benchmark (python -m workbench.ben
 from .dynamics import bench_compile, bench_dynamics
 from .export import bench_export
 from .tuner import bench_tune
-from .walk import bench_fastwalk_compile, bench_walk, lsoda_walk, reference_walker
+from .walk import bench_fastwalk_compile, bench_throughput, bench_walk, lsoda_walk, reference_walker
 
-__all__ = ["bench", "lsoda_walk", "bench_walk", "bench_fastwalk_compile", "bench_dynamics", "bench_compile",
+__all__ = ["bench", "lsoda_walk", "bench_walk", "bench_throughput", "bench_fastwalk_compile", "bench_dynamics",
+           "bench_compile",
            "bench_tune", "bench_export", "machine_info", "add_cli"]
 
 
@@ -83,7 +87,8 @@ def bench(out: str | Path | None = "results/bench.json", quick: bool = False, re
     -------
     dict
         ``machine``, ``quick``, ``repeats``, ``walk_steps``, ``compile_fastwalk_cold_s``, ``walk``
-        (``bench_walk``), ``dynamics`` (``bench_dynamics``), ``compile`` (``bench_compile``), ``tune``
+        (``bench_walk``), ``throughput`` (``bench_throughput``: 200 walks when ``quick``, else 10,000),
+        ``dynamics`` (``bench_dynamics``), ``compile`` (``bench_compile``), ``tune``
         (``bench_tune``).
     """
     say = partial(notify, progress)
@@ -93,6 +98,7 @@ def bench(out: str | Path | None = "results/bench.json", quick: bool = False, re
     walker = reference_walker()
     res["compile_fastwalk_cold_s"] = bench_fastwalk_compile(walker)
     res["walk"] = bench_walk(steps, repeats, walker, progress=progress)
+    res["throughput"] = bench_throughput(200 if quick else 10_000, progress=progress)
     say("(c) one forward_dynamics evaluation, compiled vs interpreter")
     res["dynamics"] = bench_dynamics(repeats=3 if quick else max(repeats, 3))
     say("(e) compile times (cold cache)")

@@ -1,9 +1,16 @@
 """Sections (a) and (b) of ``workbench bench``: the walk on the compiled path against the workbench's CVODES path and
-the baseline a user would write without the workbench (``scipy.integrate.solve_ivp``, LSODA), and the compiled
-walk's cold build time."""
+the baseline a user would write without the workbench (``scipy.integrate.solve_ivp``, LSODA), the compiled walk's
+cold build time, and (f) the batch throughput of ``FastWalk.walk_many`` (walks per second per core, 1 -> 2 threads
+and processes).
+
+Every figure is a time or a rate of this one run, never an assertion in the tests. The machine may be shared: each
+section records the load average and the CPU time beside the wall time (CPU time is what a contended core
+stretches least)."""
 
 from __future__ import annotations
 
+import multiprocessing
+import os
 import statistics
 import tempfile
 import time
@@ -13,10 +20,17 @@ import numpy as np
 
 from ..control import SurfaceGains
 from ..layout import STATE
+from ..options import DriverOptions, PushParams
 from ..progress import notify
 from ..simulate import SimOptions, Walker
 
-__all__ = ["bench_walk", "bench_fastwalk_compile", "lsoda_walk", "median_time"]
+__all__ = ["bench_walk", "bench_fastwalk_compile", "bench_throughput", "lsoda_walk", "median_time",
+           "THROUGHPUT_TARGET", "LONG_WALK_TARGET_S"]
+
+#: the throughput target of section (f): walks per second over the machine's (two) cores
+THROUGHPUT_TARGET = 500.0
+#: the target of section (a): one 120-step walk, nominal and F0 = 1500 (s)
+LONG_WALK_TARGET_S = 0.05
 
 #: the labelled gain sets of section (a): the paper's, and the robust one of the push walk
 WALK_GAINS = {"nominal": SurfaceGains.paper(), "F0_1500": SurfaceGains.paper(F0=1500.0)}
@@ -155,7 +169,7 @@ def bench_walk(steps: int = 120, repeats: int = 3, walker: Walker | None = None,
     dict
         Per label ("nominal", "F0_1500"): ``compiled_median_s`` (``Walker.walk``, all included),
         ``compiled_driver_s`` (the C run alone, last repeat), ``compiled_samples``, ``compiled_times_s``,
-        ``compiled_status``,
+        ``compiled_status``, ``long_walk`` (``long_walk_profile``: where the time goes),
         ``cvodes_s``, ``cvodes_status``, ``steps_compared``, ``max_touchdown_time_difference_s``,
         ``cvodes_over_compiled``; "nominal" also ``lsoda_s``, ``lsoda_rhs_calls``, ``lsoda_steps``,
         ``lsoda_over_compiled``.
@@ -165,11 +179,18 @@ def bench_walk(steps: int = 120, repeats: int = 3, walker: Walker | None = None,
     compiled = Walker(walker.plant_params, walker.gait_params, walker.model_params,
                       options=SimOptions(method="compiled"))
     compiled.walk(1)  # builds (or loads) the compiled engine outside the timings
+    from ..fastwalk import FastWalk
+
+    engine = FastWalk(compiled.plant, compiled.controller)  # the same library, from the cache
     walks = {}
     for label, gains in WALK_GAINS.items():
         say(f"(a) compiled walk, {steps} steps, {label}")
         med, times, fast = median_time(lambda g=gains: compiled.walk(steps, g), repeats)
         say(f"    median {med * 1000:.1f} ms ({fast.status})")
+        profile = long_walk_profile(engine, gains, steps, repeats)
+        say(f"    FastWalk.walk {profile['fastwalk_median_s'] * 1000:.1f} ms (C {profile['driver_median_s'] * 1000:.1f}"
+            f" ms, of which samples {profile['samples_share']:.0%}); C without samples "
+            f"{profile['driver_no_samples_median_s'] * 1000:.1f} ms; target {LONG_WALK_TARGET_S * 1000:.0f} ms")
         say(f"    CVODES path (rtol 1e-10), {steps} steps, {label}")
         t0 = time.perf_counter()
         ref = walker.walk(steps, gains)
@@ -179,7 +200,7 @@ def bench_walk(steps: int = 120, repeats: int = 3, walker: Walker | None = None,
         err = float(np.max(diff)) if n else None
         walks[label] = {"compiled_median_s": med, "compiled_times_s": times, "compiled_status": fast.status,
                         "compiled_driver_s": float(fast.engine.get("wall_time", float("nan"))),
-                        "compiled_samples": int(fast.t.size),
+                        "compiled_samples": int(fast.t.size), "long_walk": profile,
                         "cvodes_s": t_cvodes, "cvodes_status": ref.status, "steps_compared": n,
                         "max_touchdown_time_difference_s": err,
                         "cvodes_over_compiled": t_cvodes / med if med > 0 else None}
@@ -196,3 +217,187 @@ def bench_walk(steps: int = 120, repeats: int = 3, walker: Walker | None = None,
     say(f"    {t_lsoda:.2f} s, {nfev} RHS calls: {t_lsoda / med:.0f}x the compiled walk" if med > 0 else
         f"    {t_lsoda:.2f} s, {nfev} RHS calls")
     return walks
+
+
+def long_walk_profile(engine, gains: SurfaceGains, steps: int = 120, repeats: int = 3) -> dict:
+    """Where the time of one long compiled walk goes: the Python wrapper, the C run, its samples.
+
+    Parameters
+    ----------
+    engine : FastWalk
+        The compiled walk.
+    gains : SurfaceGains
+        The controller's gains.
+    steps : int
+        Steps of the walk.
+    repeats : int
+        Timings of each variant (medians reported).
+
+    Returns
+    -------
+    dict
+        ``fastwalk_median_s`` and ``fastwalk_cpu_median_s`` (``FastWalk.walk`` with samples, wall and CPU time),
+        ``driver_median_s`` (its C run), ``driver_no_samples_median_s`` (the C run with
+        ``DriverOptions(samples=False)``), ``python_overhead_s`` (wrapper minus C), ``samples_share`` (the
+        fraction of the C run spent on the samples: their outputs, the dense output and the writes), ``samples``,
+        ``stats`` (the driver's counters), ``target_s`` and ``meets_target`` (the C run with samples within
+        ``target_s``), ``load_average``.
+    """
+    with_s, cpu, c_with, c_without = [], [], [], []
+    walk = stats = None
+    for _ in range(max(1, repeats)):
+        t0, p0 = time.perf_counter(), time.process_time()
+        walk = engine.walk(gains, steps)
+        with_s.append(time.perf_counter() - t0)
+        cpu.append(time.process_time() - p0)
+        c_with.append(walk.engine["wall_time"])
+        bare = engine.walk(gains, steps, driver=DriverOptions(samples=False))
+        c_without.append(bare.engine["wall_time"])
+        stats = walk.engine["stats"]
+    med = statistics.median
+    fw, cw, cn = med(with_s), med(c_with), med(c_without)
+    return {"fastwalk_median_s": fw, "fastwalk_cpu_median_s": med(cpu), "driver_median_s": cw,
+            "driver_no_samples_median_s": cn, "python_overhead_s": fw - cw,
+            "samples_share": (cw - cn) / cw if cw > 0 else None, "samples": int(walk.t.size), "stats": stats,
+            "status": walk.status, "target_s": LONG_WALK_TARGET_S, "meets_target": fw <= LONG_WALK_TARGET_S,
+            "load_average": list(os.getloadavg())}
+
+
+def push_batch(n: int) -> dict:
+    """The throughput case: ``n`` ten-step walks, the paper's gains with F0 = 1500 N m and the paper's push (700 N m
+    in step 4), point foot, no samples.
+
+    Parameters
+    ----------
+    n : int
+        Walks.
+
+    Returns
+    -------
+    dict
+        ``walk_many``'s keyword arguments.
+    """
+    return {"gains": SurfaceGains.paper(F0=1500.0), "steps": 10, "push": [PushParams.paper()] * n,
+            "driver": DriverOptions(samples=False)}
+
+
+def _process_worker(n: int, barrier, queue) -> None:
+    """One process of the scaling measurement: build (from the cache), wait for the others, walk ``n`` walks."""
+    from ..fastwalk import FastWalk
+
+    walker = Walker()
+    engine = FastWalk(walker.plant, walker.controller)
+    engine.walk_many(**push_batch(8))  # warm
+    barrier.wait()
+    t0, p0 = time.perf_counter(), time.process_time()
+    batch = engine.walk_many(**push_batch(n))
+    queue.put((t0, time.perf_counter(), time.process_time() - p0, sorted(set(batch.status.tolist()))))
+
+
+def _processes_rate(n: int, processes: int) -> dict:
+    """``n`` walks split over ``processes`` spawned processes, timed from a common start to the last finish."""
+    ctx = multiprocessing.get_context("spawn")
+    barrier, queue = ctx.Barrier(processes), ctx.Queue()
+    share = [n // processes + (i < n % processes) for i in range(processes)]
+    procs = [ctx.Process(target=_process_worker, args=(k, barrier, queue), daemon=True) for k in share]
+    for p in procs:
+        p.start()
+    got = [queue.get(timeout=600) for _ in procs]
+    for p in procs:
+        p.join(timeout=60)
+    span = max(g[1] for g in got) - min(g[0] for g in got)
+    cpu = sum(g[2] for g in got)
+    return {"processes": processes, "walks": n, "wall_s": span, "cpu_s": cpu, "walks_per_s": n / span,
+            "walks_per_cpu_s": n / cpu, "statuses": sorted({c for g in got for c in g[3]})}
+
+
+def bench_throughput(n_walks: int = 10_000, workers: tuple = (1, 2), processes: bool = True,
+                     progress=None) -> dict:
+    """Section (f): ``n_walks`` ten-step push walks (``push_batch``) through ``FastWalk.walk_many``.
+
+    Per worker count (threads of one process) and, with ``processes``, the same walks split over that many spawned
+    processes: the wall time, the CPU time, walks per second and walks per CPU second (per core), and the scaling
+    from 1 to the largest count. For comparison, the per-walk cost of the single-walk paths (``FastWalk.walk``
+    without samples, ``Walker.walk``) on a few walks, and a mixed batch (push torques from -700 to 700 N m, point
+    foot and pinned: walks that complete cost more than the lift-offs).
+
+    Parameters
+    ----------
+    n_walks : int
+        Walks per measurement.
+    workers : tuple of int
+        Thread (and process) counts.
+    processes : bool
+        Also measure separate processes.
+    progress : callable, optional
+        A ``workbench.progress`` callback.
+
+    Returns
+    -------
+    dict
+        ``case``, ``n_walks``, ``threads`` (per count: ``wall_s``, ``cpu_s``, ``walks_per_s``,
+        ``walks_per_cpu_s``, ``statuses``), ``processes`` (the same per count), ``scaling_threads`` and
+        ``scaling_processes`` (rate at the largest count over the rate at 1), ``target_walks_per_s``,
+        ``meets_target`` (the best rate), ``single_walk_s`` (``FastWalk.walk`` without samples) and
+        ``walker_walk_s`` (``Walker.walk``) per walk, ``mixed`` (rates of the mixed batch), ``agrees_with_walk``
+        (the batch's first verdicts and touchdown times equal ``FastWalk.walk``'s), ``load_average`` (before, after).
+    """
+    from dataclasses import replace
+
+    import numpy as np
+
+    from ..fastwalk import FastWalk
+
+    say = partial(notify, progress)
+    load0 = list(os.getloadavg())
+    walker = Walker()
+    engine = FastWalk(walker.plant, walker.controller)
+    case = push_batch(n_walks)
+    engine.walk_many(**push_batch(16))
+    res: dict = {"case": "10 steps, paper gains F0 = 1500, paper push (700 N m, step 4), point foot, no samples",
+                 "n_walks": n_walks, "threads": {}, "processes": {}}
+    for w in workers:
+        say(f"(f) walk_many: {n_walks} push walks on {w} thread(s)")
+        p0 = time.process_time()
+        batch = engine.walk_many(**case, workers=w)
+        cpu = time.process_time() - p0
+        res["threads"][w] = {"wall_s": batch.wall_time, "cpu_s": cpu, "walks_per_s": batch.walks_per_second,
+                             "walks_per_cpu_s": n_walks / cpu if cpu > 0 else None,
+                             "statuses": sorted(set(batch.status.tolist()))}
+        say(f"    {batch.walks_per_second:.0f} walks/s ({n_walks / cpu:.0f} per CPU second)")
+    if processes:
+        for w in workers:
+            say(f"(f) {n_walks} push walks over {w} process(es)")
+            res["processes"][w] = _processes_rate(n_walks, w)
+            say(f"    {res['processes'][w]['walks_per_s']:.0f} walks/s")
+    lo, hi = min(workers), max(workers)
+    res["scaling_threads"] = res["threads"][hi]["walks_per_s"] / res["threads"][lo]["walks_per_s"]
+    if processes:
+        res["scaling_processes"] = res["processes"][hi]["walks_per_s"] / res["processes"][lo]["walks_per_s"]
+    best = max([v["walks_per_s"] for v in res["threads"].values()]
+               + [v["walks_per_s"] for v in res["processes"].values()])
+    res["target_walks_per_s"], res["meets_target"] = THROUGHPUT_TARGET, best >= THROUGHPUT_TARGET
+    res["time_for_10000_s"] = 10_000 / best
+    k = min(50, n_walks)
+    gains, push = case["gains"], PushParams.paper()
+    res["single_walk_s"] = median_time(lambda: engine.walk(gains, 10, push=push, driver=case["driver"]), k)[0]
+    res["walker_walk_s"] = median_time(lambda: walker.walk(10, gains, push, options=SimOptions()), min(k, 20))[0]
+    first = engine.walk_many(**push_batch(1))
+    one = engine.walk(gains, 10, push=push, driver=case["driver"])
+    res["agrees_with_walk"] = bool(first.status[0] == one.status and np.array_equal(
+        first.touchdown_time[0, :one.steps_completed], one.steps.touchdown_time))
+    m = max(2, n_walks // 5)
+    torques = np.linspace(-700.0, 700.0, m)
+    pushes = [replace(push, torque=float(t)) for t in torques]
+    res["mixed"] = {"n_walks": 2 * m}
+    for w in (lo, hi):
+        t0, p0 = time.perf_counter(), time.process_time()
+        outs = [engine.walk_many(gains, 10, push=pushes, options=SimOptions(pinned=pin), workers=w)
+                for pin in (False, True)]
+        wall, cpu = time.perf_counter() - t0, time.process_time() - p0
+        res["mixed"][w] = {"walks_per_s": 2 * m / wall, "walks_per_cpu_s": 2 * m / cpu,
+                           "statuses": {s: int(c) for s, c in zip(*np.unique(np.concatenate([o.status for o in outs]),
+                                                                             return_counts=True))}}
+    say(f"    mixed pushes: {res['mixed'][hi]['walks_per_s']:.0f} walks/s on {hi} threads")
+    res["load_average"] = [load0, list(os.getloadavg())]
+    return res
