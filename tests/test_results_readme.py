@@ -73,13 +73,18 @@ def test_measured_push_rows_and_step_tables_come_from_the_summary():
                    "peak_torque_Nm": [831.8, 2249.9, 1885.3, 565.4], "steps": [row]},
         "point_foot": {"status": "lift_off", "message": "lift_off: it lifted", "applied": True, "recovered": False,
                        "steps_to_recover": None, "steps_completed": 4, "min_grf_vertical_N": -4.6e-8,
-                       "peak_torque_Nm": [1.0] * 4, "steps": [row, after]}}
+                       "peak_torque_Nm": [1.0] * 4, "steps": [row, after], "F0_Nm": 1500.0},
+        "point_foot_F0_0": {"status": "completed", "message": "walked 50", "applied": True, "recovered": True,
+                            "steps_to_recover": 5, "steps_completed": 50, "min_grf_vertical_N": 399.5,
+                            "peak_torque_Nm": [220.3, 550.6, 359.1, 91.2], "steps": [row], "F0_Nm": 0.0}}
     s["largest_recovered_push_by_variant_Nm"] = {"model_pinned": 317.2, "measured_point_foot": 525.0}
     page = render_readme(s)
     for expected in ("completed, recovered: yes (steps to recover: 7)", "lift_off, recovered: no", "Min F_y = -195 N",
                      "832, 2250, 1885, 565 N m (while pushed: 264, 632, 85, 11)", "at 0.4402 s into the push step",
                      "vertical impulse 4.96 N s", "F_y falls to 0 N at 0.0327 s, where the walk ends (lift_off)",
                      "model, pinned 317; measured, point foot 525", "| 4 | 432 | 0.4402 |", "| 5 | 0 | 0.0327 |",
-                     "lift_off: it lifted"):
+                     "lift_off: it lifted", "point foot, F0 = 0 N m (k = eta) | - | completed, recovered: yes "
+                     "(steps to recover: 5)", "Min F_y = 400 N; peak torques 220, 551, 359, 91 N m",
+                     "the large k that F0 = 1500 N m asks for, not the push, is what lifts the point foot"):
         assert expected in page, f"{expected!r} missing from the rendered README"
     assert "-0 " not in page

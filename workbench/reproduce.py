@@ -184,7 +184,7 @@ def _measured_push_figure(walks: dict, push: PushParams, limit_deg: float):
     fig, (ax_q, ax_f) = new_figure(2, 1, figsize=(11, 6.5), sharex=True)
     for i, (label, r) in enumerate(walks.items()):
         sl = (r.step >= push.step - 1) & (r.step <= push.step + STEPS_AFTER_PUSH)
-        style = {"lw": 0.9 if i < 2 else 1.4, "ls": "-" if i < 2 else ":"}  # the point foot on top, dotted
+        style = {"lw": 0.9 if i != 2 else 1.4, "ls": ":" if i == 2 else "-"}  # the point foot dotted, on top
         ax_q.plot(r.t[sl], np.degrees(r.q[sl, Q0]), label=f"{label}: {r.status}", **style)
         ax_f.plot(r.t[sl], r.grf[sl, 1], label=label, **style)
     first = next(iter(walks.values()))
@@ -376,13 +376,17 @@ def reproduce(out: str | Path = "results", steps: int = 120, push_steps: int = 5
     say("push walk again with torso_acceleration='measured' (eq 26 reads the plant's torso acceleration)")
     measured_walkers = {"pinned": Walker(options=SimOptions(pinned=True), torso_acceleration="measured"),
                         "point_foot": Walker(torso_acceleration="measured")}
+    # the last run: the point foot with k = eta (F0 = 0), since with the measured ddq0 the large k of F0 = 1500 is
+    # what makes the reaching phase after the next touchdown pull on the ground
+    runs = {"pinned": ("pinned", push_gains), "point_foot": ("point_foot", push_gains),
+            "point_foot_F0_0": ("point_foot", replace(push_gains, F0=0.0))}
     measured = {}
     fig11 = {"model, pinned": pushed}
-    for foot, w in measured_walkers.items():
-        r = w.walk(push_steps, push_gains, push, progress=_progress(say, started))
-        measured[foot] = _push_record(r, push, limit_deg)
-        fig11[f"measured, {foot.replace('_', ' ')}"] = r
-        say(f"  {foot}: {r.message}")
+    for label, (foot, g) in runs.items():
+        r = measured_walkers[foot].walk(push_steps, g, push, progress=_progress(say, started))
+        measured[label] = {**_push_record(r, push, limit_deg), "F0_Nm": g.F0}
+        fig11[f"measured, {foot.replace('_', ' ')}, F0 = {g.F0:.0f} N m"] = r
+        say(f"  {label}: {r.message}")
     summary["push_measured_acceleration"] = measured
     figures["fig11_push_measured.png"] = _measured_push_figure(fig11, push, limit_deg)
     if bisect:
@@ -391,10 +395,12 @@ def reproduce(out: str | Path = "results", steps: int = 120, push_steps: int = 5
                                                                              progress=progress)
         summary["largest_recovered_push_walks"] = walks
         largest = {}
-        for label, w in (("model_point_foot", walker), ("measured_pinned", measured_walkers["pinned"]),
-                         ("measured_point_foot", measured_walkers["point_foot"])):
+        for label, w, g in (("model_point_foot", walker, push_gains),
+                            ("measured_pinned", measured_walkers["pinned"], push_gains),
+                            ("measured_point_foot", measured_walkers["point_foot"], push_gains),
+                            ("measured_point_foot_F0_0", measured_walkers["point_foot"], runs["point_foot_F0_0"][1])):
             say(f"largest recovered push (bisection, {label.replace('_', ' ')}):")
-            largest[label] = largest_recovered_push(w, push_gains, limit_deg, push, progress=progress)[0]
+            largest[label] = largest_recovered_push(w, g, limit_deg, push, progress=progress)[0]
         summary["largest_recovered_push_by_variant_Nm"] = {"model_pinned": summary["largest_recovered_push_Nm"],
                                                            **largest}
     summary["limit_cycle_torso_angle_deg"] = limit_deg

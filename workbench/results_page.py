@@ -119,20 +119,28 @@ def _push_derived(s: dict) -> dict:
     push, measured = s.get("push", {}), s.get("push_measured_acceleration", {})
     step = push.get("step")
     out = {}
-    for foot in ("pinned", "point_foot"):
+    for foot in ("pinned", "point_foot", "point_foot_F0_0"):
         rec = measured.get(foot, {})
         out[f"measured_{foot}_cell"] = _recovered_cell(rec)
         out[f"measured_{foot}_touchdown"] = _next_touchdown(rec, step)
         out[f"measured_{foot}_push_torque"] = ", ".join(
             _num(v, ".0f") for v in _push_row(rec, step).get("peak_torque_push_Nm") or []) or "-"
+    big, small = measured.get("point_foot", {}), measured.get("point_foot_F0_0", {})
+    out["measured_F0_note"] = (
+        f"With the measured torso acceleration the large k that F0 = {_num(big.get('F0_Nm'), '.0f')} N m asks for, "
+        f"not the push, is what lifts the point foot: it makes the reaching phase after the next touchdown pull on "
+        f"the ground." if small.get("recovered") and big and not big.get("recovered") else "")
     largest = s.get("largest_recovered_push_by_variant_Nm") or {}
     names = {"model_pinned": "model, pinned", "model_point_foot": "model, point foot",
-             "measured_pinned": "measured, pinned", "measured_point_foot": "measured, point foot"}
+             "measured_pinned": "measured, pinned", "measured_point_foot": "measured, point foot",
+             "measured_point_foot_F0_0": "measured, point foot, F0 = 0"}
     out["largest_by_variant"] = "; ".join(f"{names.get(k, k)} {_num(v, '.0f')}" for k, v in largest.items()) or "-"
     tables = [("eq 25's (model) torso acceleration, foot pinned", push.get("steps")),
               ("eq 25's (model) torso acceleration, point foot", push.get("steps_point_foot")),
               ("measured torso acceleration, foot pinned", measured.get("pinned", {}).get("steps")),
-              ("measured torso acceleration, point foot", measured.get("point_foot", {}).get("steps"))]
+              ("measured torso acceleration, point foot", measured.get("point_foot", {}).get("steps")),
+              ("measured torso acceleration, point foot, F0 = 0 (k = eta)",
+               measured.get("point_foot_F0_0", {}).get("steps"))]
     out["push_step_tables"] = "\n\n".join(_step_table(t, r) for t, r in tables)
     return out
 
