@@ -59,6 +59,9 @@ def model_functions(plant: Biped, controller: Controller) -> dict[str, ca.Functi
       driver calls whenever the couple is zero. When the plant is the controller's model, ddq is the controller's
       own accelerations [u, ddq0] (+ c D^-1 e5), not the plant's 5x5 solve of [tau, c] - C - G: the same values,
       with about half the Jacobian's and the RHS's operations (a mismatched plant keeps its forward dynamics).
+      With ``torso_acceleration="measured"`` the loop is ``closed_loop_expressions``' exact solution of plant and
+      law together: [u, ddq0 + c / D00] with tau moved by Da0 c / D00 for the plant = model, the pair's Schur
+      solve (``control.measured_torso_pair``) otherwise.
 
     Parameters
     ----------
