@@ -419,6 +419,8 @@ def add_cli(sub) -> None:
     p.add_argument("--scheduler", metavar="ADDRESS", help="run on this Dask scheduler (tcp://host:8786; the dask "
                                                           "extra) instead of local processes")
     p.add_argument("--envelopes", action="store_true", help="run the envelope sweeps and draw their figures")
+    p.add_argument("--scale", choices=("full", "quick", "tiny"), default="full",
+                   help="with --envelopes: full (as in the specs), quick or tiny (coarser grids, fewer walks)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=_run_cli)
 
@@ -435,7 +437,7 @@ def _run_cli(args) -> int:
         from .sweep_envelopes import run_envelopes
 
         run_envelopes(args.out or "results/envelopes", workers=args.workers, scheduler=args.scheduler,
-                      progress=progress)
+                      progress=progress, scale=args.scale)
         return EXIT_OK
     if not args.spec:
         raise ConfigError("give a sweep spec SPEC.toml (or --envelopes)")

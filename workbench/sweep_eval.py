@@ -16,6 +16,7 @@ from __future__ import annotations
 import json
 import math
 import time
+import warnings
 from collections import OrderedDict
 
 import numpy as np
@@ -62,11 +63,12 @@ _limits: OrderedDict = OrderedDict()
 _margins: OrderedDict = OrderedDict()
 _specs: OrderedDict = OrderedDict()
 _tables: OrderedDict = OrderedDict()
+_maps: OrderedDict = OrderedDict()
 
 
 def clear_caches() -> None:
     """Forget the walkers, compiled walks and limit cycles this process keeps between batches."""
-    for cache in (_walkers, _fast, _limits, _margins, _specs, _tables):
+    for cache in (_walkers, _fast, _limits, _margins, _specs, _tables, _maps):
         cache.clear()
 
 
@@ -211,6 +213,28 @@ def _limit_deg(entry: _Entry, gains, options, series: bool):
     return None if math.isnan(value) else value
 
 
+def _spectral_radius(entry: _Entry, gains, options, settle_steps: int) -> float | None:
+    """The walking cycle's spectral radius: ``orbit.StepMap`` (exact, Newton on the fixed point) where the workbench
+    has it, else ``poincare.floquet`` (central differences); None where there is no cycle."""
+    from dataclasses import replace
+
+    try:
+        from .orbit import LINEARISE_TOL, StepMap
+    except ImportError:
+        StepMap = None
+    try:
+        if StepMap is not None and options.method == "compiled":
+            opt = options if options.rtol is not None else replace(options, rtol=LINEARISE_TOL, atol=LINEARISE_TOL)
+            key = _key(entry.key, "stepmap", str(opt))
+            step_map = _cached(_maps, key, lambda: StepMap(entry.walker, options=opt))
+            return _finite(step_map.linearise(gains, settle_steps=settle_steps).spectral_radius)
+        from .poincare import floquet
+
+        return _finite(floquet(gains, entry.walker, settle_steps=settle_steps).spectral_radius)
+    except WorkbenchError:
+        return None  # no cycle (the walk fails, Newton does not converge)
+
+
 def _margin(walker, vectors: np.ndarray) -> np.ndarray:
     from dataclasses import asdict
 
@@ -266,44 +290,46 @@ def evaluate_batch(payload: dict, points: list) -> list[dict]:
         One row per point, in the order given: ``COLUMNS`` and the axis values.
     """
     from .control import SurfaceGains
-    from .poincare import floquet
 
     spec = _spec(payload)
     rows, margin_rows = [], []
-    for k, values in points:
-        t0 = time.perf_counter()
-        row = _empty_row(k, spec.steps)
-        try:
-            cfg = _point_config(spec, values)
-            entry = _walker(cfg)
-            walker = entry.walker
-            gains = cfg.get("gains") or SurfaceGains.paper()
-            push, options = cfg.get("push"), cfg.get("options") or walker.options
-            if gains not in entry.checked:  # M of eq 31 along the gait: once per gain set (as Walker.walk)
-                walker.controller.check_gains(gains)
-                entry.checked.add(gains)
-            r = _walk(walker, gains, spec.steps, push, options, spec.series)
-            limit = _limit_deg(entry, gains, options, spec.series) if push is not None else None
-            row_of_walk(row, r, push, spec.last, limit)
-            if "floquet" in spec.measures:
-                try:
-                    row["spectral_radius"] = _finite(floquet(gains, walker, settle_steps=spec.floquet_steps)
-                                                     .spectral_radius)
-                except WorkbenchError:
-                    pass  # no cycle: null
-            if "margin" in spec.measures:
-                margin_rows.append((row, walker, gains.as_vector()))
-        except SingularMatrixError as err:
-            row.update(status="singular_M", detail="", message=_one_line(err))
-        except WorkbenchError as err:  # a point the robot, gait or controller refuses (an unreachable gait, ...)
-            row.update(status="invalid", detail=type(err).__name__, message=_one_line(err))
-        except Exception as err:  # noqa: BLE001 - a failed point is a row, never a crashed sweep
-            row.update(status="error", detail=type(err).__name__, message=_one_line(err))
-        row.update(values)
-        row["wall_time_s"] = time.perf_counter() - t0
-        rows.append(row)
+    with warnings.catch_warnings():  # a sweep crossing lam0 alpha0 < 0 would warn at every point: the rows say it
+        warnings.simplefilter("ignore", UserWarning)
+        for k, values in points:
+            rows.append(_evaluate_point(spec, k, values, margin_rows, SurfaceGains))
     _margins_of(margin_rows)
     return rows
+
+
+def _evaluate_point(spec, k: int, values: dict, margin_rows: list, SurfaceGains) -> dict:
+    """One point's row (see ``evaluate_batch``); a margin to compute is queued on ``margin_rows``."""
+    t0 = time.perf_counter()
+    row = _empty_row(k, spec.steps)
+    try:
+        cfg = _point_config(spec, values)
+        entry = _walker(cfg)
+        walker = entry.walker
+        gains = cfg.get("gains") or SurfaceGains.paper()
+        push, options = cfg.get("push"), cfg.get("options") or walker.options
+        if gains not in entry.checked:  # M of eq 31 along the gait: once per gain set (as Walker.walk)
+            walker.controller.check_gains(gains)
+            entry.checked.add(gains)
+        r = _walk(walker, gains, spec.steps, push, options, spec.series)
+        limit = _limit_deg(entry, gains, options, spec.series) if push is not None else None
+        row_of_walk(row, r, push, spec.last, limit)
+        if "floquet" in spec.measures:
+            row["spectral_radius"] = _spectral_radius(entry, gains, options, spec.floquet_steps)
+        if "margin" in spec.measures:
+            margin_rows.append((row, walker, gains.as_vector()))
+    except SingularMatrixError as err:
+        row.update(status="singular_M", detail="", message=_one_line(err))
+    except WorkbenchError as err:  # a point the robot, gait or controller refuses (an unreachable gait, ...)
+        row.update(status="invalid", detail=type(err).__name__, message=_one_line(err))
+    except Exception as err:  # noqa: BLE001 - a failed point is a row, never a crashed sweep
+        row.update(status="error", detail=type(err).__name__, message=_one_line(err))
+    row.update(values)
+    row["wall_time_s"] = time.perf_counter() - t0
+    return row
 
 
 def _margins_of(margin_rows: list) -> None:

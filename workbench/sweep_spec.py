@@ -448,7 +448,15 @@ def _check_points(spec: SweepSpec) -> None:
     """Build every point's tables once, so a value out of range anywhere is refused before the work.
 
     Distinct table contents are built once each (a grid repeats them)."""
+    import warnings
+
     seen: set = set()
+    with warnings.catch_warnings():  # the sign guideline's warning at every point of a sweep crossing it
+        warnings.simplefilter("ignore", UserWarning)
+        _build_each(spec, seen)
+
+
+def _build_each(spec: SweepSpec, seen: set) -> None:
     for k, values in enumerate(spec.points()):
         for name, data in spec.point_tables(values).items():
             key = (name, json.dumps(data, sort_keys=True))
