@@ -102,7 +102,8 @@ def test_cli_verify_walks(tmp_path):
     pytest.importorskip("workbench.simulate")
     from workbench.cli import main
 
-    rc = main(["tune", "--samples", "50", "--starts", "2", "--out", str(tmp_path / "g.json"), "--verify"])
+    rc = main(["tune", "--criterion", "frozen", "--samples", "50", "--starts", "2", "--out", str(tmp_path / "g.json"),
+               "--verify"])
     assert rc in (0, 3) and (tmp_path / "g.json").exists()
 
 

@@ -257,8 +257,8 @@ SENS_COLUMNS = Layout("sens_columns", [("x", STATE.size), ("gains", GAINS.size),
 SENS_STEP = Layout("sens_step", [("dx_plus", STATE.size * SENS_COLUMNS.size),
                                  ("dx_minus", STATE.size * SENS_COLUMNS.size),
                                  ("duration", SENS_COLUMNS.size), ("length", SENS_COLUMNS.size)])
-#: one point of the sensitivity's record along the walk (the start of each step and the end of every accepted
-#: integration step): Phi = d x(t_step) / d SENS_COLUMNS, column-major, before the touchdown-time correction
+#: one point of the sensitivity's record along the walk (the start of each step, every sample time and each
+#: touchdown): Phi = d x(t_step) / d SENS_COLUMNS, column-major, before the touchdown-time correction
 SENS_MESH = Layout("sens_mesh", [("step", 1), ("t_step", 1), ("x", STATE.size),
                                  ("phi", STATE.size * SENS_COLUMNS.size)])
 #: the disturbance window (step time) of the couple column, and how many leading columns to compute (the state's

@@ -38,7 +38,7 @@ from .validate import check_int, check_real, validate_steps
 from .verdict import walk_message
 
 __all__ = ["OrbitError", "StepMap", "SensitivityWalk", "Orbit", "INDICATORS", "DISTURBANCE", "LINEARISE_TOL",
-           "gait_sensitivity_norm"]
+           "gait_sensitivity_norm", "smoothed_spectral_radius"]
 
 #: the disturbance window of the d column: (onset, duration) in step time (s), the push of ``workbench stability``
 DISTURBANCE = (0.10, 0.02)
@@ -75,7 +75,9 @@ class SensitivityWalk:
         (m, 32) d step time / d p and d step length / d p.
     mesh : dict or None
         With ``mesh=True``: ``step``, ``t_step``, ``x`` (n, 10) and ``phi`` (n, 10, 32), Phi = d x(t) / d p at the
-        start of each step and the end of every accepted integration step (before the touchdown-time correction).
+        walk's sample times (``SimOptions``' grids: every 1 ms, every 0.1 ms over the first 5 ms of a step) and at
+        each touchdown (before the touchdown-time correction); at a sample, Phi comes from a partial Radau step from
+        the integration step's start, as accurate as at the steps' ends.
     wall_time : float
         The C run's time (s).
     """
@@ -228,6 +230,67 @@ def gait_sensitivity_norm(jacobian, d_couple, indicators_x, indicators_d, max_st
     return math.sqrt(total)
 
 
+def smoothed_spectral_radius(jacobian, trace_bound: float = 1000.0) -> float:
+    """The smoothed spectral radius of Diehl, Mombaur and Noll (IEEE TAC 54(8), 2009): a smooth upper bound of rho.
+
+    rho_eps(J) is the rho > rho(J) at which the solution P of the Stein equation (J/rho)^T P (J/rho) - P = -I
+    has trace(P) = sum_k |(J/rho)^k|_F^2 = ``trace_bound`` (= 1/eps). It is smooth in J where the spectral radius is
+    not (at multiplicities, when the largest multipliers swap) and tends to rho(J) as the bound grows; it also
+    penalises transient growth (a non-normal J). Computed from the eigendecomposition J = V diag(l) V^-1:
+    trace P(rho) = sum_ij G_ij H_ji / (1 - conj(l_i) l_j / rho^2), G = V^H V, H = V^-1 V^-H, and a scalar Newton
+    iteration on rho.
+
+    Parameters
+    ----------
+    jacobian : array_like
+        dP/dx (n, n).
+    trace_bound : float, optional
+        1/eps, above n (default 1000).
+
+    Returns
+    -------
+    float
+        rho_eps >= rho(J).
+
+    Raises
+    ------
+    ParameterError
+        A bound not above n.
+    """
+    J = np.asarray(jacobian, dtype=float)
+    n = J.shape[0]
+    trace_bound = check_real("trace_bound", trace_bound, n, lo_open=True, limit="the matrix size")
+    lam, V = np.linalg.eig(J)
+    Vi = np.linalg.inv(V)
+    G, H = V.conj().T @ V, Vi @ Vi.conj().T
+    W = (G * H.T).real, (G * H.T).imag
+    mu = np.conj(lam)[:, None] * lam[None, :]
+    Wc = W[0] + 1j * W[1]
+
+    def trace(r):  # trace P(r) and its derivative in s = 1/r^2
+        d = 1.0 - mu / (r * r)
+        return float((Wc / d).sum().real), float((Wc * mu / d**2).sum().real)
+
+    r = max(float(np.abs(lam).max()), 1e-300)
+    # trace P decreases from +inf (r -> rho+) to n (r -> inf): bracket, then Newton in s = 1/r^2 (safeguarded)
+    lo, hi = r, 2.0 * r + 1.0
+    while trace(hi)[0] > trace_bound:
+        lo, hi = hi, 2.0 * hi
+    x = hi
+    for _ in range(100):
+        t, dt = trace(x)
+        if abs(t - trace_bound) < 1e-12 * trace_bound:
+            break
+        if t > trace_bound:
+            lo = x
+        else:
+            hi = x
+        s = 1.0 / (x * x) - (t - trace_bound) / dt  # Newton in s
+        x_new = 1.0 / math.sqrt(s) if s > 0 else math.inf
+        x = x_new if lo < x_new < hi else 0.5 * (lo + hi)
+    return float(x)
+
+
 class StepMap:
     """P(x, g, d) of a walker's compiled walk, with its exact Jacobians.
 
@@ -315,7 +378,7 @@ class StepMap:
         return np.array([opts[k] for k in L.DRIVER_OPTIONS], dtype=float)
 
     def walk(self, gains: SurfaceGains, steps: int = 1, x0=None, mesh: bool = False, state_only: bool = False,
-             mesh_capacity: int = 4096) -> SensitivityWalk:
+             mesh_capacity: int = 1024) -> SensitivityWalk:
         """Walk ``steps`` steps from ``x0`` with the variational equations.
 
         Parameters
@@ -332,6 +395,7 @@ class StepMap:
             Only the state's columns (d / d x0): about half the cost; the gains' and the couple's are left zero.
         mesh_capacity : int, optional
             Rows of the mesh record per step to allocate first (grown and rerun if short: never truncated).
+            The samples' Phi costs about 10 times the walk's own integration.
 
         Returns
         -------
@@ -351,7 +415,7 @@ class StepMap:
                              L.STATE.size if state_only else L.SENS_COLUMNS.size)
             if out["n_mesh"] <= out["cap_mesh"]:
                 break
-            mesh_capacity = 2 * out["n_mesh"] // steps + 16
+            mesh_capacity = out["n_mesh"] // steps + 16
         return out["walk"]
 
     def _call(self, x, g, steps, cap_mesh, columns):
@@ -362,17 +426,27 @@ class StepMap:
         info = np.zeros(L.INFO.size)
         stats = np.zeros(L.STATS.size, dtype=np.int_)
         x_end = np.zeros(_NX)
-        dummy = np.zeros((1, L.SAMPLE.size))
-        table = np.zeros((1, L.REFERENCE.size))
+        opt, n_samples, n_table = self._opt, 0, 0
+        if cap_mesh:  # Phi is recorded at the walk's sample times (the grid of SimOptions), so samples are on
+            opt = self._opt.copy()
+            opt[L.DRIVER_OPTIONS.index("samples")] = 1.0
+            o = self.options
+            dt_out, dt_fine = o.chunk / o.samples_per_chunk, o.impact_window / o.samples_per_chunk
+            n_fine = int(math.floor(o.impact_window / dt_fine + 1e-9)) if o.impact_window > 0 else 0
+            tmax = o.max_step_time_factor * self.fast.step_time
+            n_table = int(math.floor(tmax / dt_out + 1e-9)) + 1 + n_fine
+            n_samples = steps * (n_table + 4) + 4
+        samples = np.zeros((max(n_samples, 1), L.SAMPLE.size))
+        table = np.zeros((max(n_table, 1), L.REFERENCE.size))
         mesh = np.zeros((max(cap_mesh, 1), L.SENS_MESH.size))
         n_mesh = ctypes.c_long(0)
         p = np.zeros(L.PUSH.size)
         sens_opt = np.array([*self.disturbance, columns], dtype=float)
         t0 = time.perf_counter()
-        code = self._fn(x.ctypes.data, g.ctypes.data, p.ctypes.data, self._opt.ctypes.data, steps,
-                        dummy.ctypes.data, 0, step_buf.ctypes.data, scuffs.ctypes.data, scuffs.shape[0],
+        code = self._fn(x.ctypes.data, g.ctypes.data, p.ctypes.data, opt.ctypes.data, steps,
+                        samples.ctypes.data, n_samples, step_buf.ctypes.data, scuffs.ctypes.data, scuffs.shape[0],
                         counts.ctypes.data, info.ctypes.data, stats.ctypes.data, x_end.ctypes.data, None, 0,
-                        table.ctypes.data, 0, sens_opt.ctypes.data, sens.ctypes.data,
+                        table.ctypes.data, n_table, sens_opt.ctypes.data, sens.ctypes.data,
                         mesh.ctypes.data if cap_mesh else None, cap_mesh, ctypes.byref(n_mesh))
         wall = time.perf_counter() - t0
         if code == -1:

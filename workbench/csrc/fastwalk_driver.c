@@ -116,6 +116,7 @@ typedef struct {
     const double *opt;
     long stats[STA_W];
     int trip_armed; /* the swing foot is (or has gone) below the ground in the current integration step */
+    struct Sens_ *sn; /* the variational equations (fastwalk_run_sens), or NULL */
 } Ctx;
 
 /* everything at the start of an integration step, from one call of fastwalk_jac */
@@ -384,7 +385,7 @@ static void dense(const Base *b, const Trial *tr, double theta, double *x) {
  * whole step map's derivative at the post-impact section.
  * ------------------------------------------------------------------------------------------------------------ */
 #define NPAR SNC_W
-typedef struct {
+typedef struct Sens_ {
     double phi[NX * NPAR]; /* column-major, within the current walking step */
     double d_on, d_off;    /* the couple column's window (step time) */
     double *out;           /* one SNS_W row per recorded step */
@@ -409,7 +410,7 @@ static void sens_reset(Sens *sn) {
     for (i = 0; i < NX; ++i) sn->phi[i + NX * (SNC_X + i)] = 1.0;
 }
 
-static void sens_record(Sens *sn, int step, double t, const double *x) {
+static void sens_record(Sens *sn, int step, double t, const double *x, const double *phi) {
     double *row;
     if (!sn->mesh) return;
     if (sn->n_mesh >= sn->cap_mesh) { /* counted, not written: the caller sees n_mesh > cap_mesh */
@@ -420,7 +421,7 @@ static void sens_record(Sens *sn, int step, double t, const double *x) {
     row[SNM_STEP] = step;
     row[SNM_T_STEP] = t;
     memcpy(row + SNM_X, x, NX * sizeof(double));
-    memcpy(row + SNM_PHI, sn->phi, sizeof sn->phi);
+    memcpy(row + SNM_PHI, phi, sizeof sn->phi);
     sn->n_mesh++;
 }
 
@@ -452,7 +453,8 @@ static void var_eval(Ctx *c, int full, const double *x, const double *r, double 
  * L-stability matters: with a push gain F0 the layer's rate k/phi reaches 2e5 1/s, tau k/phi >> 1 on the walk's
  * mesh, and an A-stable but not L-stable method (Gauss) would carry an undamped fast mode in Phi.
  * Only the first sn->ncols columns are advanced (the state's alone for Newton on the fixed point). */
-static void sens_advance(Ctx *c, Sens *sn, const Base *b, const Trial *tr, double hh, double tau) {
+static void sens_advance(Ctx *c, const Sens *sn, double *phi, const Base *b, const Trial *tr, double hh,
+                         double tau) {
     enum { N3 = NSG * NQ };
     double jx[NSG][NQ * NX], jg[NSG][NQ * NG], jc[NSG][NQ], xn[NX], rn[NR], a2[NSG][NSG];
     double m[N3][N3];
@@ -485,7 +487,7 @@ static void sens_advance(Ctx *c, Sens *sn, const Base *b, const Trial *tr, doubl
             }
         piv[k] = q;
         if (big == 0.0 || !isfinite(big)) {
-            for (i = 0; i < NX * NPAR; ++i) sn->phi[i] = NAN;
+            for (i = 0; i < NX * NPAR; ++i) phi[i] = NAN;
             return;
         }
         if (q != k)
@@ -501,7 +503,7 @@ static void sens_advance(Ctx *c, Sens *sn, const Base *b, const Trial *tr, doubl
         }
     }
     for (p = 0; p < sn->ncols; ++p) {
-        double v[N3], *col = sn->phi + NX * p;
+        double v[N3], *col = phi + NX * p;
         for (i = 0; i < NSG; ++i)
             for (k = 0; k < NQ; ++k) {
                 double acc = 0.0;
@@ -772,6 +774,12 @@ static void emit_between(Ctx *c, Samples *S, Sched *q, const Base *b, const Tria
         if (strict ? !(ts < t_hi) : !(ts <= t_hi)) break;
         dense(b, tr, (ts - b->t) / h, x);
         put_sample(c, S, t0, ts, step, kind, x, r, b->couple);
+        if (c->sn && c->sn->mesh) { /* Phi at the sample: a partial Radau step from the step's start */
+            double phi[NX * NPAR];
+            memcpy(phi, c->sn->phi, sizeof phi);
+            sens_advance(c, c->sn, phi, b, tr, h, ts - b->t);
+            sens_record(c->sn, step, ts, x, phi);
+        }
         sched_pop(q);
     }
 }
@@ -866,6 +874,7 @@ static int run_walk(const double *x0, const double *gains, const double *push, c
     p_step = (int)push[PSH_STEP];
 
     memset(&c, 0, sizeof c);
+    c.sn = sn;
     c.gains = gains;
     c.opt = opt;
     S.buf = samples;
@@ -973,7 +982,7 @@ static int run_walk(const double *x0, const double *gains, const double *push, c
 
         if (sn) {
             sens_reset(sn);
-            sens_record(sn, step, 0.0, x);
+            sens_record(sn, step, 0.0, x, sn->phi);
         }
 
         while (!done) {
@@ -1147,11 +1156,8 @@ static int run_walk(const double *x0, const double *gains, const double *push, c
                 }
                 if (kind_best < 0) {
                     /* a plain accepted step */
-                    if (sn) {
-                        sens_advance(&c, sn, b, &tr, hh, hh);
-                        sens_record(sn, step, tnew, tr.xnew);
-                    }
                     emit_between(&c, &S, &q, b, &tr, hh, tnew, 0, t0, step);
+                    if (sn) sens_advance(&c, sn, sn->phi, b, &tr, hh, hh);
                     memcpy(x, tr.xnew, sizeof x);
                     memcpy(g_prev, gnew, sizeof g_prev);
                     at_bp = hit && jump;
@@ -1187,8 +1193,8 @@ static int run_walk(const double *x0, const double *gains, const double *push, c
                         double *row = steps_out + (long)(step - 1) * STP_W;
                         if (c.opt[O_SAMPLES]) put_sample(&c, &S, t0, t_ev, step, K_TOUCHDOWN, x, 0, couple);
                         if (sn) {
-                            sens_advance(&c, sn, b, &tr, hh, tau_best);
-                            sens_record(sn, step, t_ev, x);
+                            sens_advance(&c, sn, sn->phi, b, &tr, hh, tau_best);
+                            sens_record(sn, step, t_ev, x, sn->phi);
                             sens_touchdown(&c, sn, x, t_ev, b->couple, sn->out + (long)(step - 1) * SNS_W);
                         }
                         row[STP_STEP] = step;
