@@ -240,8 +240,10 @@ def _run_local(payload, tasks, workers: int, steps: int) -> Iterator[list[dict]]
             continue
         pool = ProcessPoolExecutor(max_workers=workers, mp_context=mp.get_context("spawn"),
                                    initializer=_init_worker)
+        procs = []
         try:
             futures = {pool.submit(evaluate_batch, payload, task): task for task in pending}
+            procs = list((getattr(pool, "_processes", None) or {}).values())  # shutdown() forgets them
             for fut in as_completed(futures):
                 try:
                     yield fut.result()
@@ -251,11 +253,14 @@ def _run_local(payload, tasks, workers: int, steps: int) -> Iterator[list[dict]]
                         rounds[1].extend([p] for p in task)
                     else:
                         yield _error_rows(task, "the worker process died walking this point", steps)
+            pool.shutdown(wait=True)
         finally:
             pool.shutdown(wait=False, cancel_futures=True)
-            for proc in list((getattr(pool, "_processes", None) or {}).values()):
-                if proc.is_alive():  # our own workers, mid-task after an interrupt
+            for proc in procs:
+                if proc.is_alive():  # our own workers, mid-task after an interrupt: stop them now
                     proc.terminate()
+            for proc in procs:
+                proc.join(timeout=10)
 
 
 def _dask_client(address: str):

@@ -30,8 +30,8 @@ __all__ = ["ENVELOPES", "SCALES", "specs_dir", "envelope_spec", "push_curves", "
            "run_envelopes"]
 
 #: The envelope sweeps, by name: their spec files in ``specs_dir()``.
-ENVELOPES = {"push": "push.toml", "model_error_10": "model_error_10.toml", "model_error_20": "model_error_20.toml",
-             "gain_atlas": "gain_atlas.toml"}
+ENVELOPES = {"push": "push.toml", "gain_atlas": "gain_atlas.toml", "model_error_10": "model_error_10.toml",
+             "model_error_20": "model_error_20.toml"}
 #: Sizes: every k-th value of each grid axis (ends kept), random samples at most, steps at most.
 SCALES = {"full": (1, None, None), "quick": (3, 24, None), "tiny": (12, 2, 4)}
 
