@@ -229,3 +229,9 @@ def test_the_readme_sweep_spec_is_valid():
     assert blocks, "README.md has no ```sweep.toml block"
     for block in blocks:
         assert len(parse_spec(tomllib.loads(block), source="README.md")) > 0
+
+
+@pytest.mark.parametrize("path", sorted((Path(__file__).resolve().parents[1] / "sweeps").glob("*.toml")),
+                         ids=lambda p: p.name)
+def test_every_example_spec_under_sweeps_is_valid(path):  # sweeps/envelopes: test_sweep_envelopes
+    assert len(load_spec(path)) > 0

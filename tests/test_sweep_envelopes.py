@@ -9,13 +9,17 @@ import pytest
 
 pytest.importorskip("pyarrow")
 
-from workbench.sweep_envelopes import ENVELOPES, SCALES, envelope_spec, model_error_summary, push_curves  # noqa: E402
+from workbench.sweep_envelopes import ENVELOPES, envelope_spec, model_error_summary, push_curves  # noqa: E402
 
 
-@pytest.mark.parametrize("scale", list(SCALES))
-def test_every_envelope_spec_is_valid_and_scaled_down(scale):
+@pytest.fixture(scope="module")
+def full() -> dict:
+    return {name: len(envelope_spec(name, "full")) for name in ENVELOPES}
+
+
+@pytest.mark.parametrize("scale", ["quick", "tiny"])
+def test_every_envelope_spec_is_valid_and_scaled_down(scale, full):
     sizes = {name: len(envelope_spec(name, scale)) for name in ENVELOPES}
-    full = {name: len(envelope_spec(name, "full")) for name in ENVELOPES}
     assert all(0 < sizes[n] <= full[n] for n in ENVELOPES), sizes
     push = envelope_spec("push", scale)
     assert {"controller.torso_acceleration", "options.pinned", "push.sign", "push.start", "push.torque"} \

@@ -76,19 +76,32 @@ def envelope_spec(name: str, scale: str = "full", folder: str | Path | None = No
     if scale not in SCALES:
         raise ConfigError(f"`scale`={scale!r} must be one of {list(SCALES)}")
     path = Path(folder or specs_dir()) / ENVELOPES[name]
-    spec = load_spec(path)
-    k, samples, steps = SCALES[scale]
     if scale == "full":
-        return spec
-    data = spec.normalized()
-    doc = {"steps": min(data["steps"], steps or data["steps"]), **data["base"]}
-    sweep = {"kind": data["kind"], "measures": data["measures"], "last": min(data["last"], doc["steps"]),
-             "series": data["series"], "floquet_steps": min(data["floquet_steps"], steps or data["floquet_steps"])}
-    if data["kind"] == "random":
-        sweep.update(samples=min(data["samples"], samples), seed=data["seed"], axes=dict(data["axes"]))
+        return load_spec(path)
+    try:
+        import tomllib
+    except ModuleNotFoundError:  # Python 3.10
+        import tomli as tomllib
+    try:
+        data = tomllib.loads(path.read_text())
+    except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError) as err:
+        raise ConfigError(f"cannot read sweep spec `{path}`: {err}") from None
+    k, samples, steps = SCALES[scale]
+    sweep = dict(data.get("sweep", {}))
+    if steps:
+        data["steps"] = min(data.get("steps", 120), steps)
+        sweep["floquet_steps"] = min(sweep.get("floquet_steps", 120), steps)
+        sweep["last"] = min(sweep.get("last", 10), data["steps"])
+    if sweep.get("kind", "grid") == "random":
+        sweep["samples"] = min(sweep.get("samples", 1), samples)
     else:
-        sweep["axes"] = {key: _thin(values, k) for key, values in data["axes"]}
-    return parse_spec({**doc, "sweep": sweep}, source=f"{path} ({scale})")
+        axes = {}
+        for key, values in sweep.get("axes", {}).items():
+            if isinstance(values, dict) and set(values) == {"start", "stop", "num"}:
+                values = np.linspace(values["start"], values["stop"], values["num"]).tolist()
+            axes[key] = _thin(values, k) if isinstance(values, list) else values
+        sweep["axes"] = axes
+    return parse_spec({**data, "sweep": sweep}, source=f"{path} ({scale})")
 
 
 def push_curves(rows: list[dict]) -> list[dict]:
