@@ -162,3 +162,23 @@ def test_bench_command_writes_out(monkeypatch, tmp_path, shape, capsys):
     res = json.loads(out.read_text())
     assert set(res) == set(shape) and res["repeats"] == 2
     assert f"wrote {out}" in capsys.readouterr().out
+
+
+def test_floquet_section():
+    from workbench.bench.orbit import bench_floquet
+
+    out = bench_floquet(repeats=1)
+    for key in ("finite_differences_s", "exact_cold_s", "exact_warm_s"):
+        _positive(out[key], key)
+    assert out["fd_over_exact_warm"] == out["finite_differences_s"] / out["exact_warm_s"]
+    # both routes linearise the same cycle
+    assert out["spectral_radius_difference"] < 1e-5 and out["spectral_radius_exact"] < 1
+
+
+def test_orbital_tune_section_quick():
+    from workbench.bench.orbit import bench_orbital_tune
+
+    out = bench_orbital_tune(quick=True)
+    _positive(out["time_s"], "time_s")
+    assert out["success"] and out["starts"] == 1 and len(out["per_start"]) == 1
+    assert out["spectral_radius"] < 0.7285

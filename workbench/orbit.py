@@ -38,7 +38,7 @@ from .validate import check_int, check_real, validate_steps
 from .verdict import walk_message
 
 __all__ = ["OrbitError", "StepMap", "SensitivityWalk", "Orbit", "INDICATORS", "DISTURBANCE", "LINEARISE_TOL",
-           "gait_sensitivity_norm", "smoothed_spectral_radius"]
+           "gait_sensitivity_norm", "smoothed_spectral_radius", "MULTIPLIER_STEP_TOL"]
 
 #: the disturbance window of the d column: (onset, duration) in step time (s), the push of ``workbench stability``
 DISTURBANCE = (0.10, 0.02)
@@ -507,7 +507,8 @@ class StepMap:
         return r
 
     def fixed_point(self, gains: SurfaceGains, x0=None, settle_steps: int = 30, tol: float = 1e-10,
-                    max_iter: int = 20, state_only: bool = False) -> tuple[np.ndarray, SensitivityWalk, int]:
+                    max_iter: int = 20, state_only: bool = False,
+                    step_tol: float | None = None) -> tuple[np.ndarray, SensitivityWalk, int]:
         """x* = P(x*) by Newton on x - P(x) = 0, with the exact dP/dx.
 
         Parameters
@@ -525,6 +526,10 @@ class StepMap:
             At most this many Newton steps.
         state_only : bool, optional
             The returned step's linearisation with the state's columns only (enough for the multipliers).
+        step_tol : float, optional
+            Also stop when a Newton step is below this: x* is then the updated point (its residual, quadratic in
+            the step, is not evaluated) and the linearisation is that of the last evaluated point, within the step
+            of x*. Saves the last evaluation (the fast route of ``multipliers``).
 
         Returns
         -------
@@ -553,12 +558,18 @@ class StepMap:
                 if not state_only:
                     s = self.step(gains, x)
                 return x, s, it
-            x = x + np.linalg.solve(np.eye(_NX) - s.dx_plus[0][:, _XC], residual)
+            dx = np.linalg.solve(np.eye(_NX) - s.dx_plus[0][:, _XC], residual)
+            if step_tol is not None and state_only and np.linalg.norm(dx) < step_tol:
+                return x + dx, s, it + 1
+            x = x + dx
         raise OrbitError(f"Newton on the fixed point did not converge in {max_iter} steps (last residual "
                          f"{np.linalg.norm(residual):.2e})")
 
     def multipliers(self, gains: SurfaceGains, x0=None, settle_steps: int = 30) -> tuple[np.ndarray, np.ndarray]:
         """The fixed point and the Floquet multipliers alone (the state's columns only: the fastest route).
+
+        Newton stops once its step is below ``MULTIPLIER_STEP_TOL``; the multipliers are those of the last evaluated
+        point, that close to x* (an error of that order in the multipliers).
 
         Parameters
         ----------
@@ -574,7 +585,7 @@ class StepMap:
         tuple of numpy.ndarray
             (x*, the multipliers by decreasing modulus).
         """
-        x, s, _ = self.fixed_point(gains, x0, settle_steps, state_only=True)
+        x, s, _ = self.fixed_point(gains, x0, settle_steps, state_only=True, step_tol=MULTIPLIER_STEP_TOL)
         mult = np.linalg.eigvals(s.dx_plus[0][:, _XC])
         return x, mult[np.argsort(-np.abs(mult))]
 
@@ -624,5 +635,7 @@ class StepMap:
                      self.disturbance)
 
 
+#: ``StepMap.multipliers`` accepts the Newton update below this step (rad, rad/s) without evaluating it
+MULTIPLIER_STEP_TOL = 1e-8
 #: at most this many settling steps for Newton's first guess
 L_MAX_SETTLE = 10_000

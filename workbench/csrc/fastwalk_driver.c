@@ -462,6 +462,10 @@ static void sens_advance(Ctx *c, const Sens *sn, double *phi, const Base *b, con
     const int window = b->t >= sn->d_on && b->t < sn->d_off, full = sn->ncols > NX;
     if (!(tau > 0)) return;
     for (i = 0; i < NSG; ++i) {
+        if (i == 0 && !full) { /* c = 0 is the base point, whose Jacobian the step already has */
+            memcpy(jx[0], b->jab, sizeof jx[0]);
+            continue;
+        }
         dense(b, tr, RR_C[i] * tau / hh, xn);
         reference(b->te + RR_C[i] * tau, rn, 0);
         var_eval(c, full, xn, rn, b->couple, jx[i], jg[i], jc[i]);
