@@ -105,7 +105,7 @@ def plot_push_envelope(rows: list[dict], curves: list[dict], step_time: float = 
         ax.axhline(0, color="k", lw=0.5)
         ax.set_yscale("symlog", linthresh=1000.0, linscale=2.0)
         top = float(np.abs(mags).max()) if mags.size else 1000.0
-        ticks = [t for t in (250, 500, 1000, 2000, 4000, 6000, 10000) if t <= top * 1.01]
+        ticks = [t for t in (250, 500, 1000, 2000, 4000, 10000) if t <= top * 1.01]
         ax.set_yticks([-t for t in ticks[::-1]] + [0] + ticks)
         ax.set_yticklabels([f"{-t:g}" for t in ticks[::-1]] + ["0"] + [f"+{t:g}" for t in ticks])
         ax.set_ylim(_edges(mags)[0], _edges(mags)[-1])
@@ -152,12 +152,17 @@ def plot_push_curves(curves: list[dict], paper=(0.10, 700.0)):
         if sign == 1:
             ax.plot(*paper, marker="*", color="gold", mec="k", ms=15, ls="none",
                     label=f"the paper's push ({paper[1]:g} N m at {paper[0]:g} s)")
+        grid_top = max((k["grid_max"] for k in curves), default=0.0)
+        if grid_top:
+            ax.axhline(grid_top, color="0.4", ls=":", lw=1.2,
+                       label=f"top of the grid ({grid_top:g} N m): a curve there is a lower bound")
         ax.set_yscale("log")
         ax.set_xlabel("push onset after the start of step 4 (s)")
         ax.set_title(("forward" if sign == 1 else "backward") + " pushes", fontsize=11)
         ax.grid(True, which="both", alpha=0.3)
     axes[0, 0].set_ylabel("largest recovered couple (N m, log; 1 = none)")
-    axes[0, 0].legend(fontsize=8)
+    handles, labels = axes[0, 0].get_legend_handles_labels()
+    fig.legend(handles, labels, loc="outside lower center", ncol=3, fontsize=9, frameon=False)
     top = max((k["largest_recovered"] for k in curves), default=0.0)
     fig.suptitle(f"Largest recovered push per onset (grid resolution; the largest magnitude on the grid: "
                  f"{max((k['grid_max'] for k in curves), default=0):g} N m; largest recovered: {top:g} N m)",
@@ -267,8 +272,8 @@ def plot_gain_atlas(maps, outcomes, radii, marks, steps: int, settle_steps: int,
         if ax.get_title().startswith("spectral radius"):
             finite = np.isfinite(radii)
             ax.set_title(f"spectral radius of the walking cycle (exact step-to-step Jacobian)\n{int(finite.sum()):,} "
-                         f"cycles of {radii.size:,} points: a {settle_steps}-step walk + Newton each, "
-                         f"{radius_seconds:.0f} s in all", fontsize=10)
+                         f"cycles of {radii.size:,} points: a {settle_steps}-step walk + Newton each "
+                         f"(the sweep: {radius_seconds:.0f} s of worker time)", fontsize=10)
         if ax.get_title().startswith("outcome of a"):
             ax.set_title(f"outcome of a {steps}-step walk\n{outcomes.status.size:,} walks", fontsize=10)
     return fig
