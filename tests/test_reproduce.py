@@ -63,18 +63,18 @@ def test_impossible_arguments_are_refused(steps, push_steps, match):
 def test_reproduce_refuses_before_walking(tmp_path):
     t0 = time.perf_counter()
     with pytest.raises(ParameterError, match="push_steps"):
-        reproduce(tmp_path / "out", steps=5, push_steps=3, bisect=False, progress=None)
+        reproduce(tmp_path / "out", steps=5, push_steps=3, bisect=False, progress=None, compare=False)
     assert not (tmp_path / "out").exists()
     (tmp_path / "file").write_text("")
     with pytest.raises(OutputError, match="not a writable folder"):
-        reproduce(tmp_path / "file" / "out", steps=5, push_steps=5, bisect=False, progress=None)
+        reproduce(tmp_path / "file" / "out", steps=5, push_steps=5, bisect=False, progress=None, compare=False)
     assert time.perf_counter() - t0 < 5, "the refusals came after walking"
 
 
 # ---------------------------------------------------------------- kill tests
 def _cmd(steps: int, out: Path) -> list[str]:
     return [sys.executable, "-m", "workbench", "reproduce", "--steps", str(steps), "--push-steps", "5",
-            "--no-bisect", "--out", str(out)]
+            "--no-bisect", "--no-compare", "--out", str(out)]
 
 
 def _start(cmd, cwd):
@@ -127,7 +127,7 @@ def reproduce_kill_check(tmp_path: Path, fractions) -> dict:
     marks = _timeline(_cmd(1, out), tmp_path)
     window = marks["wrote"] - marks["figures"]
     old = _state(out)
-    new_files = set(OUTPUT_FILES)
+    new_files = set(OUTPUT_FILES) - {"fig12_multipliers.png", "fig13_robustness_correlation.png"}  # --no-compare
     old_files = new_files - {"fig8_reaching_sliding.png"}
     assert set(old) == old_files | {MANIFEST, "keep.txt"} and set(read_manifest(out)) == old_files
     moments = [("push walk", 0.0)] + [("figures", f * window) for f in fractions] + [("wrote", 0.0)]

@@ -24,8 +24,8 @@ def test_template_prose_holds_no_measured_number():
     decimals = re.findall(r"\d+\.\d+", text)
     assert not decimals, f"numbers typed into the template: {decimals}"
     big = [m for m in re.findall(r"(?<![A-Za-z_])\d{2,}(?![A-Za-z_])", text)]
-    # eqs 13, 25, 26, 34: names, not measurements
-    assert set(big) <= {"13", "25", "26", "34"}, f"multi-digit numbers in the template's prose: {set(big)}"
+    # eqs 13, 25, 26, 34 and Figs 12, 13: names, not measurements
+    assert set(big) <= {"12", "13", "25", "26", "34"}, f"multi-digit numbers in the template's prose: {set(big)}"
 
 
 def _summary() -> dict:

@@ -15,17 +15,19 @@ def problem():
 
 
 def _path_values(problem, u):
-    """The path constraints at every sample of the cycle's step (fixed times: a fair difference)."""
+    """The path constraints at every point they are checked at (the cycle's samples and touchdown, the transient's
+    samples): fixed sample times, so a central difference there is fair."""
     e = problem.evaluate(u, False)
     g = problem.gains(u)
-    w = problem.map.walk(g, 1, x0=e["orbit"].fixed_point, mesh=True)
-    r = np.array(problem.ref(w.mesh["t_step"][None, :]))
-    return np.array(problem.path(w.mesh["x"].T, r, g.as_vector())[0]), w.mesh["t_step"]
+    x, t, _, _ = problem._rows(g, e["orbit"], e["orbit"].fixed_point_gains[:, :L.SURFACE.size])
+    r = np.array(problem.ref(t[None, :]))
+    return np.array(problem.path(x.T, r, g.as_vector())), t
 
 
 def test_path_constraint_gradients(problem):
-    """At the worst sample of each constraint (the touchdown included, whose time moves), the exact gradient
-    agrees with a central difference of the constraint at that same sample time."""
+    """At the worst point of each constraint (the cycle's touchdown included, whose time moves; the transient from
+    the reference start included, whose steps' start states move), the exact gradient agrees with a central
+    difference of the constraint at that same point."""
     u = np.ones(L.SURFACE.size)
     e = problem.evaluate(u, True)
     c0, t0 = _path_values(problem, u)
@@ -36,8 +38,7 @@ def test_path_constraint_gradients(problem):
         up[j] += h
         dn[j] -= h
         (cu, tu), (cd, td) = _path_values(problem, up), _path_values(problem, dn)
-        n = min(len(tu), len(td), len(t0)) - 1
-        assert np.array_equal(tu[:n], td[:n])  # the same sample times
+        assert len(tu) == len(td) == len(t0)  # the same points (the cycle's touchdown time moves)
         fd = (cu[np.arange(len(CONSTRAINTS)), worst] - cd[np.arange(len(CONSTRAINTS)), worst]) / (2 * h)
         scale = np.abs(fd).max(initial=1.0)
         assert np.abs(e["dc"][:, j] - fd).max() / scale < 1e-3, (j, e["dc"][:, j], fd)

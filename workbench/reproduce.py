@@ -44,7 +44,8 @@ PUSH_F0 = 1500.0
 
 _FIGURE_ORDER = ["fig2_hurwitz.png", "fig3_stick_figure.png", "fig4_phase_plots.png", "fig5_torso.png",
                  "fig6_torques.png", "fig7_grf.png", "fig8_reaching_sliding.png", "fig9_push_torso.png",
-                 "fig10_push_stick_figure.png", "fig11_push_measured.png"]
+                 "fig10_push_stick_figure.png", "fig11_push_measured.png", "fig12_multipliers.png",
+                 "fig13_robustness_correlation.png"]
 #: Steps after the push step that ``push_step_table`` reports.
 STEPS_AFTER_PUSH = 3
 #: Every file a run may write: a figure this run could not draw is removed, never left over from an older run.
@@ -293,7 +294,8 @@ def largest_recovered_push(walker: Walker, gains: SurfaceGains, limit_deg: float
 
 
 def reproduce(out: str | Path = "results", steps: int = 120, push_steps: int = 50, bisect: bool = True,
-              gains: SurfaceGains | None = None, progress=print) -> dict:
+              gains: SurfaceGains | None = None, progress=print, compare: bool = True,
+              correlation_samples: int = 40) -> dict:
     """Run the paper's walks, write Figs 2-10, ``summary.json`` and ``README.md`` into ``out``; return the summary.
 
     The arguments and the destination are checked before any walking (``ParameterError``, ``OutputError``). The
@@ -314,6 +316,11 @@ def reproduce(out: str | Path = "results", steps: int = 120, push_steps: int = 5
         The gains of the nominal walk (default: the paper's); the push walks use them with F0 = 1500 N m.
     progress : callable, optional
         A ``workbench.progress`` callback (default ``print``).
+    compare : bool
+        Also tune the frozen-time and the orbital criteria and compare the gain sets (``workbench.compare``: about
+        6 minutes), with Figs 12-13.
+    correlation_samples : int
+        Random gain sets of the robustness-correlation study (besides the four compared).
 
     Returns
     -------
@@ -410,6 +417,18 @@ def reproduce(out: str | Path = "results", steps: int = 120, push_steps: int = 5
         say("step-to-step map at the limit cycle (Floquet multipliers)")
         summary["poincare"] = floquet(gains, walker, settle_steps=steps).summary()
         say(f"  spectral radius {summary['poincare']['spectral_radius']:.4f}")
+    if compare:
+        from . import compare as cmp
+        from .plots.compare import plot_multipliers, plot_robustness_correlation
+
+        say("which gains walk, and how robustly: the tuned gain sets side by side")
+        sets, tuning = cmp.tuned_gain_sets(progress=progress)
+        reports = cmp.compare_gain_sets(sets, steps=steps, progress=progress)
+        say(f"which measure predicts the largest recovered push: {correlation_samples} random gain sets")
+        study = cmp.robustness_correlation(correlation_samples, extra=sets, progress=progress)
+        summary["comparison"] = {"tuning": tuning, "gain_sets": reports, "correlation": study}
+        figures["fig12_multipliers.png"] = plot_multipliers(reports)
+        figures["fig13_robustness_correlation.png"] = plot_robustness_correlation(study)
     stab, figures["fig2_hurwitz.png"], ref = _stability_summary(nominal, gains, say)
     summary.update(stab)
     summary["context"] = paper_context(walker, gains, nominal, ref)
@@ -482,6 +501,8 @@ def add_cli(sub) -> None:
     p.add_argument("--push-steps", type=positive_int, default=50,
                    help=f"steps of the push walk, at least {PushParams.paper().step + 1} (default 50)")
     p.add_argument("--no-bisect", action="store_true", help="skip the largest-recovered-push bisection")
+    p.add_argument("--no-compare", action="store_true",
+                   help="skip the tuned gain sets' comparison and the robustness correlation (about 6 minutes)")
     p.add_argument("--gains", help="gains JSON (SurfaceGains.to_dict format), e.g. from `workbench tune`")
     p.set_defaults(func=_run)
 
@@ -492,6 +513,8 @@ def _run(args) -> int:
 
     check_arguments(args.steps, args.push_steps, names=("--steps", "--push-steps"))
     gains = SurfaceGains.load(args.gains) if args.gains else None
-    s = reproduce(args.out, args.steps, args.push_steps, bisect=not args.no_bisect, gains=gains)
-    print(json.dumps({k: v for k, v in s.items() if k not in ("gains", "simulation")}, indent=2, default=float))
+    s = reproduce(args.out, args.steps, args.push_steps, bisect=not args.no_bisect, gains=gains,
+                  compare=not args.no_compare)
+    print(json.dumps({k: v for k, v in s.items() if k not in ("gains", "simulation", "comparison")}, indent=2,
+                     default=float))
     return EXIT_OK if s["status"] == "completed" else EXIT_FAILED

@@ -30,7 +30,13 @@ _FIGURE_CAPTIONS = {
     "fig10_push_stick_figure.png": ("Fig 10", "the steps around the push"),
     "fig11_push_measured.png": ("Fig 11", "torso angle and vertical GRF around the push: eq 26 with the model's or "
                                 "the measured torso acceleration"),
+    "fig12_multipliers.png": ("Fig 12", "the Floquet multipliers of each compared gain set, with the unit circle"),
+    "fig13_robustness_correlation.png": ("Fig 13", "frozen-time margin, spectral radius and GSN against the "
+                                         "largest recovered push, with their rank correlations"),
 }
+
+_SET_NAMES = {"paper": "the paper's", "frozen_tuned": "frozen-time tuned", "orbital_radius": "orbital, spectral radius",
+              "orbital_gsn": "orbital, GSN"}
 
 
 class _SummaryFormatter(string.Formatter):
@@ -145,6 +151,46 @@ def _push_derived(s: dict) -> dict:
     return out
 
 
+def _comparison_derived(s: dict) -> dict:
+    """The comparison table, the tuners' lines and the correlation's reading, from ``summary["comparison"]``."""
+    c = s.get("comparison")
+    if not c:
+        return {"comparison_table": "Not run (`--no-compare`).", "tuning_note": "", "correlation_verdict": ""}
+    lines = ["| gain set | frozen-time margin (1/s) | spectral radius | GSN (per N m) | 120-step walk | peak \\|tau\\| "
+             "(N m) | min F_y (N) | friction needed | largest push, pinned / point foot (N m) |",
+             "|---|---|---|---|---|---|---|---|---|"]
+    for name, r in c.get("gain_sets", {}).items():
+        f, w, lp = r.get("floquet", {}), r.get("walk", {}), r.get("largest_push_Nm", {})
+        peak = max(w["peak_torque_Nm"]) if w.get("peak_torque_Nm") else None
+        lines.append(f"| {_SET_NAMES.get(name, name)} | {_num(r.get('frozen_margin_reference'), '+.3f')} | "
+                     f"{_num(f.get('spectral_radius'), '.4f')} | {_num(f.get('gsn'), '.3g')} | {w.get('status')} "
+                     f"({w.get('steps')} steps) | {_num(peak, '.0f')} | {_num(w.get('min_grf_vertical_N'), '.0f')} | "
+                     f"{_num(w.get('required_friction'), '.3f')} | {_num(lp.get('pinned'), '.0f')} / "
+                     f"{_num(lp.get('point_foot'), '.0f')} |")
+    tuning = []
+    for name, t in c.get("tuning", {}).items():
+        if name in ("paper", "limits"):
+            continue
+        extra = f", active: {', '.join(t['active']) or 'none'}" if "active" in t else ""
+        status = t.get("status") or ("found" if t.get("success") else "nothing found")
+        tuning.append(f"- {_SET_NAMES.get(name, name)}: {t.get('source')}; {status} in {_num(t.get('time_s'), '.0f')} s"
+                      f"{extra}")
+    rho = c.get("correlation", {}).get("spearman", {})
+    words = []
+    for m, label, sign in (("frozen_margin", "the frozen-time margin", 1),
+                           ("spectral_radius", "the spectral radius", -1), ("gsn", "the GSN", -1)):
+        v = rho.get(m)
+        if v is None or v != v:
+            continue
+        good = sign * v
+        verdict = ("predicts it" if good > 0.5 else "predicts it weakly" if good > 0.2 else
+                   "does not predict it" if good > -0.2 else "ranks it the wrong way")
+        words.append(f"{label} {verdict}")
+    return {"comparison_table": "\n".join(lines), "tuning_note": "\n".join(tuning),
+            "correlation_verdict": ("Read by sign and size (|rho| > 0.5 strong, > 0.2 weak): " + "; ".join(words) + ".")
+            if words else ""}
+
+
 def render_readme(summary: dict) -> str:
     """results/README.md from ``summary`` through ``templates/results_readme.md``.
 
@@ -179,6 +225,7 @@ def render_readme(summary: dict) -> str:
                              "above could not show." if poincare.get("stable") else
                              "not below 1: the cycle is not shown stable." if poincare else "not computed."),
         **_push_derived(s),
+        **_comparison_derived(s),
         "figures": "\n".join(f"- {_FIGURE_CAPTIONS[f][0]}: [{f}]({f}) — {_FIGURE_CAPTIONS[f][1]}"
                              for f in s.get("figures", []) if f in _FIGURE_CAPTIONS),
     }

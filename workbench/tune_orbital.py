@@ -94,6 +94,9 @@ class OrbitalOptions:
         eta, phi and F0 (kept), and the scale of u (its lam_a, lam0 and alpha0; none may be zero).
     step : float
         Relative step of the differences of the exact sensitivities.
+    transient_steps : int
+        The path constraints also hold over this many steps of the walk from the reference start (the transient
+        before the cycle, where the reaching phases are largest), so the result walks inside its limits from there.
     rtol : float
         The linearisation's integration tolerance (rtol = atol; the differences above amplify its noise by 1/step).
     samples_per_chunk : int
@@ -117,6 +120,7 @@ class OrbitalOptions:
     bounds: TuneBounds = field(default_factory=lambda: TuneBounds())
     base: SurfaceGains = field(default_factory=SurfaceGains.paper)
     step: float = 1e-4
+    transient_steps: int = 6
     rtol: float = 1e-8
     samples_per_chunk: int = 10
     trace_bound: float = 1000.0
@@ -135,6 +139,7 @@ class OrbitalOptions:
         _set(self, "same_sign", check_bool("same_sign", self.same_sign))
         _set(self, "step", check_real("step", self.step, 0.0, 0.1, lo_open=True))
         _set(self, "rtol", check_real("rtol", self.rtol, 1e-14, 1e-4))
+        _set(self, "transient_steps", check_int("transient_steps", self.transient_steps, 0, 1000))
         _set(self, "samples_per_chunk", check_int("samples_per_chunk", self.samples_per_chunk, 2, 1000))
         _set(self, "trace_bound", check_real("trace_bound", self.trace_bound, L.STATE.size, lo_open=True))
         if not isinstance(self.bounds, TuneBounds):
@@ -254,8 +259,10 @@ class _Problem:
         _, det = surface_coupling(D, L.GAINS.part(g, "alpha0"))
         c = ca.vertcat(grf[1] - options.grf_min, options.mu * grf[1] - ca.fabs(grf[0]),
                        options.torque_max - ca.fabs(tau), ca.fabs(det) - options.det_M_min)
-        self.path = ca.Function("orbital_path", [x, r, g], [c, ca.jacobian(c, x), ca.jacobian(c, g)],
-                                ["x", "r", "gains"], ["c", "c_x", "c_g"])
+        # the values at every point, the Jacobians at the worst ones only (a seventh of the points' cost)
+        self.path = ca.Function("orbital_path", [x, r, g], [c], ["x", "r", "gains"], ["c"])
+        self.path_jac = ca.Function("orbital_path_jac", [x, r, g], [ca.jacobian(c, x), ca.jacobian(c, g)],
+                                    ["x", "r", "gains"], ["c_x", "c_g"])
         self.path_r = ca.Function("orbital_path_r", [x, r, g], [ca.jacobian(c, r)], ["x", "r", "gains"], ["c_r"])
         self.ref = step_map.fast.functions["ref"]
         self.refd = step_map.fast.functions["refd"]
@@ -271,6 +278,41 @@ class _Problem:
         if self.o.objective == "smoothed_radius":
             return smoothed_spectral_radius(orbit.jacobian, self.o.trace_bound)
         return orbit.spectral_radius
+
+    def _rows(self, g: SurfaceGains, orbit: Orbit, xg: np.ndarray):
+        """The points the path constraints are checked at, with dx/dg there: every sample of the cycle's step (and
+        its touchdown, whose time moves: dt_d/dg), and every sample of the first ``transient_steps`` steps of the
+        walk from the reference start (the start does not depend on the gains; each step's start state does,
+        chained through the steps' exact Jacobians). None if that walk does not complete them."""
+        xs, ts, dx, dt = [], [], [], []
+        cyc = self.map.walk(g, 1, x0=orbit.fixed_point, mesh=True)
+        m = cyc.mesh
+        for i in range(len(m["t_step"])):
+            last = i == len(m["t_step"]) - 1
+            phi = cyc.dx_minus[0] if last else m["phi"][i]
+            xs.append(m["x"][i])
+            ts.append(m["t_step"][i])
+            dx.append(phi[:, L.SENS_COLUMNS["x"]] @ xg + phi[:, L.SENS_COLUMNS["gains"]][:, :_S])
+            d = cyc.d_duration[0]
+            dt.append(d[L.SENS_COLUMNS["x"]] @ xg + d[L.SENS_COLUMNS["gains"]][:_S] if last else None)
+        K = self.o.transient_steps
+        if K:
+            tr = self.map.walk(g, K, mesh=True)
+            if not tr.success:
+                return None
+            m = tr.mesh
+            start = np.zeros((L.STATE.size, _S))  # d x_k(0) / dg
+            for k in range(1, K + 1):
+                sel = np.flatnonzero(m["step"] == k)[:-1]  # the samples (the touchdown row left out)
+                for i in sel:
+                    phi = m["phi"][i]
+                    xs.append(m["x"][i])
+                    ts.append(m["t_step"][i])
+                    dx.append(phi[:, L.SENS_COLUMNS["x"]] @ start + phi[:, L.SENS_COLUMNS["gains"]][:, :_S])
+                    dt.append(None)
+                J = tr.dx_plus[k - 1]
+                start = J[:, L.SENS_COLUMNS["x"]] @ start + J[:, L.SENS_COLUMNS["gains"]][:, :_S]
+        return np.array(xs), np.array(ts), dx, dt
 
     def evaluate(self, u, derivatives: bool):
         key = np.asarray(u, dtype=float).tobytes()
@@ -295,33 +337,31 @@ class _Problem:
             self.cache = {key: out}
             return out
         self.x_star = orbit.fixed_point
-        walk = self.map.walk(g, 1, x0=orbit.fixed_point, mesh=True)
-        mesh = walk.mesh
-        r = np.array(self.ref(mesh["t_step"][None, :]))
-        c, cx, cg = (np.array(v) for v in self.path(mesh["x"].T, r, g.as_vector()))
-        n = mesh["x"].shape[0]
+        xg = orbit.fixed_point_gains[:, :_S]  # dx*/dg (10, 12), implicit differentiation
+        rows = self._rows(g, orbit, xg)
+        if rows is None:
+            out = {"f": _FAILED_F, "c": np.full(len(CONSTRAINTS), _FAILED_C), "d": True, "orbit": None,
+                   "error": "the walk from the reference start does not complete the transient steps",
+                   "m": np.full(_TOP, _FAILED_F), "dm": np.zeros((_TOP, _S)), "df": np.zeros(_S),
+                   "dc": np.zeros((len(CONSTRAINTS), _S))}
+            self.cache = {key: out}
+            return out
+        x, t, dxdg, dtdg = rows
+        r = np.array(self.ref(t[None, :]))
+        c = np.array(self.path(x.T, r, g.as_vector()))
         worst = np.argmin(c, axis=1)
         out = {"f": self._objective(orbit), "c": c[np.arange(c.shape[0]), worst], "orbit": orbit, "d": derivatives,
-               "m": np.abs(orbit.multipliers[:_TOP]),
-               "worst_t": mesh["t_step"][worst], "error": None}
+               "m": np.abs(orbit.multipliers[:_TOP]), "worst_t": t[worst], "error": None}
         if derivatives:
-            xg = orbit.fixed_point_gains[:, :_S]  # dx*/dg (10, 12)
-            cx = cx.reshape(c.shape[0], n, L.STATE.size)  # casadi stacks the points' blocks side by side
-            cg = cg.reshape(c.shape[0], n, L.GAINS.size)
             dc = np.empty((c.shape[0], _S))
             for k, p in enumerate(worst):
-                phi = mesh["phi"][p]
+                cx, cg = (np.array(v)[k] for v in self.path_jac(x[p], r[:, p], g.as_vector()))
                 extra = 0.0
-                if p == n - 1:  # the touchdown: its time moves, and the reference with it
-                    phi = walk.dx_minus[0]
-                    dt = walk.d_duration[0]
-                    dtdg = dt[L.SENS_COLUMNS["x"]] @ xg + dt[L.SENS_COLUMNS["gains"]][:_S]
-                    t_td = mesh["t_step"][p]
-                    _, rdot = self.refd(t_td)
-                    cr = np.array(self.path_r(mesh["x"][p], r[:, p], g.as_vector()))
-                    extra = (cr[k] @ np.array(rdot).ravel()) * dtdg
-                dxdg = phi[:, L.SENS_COLUMNS["x"]] @ xg + phi[:, L.SENS_COLUMNS["gains"]][:, :_S]
-                dc[k] = (cx[k, p] @ dxdg + cg[k, p, :_S] + extra) * self.scale
+                if dtdg[p] is not None:  # a touchdown: its time moves, and the reference with it
+                    _, rdot = self.refd(t[p])
+                    cr = np.array(self.path_r(x[p], r[:, p], g.as_vector()))
+                    extra = (cr[k] @ np.array(rdot).ravel()) * dtdg[p]
+                dc[k] = (cx @ dxdg[p] + cg[:_S] + extra) * self.scale
             df = np.empty(_S)
             dm = np.empty((_TOP, _S))
             h = self.o.step
@@ -431,7 +471,8 @@ class _Search:
             w, f = ca.vertcat(u, t), t
             g.append(t - m)
         if o.same_sign:
-            g.append(L.SURFACE.part(u, "lam0") * L.SURFACE.part(u, "alpha0") * (sc[4:8] * sc[8:12]))
+            g.append(L.SURFACE.part(u, "lam0") * L.SURFACE.part(u, "alpha0")
+                     * (L.SURFACE.part(sc, "lam0") * L.SURFACE.part(sc, "alpha0")))
         self.iteration = {"n": 0, "start": 0}
         search = self
 
