@@ -12,6 +12,7 @@ __all__ = ["plot_multipliers", "plot_robustness_correlation"]
 _LABELS = {"paper": "paper's gains", "frozen_tuned": "frozen-time tuned", "orbital_radius": "orbital, spectral radius",
            "orbital_gsn": "orbital, GSN"}
 _MARKERS = {"paper": "o", "frozen_tuned": "s", "orbital_radius": "^", "orbital_gsn": "D"}
+_COLORS = {"paper": "tab:blue", "frozen_tuned": "tab:orange", "orbital_radius": "tab:green", "orbital_gsn": "tab:red"}
 
 
 def plot_multipliers(reports: dict):
@@ -36,22 +37,26 @@ def plot_multipliers(reports: dict):
         a.set_aspect("equal")
         a.set_xlabel("Re mu")
         a.set_ylabel("Im mu")
+    pts = []
     for name, rep in reports.items():
         f = rep["floquet"]
         label = _LABELS.get(name, name)
         if "error" in f:
-            ax.plot([], [], " ", label=f"{label}: no cycle")
+            ax.plot([], [], " ", label=f"{label}: no walking cycle")
             continue
         re, im = np.asarray(f["multipliers_real"]), np.asarray(f["multipliers_imag"])
+        pts += [complex(a, b) for a, b in zip(re, im)]
         lab = f"{label}: radius {f['spectral_radius']:.3f}"
         for a in (ax, zoom):
-            a.plot(re, im, _MARKERS.get(name, "x"), ms=8, mfc="none", mew=1.6, label=lab)
+            a.plot(re, im, _MARKERS.get(name, "x"), ms=8, mfc="none", mew=1.6, color=_COLORS.get(name),
+                   label=lab)
     ax.set_xlim(-1.15, 1.15)
     ax.set_ylim(-1.15, 1.15)
     ax.set_title("Floquet multipliers of the walking cycle (|mu| < 1: stable)")
-    zoom.set_xlim(-0.35, 0.85)
-    zoom.set_ylim(-0.3, 0.3)
-    zoom.set_title("zoom on the largest (one multiplier is 0: the touchdown surface)")
+    r = max([abs(p) for p in pts] + [0.1]) * 1.1
+    zoom.set_xlim(-r, r)
+    zoom.set_ylim(-r, r)
+    zoom.set_title("zoom (one multiplier is 0: the touchdown surface)")
     ax.legend(loc="lower left", fontsize=8)
     return fig
 
@@ -82,7 +87,7 @@ def plot_robustness_correlation(study: dict):
         for p in pts:
             if not p["name"].startswith("random_"):
                 ax.plot(p[m], p["push_Nm"], _MARKERS.get(p["name"], "x"), ms=10, mfc="none", mew=2,
-                        label=_LABELS.get(p["name"], p["name"]))
+                        color=_COLORS.get(p["name"]), label=_LABELS.get(p["name"], p["name"]))
         ax.set_xlabel(xl)
         ax.set_ylabel("largest recovered push (N m, point foot)")
         ax.set_title(f"Spearman rank correlation {study['spearman'][m]:+.2f}")
