@@ -221,16 +221,21 @@ def plot_model_error(tables: dict, nominal_deg: float, steps: int):
     ax.set_title("torso angle of the last step, plants that walked", fontsize=11)
     ax.legend(fontsize=8)
     ax = axes[0, 2]
+    walked = np.concatenate([v for v in shifts.values() if v.size] or [np.zeros(1)])
+    span = max(float(np.ptp(walked)), 0.1)
+    y_fail = float(walked.min()) - 0.15 * span  # failed plants: a row below the walked ones
     for (k, rows), color in zip(tables.items(), ("C0", "C1", "C2")):
         ok = [r for r in rows if r["status"] == "completed" and r["last_step_torso_deg"] is not None]
         bad = [r for r in rows if r["status"] != "completed"]
         ax.scatter([r["plant.m_torso"] / 50.0 for r in ok], [r["last_step_torso_deg"] - nominal_deg for r in ok],
                    s=12, color=color, label=f"{k}: walked")
         if bad:
-            ax.scatter([r["plant.m_torso"] / 50.0 for r in bad], [0.0] * len(bad), s=22, marker="x", color=color,
-                       label=f"{k}: failed (at 0)")
+            ax.scatter([r["plant.m_torso"] / 50.0 for r in bad], [y_fail] * len(bad), s=22, marker="x",
+                       color=color, label=f"{k}: failed (bottom row)")
+    ax.axhline(y_fail + 0.07 * span, color="0.6", lw=0.6)
+    ax.axhline(0, color="k", lw=0.6)
     ax.set_xlabel("torso mass factor (plant / model)")
-    ax.set_ylabel("torso angle shift (deg)")
+    ax.set_ylabel("torso angle shift (deg); bottom row: failed")
     ax.set_title("the shift against the torso mass error", fontsize=11)
     ax.legend(fontsize=8)
     fig.suptitle("Model-error Monte Carlo: the controller keeps Table I, the plant's 9 masses, COM distances and "
