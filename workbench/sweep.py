@@ -424,8 +424,12 @@ def add_cli(sub) -> None:
     p.add_argument("--scheduler", metavar="ADDRESS", help="run on this Dask scheduler (tcp://host:8786; the dask "
                                                           "extra) instead of local processes")
     p.add_argument("--envelopes", action="store_true", help="run the envelope sweeps and draw their figures")
+    p.add_argument("--bench", action="store_true", help="measure walks per second on 1 and 2 workers (workbench."
+                                                        "bench.sweep) into --out (default results/envelopes/"
+                                                        "bench_sweep.json)")
     p.add_argument("--scale", choices=("full", "quick", "tiny"), default="full",
-                   help="with --envelopes: full (as in the specs), quick or tiny (coarser grids, fewer walks)")
+                   help="with --envelopes: full (as in the specs), quick or tiny (coarser grids, fewer walks); "
+                        "with --bench: quick or tiny run 200 walks per run instead of 4000")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=_run_cli)
 
@@ -436,6 +440,14 @@ def _run_cli(args) -> int:
     from .fileio import check_writable_dir
 
     progress = None if args.quiet else ProgressBar()
+    if args.bench:
+        if args.spec or args.envelopes:
+            raise ConfigError("--bench runs its own sweep: give no SPEC.toml and no --envelopes")
+        from .bench.sweep import run_bench
+
+        run_bench(args.out or "results/envelopes/bench_sweep.json", quick=args.scale != "full",
+                  progress=None if args.quiet else print)
+        return EXIT_OK
     if args.envelopes:
         if args.spec:
             raise ConfigError("give either SPEC.toml or --envelopes, not both")

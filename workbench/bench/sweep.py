@@ -1,21 +1,21 @@
 """The sweep benchmark: ``workbench sweep``'s walks per second on 1 and 2 local workers, per core, against the same
 walks called one by one in one process; the overhead per walk and the 1 -> 2 worker scaling, measured in one run.
 
-Run it with ``python -m workbench.bench.sweep [--quick] [--out FILE]`` (default ``results/envelopes/
+Run it with ``workbench sweep --bench [--scale quick] [--out FILE]`` (default ``results/envelopes/
 bench_sweep.json``). The sweep is ten-step walks with the paper's push (700 N m from 0.10 s into step 4) scaled
 from 0 to 700 N m, F0 = 1500, pinned and point foot (half each): the kind of walk the push envelope is made of.
 """
 
 from __future__ import annotations
 
-import argparse
+import os
 import shutil
 import tempfile
 import time
 
 from ..progress import notify
 
-__all__ = ["bench_sweep", "sweep_spec", "direct_rate", "main"]
+__all__ = ["bench_sweep", "sweep_spec", "direct_rate", "direct_parallel", "run_bench"]
 
 
 def sweep_spec(points: int, steps: int = 10, series: bool = True):
@@ -43,13 +43,15 @@ def sweep_spec(points: int, steps: int = 10, series: bool = True):
                                                             "options.pinned": [True, False]}}}, source="bench")
 
 
-def direct_rate(spec) -> dict:
+def direct_rate(spec, part: int = 0, parts: int = 1) -> dict:
     """The same walks as ``spec``'s, called one by one in this process (``FastWalk.walk``, no rows, no table).
 
     Parameters
     ----------
     spec : SweepSpec
         The sweep.
+    part, parts : int, optional
+        Walk only every ``parts``-th point from ``part`` on (to split the walks between processes).
 
     Returns
     -------
@@ -66,7 +68,7 @@ def direct_rate(spec) -> dict:
         fast = FastWalk(walker.plant, walker.controller)
     except FastWalkUnavailable:
         fast = None
-    configs = [spec.point_config(p) for p in spec.points()]
+    configs = [spec.point_config(p) for p in spec.points()[part::parts]]
     driver = DriverOptions(samples=spec.series)
     t0 = time.perf_counter()
     for cfg in configs:
@@ -77,6 +79,31 @@ def direct_rate(spec) -> dict:
             walker.walk(spec.steps, g, cfg.get("push"), options=cfg["options"])
     seconds = time.perf_counter() - t0
     return {"walks": len(configs), "seconds": seconds, "walks_per_s": len(configs) / seconds}
+
+
+def direct_parallel(spec, processes: int = 2) -> dict:
+    """The machine's own scaling: ``direct_rate`` on ``processes`` spawned processes at once, each a share of the
+    walks (no sweep machinery).
+
+    Parameters
+    ----------
+    spec : SweepSpec
+        The sweep.
+    processes : int, optional
+        Processes side by side.
+
+    Returns
+    -------
+    dict
+        ``processes``, ``walks``, ``seconds`` (the slowest process's walking time) and ``walks_per_s``.
+    """
+    import multiprocessing as mp
+    from concurrent.futures import ProcessPoolExecutor
+
+    with ProcessPoolExecutor(processes, mp_context=mp.get_context("spawn")) as pool:
+        parts = list(pool.map(direct_rate, [spec] * processes, range(processes), [processes] * processes))
+    walks, seconds = sum(p["walks"] for p in parts), max(p["seconds"] for p in parts)
+    return {"processes": processes, "walks": walks, "seconds": seconds, "walks_per_s": walks / seconds}
 
 
 def _timed_sweep(spec, workers: int) -> dict:
@@ -120,52 +147,52 @@ def bench_sweep(points: int = 4000, steps: int = 10, series: bool = True, progre
     Returns
     -------
     dict
-        ``points``, ``steps``, ``series``; ``direct`` (``direct_rate``); ``process``, ``workers_1``, ``workers_2``
+        ``points``, ``steps``, ``series``; ``direct`` (``direct_rate``), ``direct_2_processes``
+        (``direct_parallel``); ``process``, ``workers_1``, ``workers_2``
         (each: ``seconds``, ``walks_per_s``, ``walks_per_s_per_core``, ``startup_s``, ``steady_walks_per_s``, ...);
         ``overhead_ms_per_walk`` (in-process sweep minus direct, per walk); ``scaling_1_to_2`` (2 workers' rate over
-        1 worker's, whole run) and ``steady_scaling_1_to_2`` (after the workers started).
+        1 worker's, whole run), ``steady_scaling_1_to_2`` (after the workers started), ``machine_scaling_1_to_2``
+        (the same walks on 2 bare processes over 1: what this machine allows) and ``load_average`` at the end.
     """
     spec = sweep_spec(points, steps, series)
     res: dict = {"points": len(spec), "steps": steps, "series": series}
     notify(progress, f"sweep bench: {len(spec)} direct walks")
     res["direct"] = direct_rate(spec)
+    notify(progress, f"sweep bench: {len(spec)} direct walks on 2 processes")
+    res["direct_2_processes"] = direct_parallel(spec, 2)
     for name, workers in (("process", 0), ("workers_1", 1), ("workers_2", 2)):
         notify(progress, f"sweep bench: {len(spec)} walks, {name}")
         res[name] = _timed_sweep(spec, workers)
     res["overhead_ms_per_walk"] = 1e3 * (1 / res["process"]["walks_per_s"] - 1 / res["direct"]["walks_per_s"])
     res["scaling_1_to_2"] = res["workers_2"]["walks_per_s"] / res["workers_1"]["walks_per_s"]
     res["steady_scaling_1_to_2"] = res["workers_2"]["steady_walks_per_s"] / res["workers_1"]["steady_walks_per_s"]
+    res["machine_scaling_1_to_2"] = res["direct_2_processes"]["walks_per_s"] / res["direct"]["walks_per_s"]
+    res["load_average"] = list(os.getloadavg()) if hasattr(os, "getloadavg") else None
     return res
 
 
-def main(argv: list[str] | None = None) -> int:
-    """``python -m workbench.bench.sweep``: run :func:`bench_sweep` and write its JSON atomically.
+def run_bench(out="results/envelopes/bench_sweep.json", quick: bool = False, progress=print) -> dict:
+    """``workbench sweep --bench``: :func:`bench_sweep` with the machine's description, written atomically as JSON.
 
     Parameters
     ----------
-    argv : list of str, optional
-        ``[--quick] [--points N] [--out FILE]``.
+    out : str or os.PathLike
+        The JSON file (checked before the work).
+    quick : bool, optional
+        200 walks per run instead of 4000.
+    progress : callable, optional
+        A ``workbench.progress`` callback.
 
     Returns
     -------
-    int
-        0.
+    dict
+        What was written.
     """
     from .. import bench as wb_bench
     from ..fileio import atomic_write_json, check_writable_file
 
-    p = argparse.ArgumentParser(prog="python -m workbench.bench.sweep", description=__doc__.splitlines()[0])
-    p.add_argument("--quick", action="store_true", help="200 walks per run")
-    p.add_argument("--points", type=int, default=None, help="walks per run (default 4000)")
-    p.add_argument("--out", default="results/envelopes/bench_sweep.json", metavar="FILE")
-    args = p.parse_args(argv)
-    out = check_writable_file(args.out)
-    res = {"machine": wb_bench.machine_info(),
-           **bench_sweep(args.points or (200 if args.quick else 4000), progress=print)}
+    out = check_writable_file(out)
+    res = {"machine": wb_bench.machine_info(), **bench_sweep(200 if quick else 4000, progress=progress)}
     atomic_write_json(out, res, default=float)
-    print(f"wrote {out}")
-    return 0
-
-
-if __name__ == "__main__":
-    raise SystemExit(main())
+    notify(progress, f"wrote {out}")
+    return res
