@@ -28,7 +28,7 @@ import numpy as np
 from .._version import __version__
 from ..fileio import atomic_write_json
 from ..progress import notify
-from . import sweep  # noqa: F401 - the sweep benchmark (python -m workbench.bench.sweep)
+from . import sweep  # noqa: F401 - the sweep benchmark (workbench sweep --bench)
 from .dynamics import bench_compile, bench_dynamics
 from .export import bench_export
 from .tuner import bench_tune
