@@ -221,6 +221,11 @@ def run_envelopes(out: str | Path = "results/envelopes", workers: int | None = N
                                    "walks_per_s": round(report.points / max(_run_seconds(out / name), 1e-9), 2)}
     _figures(out, specs, tables, summary, progress)
     summary["finished"] = _timestamp()
+    bench = out / "bench_sweep.json"
+    if bench.is_file():  # workbench sweep --bench wrote it: quoted in the README
+        import json
+
+        summary["bench"] = {k: v for k, v in json.loads(bench.read_text()).items() if k != "machine"}
     atomic_write_json(out / "summary.json", summary, default=float)
     atomic_write_text(out / "README.md", _readme(summary))
     notify(progress, f"wrote {out}/summary.json, README.md and the figures")
@@ -348,6 +353,17 @@ def _readme(s: dict) -> str:
                     f"{v['torso_shift_deg_mean']:+.3f} / {v['torso_shift_deg_std']:.3f}"
                 lines.append(f"| \u00b1{name.rsplit('_', 1)[1]} % | {v['plants']} | {v['walked']} "
                              f"({v['walked_fraction']:.0%}) | {sh} | {v['counts']} |")
+    if "bench" in s:
+        b = s["bench"]
+        lines += ["", "## Throughput (`workbench sweep --bench`, bench_sweep.json)", "",
+                  f"{b['points']:,} ten-step push walks (F0 = 1500 N m, 0-700 N m, pinned and point foot): called "
+                  f"directly {b['direct']['walks_per_s']:.0f} walks/s; the sweep on 1 worker "
+                  f"{b['workers_1']['walks_per_s']:.0f} walks/s, on 2 workers {b['workers_2']['walks_per_s']:.0f} "
+                  f"walks/s ({b['workers_2']['walks_per_s_per_core']:.0f} per core): 1 -> 2 scaling "
+                  f"{b['scaling_1_to_2']:.2f} (after start-up {b['steady_scaling_1_to_2']:.2f}), while the same walks "
+                  f"on two bare processes scaled {b['machine_scaling_1_to_2']:.2f} (load average "
+                  f"{', '.join(f'{v:.1f}' for v in b['load_average'] or [])}: a shared machine). The sweep's "
+                  f"overhead: {b['overhead_ms_per_walk']:.1f} ms per walk (rows, headline figures, the table)."]
     if "gain_atlas" in s:
         a = s["gain_atlas"]
         lines += ["", "## (c) Gain atlas: lam0 x alpha0", "", "![gain atlas](gain_atlas.png)", "",

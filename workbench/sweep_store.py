@@ -6,7 +6,7 @@ The folder of one sweep (``workbench sweep --out DIR``)::
     DIR/spec.toml         the spec file as given
     DIR/chunks/part-*.parquet   rows written while the sweep runs, each file written atomically
     DIR/results.parquet   every row, sorted by point, with the spec and versions in its metadata (when complete)
-    DIR/sweep.lock        held (flock) while a sweep runs in the folder: a second one is refused
+    DIR/sweep.lock        held (flock) while a sweep runs in the folder: a second one is refused (removed when done)
 
 A sweep started again on the same folder with the same spec (and the same workbench, CasADi and NumPy versions)
 skips the points already in a chunk or in ``results.parquet``; any other spec, or other versions, is refused
@@ -286,8 +286,12 @@ class SweepStore:
         return out
 
     def close(self) -> None:
-        """Release the folder's lock."""
+        """Release the folder's lock (a finished sweep's lock file is removed: the folder holds only its results)."""
         if self._lock is not None:
+            if self.info.get("state") == "complete":
+                (self.folder / "sweep.lock").unlink(missing_ok=True)
+                with contextlib.suppress(OSError):
+                    self.chunks.rmdir()  # empty once merged
             with contextlib.suppress(OSError):
                 fcntl.flock(self._lock, fcntl.LOCK_UN)
             self._lock.close()
