@@ -5,7 +5,9 @@ CVODES path; (b) the same closed loop with ``scipy.integrate.solve_ivp`` (LSODA,
 Python, events for the guard: what a user would write without the workbench) and the ratio (both ``bench.walk``);
 (c) one evaluation of the dynamics, compiled vs CasADi's interpreter; (e) compile times (both ``bench.dynamics``);
 (d) the tuner at N = 50, 100, 200 and one margin evaluation (``bench.tuner``); (f) the batch throughput of
-``FastWalk.walk_many``: 10,000 ten-step push walks on 1 and 2 threads and processes (``bench.walk``).
+``FastWalk.walk_many``: 10,000 ten-step push walks on 1 and 2 threads and processes (``bench.walk``); (g) the
+cycle's fixed point + Floquet multipliers by finite differences of whole steps vs the exact linearisation, and the
+orbital tuner with its default settings (``bench.orbit``).
 ``bench.export`` times the C export (not part of the run). Speed targets are ratios and figures in this file, never
 assertions in the tests.
 
@@ -31,12 +33,13 @@ from ..progress import notify
 from . import sweep  # noqa: F401 - the sweep benchmark (workbench sweep --bench)
 from .dynamics import bench_compile, bench_dynamics
 from .export import bench_export
+from .orbit import bench_floquet, bench_orbital_tune
 from .tuner import bench_tune
 from .walk import bench_fastwalk_compile, bench_throughput, bench_walk, lsoda_walk, reference_walker
 
 __all__ = ["bench", "lsoda_walk", "bench_walk", "bench_throughput", "bench_fastwalk_compile", "bench_dynamics",
            "bench_compile",
-           "bench_tune", "bench_export", "machine_info", "add_cli"]
+           "bench_tune", "bench_export", "bench_floquet", "bench_orbital_tune", "machine_info", "add_cli"]
 
 
 def machine_info() -> dict:
@@ -89,7 +92,7 @@ def bench(out: str | Path | None = "results/bench.json", quick: bool = False, re
         ``machine``, ``quick``, ``repeats``, ``walk_steps``, ``compile_fastwalk_cold_s``, ``walk``
         (``bench_walk``), ``throughput`` (``bench_throughput``: 200 walks when ``quick``, else 10,000),
         ``dynamics`` (``bench_dynamics``), ``compile`` (``bench_compile``), ``tune``
-        (``bench_tune``).
+        (``bench_tune``), ``floquet`` (``bench_floquet``), ``orbital_tune`` (``bench_orbital_tune``).
     """
     say = partial(notify, progress)
     repeats = repeats or (1 if quick else 3)
@@ -105,6 +108,8 @@ def bench(out: str | Path | None = "results/bench.json", quick: bool = False, re
     res["compile"] = bench_compile()
     say("(d) tuner at N = 50, 100, 200 and one margin evaluation over 200 samples")
     res["tune"] = bench_tune(quick=quick, progress=progress, repeats=repeats)
+    res["floquet"] = bench_floquet(repeats=repeats, progress=progress)  # the compiled walker, as poincare.floquet
+    res["orbital_tune"] = bench_orbital_tune(quick=quick, progress=progress)
     if out:
         atomic_write_json(out, res, default=float)
         say(f"wrote {out}")
