@@ -25,14 +25,14 @@ from __future__ import annotations
 import ctypes
 import math
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
 from . import layout as L
 from .control import SurfaceGains
 from .errors import ParameterError, WorkbenchError
-from .options import METHODS, DriverOptions, SimOptions, check_walk_inputs
+from .options import DriverOptions, SimOptions
 from .simulate import Walker
 from .validate import check_int, check_real, validate_steps
 from .verdict import walk_message
@@ -361,21 +361,10 @@ class StepMap:
                        + [ctypes.c_int, ctypes.c_void_p, ctypes.c_int] + [ctypes.c_void_p] * 3
                        + [ctypes.c_long, ctypes.c_void_p])
         self._fn = fn
-        check_walk_inputs(self.options, fast.step_time, None)
-        self._opt = self._driver_vector()
-
-    def _driver_vector(self) -> np.ndarray:
-        o, d, T = self.options, self.driver, self.fast.step_time
-        n = o.samples_per_chunk
-        tol = METHODS["compiled"]
-        opts = {"rtol": o.rtol or tol, "atol": o.atol or tol, "h_init": d.h_init, "h_max": d.h_max,
-                "h_min": d.h_min, "dt_out": o.chunk / n, "impact_window": o.impact_window,
-                "dt_fine": o.impact_window / n, "max_step_time": o.max_step_time_factor * T,
-                "min_step_time": o.min_step_time, "min_hip_height": o.min_hip_height,
-                "max_torso_angle": o.max_torso_angle, "pinned": float(o.pinned), "step_time": T,
-                "event_tol": d.event_tol, "max_steps": float(d.max_steps), "samples": 0.0,
-                "velocity_tol": d.velocity_tol}
-        return np.array([opts[k] for k in L.DRIVER_OPTIONS], dtype=float)
+        # the compiled walk's own option vector and buffer sizes: one packing of (options, driver) for both
+        self._plan = fast._plan(self.options, replace(self.driver, samples=False))
+        self._plan_sampled = fast._plan(self.options, replace(self.driver, samples=True))
+        self._opt = self._plan.opt
 
     def walk(self, gains: SurfaceGains, steps: int = 1, x0=None, mesh: bool = False, state_only: bool = False,
              mesh_capacity: int = 1024) -> SensitivityWalk:
@@ -428,14 +417,8 @@ class StepMap:
         x_end = np.zeros(_NX)
         opt, n_samples, n_table = self._opt, 0, 0
         if cap_mesh:  # Phi is recorded at the walk's sample times (the grid of SimOptions), so samples are on
-            opt = self._opt.copy()
-            opt[L.DRIVER_OPTIONS.index("samples")] = 1.0
-            o = self.options
-            dt_out, dt_fine = o.chunk / o.samples_per_chunk, o.impact_window / o.samples_per_chunk
-            n_fine = int(math.floor(o.impact_window / dt_fine + 1e-9)) if o.impact_window > 0 else 0
-            tmax = o.max_step_time_factor * self.fast.step_time
-            n_table = int(math.floor(tmax / dt_out + 1e-9)) + 1 + n_fine
-            n_samples = steps * (n_table + 4) + 4
+            plan = self._plan_sampled
+            opt, n_samples, n_table = plan.opt, plan.capacity(steps), plan.n_table
         samples = np.zeros((max(n_samples, 1), L.SAMPLE.size))
         table = np.zeros((max(n_table, 1), L.REFERENCE.size))
         mesh = np.zeros((max(cap_mesh, 1), L.SENS_MESH.size))
