@@ -69,3 +69,19 @@ def test_a_tiny_envelope_run_writes_every_table_figure_and_number(tmp_path):
     # again: every point done, only the figures and numbers are redrawn
     assert main(["sweep", "--envelopes", "--scale", "tiny", "--out", str(out), "--workers", "0", "--quiet"]) == 0
     assert all(json.loads((out / n / "sweep.json").read_text())["runs"][-1]["walked"] == 0 for n in ENVELOPES)
+
+
+@pytest.mark.slow
+def test_the_tiny_envelopes_on_a_dask_local_cluster_give_the_local_rows(tmp_path):
+    distributed = pytest.importorskip("distributed")
+    from workbench.sweep import read_results
+    from workbench.sweep_envelopes import run_envelopes
+
+    run_envelopes(tmp_path / "local", workers=2, scale="tiny")
+    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None) as c:
+        summary = run_envelopes(tmp_path / "dask", scheduler=c.scheduler_address, scale="tiny")
+    assert {v["route"] for v in summary["sweeps"].values()} == {"dask"}
+    for name in ENVELOPES:
+        rows = [[{k: v for k, v in r.items() if k != "wall_time_s"} for r in read_results(tmp_path / route / name)[0]
+                 .to_pylist()] for route in ("local", "dask")]
+        assert rows[0] == rows[1], name
