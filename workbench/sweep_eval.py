@@ -162,8 +162,10 @@ def _walker(cfg: dict) -> _Entry:
 
     from .simulate import Walker
 
-    key = _key({k: asdict(cfg[k]) if k in cfg else None for k in ("plant", "model", "gait", "options")},
-               cfg.get("controller"))
+    keys = cfg.get("_keys", {})
+    key = _key([keys.get(k, "") for k in ("plant", "model", "gait", "options", "controller")]) if keys else \
+        _key({k: asdict(cfg[k]) if k in cfg else None for k in ("plant", "model", "gait", "options")},
+             cfg.get("controller"))
     return _cached(_walkers, key, lambda: _Entry(key, Walker(cfg.get("plant"), cfg.get("gait"), cfg.get("model"),
                                                              cfg.get("options"), **(cfg.get("controller") or {}))))
 
@@ -195,7 +197,7 @@ def _walk(walker, gains, steps: int, push, options, series: bool):
     return fast.walk(gains, steps, None, push, options, DriverOptions(samples=series))
 
 
-def _limit_deg(entry: _Entry, gains, options, series: bool):
+def _limit_deg(entry: _Entry, gains, options, series: bool, gains_key: str = ""):
     """The undisturbed walk's last-step mean torso angle (deg), 20 steps (``robustness.limit_cycle_torso_deg``)."""
     from dataclasses import asdict
 
@@ -203,7 +205,8 @@ def _limit_deg(entry: _Entry, gains, options, series: bool):
 
     if not series:
         return None
-    key = _key(entry.key, gains.to_dict(), asdict(options))
+    # the walker's key holds its options' table (the walk's options are the walker's)
+    key = _key(entry.key, gains_key) if gains_key else _key(entry.key, gains.to_dict(), asdict(options))
 
     def build():
         r = _walk(entry.walker, gains, 20, None, options, True)
@@ -247,18 +250,20 @@ def _margin(walker, vectors: np.ndarray) -> np.ndarray:
 
 
 def _point_config(spec, values: dict) -> dict:
-    """``spec.point_config(values)`` with each distinct table built once per process (a grid repeats them)."""
+    """``spec.point_config(values)`` with each distinct table built once per process (a grid repeats them); the
+    tables' cache keys are under ``"_keys"`` (the walker's and the limit cycle's keys are made of them)."""
     from .sweep_spec import build_table
 
-    out = {}
+    out, keys = {}, {}
     for name, data in spec.point_tables(values).items():
-        key = _key(name, data)
+        key = keys[name] = _key(name, data)
         if key in _tables:
             out[name] = _tables[key]
             continue
         out[name] = _tables[key] = build_table(name, data, f"[{name}]")
         while len(_tables) > 64:
             _tables.popitem(last=False)
+    out["_keys"] = keys
     return out
 
 
@@ -315,7 +320,8 @@ def _evaluate_point(spec, k: int, values: dict, margin_rows: list, SurfaceGains)
             walker.controller.check_gains(gains)
             entry.checked.add(gains)
         r = _walk(walker, gains, spec.steps, push, options, spec.series)
-        limit = _limit_deg(entry, gains, options, spec.series) if push is not None else None
+        limit = (_limit_deg(entry, gains, options, spec.series, cfg["_keys"].get("gains", "paper"))
+                 if push is not None else None)
         row_of_walk(row, r, push, spec.last, limit)
         if "floquet" in spec.measures:
             row["spectral_radius"] = _spectral_radius(entry, gains, options, spec.floquet_steps)
