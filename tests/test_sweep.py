@@ -144,6 +144,18 @@ def test_a_changed_spec_is_refused_not_mixed(tmp_path, capsys):
     assert (out / "results.parquet").read_bytes() == before
     with pytest.raises(SweepFolderError, match="another spec"):
         run_sweep(load_spec(spec), out, workers=0)
+    # the same spec, but the folder was written by a workbench with other columns or versions
+    spec.write_text(TINY)
+    info = json.loads((out / "sweep.json").read_text())
+    for _what, change, match in (("columns", lambda i: i["columns"].pop("peak_tau_Nm"), "other columns"),
+                                 ("versions", lambda i: i["versions"].update(casadi="0.0"), "other versions")):
+        changed = json.loads(json.dumps(info))
+        change(changed)
+        (out / "sweep.json").write_text(json.dumps(changed))
+        with pytest.raises(SweepFolderError, match=match):
+            run_sweep(load_spec(spec), out, workers=0)
+    (out / "sweep.json").write_text(json.dumps(info))
+    assert run_sweep(load_spec(spec), out, workers=0).skipped == 4
 
 
 # 48 walks of 12 steps, written every 4 rows, on one worker process

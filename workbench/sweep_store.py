@@ -200,6 +200,9 @@ class SweepStore:
                 f"`--out`={str(self.folder)!r} holds the rows of another spec ({old.get('source')!r}, identity "
                 f"{str(old.get('identity'))[:12]}; this spec's is {self.info['identity'][:12]}): give another --out, "
                 f"or remove the folder to start over")
+        if list(old.get("columns", {})) != list(self.info["columns"]):
+            raise SweepFolderError(f"`--out`={str(self.folder)!r} was written with other columns (this workbench's "
+                                   f"table has changed): its rows would mix; give another --out")
         was, now = old.get("versions", {}), self.info["versions"]
         differ = [f"{k} {was.get(k)} -> {now[k]}" for k in _CHECKED_VERSIONS if was.get(k) != now[k]]
         if differ:
