@@ -1,6 +1,7 @@
 """``workbench sweep --envelopes``: the robustness envelopes of ``sweeps/envelopes/`` run as sweeps, then their
 figures and numbers into ``results/envelopes/``.
 
+- ``push_orbital.toml``: the same for the orbital-tuned gains (``workbench tune``'s result, written into the spec).
 - ``push.toml``: the push envelope, magnitude x onset within the step, both signs, pinned and point foot, with the
   model's (eq 25) and the measured torso acceleration in eq 26; the largest recovered push per onset as a curve
   (:func:`push_curves`).
@@ -30,8 +31,8 @@ __all__ = ["ENVELOPES", "SCALES", "specs_dir", "envelope_spec", "push_curves", "
            "run_envelopes"]
 
 #: The envelope sweeps, by name: their spec files in ``specs_dir()``.
-ENVELOPES = {"push": "push.toml", "gain_atlas": "gain_atlas.toml", "model_error_10": "model_error_10.toml",
-             "model_error_20": "model_error_20.toml"}
+ENVELOPES = {"push": "push.toml", "push_orbital": "push_orbital.toml", "gain_atlas": "gain_atlas.toml",
+             "model_error_10": "model_error_10.toml", "model_error_20": "model_error_20.toml"}
 #: Sizes: every k-th value of each grid axis (ends kept), random samples at most, steps at most.
 SCALES = {"full": (1, None, None), "quick": (3, 24, None), "tiny": (12, 2, 4)}
 
@@ -237,13 +238,14 @@ def _figures(out: Path, specs: dict, tables: dict, summary: dict, progress) -> N
     from .plots.figure import save_figure
     from .progress import notify
 
-    if "push" in tables:
-        curves = push_curves(tables["push"])
-        summary["push"] = _push_summary(curves)
-        summary["push"]["curves"] = curves
-        save_figure(plot_push_envelope(tables["push"], curves), out / "push_envelope.png")
-        save_figure(plot_push_curves(curves), out / "push_curves.png")
-        notify(progress, "drew push_envelope.png, push_curves.png")
+    for name, gains in (("push", "paper's gains"), ("push_orbital", "orbital-tuned gains")):
+        if name in tables:
+            curves = push_curves(tables[name])
+            summary[name] = _push_summary(curves)
+            summary[name]["curves"] = curves
+            save_figure(plot_push_envelope(tables[name], curves, gains=gains), out / f"{name}_envelope.png")
+            save_figure(plot_push_curves(curves, gains=gains), out / f"{name}_curves.png")
+            notify(progress, f"drew {name}_envelope.png, {name}_curves.png")
     mc = [n for n in ("model_error_10", "model_error_20") if n in tables]
     if mc:
         nominal, steps = _nominal_torso_deg(specs[mc[0]])
@@ -330,13 +332,16 @@ def _readme(s: dict) -> str:
     for name, v in s["sweeps"].items():
         lines.append(f"| {name} | {v['points']:,} | {v['seconds']:.0f} | {v['walks_per_s']:.1f} | "
                      f"{v['route']}, {v['workers']} |")
-    if "push" in s:
-        lines += ["", "## (a) Push envelope", "", "![push envelope](push_envelope.png)", "",
-                  "![largest recovered push per onset](push_curves.png)", "",
+    for name, title in (("push", "(a) Push envelope"),
+                        ("push_orbital", "(a') Push envelope of the orbital-tuned gains")):
+        if name not in s:
+            continue
+        lines += ["", f"## {title}", "", f"![push envelope]({name}_envelope.png)", "",
+                  f"![largest recovered push per onset]({name}_curves.png)", "",
                   "Largest recovered push (N m, on the grid; every smaller magnitude recovered too):", "",
                   "| torso acceleration / foot / direction | at onset 0.10 s | largest over onsets | weakest onset |",
                   "|---|---|---|---|"]
-        for key, v in s["push"]["largest_recovered_N_m"].items():
+        for key, v in s[name]["largest_recovered_N_m"].items():
             at = "-" if v["at_onset_0.10"] is None else f"{v['at_onset_0.10']:g}"
             lines.append(f"| {key} | {at} | {v['largest_over_onsets']:g} | {v['weakest']:g} at "
                          f"{v['weakest_onset']:g} s |")

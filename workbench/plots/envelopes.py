@@ -64,7 +64,8 @@ def _edges(v: np.ndarray) -> np.ndarray:
                  v[-1] + (v[-1] - mid[-1]) if v.size > 1 else v[-1] + 0.5]
 
 
-def plot_push_envelope(rows: list[dict], curves: list[dict], step_time: float = 0.45, paper=(0.10, 700.0)):
+def plot_push_envelope(rows: list[dict], curves: list[dict], step_time: float = 0.45, paper=(0.10, 700.0),
+                       gains: str = "paper's gains"):
     """Outcome maps of the push envelope: onset within the step x signed magnitude, one panel per controller
     variant and foot, with the largest recovered push per onset drawn on both signs.
 
@@ -78,6 +79,8 @@ def plot_push_envelope(rows: list[dict], curves: list[dict], step_time: float = 
         The gait's step time T (s), drawn as the end of the step.
     paper : tuple of float, optional
         The paper's push (onset s, magnitude N m), marked.
+    gains : str, optional
+        Which gains, for the title.
 
     Returns
     -------
@@ -118,12 +121,12 @@ def plot_push_envelope(rows: list[dict], curves: list[dict], step_time: float = 
                 Line2D([], [], marker="*", color="w", mec="k", ms=14, ls="none",
                        label=f"the paper's push: {paper[1]:g} N m at {paper[0]:g} s")]
     fig.legend(handles=handles, loc="outside lower center", ncol=5, fontsize=9, frameon=False)
-    fig.suptitle("Push envelope: 0.02 s torso couple in step 4, paper's gains with F0 = 1500 N m, 18-step walks; "
+    fig.suptitle(f"Push envelope: 0.02 s torso couple in step 4, {gains} with F0 = 1500 N m, 18-step walks; "
                  "recovered = back within 0.05\u00b0 of the unpushed torso angle", fontsize=12)
     return fig
 
 
-def plot_push_curves(curves: list[dict], paper=(0.10, 700.0)):
+def plot_push_curves(curves: list[dict], paper=(0.10, 700.0), gains: str = "paper's gains"):
     """The largest recovered push per onset, forward and backward, for every controller variant and foot.
 
     Parameters
@@ -132,6 +135,8 @@ def plot_push_curves(curves: list[dict], paper=(0.10, 700.0)):
         ``sweep_envelopes.push_curves``.
     paper : tuple of float, optional
         The paper's push (onset s, magnitude N m), marked.
+    gains : str, optional
+        Which gains, for the title.
 
     Returns
     -------
@@ -164,7 +169,7 @@ def plot_push_curves(curves: list[dict], paper=(0.10, 700.0)):
     handles, labels = axes[0, 0].get_legend_handles_labels()
     fig.legend(handles, labels, loc="outside lower center", ncol=3, fontsize=9, frameon=False)
     top = max((k["largest_recovered"] for k in curves), default=0.0)
-    fig.suptitle(f"Largest recovered push per onset (grid resolution; the largest magnitude on the grid: "
+    fig.suptitle(f"Largest recovered push per onset, {gains} (grid resolution; the largest magnitude on the grid: "
                  f"{max((k['grid_max'] for k in curves), default=0):g} N m; largest recovered: {top:g} N m)",
                  fontsize=11)
     return fig
