@@ -167,3 +167,38 @@ def test_bad_disturbance_is_refused():
     from workbench.errors import ParameterError
     with pytest.raises(ParameterError, match="disturbance duration"):
         StepMap(disturbance=(0.1, -1.0))
+
+
+def test_gsn_is_exact_near_the_unit_circle():
+    """The sum over steps is the Stein equation's exact value, however slowly the response decays."""
+    for rho in (0.5, 0.9999, 0.99999):
+        J = np.diag([rho, 0.1, 0.0])
+        e = np.ones(3)
+        Y = np.eye(3)
+        exact = np.sqrt(1 / (1 - rho**2) + 1 / (1 - 0.01) + 1.0)  # y_0 = 0, then sum_k rho^2k + 0.1^2k + (k = 0)
+        assert gait_sensitivity_norm(J, e, Y, [0.0, 0.0, 0.0]) == pytest.approx(exact, rel=1e-9)
+
+
+def test_a_disturbance_after_touchdown_is_refused(step_map):
+    late = StepMap(step_map.walker, disturbance=(5.0, 0.02))
+    with pytest.raises(OrbitError, match="after the step's touchdown"):
+        late.linearise(SurfaceGains.paper())
+
+
+def test_the_walkers_options_are_kept():
+    from workbench.simulate import Walker
+
+    m = StepMap(Walker(options=SimOptions(pinned=True)))
+    assert m.options.pinned and m.options.rtol == pytest.approx(1e-9)
+
+
+def test_smoothed_radius_of_a_defective_or_nilpotent_matrix():
+    from workbench.orbit import smoothed_spectral_radius
+
+    assert smoothed_spectral_radius(np.zeros((3, 3)), 100.0) == 0.0  # trace P = n for any rho: the bound never binds
+    for J in (np.array([[0.0, 1.0], [0.0, 0.0]]), np.array([[0.5, 1.0], [0.0, 0.5]])):
+        r = smoothed_spectral_radius(J, 100.0)
+        A = J / r
+        n = J.shape[0]
+        P = np.linalg.solve(np.eye(n * n) - np.kron(A.T, A.T), np.eye(n).ravel()).reshape(n, n)
+        assert np.trace(P) == pytest.approx(100.0, rel=1e-6)

@@ -57,3 +57,11 @@ def test_pushes_are_searched(paper_report):
     lp = r["largest_push_Nm"]
     # pinning the foot removes the lift-off limit, so it recovers at least as large a push
     assert lp["pinned"] >= lp["point_foot"] - 10.0 and lp["point_foot"] > 0  # 10 N m: the bisection resolution
+
+
+def test_json_is_strict_for_an_unstable_cycle():
+    from workbench.fileio import json_safe
+
+    report = {"floquet": {"gsn": float("inf"), "spectral_radius": 1.2}, "x": [float("nan"), 1.0]}
+    text = json.dumps(json_safe(report), allow_nan=False)
+    assert json.loads(text) == {"floquet": {"gsn": None, "spectral_radius": 1.2}, "x": [None, 1.0]}

@@ -22,7 +22,7 @@ from typing import Any
 
 from .errors import WorkbenchError
 
-__all__ = ["OutputError", "atomic_write_bytes", "atomic_write_text", "atomic_write_json", "atomic_path",
+__all__ = ["OutputError", "atomic_write_bytes", "atomic_write_text", "atomic_write_json", "json_safe", "atomic_path",
            "sha256_file", "sha256_bytes", "check_writable_dir", "check_writable_file", "staged_folder",
            "read_manifest", "npz_bytes", "MANIFEST"]
 
@@ -120,6 +120,42 @@ def atomic_write_text(path: str | os.PathLike, text: str) -> Path:
         ``path``.
     """
     return atomic_write_bytes(path, text.encode())
+
+
+def json_safe(obj: Any) -> Any:
+    """``obj`` with every non-finite float (NaN, inf, also numpy's) replaced by None, numpy scalars and arrays made
+    plain: what strict JSON readers (JavaScript, jq) accept, where Python's ``json`` would write NaN or Infinity.
+
+    Parameters
+    ----------
+    obj : object
+        Dicts, lists, tuples, numbers, strings, numpy values, nested.
+
+    Returns
+    -------
+    object
+        The same structure, JSON-safe.
+
+    Examples
+    --------
+    >>> json_safe({"gsn": float("inf"), "radius": [0.7, float("nan")]})
+    {'gsn': None, 'radius': [0.7, None]}
+    """
+    import math
+
+    import numpy as np
+
+    if isinstance(obj, dict):
+        return {k: json_safe(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [json_safe(v) for v in obj]
+    if isinstance(obj, np.ndarray):
+        return json_safe(obj.tolist())
+    if isinstance(obj, np.generic):
+        obj = obj.item()
+    if isinstance(obj, float) and not math.isfinite(obj):
+        return None
+    return obj
 
 
 def atomic_write_json(path: str | os.PathLike, obj: Any, **dump_kwargs) -> Path:

@@ -186,29 +186,25 @@ class Orbit:
                 "disturbance": {"start": self.disturbance[0], "duration": self.disturbance[1]}}
 
 
-def gait_sensitivity_norm(jacobian, d_couple, indicators_x, indicators_d, max_steps: int = 10_000,
-                          tol: float = 1e-14) -> float:
+def gait_sensitivity_norm(jacobian, d_couple, indicators_x, indicators_d) -> float:
     """The Gait Sensitivity Norm: the 2-norm of the gait indicators' linearised response to a unit disturbance.
 
     The disturbance (a unit torso couple over the disturbance window of step 0) changes step 0's indicators by
     ``indicators_d`` and its end state by e = ``d_couple``; step k >= 1 then starts off the cycle by
     dP/dx^(k-1) e and its indicators change by ``indicators_x`` times that. GSN = sqrt(sum_k |dy_k|^2) over
-    k = 0, 1, ... (Hobbelen and Wisse 2007, eq 4), summed until the state deviation is below ``tol`` of its start.
+    k = 0, 1, ... (Hobbelen and Wisse 2007, eq 4), summed exactly: sum_{k>=1} |Y J^(k-1) e|^2 = e^T X e with X the
+    solution of the Stein equation X = J^T X J + Y^T Y (no truncation, however close to 1 the spectral radius).
 
     Parameters
     ----------
     jacobian : array_like
-        dP/dx (10, 10).
+        dP/dx (n, n).
     d_couple : array_like
-        dP/dd (10,).
+        dP/dd (n,).
     indicators_x : array_like
-        (n_y, 10) d y / d x.
+        (n_y, n) d y / d x.
     indicators_d : array_like
         (n_y,) d y / d d of the disturbed step.
-    max_steps : int, optional
-        At most this many steps are summed.
-    tol : float, optional
-        Relative size of the deviation at which the sum stops.
 
     Returns
     -------
@@ -216,18 +212,15 @@ def gait_sensitivity_norm(jacobian, d_couple, indicators_x, indicators_d, max_st
         The GSN (indicator units per N m); ``inf`` if the cycle is not stable (the response does not decay).
     """
     J = np.asarray(jacobian, dtype=float)
+    n = J.shape[0]
     if np.abs(np.linalg.eigvals(J)).max() >= 1.0:
         return math.inf
-    e = np.asarray(d_couple, dtype=float).copy()
+    e = np.asarray(d_couple, dtype=float)
     Y = np.asarray(indicators_x, dtype=float)
-    total = float(np.sum(np.asarray(indicators_d, dtype=float) ** 2))
-    size0 = max(float(np.linalg.norm(e)), 1e-300)
-    for _ in range(max_steps):
-        total += float(np.sum((Y @ e) ** 2))
-        e = J @ e
-        if np.linalg.norm(e) < tol * size0:
-            break
-    return math.sqrt(total)
+    # vec(X) = (I - J^T kron J^T)^-1 vec(Y^T Y) (column-major vec; X symmetric)
+    X = np.linalg.solve(np.eye(n * n) - np.kron(J.T, J.T), (Y.T @ Y).ravel(order="F")).reshape((n, n), order="F")
+    total = float(np.sum(np.asarray(indicators_d, dtype=float) ** 2)) + float(e @ X @ e)
+    return math.sqrt(max(total, 0.0))
 
 
 def smoothed_spectral_radius(jacobian, trace_bound: float = 1000.0) -> float:
@@ -261,6 +254,8 @@ def smoothed_spectral_radius(jacobian, trace_bound: float = 1000.0) -> float:
     n = J.shape[0]
     trace_bound = check_real("trace_bound", trace_bound, n, lo_open=True, limit="the matrix size")
     lam, V = np.linalg.eig(J)
+    if not np.abs(lam).max() > 0 or np.linalg.cond(V) > 1e10:  # nilpotent or (nearly) defective: no eigenbasis
+        return _smoothed_radius_by_bisection(J, trace_bound)
     Vi = np.linalg.inv(V)
     G, H = V.conj().T @ V, Vi @ Vi.conj().T
     W = (G * H.T).real, (G * H.T).imag
@@ -285,10 +280,36 @@ def smoothed_spectral_radius(jacobian, trace_bound: float = 1000.0) -> float:
             lo = x
         else:
             hi = x
-        s = 1.0 / (x * x) - (t - trace_bound) / dt  # Newton in s
+        s = 1.0 / (x * x) - (t - trace_bound) / dt if dt != 0 else -1.0  # Newton in s
         x_new = 1.0 / math.sqrt(s) if s > 0 else math.inf
         x = x_new if lo < x_new < hi else 0.5 * (lo + hi)
     return float(x)
+
+
+def _smoothed_radius_by_bisection(J: np.ndarray, trace_bound: float) -> float:
+    """``smoothed_spectral_radius`` with the Stein equation solved directly (Kronecker form) and bisection on rho."""
+    n = J.shape[0]
+    if not np.any(J):  # trace P = n for every rho > 0: the bound is never reached, rho_eps = rho = 0
+        return 0.0
+
+    def trace(r):
+        A = J / r
+        return float(np.trace(np.linalg.solve(np.eye(n * n) - np.kron(A.T, A.T), np.eye(n).ravel()).reshape(n, n)))
+
+    lo = float(np.abs(np.linalg.eigvals(J)).max())
+    hi = 2.0 * lo + 1.0
+    while trace(hi) > trace_bound:
+        lo, hi = hi, 2.0 * hi
+    for _ in range(200):
+        mid = 0.5 * (lo + hi)
+        if mid in (lo, hi):
+            break
+        try:
+            t = trace(mid)
+        except np.linalg.LinAlgError:
+            t = math.inf
+        lo, hi = (mid, hi) if t > trace_bound else (lo, mid)
+    return float(hi)
 
 
 class StepMap:
@@ -300,7 +321,8 @@ class StepMap:
         Plant, controller and options (``Walker()``: the paper's robot); its compiled engine is used (built on
         first use, cached on disk).
     options : SimOptions, optional
-        The walk's options (failure thresholds, ``pinned``); tolerances default to ``LINEARISE_TOL``.
+        The walk's options (failure thresholds, ``pinned``); default the walker's, with tolerances
+        ``LINEARISE_TOL``.
     driver : DriverOptions, optional
         The integrator's own knobs.
     disturbance : tuple of float, optional
@@ -337,7 +359,7 @@ class StepMap:
     def __init__(self, walker: Walker | None = None, options: SimOptions | None = None,
                  driver: DriverOptions | None = None, disturbance: tuple = DISTURBANCE):
         self.walker = walker or Walker()
-        self.options = options or SimOptions(rtol=LINEARISE_TOL, atol=LINEARISE_TOL)
+        self.options = options or replace(self.walker.options, rtol=LINEARISE_TOL, atol=LINEARISE_TOL)
         self.driver = driver or DriverOptions(samples=False)
         if not isinstance(self.options, SimOptions):
             raise ParameterError(f"`options` must be a SimOptions, got a {type(self.options).__name__}")
@@ -525,8 +547,10 @@ class StepMap:
             The settling walk fails, or Newton does not converge.
         """
         settle_steps = check_int("settle_steps", settle_steps, 1, L_MAX_SETTLE)
+        max_iter = check_int("max_iter", max_iter, 0, 10_000)
+        tol = check_real("tol", tol, 0.0, 1.0, lo_open=True)
         if x0 is None:
-            r = self.fast.walk(gains, settle_steps, options=self.options, driver=DriverOptions(samples=False))
+            r = self.fast.walk(gains, settle_steps, options=self.options, driver=replace(self.driver, samples=False))
             if not r.success:
                 raise OrbitError(f"no walking cycle to start from: the walk ended with `{r.status}`: {r.message}")
             x = np.concatenate([r.steps.q_plus[-1], r.steps.dq_plus[-1]])
@@ -541,7 +565,11 @@ class StepMap:
                 if not state_only:
                     s = self.step(gains, x)
                 return x, s, it
-            dx = np.linalg.solve(np.eye(_NX) - s.dx_plus[0][:, _XC], residual)
+            try:
+                dx = np.linalg.solve(np.eye(_NX) - s.dx_plus[0][:, _XC], residual)
+            except np.linalg.LinAlgError:
+                raise OrbitError("a Floquet multiplier is 1 at the Newton iterate (I - dP/dx is singular): no "
+                                 "isolated fixed point") from None
             if step_tol is not None and state_only and np.linalg.norm(dx) < step_tol:
                 return x + dx, s, it + 1
             x = x + dx
@@ -609,6 +637,10 @@ class StepMap:
         Orbit
             As ``linearise``.
         """
+        if self.disturbance[0] >= s.duration[0]:
+            raise OrbitError(f"the disturbance window starts at {self.disturbance[0]:g} s, after the step's "
+                             f"touchdown at {s.duration[0]:.4f} s: dP/dd and the GSN would be 0 (give an onset "
+                             f"within the step)")
         J = s.dx_plus[0]
         Y = np.vstack([s.d_duration[0], s.d_length[0], s.dx_minus[0][L.Q0]])
         mult = np.linalg.eigvals(J[:, _XC])

@@ -23,7 +23,7 @@ import numpy as np
 
 from .control import SurfaceGains
 from .errors import ParameterError
-from .fileio import atomic_write_text, check_writable_dir, staged_folder
+from .fileio import atomic_write_text, check_writable_dir, json_safe, staged_folder
 from .layout import Q0
 from .progress import notify
 from .results_page import paper_context, render_readme
@@ -458,7 +458,8 @@ def reproduce(out: str | Path = "results", steps: int = 120, push_steps: int = 5
         for name in summary["figures"]:
             plots.save_figure(figures.pop(name), stage / name)
         summary["wall_time_s"] = round(time.perf_counter() - started, 1)
-        atomic_write_text(stage / "summary.json", json.dumps(summary, indent=2, default=float) + "\n")
+        atomic_write_text(stage / "summary.json", json.dumps(json_safe(summary), indent=2, default=float,
+                                                             allow_nan=False) + "\n")
         atomic_write_text(stage / "README.md", render_readme(summary))
     say(f"wrote {out}/ in {summary['wall_time_s']} s")
     return summary

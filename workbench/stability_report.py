@@ -17,10 +17,9 @@ import sys
 import time
 from pathlib import Path
 
-import numpy as np
-
 from .control import SurfaceGains
 from .errors import WorkbenchError
+from .fileio import json_safe
 from .options import PushParams, SimOptions
 from .orbit import OrbitError, StepMap
 from .progress import notify
@@ -136,7 +135,8 @@ def report_lines(report: dict) -> list[str]:
                      f"({'stable' if f['stable'] else 'NOT stable'} cycle, step {f['step_time']:.4f} s, "
                      f"{f['step_length']:.4f} m); |mu| = " + ", ".join(f"{v:.4f}" for v in f["multipliers_abs"][:6]))
         d = f["disturbance"]
-        lines.append(f"gait sensitivity norm: {f['gsn']:.4g} per N m (torso couple {d['start']:g}-"
+        gsn = "inf (the cycle is not stable)" if not math.isfinite(f["gsn"]) else f"{f['gsn']:.4g} per N m"
+        lines.append(f"gait sensitivity norm: {gsn} (torso couple {d['start']:g}-"
                      f"{d['start'] + d['duration']:g} s into a step; step time, step length, torso angle at touchdown)")
     w = report["walk"]
     extra = ""
@@ -185,14 +185,9 @@ def _run_cli(args) -> int:
     gains = SurfaceGains.load(args.gains) if args.gains else SurfaceGains.paper()
     report = gain_set_report(gains, steps=args.steps, pushes=not args.no_push,
                              progress=None if args.json else lambda m: print(f"  {m}", file=sys.stderr, flush=True))
-    if args.json:
-        print(json.dumps(report, indent=2, default=_json_default))
+    if args.json:  # strict JSON: an unstable cycle's infinite GSN is null
+        print(json.dumps(json_safe(report), indent=2, allow_nan=False))
     else:
         print("\n".join(report_lines(report)))
     return EXIT_OK if report["walk"]["success"] else EXIT_FAILED
 
-
-def _json_default(v):
-    if isinstance(v, np.generic):
-        return v.item()
-    raise TypeError(f"not JSON: {type(v).__name__}")

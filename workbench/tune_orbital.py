@@ -14,11 +14,13 @@ whole walks):
   bounds of ``TuneBounds`` become bounds on u); eta, phi and F0 stay those of ``base``.
 - The fixed point enters by implicit differentiation: x*(g) solves P(x*, g) = x* (Newton, warm-started from the
   last iterate's x*), and dx*/dg = (I - P_x)^-1 P_g exactly.
-- Path constraints: each is the worst value over the cycle's integration mesh (the start, every accepted step's end
-  and the touchdown), at which the state's sensitivity Phi(t) is recorded by the variational equations; its
-  gradient is c_x (Phi_x(t) dx*/dg + Phi_g(t)) + c_g at the worst point (with the touchdown time's variation at the
-  touchdown), c_x and c_g by CasADi AD. A max over points is not smooth where the worst point jumps; Ipopt's
-  line search copes, and the reported constraint values are re-checked on the accepted 120-step walk.
+- Path constraints: each is the worst value over the cycle's sample grid (``samples_per_chunk``: every 5 ms, every
+  0.5 ms over the first 5 ms after the impact) and its touchdown, and over the samples of the first
+  ``transient_steps`` steps from the reference start, where the state's sensitivity Phi(t) is recorded by the
+  variational equations; its gradient is c_x (Phi_x(t) dx*/dg + Phi_g(t)) + c_g at the worst point (with the
+  touchdown time's and the reference's variation at the touchdown), c_x and c_g by CasADi AD. A max over points
+  is not smooth where the worst point jumps; Ipopt's line search copes. ``workbench tune`` walks the result 120
+  steps and prints the limits on the finer 1 ms grid.
 - Objective gradient: the objective is a function of dP/dx (and, for the GSN, dP/dd and the indicators) at
   (x*(g), g); its total derivative along gain j is a central difference of the exact linearisation along the
   cycle's tangent (x* +- h dx*/dg_j, g +- h e_j): "differencing the exact sensitivities" (two extra
@@ -94,6 +96,9 @@ class OrbitalOptions:
         eta, phi and F0 (kept), and the scale of u (its lam_a, lam0 and alpha0; none may be zero).
     step : float
         Relative step of the differences of the exact sensitivities.
+    max_radius : float
+        With the ``"gsn"`` objective, the largest multipliers' moduli are kept below this: the GSN alone pulls
+        towards a barely stable cycle (it fell below the paper's at radius 0.9997), where it is not defined.
     transient_steps : int
         The path constraints also hold over this many steps of the walk from the reference start (the transient
         before the cycle, where the reaching phases are largest), so the result walks inside its limits from there.
@@ -121,6 +126,7 @@ class OrbitalOptions:
     base: SurfaceGains = field(default_factory=SurfaceGains.paper)
     step: float = 1e-4
     transient_steps: int = 6
+    max_radius: float = 0.95
     rtol: float = 1e-8
     samples_per_chunk: int = 10
     trace_bound: float = 1000.0
@@ -140,6 +146,7 @@ class OrbitalOptions:
         _set(self, "step", check_real("step", self.step, 0.0, 0.1, lo_open=True))
         _set(self, "rtol", check_real("rtol", self.rtol, 1e-14, 1e-4))
         _set(self, "transient_steps", check_int("transient_steps", self.transient_steps, 0, 1000))
+        _set(self, "max_radius", check_real("max_radius", self.max_radius, 0.0, 1.0, lo_open=True))
         _set(self, "samples_per_chunk", check_int("samples_per_chunk", self.samples_per_chunk, 2, 1000))
         _set(self, "trace_bound", check_real("trace_bound", self.trace_bound, L.STATE.size, lo_open=True))
         if not isinstance(self.bounds, TuneBounds):
@@ -162,7 +169,8 @@ class OrbitalStart:
     status : str
         Ipopt's return status, or why the start was skipped (no walking cycle there).
     success : bool
-        Ipopt converged (or reached its acceptable level) at a feasible point with a stable cycle.
+        Ipopt converged, reached its acceptable level or its iteration limit, at a feasible point (path limits,
+        same sign) with a stable cycle that improves on the start.
     iterations : int
         Ipopt iterations.
     time : float
@@ -250,6 +258,7 @@ class _Problem:
         self.scale = np.asarray(v[:_S], dtype=float)
         self.base = v.copy()
         self.x_star = None
+        self.f_scale = 1.0  # the objective Ipopt sees is f / f_scale (the GSN's start value: O(1))
         self.cache: dict = {}
         self.evaluations = 0
         w = step_map.walker
@@ -377,7 +386,12 @@ class _Problem:
                     oj = self.map.orbit_at(xj, s)
                     vals.append(self._objective(oj))
                     mods.append(np.abs(oj.multipliers[:_TOP]))
-                df[j] = (vals[0] - vals[1]) / (2 * h)
+                if not all(math.isfinite(v) for v in vals):  # a neighbour crossed radius 1: one-sided, or none
+                    finite = [k for k, v in enumerate(vals) if math.isfinite(v)]
+                    vals = [out["f"] if not math.isfinite(v) else v for v in vals]
+                    df[j] = 0.0 if not finite else (vals[0] - vals[1]) / h
+                else:
+                    df[j] = (vals[0] - vals[1]) / (2 * h)
                 dm[:, j] = (mods[0] - mods[1]) / (2 * h)
             out["df"], out["dc"], out["dm"] = df, dc, dm
         self.cache = {key: out}
@@ -406,7 +420,7 @@ class _Values(ca.Callback):
 
     def eval(self, arg):
         e = self.problem.evaluate(np.array(arg[0]).ravel(), derivatives=False)
-        return [e["f"], e["c"], e["m"]]
+        return [e["f"] / self.problem.f_scale, e["c"], e["m"]]
 
     def has_jacobian(self, *args):
         return True
@@ -437,7 +451,7 @@ class _Jacobian(ca.Callback):
 
     def eval(self, arg):
         e = self.problem.evaluate(np.array(arg[0]).ravel(), derivatives=True)
-        return [e["df"][None, :], e["dc"], e["dm"]]
+        return [e["df"][None, :] / self.problem.f_scale, e["dc"], e["dm"]]
 
 
 def _walker_spec(walker: Walker) -> dict:
@@ -459,7 +473,7 @@ class _Search:
         sc = problem.scale
         self.ulo, self.uhi = np.minimum(lo / sc, hi / sc), np.maximum(lo / sc, hi / sc)
         self.epigraph = o.objective == "radius"
-        self.n_c = len(CONSTRAINTS) + (4 if o.same_sign else 0) + (_TOP if self.epigraph else 0)
+        self.n_c = len(CONSTRAINTS) + (4 if o.same_sign else 0) + _TOP
         n_w = _S + (1 if self.epigraph else 0)
         self._values = _Values(problem, len(CONSTRAINTS))
         u = ca.MX.sym("u", _S)
@@ -470,6 +484,8 @@ class _Search:
             t = ca.MX.sym("t")
             w, f = ca.vertcat(u, t), t
             g.append(t - m)
+        else:  # the GSN is defined, and meaningful, only well inside the unit circle
+            g.append(o.max_radius - m)
         if o.same_sign:
             g.append(L.SURFACE.part(u, "lam0") * L.SURFACE.part(u, "alpha0")
                      * (L.SURFACE.part(sc, "lam0") * L.SURFACE.part(sc, "alpha0")))
@@ -534,6 +550,7 @@ class _Search:
             why = first["error"] or f"unstable cycle (radius {first['orbit'].spectral_radius:.3f})"
             return OrbitalStart(u0, f"skipped: {why}", False, 0, time.perf_counter() - t0, math.nan, math.nan,
                                 math.nan, {}, None), {}
+        problem.f_scale = 1.0 if self.epigraph else max(abs(first["f"]), 1e-300)
         w0, wlo, whi = u0, self.ulo, self.uhi
         if self.epigraph:
             w0 = np.r_[u0, first["orbit"].spectral_radius * 1.01]
@@ -543,10 +560,16 @@ class _Search:
         uk = np.array(sol["x"]).ravel()[:_S]
         e = problem.evaluate(uk, derivatives=False)
         orb = e["orbit"]
-        feasible = orb is not None and orb.stable and bool(np.all(e["c"] >= -1e-6))
-        # a feasible, stable end point is a result even when Ipopt stopped at its iteration limit (the status says so)
-        ok = feasible and stats["return_status"] in ("Solve_Succeeded", "Solved_To_Acceptable_Level",
-                                                      "Maximum_Iterations_Exceeded")
+        g_end = problem.gains(uk).as_vector()
+        same_sign = not o.same_sign or bool(np.all(L.GAINS.part(g_end, "lam0") * L.GAINS.part(g_end, "alpha0")
+                                                   >= -1e-9))
+        feasible = orb is not None and orb.stable and bool(np.all(e["c"] >= -1e-6)) and same_sign
+        start_value = first["orbit"].spectral_radius if self.epigraph else first["f"]
+        end_value = (orb.spectral_radius if self.epigraph else e["f"]) if orb else math.inf
+        # a feasible, stable end point is a result even when Ipopt stopped at its iteration limit (the status says
+        # so), provided it improves on its start
+        ok = feasible and end_value < start_value and stats["return_status"] in (
+            "Solve_Succeeded", "Solved_To_Acceptable_Level", "Maximum_Iterations_Exceeded")
         st = OrbitalStart(u0, stats["return_status"], ok, int(stats["iter_count"]), time.perf_counter() - t0,
                           (orb.spectral_radius if self.epigraph else e["f"]) if orb else math.nan,
                           orb.spectral_radius if orb else math.nan, orb.gsn if orb else math.nan,

@@ -50,10 +50,12 @@ def plot_multipliers(reports: dict):
         for a in (ax, zoom):
             a.plot(re, im, _MARKERS.get(name, "x"), ms=8, mfc="none", mew=1.6, color=_COLORS.get(name),
                    label=lab)
-    ax.set_xlim(-1.15, 1.15)
-    ax.set_ylim(-1.15, 1.15)
+    big = max([abs(p) for p in pts] + [1.0]) * 1.15  # the unit circle, and any multiplier outside it
+    ax.set_xlim(-big, big)
+    ax.set_ylim(-big, big)
     ax.set_title("Floquet multipliers of the walking cycle (|mu| < 1: stable)")
-    r = max([abs(p) for p in pts] + [0.1]) * 1.1
+    inside = [abs(p) for p in pts if abs(p) < 1.0]
+    r = max(inside + [0.1]) * 1.1
     zoom.set_xlim(-r, r)
     zoom.set_ylim(-r, r)
     zoom.set_title("zoom (one multiplier is 0: the touchdown surface)")
@@ -79,10 +81,10 @@ def plot_robustness_correlation(study: dict):
     fig, axes = new_figure(1, 3, figsize=(16.0, 5.2))
     labels = {"frozen_margin": "frozen-time margin min sigma (1/s)", "spectral_radius": "spectral radius of dP/dx",
               "gsn": "gait sensitivity norm (per N m)"}
-    push = np.array([p["push_Nm"] for p in pts])
+    push = np.array([p["push_Nm"] for p in pts], dtype=float)
     for ax, (m, xl) in zip(axes, labels.items()):
-        x = np.array([p[m] for p in pts])
-        random = np.array([p["name"].startswith("random_") for p in pts])
+        x = np.array([p[m] for p in pts], dtype=float)
+        random = np.array([p["name"].startswith("random_") for p in pts], dtype=bool)
         ax.plot(x[random], push[random], "o", color="0.45", ms=5, label="random around the paper's")
         for p in pts:
             if not p["name"].startswith("random_"):
