@@ -597,8 +597,7 @@ class StepMap:
             (x*, the multipliers by decreasing modulus).
         """
         x, s, _ = self.fixed_point(gains, x0, settle_steps, state_only=True, step_tol=MULTIPLIER_STEP_TOL)
-        mult = np.linalg.eigvals(s.dx_plus[0][:, _XC])
-        return x, mult[np.argsort(-np.abs(mult))]
+        return x, _multipliers(s.dx_plus[0][:, _XC])
 
     def linearise(self, gains: SurfaceGains, x0=None, settle_steps: int = 30) -> Orbit:
         """The cycle's fixed point and the exact linearisation there.
@@ -643,11 +642,17 @@ class StepMap:
                              f"within the step)")
         J = s.dx_plus[0]
         Y = np.vstack([s.d_duration[0], s.d_length[0], s.dx_minus[0][L.Q0]])
-        mult = np.linalg.eigvals(J[:, _XC])
+        mult = _multipliers(J[:, _XC])
         return Orbit(x, float(np.linalg.norm(s.x_plus[0] - x)), iterations, J[:, _XC].copy(), J[:, _GC].copy(),
-                     J[:, _DC].ravel().copy(), mult[np.argsort(-np.abs(mult))], float(s.duration[0]),
+                     J[:, _DC].ravel().copy(), mult, float(s.duration[0]),
                      float(s.length[0]), Y[:, _XC].copy(), Y[:, _DC].ravel().copy(), Y[:, _GC].copy(),
                      self.disturbance)
+
+
+def _multipliers(jacobian: np.ndarray) -> np.ndarray:
+    """The eigenvalues of dP/dx by decreasing modulus."""
+    mult = np.linalg.eigvals(jacobian)
+    return mult[np.argsort(-np.abs(mult))]
 
 
 #: ``StepMap.multipliers`` accepts the Newton update below this step (rad, rad/s) without evaluating it

@@ -260,7 +260,6 @@ class _Problem:
         self.x_star = None
         self.f_scale = 1.0  # the objective Ipopt sees is f / f_scale (the GSN's start value: O(1))
         self.cache: dict = {}
-        self.evaluations = 0
         w = step_map.walker
         x, r, g = ca.SX.sym("x", L.STATE.size), ca.SX.sym("r", L.REFERENCE.size), ca.SX.sym("g", L.GAINS.size)
         _, tau, _, grf, _ = closed_loop_expressions(w.plant, w.controller, x, r, g, None)
@@ -328,7 +327,6 @@ class _Problem:
         hit = self.cache.get(key)
         if hit is not None and (hit["d"] or not derivatives):
             return hit
-        self.evaluations += 1
         try:
             g = self.gains(u)
             try:
@@ -360,7 +358,7 @@ class _Problem:
         c = np.array(self.path(x.T, r, g.as_vector()))
         worst = np.argmin(c, axis=1)
         out = {"f": self._objective(orbit), "c": c[np.arange(c.shape[0]), worst], "orbit": orbit, "d": derivatives,
-               "m": np.abs(orbit.multipliers[:_TOP]), "worst_t": t[worst], "error": None}
+               "m": np.abs(orbit.multipliers[:_TOP]), "error": None}
         if derivatives:
             dc = np.empty((c.shape[0], _S))
             for k, p in enumerate(worst):
