@@ -28,11 +28,11 @@ import matplotlib
 import numpy as np
 
 import workbench as wb
-from workbench.gait import leg_inverse_kinematics
-from workbench.model import COORDINATES, LINKS
-from workbench.notebook_run import figure_path, short_mode
-from workbench.params import to_dict
+from workbench.model.biped import COORDINATES, LINKS
+from workbench.model.gait import leg_inverse_kinematics
+from workbench.model.params import to_dict
 from workbench.plots import new_figure, save_figure
+from workbench.report.notebooks import figure_path, short_mode
 
 SHORT = short_mode()
 N = 91 if SHORT else 451  # samples over one step
@@ -73,7 +73,7 @@ to_dict(p)
 # %% [markdown]
 # ## Coordinates
 #
-# q = [q1, q2, q3, q4, q0] (`workbench.model.COORDINATES`), the stance foot at the origin, x forward, y up:
+# q = [q1, q2, q3, q4, q0] (`workbench.model.biped.COORDINATES`), the stance foot at the origin, x forward, y up:
 # q1 stance knee, q2 stance hip, q3 swing hip, q4 swing knee (relative angles), q0 the torso's absolute angle from
 # the upward vertical, positive leaning forward. The links' absolute angles are those of eqs 15-18: the stance tibia
 # at q0 + q1 + q2 and the stance femur at q0 + q2, measured "up" from the foot; the swing femur at q3 - q0 and the
@@ -220,10 +220,10 @@ fig
 
 # %% [markdown]
 # **Eq 21.** The swing femur's angle has a sign slip in the printed denominator; the workbench uses atan2 with
-# -x_eh L1 sin q4 - y_eh (L2 + L1 cos q4) (`workbench.gait.leg_inverse_kinematics(..., swing=True)`). As printed, q3 is
-# off by up to 1.11 rad along this gait (measured in `tests/test_gait.py`). The check that matters is the round trip:
-# the library's inverse kinematics, put through forward kinematics (`Biped.kinematics`, eqs 15-18), must land the hip
-# and the swing foot where the task space asks, at every sample of the step.
+# -x_eh L1 sin q4 - y_eh (L2 + L1 cos q4) (`workbench.model.gait.leg_inverse_kinematics(..., swing=True)`). As printed,
+# q3 is off by up to 1.11 rad along this gait (measured in `tests/test_gait.py`). The check that matters is the round
+# trip: the library's inverse kinematics, put through forward kinematics (`Biped.kinematics`, eqs 15-18), must land the
+# hip and the swing foot where the task space asks, at every sample of the step.
 
 # %%
 L1, L2 = p.len_tibia, p.len_femur

@@ -32,13 +32,13 @@ import numpy as np
 
 import workbench as wb
 from workbench import plots
-from workbench.control import SurfaceGains
-from workbench.notebook_run import figure_path, short_mode
-from workbench.options import PushParams, SimOptions
-from workbench.poincare import floquet
-from workbench.reproduce import per_step_torso_mean, recovery
-from workbench.simulate import Walker
-from workbench.verdict import DETAILS, STATUSES
+from workbench.analysis.push import per_step_torso_mean, recovery
+from workbench.core.verdict import DETAILS, STATUSES
+from workbench.model.control import SurfaceGains
+from workbench.report.notebooks import figure_path, short_mode
+from workbench.stability.poincare import floquet
+from workbench.walk.options import PushParams, SimOptions
+from workbench.walk.walker import Walker
 
 SHORT = short_mode()
 STEPS = 6 if SHORT else 120  # the paper's walk: 120 steps
@@ -118,8 +118,8 @@ show(plots.reaching_plots(walk, walker.gait.reference, steps=(2, 3), phi=gains.p
 # phase plots of the actuated joints, the last step drawn over all of them). The test of that cycle's stability is
 # the step-to-step (Poincaré) map P from one post-impact state to the next: the cycle is a fixed point x* = P(x*),
 # locally exponentially stable when every eigenvalue of dP/dx at x* (the Floquet multipliers) lies inside the unit
-# circle. `workbench.poincare.floquet` walks to the cycle and linearises P by central differences of whole steps.
-# This accounts for the impacts and the time variation, which the frozen-time Hurwitz test of section 5 does not
+# circle. `workbench.stability.poincare.floquet` walks to the cycle and linearises P by central differences of whole
+# steps. This accounts for the impacts and the time variation, which the frozen-time Hurwitz test of section 5 does not
 # (notebook 03): the paper's gains fail that test, yet walk a stable cycle.
 
 # %%
@@ -253,7 +253,7 @@ show(fig, "02_model_error.png")
 # %% [markdown]
 # ## How a walk ends
 #
-# Every walk ends with one of `workbench.verdict.STATUSES`; `detail` names the limit (`verdict.DETAILS`). Both walk
+# Every walk ends with one of `workbench.core.verdict.STATUSES`; `detail` names the limit (`verdict.DETAILS`). Both walk
 # engines (compiled and CVODES) check the same rules in the same order and give the same status and message.
 
 # %%

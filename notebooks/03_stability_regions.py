@@ -17,9 +17,9 @@
 # 1. the **frozen-time margin** σ = min over the step of −max Re eig A(t) of section 5 (the reduced system on s = 0,
 #    eqs 36-39, Routh-Hurwitz quantities h1..h13 of eqs 42-43), with the curves where **det M of eq 31** vanishes
 #    somewhere along the gait and the region where the paper's **same-sign guideline** λ0_i α0_i ≥ 0 fails;
-# 2. the **walk outcome** of a 10-step walk (`Walker`'s verdict, `workbench/verdict.py`);
+# 2. the **walk outcome** of a 10-step walk (`Walker`'s verdict, `workbench/core/verdict.py`);
 # 3. the **spectral radius of the walking cycle** (Floquet multipliers of the step-to-step map,
-#    `workbench.poincare`), on a coarser grid.
+#    `workbench.stability.poincare`), on a coarser grid.
 #
 # Run it: open it in Jupyter (jupytext reads this `.py`), or headless with
 # `workbench notebooks --out /tmp/nb 03_stability_regions` (full size: 10,000 points per slice, about 4 minutes);
@@ -30,14 +30,21 @@ import time
 
 import numpy as np
 
-from workbench.atlas import GainSlice, MarginBatch, compare_criteria, margin_slice, spectral_radii, walk_outcomes
-from workbench.control import SurfaceGains
-from workbench.notebook_run import figure_path, short_mode
+from workbench.model.control import SurfaceGains
 from workbench.plots import save_figure
 from workbench.plots.atlas import plot_slice
-from workbench.simulate import Walker
-from workbench.stability import stability_analysis
-from workbench.tune import TuneOptions, tune
+from workbench.report.notebooks import figure_path, short_mode
+from workbench.stability.atlas import (
+    GainSlice,
+    MarginBatch,
+    compare_criteria,
+    margin_slice,
+    spectral_radii,
+    walk_outcomes,
+)
+from workbench.stability.frozen import stability_analysis
+from workbench.tune.frozen import TuneOptions, tune
+from workbench.walk.walker import Walker
 
 SHORT = short_mode()
 N = 6 if SHORT else 100  # margin and walk-outcome grid: N x N points per slice
@@ -52,7 +59,7 @@ print(f"{'short' if SHORT else 'full-size'} run: {N} x {N} = {N * N:,} points pe
 #
 # The paper's gains (section 6: λa = diag(35, 7, 7, 7), λ0 = 143, α0 = 14) walk a stable cycle although one frozen
 # A(t) has a real eigenvalue near +3.4 1/s (the robot as an inverted pendulum on its point foot). The frozen-time
-# tuner (`workbench.tune`, notebook 04) finds per-joint gains with a positive margin; they are marked too. Being
+# tuner (`workbench.tune.frozen`, notebook 04) finds per-joint gains with a positive margin; they are marked too. Being
 # per-joint, they lie off the equal-gain slices: there they are drawn hollow, one point per joint (j1..j4).
 
 # %%
@@ -70,9 +77,9 @@ if tuned.success:
 # `MarginBatch` evaluates the margin of K gain sets in one call: `Stability.margin_functions` holds A(t) and the
 # Routh first column of A(t) + σ I as compiled C mapped over the gait samples; they are mapped once more over the
 # gain sets (`casadi.Function.map`), so no Python loop runs per point. The certified route of
-# `workbench.hurwitz.margin_function` is vectorised: eigenvalues at 18 seed samples (every 12th of n = 200) give a
-# candidate σ_c per gain set, the Routh column of A + (σ_c + δ) I proves nearly every other sample larger, and A is
-# evaluated (a compiled map over (sample, gain set) pairs) and its eigenvalues taken only where it cannot, about 4
+# `workbench.stability.hurwitz.margin_function` is vectorised: eigenvalues at 18 seed samples (every 12th of n = 200)
+# give a candidate σ_c per gain set, the Routh column of A + (σ_c + δ) I proves nearly every other sample larger, and A
+# is evaluated (a compiled map over (sample, gain set) pairs) and its eigenvalues taken only where it cannot, about 4
 # samples per gain set. The values are those of the one-at-a-time `Stability.margin_fn` (`tests/test_atlas.py`: to
 # 1e-12); converting CasADi's outputs to numpy, not evaluating them, is most of the cost.
 

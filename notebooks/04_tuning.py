@@ -11,8 +11,8 @@
 # %% [markdown]
 # # 04 · Tuning the surfaces on the frozen-time criterion, and why it is not enough
 #
-# `workbench.tune` searches the surface parameters (λa, λ0, α0 of eq 27, per joint) that maximise the minimum over
-# the step of the frozen-time margin σ(t) = −max Re eig A(t) of section 5. This notebook builds and solves that
+# `workbench.tune.frozen` searches the surface parameters (λa, λ0, α0 of eq 27, per joint) that maximise the minimum
+# over the step of the frozen-time margin σ(t) = −max Re eig A(t) of section 5. This notebook builds and solves that
 # problem (multi-start), inspects which constraints are active at the optimum, and walks the result: the tuned gains
 # have a positive margin and fail in the first step, while the paper's gains, not frozen-time Hurwitz, walk.
 #
@@ -25,14 +25,14 @@ import json
 
 import numpy as np
 
-from workbench.atlas import MarginBatch
-from workbench.control import SurfaceGains
-from workbench.notebook_run import figure_path, short_mode
+from workbench.model.control import SurfaceGains
 from workbench.plots import new_figure, save_figure
-from workbench.simulate import Walker
-from workbench.stability import stability_analysis
-from workbench.tune import TuneOptions, tune
-from workbench.tune_active import active_constraints
+from workbench.report.notebooks import figure_path, short_mode
+from workbench.stability.atlas import MarginBatch
+from workbench.stability.frozen import stability_analysis
+from workbench.tune.active import active_constraints
+from workbench.tune.frozen import TuneOptions, tune
+from workbench.walk.walker import Walker
 
 SHORT = short_mode()
 options = TuneOptions(samples=40, starts=2, dense_samples=200) if SHORT else TuneOptions()
@@ -43,13 +43,13 @@ print(options)
 # ## The problem
 #
 # On the sliding surfaces the closed loop reduces to six states (eqs 36-37) with the frozen-time matrix A(t) of eq 39
-# (by automatic differentiation, `workbench.reduced`). The tuner solves, over z = (λa, λ0, α0) (12 numbers) and σ,
+# (by automatic differentiation, `workbench.model.reduced`). The tuner solves, over z = (λa, λ0, α0) (12 numbers) and σ,
 #
 #     maximise σ   subject to, at every gait sample t_k:  A(t_k) + σ I Hurwitz,
 #                  lo ≤ z ≤ hi (TuneBounds),  |det M(t_k)| ≥ det_M_min (eq 31),  λ0_i α0_i ≥ 0 (same sign),
 #
 # the Hurwitz condition written without divisions (coefficients b5..b0 and Hurwitz determinants Δ2..Δ5 ≥ 0, the
-# Routh conditions of eqs 42-43 multiplied out, `workbench.tune_nlp`), so Ipopt never meets a pole. N samples are
+# Routh conditions of eqs 42-43 multiplied out, `workbench.tune.nlp`), so Ipopt never meets a pole. N samples are
 # handled by sample exchange in a fixed number of slots. Starts: the paper's gains, the paper's with λ0 and α0
 # negated, then seeded random points. The best converged start is re-checked by eigenvalues on a dense grid, and η
 # (which does not enter A(t)) is set afterwards from the reaching time of eq 29 (`tune_options.eta_rule`).
@@ -96,7 +96,7 @@ fig
 # %% [markdown]
 # ## Active constraints at the optimum
 #
-# `workbench.tune_active.active_constraints` inspects the result on a dense grid:
+# `workbench.tune.active.active_constraints` inspects the result on a dense grid:
 #
 # - **bounds**: gains at a bound of `TuneBounds` (full-size run: λ0 of joints 1 and 3 at −300 1/s: the optimum
 #   would like them larger still);
@@ -200,7 +200,7 @@ fig
 # ## What would be needed
 #
 # Notebook 03 shows it on whole slices: the gains that walk lie outside the frozen-Hurwitz region, the frozen-Hurwitz
-# gains do not walk, and the spectral radius of the walking cycle (Floquet, `workbench.poincare`) is what separates
-# them. A tuner on that criterion — maximise the walking cycle's robustness, with the walk outcome as a constraint —
-# does not exist yet: the **orbital tuner** is another issue. Until then, tune on the frozen criterion only as a
-# first guess and check every result by walking it (`workbench tune --verify`).
+# gains do not walk, and the spectral radius of the walking cycle (Floquet, `workbench.stability.poincare`) is what
+# separates them. A tuner on that criterion — maximise the walking cycle's robustness, with the walk outcome as a
+# constraint — does not exist yet: the **orbital tuner** is another issue. Until then, tune on the frozen criterion only
+# as a first guess and check every result by walking it (`workbench tune --verify`).

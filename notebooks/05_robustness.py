@@ -19,8 +19,8 @@
 # 2. **model error**: seeded plants whose masses, COM distances and inertias are off by up to ±10 % while the
 #    controller keeps Table I: which fraction walks, and how far the limit cycle's torso angle moves.
 #
-# The sweep API does not exist yet (another issue): `workbench.robustness` builds these two sweeps as plain loops
-# over `Walker.walk`.
+# The sweep API does not exist yet (another issue): `workbench.analysis.robustness` builds these two sweeps as plain
+# loops over `Walker.walk`.
 #
 # Run it: open it in Jupyter (jupytext reads this `.py`), or headless with
 # `workbench notebooks --out /tmp/nb 05_robustness` (full size: about 4 minutes); `WORKBENCH_SHORT=1` (what the
@@ -31,12 +31,12 @@ import dataclasses
 
 import numpy as np
 
-from workbench.control import SurfaceGains
-from workbench.notebook_run import figure_path, short_mode
-from workbench.options import PushParams, SimOptions
+from workbench.analysis.robustness import PERTURBED, limit_cycle_torso_deg, model_error_monte_carlo, push_envelope
+from workbench.model.control import SurfaceGains
 from workbench.plots import new_figure, save_figure
-from workbench.robustness import PERTURBED, limit_cycle_torso_deg, model_error_monte_carlo, push_envelope
-from workbench.simulate import Walker
+from workbench.report.notebooks import figure_path, short_mode
+from workbench.walk.options import PushParams, SimOptions
+from workbench.walk.walker import Walker
 
 SHORT = short_mode()
 ONSETS = np.array([0.05, 0.25]) if SHORT else np.linspace(0.0, 0.42, 22)  # s after the start of step 4
@@ -52,7 +52,7 @@ print(f"{'short' if SHORT else 'full-size'} run; push {push}; gains F0 = {push_g
 # ## The push envelope
 #
 # A push is **recovered** when the walk completes and, from some step on, every step's mean torso angle is back
-# within 0.05° of the undisturbed limit cycle's (`workbench.reproduce.recovery`). `largest_recovered_push` doubles
+# within 0.05° of the undisturbed limit cycle's (`workbench.analysis.push.recovery`). `largest_recovered_push` doubles
 # the couple from a first guess while the walk recovers, then bisects; each trial walks 4 + 14 steps. The point foot
 # ends a walk as `lift_off` the moment the vertical ground force would turn negative, which a forward couple on the
 # torso does almost at once: its envelope is far below the pinned one.
@@ -91,8 +91,8 @@ fig
 # ## Model error: a seeded Monte Carlo
 #
 # Each plant draws nine factors uniformly in [0.9, 1.1] (mass, COM distance and central inertia of the torso, the
-# femurs and the tibias; `workbench.robustness.perturbed_params`); the controller's model, the reference gait and
-# the gains stay the paper's (F0 = 0: no robustness budget). The compiled engine builds one C library per plant
+# femurs and the tibias; `workbench.analysis.robustness.perturbed_params`); the controller's model, the reference gait
+# and the gains stay the paper's (F0 = 0: no robustness budget). The compiled engine builds one C library per plant
 # (about 10 s each), so these walks run on CVODES. A walk counts when it completes all its steps; the torso-angle
 # shift is the last step's mean torso angle minus the nominal limit cycle's. With a point foot the failures are
 # lift-offs; pinned, the same plants trip.

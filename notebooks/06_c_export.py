@@ -11,7 +11,8 @@
 # %% [markdown]
 # # 06 The controller as a C library
 #
-# The model, the reference gait and the sliding-mode law are `casadi.Function` objects; `workbench.export.export_c`
+# The model, the reference gait and the sliding-mode law are `casadi.Function` objects;
+# `workbench.export.library.export_c`
 # generates them as one self-contained C99 library (no CasADi, no malloc, only `<math.h>`) with a header, a
 # Makefile, an example program and a golden test. This notebook exports it into a temporary folder, builds it with
 # make, runs the example and the golden test (C against vectors computed in Python), calls the library from Python
@@ -35,12 +36,13 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 
-from workbench import codegen, plots
-from workbench.control import SurfaceGains
-from workbench.export import GOLDEN_RTOL, build_export, export_c, export_functions
-from workbench.notebook_run import figure_path, short_mode
-from workbench.params import GaitParams
-from workbench.simulate import Walker
+from workbench import plots
+from workbench.codegen import cache as codegen
+from workbench.export.library import GOLDEN_RTOL, build_export, export_c, export_functions
+from workbench.model.control import SurfaceGains
+from workbench.model.params import GaitParams
+from workbench.report.notebooks import figure_path, short_mode
+from workbench.walk.walker import Walker
 
 SHORT = short_mode()
 GOLDEN_CASES = 2 if SHORT else 20  # random states per function in golden_data.h

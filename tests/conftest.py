@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 import workbench as wb
-from workbench.control import Controller
+from workbench.model.control import Controller
 
 
 @pytest.fixture(scope="session")

@@ -62,13 +62,14 @@ def _skipped(name: str) -> bool:
 
 def _factories() -> dict:
     """How to build one instance of each class that holds ``casadi.Function`` attributes (cheap: well under 1 s)."""
-    from workbench.control import Controller
-    from workbench.gait import Gait
-    from workbench.model import Biped
-    from workbench.stability import stability_analysis
+    from workbench.model.biped import Biped
+    from workbench.model.control import Controller
+    from workbench.model.gait import Gait
+    from workbench.stability.frozen import stability_analysis
 
-    return {"workbench.model.Biped": Biped, "workbench.gait.Gait": Gait,
-            "workbench.control.Controller": Controller, "workbench.stability.Stability": stability_analysis}
+    return {"workbench.model.biped.Biped": Biped, "workbench.model.gait.Gait": Gait,
+            "workbench.model.control.Controller": Controller, "workbench.stability.frozen.Stability":
+            stability_analysis}
 
 
 # --------------------------------------------------------------------------------------------------- parsing
@@ -392,7 +393,7 @@ def test_the_checker_catches_what_it_should():
     _parse("typo", "Summary.\n\nParameter\n---------\nx : float\n    The x.\n", problems)
     assert problems and "not numpydoc" in problems[0]
 
-    from workbench.model import Biped
+    from workbench.model.biped import Biped
 
     doc = NumpyDocString("Summary.\n\nAttributes\n----------\nparams : BipedParams\n    The parameters.\n"
                          "mass_matrix : casadi.Function\n    ``mass_matrix(q, dq) -> D``: wrong inputs.\n")

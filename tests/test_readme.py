@@ -2,7 +2,7 @@
 
 Its fenced ``python`` blocks are plain code (no ``>>>`` prompts), so they are executed in order in one namespace, as
 a reader pasting them one after the other would, in a fresh temporary working folder; their ``toml`` blocks are walk
-configurations and must load with ``workbench.config.load_config``. The whole README takes about a second (the
+configurations and must load with ``workbench.walk.config.load_config``. The whole README takes about a second (the
 compiled walk is cached), so nothing is shortened.
 """
 
@@ -35,7 +35,7 @@ def test_readme_python_blocks_run_in_order(tmp_path, monkeypatch, capsys):
     printed = capsys.readouterr().out
     assert printed.strip(), "the README's examples print what they show"
     # what the README says of its own examples
-    from workbench.verdict import STATUSES
+    from workbench.core.verdict import STATUSES
 
     walk = namespace.get("walk")
     if walk is not None:
@@ -47,7 +47,7 @@ def test_readme_python_blocks_run_in_order(tmp_path, monkeypatch, capsys):
 
 @pytest.mark.parametrize("lineno, text", _blocks("toml") or [pytest.param(0, "", marks=pytest.mark.skip("no toml"))])
 def test_readme_toml_blocks_are_valid_configs(lineno, text, tmp_path):
-    from workbench.config import load_config
+    from workbench.walk.config import load_config
 
     path = tmp_path / "walk.toml"
     path.write_text(text)

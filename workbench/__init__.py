@@ -1,14 +1,14 @@
 """Biped sliding-mode workbench: robust control of a five-link underactuated planar biped (CasADi)."""
 
-from ._version import __version__
-from .control import Controller, SurfaceGains
-from .errors import ConfigError, GaitError, ParameterError, SingularMatrixError, WorkbenchError
-from .gait import Gait
-from .model import Biped
-from .params import BipedParams, GaitParams
-from .simulate import PushParams, SimOptions, Walker, WalkResult, simulate
-from .stability import hurwitz_along_reference, hurwitz_margin, hurwitz_of_walk
-from .tune import tune
+from workbench._version import __version__
+from workbench.core.errors import ConfigError, GaitError, ParameterError, SingularMatrixError, WorkbenchError
+from workbench.model.biped import Biped
+from workbench.model.control import Controller, SurfaceGains
+from workbench.model.gait import Gait
+from workbench.model.params import BipedParams, GaitParams
+from workbench.stability.frozen import hurwitz_along_reference, hurwitz_margin, hurwitz_of_walk
+from workbench.tune.frozen import tune
+from workbench.walk.walker import PushParams, SimOptions, Walker, WalkResult, simulate
 
 __all__ = [
     "Biped", "BipedParams", "ConfigError", "Controller", "Gait", "GaitError", "GaitParams", "ParameterError",

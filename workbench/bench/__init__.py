@@ -1,8 +1,8 @@
 """``workbench bench``: speed figures measured side by side in one run, with repeats and medians.
 
-(a) the 120-step walk on the compiled path (``workbench.fastwalk``), nominal and with F0 = 1500, and the workbench's
-CVODES path; (b) the same closed loop with ``scipy.integrate.solve_ivp`` (LSODA, the CasADi Functions called from
-Python, events for the guard: what a user would write without the workbench) and the ratio (both ``bench.walk``);
+(a) the 120-step walk on the compiled path (``workbench.walk.compiled.fastwalk``), nominal and with F0 = 1500, and the
+workbench's CVODES path; (b) the same closed loop with ``scipy.integrate.solve_ivp`` (LSODA, the CasADi Functions called
+from Python, events for the guard: what a user would write without the workbench) and the ratio (both ``bench.walk``);
 (c) one evaluation of the dynamics, compiled vs CasADi's interpreter; (e) compile times (both ``bench.dynamics``);
 (d) the tuner at N = 50, 100, 200 and one margin evaluation (``bench.tuner``); (f) the batch throughput of
 ``FastWalk.walk_many``: 10,000 ten-step push walks on 1 and 2 threads and processes (``bench.walk``); (g) the
@@ -19,52 +19,21 @@ keys.
 
 from __future__ import annotations
 
-import os
-import platform
 from functools import partial
 from pathlib import Path
 
-import casadi as ca
-import numpy as np
-
-from .._version import __version__
-from ..fileio import atomic_write_json
-from ..progress import notify
-from . import sweep  # noqa: F401 - the sweep benchmark (workbench sweep --bench)
-from .dynamics import bench_compile, bench_dynamics
-from .export import bench_export
-from .orbit import bench_floquet, bench_orbital_tune
-from .tuner import bench_tune
-from .walk import bench_fastwalk_compile, bench_throughput, bench_walk, lsoda_walk, reference_walker
+from workbench.bench.dynamics import bench_compile, bench_dynamics
+from workbench.bench.export import bench_export
+from workbench.bench.machine import machine_info
+from workbench.bench.orbit import bench_floquet, bench_orbital_tune
+from workbench.bench.tuner import bench_tune
+from workbench.bench.walk import bench_fastwalk_compile, bench_throughput, bench_walk, lsoda_walk, reference_walker
+from workbench.core.fileio import atomic_write_json
+from workbench.core.progress import notify
 
 __all__ = ["bench", "lsoda_walk", "bench_walk", "bench_throughput", "bench_fastwalk_compile", "bench_dynamics",
            "bench_compile",
-           "bench_tune", "bench_export", "bench_floquet", "bench_orbital_tune", "machine_info", "add_cli"]
-
-
-def machine_info() -> dict:
-    """Where the figures were measured.
-
-    Returns
-    -------
-    dict
-        ``platform``, ``machine``, ``processor``, ``cpus``, ``python``, ``numpy``, ``casadi``, ``workbench``,
-        ``compiler`` and (where /proc/cpuinfo says) ``cpu_model``.
-    """
-    from ..codegen import find_compiler
-
-    info = {"platform": platform.platform(), "machine": platform.machine(), "processor": platform.processor(),
-            "cpus": os.cpu_count(), "python": platform.python_version(), "numpy": np.__version__,
-            "casadi": ca.__version__, "workbench": __version__}
-    try:
-        info["compiler"] = str(find_compiler())
-    except Exception as err:  # noqa: BLE001 - report, do not fail the benchmark
-        info["compiler"] = f"none ({err})"
-    try:
-        info["cpu_model"] = Path("/proc/cpuinfo").read_text().split("model name")[1].split("\n")[0].strip(" :\t")
-    except (OSError, IndexError):
-        pass
-    return info
+           "bench_tune", "bench_export", "bench_floquet", "bench_orbital_tune", "machine_info"]
 
 
 #: Most repeats of one timing (each repeat of the section (a) walk costs about 0.1 s).
@@ -83,7 +52,7 @@ def bench(out: str | Path | None = "results/bench.json", quick: bool = False, re
     repeats : int, optional
         Repeats per timing (default 3, quick 1).
     progress : callable, optional
-        A ``workbench.progress`` callback (one ``Progress`` argument), called at each stage (default ``print``;
+        A ``workbench.core.progress`` callback (one ``Progress`` argument), called at each stage (default ``print``;
         None: silent).
 
     Returns
@@ -114,34 +83,3 @@ def bench(out: str | Path | None = "results/bench.json", quick: bool = False, re
         atomic_write_json(out, res, default=float)
         say(f"wrote {out}")
     return res
-
-
-def add_cli(sub) -> None:
-    """Register ``workbench bench``.
-
-    Parameters
-    ----------
-    sub : argparse._SubParsersAction
-        The ``workbench`` parser's subcommands.
-    """
-    from ..cli import bounded_int
-
-    p = sub.add_parser("bench", help="measure the compiled walk, the baseline, dynamics, tuner and compile times",
-                       description="Measure the compiled walk, the baseline, dynamics, tuner and compile times; write "
-                                   "the figures to the JSON file --out (an exact file name, checked before the work, "
-                                   "written atomically). Exit 0, or 2 on a usage error.")
-    p.add_argument("--out", default="results/bench.json", metavar="FILE",
-                   help="JSON output file (default results/bench.json)")
-    p.add_argument("--quick", action="store_true", help="10-step walks and single repeats")
-    p.add_argument("--repeats", type=bounded_int(1, MAX_REPEATS),
-                   help=f"repeats per timing (default 3, quick 1; at most {MAX_REPEATS})")
-    p.set_defaults(func=_run_cli)
-
-
-def _run_cli(args) -> int:
-    """Check --out before the minutes of measuring; ``bench`` writes it in one atomic step."""
-    from ..cli import EXIT_OK
-    from ..fileio import check_writable_file
-
-    bench(check_writable_file(args.out), args.quick, args.repeats)
-    return EXIT_OK

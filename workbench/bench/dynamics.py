@@ -1,5 +1,5 @@
 """Sections (c) and (e) of ``workbench bench``: one evaluation of the dynamics compiled against CasADi's interpreter,
-and cold code-generation and compile times of the workbench's Function sets (``workbench.codegen``)."""
+and cold code-generation and compile times of the workbench's Function sets (``workbench.codegen.cache``)."""
 
 from __future__ import annotations
 
@@ -12,7 +12,7 @@ import time
 import casadi as ca
 import numpy as np
 
-from ..codegen import compile_library
+from workbench.codegen.cache import compile_library
 
 __all__ = ["bench_dynamics", "bench_compile", "default_sets"]
 
@@ -85,7 +85,7 @@ def bench_dynamics(repeats: int = 7, inner: int = 20000, python_inner: int = 200
         and ``message`` (why), with ``fallback`` True.
     """
     if function is None:
-        from ..model import Biped
+        from workbench.model.biped import Biped
 
         function = Biped().forward_dynamics
     fn = function
@@ -144,9 +144,9 @@ def default_sets() -> dict:
         "dynamics" (mass_matrix, coriolis, gravity, forward_dynamics), "controller" (sliding_mode_law) and
         "closed_loop" (closed_loop, guard, impact): lists of ``casadi.Function``.
     """
-    from ..closed_loop import closed_loop_function, guard_function
-    from ..control import Controller
-    from ..model import Biped
+    from workbench.model.biped import Biped
+    from workbench.model.closed_loop import closed_loop_function, guard_function
+    from workbench.model.control import Controller
 
     biped = Biped()
     ctrl = Controller(model=biped)

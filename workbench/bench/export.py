@@ -1,4 +1,4 @@
-"""``workbench bench``'s figures of the C export (``workbench.export``): generating it and building it with make."""
+"""``workbench bench``'s figures of the C export (``workbench.export.library``): generating and building it."""
 
 from __future__ import annotations
 
@@ -25,7 +25,7 @@ def bench_export(out_dir=None, cflags: str | None = None) -> dict:
         ``functions``, ``source_bytes`` (biped.c), ``generate_time_s``, ``make_time_s``, ``cflags``,
         ``golden_passed``, ``golden_cases``.
     """
-    from ..export import build_export, export_c
+    from workbench.export.library import build_export, export_c
 
     with tempfile.TemporaryDirectory() as tmp:
         out = Path(out_dir) if out_dir is not None else Path(tmp) / "export"

@@ -15,11 +15,11 @@ import time
 
 import numpy as np
 
-from ..control import SurfaceGains
-from ..orbit import StepMap
-from ..poincare import floquet
-from ..progress import notify
-from ..simulate import Walker
+from workbench.core.progress import notify
+from workbench.model.control import SurfaceGains
+from workbench.stability.orbit import StepMap
+from workbench.stability.poincare import floquet
+from workbench.walk.walker import Walker
 
 __all__ = ["bench_floquet", "bench_orbital_tune"]
 
@@ -34,7 +34,7 @@ def bench_floquet(repeats: int = 3, walker: Walker | None = None, progress=None)
     walker : Walker, optional
         The walker (default ``Walker()``, compiled; its library built before timing).
     progress : callable, optional
-        A ``workbench.progress`` callback.
+        A ``workbench.core.progress`` callback.
 
     Returns
     -------
@@ -76,7 +76,7 @@ def bench_orbital_tune(quick: bool = False, progress=None) -> dict:
     quick : bool, optional
         A short run (for the tests), not the target's settings.
     progress : callable, optional
-        A ``workbench.progress`` callback.
+        A ``workbench.core.progress`` callback.
 
     Returns
     -------
@@ -84,7 +84,7 @@ def bench_orbital_tune(quick: bool = False, progress=None) -> dict:
         ``time_s``, ``starts``, ``max_iter``, ``spectral_radius``, ``gsn``, ``active`` (constraints at the best
         point), ``success`` and per start ``status``, ``iterations``, ``time_s``, ``radius``.
     """
-    from ..tune_orbital import OrbitalOptions, tune_orbital
+    from workbench.tune.orbital import OrbitalOptions, tune_orbital
 
     opts = OrbitalOptions(starts=1, max_iter=5) if quick else OrbitalOptions()
     notify(progress, f"(g) orbital tune: {opts.starts} starts, {opts.max_iter} Ipopt iterations each")

@@ -13,7 +13,7 @@ import shutil
 import tempfile
 import time
 
-from ..progress import notify
+from workbench.core.progress import notify
 
 __all__ = ["bench_sweep", "sweep_spec", "direct_rate", "direct_parallel", "run_bench"]
 
@@ -35,7 +35,7 @@ def sweep_spec(points: int, steps: int = 10, series: bool = True):
     SweepSpec
         The spec.
     """
-    from ..sweep_spec import parse_spec
+    from workbench.sweep.spec import parse_spec
 
     half = max(1, (points + 1) // 2)
     return parse_spec({"steps": steps, "gains": {"F0": 1500.0}, "push": {"step": 4, "start": 0.10},
@@ -58,10 +58,10 @@ def direct_rate(spec, part: int = 0, parts: int = 1) -> dict:
     dict
         ``walks``, ``seconds`` and ``walks_per_s``.
     """
-    from ..control import SurfaceGains
-    from ..fastwalk import FastWalk, FastWalkUnavailable
-    from ..options import DriverOptions
-    from ..simulate import Walker
+    from workbench.model.control import SurfaceGains
+    from workbench.walk.compiled.fastwalk import FastWalk, FastWalkUnavailable
+    from workbench.walk.options import DriverOptions
+    from workbench.walk.walker import Walker
 
     walker = Walker()
     try:
@@ -107,7 +107,7 @@ def direct_parallel(spec, processes: int = 2) -> dict:
 
 
 def _timed_sweep(spec, workers: int) -> dict:
-    from ..sweep import run_sweep
+    from workbench.sweep.run import run_sweep
 
     marks = []
 
@@ -142,7 +142,7 @@ def bench_sweep(points: int = 4000, steps: int = 10, series: bool = True, progre
     series : bool, optional
         Record the time series (default True, as the envelopes do).
     progress : callable, optional
-        A ``workbench.progress`` callback, at each stage.
+        A ``workbench.core.progress`` callback, at each stage.
 
     Returns
     -------
@@ -181,18 +181,18 @@ def run_bench(out="results/envelopes/bench_sweep.json", quick: bool = False, pro
     quick : bool, optional
         200 walks per run instead of 4000.
     progress : callable, optional
-        A ``workbench.progress`` callback.
+        A ``workbench.core.progress`` callback.
 
     Returns
     -------
     dict
         What was written.
     """
-    from .. import bench as wb_bench
-    from ..fileio import atomic_write_json, check_writable_file
+    from workbench.bench.machine import machine_info
+    from workbench.core.fileio import atomic_write_json, check_writable_file
 
     out = check_writable_file(out)
-    res = {"machine": wb_bench.machine_info(), **bench_sweep(200 if quick else 4000, progress=progress)}
+    res = {"machine": machine_info(), **bench_sweep(200 if quick else 4000, progress=progress)}
     atomic_write_json(out, res, default=float)
     notify(progress, f"wrote {out}")
     return res

@@ -1,5 +1,5 @@
-"""Section (d) of ``workbench bench``: the tuner (``workbench.tune``) at several sample counts and one evaluation of
-the frozen-time margin."""
+"""Section (d) of ``workbench bench``: the tuner (``workbench.tune.frozen``) at several sample counts and one evaluation
+of the frozen-time margin."""
 
 from __future__ import annotations
 
@@ -7,8 +7,8 @@ import statistics
 import time
 from functools import partial
 
-from ..control import SurfaceGains
-from ..progress import notify
+from workbench.core.progress import notify
+from workbench.model.control import SurfaceGains
 
 __all__ = ["bench_tune", "TUNE_SAMPLES"]
 
@@ -26,7 +26,7 @@ def bench_tune(quick: bool = False, progress=None, repeats: int | None = None, s
     quick : bool
         One repeat unless ``repeats``.
     progress : callable, optional
-        A ``workbench.progress`` callback (one ``Progress`` argument, ``print`` works), called per N and per
+        A ``workbench.core.progress`` callback (one ``Progress`` argument, ``print`` works), called per N and per
         margin route.
     repeats : int, optional
         Tune calls per N (default 3, quick 1).
@@ -43,8 +43,8 @@ def bench_tune(quick: bool = False, progress=None, repeats: int | None = None, s
         ``iterations``, ``rounds``, ``margin_checked``; ``margin_eval``: per route ("certified", "eig") the
         ``samples``, the ``median_s`` of one evaluation and ``margin_paper_gains``.
     """
-    from ..stability import stability_analysis
-    from ..tune import TuneOptions, tune
+    from workbench.stability.frozen import stability_analysis
+    from workbench.tune.frozen import TuneOptions, tune
 
     say = partial(notify, progress)
     repeats = repeats or (1 if quick else 3)

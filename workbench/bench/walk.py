@@ -18,11 +18,11 @@ from functools import partial
 
 import numpy as np
 
-from ..control import SurfaceGains
-from ..layout import STATE
-from ..options import DriverOptions, PushParams
-from ..progress import notify
-from ..simulate import SimOptions, Walker
+from workbench.core.layout import STATE
+from workbench.core.progress import notify
+from workbench.model.control import SurfaceGains
+from workbench.walk.options import DriverOptions, PushParams
+from workbench.walk.walker import SimOptions, Walker
 
 __all__ = ["bench_walk", "bench_fastwalk_compile", "bench_throughput", "lsoda_walk", "median_time",
            "THROUGHPUT_TARGET", "LONG_WALK_TARGET_S"]
@@ -137,7 +137,7 @@ def bench_fastwalk_compile(walker: Walker | None = None) -> float:
     float
         Code generation, compilation and loading (s).
     """
-    from ..fastwalk import FastWalk
+    from workbench.walk.compiled.fastwalk import FastWalk
 
     walker = walker or reference_walker()
     with tempfile.TemporaryDirectory() as cold:
@@ -162,7 +162,7 @@ def bench_walk(steps: int = 120, repeats: int = 3, walker: Walker | None = None,
     walker : Walker, optional
         The CVODES walker (default ``reference_walker()``); the compiled one walks the same biped and gait.
     progress : callable, optional
-        A ``workbench.progress`` callback (one ``Progress`` argument, ``print`` works), called at each stage.
+        A ``workbench.core.progress`` callback (one ``Progress`` argument, ``print`` works), called at each stage.
 
     Returns
     -------
@@ -179,7 +179,7 @@ def bench_walk(steps: int = 120, repeats: int = 3, walker: Walker | None = None,
     compiled = Walker(walker.plant_params, walker.gait_params, walker.model_params,
                       options=SimOptions(method="compiled"))
     compiled.walk(1)  # builds (or loads) the compiled engine outside the timings
-    from ..fastwalk import FastWalk
+    from workbench.walk.compiled.fastwalk import FastWalk
 
     engine = FastWalk(compiled.plant, compiled.controller)  # the same library, from the cache
     walks = {}
@@ -283,7 +283,7 @@ def push_batch(n: int) -> dict:
 
 def _process_worker(n: int, barrier, queue) -> None:
     """One process of the scaling measurement: build (from the cache), wait for the others, walk ``n`` walks."""
-    from ..fastwalk import FastWalk
+    from workbench.walk.compiled.fastwalk import FastWalk
 
     walker = Walker()
     engine = FastWalk(walker.plant, walker.controller)
@@ -330,7 +330,7 @@ def bench_throughput(n_walks: int = 10_000, workers: tuple = (1, 2), processes: 
     processes : bool
         Also measure separate processes.
     progress : callable, optional
-        A ``workbench.progress`` callback.
+        A ``workbench.core.progress`` callback.
 
     Returns
     -------
@@ -346,7 +346,7 @@ def bench_throughput(n_walks: int = 10_000, workers: tuple = (1, 2), processes: 
 
     import numpy as np
 
-    from ..fastwalk import FastWalk
+    from workbench.walk.compiled.fastwalk import FastWalk
 
     say = partial(notify, progress)
     load0 = list(os.getloadavg())

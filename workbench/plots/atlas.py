@@ -12,8 +12,8 @@ from matplotlib.colors import ListedColormap, SymLogNorm
 from matplotlib.lines import Line2D
 from matplotlib.patches import Patch
 
-from ..atlas import OUTCOMES, GainSlice
-from .figure import new_figure
+from workbench.plots.figure import new_figure
+from workbench.stability.atlas import OUTCOMES, GainSlice
 
 __all__ = ["OUTCOME_COLORS", "axis_label", "plot_slice"]
 

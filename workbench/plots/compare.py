@@ -1,11 +1,11 @@
-"""Figures of the gain-set comparison (``workbench.compare``): Floquet multipliers in the complex plane, and each
-stability measure against the largest recovered push."""
+"""Figures of the gain-set comparison (``workbench.analysis.compare``): Floquet multipliers in the complex plane, and
+each stability measure against the largest recovered push."""
 
 from __future__ import annotations
 
 import numpy as np
 
-from .figure import new_figure
+from workbench.plots.figure import new_figure
 
 __all__ = ["plot_multipliers", "plot_robustness_correlation"]
 

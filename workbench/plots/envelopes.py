@@ -8,8 +8,8 @@ from matplotlib.colors import ListedColormap
 from matplotlib.lines import Line2D
 from matplotlib.patches import Patch
 
-from .atlas import OUTCOME_COLORS
-from .figure import new_figure
+from workbench.plots.atlas import OUTCOME_COLORS
+from workbench.plots.figure import new_figure
 
 __all__ = ["PUSH_CLASSES", "push_class", "plot_push_envelope", "plot_push_curves", "plot_model_error",
            "plot_gain_atlas"]
@@ -273,7 +273,7 @@ def plot_gain_atlas(maps, outcomes, radii, marks, steps: int, settle_steps: int,
     matplotlib.figure.Figure
         Three panels.
     """
-    from .atlas import plot_slice
+    from workbench.plots.atlas import plot_slice
 
     fig = plot_slice(maps, outcomes, radii, marks=marks, settle_steps=settle_steps,
                      title=f"Gain atlas: \u03bb0 x \u03b10 (equal on the four joints), \u03bba, \u03b7, \u03c6 at the "

@@ -60,7 +60,7 @@ def save_figure(fig, path: str | Path, dpi: int = 120) -> Path:
     pathlib.Path
         ``path``.
     """
-    from ..fileio import atomic_path
+    from workbench.core.fileio import atomic_path
 
     path = Path(path)
     try:

@@ -9,8 +9,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..errors import ParameterError
-from .figure import new_figure, save_figure
+from workbench.core.errors import ParameterError
+from workbench.plots.figure import new_figure, save_figure
 
 __all__ = ["plot_hurwitz_fig2"]
 

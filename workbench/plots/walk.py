@@ -9,13 +9,13 @@ from typing import TYPE_CHECKING
 import numpy as np
 from matplotlib import colormaps
 
-from ..errors import ParameterError
-from ..layout import Q0
-from .figure import new_figure
+from workbench.core.errors import ParameterError
+from workbench.core.layout import Q0
+from workbench.plots.figure import new_figure
 
 if TYPE_CHECKING:
-    from ..model import Biped
-    from ..results import WalkResult
+    from workbench.model.biped import Biped
+    from workbench.walk.results import WalkResult
 
 __all__ = ["stick_figure", "phase_plots", "torso_plots", "torque_plots", "grf_plots", "reaching_plots",
            "push_torso_plot"]

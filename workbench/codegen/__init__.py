@@ -1,0 +1,1 @@
+"""Compiling CasADi functions to C: the hash-keyed build cache and the C source helpers."""

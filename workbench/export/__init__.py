@@ -1,0 +1,1 @@
+"""``workbench export``: the self-contained C library of the model, the controller and the stability quantities."""

@@ -1,0 +1,1 @@
+"""The paper's reproduction: ``workbench reproduce``'s walks, figures and results page, and the notebooks runner."""

@@ -1,0 +1,398 @@
+"""``workbench sweep SPEC.toml``: many walks over a grid or a seeded random sample of any config fields, in parallel,
+one row per walk in a Parquet table; interrupted sweeps resume.
+
+**The spec.** A sweep spec is a walk config (``workbench simulate --config``: ``steps`` and the tables
+``[plant]``, ``[model]``, ``[gait]``, ``[gains]``, ``[push]``, ``[options]``, and ``[controller]`` with
+``robust_gain`` and, where the controller has it, ``torso_acceleration``), which is the base of every point, plus a
+``[sweep]`` table::
+
+    steps = 18                          # steps per walk
+    [gains]
+    F0 = 1500.0
+    [push]                              # the base push; its fields are varied below
+    step = 4
+    duration = 0.02
+
+    [sweep]
+    kind = "grid"                       # "grid": the product of the axes (first axis slowest); "random": draws
+    measures = ["walk"]                 # + "floquet" (spectral radius), "margin" (frozen-time margin)
+    last = 10                           # steps averaged for mean_torso_deg (default 10)
+    series = true                       # false: verdict and step data only (DriverOptions(samples=False))
+    [sweep.axes]                        # "table.field" = values
+    "push.torque" = {start = 0.0, stop = 1500.0, num = 31}   # grid: numpy.linspace
+    "push.start" = [0.0, 0.1, 0.2, 0.3]                      # grid: a list of values
+    "push.sign" = [1, -1]               # a pseudo-field of [push]: torque = sign * |torque|
+    "options.pinned" = [true, false]
+    "controller.torso_acceleration" = ["model", "measured"]
+
+A random sweep (``kind = "random"``) has ``samples`` (the number of points) and ``seed``; each axis is
+``{uniform = [a, b]}``, ``{loguniform = [a, b]}``, ``{factor = [a, b]}`` (the base value times a uniform factor:
+``"plant.m_torso" = {factor = [0.9, 1.1]}`` is the torso mass off by up to +-10 %) or a list to choose from; the
+draws are made axis by axis in the spec's order with ``numpy.random.default_rng(seed)``. With ``[plant]`` axes,
+give a ``[model]`` table (even empty: Table I) so the controller keeps its own model; without one the model follows
+the plant, as in ``workbench simulate``. ``[sweep]`` also takes ``batch`` (points per task; default chosen from the
+sweep's size and the workers) and ``chunk`` (rows per chunk file at most), which do not change the rows.
+
+Every key, type and value is checked before any work (every point's tables are built once): a bad spec is one line
+naming the key, exit status 2.
+
+**The table.** One row per point (``workbench.sweep.evaluate.COLUMNS``): ``point``, the outcome (``status``,
+``detail``, ``message``, ``steps_requested``, ``steps_completed``, ``t_end_s``), the headline figures
+(``min_grf_y_N``, ``peak_tau_Nm``, ``mean_torso_deg`` over the last ``last`` steps, ``last_step_torso_deg``, ...),
+with a push ``recovered`` and ``steps_to_recover`` (``reproduce.recovery`` against the same walk without the push),
+``spectral_radius`` and ``frozen_margin`` when measured, ``wall_time_s``, then one column per axis (named by its
+key). A point that fails (an unreachable gait, a singular M of eq 31, an exception) is a row with its status and
+message. The folder (see ``workbench.sweep.store``) keeps the spec, its identity, the versions and every run's
+timing in ``sweep.json``, and ``results.parquet`` carries the same in its metadata (``read_results``).
+
+**Running.** Local worker processes, one per core by default (``--workers N``; 0 runs in this process), each keeping its
+``Walker`` and compiled walk between tasks, or an existing Dask cluster (``--scheduler ADDRESS``, the ``dask``
+extra): the same tasks (:func:`workbench.sweep.evaluate.evaluate_batch` on batches of points) and the same rows.
+Finished rows are written in atomic chunks every few seconds; a sweep interrupted (Ctrl-C, a kill) and started
+again with the same spec and ``--out`` skips its finished points. A progress bar on stderr shows the rate and the
+time left.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import signal
+import sys
+import time
+from collections.abc import Iterator
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from workbench.core.errors import ConfigError
+from workbench.core.progress import notify
+from workbench.sweep.evaluate import evaluate_batch
+from workbench.sweep.spec import SweepSpec, load_spec, parse_spec
+from workbench.sweep.store import SweepFolderError, SweepStore, read_results  # noqa: F401 - SweepFolderError re-exported
+
+__all__ = ["SweepReport", "run_sweep", "load_spec", "parse_spec", "read_results", "SweepSpec", "ProgressBar",
+           "default_workers", "FLUSH_SECONDS"]
+
+#: Seconds to wait for a Dask scheduler to answer.
+CONNECT_TIMEOUT = 20.0
+#: Finished rows are written as a chunk at least this often (s), so a kill loses at most this much work.
+FLUSH_SECONDS = 3.0
+
+
+def default_workers() -> int:
+    """The local workers by default: the cores this process may run on.
+
+    Returns
+    -------
+    int
+        ``len(os.sched_getaffinity(0))`` (``os.cpu_count()`` where that is unavailable), at least 1.
+    """
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except AttributeError:
+        return max(1, os.cpu_count() or 1)
+
+
+@dataclass
+class SweepReport:
+    """What :func:`run_sweep` did.
+
+    Attributes
+    ----------
+    folder : pathlib.Path
+        The results folder.
+    table : pathlib.Path or None
+        ``results.parquet`` (None when interrupted).
+    points : int
+        Points in the sweep.
+    skipped : int
+        Points already done by an earlier run.
+    walked : int
+        Points evaluated by this run.
+    seconds : float
+        Wall time of this run's evaluation.
+    route : str
+        ``"local"``, ``"process"`` (workers = 0) or ``"dask"``.
+    workers : int
+        Worker processes (local) or the cluster's workers (dask).
+    batch : int
+        Points per task.
+    counts : dict
+        Status -> number of rows (of the whole table).
+    """
+
+    folder: Path
+    table: Path | None
+    points: int
+    skipped: int
+    walked: int
+    seconds: float
+    route: str
+    workers: int
+    batch: int
+    counts: dict = field(default_factory=dict)
+
+    @property
+    def rate(self) -> float:
+        """Points per second of this run (NaN when nothing was walked)."""
+        return self.walked / self.seconds if self.walked and self.seconds > 0 else math.nan
+
+
+def _format_seconds(s: float) -> str:
+    if not math.isfinite(s):
+        return "?"
+    s = int(round(s))
+    return f"{s // 3600}h{s % 3600 // 60:02d}m" if s >= 3600 else f"{s // 60}m{s % 60:02d}s"
+
+
+class ProgressBar:
+    """A ``workbench.core.progress`` callback drawing a bar with the rate and the time left.
+
+    On a terminal it redraws one line; otherwise (a log, a pipe) it prints a line every ``every`` seconds and at the
+    end.
+
+    Parameters
+    ----------
+    stream : file, optional
+        Where to draw (default ``sys.stderr``).
+    width : int, optional
+        Characters of the bar.
+    every : float, optional
+        Seconds between lines when ``stream`` is not a terminal.
+
+    Attributes
+    ----------
+    stream : file
+        Where it draws.
+    width, every : int, float
+        As given.
+    tty : bool
+        Whether ``stream`` is a terminal (then one line is redrawn).
+
+    Examples
+    --------
+    >>> import io
+    >>> from workbench.core.progress import Progress
+    >>> out = io.StringIO()
+    >>> ProgressBar(out, width=10)(Progress("sweep: 5/10 points, 2.0/s, 2s left", 5, 10))
+    >>> out.getvalue().strip()
+    '[#####.....] sweep: 5/10 points, 2.0/s, 2s left'
+    """
+
+    def __init__(self, stream=None, width: int = 30, every: float = 10.0):
+        self.stream = stream or sys.stderr
+        self.width, self.every = width, every
+        self.tty = bool(getattr(self.stream, "isatty", lambda: False)())
+        self._last = -math.inf
+
+    def __call__(self, p) -> None:
+        if p.done is None or not p.total:
+            print(str(p), file=self.stream, flush=True)
+            return
+        filled = int(self.width * p.done / p.total)
+        line = f"[{'#' * filled}{'.' * (self.width - filled)}] {p}"
+        now = time.monotonic()
+        if self.tty:
+            end = "\n" if p.done >= p.total else ""
+            print(f"\r{line}\x1b[K", end=end, file=self.stream, flush=True)
+        elif now - self._last >= self.every or p.done >= p.total:
+            self._last = now
+            print(line, file=self.stream, flush=True)
+
+
+def _auto_batch(todo: int, workers: int) -> int:
+    """Points per task: about 8 tasks per worker, at most 64 points (a few seconds of walking) per task."""
+    return max(1, min(64, todo // max(1, 8 * workers)))
+
+
+def _init_worker() -> None:
+    """Worker processes ignore Ctrl-C: the parent handles it (writes what is done, then stops them)."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
+def _error_rows(task, message: str, steps: int) -> list[dict]:
+    from workbench.sweep.evaluate import COLUMNS
+
+    rows = []
+    for k, values in task:
+        row = {name: None for name in COLUMNS}
+        row.update(point=k, status="error", detail="worker", message=message, steps_requested=steps,
+                   steps_completed=0, wall_time_s=0.0, **values)
+        rows.append(row)
+    return rows
+
+
+def _run_process(payload, tasks) -> Iterator[list[dict]]:
+    for task in tasks:
+        yield evaluate_batch(payload, task)
+
+
+def _run_local(payload, tasks, workers: int, steps: int) -> Iterator[list[dict]]:
+    """The tasks on a pool of worker processes, results as they finish. A task whose worker died is split into
+    single points and run again once; a point that kills its worker again is an error row."""
+    import multiprocessing as mp
+    from concurrent.futures import ProcessPoolExecutor, as_completed
+    from concurrent.futures.process import BrokenProcessPool
+
+    rounds = [list(tasks), []]
+    for attempt, pending in enumerate(rounds):
+        if not pending:
+            continue
+        pool = ProcessPoolExecutor(max_workers=workers, mp_context=mp.get_context("spawn"),
+                                   initializer=_init_worker)
+        procs = []
+        try:
+            futures = {pool.submit(evaluate_batch, payload, task): task for task in pending}
+            procs = list((getattr(pool, "_processes", None) or {}).values())  # shutdown() forgets them
+            for fut in as_completed(futures):
+                try:
+                    yield fut.result()
+                except BrokenProcessPool:
+                    task = futures[fut]
+                    if attempt == 0:
+                        rounds[1].extend([p] for p in task)
+                    else:
+                        yield _error_rows(task, "the worker process died walking this point", steps)
+            pool.shutdown(wait=True)
+        finally:
+            pool.shutdown(wait=False, cancel_futures=True)
+            for proc in procs:
+                if proc.is_alive():  # our own workers, mid-task after an interrupt: stop them now
+                    proc.terminate()
+            for proc in procs:
+                proc.join(timeout=10)
+
+
+def _dask_client(address: str):
+    try:
+        from distributed import Client
+    except ModuleNotFoundError as err:
+        raise ConfigError(f"`--scheduler`={address!r} needs Dask distributed: pip install -e '.[dask]' ({err})") \
+            from None
+    try:
+        return Client(address, timeout=CONNECT_TIMEOUT)
+    except (OSError, TimeoutError, ValueError) as err:
+        raise ConfigError(f"`--scheduler`={address!r}: cannot connect to a Dask scheduler there ({err})") from None
+
+
+def _run_dask(client, payload, tasks, identity: str, steps: int) -> Iterator[list[dict]]:
+    from distributed import as_completed
+
+    futures = {}
+    for task in tasks:
+        fut = client.submit(evaluate_batch, payload, task, pure=False,
+                            key=f"sweep-{identity[:12]}-{task[0][0]}-{time.monotonic_ns()}")
+        futures[fut] = task
+    try:
+        for fut in as_completed(list(futures)):
+            try:
+                yield fut.result()
+            except Exception as err:  # noqa: BLE001 - a lost task (its worker died) is error rows, not a crash
+                yield _error_rows(futures[fut], f"the Dask task failed: {type(err).__name__}: {err}"[:500], steps)
+    finally:
+        client.cancel(list(futures))
+
+
+def run_sweep(spec: SweepSpec | str | os.PathLike, out: str | os.PathLike, workers: int | None = None,
+              scheduler: str | None = None, progress=None, client=None) -> SweepReport:
+    """Run a sweep into ``out`` (resuming it if ``out`` holds an unfinished run of the same spec).
+
+    Parameters
+    ----------
+    spec : SweepSpec or str or os.PathLike
+        The spec, or its TOML file.
+    out : str or os.PathLike
+        The results folder (created if missing).
+    workers : int, optional
+        Local worker processes (default: one per core, ``default_workers``); 0: in this process.
+    scheduler : str, optional
+        Address of a running Dask scheduler (``tcp://host:8786``): run there instead.
+    progress : callable, optional
+        A ``workbench.core.progress`` callback (``ProgressBar()`` draws a bar), after each finished task.
+    client : distributed.Client, optional
+        A connected Dask client to use instead of ``scheduler``.
+
+    Returns
+    -------
+    SweepReport
+        What was done; the table is ``report.table`` (``read_results(out)``).
+
+    Raises
+    ------
+    ConfigError, ParameterError
+        A bad spec, before any work.
+    SweepFolderError
+        ``out`` holds another spec's rows, or another sweep is running in it.
+    KeyboardInterrupt
+        Interrupted: the finished rows are written first, and the workers stopped.
+    """
+    if not isinstance(spec, SweepSpec):
+        spec = load_spec(spec)
+    if workers is not None and (not isinstance(workers, int) or isinstance(workers, bool) or workers < 0):
+        raise ConfigError(f"`workers`={workers!r} must be an integer >= 0")
+    own_client = False
+    if scheduler is not None and client is None:
+        client = _dask_client(scheduler)
+        own_client = True
+    store = SweepStore(out, spec)
+    try:
+        done = store.open()
+        points = spec.points()
+        todo = [k for k in range(len(points)) if k not in done]
+        if client is not None:
+            route, n_workers = "dask", max(1, len(client.scheduler_info().get("workers", {})))
+        else:
+            n_workers = default_workers() if workers is None else workers
+            route = "process" if n_workers == 0 else "local"
+        batch = spec.batch or _auto_batch(len(todo), max(1, n_workers))
+        tasks = [[(k, points[k]) for k in todo[i:i + batch]] for i in range(0, len(todo), batch)]
+        payload = spec.normalized()
+        if route == "dask":
+            results = _run_dask(client, payload, tasks, spec.identity(), spec.steps)
+        elif route == "process":
+            results = _run_process(payload, tasks)
+        else:
+            results = _run_local(payload, tasks, min(n_workers, max(1, len(tasks))), spec.steps)
+        walked = _drain(results, store, spec, len(points), len(done), len(todo), progress)
+        seconds = walked[1]
+        store.record_run({"route": route, "workers": n_workers, "batch": batch, "walked": walked[0],
+                          "skipped": len(done), "seconds": round(seconds, 3),
+                          "finished": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())})
+        table = store.finish()
+        counts = _counts(table)
+        return SweepReport(store.folder, table, len(points), len(done), walked[0], seconds, route, n_workers, batch,
+                           counts)
+    finally:
+        store.close()
+        if own_client:
+            client.close()
+
+
+def _drain(results, store: SweepStore, spec: SweepSpec, total: int, skipped: int, todo: int, progress):
+    """Collect the tasks' rows, write them in chunks, report progress; on an interrupt write what is done first."""
+    buffer: list[dict] = []
+    walked, last_flush = 0, time.monotonic()
+    t0 = time.perf_counter()
+    notify(progress, f"sweep: {skipped}/{total} points ({skipped} done before)", skipped, total)
+    try:
+        for rows in results:
+            buffer.extend(rows)
+            walked += len(rows)
+            now = time.monotonic()
+            if len(buffer) >= spec.chunk or now - last_flush >= FLUSH_SECONDS:
+                store.write(buffer)
+                buffer, last_flush = [], now
+            elapsed = time.perf_counter() - t0
+            rate = walked / elapsed if elapsed > 0 else math.nan
+            left = (todo - walked) / rate if rate > 0 else math.nan
+            notify(progress, f"sweep: {skipped + walked}/{total} points, {rate:.1f}/s, "
+                             f"{_format_seconds(left)} left", skipped + walked, total)
+    finally:
+        store.write(buffer)  # an interrupt too: what is finished is kept
+    return walked, time.perf_counter() - t0
+
+
+def _counts(path: Path) -> dict:
+    table, _ = read_results(path.parent)
+    statuses = table.column("status").to_pylist()
+    return {s: statuses.count(s) for s in sorted(set(statuses), key=lambda s: -statuses.count(s))}

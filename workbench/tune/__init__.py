@@ -1,0 +1,1 @@
+"""Tuning the surface parameters with Ipopt: the frozen-time criterion and the orbital one."""

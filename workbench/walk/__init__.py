@@ -1,0 +1,2 @@
+"""Walking: options, the verdict rules applied, the two walk engines, the ``Walker``, ``WalkResult`` and TOML walk
+configs."""

@@ -1,0 +1,2 @@
+"""The compiled walk engine: the whole hybrid loop generated as C with a Rosenbrock driver (``csrc/``), and its
+variational equations."""

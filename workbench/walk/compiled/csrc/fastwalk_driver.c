@@ -1,0 +1,1315 @@
+/* The hybrid walk of the five-link biped stepped in compiled code (driver of workbench/walk/compiled/fastwalk.py).
+ *
+ * Compiled together with the CasADi-generated "fastwalk_model.c" (header "fastwalk_model.h"), which provides
+ *   fastwalk_ref(t)                       -> r = [q_d, dq_d, ddq_d] (15)
+ *   fastwalk_refd(t)                      -> r, rdot = dr/dt (15)
+ *   fastwalk_rhs(x, r, gains, couple)     -> xdot (10)
+ *   fastwalk_jac(x, r, rdot, gains, couple) -> xdot (10), [d ddq/dq, d ddq/ddq] (5x10, column-major), d ddq/dt (5),
+ *                                            ev (5), |s| - phi (4), its rate along xdot (4)
+ *   fastwalk_evt(x, r, gains, couple)     -> ev = [height, ahead, hip_y, grf_y, foot_vy]
+ *   fastwalk_out(x, r, gains, couple)     -> tau (4), s (4), grf (2)
+ *   fastwalk_impact(x)                    -> x_plus (10), impulse (2)
+ *   fastwalk_var(x, r, gains, couple)     -> d ddq/dx (5x10), d ddq/d gains (5xNG), d ddq/d couple (5)
+ *   fastwalk_varx(x, r, gains, couple)    -> d ddq/dx (5x10)
+ *   fastwalk_touchdown(x)                 -> d height/dx, d ahead/dx (10 each), d x_plus/dx (10x10)
+ * (var, varx and touchdown: for fastwalk_run_sens)
+ * (every output dense). One fastwalk_jac call per accepted step gives everything at its base point; it is made at
+ * the end point of the previous step, whose event values it also gives.
+ *
+ * Integrator: Rodas5P (Steinebach 2023: 8 stages, order 5 with an embedded order 4, stiffly accurate, L-stable,
+ * and unlike RODAS4 free of most of the order reduction on Prothero-Robinson-type problems, which is what the
+ * boundary layer's fast, time-varying manifold s = 0 is) with the exact Jacobian, an RMS error norm with
+ * atol + rtol max(|x|, |x_new|), a predictive (Gustafsson) step-size controller and the method's order-4 dense
+ * output. The top half of the
+ * Jacobian is [0 I] (xdot = [dq, ddq]), so (I/(gamma h) - J) is solved through a 5x5 Schur complement.
+ * Events (touchdown, scuff, fall, lift-off) are located on the step's dense output, then refined by re-integrating
+ * the accepted step with a shorter step (the same Jacobian; chord-Newton inside a bracket), so the located state is
+ * as accurate as an accepted step. The push acts only within its own step (t_step in [offset, offset + duration)).
+ *
+ * No allocation: every work array lives on the stack or is passed in (the reference table of the sample grids);
+ * the function is re-entrant (thread-safe).
+ * The layouts of every array passed in or out are generated into fastwalk_layout.h from workbench/core/layout.py.
+ */
+#include <float.h>
+#include <limits.h>
+#include <math.h>
+#include <string.h>
+
+#include "fastwalk_model.h"
+
+/* ABI_VERSION, NX, NQ, NR, NEV, NG, the buffers' column offsets (SMP_*, STP_*, SCF_*, INF_*, STA_*, TRC_*), the
+ * option indices O_*, the status, detail and sample-kind codes S_*, D_*, K_* and GROUND_TOL: generated from
+ * workbench/core/layout.py, the one place they are written */
+#include "fastwalk_layout.h"
+
+/* event kinds */
+/* E_TRIP: g = -ahead, the swing foot passing the stance foot; it is a trip when the foot is below the ground
+ * there. Armed only while the foot is below the ground (a scuff in progress, or begun in the same step), so a
+ * normal swing above the ground costs nothing; the passing is a slow, monotone crossing, so unlike the brief
+ * excursion below the ground ahead it cannot hide inside one integration step. */
+enum { E_HEIGHT, E_HIP, E_TORSO_FWD, E_TORSO_BACK, E_GRF, E_TRIP, N_EVT };
+
+#define MAXI(a, b) ((a) > (b) ? (a) : (b))
+#define W_SZ0 MAXI(MAXI(fastwalk_rhs0_SZ_W, fastwalk_jac0_SZ_W), MAXI(fastwalk_evt0_SZ_W, fastwalk_out0_SZ_W))
+#define IW_SZ0 MAXI(MAXI(fastwalk_rhs0_SZ_IW, fastwalk_jac0_SZ_IW), MAXI(fastwalk_evt0_SZ_IW, fastwalk_out0_SZ_IW))
+#define W_SZ1 MAXI(MAXI(MAXI(fastwalk_rhs_SZ_W, fastwalk_jac_SZ_W), MAXI(fastwalk_evt_SZ_W, fastwalk_out_SZ_W)), \
+                  MAXI(MAXI(fastwalk_impact_SZ_W, fastwalk_ref_SZ_W), MAXI(fastwalk_refd_SZ_W, 1)))
+#define IW_SZ1 MAXI(MAXI(MAXI(fastwalk_rhs_SZ_IW, fastwalk_jac_SZ_IW), MAXI(fastwalk_evt_SZ_IW, fastwalk_out_SZ_IW)), \
+                   MAXI(MAXI(fastwalk_impact_SZ_IW, fastwalk_ref_SZ_IW), MAXI(fastwalk_refd_SZ_IW, 1)))
+#define W_SZ2 MAXI(MAXI(fastwalk_var_SZ_W, fastwalk_varx_SZ_W), fastwalk_touchdown_SZ_W)
+#define IW_SZ2 MAXI(MAXI(fastwalk_var_SZ_IW, fastwalk_varx_SZ_IW), fastwalk_touchdown_SZ_IW)
+#define W_SZ MAXI(MAXI(W_SZ0, W_SZ1), W_SZ2)
+#define IW_SZ MAXI(MAXI(IW_SZ0, IW_SZ1), IW_SZ2)
+#define ARG_SZ MAXI(MAXI(MAXI(fastwalk_rhs_SZ_ARG, fastwalk_jac_SZ_ARG), MAXI(fastwalk_evt_SZ_ARG, fastwalk_out_SZ_ARG)), \
+                    MAXI(MAXI(fastwalk_rhs0_SZ_ARG, fastwalk_jac0_SZ_ARG), MAXI(fastwalk_evt0_SZ_ARG, fastwalk_out0_SZ_ARG)))
+#define RES_SZ MAXI(MAXI(MAXI(fastwalk_rhs_SZ_RES, fastwalk_jac_SZ_RES), MAXI(fastwalk_evt_SZ_RES, fastwalk_out_SZ_RES)), \
+                    MAXI(MAXI(fastwalk_rhs0_SZ_RES, fastwalk_jac0_SZ_RES), MAXI(fastwalk_evt0_SZ_RES, fastwalk_out0_SZ_RES)))
+
+/* Rodas5P coefficients (Steinebach 2023, "Construction of Rosenbrock-Wanner method Rodas5P and numerical
+ * benchmarks within the Julia Differential Equations package", BIT 63:27), in the W-transformed form of Hairer &
+ * Wanner: (I / (gamma h) - J) k_i = f(t + c_i h, x + sum_j A_ij k_j) + d_i h f_t + sum_j C_ij k_j / h; stages 6-8 add
+ * the previous increment to the argument (stiffly accurate); x_new = argument of stage 8 + k_8, error estimate k_8;
+ * dense output x(theta) = x0 (1 - theta) + theta (x_new + (1 - theta) (H1 k + theta (H2 k + theta H3 k))). */
+#define NS 8
+static const double GAM = 0.21193756319429014;
+static const double RA[6][5] = {
+    {0, 0, 0, 0, 0},
+    {3.0, 0, 0, 0, 0},
+    {2.849394379747939, 0.45842242204463923, 0, 0, 0},
+    {-6.954028509809101, 2.489845061869568, -10.358996098473584, 0, 0},
+    {2.8029986275628964, 0.5072464736228206, -0.3988312541770524, -0.04721187230404641, 0},
+    {-7.502846399306121, 2.561846144803919, -11.627539656261098, -0.18268767659942256, 0.030198172008377946}};
+static const double RC[NS][7] = {
+    {0, 0, 0, 0, 0, 0, 0},
+    {-14.155112264123755, 0, 0, 0, 0, 0, 0},
+    {-17.97296035885952, -2.859693295451294, 0, 0, 0, 0, 0},
+    {147.12150275711716, -1.41221402718213, 71.68940251302358, 0, 0, 0, 0},
+    {165.43517024871676, -0.4592823456491126, 42.90938336958603, -5.961986721573306, 0, 0, 0},
+    {24.854864614690072, -3.0009227002832186, 47.4931110020768, 5.5814197821558125, -0.6610691825249471, 0, 0},
+    {30.91273214028599, -3.1208243349937974, 77.79954646070892, 34.28646028294783, -19.097331116725623,
+     -28.087943162872662, 0},
+    {37.80277123390563, -3.2571969029072276, 112.26918849496327, 66.9347231244047, -40.06618937091002,
+     -54.66780262877968, -9.48861652309627}};
+static const double RCT[NS] = {0, 0.6358126895828704, 0.4095798393397535, 0.9769306725060716, 0.4288403609558664,
+                               1, 1, 1};
+static const double RD[NS] = {0.21193756319429014, -0.42387512638858027, -0.3384627126235924, 1.8046452872882734,
+                              2.325825639765069, 0, 0, 0};
+static const double RH[3][NS] = {
+    {25.948786856663858, -2.5579724845846235, 10.433815404888879, -2.3679251022685204, 0.524948541321073,
+     1.1241088310450404, 0.4272876194431874, -0.17202221070155493},
+    {-9.91568850695171, -0.9689944594115154, 3.0438037242978453, -24.495224566215796, 20.176138334709044,
+     15.98066361424651, -6.789040303419874, -6.710236069923372},
+    {11.419903575922262, 2.8879645146136994, 72.92137995996029, 80.12511834622643, -52.072871366152654,
+     -59.78993625266729, -0.15582684282751913, 4.883087185713722}};
+/* exponent of the step-size controller: the embedded solution has order 4, its error O(h^5) */
+#define ERR_EXP 0.2
+
+
+/* after entering a boundary layer, the next step starts at KINK_H times the transient's time constant
+ * phi / |ds/dt| (the layer's fast rate k/phi) */
+#ifndef KINK_H
+#define KINK_H 0.5
+#endif
+
+typedef struct {
+    const double *gains;
+    const double *opt;
+    long stats[STA_W];
+    int trip_armed; /* the swing foot is (or has gone) below the ground in the current integration step */
+    struct Sens_ *sn; /* the variational equations (fastwalk_run_sens), or NULL */
+} Ctx;
+
+/* everything at the start of an integration step, from one call of fastwalk_jac */
+typedef struct {
+    double t, te, couple; /* te: evaluation time (the right limit after a jump breakpoint) */
+    double x[NX], r[NR], rd[NR], f[NX], jab[NQ * 2 * NQ], ft[NQ], ev[NEV], sg[4], dsg[4];
+} Base;
+
+typedef struct {
+    double xnew[NX], d[3][NX];
+    double err;
+    double t_end, r[NR], rd[NR]; /* the reference and its rate at t_end = base t + h (the stages at c = 1) */
+} Trial;
+
+/* the model's functions of (x, r, gains, couple) */
+static int callx(Ctx *c, int which, const double *x, const double *r, double couple, double **res) {
+    const double *arg[ARG_SZ > 5 ? ARG_SZ : 5];
+    double *rr[RES_SZ > 6 ? RES_SZ : 6];
+    casadi_int iw[IW_SZ];
+    double w[W_SZ];
+    int i;
+    arg[0] = x;
+    arg[1] = r;
+    arg[2] = c->gains;
+    arg[3] = &couple;
+    for (i = 0; i < 6; ++i) rr[i] = res[i];
+    /* couple == 0 (nearly always): the couple-free variants, which skip the couple's D^-1 e5 */
+    switch (which) {
+    case 0: c->stats[STA_RHS]++; return couple == 0.0 ? fastwalk_rhs0(arg, rr, iw, w, 0) : fastwalk_rhs(arg, rr, iw, w, 0);
+    case 2: c->stats[STA_EVENTS]++; return couple == 0.0 ? fastwalk_evt0(arg, rr, iw, w, 0) : fastwalk_evt(arg, rr, iw, w, 0);
+    default: c->stats[STA_OUTPUTS]++; return couple == 0.0 ? fastwalk_out0(arg, rr, iw, w, 0) : fastwalk_out(arg, rr, iw, w, 0);
+    }
+}
+
+/* the reference r(t) (and its rate rd(t) if rd) */
+static void reference(double t, double *r, double *rd) {
+    const double *arg[MAXI(fastwalk_refd_SZ_ARG, fastwalk_ref_SZ_ARG) > 1 ? MAXI(fastwalk_refd_SZ_ARG,
+                                                                                 fastwalk_ref_SZ_ARG) : 1];
+    double *res[MAXI(fastwalk_refd_SZ_RES, fastwalk_ref_SZ_RES) > 2 ? MAXI(fastwalk_refd_SZ_RES,
+                                                                           fastwalk_ref_SZ_RES) : 2];
+    casadi_int iw[IW_SZ];
+    double w[W_SZ];
+    arg[0] = &t;
+    res[0] = r;
+    res[1] = rd;
+    if (rd)
+        fastwalk_refd(arg, res, iw, w, 0);
+    else
+        fastwalk_ref(arg, res, iw, w, 0);
+}
+
+static void rhs(Ctx *c, const double *x, const double *r, double couple, double *f) {
+    double *res[6] = {f, 0, 0, 0, 0, 0};
+    callx(c, 0, x, r, couple, res);
+}
+
+/* xdot, Jacobian, d ddq/dt, event values and the boundary-layer distances at the base point (one call; b->r and
+ * b->rd must hold the reference at b->te) */
+static void base_eval(Ctx *c, Base *b) {
+    const double *arg[ARG_SZ > 5 ? ARG_SZ : 5];
+    double *res[RES_SZ > 6 ? RES_SZ : 6];
+    casadi_int iw[IW_SZ];
+    double w[W_SZ];
+    arg[0] = b->x;
+    arg[1] = b->r;
+    arg[2] = b->rd;
+    arg[3] = c->gains;
+    arg[4] = &b->couple;
+    res[0] = b->f;
+    res[1] = b->jab;
+    res[2] = b->ft;
+    res[3] = b->ev;
+    res[4] = b->sg;
+    res[5] = b->dsg;
+    c->stats[STA_JACOBIAN]++;
+    if (b->couple == 0.0)
+        fastwalk_jac0(arg, res, iw, w, 0);
+    else
+        fastwalk_jac(arg, res, iw, w, 0);
+}
+
+/* ev = [height, ahead, hip_y, grf_y, foot_vy]; r = NULL: the reference at t is evaluated here */
+static void events(Ctx *c, double t, const double *x, const double *r, double couple, double *ev) {
+    double *res[6] = {ev, 0, 0, 0, 0, 0}, rt[NR];
+    if (!r) {
+        reference(t, rt, 0);
+        r = rt;
+    }
+    callx(c, 2, x, r, couple, res);
+}
+
+static void outputs(Ctx *c, double t, const double *x, const double *r, double couple, double *tau, double *s,
+                    double *grf) {
+    double *res[6] = {tau, s, grf, 0, 0, 0}, rt[NR];
+    if (!r) {
+        reference(t, rt, 0);
+        r = rt;
+    }
+    callx(c, 3, x, r, couple, res);
+}
+
+static void impact(Ctx *c, const double *x, double *xp, double *impulse) {
+    const double *arg[fastwalk_impact_SZ_ARG > 1 ? fastwalk_impact_SZ_ARG : 1];
+    double *res[fastwalk_impact_SZ_RES > 2 ? fastwalk_impact_SZ_RES : 2];
+    casadi_int iw[IW_SZ];
+    double w[W_SZ];
+    (void)c;
+    arg[0] = x;
+    res[0] = xp;
+    res[1] = impulse;
+    fastwalk_impact(arg, res, iw, w, 0);
+}
+
+/* LU with partial pivoting of the 5x5 Schur complement S = a I - B - A / a; row-major s[i*NQ+j]. */
+typedef struct {
+    double s[NQ * NQ], a;
+    int piv[NQ];
+    const double *jab;
+} Lin;
+
+static int lin_factor(Ctx *c, Lin *L, const double *jab, double a) {
+    int i, j, k;
+    L->a = a;
+    L->jab = jab;
+    for (i = 0; i < NQ; ++i)
+        for (j = 0; j < NQ; ++j)
+            L->s[i * NQ + j] = (i == j ? a : 0.0) - jab[i + NQ * (NQ + j)] - jab[i + NQ * j] / a;
+    c->stats[STA_LU]++;
+    for (k = 0; k < NQ; ++k) {
+        int p = k;
+        double m = fabs(L->s[k * NQ + k]);
+        for (i = k + 1; i < NQ; ++i)
+            if (fabs(L->s[i * NQ + k]) > m) {
+                m = fabs(L->s[i * NQ + k]);
+                p = i;
+            }
+        L->piv[k] = p;
+        if (m == 0.0 || !isfinite(m)) return -1;
+        if (p != k)
+            for (j = 0; j < NQ; ++j) {
+                double tmp = L->s[k * NQ + j];
+                L->s[k * NQ + j] = L->s[p * NQ + j];
+                L->s[p * NQ + j] = tmp;
+            }
+        for (i = k + 1; i < NQ; ++i) {
+            double l = L->s[i * NQ + k] / L->s[k * NQ + k];
+            L->s[i * NQ + k] = l;
+            for (j = k + 1; j < NQ; ++j) L->s[i * NQ + j] -= l * L->s[k * NQ + j];
+        }
+    }
+    return 0;
+}
+
+/* Solve (a I - J) k = r with J = [[0, I], [A, B]]: v = S^-1 (r2 + A r1 / a), u = (r1 + v) / a. */
+static void lin_solve(const Lin *L, const double *r, double *k) {
+    double v[NQ];
+    int i, j;
+    const double a = L->a;
+    for (i = 0; i < NQ; ++i) {
+        double acc = r[NQ + i];
+        for (j = 0; j < NQ; ++j) acc += L->jab[i + NQ * j] * r[j] / a;
+        v[i] = acc;
+    }
+    for (i = 0; i < NQ; ++i) {
+        int p = L->piv[i];
+        if (p != i) {
+            double tmp = v[i];
+            v[i] = v[p];
+            v[p] = tmp;
+        }
+    }
+    for (i = 0; i < NQ; ++i)
+        for (j = 0; j < i; ++j) v[i] -= L->s[i * NQ + j] * v[j];
+    for (i = NQ - 1; i >= 0; --i) {
+        for (j = i + 1; j < NQ; ++j) v[i] -= L->s[i * NQ + j] * v[j];
+        v[i] /= L->s[i * NQ + i];
+    }
+    for (i = 0; i < NQ; ++i) {
+        k[NQ + i] = v[i];
+        k[i] = (r[i] + v[i]) / a;
+    }
+}
+
+/* One Rodas5P step of size h from the base point; returns 0, or -1 if the linear system is singular. The first
+ * stage uses f and the Jacobian at the base point (evaluated at te, the right limit after a breakpoint). */
+static int ros_step(Ctx *c, const Base *b, double h, Trial *out) {
+    Lin L;
+    double k[NS][NX], y[NX], f[NX], r[NX], rs[NR];
+    const double *x = b->x;
+    const double rtol = c->opt[O_RTOL], atol = c->opt[O_ATOL], vf = c->opt[O_VELOCITY_TOL];
+    double err = 0.0;
+    int i, j, st;
+    if (lin_factor(c, &L, b->jab, 1.0 / (GAM * h))) return -1;
+    for (st = 0; st < NS; ++st) {
+        if (st == 0) {
+            memcpy(f, b->f, sizeof f);
+        } else {
+            if (st <= 5) {
+                for (i = 0; i < NX; ++i) {
+                    double acc = x[i];
+                    for (j = 0; j < st; ++j) acc += RA[st][j] * k[j][i];
+                    y[i] = acc;
+                }
+            } else {
+                for (i = 0; i < NX; ++i) y[i] += k[st - 1][i];
+            }
+            if (RCT[st] == 1.0) {
+                if (st == 5) { /* the stages at c = 1 share one reference (and the next base point reuses it) */
+                    out->t_end = b->t + h;
+                    reference(out->t_end, out->r, out->rd);
+                }
+                rhs(c, y, out->r, b->couple, f);
+            } else {
+                reference(b->t + RCT[st] * h, rs, 0);
+                rhs(c, y, rs, b->couple, f);
+            }
+        }
+        for (i = 0; i < NX; ++i) {
+            double acc = 0.0;
+            for (j = 0; j < st; ++j) acc += RC[st][j] * k[j][i];
+            r[i] = f[i] + acc / h + (i >= NQ ? RD[st] * h * b->ft[i - NQ] : 0.0);
+        }
+        lin_solve(&L, r, k[st]);
+    }
+    for (i = 0; i < NX; ++i) {
+        double sk, e = k[NS - 1][i];
+        out->xnew[i] = y[i] + e;
+        sk = (atol + rtol * fmax(fabs(x[i]), fabs(out->xnew[i]))) * (i < NQ ? 1.0 : vf);
+        err += (e / sk) * (e / sk);
+        for (j = 0; j < 3; ++j) {
+            double acc = 0.0;
+            for (st = 0; st < NS; ++st) acc += RH[j][st] * k[st][i];
+            out->d[j][i] = acc;
+        }
+    }
+    out->err = sqrt(err / NX);
+    if (!isfinite(out->err)) out->err = INFINITY;
+    return 0;
+}
+
+static void dense(const Base *b, const Trial *tr, double theta, double *x) {
+    const double s1 = 1.0 - theta;
+    int i;
+    for (i = 0; i < NX; ++i)
+        x[i] = b->x[i] * s1 + theta * (tr->xnew[i] + s1 * (tr->d[0][i] + theta * (tr->d[1][i] + theta * tr->d[2][i])));
+}
+
+/* ------------------------------------------------------------------------------------------------------------
+ * The variational equations (fastwalk_run_sens): the step-to-step map's exact linearisation.
+ *
+ * Phi(t) = d x(t) / d p, p = [x(0) of the step (NX), gains (NG), the amplitude of a torso couple acting over the
+ * disturbance window (1)] (layout SENS_COLUMNS), obeys d/dt Phi = A(t) Phi + B(t), A = d xdot/dx along the walk,
+ * B = [0 | d xdot/d gains | d xdot/d couple x window]. It is integrated over every accepted step of the walk
+ * with the 3-stage Radau IA method (order 5 like the walk's Rodas5P, L-stable: the boundary layer's fast rate
+ * k/phi needs no small steps), A and B evaluated at its nodes on the step's dense output. The integration steps never straddle
+ * a jump of A or B: the push's and the disturbance window's ends and t = T are breakpoints, and the driver ends a
+ * step at the predicted kink of sat(s_i/phi_i) (|s_i| = phi_i).
+ *
+ * Why the kinks need no jump correction: sat is continuous, so xdot is continuous (only its derivative A jumps)
+ * across |s_i| = phi_i. The saltation matrix of a crossing of a surface where the field jumps from f- to f+ is
+ * I + (f+ - f-) n^T / (n^T f-), here I: Phi is continuous and the variational equations with the one-sided A on
+ * each side are exact (transversal crossings; a grazing one is not C1, and is not seen on a walking cycle).
+ * Touchdown is different: the crossing time t_d of height(x) = 0 moves with p and the state is reset there, so
+ *   d t_d/dp = -(height_x Phi) / (height_x f-),   d x-/dp = Phi + f- d t_d/dp,   d x+/dp = Delta_x d x-/dp,
+ * with Delta the impact map with the relabelling (eq 7). The next step's clock restarts at 0, so this is the
+ * whole step map's derivative at the post-impact section.
+ * ------------------------------------------------------------------------------------------------------------ */
+#define NPAR SNC_W
+typedef struct Sens_ {
+    double phi[NX * NPAR]; /* column-major, within the current walking step */
+    double d_on, d_off;    /* the couple column's window (step time) */
+    double *out;           /* one SNS_W row per recorded step */
+    double *mesh;          /* SNM_W rows: Phi along the walk (optional) */
+    long cap_mesh, n_mesh;
+    int ncols; /* the leading columns advanced: NX (the state's) or NPAR (all) */
+} Sens;
+
+/* 3-stage Radau IA (order 5, L-stable). Its nodes are c = 0 and two interior points, never the step's end: a
+ * step ends at a breakpoint or just past a predicted kink of sat(s/phi), where A already has the next regime's
+ * value; the start (the base point, evaluated at the right limit) has this step's. */
+#define NSG 3
+static const double RR_C[NSG] = {0.0, 0.3550510257216822, 0.8449489742783178};
+static const double RR_A[NSG][NSG] = {{0.1111111111111111, -0.1916383190435099, 0.08052720793239877},
+                                      {0.1111111111111111, 0.29207341166522843, -0.048133497054657366},
+                                      {0.1111111111111111, 0.5370223859435462, 0.19681547722366044}};
+static const double RR_B[NSG] = {0.1111111111111111, 0.5124858261884216, 0.37640306270046725};
+
+static void sens_reset(Sens *sn) {
+    int i;
+    memset(sn->phi, 0, sizeof sn->phi);
+    for (i = 0; i < NX; ++i) sn->phi[i + NX * (SNC_X + i)] = 1.0;
+}
+
+static void sens_record(Sens *sn, int step, double t, const double *x, const double *phi) {
+    double *row;
+    if (!sn->mesh) return;
+    if (sn->n_mesh >= sn->cap_mesh) { /* counted, not written: the caller sees n_mesh > cap_mesh */
+        sn->n_mesh++;
+        return;
+    }
+    row = sn->mesh + sn->n_mesh * SNM_W;
+    row[SNM_STEP] = step;
+    row[SNM_T_STEP] = t;
+    memcpy(row + SNM_X, x, NX * sizeof(double));
+    memcpy(row + SNM_PHI, phi, sizeof sn->phi);
+    sn->n_mesh++;
+}
+
+/* the accelerations' Jacobians at x: d ddq/dx always, d ddq/d gains and d ddq/d couple when full */
+static void var_eval(Ctx *c, int full, const double *x, const double *r, double couple, double *jx, double *jg,
+                     double *jc) {
+    const double *arg[MAXI(fastwalk_var_SZ_ARG, fastwalk_varx_SZ_ARG) > 4 ? MAXI(fastwalk_var_SZ_ARG,
+                                                                              fastwalk_varx_SZ_ARG) : 4];
+    double *res[fastwalk_var_SZ_RES > 3 ? fastwalk_var_SZ_RES : 3];
+    casadi_int iw[IW_SZ];
+    double w[W_SZ];
+    arg[0] = x;
+    arg[1] = r;
+    arg[2] = c->gains;
+    arg[3] = &couple;
+    res[0] = jx;
+    res[1] = jg;
+    res[2] = jc;
+    if (full)
+        fastwalk_var(arg, res, iw, w, 0);
+    else
+        fastwalk_varx(arg, res, iw, w, 0);
+}
+
+/* Advance Phi over [b->t, b->t + tau] of the accepted step (b, tr) of size hh (tau <= hh: a touchdown inside it).
+ * Radau IA stages K_i = A_i (Phi + tau sum_j a_ij K_j) + B_i with A_i = [[0, I], [Jq_i, Jv_i]], B_i = [0; Bv_i]:
+ * the top halves are Ku_i = Phi_v + tau sum_j a_ij Kv_j, which leaves the 15x15 system in (Kv_1, Kv_2, Kv_3)
+ *   Kv_i - tau^2 sum_l (a^2)_il Jq_i Kv_l - tau sum_l a_il Jv_i Kv_l = Jq_i (Phi_q + tau c_i Phi_v) + Jv_i Phi_v + Bv_i.
+ * L-stability matters: with a push gain F0 the layer's rate k/phi reaches 2e5 1/s, tau k/phi >> 1 on the walk's
+ * mesh, and an A-stable but not L-stable method (Gauss) would carry an undamped fast mode in Phi.
+ * Only the first sn->ncols columns are advanced (the state's alone for Newton on the fixed point). */
+static void sens_advance(Ctx *c, const Sens *sn, double *phi, const Base *b, const Trial *tr, double hh,
+                         double tau) {
+    enum { N3 = NSG * NQ };
+    double jx[NSG][NQ * NX], jg[NSG][NQ * NG], jc[NSG][NQ], xn[NX], rn[NR], a2[NSG][NSG];
+    double m[N3][N3];
+    int piv[N3], i, j, k, l, p;
+    const int window = b->t >= sn->d_on && b->t < sn->d_off, full = sn->ncols > NX;
+    if (!(tau > 0)) return;
+    for (i = 0; i < NSG; ++i) {
+        if (i == 0 && !full) { /* c = 0 is the base point, whose Jacobian the step already has */
+            memcpy(jx[0], b->jab, sizeof jx[0]);
+            continue;
+        }
+        dense(b, tr, RR_C[i] * tau / hh, xn);
+        reference(b->te + RR_C[i] * tau, rn, 0);
+        var_eval(c, full, xn, rn, b->couple, jx[i], jg[i], jc[i]);
+    }
+    for (i = 0; i < NSG; ++i)
+        for (l = 0; l < NSG; ++l) {
+            a2[i][l] = 0.0;
+            for (j = 0; j < NSG; ++j) a2[i][l] += RR_A[i][j] * RR_A[j][l];
+        }
+    for (i = 0; i < NSG; ++i)
+        for (k = 0; k < NQ; ++k)
+            for (l = 0; l < NSG; ++l)
+                for (j = 0; j < NQ; ++j)
+                    m[i * NQ + k][l * NQ + j] = (i == l && k == j) - tau * tau * a2[i][l] * jx[i][k + NQ * j]
+                                                - tau * RR_A[i][l] * jx[i][k + NQ * (NQ + j)];
+    for (k = 0; k < N3; ++k) {
+        int q = k;
+        double big = fabs(m[k][k]);
+        for (i = k + 1; i < N3; ++i)
+            if (fabs(m[i][k]) > big) {
+                big = fabs(m[i][k]);
+                q = i;
+            }
+        piv[k] = q;
+        if (big == 0.0 || !isfinite(big)) {
+            for (i = 0; i < NX * NPAR; ++i) phi[i] = NAN;
+            return;
+        }
+        if (q != k)
+            for (j = 0; j < N3; ++j) {
+                double t = m[k][j];
+                m[k][j] = m[q][j];
+                m[q][j] = t;
+            }
+        for (i = k + 1; i < N3; ++i) {
+            const double f = m[i][k] / m[k][k];
+            m[i][k] = f;
+            for (j = k + 1; j < N3; ++j) m[i][j] -= f * m[k][j];
+        }
+    }
+    for (p = 0; p < sn->ncols; ++p) {
+        double v[N3], *col = phi + NX * p;
+        for (i = 0; i < NSG; ++i)
+            for (k = 0; k < NQ; ++k) {
+                double acc = 0.0;
+                for (j = 0; j < NQ; ++j)
+                    acc += jx[i][k + NQ * j] * (col[j] + tau * RR_C[i] * col[NQ + j]) + jx[i][k + NQ * (NQ + j)] * col[NQ + j];
+                if (p >= SNC_GAINS && p < SNC_GAINS + NG) acc += jg[i][k + NQ * (p - SNC_GAINS)];
+                if (p == SNC_COUPLE && window) acc += jc[i][k];
+                v[i * NQ + k] = acc;
+            }
+        for (i = 0; i < N3; ++i) {
+            if (piv[i] != i) {
+                const double t = v[i];
+                v[i] = v[piv[i]];
+                v[piv[i]] = t;
+            }
+            for (j = 0; j < i; ++j) v[i] -= m[i][j] * v[j];
+        }
+        for (i = N3 - 1; i >= 0; --i) {
+            for (j = i + 1; j < N3; ++j) v[i] -= m[i][j] * v[j];
+            v[i] /= m[i][i];
+        }
+        /* Phi_new = Phi + tau sum_l b_l K_l, with Ku_l = Phi_v + tau sum_j a_lj Kv_j */
+        for (k = 0; k < NQ; ++k) {
+            double ku = 0.0, kv = 0.0;
+            for (l = 0; l < NSG; ++l) {
+                double kul = col[NQ + k];
+                for (j = 0; j < NSG; ++j) kul += tau * RR_A[l][j] * v[j * NQ + k];
+                ku += RR_B[l] * kul;
+                kv += RR_B[l] * v[l * NQ + k];
+            }
+            col[k] += tau * ku;
+            col[NQ + k] += tau * kv;
+        }
+    }
+}
+
+/* The touchdown-time correction and the impact's Jacobian at the located pre-impact state x (step time t). */
+static void sens_touchdown(Ctx *c, Sens *sn, const double *x, double t, double couple, double *row) {
+    const double *arg[fastwalk_touchdown_SZ_ARG > 1 ? fastwalk_touchdown_SZ_ARG : 1];
+    double *res[fastwalk_touchdown_SZ_RES > 3 ? fastwalk_touchdown_SZ_RES : 3];
+    casadi_int iw[IW_SZ];
+    double w[W_SZ], hx[NX], ax[NX], dxp[NX * NX], f[NX], rt[NR], hf = 0.0;
+    int k, l, p;
+    reference(t, rt, 0);
+    rhs(c, x, rt, couple, f);
+    arg[0] = x;
+    res[0] = hx;
+    res[1] = ax;
+    res[2] = dxp;
+    fastwalk_touchdown(arg, res, iw, w, 0);
+    for (k = 0; k < NX; ++k) hf += hx[k] * f[k];
+    if (!(hf < 0)) hf = NAN; /* not a transversal downward crossing: no derivative */
+    for (p = 0; p < sn->ncols; ++p) {
+        const double *col = sn->phi + NX * p;
+        double hp = 0.0, dt;
+        for (k = 0; k < NX; ++k) hp += hx[k] * col[k];
+        dt = -hp / hf;
+        row[SNS_DURATION + p] = dt;
+        hp = 0.0;
+        for (k = 0; k < NX; ++k) {
+            row[SNS_DX_MINUS + k + NX * p] = col[k] + f[k] * dt;
+            hp += ax[k] * row[SNS_DX_MINUS + k + NX * p];
+        }
+        row[SNS_LENGTH + p] = hp;
+        for (k = 0; k < NX; ++k) {
+            double acc = 0.0;
+            for (l = 0; l < NX; ++l) acc += dxp[k + NX * l] * row[SNS_DX_MINUS + l + NX * p];
+            row[SNS_DX_PLUS + k + NX * p] = acc;
+        }
+    }
+}
+
+/* Event function g (touchdown or stop condition is g crossing from > 0 to <= 0). */
+static double evt_g(const Ctx *c, int kind, const double *ev, const double *x) {
+    switch (kind) {
+    case E_HEIGHT: return ev[EV_HEIGHT];
+    case E_HIP: return ev[EV_HIP_Y] - c->opt[O_MIN_HIP_HEIGHT];
+    case E_TORSO_FWD: return c->opt[O_MAX_TORSO_ANGLE] - x[X_Q + Q_Q0];
+    case E_TORSO_BACK: return c->opt[O_MAX_TORSO_ANGLE] + x[X_Q + Q_Q0];
+    case E_TRIP: return -ev[EV_AHEAD];
+    default: return ev[EV_GRF_Y];
+    }
+}
+
+/* g of event `kind` on the dense output of the step (b, tr, h) at tau in [0, h] */
+static double g_dense(Ctx *c, const Base *b, const Trial *tr, double h, int kind, double tau) {
+    double x[NX], ev[NEV];
+    dense(b, tr, tau / h, x);
+    events(c, b->t + tau, x, 0, b->couple, ev);
+    return evt_g(c, kind, ev, x);
+}
+
+/* Locate the crossing of event `kind` in (0, h] of the accepted step (b, tr): g = ga > 0 at 0, gb <= 0 at h.
+ * 1. the root of g along the step's dense output (Illinois; evaluations of the kinematics only);
+ * 2. re-integration from the base point to that time, then chord-Newton steps with the dense output's slope on
+ *    re-integrated values (each an accepted-quality Rosenbrock step), inside a bracket kept from both sides, until
+ *    the step is below event_tol and the point is on the g <= 0 side (Illinois on re-integrations as a fallback).
+ * Returns tau, with the state and the event values there (g <= 0). */
+static double locate(Ctx *c, const Base *b, const Trial *tr, int kind, double h, double ga, double gb,
+                     double *xs, double *evs) {
+    double lo = 0.0, hi = h, glo = ga, ghi = gb, tau, slope, d;
+    int side = 0, it;
+    Trial t2;
+    double ev[NEV];
+    const double tol = c->opt[O_EVENT_TOL];
+    memcpy(xs, tr->xnew, NX * sizeof(double));
+    /* 1. on the dense output */
+    {
+        double dlo = 0.0, dhi = h, gdl = ga, gdh = gb;
+        int dside = 0;
+        for (it = 0; it < 60 && dhi - dlo > 1e-3 * tol; ++it) {
+            double tt = (gdl * dhi - gdh * dlo) / (gdl - gdh), g;
+            if (!(tt > dlo && tt < dhi)) tt = 0.5 * (dlo + dhi);
+            g = g_dense(c, b, tr, h, kind, tt);
+            if (!isfinite(g)) break;
+            if (g > 0) {
+                dlo = tt;
+                gdl = g;
+                if (dside == -1) gdh *= 0.5;
+                dside = -1;
+            } else {
+                dhi = tt;
+                gdh = g;
+                if (dside == 1) gdl *= 0.5;
+                dside = 1;
+                if (g == 0.0) break;
+            }
+        }
+        tau = dhi;
+        d = fmax(1e-6 * h, 4.0 * tol);
+        {
+            double ta = fmax(0.0, tau - d), tb = fmin(h, tau + d);
+            slope = (g_dense(c, b, tr, h, kind, tb) - g_dense(c, b, tr, h, kind, ta)) / (tb - ta);
+        }
+    }
+    /* 2. on re-integrations */
+    for (it = 0; it < 40; ++it) {
+        double g, step;
+        if (!(tau > lo && tau < hi)) {
+            if (tau >= hi && ghi <= 0 && hi - lo <= tol) break;
+            tau = (glo * hi - ghi * lo) / (glo - ghi);
+            if (!(tau > lo && tau < hi)) tau = 0.5 * (lo + hi);
+        }
+        /* keep the bracket shrinking from both sides */
+        if (tau - lo < 0.25 * tol) tau = lo + 0.5 * tol;
+        if (hi - tau < 0.25 * tol) tau = hi - 0.5 * tol;
+        c->stats[STA_EVENT_ITERATIONS]++;
+        if (ros_step(c, b, tau, &t2)) break;
+        events(c, b->t + tau, t2.xnew, t2.r, b->couple, ev);
+        g = evt_g(c, kind, ev, t2.xnew);
+        if (!isfinite(g)) break;
+        if (g > 0) {
+            lo = tau;
+            glo = g;
+            if (side == -1) ghi *= 0.5;
+            side = -1;
+        } else {
+            hi = tau;
+            ghi = g;
+            memcpy(xs, t2.xnew, NX * sizeof(double));
+            memcpy(evs, ev, NEV * sizeof(double));
+            if (side == 1) glo *= 0.5;
+            side = 1;
+        }
+        if (hi - lo <= tol || g == 0.0) break;
+        step = (slope < 0 && isfinite(slope)) ? -g / slope : NAN;
+        if (!isfinite(step)) {
+            tau = NAN; /* Illinois next */
+            continue;
+        }
+        if (g <= 0 && fabs(step) <= tol) break; /* converged, on the g <= 0 side */
+        if (g > 0) step = fmax(step, 0.5 * tol); /* finish on the g <= 0 side */
+        tau += step;
+    }
+    return hi;
+}
+
+typedef struct {
+    double *buf;
+    int cap, n, dropped;
+} Samples;
+
+static void put_sample(Ctx *c, Samples *S, double t0, double ts, int step, int kind, const double *x,
+                       const double *r, double couple) {
+    double *row;
+    if (S->n >= S->cap) {
+        S->dropped++;
+        return;
+    }
+    row = S->buf + (long)S->n * SMP_W;
+    row[SMP_T] = t0 + ts;
+    row[SMP_T_STEP] = ts;
+    row[SMP_STEP] = step;
+    row[SMP_KIND] = kind;
+    memcpy(row + SMP_X, x, NX * sizeof(double));
+    outputs(c, ts, x, r, couple, row + SMP_TAU, row + SMP_S, row + SMP_GRF);
+    S->n++;
+}
+
+/* Sample schedule of one step: the uniform grid i*dt_out and the fine grid j*dt_fine in (0, fine_span]. The
+ * reference at those times (the same in every step) is tabulated once per walk: rows 0..ng-1 the grid, then the
+ * fine grid j = 1..nf. */
+typedef struct {
+    long iu, jf, nf, ng;
+    double dt, dtf;
+    const double *tab;
+} Sched;
+
+static double sched_next(const Sched *q, int *kind, const double **r) {
+    double tu = q->iu * q->dt, tf = q->jf <= q->nf ? q->jf * q->dtf : INFINITY;
+    if (tf < tu - 1e-12) {
+        *kind = K_FINE;
+        *r = q->tab && q->ng + q->jf - 1 >= 0 ? q->tab + (q->ng + q->jf - 1) * NR : 0;
+        return tf;
+    }
+    *kind = K_GRID;
+    *r = q->tab && q->iu < q->ng ? q->tab + q->iu * NR : 0;
+    return tu;
+}
+
+static void sched_pop(Sched *q) {
+    double tu = q->iu * q->dt, tf = q->jf <= q->nf ? q->jf * q->dtf : INFINITY;
+    if (tf < tu - 1e-12) {
+        q->jf++;
+    } else {
+        q->iu++;
+        if (fabs(tf - tu) <= 1e-12) q->jf++;
+    }
+}
+
+/* Emit the scheduled samples with t_step in (t_lo, t_hi] (or [.., t_hi) if strict) from the dense output. */
+/* The earliest of the event kinds first..N_EVT-1 whose function crosses zero downwards in this step (GRF skipped
+ * when pinned): returns its kind (or -1), with its time in *tau_best and the state and event values there. */
+static int earliest_crossing(Ctx *c, const Base *b, const Trial *tr, int first, double h, const double *g_prev,
+                             const double *gnew, const double *ev, double *tau_best, double *xs, double *evs) {
+    int i, kind = -1;
+    *tau_best = INFINITY;
+    for (i = first; i < N_EVT; ++i) {
+        double tau, evi[NEV], xi[NX];
+        if (i == E_GRF && c->opt[O_PINNED]) continue;
+        if (i == E_TRIP && !c->trip_armed) continue;
+        if (!(g_prev[i] > 0 && gnew[i] <= 0)) continue;
+        memcpy(evi, ev, sizeof evi);
+        tau = locate(c, b, tr, i, h, g_prev[i], gnew[i], xi, evi);
+        if (i == E_TRIP && !(evi[EV_HEIGHT] < 0)) continue; /* passed above the ground: no trip */
+        if (tau < *tau_best) {
+            *tau_best = tau;
+            kind = i;
+            memcpy(xs, xi, sizeof xi);
+            memcpy(evs, evi, sizeof evi);
+        }
+    }
+    return kind;
+}
+
+static void emit_between(Ctx *c, Samples *S, Sched *q, const Base *b, const Trial *tr, double h, double t_hi,
+                         int strict, double t0, int step) {
+    int kind;
+    double ts, x[NX];
+    const double *r;
+    if (!c->opt[O_SAMPLES]) return;
+    for (;;) {
+        ts = sched_next(q, &kind, &r);
+        if (ts < b->t - 1e-15) { /* already past (can happen only through rounding) */
+            sched_pop(q);
+            continue;
+        }
+        if (strict ? !(ts < t_hi) : !(ts <= t_hi)) break;
+        dense(b, tr, (ts - b->t) / h, x);
+        put_sample(c, S, t0, ts, step, kind, x, r, b->couple);
+        if (c->sn && c->sn->mesh) { /* Phi at the sample: a partial Radau step from the step's start */
+            double phi[NX * NPAR];
+            memcpy(phi, c->sn->phi, sizeof phi);
+            sens_advance(c, c->sn, phi, b, tr, h, ts - b->t);
+            sens_record(c->sn, step, ts, x, phi);
+        }
+        sched_pop(q);
+    }
+}
+
+typedef struct {
+    int active;
+    double min_height;
+    long index;
+} Dip;
+
+int fastwalk_abi_version(void) { return ABI_VERSION; }
+
+/* The sizes this library was compiled with, in the order of workbench.walk.compiled.fastwalk._LAYOUT_CHECK (checked at load). */
+int fastwalk_layout(int *out, int n) {
+    const int v[] = {ABI_VERSION, NX, NR, NG, NEV, N_OPT, PSH_W, CNT_W, SMP_W, STP_W, SCF_W, INF_W, STA_W, TRC_W};
+    const int count = (int)(sizeof v / sizeof v[0]);
+    int i;
+    for (i = 0; i < n && i < count; ++i) out[i] = v[i];
+    return count;
+}
+
+static int stop_detail(int kind) {
+    return kind == E_HIP ? D_HIP : kind == E_TORSO_FWD ? D_TORSO_FORWARD : kind == E_TORSO_BACK ? D_TORSO_BACKWARD
+         : kind == E_TRIP ? D_TRIP : D_GRF;
+}
+
+static int stop_status(int kind) {
+    return kind == E_GRF ? S_LIFT_OFF : kind == E_TRIP ? S_TRIPPED : S_FELL;
+}
+
+/* the reported value: the quantity whose limit was crossed (the swing foot's height for a trip) */
+static double stop_value(int kind, const double *ev, const double *x) {
+    return kind == E_HIP ? ev[EV_HIP_Y] : kind == E_GRF ? ev[EV_GRF_Y] : kind == E_TRIP ? ev[EV_HEIGHT]
+                                                                                   : x[X_Q + Q_Q0];
+}
+
+/* Range checks of every input the driver turns into an integer or divides by (Python checks them first; this
+ * keeps the C entry point free of undefined behaviour for any caller). Returns the index of the first bad option
+ * (N_OPT + 1 for the push step, N_OPT + 2 for the step count or a capacity), or -1. */
+static int check_inputs(const double *push, const double *opt, int n_steps, int cap_samples, int cap_scuffs,
+                        int cap_trace, int cap_table) {
+    int i;
+    const int positive[] = {O_RTOL, O_ATOL, O_H_INIT, O_H_MAX, O_H_MIN, O_DT_OUT, O_MAX_STEP_TIME, O_MAX_TORSO_ANGLE, O_STEP_TIME, O_EVENT_TOL,
+                            O_VELOCITY_TOL};
+    for (i = 0; i < N_OPT; ++i)
+        if (!isfinite(opt[i])) return i;
+    for (i = 0; i < (int)(sizeof positive / sizeof positive[0]); ++i)
+        if (!(opt[positive[i]] > 0)) return positive[i];
+    if (!(opt[O_IMPACT_WINDOW] >= 0)) return O_IMPACT_WINDOW;
+    if (opt[O_IMPACT_WINDOW] > 0 && !(opt[O_DT_FINE] > 0)) return O_DT_FINE;
+    if (!(opt[O_MIN_STEP_TIME] >= 0)) return O_MIN_STEP_TIME;
+    if (!(opt[O_MAX_STEPS] >= 1 && opt[O_MAX_STEPS] <= 1e15)) return O_MAX_STEPS;
+    /* the sample grids' indices are longs */
+    if (!(opt[O_MAX_STEP_TIME] / opt[O_DT_OUT] < 1e15)) return O_DT_OUT;
+    if (opt[O_IMPACT_WINDOW] > 0 && !(opt[O_IMPACT_WINDOW] / opt[O_DT_FINE] < 1e15)) return O_DT_FINE;
+    if (!(isfinite(push[PSH_TORQUE]) && isfinite(push[PSH_DURATION]) && isfinite(push[PSH_START]) &&
+          push[PSH_DURATION] >= 0 && push[PSH_START] >= 0))
+        return N_OPT + 1;
+    if (!(push[PSH_STEP] >= 0 && push[PSH_STEP] <= (double)INT_MAX)) return N_OPT + 1;
+    if (n_steps < 1 || cap_samples < 0 || cap_scuffs < 0 || cap_trace < 0 || cap_table < 0) return N_OPT + 2;
+    return -1;
+}
+
+/* Run a walk (and, with sn, its variational equations). See FastWalk (fastwalk.py) for every argument's layout.
+ * Returns the status code. */
+static int run_walk(const double *x0, const double *gains, const double *push, const double *opt, int n_steps,
+                    double *samples, int cap_samples, double *steps_out, double *scuffs, int cap_scuffs, int *counts,
+                    double *info, long *stats, double *x_end, double *trace, int cap_trace, double *ref_table,
+                    int cap_table, Sens *sn) {
+    Ctx c;
+    Samples S;
+    Base bases[2], *b = &bases[0], *bn = &bases[1];
+    Trial tr;
+    Sched q;
+    Dip dip;
+    double x[NX], ev[NEV], t0 = 0.0;
+    const double T = opt[O_STEP_TIME], tmax = opt[O_MAX_STEP_TIME], hmax = opt[O_H_MAX], hmin = opt[O_H_MIN];
+    const double p_mag = push[PSH_TORQUE], p_dur = push[PSH_DURATION], p_off = push[PSH_START];
+    int p_step;
+    int status = S_COMPLETED, detail = D_NONE, step, n_scuffs = 0, scuffs_dropped = 0, i, n_trace = 0;
+    double value = 0.0, t_stop = 0.0, ts_stop = 0.0, h;
+    int stop_step = 0;
+    const int bad = check_inputs(push, opt, n_steps, cap_samples, cap_scuffs, cap_trace, cap_table);
+
+    memset(info, 0, INF_W * sizeof(double));
+    if (bad >= 0) {
+        info[INF_STATUS] = S_INVALID;
+        info[INF_DETAIL] = D_INVALID;
+        info[INF_VALUE] = bad;
+        return S_INVALID;
+    }
+    p_step = (int)push[PSH_STEP];
+
+    memset(&c, 0, sizeof c);
+    c.sn = sn;
+    c.gains = gains;
+    c.opt = opt;
+    S.buf = samples;
+    S.cap = opt[O_SAMPLES] ? cap_samples : 0;
+    S.n = 0;
+    S.dropped = 0;
+    memcpy(x, x0, sizeof x);
+    h = opt[O_H_INIT];
+    q.dt = opt[O_DT_OUT];
+    q.dtf = opt[O_DT_FINE];
+    q.nf = (opt[O_DT_FINE] > 0 && opt[O_IMPACT_WINDOW] > 0) ? (long)floor(opt[O_IMPACT_WINDOW] / opt[O_DT_FINE] + 1e-9) : 0;
+    q.ng = (long)floor(tmax / q.dt + 1e-9) + 1;
+    q.tab = 0;
+    if (opt[O_SAMPLES] && ref_table && q.ng + q.nf <= cap_table) {
+        for (i = 0; i < q.ng; ++i) reference(i * q.dt, ref_table + (long)i * NR, 0);
+        for (i = 1; i <= q.nf; ++i) reference(i * q.dtf, ref_table + (q.ng + i - 1) * NR, 0);
+        q.tab = ref_table;
+    }
+
+    for (step = 1; step <= n_steps; ++step) {
+        /* the push acts within its own step only: t_step in [p_on_s, p_off_s) of step p_step (a touchdown first
+         * ends it), the same window as workbench.walk.walker */
+        const int pushed = step == p_step && p_mag != 0.0 && p_dur > 0.0;
+        const double p_on_s = pushed ? p_off : INFINITY, p_off_s = pushed ? p_off + p_dur : INFINITY;
+        double ts = 0.0, g_prev[N_EVT];
+        long n_acc = 0, n_rej = 0, n_int = 0;
+        int at_bp = 0, done = 0, first = 1, have_base = 0;
+        double h_acc = 0.0, err_acc = 1.0;
+        q.iu = 0;
+        q.jf = 1;
+        dip.active = 0;
+        {
+            double couple = (ts >= p_on_s && ts < p_off_s) ? p_mag : 0.0;
+            for (i = 0; i < NX; ++i)
+                if (!isfinite(x[i])) {
+                    status = S_DIVERGED;
+                    detail = D_NAN;
+                }
+            if (status != S_COMPLETED) {
+                t_stop = t0;
+                ts_stop = 0.0;
+                stop_step = step;
+                break;
+            }
+            b->t = b->te = 0.0;
+            b->couple = couple;
+            memcpy(b->x, x, sizeof x);
+            reference(0.0, b->r, b->rd);
+            base_eval(&c, b);
+            have_base = 1;
+            memcpy(ev, b->ev, sizeof ev);
+            for (i = 0; i < N_EVT; ++i) g_prev[i] = evt_g(&c, i, ev, x);
+            if (c.opt[O_SAMPLES]) {
+                int kind;
+                const double *r0;
+                sched_next(&q, &kind, &r0);
+                put_sample(&c, &S, t0, 0.0, step, K_GRID, x, b->r, couple);
+                sched_pop(&q);
+            }
+            /* a stop condition already violated at the start of the step */
+            for (i = 0; i < N_EVT; ++i)
+                if (isnan(g_prev[i])) {
+                    status = S_DIVERGED;
+                    detail = D_NAN;
+                }
+            for (i = E_HIP; i <= E_GRF && status == S_COMPLETED; ++i) {
+                if (i == E_GRF && opt[O_PINNED]) continue;
+                if (!(g_prev[i] > 0)) {
+                    status = stop_status(i);
+                    detail = stop_detail(i);
+                    value = stop_value(i, ev, x);
+                    break;
+                }
+            }
+            if (status != S_COMPLETED) {
+                t_stop = t0;
+                ts_stop = 0.0;
+                stop_step = step;
+                break;
+            }
+            /* The new swing foot starts on the ground (up to rounding: height >= -GROUND_TOL counts as on it), so
+             * the guard is armed as from just above: a dip below the ground from t_step = 0 is a crossing (a scuff
+             * behind the stance foot), whatever the sign of the rounding. A foot that starts clearly below the
+             * ground behind the stance foot (a user's x0) starts a scuff at t_step = 0; ahead of it the guard
+             * arms once the foot is above the ground. */
+            if (g_prev[E_HEIGHT] >= -GROUND_TOL) {
+                if (!(g_prev[E_HEIGHT] > 0)) g_prev[E_HEIGHT] = DBL_MIN;
+            } else if (!(ev[EV_AHEAD] > 0)) {
+                if (n_scuffs < cap_scuffs) {
+                    double *row = scuffs + (long)n_scuffs * SCF_W;
+                    row[SCF_STEP] = step;
+                    row[SCF_T] = t0;
+                    row[SCF_T_STEP] = 0.0;
+                    row[SCF_DEPTH] = -ev[EV_HEIGHT];
+                    row[SCF_AHEAD] = ev[EV_AHEAD];
+                    dip.active = 1;
+                    dip.min_height = ev[EV_HEIGHT];
+                    dip.index = n_scuffs;
+                    n_scuffs++;
+                } else {
+                    scuffs_dropped++;
+                }
+            }
+        }
+
+        if (sn) {
+            sens_reset(sn);
+            sens_record(sn, step, 0.0, x, sn->phi);
+        }
+
+        while (!done) {
+            double tb = tmax, hh = 0.0, couple, gnew[N_EVT], tau_best = INFINITY, evs[NEV], xs[NX];
+            int hit, kind_best = -1, rejected = 0, jump = 0;
+            double h_kink = INFINITY;
+            if (T > ts && T < tb) tb = T;
+            if (p_on_s > ts && p_on_s < tb) tb = p_on_s;
+            if (p_off_s > ts && p_off_s < tb) tb = p_off_s;
+            if (sn && sn->d_on > ts && sn->d_on < tb) tb = sn->d_on; /* B's couple column switches on and off */
+            if (sn && sn->d_off > ts && sn->d_off < tb) tb = sn->d_off;
+            /* the right-hand side jumps at T (the reference's continuation) and at the push's ends */
+            jump = tb == T || tb == p_on_s || tb == p_off_s;
+            couple = (ts >= p_on_s && ts < p_off_s) ? p_mag : 0.0;
+            if (!have_base) {
+                b->t = ts;
+                b->te = at_bp ? nextafter(ts, INFINITY) : ts;
+                b->couple = couple;
+                memcpy(b->x, x, sizeof x);
+                reference(b->te, b->r, b->rd);
+                base_eval(&c, b);
+            }
+            have_base = 0;
+            {
+                /* end the step just past the predicted kink of sat(s_i / phi_i) (linear extrapolation of
+                 * |s_i| - phi_i; exact in the reaching phase with an exact model), so no step straddles it */
+                const double *sg = b->sg, *dsg = b->dsg;
+                for (i = 0; i < 4; ++i) {
+                    double tau, hk;
+                    if (sg[i] == 0.0 || dsg[i] == 0.0 || (sg[i] > 0) == (dsg[i] > 0)) continue;
+                    tau = -sg[i] / dsg[i];
+                    if (tau < 1e-10 || !(tau < h)) continue;
+                    tau += fmax(1e-12, 1e-7 * tau);
+                    /* entering the layer starts a transient exp(-(k/phi) t) in s: the step after the kink
+                     * starts at a fraction of the transient's time constant phi / |ds/dt| */
+                    hk = sg[i] > 0 ? KINK_H * gains[G_PHI + i] / fabs(dsg[i]) : INFINITY;
+                    if (ts + tau < tb) {
+                        tb = ts + tau;
+                        jump = 0;
+                        h_kink = hk;
+                    } else if (ts + tau == tb) {
+                        h_kink = fmin(h_kink, hk);
+                    }
+                }
+            }
+            /* attempt steps until one is accepted */
+            for (;;) {
+                if (++n_int > (long)opt[O_MAX_STEPS]) {
+                    status = S_DIVERGED;
+                    detail = D_MAX_STEPS;
+                    break;
+                }
+                if (h > hmax) h = hmax;
+                hh = h;
+                hit = 0;
+                if (ts + hh >= tb - hmin) {
+                    hh = tb - ts;
+                    hit = 1;
+                }
+                {
+                    int ok = ros_step(&c, b, hh, &tr) == 0;
+                    if (!ok) tr.err = INFINITY;
+                    if (trace && n_trace < cap_trace) {
+                        double *row = trace + (long)n_trace * TRC_W;
+                        row[TRC_T] = t0 + ts;
+                        row[TRC_T_STEP] = ts;
+                        row[TRC_H] = hh;
+                        row[TRC_ERR] = tr.err;
+                        row[TRC_ACCEPTED] = tr.err <= 1.0;
+                        row[TRC_STEP] = step;
+                        n_trace++;
+                    }
+                }
+                if (tr.err <= 1.0) {
+                    /* accepted: Gustafsson's predictive controller (as in Hairer's RODAS) */
+                    const double e = fmax(tr.err, 1e-10);
+                    double fac = fmin(5.0, fmax(1.0 / 6.0, pow(e, ERR_EXP) / 0.9)), hn;
+                    if (!first) {
+                        double fg = (h_acc / hh) * pow(e * e / err_acc, ERR_EXP) / 0.9;
+                        fac = fmax(fac, fmin(5.0, fmax(1.0 / 6.0, fg)));
+                    }
+                    hn = hh / fac;
+                    if (rejected && hn > hh) hn = hh; /* no growth right after a rejection */
+                    /* a step cut short by a breakpoint keeps the size proposed before the cut */
+                    h = hit ? fmin(fmax(h, hn), h_kink) : hn;
+                    first = 0;
+                    h_acc = hh;
+                    err_acc = fmax(1e-2, tr.err);
+                    n_acc++;
+                    c.stats[STA_ACCEPTED]++;
+                    break;
+                }
+                {
+                    const double e = tr.err;
+                    double fac = isfinite(e) ? fmin(5.0, fmax(1.0, pow(e, ERR_EXP) / 0.9)) : 10.0;
+                    if (first && isfinite(e)) fac = fmax(fac, 10.0); /* the first guess was far off */
+                    h = hh / fac;
+                    rejected = 1;
+                    n_rej++;
+                    c.stats[STA_REJECTED]++;
+                    if (h < hmin) {
+                        status = S_DIVERGED;
+                        detail = isfinite(e) ? D_UNDERFLOW : D_NAN;
+                        break;
+                    }
+                }
+            }
+            if (status != S_COMPLETED) {
+                t_stop = t0 + ts;
+                ts_stop = ts;
+                stop_step = step;
+                value = hh;
+                break;
+            }
+            {
+                const double tnew = hit ? tb : ts + hh;
+                int finite = 1;
+                for (i = 0; i < NX; ++i)
+                    if (!isfinite(tr.xnew[i])) finite = 0;
+                if (hit && jump) {
+                    /* left limit at a jump breakpoint; the next base is evaluated at its right limit */
+                    events(&c, tnew, tr.xnew, tnew == tr.t_end ? tr.r : 0, couple, ev);
+                } else if (finite) {
+                    /* the end point is the next step's base point: one evaluation gives both */
+                    bn->t = bn->te = tnew;
+                    bn->couple = couple;
+                    memcpy(bn->x, tr.xnew, sizeof bn->x);
+                    if (tnew == tr.t_end) {
+                        memcpy(bn->r, tr.r, sizeof bn->r);
+                        memcpy(bn->rd, tr.rd, sizeof bn->rd);
+                    } else {
+                        reference(tnew, bn->r, bn->rd);
+                    }
+                    base_eval(&c, bn);
+                    have_base = 1;
+                    memcpy(ev, bn->ev, sizeof ev);
+                } else {
+                    for (i = 0; i < NEV; ++i) ev[i] = NAN;
+                }
+                for (i = 0; i < N_EVT; ++i) gnew[i] = evt_g(&c, i, ev, tr.xnew);
+                if (!finite) gnew[E_HEIGHT] = NAN;
+                for (i = 0; i < N_EVT; ++i)
+                    if (isnan(gnew[i])) gnew[E_HEIGHT] = NAN; /* a NaN ground force (or any event value) is divergence */
+                /* crossings in this step: the earliest one is handled */
+                c.trip_armed = !(g_prev[E_HEIGHT] > 0);
+                kind_best = earliest_crossing(&c, b, &tr, 0, hh, g_prev, gnew, ev, &tau_best, xs, evs);
+                /* a dip below the ground behind the stance foot is a scuff, not an impact */
+                if (kind_best == E_HEIGHT && !(evs[EV_AHEAD] > 0)) {
+                    if (n_scuffs < cap_scuffs) {
+                        double *row = scuffs + (long)n_scuffs * SCF_W;
+                        row[SCF_STEP] = step;
+                        row[SCF_T] = t0 + ts + tau_best;
+                        row[SCF_T_STEP] = ts + tau_best;
+                        row[SCF_DEPTH] = 0.0;
+                        row[SCF_AHEAD] = evs[EV_AHEAD];
+                        dip.active = 1;
+                        dip.min_height = 0.0;
+                        dip.index = n_scuffs;
+                        n_scuffs++;
+                    } else {
+                        scuffs_dropped++;
+                    }
+                    /* is there a stop condition (or a trip) later in the same step? */
+                    c.trip_armed = 1;
+                    kind_best = earliest_crossing(&c, b, &tr, E_HIP, hh, g_prev, gnew, ev, &tau_best, xs, evs);
+                }
+                if (dip.active) {
+                    if (gnew[E_HEIGHT] < dip.min_height) dip.min_height = gnew[E_HEIGHT];
+                    if (dip.index < cap_scuffs) scuffs[dip.index * SCF_W + SCF_DEPTH] = -dip.min_height;
+                    if (gnew[E_HEIGHT] >= 0) dip.active = 0;
+                }
+                if (kind_best < 0) {
+                    /* a plain accepted step */
+                    emit_between(&c, &S, &q, b, &tr, hh, tnew, 0, t0, step);
+                    if (sn) sens_advance(&c, sn, sn->phi, b, &tr, hh, hh);
+                    memcpy(x, tr.xnew, sizeof x);
+                    memcpy(g_prev, gnew, sizeof g_prev);
+                    at_bp = hit && jump;
+                    ts = tnew;
+                    if (have_base) { /* the end point's evaluation is the next base */
+                        Base *tmp = b;
+                        b = bn;
+                        bn = tmp;
+                    }
+                    if (!finite || !isfinite(gnew[E_HEIGHT])) {
+                        status = S_DIVERGED;
+                        detail = D_NAN;
+                    } else if (ts >= tmax) {
+                        status = S_NO_TOUCHDOWN;
+                        detail = D_MAX_STEP_TIME;
+                        value = tmax;
+                    }
+                    if (status != S_COMPLETED) {
+                        t_stop = t0 + ts;
+                        ts_stop = ts;
+                        stop_step = step;
+                        if (c.opt[O_SAMPLES]) put_sample(&c, &S, t0, ts, step, K_STOP, x, 0, couple);
+                        done = 1;
+                    }
+                    continue;
+                }
+                /* an event at ts + tau_best */
+                {
+                    double t_ev = ts + tau_best;
+                    emit_between(&c, &S, &q, b, &tr, hh, t_ev, 1, t0, step);
+                    memcpy(x, xs, sizeof x);
+                    if (kind_best == E_HEIGHT) {
+                        double *row = steps_out + (long)(step - 1) * STP_W;
+                        if (c.opt[O_SAMPLES]) put_sample(&c, &S, t0, t_ev, step, K_TOUCHDOWN, x, 0, couple);
+                        if (sn) {
+                            sens_advance(&c, sn, sn->phi, b, &tr, hh, tau_best);
+                            sens_record(sn, step, t_ev, x, sn->phi);
+                            sens_touchdown(&c, sn, x, t_ev, b->couple, sn->out + (long)(step - 1) * SNS_W);
+                        }
+                        row[STP_STEP] = step;
+                        row[STP_T_START] = t0;
+                        row[STP_T_TOUCHDOWN] = t0 + t_ev;
+                        row[STP_DURATION] = t_ev;
+                        memcpy(row + STP_X_PRE, x, NX * sizeof(double));
+                        impact(&c, x, row + STP_X_POST, row + STP_IMPULSE);
+                        row[STP_LENGTH] = evs[EV_AHEAD];
+                        row[STP_N_ACCEPTED] = (double)n_acc;
+                        row[STP_N_REJECTED] = (double)n_rej;
+                        memcpy(x, row + STP_X_POST, sizeof x);
+                        if (t_ev < opt[O_MIN_STEP_TIME]) {
+                            status = S_EARLY_TOUCHDOWN;
+                            detail = D_MIN_STEP_TIME;
+                            value = t_ev;
+                        } else if (!isfinite(row[STP_IMPULSE]) || !isfinite(row[STP_IMPULSE + 1])) {
+                            status = S_DIVERGED;
+                            detail = D_NAN;
+                        } else if (!(row[STP_IMPULSE + 1] > 0) && !opt[O_PINNED]) {
+                            /* the new stance foot would have to be pulled down onto the ground */
+                            status = S_LIFT_OFF;
+                            detail = D_IMPULSE;
+                            value = row[STP_IMPULSE + 1];
+                        }
+                        if (status != S_COMPLETED) {
+                            t_stop = t0 + t_ev;
+                            ts_stop = t_ev;
+                            stop_step = step;
+                        }
+                        t0 += t_ev;
+                        counts[CNT_STEPS] = step;
+                    } else {
+                        status = stop_status(kind_best);
+                        detail = stop_detail(kind_best);
+                        value = stop_value(kind_best, evs, x);
+                        t_stop = t0 + t_ev;
+                        ts_stop = t_ev;
+                        stop_step = step;
+                        if (c.opt[O_SAMPLES]) put_sample(&c, &S, t0, t_ev, step, K_STOP, x, 0, couple);
+                    }
+                    done = 1;
+                    /* the first step after an impact starts small */
+                    h = opt[O_H_INIT];
+                }
+            }
+        }
+        if (status != S_COMPLETED) break;
+    }
+    if (status == S_COMPLETED) {
+        t_stop = t0;
+        ts_stop = 0.0;
+        stop_step = n_steps;
+    }
+    if (S.dropped) {
+        /* never silent: a truncated sample record is reported (the capacity is computed by the caller) */
+        detail = status == S_COMPLETED ? D_SAMPLES_TRUNCATED : detail;
+    }
+    counts[CNT_SAMPLES] = S.n;
+    counts[CNT_SCUFFS] = n_scuffs;
+    counts[CNT_TRACE] = n_trace;
+    info[INF_STATUS] = status;
+    info[INF_T] = t_stop;
+    info[INF_T_STEP] = ts_stop;
+    info[INF_STEP] = stop_step;
+    info[INF_DETAIL] = detail;
+    info[INF_VALUE] = value;
+    info[INF_SAMPLES_DROPPED] = S.dropped;
+    info[INF_SCUFFS_DROPPED] = scuffs_dropped;
+    for (i = 0; i < STA_W; ++i) stats[i] = c.stats[i];
+    memcpy(x_end, x, sizeof x);
+    return status;
+}
+
+int fastwalk_run(const double *x0, const double *gains, const double *push, const double *opt, int n_steps,
+                 double *samples, int cap_samples, double *steps_out, double *scuffs, int cap_scuffs, int *counts,
+                 double *info, long *stats, double *x_end, double *trace, int cap_trace, double *ref_table,
+                 int cap_table) {
+    return run_walk(x0, gains, push, opt, n_steps, samples, cap_samples, steps_out, scuffs, cap_scuffs, counts, info,
+                    stats, x_end, trace, cap_trace, ref_table, cap_table, 0);
+}
+
+/* fastwalk_run, with the variational equations: sens_out gets one SNS_W row per recorded step (n_steps rows);
+ * sens_opt is SENS_OPTIONS (the couple column's window in step time); mesh (optional, cap_mesh rows) gets Phi
+ * along the walk (SENS_MESH), *n_mesh the rows it needed (more than cap_mesh: the rest were not written). A failed Radau solve or a non-transversal
+ * touchdown makes that step's row NaN (the caller checks). */
+int fastwalk_run_sens(const double *x0, const double *gains, const double *push, const double *opt, int n_steps,
+                      double *samples, int cap_samples, double *steps_out, double *scuffs, int cap_scuffs,
+                      int *counts, double *info, long *stats, double *x_end, double *trace, int cap_trace,
+                      double *ref_table, int cap_table, const double *sens_opt, double *sens_out, double *mesh,
+                      long cap_mesh, long *n_mesh) {
+    int code;
+    Sens sn;
+    memset(&sn, 0, sizeof sn);
+    if (!(isfinite(sens_opt[SNO_D_START]) && isfinite(sens_opt[SNO_D_DURATION]) && sens_opt[SNO_D_START] >= 0 &&
+          sens_opt[SNO_D_DURATION] >= 0 && (sens_opt[SNO_COLUMNS] == NX || sens_opt[SNO_COLUMNS] == NPAR))) {
+        memset(info, 0, INF_W * sizeof(double));
+        info[INF_STATUS] = S_INVALID;
+        info[INF_DETAIL] = D_INVALID;
+        info[INF_VALUE] = N_OPT + 3;
+        return S_INVALID;
+    }
+    sn.d_on = sens_opt[SNO_D_DURATION] > 0 ? sens_opt[SNO_D_START] : INFINITY;
+    sn.d_off = sens_opt[SNO_D_DURATION] > 0 ? sens_opt[SNO_D_START] + sens_opt[SNO_D_DURATION] : INFINITY;
+    sn.ncols = (int)sens_opt[SNO_COLUMNS];
+    sn.out = sens_out;
+    sn.mesh = mesh;
+    sn.cap_mesh = mesh ? cap_mesh : 0;
+    if (n_steps > 0) memset(sens_out, 0, (size_t)n_steps * SNS_W * sizeof(double));
+    code = run_walk(x0, gains, push, opt, n_steps, samples, cap_samples, steps_out, scuffs, cap_scuffs, counts, info,
+                    stats, x_end, trace, cap_trace, ref_table, cap_table, &sn);
+    *n_mesh = sn.n_mesh;
+    return code;
+}

@@ -1,0 +1,819 @@
+"""The whole hybrid walk (plant, controller, guard, impact, relabelling) stepped in compiled code.
+
+``FastWalk(plant, controller)`` generates C for the closed loop (``closed_loop_function``'s loop, with the reference
+gait as a separate function of the step time), its exact Jacobian (CasADi AD), the event quantities and the impact map
+(``model_functions``), compiles it once together with the driver ``csrc/fastwalk_driver.c``
+into one shared library (cached on disk, keyed by a hash of all sources, the CasADi version, the compiler and its
+flags), and then runs any number of walks with different gains, pushes, start states and step counts: those are
+runtime inputs. ``workbench.walk.walker.Walker`` builds one on its first compiled walk and keeps it.
+
+Method. Rodas5P (Steinebach 2023): an 8-stage Rosenbrock method of order 5 with an embedded order-4 solution,
+L-stable and stiffly accurate, with the exact Jacobian d xdot / dx and d xdot / dt from CasADi. Being linearly
+implicit it takes steps set by accuracy, not by the boundary layer's fast rate k/phi (4e3 1/s nominal, about 2e5 1/s
+with F0 = 1500), where an explicit method is stability-bound. Local error control: RMS norm of the embedded
+difference with the scale ``atol + rtol max(|x|, |x_new|)`` (defaults 3e-7: touchdown times within about 1.2e-7 s
+nominal and 2.6e-7 s for the F0 = 1500 push walk of a scipy Radau rtol 1e-10 reference over 120 steps); the method's
+order-4 dense output gives the samples between steps. One generated function gives, at the base point of each
+step, xdot, the Jacobian, the event values and the boundary-layer distances (the end point of an accepted step is
+the next base point, so the event check costs nothing extra); the reference gait is evaluated once per distinct time
+(the stages at c = 1 and the next base point share one) and, on the sample grids, from a per-walk table. Integration
+breakpoints (never stepped over): t = T (the reference's continuation joins there and its acceleration jumps; the
+step after it evaluates the right limit), the push's start and end, the predicted kinks of sat(s/phi) and the
+maximum step time.
+
+Hybrid semantics (the same as the CVODES engine, ``workbench.walk.cvodes``; the rules are ``workbench.core.verdict``'s):
+
+- each step integrates from t_step = 0 (the step clock, the reference's time) until touchdown: the swing foot
+  ``height`` crosses zero going down while ``ahead`` > 0. The crossing is located to ``event_tol`` (1e-13 s): the
+  root on the step's dense output, then chord-Newton steps on re-integrations of the step that crossed from the same
+  base point (usually two or three, inside a bracket, Illinois as the fallback), so the located state is as accurate
+  as an accepted step. Then ``impact`` (eq 7 and the relabelling) gives the next
+  step's start state, and the clock restarts.
+- a downward crossing with ``ahead`` <= 0 is a scuff: recorded (step, time, depth = the deepest penetration seen at
+  the accepted points of the dip, >= 0), not an impact. At t_step = 0 the new swing foot is on the ground: a height
+  >= -1e-9 m counts as on it, and the guard is armed as from just above, so a dip from t_step = 0 is always seen
+  (whatever the sign of the rounding of the impact's height); a foot starting clearly below the ground behind the
+  stance foot (a user's ``x0``) starts a scuff at t_step = 0.
+- push (``PushParams``): a couple ``torque`` (N m, + pitches the torso forward) on the torso while t_step is in
+  [``start``, ``start`` + ``duration``) of step ``step`` (1-based), and only in that step: if the step ends first,
+  the push ends with it (the window of the CVODES engine).
+- stop conditions (the rules of ``workbench.core.verdict``, shared with the CVODES path), located like touchdown
+  (crossings at accepted steps; a condition already violated at a step's start stops at once): ``fell`` (hip height
+  below ``min_hip_height`` or |q0| above ``max_torso_angle``), ``lift_off`` (vertical ground force below zero, or a
+  touchdown impulse whose vertical component is <= 0, unless ``pinned``), ``tripped`` (the swing foot passes the
+  stance foot,
+  ``ahead`` crossing zero upward, while below the ground: watched only while a scuff is in progress, since passing
+  is a slow crossing that cannot hide inside a step, unlike the brief dip below the ground ahead), ``no_touchdown``
+  (step clock reaches ``max_step_time``), ``early_touchdown`` (a touchdown before ``min_step_time``; that step is
+  recorded, with its impact), ``diverged`` (a NaN in the state or in an event value such as the ground force, the
+  step size below ``DriverOptions.h_min``, or more than ``DriverOptions.max_steps`` integration steps in one walking
+  step).
+- inputs: every option is range-checked here and again by the driver (which returns -1, reported as a
+  ``ParameterError`` naming the option), so no value reaches an integer conversion or a division out of range.
+
+Sampling (``SimOptions``, the same as the CVODES engine's): the uniform grid ``dt_out`` = ``chunk`` /
+``samples_per_chunk`` (1 ms by default) plus the fine grid ``dt_fine`` = ``impact_window`` / ``samples_per_chunk``
+(0.1 ms) over the first ``impact_window`` (5 ms) of every step; each sample costs one evaluation of the outputs
+(about 0.5 us). ``DriverOptions(samples=False)`` records only the steps and the verdict.
+
+The driver's output (``FastWalk._execute``: plain numpy arrays; n samples, m recorded steps, k scuffs), which
+``FastWalk.walk`` turns into a ``WalkResult`` (the engine's own parts in ``WalkResult.engine``):
+
+samples, on the uniform grid t_step = i dt_out of every step, plus a fine grid j dt_fine in (0, impact_window] after
+every step start (the GRF peaks within ~2 ms of an impact), plus the touchdown point (pre-impact state) and the stop
+point:
+
+- ``t`` (n,) walk time [s]; ``t_step`` (n,) time since the step's start [s]; ``step`` (n,) int, 1-based;
+  ``kind`` (n,) int8: 0 uniform grid, 1 fine grid, 2 touchdown (pre-impact), 3 stop point
+- ``x`` (n, 10) state [q1..q4, q0 (rad), dq (rad/s)]; ``tau`` (n, 4) joint torques [N m]; ``s`` (n, 4) sliding
+  variables [1/s]; ``grf`` (n, 2) stance-foot force (x, y) [N] (with the push's couple where it acts)
+
+per step (one row per touchdown; step i's post-impact state is step i+1's t_step = 0 sample):
+
+- ``step_index`` (m,) int; ``step_start`` (m,) [s]; ``touchdown_time`` (m,) walk time [s]; ``step_duration`` (m,) [s]
+- ``x_pre`` (m, 10), ``x_post`` (m, 10) (after relabelling); ``impulse`` (m, 2) [N s] on the new stance foot
+- ``step_length`` (m,) swing-foot x ahead of the stance foot at touchdown [m]
+- ``n_accepted`` (m,), ``n_rejected`` (m,) integration steps in that walking step
+
+scuffs: ``scuff_step`` (k,) int, ``scuff_time`` (k,) walk time, ``scuff_t_step`` (k,), ``scuff_depth`` (k,) [m]
+(>= 0), ``scuff_ahead`` (k,) [m] (<= 0)
+
+status: ``status`` (str: completed, fell, lift_off, no_touchdown, early_touchdown, diverged, tripped), ``status_code``
+(int, index in ``STATUS``), ``success`` (bool), ``message`` (str), ``t_end`` (walk time of the stop or of the last
+touchdown), ``t_step_end``, ``step_end`` (int), ``x_end`` (10,) (state at the stop; post-impact after the last
+step), ``detail`` (str: hip, torso_forward, torso_backward, grf, impulse, trip, max_step_time, min_step_time, nan,
+underflow, max_steps, or ''), ``detail_value`` (float: the hip height, q0, grf_y, the vertical impulse, the swing
+foot's height at a trip, the step time or step size concerned),
+``stats`` (dict: accepted, rejected, rhs, jacobian, lu, outputs, events, event_iterations), ``wall_time`` [s] of
+the compiled run, ``options`` (dict of the options used).
+
+Batches (``FastWalk.walk_many``): many walks of one ``SimOptions`` and ``DriverOptions`` (gains, pushes and start
+states per walk), checked and packed once, one C call per walk into buffers allocated once per worker, one summary
+row per walk (``WalkBatch``: status, detail, touchdown times, end state, counters, and with samples the smallest
+vertical ground force, the peak torques and the largest torso angle) and no ``WalkResult``. The driver is
+re-entrant and ctypes releases the GIL during the call, so ``workers=2`` runs two walks at once on two cores. The
+same driver on the same inputs: the verdicts and touchdown times equal ``walk``'s bit for bit. ``walk`` itself
+checks and packs each (options, driver) pair once (cached) and hands out views of its freshly allocated buffers
+instead of copies.
+
+Build: ``workbench.walk.compiled.fastwalk_model`` generates the model's Functions (``model_functions``) and hands them
+with the
+driver to ``workbench.codegen.cache.compile_library`` (one library, ``libfastwalk_model.so``, in its cache). Without a C
+compiler (codegen's fallback) ``FastWalk`` raises ``FastWalkUnavailable``: the CVODES engine is the fallback.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import itertools
+import math
+import os
+import threading
+import time
+from dataclasses import asdict, dataclass
+
+import casadi as ca
+import numpy as np
+
+from workbench.core import layout as L
+from workbench.core.errors import ParameterError, WorkbenchError
+from workbench.core.validate import check_int, validate_allocation, validate_steps
+from workbench.core.verdict import walk_message
+from workbench.model.biped import Biped
+from workbench.model.control import Controller, SurfaceGains
+from workbench.walk.compiled.fastwalk_model import FLAGS, PREFIX, build_library, model_functions
+from workbench.walk.options import METHODS, DriverOptions, PushParams, SimOptions, check_walk_inputs
+from workbench.walk.results import StepRecords, WalkResult
+
+__all__ = ["FastWalk", "FastWalkUnavailable", "WalkBatch", "model_functions", "STATUS", "SAMPLE_KINDS", "FLAGS",
+           "MAX_WORKERS"]
+
+#: Status names, indexed by the driver's status code.
+STATUS = L.DRIVER_STATUS
+#: Names of the sample kinds in ``result["kind"]``.
+SAMPLE_KINDS = L.SAMPLE_KINDS
+_OPTS = L.DRIVER_OPTIONS
+#: what the driver must report from ``fastwalk_layout``
+_LAYOUT_CHECK = (L.DRIVER_ABI, L.STATE.size, L.REFERENCE.size, L.GAINS.size, L.EVENTS.size, len(L.DRIVER_OPTIONS),
+                 L.PUSH.size, L.COUNTS.size, L.SAMPLE.size, L.STEP.size, L.SCUFF.size, L.INFO.size, L.STATS.size,
+                 L.TRACE.size)
+_INVALID = -1  # the driver's return code for an out-of-range input
+_INT_MAX = 2**31 - 1  # the driver's push step is a C int
+
+
+class FastWalkUnavailable(WorkbenchError, RuntimeError):
+    """The compiled walk cannot be built here (no C compiler, or compilation failed)."""
+
+
+def _push_vector(push: PushParams | None) -> np.ndarray:
+    """The driver's push vector (``layout.PUSH``) of a ``PushParams`` (None: no push)."""
+    if push is None:
+        return np.zeros(L.PUSH.size)
+    if not isinstance(push, PushParams):
+        raise ParameterError(f"`push` must be a PushParams or None, got a {type(push).__name__}")
+    return np.array([float(getattr(push, n)) for n in L.PUSH.names])
+
+
+def _vp(a: np.ndarray) -> int:
+    return a.ctypes.data
+
+
+def _q(x):
+    return L.STATE.part(x, "q")
+
+
+def _dq(x):
+    return L.STATE.part(x, "dq")
+
+
+class FastWalk:
+    """The compiled hybrid walk of one plant and controller; build once, call ``walk`` many times.
+
+    Built with ``workbench.codegen.cache.compile_library``; raises ``FastWalkUnavailable`` when it cannot be built or
+    loaded (no C compiler, a failed build, a library of another layout).
+
+    Parameters
+    ----------
+    plant : Biped
+        The simulated robot.
+    controller : Controller
+        The sliding-mode law (its model may differ from the plant) and its reference gait.
+    cache_dir : str or os.PathLike, optional
+        The build cache (default: ``codegen.default_cache_dir()``).
+    compiler : str, optional
+        The C compiler (default: ``codegen.find_compiler()``'s choice).
+    native : bool
+        Add ``-march=native`` (the CPU then enters the cache key).
+
+    Attributes
+    ----------
+    plant : Biped
+        As given.
+    step_time : float
+        The gait's step time T (s).
+    functions : dict
+        ``model_functions(plant, controller)``.
+    flags : tuple of str
+        The compiler flags of the build.
+    library : CompiledLibrary
+        The built (or cached) library.
+    path : pathlib.Path
+        The shared library.
+    compile_time : float
+        Seconds compiling now (0 when loaded from the cache).
+    built : bool
+        Compiled now (not a cache hit).
+    x_reference : numpy.ndarray
+        (10,) the reference's state at t = 0, the default start.
+    """
+
+    def __init__(self, plant: Biped, controller: Controller, *, cache_dir: str | os.PathLike | None = None,
+                 compiler: str | None = None, native: bool = True):
+        self.plant = plant
+        self.step_time = float(controller.gait.step_time)
+        self.functions = model_functions(plant, controller)
+        flags = FLAGS + (("-march=native",) if native else ())
+        self.flags = flags
+        self.library = build_library(self.functions, cache_dir=cache_dir, compiler=compiler, flags=flags)
+        if self.library.fallback:
+            raise FastWalkUnavailable(f"the compiled walk cannot be built: {self.library.message}; "
+                                      "use SimOptions(method='cvodes')")
+        self.path, self.compile_time, self.built = self.library.path, self.library.compile_time, not self.library.cached
+        try:
+            self._lib = ctypes.CDLL(str(self.path))
+        except OSError as exc:
+            raise FastWalkUnavailable(f"loading {self.path} failed ({exc})") from None
+        compiled = self.compiled_layout()
+        if compiled != _LAYOUT_CHECK:
+            raise FastWalkUnavailable(f"{self.path} was built for the layout {compiled}, need {_LAYOUT_CHECK} "
+                                      f"(ABI, NX, NR, NG, NEV, N_OPT and the buffer widths of workbench.core.layout)")
+        run = self._lib.fastwalk_run
+        run.restype = ctypes.c_int
+        run.argtypes = ([ctypes.c_void_p] * 4 + [ctypes.c_int, ctypes.c_void_p, ctypes.c_int, ctypes.c_void_p,
+                                                  ctypes.c_void_p, ctypes.c_int] + [ctypes.c_void_p] * 5
+                        + [ctypes.c_int, ctypes.c_void_p, ctypes.c_int])
+        self._run = run
+        q_d, dq_d, _ = controller.gait.reference(0.0)
+        self.x_reference = np.concatenate([np.array(q_d, dtype=float).ravel(), np.array(dq_d, dtype=float).ravel()])
+        self._plans: dict = {}  # (SimOptions, DriverOptions) -> _Plan: options checked and packed once
+        self._impact_maps: dict = {}  # k -> the impact map over k touchdowns
+
+    def compiled_layout(self) -> tuple[int, ...]:
+        """The ABI version and sizes the loaded driver was compiled with (``fastwalk_layout``).
+
+        Returns
+        -------
+        tuple of int
+            ``layout.DRIVER_ABI``, then the sizes of the state, reference, gains, events, options and buffers.
+        """
+        fn = self._lib.fastwalk_layout
+        fn.restype, fn.argtypes = ctypes.c_int, [ctypes.c_void_p, ctypes.c_int]
+        n = fn(None, 0)
+        out = np.zeros(n, dtype=np.intc)
+        fn(_vp(out), n)
+        return tuple(int(v) for v in out)
+
+    def external(self, name: str) -> ca.Function:
+        """One of the compiled model Functions, loaded with ``casadi.external`` from the walk's library.
+
+        Parameters
+        ----------
+        name : str
+            A key of ``functions``: ``ref``, ``refd``, ``rhs``, ``jac``, ``evt``, ``out``, ``impact`` (or the ``0``
+            variants).
+
+        Returns
+        -------
+        casadi.Function
+            The compiled ``fastwalk_<name>``, with the original's inputs and outputs.
+        """
+        return self.library.functions[PREFIX + name]
+
+    def walk(self, gains: SurfaceGains, steps: int = 120, x0=None, push: PushParams | None = None,
+             options: SimOptions | None = None, driver: DriverOptions | None = None) -> WalkResult:
+        """Walk ``steps`` steps from ``x0`` and return the ``WalkResult``.
+
+        Many walks of the same options: ``walk_many`` (a summary row per walk, no ``WalkResult``).
+
+        Parameters
+        ----------
+        gains : SurfaceGains
+            The controller's gains (runtime inputs: no rebuild).
+        steps : int
+            Steps to walk (1 to ``validate.MAX_STEPS``).
+        x0 : array_like, optional
+            Start state [q, dq] (10); default: the reference at t = 0.
+        push : PushParams, optional
+            A torso couple during one step.
+        options : SimOptions, optional
+            The walk's options, shared with the CVODES engine (tolerances, sampling, failure thresholds,
+            ``pinned``; ``method`` is ignored: this is the compiled method).
+        driver : DriverOptions, optional
+            The Rosenbrock integrator's own knobs.
+
+        Returns
+        -------
+        WalkResult
+            The walk; ``result.engine`` holds this engine's diagnostics: ``kind`` per sample (0 grid, 1 fine grid,
+            2 touchdown, 3 stop point), ``x_end``, ``t_end``, ``t_step_end``, ``step_end``, ``detail_value``,
+            ``stats``, ``n_accepted``/``n_rejected`` per step, ``scuff_ahead``, ``trace``, ``options`` (the
+            driver's option vector by name) and ``wall_time`` of the C run.
+        """
+        options = options or SimOptions()
+        driver = driver or DriverOptions()
+        if not isinstance(gains, SurfaceGains):
+            raise ParameterError(f"`gains` must be a SurfaceGains, got a {type(gains).__name__} "
+                                 f"(SurfaceGains.from_vector(v) packs a vector)")
+        g = np.ascontiguousarray(gains.as_vector(), dtype=float)
+        steps = validate_steps(steps)
+        x = self.x_reference.copy() if x0 is None else np.array(x0, dtype=float).ravel().copy()
+        if x.size != L.STATE.size:
+            raise ParameterError(f"`x0` has {x.size} entries, expected {L.STATE.size} ([q (5), dq (5)])")
+        plan = self._plan(options, driver)
+        if push is not None and not isinstance(push, PushParams):
+            raise ParameterError(f"`push` must be a PushParams or None, got a {type(push).__name__}")
+        raw = self._execute(x, g, _push_vector(push), plan.opts, steps, driver.trace, plan=plan)
+        return self._to_result(raw, push, options)
+
+    def walk_many(self, gains: SurfaceGains | list, steps: int = 10, x0=None, push=None,
+                  options: SimOptions | None = None, driver: DriverOptions | None = None, *,
+                  workers: int = 1) -> WalkBatch:
+        """Walk a batch of walks with one set of options and return one summary row per walk (no ``WalkResult``).
+
+        The lean path for sweeps: the inputs are checked and packed once per batch, the driver's buffers are
+        allocated once per worker and reused, and each walk costs one C call plus a few array writes. The walks are
+        the same as ``walk``'s (the same driver on the same inputs: identical statuses, details and touchdown times,
+        bit for bit). Without samples (the default here, ``DriverOptions(samples=False)``) the rows hold the
+        verdict and the per-step figures; with ``driver=DriverOptions(samples=True)`` they also hold the sampled
+        extremes (``min_grf_y``, ``peak_tau``, ``max_abs_torso``).
+
+        Parameters
+        ----------
+        gains : SurfaceGains or sequence of SurfaceGains
+            One gain set for every walk, or one per walk.
+        steps : int
+            Steps of every walk (1 to ``validate.MAX_STEPS``).
+        x0 : array_like, optional
+            Start states: (10,) for every walk or (n, 10), one per walk; default: the reference at t = 0.
+        push : PushParams or None or sequence of them, optional
+            One push for every walk, or one per walk (None: no push).
+        options : SimOptions, optional
+            The options of every walk (as ``walk``).
+        driver : DriverOptions, optional
+            The integrator's knobs (default ``DriverOptions(samples=False)``); ``trace`` is refused (use ``walk``).
+        workers : int
+            Threads running walks side by side (1 to ``MAX_WORKERS``): the C driver is re-entrant and runs without
+            the GIL, so two workers use two cores from one process.
+
+        Returns
+        -------
+        WalkBatch
+            One row per walk, in input order.
+
+        Raises
+        ------
+        ParameterError
+            A wrong type, sequences of different lengths, a start state of the wrong shape or not finite, a trace
+            asked for, ``workers`` out of range, or outputs beyond ``validate.MAX_ALLOCATION_BYTES``.
+        """
+        started = time.perf_counter()
+        options = options or SimOptions()
+        driver = driver or DriverOptions(samples=False)
+        steps = validate_steps(steps)
+        workers = check_int("workers", workers, 1, MAX_WORKERS, limit="MAX_WORKERS")
+        if not isinstance(driver, DriverOptions):
+            raise ParameterError(f"`driver` must be a DriverOptions, got a {type(driver).__name__}")
+        if driver.trace:
+            raise ParameterError(f"`driver.trace`={driver.trace} is not recorded by walk_many; trace one walk with "
+                                 "FastWalk.walk")
+        plan = self._plan(options, driver)
+        gain_list = _as_list("gains", gains, SurfaceGains, "SurfaceGains.from_vector(v) packs a vector")
+        push_list = _as_list("push", push, PushParams, "or None", optional=True)
+        x_arr = None if x0 is None else np.asarray(x0, dtype=float)
+        n_x = None if x_arr is None or x_arr.ndim == 1 else len(x_arr)
+        lengths = {k: v for k, v in (("gains", None if isinstance(gains, SurfaceGains) else len(gain_list)),
+                                     ("push", None if push is None or isinstance(push, PushParams)
+                                      else len(push_list)), ("x0", n_x)) if v is not None}
+        if len(set(lengths.values())) > 1:
+            raise ParameterError("the per-walk inputs have different lengths ("
+                                 + ", ".join(f"`{k}` {v}" for k, v in lengths.items())
+                                 + "): give one value for every walk or sequences of one length")
+        n = next(iter(lengths.values())) if lengths else 1
+        if n == 0:
+            raise ParameterError("the batch is empty: " + ", ".join(f"`{k}` has no entries" for k in lengths))
+        validate_allocation(f"the batch's summary rows ({n} walks of {steps} steps)", n,
+                            8 * (steps + 2 * L.STATE.size + L.INFO.size + L.STATS.size + 12),
+                            "walk fewer or shorter walks per batch")
+        if x_arr is None:
+            xs = np.broadcast_to(self.x_reference, (n, L.STATE.size))
+        elif x_arr.shape == (L.STATE.size,) or x_arr.shape == (n, L.STATE.size):
+            xs = np.broadcast_to(x_arr, (n, L.STATE.size))
+        else:
+            raise ParameterError(f"`x0` must have shape ({L.STATE.size},) or ({n}, {L.STATE.size}) "
+                                 f"([q (5), dq (5)] per walk), got {x_arr.shape}")
+        if not np.all(np.isfinite(xs)):
+            bad = int(np.flatnonzero(~np.all(np.isfinite(xs), axis=1))[0])
+            raise ParameterError(f"`x0` of walk {bad} is not finite: {xs[bad].tolist()}")
+        xs = np.ascontiguousarray(xs, dtype=float)
+        gs = _pack(gain_list, n, lambda v: v.as_vector(), L.GAINS.size)
+        ps = _pack(push_list, n, _push_vector, L.PUSH.size)
+        batch = WalkBatch.empty(n, steps, plan)
+        if n < 2 * _BLOCK:
+            workers = 1
+        blocks = itertools.count(0, _BLOCK)  # next() on a count is atomic under the GIL: the workers share it
+        errors: list = []
+        if workers == 1:
+            self._run_blocks(plan, steps, xs, gs, ps, batch, blocks, errors)
+        else:
+            threads = [threading.Thread(target=self._run_blocks, args=(plan, steps, xs, gs, ps, batch, blocks,
+                                                                        errors), daemon=True)
+                       for _ in range(workers)]
+            for th in threads:
+                th.start()
+            for th in threads:
+                th.join()
+        if errors:
+            raise errors[0]
+        batch.wall_time = time.perf_counter() - started
+        return batch
+
+    def _run_blocks(self, plan: _Plan, steps: int, xs, gs, ps, batch: WalkBatch, blocks, errors: list) -> None:
+        """One worker of ``walk_many``: its own buffers, then blocks of walks until none is left."""
+        try:
+            n = len(batch)
+            cap, cap_scuffs, n_table = plan.capacity(steps), 16 * steps + 16, plan.n_table
+            sample_buf = np.empty((max(cap, 1), L.SAMPLE.size))
+            step_buf = np.zeros((steps, L.STEP.size))
+            scuff_buf = np.zeros((cap_scuffs, L.SCUFF.size))
+            table = np.empty((max(n_table, 1), L.REFERENCE.size))
+            run, opt_p = self._run, _vp(plan.opt)
+            smp_p, stp_p, scf_p, tab_p = _vp(sample_buf), _vp(step_buf), _vp(scuff_buf), _vp(table)
+            tab_p = tab_p if n_table else None
+            bx, bg, bp = (_vp(a) for a in (xs, gs, ps))
+            cnt, inf, sta, xend = batch.counts, batch.info, batch.stats, batch.x_end
+            bc, bi, bs, be = (_vp(a) for a in (cnt, inf, sta, xend))
+            sx, sg, sp = 8 * L.STATE.size, 8 * L.GAINS.size, 8 * L.PUSH.size
+            sc, si, ss = cnt.strides[0], inf.strides[0], sta.strides[0]
+            codes, td = batch.status_code, batch.touchdown_time
+            col_td = L.STEP["t_touchdown"].start
+            sampled = plan.samples
+            if sampled:
+                s_grf, s_tau, s_q0 = (L.SAMPLE["grf"].start + 1, L.SAMPLE["tau"], L.SAMPLE["x"].start + L.Q0)
+                min_fy, peak_tau, max_q0 = batch.min_grf_y, batch.peak_tau, batch.max_abs_torso
+            while True:
+                lo = next(blocks)
+                if lo >= n:
+                    return
+                for i in range(lo, min(lo + _BLOCK, n)):
+                    code = run(bx + i * sx, bg + i * sg, bp + i * sp, opt_p, steps, smp_p, cap, stp_p, scf_p,
+                               cap_scuffs, bc + i * sc, bi + i * si, bs + i * ss, be + i * sx, None, 0, tab_p,
+                               n_table)
+                    if code == _INVALID:
+                        raise self._invalid(inf[i], plan.opt, ps[i], steps)
+                    codes[i] = code
+                    m = cnt[i, 1]
+                    if m:
+                        td[i, :m] = step_buf[:m, col_td]
+                    if sampled:
+                        k = cnt[i, 0]
+                        if k:
+                            rows = sample_buf[:k]
+                            min_fy[i] = rows[:, s_grf].min()
+                            peak_tau[i] = np.abs(rows[:, s_tau]).max(axis=0)
+                            max_q0[i] = np.abs(rows[:, s_q0]).max()
+        except BaseException as err:  # noqa: BLE001 - handed to walk_many's thread, which raises it
+            errors.append(err)
+
+    def _plan(self, options: SimOptions, driver: DriverOptions) -> _Plan:
+        """The option vector and buffer sizes of (options, driver), checked once and cached per pair."""
+        if not isinstance(options, SimOptions):
+            raise ParameterError(f"`options` must be a SimOptions, got a {type(options).__name__}")
+        if not isinstance(driver, DriverOptions):
+            raise ParameterError(f"`driver` must be a DriverOptions, got a {type(driver).__name__}")
+        key = (options, driver)
+        plan = self._plans.get(key)
+        if plan is None:
+            check_walk_inputs(options, self.step_time)
+            tol = METHODS["compiled"]
+            n = options.samples_per_chunk
+            opts = {"rtol": options.rtol or tol, "atol": options.atol or tol, "h_init": driver.h_init,
+                    "h_max": driver.h_max, "h_min": driver.h_min, "dt_out": options.chunk / n,
+                    "impact_window": options.impact_window, "dt_fine": options.impact_window / n,
+                    "max_step_time": options.max_step_time_factor * self.step_time,
+                    "min_step_time": options.min_step_time, "min_hip_height": options.min_hip_height,
+                    "max_torso_angle": options.max_torso_angle, "pinned": float(options.pinned),
+                    "step_time": self.step_time, "event_tol": driver.event_tol,
+                    "max_steps": float(driver.max_steps), "samples": float(driver.samples),
+                    "velocity_tol": driver.velocity_tol}
+            plan = _Plan(opts)
+            if len(self._plans) >= _MAX_PLANS:
+                self._plans.clear()
+            self._plans[key] = plan
+        return plan
+
+    def _impact_map(self, k: int) -> ca.Function:
+        """The plant's impact map over ``k`` touchdowns (built once per ``k``)."""
+        fn = self._impact_maps.get(k)
+        if fn is None:
+            if len(self._impact_maps) >= _MAX_PLANS:
+                self._impact_maps.clear()
+            fn = self._impact_maps[k] = self.plant.impact_map.map(k)
+        return fn
+
+    def _to_result(self, out: dict, push: PushParams | None, options: SimOptions) -> WalkResult:
+        """The ``WalkResult`` of the driver's buffers (``_result``'s dict)."""
+        step = out["step"]
+        x = out["x"]
+        lengths = out["step_length"]
+        stance = np.concatenate([[0.0], np.cumsum(lengths)])
+        couple = np.zeros(len(step))
+        if push is not None:
+            on = (step == push.step) & (out["t_step"] >= push.start) & (out["t_step"] < push.start + push.duration)
+            couple[on] = push.torque
+        k = len(out["touchdown_time"])
+        x_pre, x_post = out["x_pre"].reshape(k, L.STATE.size), out["x_post"].reshape(k, L.STATE.size)
+        trailing = np.zeros((k, 2))
+        if k:
+            dqc = np.array(self._impact_map(k)(q=_q(x_pre).T, dq=_dq(x_pre).T)["dqc_plus"])
+            trailing = L.FLOATING.part(dqc.T, "foot")
+        steps = StepRecords(out["touchdown_time"], out["step_duration"], lengths, _q(x_pre), _dq(x_pre),
+                            _q(x_post), _dq(x_post), out["impulse"].reshape(k, 2), trailing)
+        scuffs = [{"step": int(a), "t_start": float(b), "t_step": float(c), "depth": float(d)}
+                  for a, b, c, d in zip(out["scuff_step"], out["scuff_time"], out["scuff_t_step"], out["scuff_depth"])]
+        engine = {key: out[key] for key in ("kind", "x_end", "t_end", "t_step_end", "step_end", "detail_value",
+                                            "status_code", "stats", "n_accepted", "n_rejected", "scuff_ahead",
+                                            "options", "wall_time")}
+        if "trace" in out:
+            engine["trace"] = out["trace"]
+        return WalkResult(out["t"], out["t_step"], step, _q(x), _dq(x), out["tau"], out["s"], out["grf"], couple,
+                          stance[np.clip(step - 1, 0, len(stance) - 1)], steps, scuffs, out["status"], out["message"],
+                          meta={"method": "compiled", "options": asdict(options)}, wall_time=out["wall_time"],
+                          detail=out["detail"], engine=engine)
+
+    def _execute(self, x, g, pv, opts: dict, steps: int, trace: int = 0, plan: _Plan | None = None) -> dict:
+        """Allocate the buffers and call the driver (inputs already checked; the driver checks them again).
+
+        ``plan`` (from ``_plan``) carries ``opts`` already packed; without it ``opts`` (a dict by option name) is
+        packed here.
+        """
+        plan = plan or _Plan(opts)
+        opt = plan.opt
+        cap = plan.capacity(steps)
+        cap_scuffs, n_table = 16 * steps + 16, plan.n_table
+        # fresh buffers, never copied: the result's arrays are views of them (the sample buffer is sized for the
+        # longest possible walk, but its pages beyond the filled rows are never touched, so never resident)
+        sample_buf = np.empty((max(cap, 1), L.SAMPLE.size))
+        step_buf = np.empty((steps, L.STEP.size))
+        scuff_buf = np.empty((cap_scuffs, L.SCUFF.size))
+        counts = np.zeros(L.COUNTS.size, dtype=np.intc)
+        trace_buf = np.zeros((max(int(trace), 1), L.TRACE.size))
+        info = np.zeros(L.INFO.size)
+        stats = np.zeros(L.STATS.size, dtype=np.int_)
+        x_end = np.zeros(L.STATE.size)
+        table = np.empty((max(n_table, 1), L.REFERENCE.size))  # the reference on the sample grids (the driver fills)
+        t0 = time.perf_counter()
+        code = self._run(_vp(x), _vp(g), _vp(pv), _vp(opt), steps, _vp(sample_buf), cap, _vp(step_buf),
+                         _vp(scuff_buf), cap_scuffs, _vp(counts), _vp(info), _vp(stats), _vp(x_end),
+                         _vp(trace_buf) if trace else None, int(trace), _vp(table), n_table)
+        wall = time.perf_counter() - t0
+        if code == _INVALID:  # the driver's own range check (Python checks first, so this is a bug if reached)
+            raise self._invalid(info, opt, pv, steps)
+        out = self._result(code, sample_buf, step_buf, scuff_buf, counts, info, stats, x_end, wall, plan.opts, pv)
+        if trace:
+            out["trace"] = trace_buf[:int(L.COUNTS.part(counts, "trace"))]
+        return out
+
+    @staticmethod
+    def _invalid(info, opt, pv, steps) -> ParameterError:
+        """The error of the driver's refusal (its return code -1, the refused input's index in ``info``)."""
+        bad = int(L.INFO.part(info, "value"))
+        if bad < len(_OPTS):
+            what, value = _OPTS[bad], opt[bad]
+        else:
+            what, value = ("push", np.asarray(pv).tolist()) if bad == len(_OPTS) + 1 else ("steps or a buffer size",
+                                                                                          steps)
+        return ParameterError(f"the compiled walk refused `{what}`={value!r} (out of the driver's range)")
+
+    def _result(self, code, sample_buf, step_buf, scuff_buf, counts, info, stats, x_end, wall, opts, pv) -> dict:
+        c = L.COUNTS.split(counts)
+        n, m, k = int(c["samples"]), int(c["steps"]), int(c["scuffs"])
+        # views of the filled rows of the (fresh, walk-owned) buffers
+        smp, stp, scf = L.SAMPLE.split(sample_buf[:n]), L.STEP.split(step_buf[:m]), L.SCUFF.split(scuff_buf[:k])
+        inf = {key: float(v) for key, v in L.INFO.split(info).items()}
+        status = STATUS[code] if 0 <= code < len(STATUS) else f"unknown({code})"
+        out = {
+            "t": smp["t"], "t_step": smp["t_step"], "step": smp["step"].astype(int),
+            "kind": smp["kind"].astype(np.int8), "x": smp["x"], "tau": smp["tau"],
+            "s": smp["s"], "grf": smp["grf"],
+            "step_index": stp["step"].astype(int), "step_start": stp["t_start"],
+            "touchdown_time": stp["t_touchdown"], "step_duration": stp["duration"],
+            "x_pre": stp["x_pre"], "x_post": stp["x_post"], "impulse": stp["impulse"],
+            "step_length": stp["length"], "n_accepted": stp["n_accepted"].astype(int),
+            "n_rejected": stp["n_rejected"].astype(int),
+            "scuff_step": scf["step"].astype(int), "scuff_time": scf["t"], "scuff_t_step": scf["t_step"],
+            "scuff_depth": scf["depth"], "scuff_ahead": scf["ahead"],
+            "status": status, "status_code": int(code), "success": code == 0,
+            "t_end": inf["t"], "t_step_end": inf["t_step"], "step_end": int(inf["step"]), "x_end": x_end,
+            "detail": L.DRIVER_DETAILS[int(inf["detail"])], "detail_value": inf["value"],
+            "stats": {key: int(v) for key, v in L.STATS.split(stats).items()},
+            "wall_time": wall, "options": dict(opts, push=np.asarray(pv).tolist()),
+        }
+        out["message"] = self._message(out, m, int(inf["samples_dropped"]), int(inf["scuffs_dropped"]))
+        return out
+
+    @staticmethod
+    def _message(r: dict, m: int, dropped: int, scuffs_dropped: int) -> str:
+        o = r["options"]
+        limits = {k: o[k] for k in ("min_hip_height", "max_torso_angle", "min_step_time", "max_step_time")}
+        extra = []
+        if dropped:
+            extra.append(f"{dropped} samples dropped (buffer full)")
+        if scuffs_dropped:
+            extra.append(f"{scuffs_dropped} scuffs not recorded (buffer full)")
+        return walk_message(r["status"], r["detail"], t=r["t_end"], step=r["step_end"], t_step=r["t_step_end"],
+                            steps_done=m, value=r["detail_value"], options=limits, extra="; ".join(extra))
+
+
+#: Most threads of one ``walk_many`` call.
+MAX_WORKERS = 256
+_BLOCK = 8  # walks a worker takes at a time
+_MAX_PLANS = 64  # cached option plans / impact maps per FastWalk
+
+
+class _Plan:
+    """The driver's option vector of one (SimOptions, DriverOptions) pair and the buffer sizes it implies."""
+
+    __slots__ = ("opts", "opt", "samples", "n_fine", "per_step", "n_table")
+
+    def __init__(self, opts: dict):
+        self.opts = opts
+        self.opt = np.array([opts[k] for k in _OPTS], dtype=float)
+        self.samples = bool(opts["samples"])
+        tmax, dt_out, fine_span, dt_fine = opts["max_step_time"], opts["dt_out"], opts["impact_window"], opts["dt_fine"]
+        self.n_fine = int(math.floor(fine_span / dt_fine + 1e-9)) if fine_span > 0 else 0
+        self.per_step = int(math.floor(tmax / dt_out)) + self.n_fine + 4
+        self.n_table = (int(math.floor(tmax / dt_out + 1e-9)) + 1 + self.n_fine) if self.samples else 0
+
+    def capacity(self, steps: int) -> int:
+        """Rows of the sample buffer for ``steps`` steps (checked against the allocation and C int limits)."""
+        if not self.samples:
+            return 0
+        cap = steps * self.per_step + 4
+        validate_allocation(f"the sample buffer ({steps} steps of up to {self.opts['max_step_time']:.4g} s every "
+                            f"{self.opts['dt_out']:.4g} s)", cap, L.SAMPLE.size * 8,
+                            "walk fewer steps, sample less often, or pass samples=False")
+        if cap > np.iinfo(np.intc).max:
+            raise ParameterError(f"the sample buffer needs {cap} rows, above the driver's C int limit")
+        return cap
+
+
+@dataclass
+class WalkBatch:
+    """One summary row per walk of ``FastWalk.walk_many``, as numpy columns (n walks, each of ``steps`` steps).
+
+    Attributes
+    ----------
+    status_code : numpy.ndarray
+        (n,) int, the index of each walk's status in ``STATUS`` (0 ``completed``).
+    touchdown_time : numpy.ndarray
+        (n, steps) walk time of each touchdown (s); NaN after the last one.
+    counts, info, stats : numpy.ndarray
+        (n, 4), (n, 8), (n, 8): the driver's ``layout.COUNTS``, ``layout.INFO`` and ``layout.STATS`` rows.
+    x_end : numpy.ndarray
+        (n, 10) the state at the stop (post-impact after the last step).
+    min_grf_y, max_abs_torso : numpy.ndarray
+        (n,) the smallest vertical ground force (N) and the largest |q0| (rad) over the samples; NaN without samples.
+    peak_tau : numpy.ndarray
+        (n, 4) the largest |tau| per joint over the samples (N m); NaN without samples.
+    options : dict
+        The driver's options by name (shared by every walk).
+    wall_time : float
+        Seconds of the whole ``walk_many`` call.
+    """
+
+    status_code: np.ndarray
+    touchdown_time: np.ndarray
+    counts: np.ndarray
+    info: np.ndarray
+    stats: np.ndarray
+    x_end: np.ndarray
+    min_grf_y: np.ndarray
+    peak_tau: np.ndarray
+    max_abs_torso: np.ndarray
+    options: dict
+    wall_time: float = 0.0
+
+    @classmethod
+    def empty(cls, n: int, steps: int, plan: _Plan) -> WalkBatch:
+        """Rows for ``n`` walks of ``steps`` steps, to be filled by the driver.
+
+        Parameters
+        ----------
+        n : int
+            Walks.
+        steps : int
+            Steps per walk.
+        plan : _Plan
+            The batch's options.
+
+        Returns
+        -------
+        WalkBatch
+            Touchdown times and sampled extremes NaN, counters zero.
+        """
+        nan = np.full
+        return cls(np.zeros(n, dtype=np.int8), nan((n, steps), np.nan), np.zeros((n, L.COUNTS.size), dtype=np.intc),
+                   np.zeros((n, L.INFO.size)), np.zeros((n, L.STATS.size), dtype=np.int_),
+                   np.zeros((n, L.STATE.size)), nan(n, np.nan), nan((n, 4), np.nan), nan(n, np.nan),
+                   dict(plan.opts))
+
+    def __len__(self) -> int:
+        return len(self.status_code)
+
+    @property
+    def status(self) -> np.ndarray:
+        """(n,) each walk's status name (``STATUS``)."""
+        return np.array(STATUS, dtype=object)[self.status_code]
+
+    @property
+    def detail(self) -> np.ndarray:
+        """(n,) each walk's detail name (``layout.DRIVER_DETAILS``; '' when completed)."""
+        return np.array(L.DRIVER_DETAILS, dtype=object)[self.info[:, L.INFO.index("detail")].astype(int)]
+
+    @property
+    def success(self) -> np.ndarray:
+        """(n,) bool, every step walked."""
+        return self.status_code == 0
+
+    @property
+    def steps_completed(self) -> np.ndarray:
+        """(n,) touchdowns each walk made."""
+        return self.counts[:, L.COUNTS.index("steps")].astype(int)
+
+    @property
+    def walks_per_second(self) -> float:
+        """Walks of the batch per second of ``wall_time``."""
+        return len(self) / self.wall_time if self.wall_time > 0 else float("nan")
+
+    def columns(self) -> dict[str, np.ndarray]:
+        """The rows as flat columns (one value per walk), for a table (pandas, polars, Parquet).
+
+        Returns
+        -------
+        dict
+            ``status``, ``detail``, ``status_code``, ``steps_completed``, ``t_end``, ``t_step_end``, ``step_end``,
+            ``detail_value``, ``scuffs``, ``accepted``, ``rejected``, ``min_grf_y``, ``max_abs_torso``,
+            ``peak_tau_1`` .. ``peak_tau_4``, ``touchdown_time_1`` .. ``touchdown_time_<steps>``.
+        """
+        inf, sta = L.INFO.split(self.info), L.STATS.split(self.stats)
+        cols = {"status": self.status, "detail": self.detail, "status_code": self.status_code.astype(int),
+                "steps_completed": self.steps_completed, "t_end": inf["t"], "t_step_end": inf["t_step"],
+                "step_end": inf["step"].astype(int), "detail_value": inf["value"],
+                "scuffs": self.counts[:, L.COUNTS.index("scuffs")].astype(int), "accepted": sta["accepted"],
+                "rejected": sta["rejected"], "min_grf_y": self.min_grf_y, "max_abs_torso": self.max_abs_torso}
+        cols.update({f"peak_tau_{j + 1}": self.peak_tau[:, j] for j in range(self.peak_tau.shape[1])})
+        cols.update({f"touchdown_time_{j + 1}": self.touchdown_time[:, j] for j in range(self.touchdown_time.shape[1])})
+        return cols
+
+    def row(self, i: int) -> dict:
+        """Walk ``i``'s row, JSON-friendly, with its one-line message.
+
+        Parameters
+        ----------
+        i : int
+            The walk (0-based, in input order).
+
+        Returns
+        -------
+        dict
+            ``columns()``'s values for walk ``i`` (touchdown times as one list, NaN-free) and ``message``.
+
+        Raises
+        ------
+        ParameterError
+            ``i`` outside the batch.
+        """
+        n = len(self)
+        if not (isinstance(i, (int, np.integer)) and -n <= i < n):
+            raise ParameterError(f"`i`={i!r} is not a walk of this batch (0..{n - 1})")
+        i = int(i) % n
+        cols = self.columns()
+        row = {k: (v[i].item() if hasattr(v[i], "item") else v[i]) for k, v in cols.items()
+               if not k.startswith("touchdown_time_")}
+        m = row["steps_completed"]
+        row["touchdown_time"] = self.touchdown_time[i, :m].tolist()
+        inf = L.INFO.split(self.info[i])
+        row["message"] = FastWalk._message(dict(row, options=self.options), m, int(inf["samples_dropped"]),
+                                           int(inf["scuffs_dropped"]))
+        return row
+
+
+def _as_list(name: str, value, kind: type, hint: str, optional: bool = False) -> list:
+    """``value`` as a list of ``kind`` (a single ``kind`` (or None if ``optional``) is a list of one)."""
+    if value is None and optional:
+        return [None]
+    if isinstance(value, kind):
+        return [value]
+    if isinstance(value, (str, bytes, dict)) or not hasattr(value, "__len__"):
+        raise ParameterError(f"`{name}` must be a {kind.__name__} or a sequence of them, got a {type(value).__name__}"
+                             f" ({hint})")
+    items = list(value)
+    for i, v in enumerate(items):
+        if not (isinstance(v, kind) or (optional and v is None)):
+            raise ParameterError(f"`{name}[{i}]` must be a {kind.__name__}{' or None' if optional else ''}, got a "
+                                 f"{type(v).__name__} ({hint})")
+    return items
+
+
+def _pack(items: list, n: int, vector, width: int) -> np.ndarray:
+    """(n, width) rows of ``vector(item)``, a single item broadcast; each distinct object packed once."""
+    if len(items) == 1:
+        return np.ascontiguousarray(np.broadcast_to(np.asarray(vector(items[0]), dtype=float), (n, width)))
+    out = np.empty((n, width))
+    seen: dict = {}
+    for i, item in enumerate(items):
+        v = seen.get(id(item))
+        if v is None:
+            v = seen[id(item)] = np.asarray(vector(item), dtype=float)
+        out[i] = v
+    return out

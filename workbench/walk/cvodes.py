@@ -1,0 +1,493 @@
+"""The CVODES walk engine: CasADi's CVODES over sampled chunks, every crossing located by re-integration.
+
+CVODES (variable-order BDF with the exact Jacobian from AD, suited to the stiff boundary layer, k/phi ~ 4e3 to 1e5
+1/s) runs over chunks of at most ``SimOptions.chunk`` seconds, each sampled on a uniform output grid of
+``samples_per_chunk`` points (the first ``impact_window`` after a touchdown 10x finer). Push start and end, and the
+step time T (where the reference's acceleration jumps), are chunk breakpoints, so no discontinuity sits inside an
+integration interval. The guard and the stop conditions of ``workbench.core.verdict`` are checked on the samples and
+each crossing is then located (the touchdown by safeguarded Newton on the swing foot's height, the others by Illinois on
+re-integrations from the last sample before it, to 1e-12 s), so this engine reports the same status, at the same
+time, as the compiled one. CVODES controls the local error to ``rtol``/``atol`` per step; at the default 1e-10 the
+touchdown times agree with a 1e-12 run to 4e-9 s over 10 steps. A foot that dips below the ground and back up
+between two samples (1 ms apart, 0.1 ms after touchdown) is missed.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import fields
+
+import casadi as ca
+import numpy as np
+
+from workbench.core.errors import ParameterError
+from workbench.core.layout import FLOATING, GAINS, Q0, STATE
+from workbench.core.progress import notify
+from workbench.core.validate import validate_steps
+from workbench.core.verdict import GROUND_TOL, walk_message
+from workbench.model.biped import Biped
+from workbench.model.closed_loop import closed_loop_function, guard_function
+from workbench.model.control import Controller, SurfaceGains
+from workbench.model.gait import Gait
+from workbench.walk.options import METHODS, PushParams, SimOptions, check_walk_inputs
+from workbench.walk.results import _SERIES, StepRecords, WalkResult
+
+__all__ = ["CvodesWalk"]
+
+#: Stop conditions checked as a step starts, in this order (a trip needs a scuff first).
+_START_CHECKS = ("hip", "torso_forward", "torso_backward", "grf")
+#: (status, detail) of each stop event.
+_STOP = {"hip": ("fell", "hip"), "torso_forward": ("fell", "torso_forward"),
+         "torso_backward": ("fell", "torso_backward"), "grf": ("lift_off", "grf"), "trip": ("tripped", "trip")}
+
+
+class CvodesWalk:
+    """The CVODES engine of one plant and controller; ``walk`` as ``FastWalk.walk``.
+
+    The integrators depend on the tolerances and the samples per chunk; they are built on first use for each
+    combination and kept.
+
+    Parameters
+    ----------
+    plant : Biped
+        The simulated robot.
+    controller : Controller
+        The sliding-mode controller (on its own model of the robot).
+    gait : Gait
+        The reference gait (the controller's).
+    passive : bool
+        Zero torques (the bare plant), for checks of the model.
+
+    Attributes
+    ----------
+    plant, controller, gait, passive
+        As given.
+    closed_loop : casadi.Function
+        ``closed_loop(t, x, gains, torso_couple) -> (xdot, tau, s, grf, foot)`` (``workbench.model.closed_loop``).
+    guard : casadi.Function
+        ``guard(x) -> (height, ahead, descent)``: the swing foot's height, how far it is ahead of the stance foot,
+        and its vertical velocity.
+    """
+
+    def __init__(self, plant: Biped, controller: Controller, gait: Gait, passive: bool = False):
+        self.plant, self.controller, self.gait, self.passive = plant, controller, gait, passive
+        self.closed_loop = closed_loop_function(plant, controller, passive)
+        self.guard = guard_function(plant)
+        self._integrators: dict = {}
+
+    def integrators(self, opt: SimOptions):
+        """The CVODES integrators for ``opt``'s tolerances and sampling (built once per combination).
+
+        Parameters
+        ----------
+        opt : SimOptions
+            The walk's options.
+
+        Returns
+        -------
+        tuple
+            (chunk integrator with ``samples_per_chunk`` outputs over [0, 1], single-interval integrator), both
+            time-scaled: x' = h f(t_a + tau h, x) with p = [gains, couple, t_a, h].
+        """
+        tol = METHODS["cvodes"]
+        key = (opt.rtol or tol, opt.atol or tol, opt.samples_per_chunk)
+        if key not in self._integrators:
+            # Time-scaled so one integrator serves any interval: x' = h f(t_a + tau h, x), tau in [0, 1].
+            x = ca.SX.sym("x", STATE.size)
+            p = ca.SX.sym("p", GAINS.size + 3)  # gains, couple, t_a, h
+            tau = ca.SX.sym("tau")
+            h = p[GAINS.size + 2]
+            xdot = self.closed_loop(t=p[GAINS.size + 1] + tau * h, x=x, gains=p[:GAINS.size],
+                                    torso_couple=p[GAINS.size])["xdot"]
+            dae = {"t": tau, "x": x, "p": p, "ode": h * xdot}
+            iopts = {"abstol": key[1], "reltol": key[0], "max_num_steps": 200000}
+            n = opt.samples_per_chunk
+            self._integrators[key] = (
+                ca.integrator("walk_chunk", "cvodes", dae, 0.0, np.linspace(0, 1, n + 1)[1:], iopts),
+                ca.integrator("walk_point", "cvodes", dae, 0.0, 1.0, iopts))
+        return self._integrators[key]
+
+    def walk(self, gains: SurfaceGains, steps: int, x0: np.ndarray, push: PushParams | None = None,
+             options: SimOptions | None = None, progress=None) -> WalkResult:
+        """Walk ``steps`` steps from ``x0``.
+
+        Parameters
+        ----------
+        gains : SurfaceGains
+            The controller's gains.
+        steps : int
+            Steps to walk.
+        x0 : array_like
+            Start state [q, dq] (10).
+        push : PushParams, optional
+            A torso couple during one step.
+        options : SimOptions, optional
+            The walk's options (tolerances, sampling, failure thresholds, ``pinned``).
+        progress : callable, optional
+            A ``workbench.core.progress`` callback, after each touchdown.
+
+        Returns
+        -------
+        WalkResult
+            The walk up to its end, with the verdict of ``workbench.core.verdict``.
+        """
+        options = options or SimOptions(method="cvodes")
+        check_walk_inputs(options, self.gait.step_time, push)
+        steps = validate_steps(steps)
+        if not isinstance(gains, SurfaceGains):
+            raise ParameterError(f"`gains` must be a SurfaceGains, got a {type(gains).__name__}")
+        x0 = np.asarray(x0, dtype=float).ravel()
+        if x0.shape != (STATE.size,) or not np.all(np.isfinite(x0)):
+            raise ParameterError(f"`x0` must be {STATE.size} finite numbers [q, dq], got shape {x0.shape}")
+        run = _Run(self, gains, push, options)
+        run.go(np.asarray(x0, dtype=float).ravel().copy(), steps, progress)
+        result = run.result()
+        result.detail = run.detail
+        result.meta = {"method": "cvodes"}
+        return result
+
+
+def _q(x):
+    return STATE.part(x, "q")
+
+
+def _dq(x):
+    return STATE.part(x, "dq")
+
+
+class _Run:
+    """The mutable state of one walk (kept out of Walker so walks never share hidden state)."""
+
+    def __init__(self, engine: CvodesWalk, gains: SurfaceGains, push: PushParams | None, options: SimOptions):
+        self.w = engine
+        self.opt = options
+        self._chunk, self._single = engine.integrators(options)
+        self.g = gains.as_vector()
+        self.push = push
+        self.series: dict[str, list] = {k: [] for k in _SERIES}
+        self.steps: dict[str, list] = {f.name: [] for f in fields(StepRecords)}
+        self.scuffs: list[dict] = []
+        self.status, self.detail, self.message = "completed", "", ""
+        self.t_walk0 = 0.0
+        self.stance_x = 0.0
+
+    # helpers ---------------------------------------------------------------
+    def couple_at(self, k: int, t: float) -> float:
+        p = self.push
+        if p and k == p.step and p.start <= t < p.start + p.duration:
+            return p.torque
+        return 0.0
+
+    def breakpoints(self, k: int, t_max: float) -> list[float]:
+        opt = self.opt
+        # T is a breakpoint: the reference's continuation joins there and its acceleration jumps.
+        pts = {0.0, min(opt.impact_window, t_max), t_max, min(self.w.gait.step_time, t_max)}
+        pts.update(np.arange(opt.impact_window, t_max, opt.chunk).tolist())
+        p = self.push
+        if p and k == p.step:
+            pts.update(v for v in (p.start, p.start + p.duration) if v < t_max)
+        return sorted(pts)
+
+    def integrate(self, x, k, t_a, h, single=False):
+        p = np.concatenate([self.g, [self.couple_at(k, t_a), t_a, h]])
+        integ = self._single if single else self._chunk
+        return np.array(integ(x0=x, p=p)["xf"])
+
+    def outputs(self, ts, X, couple):
+        """tau, s, grf (arrays, one row per sample) of the closed loop at the samples."""
+        out = self.w.closed_loop.map(len(ts))(t=ts, x=X.T, gains=self.g, torso_couple=couple)
+        tau, s, grf = (np.array(out[k]).T for k in ("tau", "s", "grf"))
+        return tau, s, grf
+
+    def record(self, k, ts, X, couple, outs=None):
+        n = len(ts)
+        if n == 0:
+            return
+        tau, s, grf = outs if outs is not None else self.outputs(ts, X, couple)
+        S = self.series
+        S["t"].append(self.t_walk0 + ts)
+        S["t_step"].append(ts)
+        S["step"].append(np.full(n, k))
+        S["q"].append(_q(X))
+        S["dq"].append(_dq(X))
+        S["tau"].append(tau)
+        S["s"].append(s)
+        S["grf"].append(grf)
+        S["couple"].append(np.full(n, couple))
+        S["stance_x"].append(np.full(n, self.stance_x))
+
+    def fail(self, status, detail, k, t_step, value=math.nan):
+        self.status, self.detail = status, detail
+        self.message = walk_message(status, detail, t=self.t_walk0 + t_step, step=k, t_step=t_step,
+                                    steps_done=len(self.steps["touchdown_time"]), value=value,
+                                    options=self.limits())
+
+    def limits(self) -> dict:
+        opt = self.opt
+        return {"min_hip_height": opt.min_hip_height, "max_torso_angle": opt.max_torso_angle,
+                "min_step_time": opt.min_step_time,
+                "max_step_time": opt.max_step_time_factor * self.w.gait.step_time}
+
+    # the walk ---------------------------------------------------------------
+    def go(self, x, steps, progress):
+        for k in range(1, steps + 1):
+            x = self.one_step(k, x)
+            if x is None:
+                return
+            notify(progress, f"step {k}/{steps} ({self.t_walk0:.3f} s)", k, steps)
+        self.message = walk_message("completed", "", t=self.t_walk0, step=steps, t_step=0.0, steps_done=steps)
+
+    def events(self, ts, X, couple, grf):
+        """Event functions at the samples (rows), each crossing from > 0 to <= 0 when its condition starts:
+        height, ahead, hip, torso_forward, torso_backward, grf, trip (-ahead: the swing foot passing the stance
+        foot, a trip if below the ground there; see ``workbench.core.verdict``)."""
+        opt = self.opt
+        g = self.w.guard.map(len(ts))(x=X.T)
+        height, ahead = (np.array(g[k]).ravel() for k in ("height", "ahead"))
+        hip = self.hip_heights(X)
+        return {"height": height, "ahead": ahead, "hip": hip - opt.min_hip_height,
+                "torso_forward": opt.max_torso_angle - _q(X)[:, Q0],
+                "torso_backward": opt.max_torso_angle + _q(X)[:, Q0],
+                "grf": grf[:, 1], "trip": -ahead}
+
+    def event_at(self, kind, k, t, x, couple):
+        """One event function at one state (for locating its crossing)."""
+        grf = self.outputs(np.array([t]), x[None, :], couple)[2]
+        return float(self.events(np.array([t]), x[None, :], couple, grf)[kind][0])
+
+    def one_step(self, k: int, x: np.ndarray):
+        w, opt = self.w, self.opt
+        t_max = opt.max_step_time_factor * w.gait.step_time
+        couple0 = self.couple_at(k, 0.0)
+        x0 = x[None, :]
+        outs = self.outputs(np.array([0.0]), x0, couple0)
+        if not (np.all(np.isfinite(x)) and all(np.all(np.isfinite(o)) for o in outs)):
+            self.record(k, np.array([0.0]), x0, couple0, outs)
+            self.fail("diverged", "nan", k, 0.0)
+            return None
+        self.record(k, np.array([0.0]), x0, couple0, outs)
+        ev0 = self.events(np.array([0.0]), x0, couple0, outs[2])
+        for kind in _START_CHECKS:
+            if kind == "grf" and opt.pinned:
+                continue
+            if not ev0[kind][0] > 0:  # already violated as the step starts
+                self.fail(*_STOP[kind], k, 0.0, self._value(kind, ev0, x0, 0))
+                return None
+        # the new swing foot starts on the ground: armed as from just above (a dip from t_step = 0 is seen)
+        prev = {key: v[0] for key, v in ev0.items()}
+        if prev["height"] >= -GROUND_TOL:
+            prev["height"] = max(prev["height"], np.finfo(float).tiny)
+            prev["trip"] = max(prev["height"], -prev["ahead"])
+        bps = self.breakpoints(k, t_max)
+        prev_x, prev_t = x, 0.0
+        scuff = None
+        for t_a, t_b in zip(bps[:-1], bps[1:]):
+            h = t_b - t_a
+            couple = self.couple_at(k, t_a)
+            try:
+                X = self.integrate(prev_x, k, t_a, h).T
+            except RuntimeError as err:
+                self.fail("diverged", "integrator", k, t_a)
+                self.message += f": {str(err).splitlines()[0]}"
+                return None
+            ts = t_a + h * np.linspace(0, 1, opt.samples_per_chunk + 1)[1:]
+            finite = np.all(np.isfinite(X), axis=1)
+            n_ok = int(np.argmin(finite)) if not finite.all() else len(ts)
+            outs = self.outputs(ts[:n_ok], X[:n_ok], couple)
+            bad_out = ~np.all(np.isfinite(np.hstack(outs)), axis=1) if n_ok else np.zeros(0, bool)
+            if bad_out.any():
+                n_ok = int(np.argmax(bad_out))
+                outs = tuple(o[:n_ok] for o in outs)
+            ev = self.events(ts[:n_ok], X[:n_ok], couple, outs[2]) if n_ok else None
+            skip: set = set()
+            while True:
+                first, kinds = self.first_crossing(prev, ev, n_ok, skip)
+                if first is None:
+                    break
+                t_lo = prev_t if first == 0 else ts[first - 1]
+                x_lo = prev_x if first == 0 else X[first - 1]
+                g_lo = {key: (prev[key] if first == 0 else ev[key][first - 1]) for key in prev}
+                g_hi = {key: ev[key][first] for key in ev}
+                located = self.locate_all(k, kinds, t_lo, x_lo, ts[first], g_lo, g_hi, couple)
+                if located:
+                    break
+                skip.add(first)  # the foot passed the stance foot above the ground
+            if first is None and n_ok < len(ts):  # a NaN before any crossing
+                self.record(k, ts[:n_ok], X[:n_ok], couple, outs)
+                self.fail("diverged", "nan", k, float(ts[n_ok]))
+                return None
+            n_keep = n_ok if first is None else first
+            self.record(k, ts[:n_keep], X[:n_keep], couple, tuple(o[:n_keep] for o in outs))
+            if n_keep:
+                scuff = self.track_scuffs(k, ts[:n_keep], ev["height"][:n_keep], ev["ahead"][:n_keep], scuff)
+            if first is not None:
+                return self.stop_or_touchdown(k, located, couple)
+            prev = {key: ev[key][-1] for key in ev}
+            prev_x, prev_t = X[-1], ts[-1]
+        self.record(k, np.array([t_max]), prev_x[None, :], couple)
+        self.fail("no_touchdown", "max_step_time", k, t_max, t_max)
+        return None
+
+    def first_crossing(self, prev, ev, n, skip=()):
+        """Index of the first sample at which some event has crossed, and the kinds crossing there (``skip``:
+        sample indices whose trip candidate was found above the ground)."""
+        if not n:
+            return None, []
+        pinned = self.opt.pinned
+        cross = {}
+        for kind in ("hip", "torso_forward", "torso_backward", "grf", "trip"):
+            if kind == "grf" and pinned:
+                continue
+            g = np.concatenate([[prev[kind]], ev[kind]])
+            cross[kind] = (g[:-1] > 0) & (g[1:] <= 0)
+        h = np.concatenate([[prev["height"]], ev["height"]])
+        # touchdown (a crossing behind the stance foot is a scuff, tracked on the samples)
+        cross["height"] = (h[:-1] > 0) & (h[1:] <= 0) & (ev["ahead"] > 0)
+        if "trip" in cross:  # passing the stance foot is a trip candidate only next to a sample below the ground
+            below = h < 0
+            cross["trip"] &= below[:-1] | below[1:]
+            cross["trip"][list(skip)] = False
+        idx = {kind: np.flatnonzero(c) for kind, c in cross.items()}
+        firsts = {kind: int(i[0]) for kind, i in idx.items() if i.size}
+        if not firsts:
+            return None, []
+        j = min(firsts.values())
+        return j, [kind for kind, i in firsts.items() if i == j]
+
+    def locate_event(self, kind, k, t_lo, x_lo, t_hi, g_lo, g_hi, couple):
+        """Time and state where event ``kind`` crosses zero in (t_lo, t_hi]: Illinois on re-integrations from the
+        last sample before it, to 1e-12 s (the touchdown uses Newton with the foot's vertical velocity)."""
+        a, b, ga, gb = 0.0, t_hi - t_lo, g_lo, g_hi
+        x_b = None
+        side = 0
+        for _ in range(80):
+            dt = (ga * b - gb * a) / (ga - gb) if ga != gb else 0.5 * (a + b)
+            if not a < dt < b:
+                dt = 0.5 * (a + b)
+            x = self.integrate(x_lo, k, t_lo, dt, single=True).ravel()
+            g = self.event_at(kind, k, t_lo + dt, x, couple)
+            if g > 0:
+                a, ga = dt, g
+                if side == -1:
+                    gb *= 0.5
+                side = -1
+            else:
+                b, gb, x_b = dt, g, x
+                if side == 1:
+                    ga *= 0.5
+                side = 1
+            if b - a < 1e-12 or g == 0:
+                break
+        if x_b is None:
+            x_b = self.integrate(x_lo, k, t_lo, b, single=True).ravel()
+        return t_lo + b, x_b
+
+    def locate_all(self, k, kinds, t_lo, x_lo, t_hi, g_lo, g_hi, couple):
+        """Every event crossing in (t_lo, t_hi], located: a list of (t, kind, x); a trip candidate found above the
+        ground is dropped."""
+        found = []
+        for kind in kinds:
+            if kind == "height":
+                t_e, x_e = self.locate(k, t_lo, x_lo, t_hi, g_lo["height"], g_hi["height"])
+            else:
+                t_e, x_e = self.locate_event(kind, k, t_lo, x_lo, t_hi, g_lo[kind], g_hi[kind], couple)
+                if kind == "trip" and not float(self.w.guard(x=x_e)["height"]) < 0:
+                    continue
+            found.append((t_e, kind, x_e))
+        return found
+
+    def stop_or_touchdown(self, k, found, couple):
+        """Act on the earliest located crossing."""
+        t_e, kind, x_e = min(found, key=lambda f: f[0])
+        if kind == "height":
+            return self.touchdown(k, t_e, x_e)
+        outs = self.outputs(np.array([t_e]), x_e[None, :], couple)
+        self.record(k, np.array([t_e]), x_e[None, :], couple, outs)
+        ev = self.events(np.array([t_e]), x_e[None, :], couple, outs[2])
+        self.fail(*_STOP[kind], k, t_e, self._value(kind, ev, x_e[None, :], 0))
+        return None
+
+    @staticmethod
+    def _value(kind, ev, X, i):
+        return {"hip": ev["hip"][i], "torso_forward": X[i, Q0], "torso_backward": X[i, Q0], "grf": ev["grf"][i],
+                "trip": ev["height"][i]}[kind]
+
+    def track_scuffs(self, k, ts, height, ahead, scuff):
+        for t, hgt, a in zip(ts, height, ahead):
+            if hgt < 0 and a <= 0:
+                if scuff is None:
+                    scuff = {"step": k, "t_start": float(self.t_walk0 + t), "t_step": float(t), "depth": 0.0}
+                    self.scuffs.append(scuff)
+                scuff["depth"] = max(scuff["depth"], float(-hgt))
+            else:
+                scuff = None
+        return scuff
+
+    def hip_heights(self, X):
+        return np.array(self.w.plant.kinematics.map(len(X))(q=_q(X).T)["hip"])[1]
+
+    def locate(self, k, t_lo, x_lo, t_hi, h_lo, h_hi):
+        """Touchdown time and state: safeguarded Newton on the foot height, bracket [t_lo, t_hi]."""
+        a, b = 0.0, t_hi - t_lo
+        ha, hb = h_lo, h_hi
+        dt = b * ha / (ha - hb)
+        x = x_lo
+        for _ in range(40):
+            x = self.integrate(x_lo, k, t_lo, dt, single=True).ravel() if dt > 0 else x_lo
+            g = self.w.guard(x=x)
+            height, vy = float(g["height"]), float(g["descent"])
+            if height > 0:
+                a, ha = dt, height
+            else:
+                b, hb = dt, height
+            step = -height / vy if vy < 0 else np.inf
+            new = dt + step
+            if not (a < new < b):
+                new = a + (b - a) * ha / (ha - hb)  # regula falsi inside the bracket
+            if abs(new - dt) < 1e-13 or b - a < 1e-13:
+                break
+            dt = new
+        return t_lo + dt, x
+
+    def touchdown(self, k, t_td, x_minus):
+        w, opt = self.w, self.opt
+        couple = self.couple_at(k, t_td)
+        outs = self.outputs(np.array([t_td]), x_minus[None, :], couple)
+        self.record(k, np.array([t_td]), x_minus[None, :], couple, outs)
+        q, dq = _q(x_minus), _dq(x_minus)
+        q_plus, dq_plus, impulse = (np.array(v).ravel() for v in w.plant.impact(q, dq))
+        dqc_plus = np.array(w.plant.impact_map(q=q, dq=dq)["dqc_plus"]).ravel()
+        foot = np.array(w.plant.swing_foot(q=q, dq=dq)["p"]).ravel()
+        rec = self.steps
+        rec["touchdown_time"].append(self.t_walk0 + t_td)
+        rec["step_time"].append(t_td)
+        rec["step_length"].append(foot[0])
+        rec["q_minus"].append(q)
+        rec["dq_minus"].append(dq)
+        rec["q_plus"].append(q_plus)
+        rec["dq_plus"].append(dq_plus)
+        rec["impulse"].append(impulse)
+        rec["trailing_foot_velocity"].append(FLOATING.part(dqc_plus, "foot"))
+        if t_td < opt.min_step_time:
+            self.fail("early_touchdown", "min_step_time", k, t_td, t_td)
+        elif not np.all(np.isfinite(impulse)):
+            self.fail("diverged", "nan", k, t_td)
+        elif impulse[1] <= 0 and not opt.pinned:
+            self.fail("lift_off", "impulse", k, t_td, impulse[1])
+        self.t_walk0 += t_td
+        self.stance_x += foot[0]
+        if self.status != "completed":
+            return None
+        return np.concatenate([q_plus, dq_plus])
+
+    def result(self) -> WalkResult:
+        S = {k: (np.concatenate(v) if v else np.zeros((0,))) for k, v in self.series.items()}
+        for key, width in (("q", 5), ("dq", 5), ("tau", 4), ("s", 4), ("grf", 2)):
+            if S[key].size == 0:
+                S[key] = np.zeros((0, width))
+        S["step"] = S["step"].astype(int)
+        if self.steps["touchdown_time"]:
+            steps = StepRecords(**{k: np.array(v) for k, v in self.steps.items()})
+        else:
+            steps = StepRecords.empty()
+        return WalkResult(**S, steps=steps, scuffs=self.scuffs, status=self.status, message=self.message)

@@ -1,0 +1,338 @@
+"""What a walk computed: time series, per-step records, scuffs and the verdict (``WalkResult``), saved and loaded
+with a content hash."""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import zipfile
+from dataclasses import dataclass, field, fields
+from pathlib import Path
+from typing import Any
+
+import casadi as ca
+import numpy as np
+
+from workbench._version import __version__
+from workbench.core.errors import ParameterError, WorkbenchError
+from workbench.core.layout import Q0
+from workbench.core.verdict import STATUSES
+
+__all__ = ["STATUSES", "StepRecords", "WalkResult", "ResultFileError"]
+
+
+
+
+@dataclass
+class StepRecords:
+    """What each touchdown recorded: one row per completed step (K of them), numpy arrays.
+
+    Attributes
+    ----------
+    touchdown_time : numpy.ndarray
+        (K,) walk time of the touchdown (s).
+    step_time : numpy.ndarray
+        (K,) the step's duration (s).
+    step_length : numpy.ndarray
+        (K,) the swing foot's x relative to the stance foot at touchdown (m).
+    q_minus, dq_minus : numpy.ndarray
+        (K, 5) the state just before the impact, in the old labelling.
+    q_plus, dq_plus : numpy.ndarray
+        (K, 5) the state just after the impact, in the new labelling (the next step's initial state).
+    impulse : numpy.ndarray
+        (K, 2) the impact's impulse on the new stance foot (x, y; N s).
+    trailing_foot_velocity : numpy.ndarray
+        (K, 2) the old stance foot's velocity just after the impact (m/s); y < 0 would push it into the ground.
+    """
+
+    touchdown_time: np.ndarray  # walk time of the touchdown (s)
+    step_time: np.ndarray  # duration of the step (s)
+    step_length: np.ndarray  # swing foot x relative to the stance foot at touchdown (m)
+    q_minus: np.ndarray  # (K, 5) pre-impact, old labelling
+    dq_minus: np.ndarray
+    q_plus: np.ndarray  # (K, 5) post-impact, new labelling
+    dq_plus: np.ndarray
+    impulse: np.ndarray  # (K, 2) on the new stance foot (N s)
+    trailing_foot_velocity: np.ndarray  # (K, 2) old stance foot's velocity just after the impact (m/s)
+
+    @classmethod
+    def empty(cls) -> StepRecords:
+        """Records of no step (K = 0), with the right shapes.
+
+        Returns
+        -------
+        StepRecords
+            Every array with zero rows.
+        """
+        return cls(np.zeros(0), np.zeros(0), np.zeros(0), *(np.zeros((0, 5)),) * 4, np.zeros((0, 2)),
+                   np.zeros((0, 2)))
+
+    def __len__(self) -> int:
+        return len(self.touchdown_time)
+
+
+_SERIES = ("t", "t_step", "step", "q", "dq", "tau", "s", "grf", "couple", "stance_x")
+
+
+@dataclass
+class WalkResult:
+    """What a walk computed, up to its end (numpy only).
+
+    A failure is a status with the data up to it, never an exception. The time series have one row per sample (N);
+    samples at a touchdown appear twice: pre-impact (the end of a step) and post-impact (the start of the next).
+
+    Attributes
+    ----------
+    t : numpy.ndarray
+        (N,) walk time (s).
+    t_step : numpy.ndarray
+        (N,) time since the last touchdown (s), the reference's clock.
+    step : numpy.ndarray
+        (N,) the step each sample belongs to (1-based).
+    q, dq : numpy.ndarray
+        (N, 5) the state, each in its step's own labelling (rad, rad/s).
+    tau : numpy.ndarray
+        (N, 4) the torques (N m).
+    s : numpy.ndarray
+        (N, 4) the sliding variables.
+    grf : numpy.ndarray
+        (N, 2) the stance-foot force (x, y) on the robot (N).
+    couple : numpy.ndarray
+        (N,) the external couple on the torso (N m; the push).
+    stance_x : numpy.ndarray
+        (N,) world x of the stance foot (m).
+    steps : StepRecords
+        One row per touchdown.
+    scuffs : list of dict
+        Each time the swing foot dipped below the ground behind the stance foot: ``step``, ``t_start`` (walk time,
+        s), ``t_step`` (into the step, s) and ``depth`` (m, the deepest point); the same keys on both engines (the
+        CVODES engine sees a dip at its output samples, the compiled one where it crosses).
+    status : str
+        How the walk ended: a key of ``STATUSES`` (``"completed"`` when every step requested was walked).
+    message : str
+        One line saying how and when it ended, naming the limit crossed.
+    meta : dict
+        The inputs: parameters of the plant, model, gait, gains, push and options, the engine used, ...
+    wall_time : float
+        Seconds the walk took.
+    detail : str
+        The status's cause, a key of ``verdict.DETAILS`` ('' when completed).
+    engine : dict
+        What the walk engine reports besides (the compiled driver's counters, and its trace when asked for).
+    """
+
+    t: np.ndarray
+    t_step: np.ndarray
+    step: np.ndarray
+    q: np.ndarray
+    dq: np.ndarray
+    tau: np.ndarray
+    s: np.ndarray
+    grf: np.ndarray
+    couple: np.ndarray
+    stance_x: np.ndarray
+    steps: StepRecords
+    scuffs: list = field(default_factory=list)
+    status: str = "completed"
+    message: str = ""
+    meta: dict = field(default_factory=dict)
+    wall_time: float = 0.0
+    detail: str = ""
+    engine: dict = field(default_factory=dict)
+
+    @property
+    def success(self) -> bool:
+        """Whether every step requested was walked (``status == "completed"``)."""
+        return self.status == "completed"
+
+    @property
+    def steps_completed(self) -> int:
+        """How many touchdowns the walk made."""
+        return len(self.steps)
+
+    def step_slice(self, k: int) -> slice:
+        """The samples of one step.
+
+        Parameters
+        ----------
+        k : int
+            The step (1-based).
+
+        Returns
+        -------
+        slice
+            Into the time series (``walk.q[walk.step_slice(3)]``).
+
+        Raises
+        ------
+        ParameterError
+            The walk has no sample of step ``k``.
+        """
+        idx = np.flatnonzero(self.step == k)
+        if idx.size == 0:
+            raise ParameterError(f"`k`={k} is not a step of this walk (steps 1..{int(self.step.max(initial=0))})")
+        return slice(int(idx[0]), int(idx[-1]) + 1)
+
+    def summary(self, last: int = 20) -> dict[str, Any]:
+        """Headline numbers of the walk, JSON-friendly.
+
+        Parameters
+        ----------
+        last : int, optional
+            Averages (torso angle, speed) are over the last ``last`` complete steps (default 20).
+
+        Returns
+        -------
+        dict
+            ``steps_completed``, ``status``, ``message`` and, when there are samples: the mean and range of the
+            torso angle (deg), the last step's time (s) and length (m), the mean speed (m/s), peak torques (N m),
+            vertical and horizontal ground forces (N), the friction needed in single support and at the impacts,
+            the smallest vertical impulse (N s), scuffs, lift-off samples and the wall time (s).
+        """
+        n = self.steps_completed
+        out: dict[str, Any] = {"steps_completed": n, "status": self.status, "message": self.message}
+        if self.t.size == 0:
+            return out
+        first = max(1, n - last + 1)
+        out["averaged_over_steps"] = n - first + 1 if n else 0
+        sel = (self.step >= first) & (self.step <= max(n, 1))
+        q0 = np.degrees(self.q[sel, Q0])
+        out["mean_torso_angle_deg"] = float(np.trapezoid(q0, self.t[sel]) / np.ptp(self.t[sel])) \
+            if np.ptp(self.t[sel]) > 0 else float(q0.mean())
+        out["torso_angle_range_deg"] = [float(q0.min()), float(q0.max())]
+        out["step_time_s"] = float(self.steps.step_time[-1]) if n else None
+        out["step_length_m"] = float(self.steps.step_length[-1]) if n else None
+        out["mean_speed_m_s"] = float(self.steps.step_length[-last:].sum() / self.steps.step_time[-last:].sum()) \
+            if n else None
+        out["peak_torque_Nm"] = [float(v) for v in np.abs(self.tau).max(axis=0)]
+        fy, fx = self.grf[:, 1], self.grf[:, 0]
+        out["peak_grf_vertical_N"] = float(fy.max())
+        out["min_grf_vertical_N"] = float(fy.min())
+        out["peak_grf_horizontal_N"] = float(np.abs(fx).max())
+        pos = fy > 1e-9
+        out["required_friction"] = float(np.max(np.abs(fx[pos]) / fy[pos])) if pos.any() else None
+        if n:
+            out["impulse_vertical_min_Ns"] = float(self.steps.impulse[:, 1].min())
+            out["required_friction_impact"] = float(np.max(np.abs(self.steps.impulse[:, 0]) / self.steps.impulse[:, 1]))
+            out["trailing_foot_down_at_impact"] = int(np.sum(self.steps.trailing_foot_velocity[:, 1] < 0))
+        out["scuffs"] = len(self.scuffs)
+        out["pinned"] = bool(self.meta.get("options", {}).get("pinned", False))
+        out["lift_off_samples"] = int(np.sum(fy < 0))
+        out["wall_time_s"] = round(self.wall_time, 3)
+        return out
+
+    def save(self, path: str | Path) -> Path:
+        """Write the arrays to ``path`` and the rest (parameters, versions, status, summary, the arrays' sha256) to the
+        same name with ``.json`` for ``.npz``; returns the .npz path.
+
+        ``path`` is a file name, never a stem: ``.npz`` is appended unless the name already ends with it, so no text is
+        dropped (``run.1`` -> ``run.1.npz`` + ``run.1.json``; ``run.json`` names the same pair as ``run.npz``).
+        Each file is written atomically, the .npz first; a kill between the two leaves a pair whose hash disagrees,
+        which :meth:`load` refuses.
+
+        Parameters
+        ----------
+        path : str or pathlib.Path
+            The file name (folders are created if missing).
+
+        Returns
+        -------
+        pathlib.Path
+            The ``.npz`` written (the ``.json`` is beside it).
+        """
+        from workbench.core.fileio import atomic_write_bytes, atomic_write_json, npz_bytes
+
+        npz, js = _pair(path)
+        arrays = self._arrays()
+        meta = {"status": self.status, "detail": self.detail, "message": self.message, "scuffs": self.scuffs,
+                "wall_time": self.wall_time, "engine": self.engine,
+                "meta": self.meta, "sha256": _arrays_sha256(arrays), "summary": self.summary(),
+                "versions": {"workbench": __version__, "casadi": ca.__version__, "numpy": np.__version__}}
+        npz.parent.mkdir(parents=True, exist_ok=True)
+        atomic_write_bytes(npz, npz_bytes(arrays))
+        atomic_write_json(js, meta, default=_jsonable)
+        return npz
+
+    def _arrays(self) -> dict[str, np.ndarray]:
+        arrays = {k: getattr(self, k) for k in _SERIES}
+        arrays.update({f"steps_{f.name}": getattr(self.steps, f.name) for f in fields(StepRecords)})
+        return arrays
+
+    @classmethod
+    def load(cls, path: str | Path) -> WalkResult:
+        """Read a walk written by :meth:`save` (``path``: its .npz or .json, or the name given to ``save``).
+
+        The arrays' sha256 is recomputed and compared with the one in the .json: a pair from two different walks (a
+        copy gone wrong, a run killed between its two writes) raises ``ResultFileError``, as do missing or unreadable
+        files.
+
+        Parameters
+        ----------
+        path : str or pathlib.Path
+            The ``.npz``, the ``.json``, or the name given to ``save``.
+
+        Returns
+        -------
+        WalkResult
+            The walk as saved.
+
+        Raises
+        ------
+        ResultFileError
+            A file is missing or unreadable, or the arrays do not match the hash in the ``.json``.
+        """
+        npz, js = _pair(path, loading=True)
+        try:
+            with np.load(npz, allow_pickle=False) as data:
+                arrays = {k: data[k] for k in data.files}
+        except (OSError, ValueError, EOFError, zipfile.BadZipFile) as exc:
+            raise ResultFileError(f"walk arrays `{npz}` cannot be read ({type(exc).__name__}: {exc})") from None
+        try:
+            meta = json.loads(js.read_text())
+            digest = meta["sha256"]
+            missing = [k for k in ("scuffs", "status", "message", "meta", "wall_time") if k not in meta]
+            if missing:
+                raise KeyError(f"no {missing}")
+        except (OSError, ValueError, KeyError, TypeError) as exc:
+            raise ResultFileError(f"walk metadata `{js}` cannot be read ({type(exc).__name__}: {exc})") from None
+        names = set(_SERIES) | {f"steps_{f.name}" for f in fields(StepRecords)}
+        if set(arrays) != names:
+            raise ResultFileError(f"`{npz}` does not hold a walk: arrays {sorted(set(arrays) ^ names)} differ")
+        if _arrays_sha256(arrays) != digest:
+            raise ResultFileError(f"`{npz}` does not match `{js}`: the arrays' sha256 differs from the one stored "
+                                  "(files from different walks, or a save that was interrupted)")
+        steps = StepRecords(**{f.name: arrays[f"steps_{f.name}"] for f in fields(StepRecords)})
+        return cls(**{k: arrays[k] for k in _SERIES}, steps=steps, scuffs=meta["scuffs"], status=meta["status"],
+                   message=meta["message"], meta=meta["meta"], wall_time=meta["wall_time"],
+                   detail=meta.get("detail", ""), engine=meta.get("engine", {}))
+
+
+class ResultFileError(WorkbenchError, ValueError):
+    """A saved walk cannot be read back: a file is missing or unreadable, or the arrays do not match their hash."""
+
+
+def _pair(path: str | Path, loading: bool = False) -> tuple[Path, Path]:
+    """(.npz, .json) of a saved walk: ``.npz`` appended unless already there (``load`` also takes the .json)."""
+    path = Path(path)
+    if path.suffix == ".json":  # the pair's other name: save("a.json") and load("a.json") both mean a.npz + a.json
+        path = path.with_suffix(".npz")
+    if path.suffix != ".npz":
+        path = path.with_name(path.name + ".npz")
+    return path, path.with_suffix(".json")
+
+
+def _arrays_sha256(arrays: dict[str, np.ndarray]) -> str:
+    """sha256 over the arrays' names and raw bytes in name order (independent of the zip container's timestamps)."""
+    digest = hashlib.sha256()
+    for k in sorted(arrays):
+        digest.update(k.encode())
+        digest.update(np.ascontiguousarray(arrays[k]).tobytes())
+    return digest.hexdigest()
+
+
+def _jsonable(x):
+    if isinstance(x, np.ndarray):
+        return x.tolist()
+    if isinstance(x, (np.floating, np.integer)):
+        return x.item()
+    raise TypeError(f"not JSON serialisable: {type(x)}")

@@ -1,0 +1,233 @@
+"""The hybrid walking simulation: single support under the sliding-mode law, rigid impact, relabelling, repeat.
+
+Shaped like ``scipy.integrate.solve_ivp`` with events: a guard with a direction (the swing foot's height crossing
+zero going down while the foot is ahead of the stance foot), a result with ``status``, ``message`` and ``success``,
+per-step records, and failures returned as data with everything computed up to them. ``Walker`` holds a plant, a
+controller and two engines chosen by ``SimOptions.method``:
+
+- ``"compiled"`` (the default, ``workbench.walk.compiled.fastwalk``): the whole hybrid loop in C (Rodas5P Rosenbrock
+steps with
+  the exact Jacobian, event location to 1e-13 s, impact in C), built once per plant and controller through the
+  hash-keyed build cache. Without a working C compiler the walk falls back to ``"cvodes"`` with one warning.
+- ``"cvodes"`` (``workbench.walk.cvodes``): CasADi's CVODES from Python, the tight reference (rtol 1e-10).
+
+Both take the same ``SimOptions``, return the same ``WalkResult`` and give the same verdict by the rules of
+``workbench.core.verdict``; their touchdown times agree to a few 1e-6 s at the compiled default rtol 3e-7 (tested over
+200 gain sets).
+"""
+
+from __future__ import annotations
+
+import time
+import warnings
+from dataclasses import asdict
+
+import numpy as np
+
+from workbench.core.errors import ParameterError
+from workbench.core.layout import STATE
+from workbench.core.progress import notify
+from workbench.core.validate import validate_steps
+from workbench.model.biped import Biped
+from workbench.model.control import Controller, SurfaceGains, check_measured_pair
+from workbench.model.gait import Gait
+from workbench.model.params import BipedParams, GaitParams, to_dict
+from workbench.walk.cvodes import CvodesWalk
+from workbench.walk.options import METHODS, DriverOptions, PushParams, SimOptions, check_walk_inputs
+from workbench.walk.results import STATUSES, StepRecords, WalkResult
+
+__all__ = ["CompiledWalkFallback", "METHODS", "PushParams", "SimOptions", "DriverOptions", "WalkResult",
+           "StepRecords", "Walker", "simulate", "STATUSES"]
+
+
+class Walker:
+    """A plant, a controller and their walk engines, built once and walked many times.
+
+    The engine is chosen per walk by ``options.method``, like ``scipy.integrate.solve_ivp``'s ``method``:
+    "compiled" (``workbench.walk.compiled.fastwalk.FastWalk``, built on first use; without a C compiler it falls back to
+    CVODES with
+    one ``CompiledWalkFallback`` warning) or "cvodes" (``workbench.walk.cvodes.CvodesWalk``). Both take the same
+    options,
+    return the same ``WalkResult`` and apply the same verdict rules (``workbench.core.verdict``).
+
+    Parameters
+    ----------
+    plant : BipedParams, optional
+        The simulated biped (default: Table I).
+    gait : GaitParams, optional
+        The reference gait (default: the paper's).
+    model : BipedParams, optional
+        The controller's estimate of the plant (default: the plant's parameters, an exact model).
+    options : SimOptions, optional
+        The default options of this walker's walks (each ``walk`` may pass its own).
+    passive : bool
+        Switch the controller off (zero torques, CVODES only), for checks on the bare plant.
+    robust_gain : str
+        How k is sized from F0 (``Controller``): "eq34", the paper's, or "coupled".
+    torso_acceleration : str
+        Where eq 26 takes ddq0 from (``Controller``): "model", eq 25's prediction, or "measured", the plant's own
+        (both engines then solve plant and law together, ``control.measured_torso_pair``). With "measured" and a
+        model that differs from the plant, the pair's pivot is checked along the gait first
+        (``control.check_measured_pair``, a ``ParameterError`` where it is singular).
+
+    Attributes
+    ----------
+    plant_params, model_params, gait_params : BipedParams, BipedParams, GaitParams
+        The parameters, defaults filled in.
+    options : SimOptions
+        The default options of ``walk``.
+    plant : Biped
+        The simulated robot's model.
+    gait : Gait
+        The reference, built for the controller's model.
+    controller : Controller
+        The sliding-mode law on the controller's model.
+    passive : bool
+        As given.
+    cvodes : CvodesWalk
+        The CVODES engine (the compiled one is built on the first compiled walk).
+    closed_loop, guard : casadi.Function
+        The CVODES engine's closed loop and touchdown guard (``CvodesWalk``).
+
+    Examples
+    --------
+    >>> w = Walker()
+    >>> w.initial_state().shape       # [q, dq] of the reference at t = 0
+    (10,)
+    """
+
+    def __init__(self, plant: BipedParams | None = None, gait: GaitParams | None = None,
+                 model: BipedParams | None = None, options: SimOptions | None = None, passive: bool = False,
+                 robust_gain: str = "eq34", torso_acceleration: str = "model"):
+        self.plant_params = plant or BipedParams.paper()
+        self.model_params = model or self.plant_params
+        self.gait_params = gait or GaitParams.paper()
+        self.options = options or SimOptions()
+        self.plant = Biped(self.plant_params)
+        self.gait = Gait(self.gait_params, self.model_params)
+        model_biped = self.plant if self.model_params == self.plant_params else Biped(self.model_params)
+        self.controller = Controller(self.gait, model_biped, robust_gain, torso_acceleration)
+        if torso_acceleration == "measured" and model_biped is not self.plant:
+            check_measured_pair(self.plant, model_biped, self.gait)
+        self.passive = passive
+        self.cvodes = CvodesWalk(self.plant, self.controller, self.gait, passive)
+        self.closed_loop, self.guard = self.cvodes.closed_loop, self.cvodes.guard
+        self._fast = None  # the compiled engine, built on first use; False when unavailable
+        self._checked_gains: set = set()
+
+    def initial_state(self) -> np.ndarray:
+        """The reference's state at t = 0 (the default start of a walk).
+
+        Returns
+        -------
+        numpy.ndarray
+            (10,) [q (rad), dq (rad/s)].
+        """
+        q_d, dq_d, _ = self.gait.reference(0.0)
+        return np.concatenate([np.array(q_d).ravel(), np.array(dq_d).ravel()])
+
+    def walk(self, steps: int = 120, gains: SurfaceGains | None = None, push: PushParams | None = None,
+             x0=None, progress=None, options: SimOptions | None = None) -> WalkResult:
+        """Walk ``steps`` steps from ``x0`` with ``options``; failures come back as the result's ``status``.
+
+        Parameters
+        ----------
+        steps : int
+            Steps to walk (1 to ``validate.MAX_STEPS``).
+        gains : SurfaceGains, optional
+            The controller's gains (default: the paper's).
+        push : PushParams, optional
+            A torso couple during one step.
+        x0 : array_like, optional
+            Start state [q, dq] (10); default: the reference at t = 0.
+        progress : callable, optional
+            A ``workbench.core.progress`` callback (one ``Progress`` argument; ``print`` works), called after each
+            touchdown (the compiled engine: once, at the end).
+        options : SimOptions, optional
+            This walk's options (default: the walker's ``options``); ``options.method`` picks the engine.
+
+        Returns
+        -------
+        WalkResult
+            Everything computed up to the end of the walk, with its ``status``, ``detail`` and ``message``: a walk
+            that falls is a result, never an exception.
+        """
+        steps = validate_steps(steps)
+        gains = SurfaceGains.paper() if gains is None else gains
+        if not isinstance(gains, SurfaceGains):
+            raise ParameterError(f"`gains` must be a SurfaceGains, got a {type(gains).__name__} "
+                                 f"(SurfaceGains.from_vector(v) packs a vector)")
+        opt = options or self.options
+        check_walk_inputs(opt, self.gait.step_time, push)
+        if gains not in self._checked_gains:  # M of eq 31 along the gait: once per gain set, not per walk
+            self.controller.check_gains(gains)
+            self._checked_gains.add(gains)
+        x = self.initial_state() if x0 is None else np.asarray(x0, dtype=float).ravel().copy()
+        if x.shape != (STATE.size,) or not np.all(np.isfinite(x)):
+            raise ParameterError(f"`x0` must be {STATE.size} finite numbers [q, dq], got shape {x.shape}")
+        started = time.perf_counter()
+        fast = self._fast_walk() if opt.method == "compiled" else None
+        if fast is not None:
+            result = fast.walk(gains, steps, x, push, opt)
+            notify(progress, result.message, result.steps_completed, steps)
+        else:
+            result = self.cvodes.walk(gains, steps, x, push, opt, progress)
+        result.wall_time = time.perf_counter() - started
+        result.meta = {
+            "plant": to_dict(self.plant_params), "model": to_dict(self.model_params),
+            "gait": to_dict(self.gait_params), "gains": gains.to_dict(),
+            "push": asdict(push) if push else None, "options": asdict(opt), "steps_requested": steps,
+            "method": result.meta.get("method"), "passive": self.passive,
+            "robust_gain": self.controller.robust_gain,
+            "torso_acceleration": self.controller.torso_acceleration, "detail": result.detail,
+        }
+        return result
+
+    def _fast_walk(self):
+        """The compiled engine (built on first use), or None with one warning when it cannot be built."""
+        if self._fast is None:
+            from workbench.walk.compiled.fastwalk import FastWalk, FastWalkUnavailable
+
+            if self.passive:
+                raise ParameterError("`passive` walks run only with SimOptions(method='cvodes')")
+            try:
+                with warnings.catch_warnings():
+                    warnings.simplefilter("ignore")  # the one warning is ours, below
+                    self._fast = FastWalk(self.plant, self.controller)
+            except FastWalkUnavailable as err:
+                warnings.warn(f"compiled walk unavailable, using CVODES instead (slower, same results): {err}",
+                              CompiledWalkFallback, stacklevel=3)
+                self._fast = False
+        return self._fast or None
+
+
+class CompiledWalkFallback(RuntimeWarning):
+    """The compiled walk could not be built; the CVODES path runs instead."""
+
+
+def simulate(steps: int = 120, gains: SurfaceGains | None = None, push: PushParams | None = None,
+             plant: BipedParams | None = None, gait: GaitParams | None = None, model: BipedParams | None = None,
+             options: SimOptions | None = None, x0=None, progress=None, robust_gain: str = "eq34",
+             torso_acceleration: str = "model") -> WalkResult:
+    """Walk the biped ``steps`` steps under the sliding-mode law (see the module docstring for what is guaranteed).
+
+    One ``Walker(plant, gait, model, options).walk(...)``; build a ``Walker`` to walk the same robot many times.
+
+    Parameters
+    ----------
+    steps, gains, push, x0, progress
+        As for ``Walker.walk``; with a ``push`` (the torso disturbance of section 6.1) give the controller a bound
+        too, ``SurfaceGains(F0=...)``.
+    plant, gait, model, options
+        As for ``Walker``: the simulated robot, the reference gait, the controller's estimate of the robot (default:
+        exact) and the walk's options (default: ``SimOptions()``, compiled).
+    robust_gain, torso_acceleration : str
+        The controller's variants, as for ``Walker`` (defaults "eq34" and "model").
+
+    Returns
+    -------
+    WalkResult
+        Failures come back as its ``status`` with a message and the data up to them, never as exceptions.
+    """
+    walker = Walker(plant, gait, model, options, robust_gain=robust_gain, torso_acceleration=torso_acceleration)
+    return walker.walk(steps, gains, push, x0, progress)
