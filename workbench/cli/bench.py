@@ -4,6 +4,8 @@ from __future__ import annotations
 
 from workbench.bench import MAX_REPEATS, bench
 
+__all__ = ["add_cli"]
+
 
 def add_cli(sub) -> None:
     """Register ``workbench bench``.

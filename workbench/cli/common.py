@@ -28,6 +28,7 @@ EXIT_FAILED = 3
 #: Exit status: interrupted (Ctrl-C).
 EXIT_INTERRUPTED = 130
 
+#: The ``workbench --help`` epilog: the exit statuses and what --out means.
 EPILOG = f"""exit status:
   {EXIT_OK}    done (a walk completed)
   {EXIT_USAGE}    usage or input error: a bad flag value, a missing or malformed gains/config file, an unknown
@@ -47,6 +48,13 @@ class Parser(argparse.ArgumentParser):
     """argparse with usage errors as one line (``workbench: error: ...``, exit 2) like every other user error."""
 
     def error(self, message: str):
+        """Print the usage error as one line and exit with ``EXIT_USAGE``.
+
+        Parameters
+        ----------
+        message : str
+            argparse's reason.
+        """
         cmd = self.prog.removeprefix("workbench").strip()
         where = f"{cmd}: " if cmd else ""
         self.exit(EXIT_USAGE, f"workbench: error: {where}{message} (see `{self.prog} --help`)\n")

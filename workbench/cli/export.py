@@ -9,6 +9,8 @@ from workbench.codegen.cache import CompileError
 from workbench.export.library import GOLDEN_CASES_MAX, build_export, export_c, load_gains
 from workbench.model.control import TORSO_ACCELERATIONS
 
+__all__ = ["add_cli"]
+
 
 def _run_cli(args: argparse.Namespace) -> int:
     """Inputs, destination and (with --check) make are checked before the work; the files are staged and published

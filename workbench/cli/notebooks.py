@@ -6,6 +6,8 @@ import json
 
 from workbench.report.notebooks import NOTEBOOKS, NotebookError, run_notebooks
 
+__all__ = ["add_cli"]
+
 
 def add_cli(sub) -> None:
     """Register ``workbench notebooks``.

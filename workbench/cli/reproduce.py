@@ -5,17 +5,27 @@ from __future__ import annotations
 import json
 
 from workbench.model.control import SurfaceGains
+from workbench.report import reproduce as report_reproduce
 from workbench.report.reproduce import check_arguments, reproduce
 from workbench.walk.walker import PushParams
 
+__all__ = ["add_cli"]
+
 
 def add_cli(sub) -> None:
+    """Register ``workbench reproduce``.
+
+    Parameters
+    ----------
+    sub : argparse._SubParsersAction
+        The ``workbench`` parser's subcommands.
+    """
     from workbench.cli.common import positive_int
 
     p = sub.add_parser("reproduce", help="run the paper's walks and write its figures and a summary",
-                       description=__doc__.splitlines()[0] + " The files are published into --out as one set "
-                       "(MANIFEST.json lists them); other files in the folder are kept. Exit 0 if the nominal walk "
-                       "completed, 3 if it ended in a failure status, 2 on a usage or input error.")
+                       description=report_reproduce.__doc__.splitlines()[0] + " The files are published into --out "
+                       "as one set (MANIFEST.json lists them); other files in the folder are kept. Exit 0 if the "
+                       "nominal walk completed, 3 if it ended in a failure status, 2 on a usage or input error.")
     p.add_argument("--out", default="results", metavar="DIR",
                    help="output folder, created if missing (default: results/)")
     p.add_argument("--steps", type=positive_int, default=120, help="steps of the nominal walk (default 120)")

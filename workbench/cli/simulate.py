@@ -11,6 +11,8 @@ from workbench.walk.config import load_config
 from workbench.walk.options import PushParams, SimOptions
 from workbench.walk.walker import simulate
 
+__all__ = ["add_cli"]
+
 
 def add_cli(sub) -> None:
     """Add the ``simulate`` command to the ``workbench`` command line.

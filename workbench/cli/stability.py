@@ -11,6 +11,8 @@ from workbench.analysis.stability_report import gain_set_report, report_lines
 from workbench.core.fileio import json_safe
 from workbench.model.control import SurfaceGains
 
+__all__ = ["add_cli"]
+
 
 def add_cli(subparsers) -> None:
     """Register ``workbench stability``.

@@ -8,6 +8,8 @@ from workbench.core.errors import ConfigError
 from workbench.sweep.run import ProgressBar, default_workers, run_sweep
 from workbench.sweep.spec import load_spec
 
+__all__ = ["add_cli"]
+
 
 def add_cli(sub) -> None:
     """Register ``workbench sweep``.

@@ -10,6 +10,8 @@ from pathlib import Path
 from workbench.tune.frozen import tune
 from workbench.tune.options import TuneOptions
 
+__all__ = ["add_cli"]
+
 
 def add_cli(subparsers) -> None:
     """Register ``workbench tune``.

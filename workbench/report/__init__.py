@@ -1,1 +1,3 @@
 """The paper's reproduction: ``workbench reproduce``'s walks, figures and results page, and the notebooks runner."""
+
+__all__: list[str] = []
