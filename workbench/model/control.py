@@ -1,7 +1,7 @@
 """The sliding-mode tracking law of section 4 (eqs 23-35).
 
 With e = q - q_d split into actuated (e_a, 4) and torso (e0) parts, the four first-order surfaces are (eq 27, as
-pinned in the spec: alpha0 multiplies the torso VELOCITY error)
+pinned in docs/conventions.md: alpha0 multiplies the torso VELOCITY error)
 
     s = de_a + lam_a e_a + alpha0 de0 + lam0 e0.
 
@@ -19,6 +19,9 @@ With the plant equal to the controller's model this gives ds/dt = -k sat(s/phi) 
 
 ``torso_acceleration="measured"`` reads ddq0 in eq 26 from the plant (an IMU) instead of eq 25's prediction; with the
 plant in the loop the torques and the torso acceleration then solve a linear pair, :func:`measured_torso_pair`.
+
+The module stays whole: the gains, the law and the measured-acceleration pair are one derivation (eqs 23-35), and
+the gains' own checks (the sign guideline, M of eq 31 along the gait) are the law's expressions.
 """
 
 from __future__ import annotations
@@ -71,7 +74,7 @@ class SurfaceGains:
     lam0 : float or sequence of 4 floats
         The torso position error's weight in each s (1/s), 143.
     alpha0 : float or sequence of 4 floats
-        The torso VELOCITY error's weight in each s (dimensionless, as pinned in the spec), 14.
+        The torso VELOCITY error's weight in each s (dimensionless, as pinned in docs/conventions.md), 14.
     eta : float or sequence of 4 floats
         Reaching rates of eq 29 (1/s^2, > 0), 40.
     phi : float or sequence of 4 floats

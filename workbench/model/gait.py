@@ -1,4 +1,4 @@
-"""The time-based reference gait of section 3 (eqs 8-22), with the spec's errata applied.
+"""The time-based reference gait of section 3 (eqs 8-22), with the errata of docs/conventions.md applied.
 
 Task space: the swing foot's x_e(t) is the quintic of eqs 8-9 solved from its six boundary conditions; y_e is the
 parabola through (+-L, 0) with apex H (eq 11 corrected to c2e = -H/L^2); the hip is at x_h = x_e/2 (eq 12) on the
@@ -68,8 +68,8 @@ def leg_inverse_kinematics(x, y, L1, L2, swing: bool):
     L1, L2 : float
         Tibia and femur lengths (m).
     swing : bool
-        Which leg: eq 21's atan2 (its denominator's sign corrected, see the spec) for the swing leg, eq 20's for the
-        stance leg.
+        Which leg: eq 21's atan2 (its denominator's sign corrected, docs/conventions.md) for the swing leg, eq 20's
+        for the stance leg.
 
     Returns
     -------

@@ -50,9 +50,9 @@ class BipedParams:
     gravity : float
         g (m/s^2), 9.81.
     inertia_about : {"proximal", "com"}
-        How the table's inertias are read. ``"proximal"`` (default, see the spec): about the proximal joint, so the
-        central inertia is ``I - m d^2`` (7.0 kg m^2 cannot be the central inertia of a 50 kg, 0.55 m torso).
-        ``"com"``: the table's values are central inertias.
+        How the table's inertias are read. ``"proximal"`` (default, see docs/conventions.md): about the proximal
+        joint, so the central inertia is ``I - m d^2`` (7.0 kg m^2 cannot be the central inertia of a 50 kg,
+        0.55 m torso). ``"com"``: the table's values are central inertias.
 
     Raises
     ------
@@ -150,7 +150,7 @@ class BipedParams:
 
 @dataclass(frozen=True)
 class GaitParams:
-    """The reference gait of section 3 (eqs 8-22), with the spec's pinned hip-height parabola.
+    """The reference gait of section 3 (eqs 8-22), with the hip-height parabola pinned in docs/conventions.md.
 
     Frozen and range-checked at construction (``ParameterError``); whether the biped can follow the gait (reach,
     ground clearance) is checked by ``workbench.model.gait.Gait`` (``GaitError``).
@@ -169,7 +169,7 @@ class GaitParams:
         within [-L, L] (with the defaults the quintic is the straight line x_e = -L + 2t).
     hip_height_mid, hip_height_end : float
         Hip height (m) at mid-stance (x_h = 0), 0.78, and at the step ends (x_h = +-L/2), 0.74: they fix the parabola
-        of eq 13 (pinned in the spec).
+        of eq 13 (pinned in docs/conventions.md).
     torso_angle : float
         q0 of eq 14 (rad), constant over the step, within (-pi/2, pi/2): 5 degrees, leaning forward.
 
@@ -197,7 +197,7 @@ class GaitParams:
 
     @classmethod
     def paper(cls) -> GaitParams:
-        """Section 3's gait with the spec's pinned hip heights.
+        """Section 3's gait with the hip heights pinned in docs/conventions.md.
 
         Returns
         -------

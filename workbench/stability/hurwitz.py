@@ -2,7 +2,7 @@
 
 The characteristic polynomial b6 s^6 + ... + b0 of a 6x6 A (monic here, b6 = 1: the paper's b6 is a positive
 configuration-dependent factor, which changes no sign) gives the 13 Hurwitz quantities h1..h13 (the Routh rows of
-the spec); sigma = -max Re eig A is the eigenvalue margin. All h > 0 exactly when sigma > 0.
+docs/conventions.md); sigma = -max Re eig A is the eigenvalue margin. All h > 0 exactly when sigma > 0.
 
 Here: the symbolic pieces (:func:`charpoly_expr`, :func:`routh_expr`), the numeric verdicts
 (:func:`hurwitz_verdict`, :func:`margin_of_matrices`), the fast certified margin over many samples that the tuner
@@ -32,7 +32,7 @@ __all__ = [
 
 #: Number of Hurwitz quantities h1..h13.
 N_HURWITZ = 13
-#: h1..h7 = b6..b0, h8..h13 = c1, c2, d1, d2, e1, f1 (Routh rows of the spec).
+#: h1..h7 = b6..b0, h8..h13 = c1, c2, d1, d2, e1, f1 (Routh rows, docs/conventions.md).
 HURWITZ_LABELS = ("b6", "b5", "b4", "b3", "b2", "b1", "b0", "c1", "c2", "d1", "d2", "e1", "f1")
 #: Physical degree of each h in 1/s (b_k ~ s^-(6-k)); h / omega^degree is dimensionless.
 HURWITZ_DEGREES = (0, 1, 2, 3, 4, 5, 6, 2, 4, 3, 5, 4, 5)
@@ -76,7 +76,7 @@ def charpoly_expr(A):
 
 
 def routh_expr(b):
-    """The 13 Hurwitz quantities of a degree-6 polynomial, exactly as pinned in the spec (Routh rows, eqs 42-43).
+    """The 13 Hurwitz quantities of a degree-6 polynomial, as pinned in docs/conventions.md (Routh rows, eqs 42-43).
 
     Parameters
     ----------

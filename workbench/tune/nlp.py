@@ -4,7 +4,7 @@ Smooth epigraph form: maximise sigma subject to, at every gait sample t_k, the c
 A(t_k) + sigma I being Hurwitz, i.e. every eigenvalue of A(t_k) has real part below -sigma. The polynomial is
 normalised to s = omega z (coefficients b_k / omega^(6-k), dimensionless, ``frequency_scale`` = omega) and the
 constraints are its coefficients b5..b0 >= 0 and its Hurwitz determinants Delta_2..Delta_5 >= 0. These are the
-Routh-Hurwitz conditions of the spec written without divisions (the Routh first column is b6, Delta_1 = b5,
+Routh-Hurwitz conditions (docs/conventions.md) written without divisions (the Routh first column is b6, Delta_1 = b5,
 Delta_2/Delta_1 = c1, Delta_3/Delta_2 = d1, Delta_4/Delta_3 = e1, Delta_5/Delta_4 = f1, b0): polynomial, so Ipopt
 never meets the poles of c1, d1, e1 when it crosses the boundary. No eigenvalue and no min() enter the problem;
 eigenvalues are only used to initialise sigma at each start and to check the result on a dense grid afterwards.
