@@ -394,7 +394,7 @@ def measured_torso_pair(D_plant, f_plant, tau_base, tau_ddq0, couple=0.0):
     """The plant and eq 26 with the measured torso acceleration, solved together exactly (symbolic).
 
     With ``torso_acceleration="measured"`` the torques depend on the torso's actual acceleration and that
-    acceleration on the torques. Both relations are linear in (ddq, tau):
+    acceleration on the torques. Both relations are linear in (ddq, tau)::
 
         plant (eq 1):    D ddq + C + G = [tau; c]          (D, C + G the PLANT's, c the couple on the torso)
         law (eq 26):     tau = b + h ddq0                  (b = Daa u + f_a and h = Da0 on the controller's model,
@@ -402,7 +402,7 @@ def measured_torso_pair(D_plant, f_plant, tau_base, tau_ddq0, couple=0.0):
 
     Substituting the law into the plant's four actuated rows gives Dp_aa ddq_a = b - fp_a - (Dp_a0 - h) ddq0, so
     ddq_a = w_b - w_h ddq0 with [w_b, w_h] = Dp_aa^-1 [b - fp_a, Dp_a0 - h] (one 4x4 solve, two right-hand sides);
-    the torso row Dp_a0^T ddq_a + Dp_00 ddq0 + fp_0 = c then gives
+    the torso row Dp_a0^T ddq_a + Dp_00 ddq0 + fp_0 = c then gives::
 
         ddq0 = (c - fp_0 - Dp_a0^T w_b) / p,    p = Dp_00 - Dp_a0^T Dp_aa^-1 (Dp_a0 - h),
 

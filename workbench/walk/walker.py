@@ -6,9 +6,8 @@ per-step records, and failures returned as data with everything computed up to t
 controller and two engines chosen by ``SimOptions.method``:
 
 - ``"compiled"`` (the default, ``workbench.walk.compiled.fastwalk``): the whole hybrid loop in C (Rodas5P Rosenbrock
-steps with
-  the exact Jacobian, event location to 1e-13 s, impact in C), built once per plant and controller through the
-  hash-keyed build cache. Without a working C compiler the walk falls back to ``"cvodes"`` with one warning.
+  steps with the exact Jacobian, event location to 1e-13 s, impact in C), built once per plant and controller through
+  the hash-keyed build cache. Without a working C compiler the walk falls back to ``"cvodes"`` with one warning.
 - ``"cvodes"`` (``workbench.walk.cvodes``): CasADi's CVODES from Python, the tight reference (rtol 1e-10).
 
 Both take the same ``SimOptions``, return the same ``WalkResult`` and give the same verdict by the rules of
