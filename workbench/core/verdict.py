@@ -1,20 +1,8 @@
 """How a walk ends: the statuses, what each detail means, and the one message both walk engines give.
 
-Both engines (the compiled driver, ``workbench.walk.compiled.fastwalk``, and CVODES, ``workbench.walk.cvodes``) apply
-the same checks, in the same order, and locate each crossing in time (not on the output samples):
-
-1. a NaN anywhere in the state or in an event value: ``diverged`` (detail ``nan``);
-2. at the start of a step, a stop condition already violated (hip, torso, vertical ground force): that stop at once;
-3. during a step, the earliest of these crossings: touchdown (swing-foot height crossing zero going down ahead of the
-   stance foot), ``fell`` (hip height below ``min_hip_height``, |q0| above ``max_torso_angle``), ``lift_off``
-   (vertical ground force below zero, unless pinned), ``tripped`` (the swing foot passing the stance foot below the
-   ground, after a scuff); a trip and a touchdown at the same instant are a touchdown; ``no_touchdown`` when the step
-   clock reaches ``max_step_time``;
-4. at a touchdown, after recording the step and its impact: ``early_touchdown`` (before ``min_step_time``), then
-   ``lift_off`` (detail ``impulse``: the impact impulse's vertical component <= 0, unless pinned).
-
-The reported time is the located crossing; values at a crossing equal the limit, so messages name the limit and the
-time (and the impulse or the foot's depth, which carry information).
+The rules (the order of the checks, how a crossing is located, the touchdown guard, scuffs, trips, what ``pinned``
+changes) are written once, in docs/verdicts.md. This module is their vocabulary, shared by both engines
+(``workbench.walk.compiled.fastwalk`` and ``workbench.walk.cvodes``).
 """
 
 from __future__ import annotations

@@ -1,7 +1,7 @@
 """Parameters: frozen dataclasses of plain numbers, validated at construction.
 
 The paper's values are the named constructors (``BipedParams.paper()``, ``GaitParams.paper()``); change a field with
-``dataclasses.replace``. Pinned readings of the paper are in ``shared/spec/conventions.md`` and the README.
+``dataclasses.replace``. Pinned readings of the paper are in docs/conventions.md and the README.
 """
 
 from __future__ import annotations
