@@ -126,7 +126,9 @@ def _skip_reexport(app, what, name, obj, skip, options):
 def setup(app):
     from pygments.lexers.special import TextLexer
 
-    app.add_lexer("layers", TextLexer)  # docs/architecture.md's ```layers block (tests/test_architecture.py reads it)
+    # docs/architecture.md's ```layers and ```tree blocks, which tests/test_architecture.py reads: plain text
+    app.add_lexer("layers", TextLexer)
+    app.add_lexer("tree", TextLexer)
     # after numpydoc's own handler (priority 500): the escaping sees the reST numpydoc made
     app.connect("autodoc-process-docstring", _process_docstring, priority=900)
     app.connect("autodoc-skip-member", _skip_reexport)

@@ -1,6 +1,11 @@
 """The package's layers: every import, at module level or inside a function, goes to the same or a lower layer, and
 the modules' import graph has no cycle. The order of the layers is written once, in docs/architecture.md's
-``layers`` block; this test reads it from there."""
+``layers`` block; this test reads it from there.
+
+The same page is the package's map, and this file keeps it true: every module has a line in its ``tree`` block (a
+line for a module that has not landed yet is allowed), tests of its own name (``tests/<sub-package>/test_<module>.py``)
+or a row of its coverage table naming test files that exist, and an ``automodule`` in ``docs/api/``; argparse is
+imported only in ``workbench/cli``."""
 
 from __future__ import annotations
 
@@ -24,15 +29,20 @@ def layer_order() -> list[str]:
     return [line.split("#")[0].strip() for line in block.group(1).splitlines() if line.split("#")[0].strip()]
 
 
-def package_sources() -> dict[str, str]:
-    """Every module of the package: dotted name -> source text."""
-    sources = {}
+def module_paths() -> dict[str, Path]:
+    """Every module of the package: dotted name -> its file, relative to the repository."""
+    out = {}
     for path in sorted(PACKAGE.rglob("*.py")):
         parts = list(path.relative_to(PACKAGE.parent).with_suffix("").parts)
         if parts[-1] == "__init__":
             parts = parts[:-1]
-        sources[".".join(parts)] = path.read_text()
-    return sources
+        out[".".join(parts)] = path.relative_to(PACKAGE.parent)
+    return out
+
+
+def package_sources() -> dict[str, str]:
+    """Every module of the package: dotted name -> source text."""
+    return {module: (PACKAGE.parent / path).read_text() for module, path in module_paths().items()}
 
 
 def imports_of(module: str, source: str, modules: set[str]) -> set[str]:
@@ -159,3 +169,132 @@ def test_a_planted_upward_import_fails():
 def test_imports_are_resolved_to_modules(source, expected):
     modules = set(package_sources())
     assert imports_of("workbench.tune.frozen", source, modules) == expected
+
+
+# --------------------------------------------------------------------------------------------------- the written map
+
+DOCS = PACKAGE.parent / "docs"
+
+
+def tree_entries() -> dict[str, str]:
+    """docs/architecture.md's ```tree block: dotted module name -> its one-line description.
+
+    Two spaces of indentation per level; a name ending in ``/`` is a package (the package's own module), ``x.py`` a
+    module (``__init__.py`` the package's own module too)."""
+    block = re.search(r"```tree\n(.*?)```", ARCHITECTURE.read_text(), re.S)
+    assert block, f"{ARCHITECTURE} has no ```tree block"
+    entries, stack = {}, []
+    for line in block.group(1).splitlines():
+        if not line.strip():
+            continue
+        depth = (len(line) - len(line.lstrip())) // 2
+        name, _, description = line.strip().partition(" ")
+        stack[depth:] = [name.rstrip("/")] if name.endswith("/") else []
+        parts = stack[:depth + 1] if name.endswith("/") else stack[:depth] + [name.removesuffix(".py")]
+        if parts[-1] == "__init__":
+            parts = parts[:-1]
+        entries[".".join(parts)] = description.strip()
+    return entries
+
+
+def coverage_table() -> dict[str, list[str]]:
+    """docs/architecture.md's coverage table: a module's file -> the test files that cover it."""
+    rows = {}
+    for line in ARCHITECTURE.read_text().splitlines():
+        m = re.match(r"\|\s*`(workbench/[\w/]+\.py)`\s*\|(.*)\|\s*$", line)
+        if m:
+            rows[m.group(1)] = re.findall(r"`(tests/[\w/]+\.py)`", m.group(2))
+    return rows
+
+
+def own_test_file(path: Path) -> Path:
+    """Where the tests of a module's own name go: workbench/a/b.py -> tests/a/test_b.py, workbench/a/__init__.py ->
+    tests/a/test_a.py."""
+    inner = path.relative_to("workbench")
+    if inner.name == "__init__.py":
+        folder = inner.parent
+        return Path("tests") / folder / f"test_{folder.name or 'workbench'}.py"
+    return Path("tests") / inner.parent / f"test_{inner.stem}.py"
+
+
+def only_reexports(source: str) -> bool:
+    """A module whose body is a docstring, imports and ``__all__``: nothing of its own to test."""
+    for node in ast.parse(source).body:
+        if isinstance(node, (ast.Import, ast.ImportFrom)):
+            continue
+        if isinstance(node, ast.Expr) and isinstance(node.value, ast.Constant) and isinstance(node.value.value, str):
+            continue
+        if isinstance(node, ast.Assign) and [getattr(t, "id", None) for t in node.targets] == ["__all__"]:
+            continue
+        return False
+    return True
+
+
+def test_every_module_is_in_the_tree_with_a_line_of_its_own():
+    entries = tree_entries()
+    missing = [m for m in module_paths() if m not in entries]
+    assert not missing, f"modules missing from docs/architecture.md's ```tree block (add a line each): {missing}"
+    bare = [m for m, text in entries.items() if m != "workbench" and not text]
+    assert not bare, f"docs/architecture.md's tree lines without a description: {bare}"
+
+
+def test_the_tree_reads_back_the_right_names():
+    entries = tree_entries()
+    for module in ("workbench", "workbench.core", "workbench.core.verdict", "workbench.walk.compiled",
+                   "workbench.walk.compiled.fastwalk", "workbench.bench", "workbench.cli.main", "workbench._version"):
+        assert module in entries, module
+    assert "walk-engine protocol" in entries["workbench.walk.engine"]  # listed before it lands
+
+
+def test_every_module_has_its_tests():
+    """tests/<sub-package>/test_<module>.py, or a row of docs/architecture.md's coverage table whose files exist."""
+    table = coverage_table()
+    sources = package_sources()
+    uncovered, broken = [], []
+    for module, path in module_paths().items():
+        if (PACKAGE.parent / own_test_file(path)).exists():
+            continue
+        if path.name == "__init__.py" and only_reexports(sources[module]):
+            continue
+        files = table.get(path.as_posix())
+        if not files:
+            uncovered.append(f"{path} (no {own_test_file(path)}, no row in the coverage table)")
+        else:
+            broken += [f"{path}: {f}" for f in files if not (PACKAGE.parent / f).exists()]
+    problems = [f"without tests: {u}" for u in uncovered] + [f"covered by a file that does not exist: {b}"
+                                                              for b in broken]
+    assert not problems, "docs/architecture.md's coverage table:\n" + "\n".join(problems)
+
+
+def test_the_coverage_table_is_read():
+    table = coverage_table()
+    assert table["workbench/walk/cvodes.py"] == ["tests/walk/test_engines_agree.py", "tests/walk/test_walker.py"]
+    assert own_test_file(Path("workbench/walk/compiled/fastwalk.py")) == Path("tests/walk/compiled/test_fastwalk.py")
+    assert own_test_file(Path("workbench/bench/__init__.py")) == Path("tests/bench/test_bench.py")
+    assert only_reexports('"""Doc."""\nfrom a import b\n__all__ = ["b"]\n')
+    assert not only_reexports('"""Doc."""\ndef f():\n    pass\n')
+
+
+def test_every_module_has_an_api_page():
+    documented = set()
+    for page in (DOCS / "api").glob("*.rst"):
+        documented |= set(re.findall(r"^\.\. automodule:: ([\w.]+)\s*$", page.read_text(), re.M))
+    public = [m for m in module_paths() if not any(p.startswith("_") for p in m.split("."))]
+    missing = [m for m in public if m not in documented]
+    assert not missing, ("modules without an `.. automodule::` (with `:members:`) in docs/api/<sub-package>.rst: "
+                         f"{missing}")
+    gone = sorted(documented - set(public))
+    assert not gone, f"docs/api names modules that do not exist: {gone}"
+
+
+def test_argparse_lives_only_in_cli():
+    found = []
+    for module, source in package_sources().items():
+        if module == "workbench.cli" or module.startswith("workbench.cli."):
+            continue
+        for node in ast.walk(ast.parse(source)):
+            names = ([a.name for a in node.names] if isinstance(node, ast.Import)
+                     else [node.module] if isinstance(node, ast.ImportFrom) else [])
+            if any(n and n.split(".")[0] == "argparse" for n in names):
+                found.append(f"{module}:{node.lineno}")
+    assert not found, f"argparse imported outside workbench/cli (docs/architecture.md): {found}"
