@@ -39,8 +39,8 @@ source_suffix = {".rst": "restructuredtext", ".md": "markdown"}
 root_doc = "index"
 exclude_patterns = ["_build"]
 
-# autodoc: a module's members are its ``__all__``; a name re-exported from another module is documented where it
-# is defined (autodoc's default), so each object is described once.
+# autodoc: a module's members are its ``__all__``; a class or function it re-exports from another module is described
+# where it is defined (``_skip_reexport`` below), so each object is described once, under its own module's name.
 autodoc_default_options = {"show-inheritance": True}
 autodoc_member_order = "bysource"
 autodoc_typehints = "none"  # the numpydoc sections give the types; signatures stay short
@@ -116,9 +116,10 @@ def _skip_reexport(app, what, name, obj, skip, options):
 
     autodoc handles a module's docstring before its members, so the module whose members are gathered is the last
     one whose docstring was processed."""
-    module = getattr(obj, "__module__", None)
+    module, current = getattr(obj, "__module__", None), _CURRENT_MODULE["name"]
     if (what == "module" and (inspect.isclass(obj) or inspect.isfunction(obj)) and isinstance(module, str)
-            and module.startswith("workbench") and module != _CURRENT_MODULE["name"]):
+            and module.startswith("workbench") and module != current
+            and getattr(sys.modules.get(current), name, None) is obj):  # a stale ``current`` skips nothing
         return True
     return None
 

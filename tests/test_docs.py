@@ -55,3 +55,17 @@ def test_no_pointer_to_a_folder_users_do_not_have():
             if re.search(r"(?<![\w-])" + folder, line):
                 found.append(f"{rel}:{i}: {line.strip()}")
     assert not found, "pointers to a folder users do not have:\n" + "\n".join(found)
+
+
+def test_absolute_value_bars_are_escaped_only_in_running_text():
+    """docs/conf.py reads |x| in a docstring as an absolute value; code keeps its bars."""
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location("docs_conf", DOCS / "conf.py")
+    conf = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(conf)
+    lines = ["|q0| above ``X | None`` and :math:`|x|`", "", "The pair::", "", "    |a| = b", "", "after |d|",
+             ">>> abs(-1) | 0", "1", "", "\\|e\\|"]
+    assert conf.escape_absolute_value_bars(lines) == [
+        "\\|q0\\| above ``X | None`` and :math:`|x|`", "", "The pair::", "", "    |a| = b", "", "after \\|d\\|",
+        ">>> abs(-1) | 0", "1", "", "\\|e\\|"]
