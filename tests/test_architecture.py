@@ -224,7 +224,9 @@ def only_reexports(source: str) -> bool:
             continue
         if isinstance(node, ast.Expr) and isinstance(node.value, ast.Constant) and isinstance(node.value.value, str):
             continue
-        if isinstance(node, ast.Assign) and [getattr(t, "id", None) for t in node.targets] == ["__all__"]:
+        targets = (node.targets if isinstance(node, ast.Assign)
+                   else [node.target] if isinstance(node, ast.AnnAssign) else [])
+        if [getattr(t, "id", None) for t in targets] == ["__all__"]:
             continue
         return False
     return True
@@ -272,6 +274,7 @@ def test_the_coverage_table_is_read():
     assert own_test_file(Path("workbench/walk/compiled/fastwalk.py")) == Path("tests/walk/compiled/test_fastwalk.py")
     assert own_test_file(Path("workbench/bench/__init__.py")) == Path("tests/bench/test_bench.py")
     assert only_reexports('"""Doc."""\nfrom a import b\n__all__ = ["b"]\n')
+    assert only_reexports('"""Doc."""\n__all__: list[str] = []\n')
     assert not only_reexports('"""Doc."""\ndef f():\n    pass\n')
 
 
