@@ -1,5 +1,5 @@
-"""Walk configurations (TOML files with ``steps`` and the tables plant, model, gait, gains, push, options,
-controller) and the ``workbench simulate`` command that runs one."""
+"""Walk configurations: TOML files with ``steps`` and the tables plant, model, gait, gains, push, options and
+controller, each checked key by key (``workbench simulate --config``, in ``workbench.cli.simulate``, runs one)."""
 
 from __future__ import annotations
 
