@@ -69,7 +69,7 @@ gains = SurfaceGains.paper()
 print(gains.to_dict())
 print(SimOptions())
 walk = walker.walk(STEPS, gains)
-print(f"{walk.status}: {walk.message} (wall time {walk.wall_time:.2f} s, engine {walk.meta['method']})")
+print(f"{walk.status}: {walk.message} (wall time {walk.wall_time_s:.2f} s, engine {walk.meta['method']})")
 summary = walk.summary()
 print(json.dumps(summary, indent=1))
 

@@ -16,6 +16,7 @@ import numpy as np
 from workbench._version import __version__
 from workbench.core.errors import ParameterError, WorkbenchError
 from workbench.core.layout import Q0
+from workbench.core.result import Result
 from workbench.core.verdict import STATUSES
 
 __all__ = ["STATUSES", "StepRecords", "WalkResult", "ResultFileError"]
@@ -75,8 +76,8 @@ _SERIES = ("t", "t_step", "step", "q", "dq", "tau", "s", "grf", "couple", "stanc
 
 
 @dataclass
-class WalkResult:
-    """What a walk computed, up to its end (numpy only).
+class WalkResult(Result):
+    """What a walk computed, up to its end (numpy only): a ``workbench.core.result.Result``.
 
     A failure is a status with the data up to it, never an exception. The time series have one row per sample (N);
     samples at a touchdown appear twice: pre-impact (the end of a step) and post-impact (the start of the next).
@@ -113,7 +114,7 @@ class WalkResult:
         One line saying how and when it ended, naming the limit crossed.
     meta : dict
         The inputs: parameters of the plant, model, gait, gains, push and options, the engine used, ...
-    wall_time : float
+    wall_time_s : float
         Seconds the walk took.
     detail : str
         The status's cause, a key of ``verdict.DETAILS`` ('' when completed).
@@ -136,9 +137,11 @@ class WalkResult:
     status: str = "completed"
     message: str = ""
     meta: dict = field(default_factory=dict)
-    wall_time: float = 0.0
+    wall_time_s: float = 0.0
     detail: str = ""
     engine: dict = field(default_factory=dict)
+
+    kind = "walk"
 
     @property
     def success(self) -> bool:
@@ -184,15 +187,16 @@ class WalkResult:
         Returns
         -------
         dict
-            ``steps_completed``, ``status``, ``message`` and, when there are samples: the mean and range of the
-            torso angle (deg), the last step's time (s) and length (m), the mean speed (m/s), peak torques (N m),
-            vertical and horizontal ground forces (N), the friction needed in single support and at the impacts,
-            the smallest vertical impulse (N s), scuffs, lift-off samples and the wall time (s).
+            Strict-JSON-safe: ``status``, ``success``, ``message``, ``wall_time_s`` (s), ``steps_completed`` and,
+            when there are samples: the mean and range of the torso angle (deg), the last step's time (s) and length
+            (m), the mean speed (m/s), peak torques (N m), vertical and horizontal ground forces (N), the friction
+            needed in single support and at the impacts, the smallest vertical impulse (N s), scuffs and lift-off
+            samples.
         """
         n = self.steps_completed
-        out: dict[str, Any] = {"steps_completed": n, "status": self.status, "message": self.message}
+        out: dict[str, Any] = {"steps_completed": n}
         if self.t.size == 0:
-            return out
+            return self._summary(out)
         first = max(1, n - last + 1)
         out["averaged_over_steps"] = n - first + 1 if n else 0
         sel = (self.step >= first) & (self.step <= max(n, 1))
@@ -218,8 +222,37 @@ class WalkResult:
         out["scuffs"] = len(self.scuffs)
         out["pinned"] = bool(self.meta.get("options", {}).get("pinned", False))
         out["lift_off_samples"] = int(np.sum(fy < 0))
-        out["wall_time_s"] = round(self.wall_time, 3)
-        return out
+        return self._summary(out)
+
+    def report(self, last: int = 20) -> str:
+        """The walk for a person: the verdict, then the headline numbers of :meth:`summary`.
+
+        Parameters
+        ----------
+        last : int, optional
+            As in :meth:`summary`.
+
+        Returns
+        -------
+        str
+            ``walk: <status>: <message>``, then a few lines.
+        """
+        s = self.summary(last)
+
+        def f(key, spec=".4f"):
+            return "n/a" if s.get(key) is None else format(s[key], spec)
+
+        lines = [f"walk: {s['status']}: {s['message']}",
+                 f"  {s['steps_completed']} steps in {f('wall_time_s', '.2f')} s (engine {self.meta.get('method')})"]
+        if s["steps_completed"]:
+            lines.append(f"  last step {f('step_time_s')} s, {f('step_length_m')} m; mean speed {f('mean_speed_m_s')} "
+                         f"m/s; mean torso angle {f('mean_torso_angle_deg', '.3f')} deg (last "
+                         f"{s['averaged_over_steps']} steps)")
+        if "peak_torque_Nm" in s:
+            lines.append(f"  peak |tau| {', '.join(f'{v:.1f}' for v in s['peak_torque_Nm'])} N m; vertical GRF in "
+                         f"[{f('min_grf_vertical_N', '.1f')}, {f('peak_grf_vertical_N', '.1f')}] N; scuffs "
+                         f"{s['scuffs']}")
+        return "\n".join(lines)
 
     def save(self, path: str | Path) -> Path:
         """Write the arrays to ``path`` and the rest (parameters, versions, status, summary, the arrays' sha256) to the
@@ -245,7 +278,7 @@ class WalkResult:
         npz, js = _pair(path)
         arrays = self._arrays()
         meta = {"status": self.status, "detail": self.detail, "message": self.message, "scuffs": self.scuffs,
-                "wall_time": self.wall_time, "engine": self.engine,
+                "wall_time_s": self.wall_time_s, "engine": self.engine,
                 "meta": self.meta, "sha256": _arrays_sha256(arrays), "summary": self.summary(),
                 "versions": {"workbench": __version__, "casadi": ca.__version__, "numpy": np.__version__}}
         npz.parent.mkdir(parents=True, exist_ok=True)
@@ -290,7 +323,9 @@ class WalkResult:
         try:
             meta = json.loads(js.read_text())
             digest = meta["sha256"]
-            missing = [k for k in ("scuffs", "status", "message", "meta", "wall_time") if k not in meta]
+            if "wall_time_s" not in meta and "wall_time" in meta:  # saved before `wall_time` became `wall_time_s`
+                meta["wall_time_s"] = meta["wall_time"]
+            missing = [k for k in ("scuffs", "status", "message", "meta", "wall_time_s") if k not in meta]
             if missing:
                 raise KeyError(f"no {missing}")
         except (OSError, ValueError, KeyError, TypeError) as exc:
@@ -303,7 +338,7 @@ class WalkResult:
                                   "(files from different walks, or a save that was interrupted)")
         steps = StepRecords(**{f.name: arrays[f"steps_{f.name}"] for f in fields(StepRecords)})
         return cls(**{k: arrays[k] for k in _SERIES}, steps=steps, scuffs=meta["scuffs"], status=meta["status"],
-                   message=meta["message"], meta=meta["meta"], wall_time=meta["wall_time"],
+                   message=meta["message"], meta=meta["meta"], wall_time_s=meta["wall_time_s"],
                    detail=meta.get("detail", ""), engine=meta.get("engine", {}))
 
 

@@ -172,7 +172,7 @@ class Walker:
             notify(progress, result.message, result.steps_completed, steps)
         else:
             result = self.cvodes.walk(gains, steps, x, push, opt, progress)
-        result.wall_time = time.perf_counter() - started
+        result.wall_time_s = time.perf_counter() - started
         result.meta = {
             "plant": to_dict(self.plant_params), "model": to_dict(self.model_params),
             "gait": to_dict(self.gait_params), "gains": gains.to_dict(),

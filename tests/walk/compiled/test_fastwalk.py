@@ -375,7 +375,7 @@ def test_120_steps_match_reference(fw, biped, controller, case):
     assert r.status == "completed", r.message
     ref = reference_walk(biped, controller, gains, 120, push=push)
     err = _compare(r.steps.touchdown_time, ref, f"120 steps, {case}")
-    print(f"\n{case}: max |touchdown - reference| over 120 steps = {err.max():.3e} s; wall {r.wall_time:.4f} s")
+    print(f"\n{case}: max |touchdown - reference| over 120 steps = {err.max():.3e} s; wall {r.wall_time_s:.4f} s")
 
 
 # --- against the simulator's CVODES walk (workbench.walk.walker) ----------------------------------------------------

@@ -527,7 +527,7 @@ class FastWalk:
             engine["trace"] = out["trace"]
         return WalkResult(out["t"], out["t_step"], step, _q(x), _dq(x), out["tau"], out["s"], out["grf"], couple,
                           stance[np.clip(step - 1, 0, len(stance) - 1)], steps, scuffs, out["status"], out["message"],
-                          meta={"method": "compiled", "options": asdict(options)}, wall_time=out["wall_time"],
+                          meta={"method": "compiled", "options": asdict(options)}, wall_time_s=out["wall_time"],
                           detail=out["detail"], engine=engine)
 
     def _execute(self, x, g, pv, opts: dict, steps: int, trace: int = 0, plan: _Plan | None = None) -> dict:
