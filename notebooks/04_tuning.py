@@ -63,7 +63,8 @@ print(result.report())
 # %%
 summary = result.summary()
 print(json.dumps({k: summary[k] for k in ("status", "margin", "sigma", "paper_margin", "samples", "dense_samples",
-                                          "starts", "build_time_s", "solve_time_s", "det_M_range")}, indent=1))
+                                          "starts", "build_time_s", "solve_time_s", "det_M_range", "wall_time_s")},
+                 indent=1))
 
 # %% [markdown]
 # ## Multi-start
@@ -77,7 +78,7 @@ dense = np.array([s.margin_dense for s in result.starts])
 colors = ["tab:green" if s.success else "tab:red" for s in result.starts]
 ax.bar(np.arange(dense.size), np.nan_to_num(dense), color=colors)
 for i, s in enumerate(result.starts):
-    ax.annotate(f"{s.status}\n{s.iterations} it, {s.time:.1f} s", (i, np.nan_to_num(dense[i])), ha="center",
+    ax.annotate(f"{s.status}\n{s.iterations} it, {s.wall_time_s:.1f} s", (i, np.nan_to_num(dense[i])), ha="center",
                 va="bottom" if dense[i] >= 0 else "top", fontsize=7, xytext=(0, 3 if dense[i] >= 0 else -3),
                 textcoords="offset points")
 ax.axhline(result.paper_margin, color="k", ls="--", label=f"paper's gains: {result.paper_margin:+.2f} 1/s")

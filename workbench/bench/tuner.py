@@ -54,8 +54,8 @@ def bench_tune(quick: bool = False, progress=None, repeats: int | None = None, s
         for _ in range(repeats):
             res = tune(options=TuneOptions(samples=n, starts=1))
             if out["build_s"] is None:
-                out["build_s"] = res.build_time
-            times.append(res.starts[0].time)
+                out["build_s"] = res.build_time_s
+            times.append(res.starts[0].wall_time_s)
         s0 = res.starts[0]
         out["tune"][str(n)] = {"solve_s": statistics.median(times), "times_s": times, "status": s0.status,
                                "success": s0.success, "iterations": s0.iterations, "rounds": s0.rounds,

@@ -21,10 +21,12 @@ import numpy as np
 from workbench.core.errors import ParameterError
 from workbench.core.layout import SURFACE
 from workbench.core.progress import notify
+from workbench.core.result import Result
 from workbench.model.biped import Biped
 from workbench.model.control import SurfaceGains
 from workbench.model.gait import Gait
 from workbench.stability.frozen import stability_analysis
+from workbench.tune.gains_result import GainsResult
 from workbench.tune.nlp import SampleGrid, TuneProblem, cached_problem, solve_on_grid
 from workbench.tune.options import EtaRule, TuneBounds, TuneOptions, eta_rule
 
@@ -34,8 +36,8 @@ _NZ = SURFACE.size  # the tuned gains: the first _NZ of the 21 (lam_a, lam0, alp
 
 
 @dataclass
-class TuneStart:
-    """One start of the multi-start: where it began, how Ipopt ended and the margin it reached.
+class TuneStart(Result):
+    """One start of the multi-start: where it began, how Ipopt ended and the margin it reached (a ``Result``).
 
     Attributes
     ----------
@@ -47,7 +49,7 @@ class TuneStart:
         Converged, feasible at all N samples, and gains that ``SurfaceGains`` accepts.
     iterations : int
         Ipopt iterations over all exchange rounds.
-    time : float
+    wall_time_s : float
         Seconds in Ipopt.
     sigma : float
         The epigraph variable reached on the N samples (1/s).
@@ -63,16 +65,39 @@ class TuneStart:
     status: str
     success: bool
     iterations: int
-    time: float
+    wall_time_s: float
     sigma: float
     margin_dense: float
     gains: SurfaceGains | None
     rounds: int = 1
 
+    kind = "tune start"
+
+    @property
+    def message(self) -> str:
+        """One line: Ipopt's status, the iterations and the margins reached."""
+        return (f"{self.status} after {self.iterations} iterations in {self.rounds} exchange round(s): sigma "
+                f"{self.sigma:+.4g} 1/s, dense margin {self.margin_dense:+.4g} 1/s"
+                + ("" if self.success else " (not accepted)"))
+
+    def summary(self) -> dict:
+        """The start's record.
+
+        Returns
+        -------
+        dict
+            Strict-JSON-safe: the vocabulary, then x0, iterations, rounds, sigma, margin_dense (1/s) and gains
+            (``to_dict``, or None).
+        """
+        return self._summary({"x0": self.x0, "iterations": int(self.iterations), "rounds": int(self.rounds),
+                              "sigma": self.sigma, "margin_dense": self.margin_dense,
+                              "gains": self.gains.to_dict() if self.gains is not None else None})
+
 
 @dataclass
-class TuneResult:
-    """The tuned gains and how they were found (``tune``'s result); a failed search is a result, not an exception.
+class TuneResult(GainsResult):
+    """The tuned gains and how they were found (``tune``'s result, a ``workbench.core.result.Result``); a failed
+    search is a result, not an exception.
 
     Attributes
     ----------
@@ -100,8 +125,10 @@ class TuneResult:
         det M over the dense grid with the tuned gains.
     eta_info : dict
         ``eta_rule``'s info.
-    build_time : float
+    build_time_s : float
         Seconds spent building the NLP (0 when cached) and the sample grid.
+    wall_time_s : float
+        Seconds of the whole search (the build, every start and the re-checks).
     """
 
     gains: SurfaceGains | None
@@ -117,12 +144,15 @@ class TuneResult:
     paper_margin: float = float("nan")
     det_M_range: tuple = (float("nan"), float("nan"))
     eta_info: dict = field(default_factory=dict)
-    build_time: float = 0.0
+    build_time_s: float = 0.0
+    wall_time_s: float = 0.0
+
+    kind = "tune"
 
     @property
     def solve_times(self) -> list:
         """Seconds in Ipopt of each start."""
-        return [s.time for s in self.starts]
+        return [s.wall_time_s for s in self.starts]
 
     def summary(self) -> dict:
         """The headline numbers; ``report()`` formats them.
@@ -130,16 +160,16 @@ class TuneResult:
         Returns
         -------
         dict
-            JSON-ready: status, success, message, margin, sigma, paper_margin (1/s), samples, dense_samples,
-            starts (count), build_time_s, solve_time_s (per start), det_M_range, gains (``to_dict``, or None),
-            eta_rule (``eta_info``).
+            Strict-JSON-safe: status, success, message, wall_time_s, margin, sigma, paper_margin (1/s), samples,
+            dense_samples, starts (count), build_time_s, solve_time_s (per start), det_M_range, gains (``to_dict``,
+            or None), eta_rule (``eta_info``).
         """
         g = self.gains
-        return {"status": self.status, "success": self.success, "message": self.message, "margin": self.margin,
-                "sigma": self.sigma, "paper_margin": self.paper_margin, "samples": self.samples,
-                "dense_samples": self.dense_samples, "starts": len(self.starts), "build_time_s": self.build_time,
-                "solve_time_s": self.solve_times, "det_M_range": list(self.det_M_range),
-                "gains": g.to_dict() if g is not None else None, "eta_rule": self.eta_info}
+        return self._summary({"margin": self.margin, "sigma": self.sigma, "paper_margin": self.paper_margin,
+                              "samples": self.samples, "dense_samples": self.dense_samples,
+                              "starts": len(self.starts), "build_time_s": self.build_time_s,
+                              "solve_time_s": self.solve_times, "det_M_range": list(self.det_M_range),
+                              "gains": g.to_dict() if g is not None else None, "eta_rule": self.eta_info})
 
     def report(self) -> str:
         """``summary()`` as text, one line per start.
@@ -150,9 +180,9 @@ class TuneResult:
             Several lines, the first ``tune: <status>: <message>``.
         """
         lines = [f"tune: {self.status}: {self.message}",
-                 f"  samples N = {self.samples}, starts = {len(self.starts)}, NLP build {self.build_time:.2f} s, "
+                 f"  samples N = {self.samples}, starts = {len(self.starts)}, NLP build {self.build_time_s:.2f} s, "
                  f"solve time per start {np.mean(self.solve_times) if self.starts else float('nan'):.2f} s "
-                 f"(max {max(self.solve_times, default=float('nan')):.2f} s)",
+                 f"(max {max(self.solve_times, default=float('nan')):.2f} s), {self.wall_time_s:.1f} s in all",
                  f"  paper's gains margin (dense eigenvalues): {self.paper_margin:+.4g} 1/s"]
         if self.gains is not None:
             g = self.gains
@@ -162,22 +192,10 @@ class TuneResult:
                       f"alpha0 = {np.round(g.alpha0, 3).tolist()}, eta = {np.round(g.eta, 2).tolist()}",
                       f"  det M over the gait in [{self.det_M_range[0]:.3g}, {self.det_M_range[1]:.3g}]"]
         for i, s in enumerate(self.starts):
-            lines.append(f"  start {i}: {s.status}, {s.iterations} it, {s.time:.2f} s, sigma {s.sigma:+.4g}, "
+            lines.append(f"  start {i}: {s.status}, {s.iterations} it, {s.wall_time_s:.2f} s, sigma {s.sigma:+.4g}, "
                          f"dense {s.margin_dense:+.4g}")
         lines.append("  (a frozen-time margin is not a proof of walking stability: check by walking, --verify)")
         return "\n".join(lines)
-
-    def save(self, path) -> None:
-        """Write the tuned gains as JSON (``SurfaceGains.save``): the file ``simulate --gains`` reads.
-
-        Parameters
-        ----------
-        path : str or os.PathLike
-            The file; a failed search (``gains`` None) raises ``ParameterError`` and writes nothing.
-        """
-        if self.gains is None:
-            raise ParameterError(f"`gains` is None: the search failed ({self.status}); nothing to save")
-        self.gains.save(path)
 
 
 def _random_start(rng: np.random.Generator, lo: np.ndarray, hi: np.ndarray, same_sign: bool) -> np.ndarray:
@@ -227,6 +245,7 @@ def tune(gait: Gait | None = None, model: Biped | None = None, options: TuneOpti
     def say(message: str, done: int | None = None, total: int | None = None) -> None:
         notify(progress, message, done, total)
 
+    started = time.perf_counter()
     gait = gait or Gait()
     S = stability_analysis(gait, model)
     lo, hi = bounds.arrays()
@@ -264,7 +283,8 @@ def tune(gait: Gait | None = None, model: Biped | None = None, options: TuneOpti
     if not good:
         return TuneResult(None, float("nan"), float("nan"), "failed", False,
                           "no start converged: " + "; ".join(r.status for r in records), 0, records, samples,
-                          dense_samples, paper_margin, build_time=build_time)
+                          dense_samples, paper_margin, build_time_s=build_time,
+                          wall_time_s=time.perf_counter() - started)
     best = max(good, key=lambda r: r.margin_dense)
     eta, info = eta_rule(best.gains, gait, S.model, o.eta)
     gains = dataclasses.replace(best.gains, eta=tuple(eta))
@@ -275,7 +295,8 @@ def tune(gait: Gait | None = None, model: Biped | None = None, options: TuneOpti
     if best.margin_dense < best.sigma - 1e-3 * max(1.0, abs(best.sigma)):
         msg += "; the dense grid finds a smaller margin than the N samples: raise `samples`"
     return TuneResult(gains, best.margin_dense, best.sigma, best.status, True, msg, best.iterations, records,
-                      samples, dense_samples, paper_margin, (float(dets.min()), float(dets.max())), info, build_time)
+                      samples, dense_samples, paper_margin, (float(dets.min()), float(dets.max())), info, build_time,
+                      time.perf_counter() - started)
 
 
 # ---------------------------------------------------------------------------------------------------------------
