@@ -118,6 +118,28 @@ def test_paper_multipliers(orbits):
     assert np.abs(o.multipliers).min() < 1e-8
 
 
+def test_both_routes_return_one_floquet_result(step_map, orbits):
+    """``linearise`` (every column), ``multipliers`` (the state's only) and ``poincare.floquet`` (differences of
+    whole steps) return the same class; what a route does not compute is None, and the multipliers agree."""
+    from workbench.stability.cycle import FloquetResult
+    from workbench.stability.poincare import floquet
+
+    full = orbits["paper"]
+    fast = step_map.multipliers(SurfaceGains.paper(), x0=full.fixed_point)
+    fd = floquet(SurfaceGains.paper(), step_map.walker, settle_steps=40)
+    assert type(full) is type(fast) is type(fd) is FloquetResult
+    assert full.method == fast.method == "variational" and fd.method == "finite_differences"
+    assert full.gsn is not None and full.d_gains is not None and full.residual is not None
+    assert fast.residual is None and fast.gsn is None and fast.d_gains is None and fast.fixed_point_gains is None
+    assert fast.indicators_x is not None and fast.settle_steps is None and full.settle_steps == 30
+    assert fd.d_gains is None and fd.gsn is None and fd.newton_iterations is None
+    np.testing.assert_allclose(np.abs(fast.multipliers), np.abs(full.multipliers), atol=1e-7)
+    assert fd.spectral_radius == pytest.approx(full.spectral_radius, abs=1e-5)
+    assert fd.step_time == pytest.approx(full.step_time, abs=1e-6)
+    for r in (full, fast, fd):
+        assert r.status == "stable" and r.success and r.wall_time_s > 0 and "\n" not in r.message
+
+
 def test_kinks_are_crossed_and_need_no_correction(step_map, orbits):
     """Every step of the cycle enters the boundary layers (|s_i| crosses phi_i) after the impact, where the field is
     only C0; the Jacobians above agree with differences of whole steps, so the flow is C1 there (no jump term)."""

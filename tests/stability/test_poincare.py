@@ -32,7 +32,11 @@ def test_summary_is_json_ready_and_report_formats_it(cycle):
     s = cycle.summary()
     assert json.loads(json.dumps(s, allow_nan=False)) == s
     assert s["stable"] is True and s["spectral_radius"] == cycle.spectral_radius and len(s["multipliers_abs"]) == 10
-    assert f"spectral radius {s['spectral_radius']:.4f}" in cycle.report() and ": stable," in cycle.report()
+    assert f"spectral radius {s['spectral_radius']:.4f}" in cycle.report()
+    assert cycle.report().startswith("floquet: stable: ") and s["method"] == "finite_differences"
+    # what differences of whole steps cannot give is None, not a number
+    assert s["gsn"] is None and cycle.d_gains is None and s["newton_iterations"] is None
+    assert s["step_time"] == pytest.approx(0.4487, abs=1e-3)
 
 
 def test_linearisation_predicts_a_perturbation_over_steps(walker, cycle):

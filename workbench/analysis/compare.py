@@ -90,10 +90,9 @@ def tuned_gain_sets(progress=None, orbital_max_iter: int | None = None) -> tuple
     d = OrbitalOptions()
     info["limits"] = {"grf_min": d.grf_min, "mu": d.mu, "torque_max": d.torque_max, "det_M_min": d.det_M_min}
     notify(progress, "tuning: the frozen-time margin (section 5's criterion)")
-    t0 = time.perf_counter()
     fr = tune()
     info["frozen_tuned"] = {"source": "workbench.tune.frozen (max min frozen-time margin)", "status": fr.status,
-                            "margin": float(fr.margin), "time_s": time.perf_counter() - t0}
+                            "margin": float(fr.margin), "time_s": fr.wall_time_s}
     if fr.success:
         sets["frozen_tuned"] = fr.gains
     for name, objective in (("orbital_radius", "radius"), ("orbital_gsn", "gsn")):
@@ -101,7 +100,7 @@ def tuned_gain_sets(progress=None, orbital_max_iter: int | None = None) -> tuple
         kw = {} if orbital_max_iter is None else {"max_iter": orbital_max_iter}
         r = tune_orbital(OrbitalOptions(objective=objective, **kw))
         info[name] = {"source": f"workbench.tune.orbital (objective {objective})", "success": r.success,
-                      "time_s": r.time, "active": r.active,
+                      "time_s": r.wall_time_s, "active": r.active,
                       "starts": [{"status": s.status, "radius": s.radius, "gsn": s.gsn} for s in r.starts]}
         if r.success:
             sets[name] = r.gains

@@ -130,7 +130,9 @@ def report_lines(report: dict) -> list[str]:
                      f"({'stable' if f['stable'] else 'NOT stable'} cycle, step {f['step_time']:.4f} s, "
                      f"{f['step_length']:.4f} m); |mu| = " + ", ".join(f"{v:.4f}" for v in f["multipliers_abs"][:6]))
         d = f["disturbance"]
-        gsn = "inf (the cycle is not stable)" if not math.isfinite(f["gsn"]) else f"{f['gsn']:.4g} per N m"
+        # the summary is strict JSON: an infinite GSN (an unstable cycle) is None there
+        gsn = "inf (the cycle is not stable)" if f["gsn"] is None or not math.isfinite(f["gsn"]) \
+            else f"{f['gsn']:.4g} per N m"
         lines.append(f"gait sensitivity norm: {gsn} (torso couple {d['start']:g}-"
                      f"{d['start'] + d['duration']:g} s into a step; step time, step length, torso angle at touchdown)")
     w = report["walk"]

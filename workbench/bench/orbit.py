@@ -13,8 +13,6 @@ from __future__ import annotations
 import statistics
 import time
 
-import numpy as np
-
 from workbench.core.progress import notify
 from workbench.model.control import SurfaceGains
 from workbench.stability.orbit import StepMap
@@ -47,7 +45,7 @@ def bench_floquet(repeats: int = 3, walker: Walker | None = None, progress=None)
     step_map = StepMap(walker)
     paper = SurfaceGains.paper()
     nearby = SurfaceGains(lam0=150.0)  # the warm start: the fixed point of a neighbouring gain set
-    x_nearby, _ = step_map.multipliers(nearby)
+    x_nearby = step_map.multipliers(nearby).fixed_point
     notify(progress, "(g) Floquet multipliers: finite differences of whole steps vs the exact linearisation")
 
     def timed(fn):
@@ -61,7 +59,7 @@ def bench_floquet(repeats: int = 3, walker: Walker | None = None, progress=None)
     t_fd, fd = timed(lambda: floquet(paper, walker))
     t_cold, cold = timed(lambda: step_map.multipliers(paper))
     t_warm, warm = timed(lambda: step_map.multipliers(paper, x0=x_nearby))
-    r_fd, r_exact = fd.spectral_radius, float(np.abs(warm[1]).max())
+    r_fd, r_exact = fd.spectral_radius, warm.spectral_radius
     return {"finite_differences_s": t_fd, "exact_cold_s": t_cold, "exact_warm_s": t_warm,
             "fd_over_exact_warm": t_fd / t_warm, "fd_over_exact_cold": t_fd / t_cold,
             "spectral_radius_fd": r_fd, "spectral_radius_exact": r_exact,
@@ -88,12 +86,10 @@ def bench_orbital_tune(quick: bool = False, progress=None) -> dict:
 
     opts = OrbitalOptions(starts=1, max_iter=5) if quick else OrbitalOptions()
     notify(progress, f"(g) orbital tune: {opts.starts} starts, {opts.max_iter} Ipopt iterations each")
-    t0 = time.perf_counter()
     r = tune_orbital(opts, workers=1 if quick else None)
-    wall = time.perf_counter() - t0
-    return {"time_s": wall, "starts": opts.starts, "max_iter": opts.max_iter, "success": r.success,
+    return {"time_s": r.wall_time_s, "starts": opts.starts, "max_iter": opts.max_iter, "success": r.success,
             "spectral_radius": r.orbit.spectral_radius if r.success else None,
             "gsn": r.orbit.gsn if r.success else None, "active": r.active,
             "gains": r.gains.to_dict() if r.gains else None,
-            "per_start": [{"status": s.status, "iterations": s.iterations, "time_s": s.time, "radius": s.radius}
+            "per_start": [{"status": s.status, "iterations": s.iterations, "time_s": s.wall_time_s, "radius": s.radius}
                           for s in r.starts]}

@@ -10,9 +10,10 @@ Jacobian at touchdown (the C driver's comment derives it, and says why the bound
 correction). One walking step with its 32 sensitivity columns costs about as much as a few plain steps.
 
 ``StepMap.linearise`` finds the cycle's fixed point x* = P(x*) by Newton (warm-started from a short walk or a given
-state) and returns an ``Orbit``: dP/dx (the multipliers), dP/dg, dP/dd, the gait indicators' derivatives and the
-Gait Sensitivity Norm of Hobbelen and Wisse (IEEE T-RO 23(6), 2007). ``workbench.stability.poincare`` keeps the route by
-central differences of whole steps, the test oracle.
+state) and returns a ``FloquetResult`` (``workbench.stability.cycle``): dP/dx (the multipliers), dP/dg, dP/dd, the
+gait indicators' derivatives and the Gait Sensitivity Norm of Hobbelen and Wisse (IEEE T-RO 23(6), 2007).
+``workbench.stability.poincare`` keeps the route by central differences of whole steps, the test oracle, and returns
+the same class.
 
 Gait indicators (the GSN's y): the step time, the step length and the torso angle at touchdown. The step time and
 length are what a stride measures; the torso angle at touchdown is the unactuated coordinate the controller can
@@ -31,13 +32,15 @@ import numpy as np
 
 from workbench.core import layout as L
 from workbench.core.errors import ParameterError, WorkbenchError
+from workbench.core.result import Result
 from workbench.core.validate import check_int, check_real, validate_steps
 from workbench.core.verdict import walk_message
 from workbench.model.control import SurfaceGains
+from workbench.stability.cycle import FloquetResult
 from workbench.walk.options import DriverOptions, SimOptions
 from workbench.walk.walker import Walker
 
-__all__ = ["OrbitError", "StepMap", "SensitivityWalk", "Orbit", "INDICATORS", "DISTURBANCE", "LINEARISE_TOL",
+__all__ = ["OrbitError", "StepMap", "SensitivityWalk", "FloquetResult", "INDICATORS", "DISTURBANCE", "LINEARISE_TOL",
            "gait_sensitivity_norm", "smoothed_spectral_radius", "MULTIPLIER_STEP_TOL"]
 
 #: the disturbance window of the d column: (onset, duration) in step time (s), the push of ``workbench stability``
@@ -56,8 +59,8 @@ class OrbitError(WorkbenchError, RuntimeError):
 
 
 @dataclass(frozen=True)
-class SensitivityWalk:
-    """A walk with its per-step linearisation (``StepMap.walk``), m = the steps recorded.
+class SensitivityWalk(Result):
+    """A walk with its per-step linearisation (``StepMap.walk``), m = the steps recorded (a ``Result``).
 
     Attributes
     ----------
@@ -78,7 +81,7 @@ class SensitivityWalk:
         walk's sample times (``SimOptions``' grids: every 1 ms, every 0.1 ms over the first 5 ms of a step) and at
         each touchdown (before the touchdown-time correction); at a sample, Phi comes from a partial Radau step from
         the integration step's start, as accurate as at the steps' ends.
-    wall_time : float
+    wall_time_s : float
         The C run's time (s).
     """
 
@@ -93,97 +96,27 @@ class SensitivityWalk:
     d_duration: np.ndarray
     d_length: np.ndarray
     mesh: dict | None
-    wall_time: float
+    wall_time_s: float
+
+    kind = "sensitivity walk"
 
     @property
     def success(self) -> bool:
         """Whether the walk completed its steps."""
         return self.status == "completed"
 
-
-@dataclass(frozen=True)
-class Orbit:
-    """The walking cycle's fixed point and the step map's exact linearisation there (``StepMap.linearise``).
-
-    Attributes
-    ----------
-    fixed_point : numpy.ndarray
-        x* (10), the post-impact state of the period-one cycle.
-    residual : float
-        |P(x*) - x*| (2-norm).
-    newton_iterations : int
-        Newton steps taken.
-    jacobian : numpy.ndarray
-        dP/dx at x* (10, 10).
-    d_gains : numpy.ndarray
-        dP/dg (10, 21), in ``layout.GAINS`` order.
-    d_couple : numpy.ndarray
-        dP/dd (10,): per N m of torso couple over the disturbance window.
-    multipliers : numpy.ndarray
-        The Floquet multipliers (eigenvalues of ``jacobian``), by decreasing modulus.
-    step_time, step_length : float
-        The cycle's step time (s) and length (m).
-    indicators_x : numpy.ndarray
-        (3, 10) d y / d x of the gait indicators (``INDICATORS``) of a step at its start state.
-    indicators_d : numpy.ndarray
-        (3,) d y / d d of the indicators of the disturbed step itself.
-    indicators_g : numpy.ndarray
-        (3, 21) d y / d g at fixed start state.
-    disturbance : tuple
-        (onset, duration) of the couple column's window (s).
-    """
-
-    fixed_point: np.ndarray
-    residual: float
-    newton_iterations: int
-    jacobian: np.ndarray
-    d_gains: np.ndarray
-    d_couple: np.ndarray
-    multipliers: np.ndarray
-    step_time: float
-    step_length: float
-    indicators_x: np.ndarray
-    indicators_d: np.ndarray
-    indicators_g: np.ndarray
-    disturbance: tuple
-
-    @property
-    def spectral_radius(self) -> float:
-        """The largest |multiplier|: below 1 the cycle is locally exponentially stable."""
-        return float(np.abs(self.multipliers).max())
-
-    @property
-    def stable(self) -> bool:
-        """Whether every multiplier lies inside the unit circle (at a converged fixed point)."""
-        return self.spectral_radius < 1.0
-
-    @property
-    def gsn(self) -> float:
-        """The Gait Sensitivity Norm (``gait_sensitivity_norm``), per N m of couple over the disturbance window."""
-        return gait_sensitivity_norm(self.jacobian, self.d_couple, self.indicators_x, self.indicators_d)
-
-    @property
-    def fixed_point_gains(self) -> np.ndarray:
-        """dx*/dg (10, 21): how the fixed point moves with the gains, (I - dP/dx)^-1 dP/dg (implicit
-        differentiation of x* = P(x*, g))."""
-        return np.linalg.solve(np.eye(_NX) - self.jacobian, self.d_gains)
-
     def summary(self) -> dict:
-        """The headline numbers, JSON-friendly.
+        """The walk's headline numbers, for strict JSON.
 
         Returns
         -------
         dict
-            spectral radius, stability, GSN, residual, Newton iterations, step time and length, and the
-            multipliers (real, imaginary and modulus).
+            The vocabulary, then ``steps_completed``, the step times (s) and lengths (m), and ``mesh_samples`` (0
+            without a mesh).
         """
-        m = self.multipliers
-        return {"spectral_radius": self.spectral_radius, "stable": self.stable, "gsn": self.gsn,
-                "residual": float(self.residual), "newton_iterations": int(self.newton_iterations),
-                "step_time": float(self.step_time), "step_length": float(self.step_length),
-                "multipliers_real": [float(v) for v in m.real], "multipliers_imag": [float(v) for v in m.imag],
-                "multipliers_abs": [float(v) for v in np.abs(m)],
-                "disturbance": {"start": self.disturbance[0], "duration": self.disturbance[1]}}
+        return self._summary({"steps_completed": int(len(self.duration)), "step_time_s": self.duration,
+                              "step_length_m": self.length,
+                              "mesh_samples": 0 if self.mesh is None else int(len(self.mesh["t_step"]))})
 
 
 def gait_sensitivity_norm(jacobian, d_couple, indicators_x, indicators_d) -> float:
@@ -576,7 +509,7 @@ class StepMap:
         raise OrbitError(f"Newton on the fixed point did not converge in {max_iter} steps (last residual "
                          f"{np.linalg.norm(residual):.2e})")
 
-    def multipliers(self, gains: SurfaceGains, x0=None, settle_steps: int = 30) -> tuple[np.ndarray, np.ndarray]:
+    def multipliers(self, gains: SurfaceGains, x0=None, settle_steps: int = 30) -> FloquetResult:
         """The fixed point and the Floquet multipliers alone (the state's columns only: the fastest route).
 
         Newton stops once its step is below ``MULTIPLIER_STEP_TOL``; the multipliers are those of the last evaluated
@@ -593,13 +526,17 @@ class StepMap:
 
         Returns
         -------
-        tuple of numpy.ndarray
-            (x*, the multipliers by decreasing modulus).
+        FloquetResult
+            x*, dP/dx, the multipliers (by decreasing modulus), the indicators' d y / d x, the step time and length;
+            ``residual`` None (not evaluated at x*), and None for what needs the gains' and the couple's columns
+            (dP/dg, dP/dd, the GSN).
         """
-        x, s, _ = self.fixed_point(gains, x0, settle_steps, state_only=True, step_tol=MULTIPLIER_STEP_TOL)
-        return x, _multipliers(s.dx_plus[0][:, _XC])
+        started = time.perf_counter()
+        x, s, iters = self.fixed_point(gains, x0, settle_steps, state_only=True, step_tol=MULTIPLIER_STEP_TOL)
+        orbit = self.orbit_at(x, s, iters, state_only=True, settle_steps=settle_steps if x0 is None else None)
+        return replace(orbit, residual=None, wall_time_s=time.perf_counter() - started)
 
-    def linearise(self, gains: SurfaceGains, x0=None, settle_steps: int = 30) -> Orbit:
+    def linearise(self, gains: SurfaceGains, x0=None, settle_steps: int = 30) -> FloquetResult:
         """The cycle's fixed point and the exact linearisation there.
 
         Parameters
@@ -613,14 +550,17 @@ class StepMap:
 
         Returns
         -------
-        Orbit
-            Fixed point, Jacobians, multipliers, indicator derivatives.
+        FloquetResult
+            Fixed point, Jacobians, multipliers, indicator derivatives and the GSN (``method`` ``"variational"``).
         """
+        started = time.perf_counter()
         x, s, iters = self.fixed_point(gains, x0, settle_steps)
-        return self.orbit_at(x, s, iters)
+        orbit = self.orbit_at(x, s, iters, settle_steps=settle_steps if x0 is None else None)
+        return replace(orbit, wall_time_s=time.perf_counter() - started)
 
-    def orbit_at(self, x, s: SensitivityWalk, iterations: int = 0) -> Orbit:
-        """The ``Orbit`` of a one-step ``SensitivityWalk`` from ``x`` (x taken as the fixed point).
+    def orbit_at(self, x, s: SensitivityWalk, iterations: int = 0, state_only: bool = False,
+                 settle_steps: int | None = None) -> FloquetResult:
+        """The ``FloquetResult`` of a one-step ``SensitivityWalk`` from ``x`` (x taken as the fixed point).
 
         Parameters
         ----------
@@ -630,23 +570,31 @@ class StepMap:
             ``step(gains, x)``.
         iterations : int, optional
             Newton steps that found ``x``.
+        state_only : bool, optional
+            ``s`` has the state's columns only (``step(..., state_only=True)``): dP/dg, dP/dd, the indicators'
+            d y / d g and d y / d d and the GSN are None.
+        settle_steps : int, optional
+            Steps walked for Newton's first guess (None: it was given).
 
         Returns
         -------
-        Orbit
-            As ``linearise``.
+        FloquetResult
+            As ``linearise``; ``wall_time_s`` is the step's.
         """
-        if self.disturbance[0] >= s.duration[0]:
+        if not state_only and self.disturbance[0] >= s.duration[0]:
             raise OrbitError(f"the disturbance window starts at {self.disturbance[0]:g} s, after the step's "
                              f"touchdown at {s.duration[0]:.4f} s: dP/dd and the GSN would be 0 (give an onset "
                              f"within the step)")
         J = s.dx_plus[0]
         Y = np.vstack([s.d_duration[0], s.d_length[0], s.dx_minus[0][L.Q0]])
-        mult = _multipliers(J[:, _XC])
-        return Orbit(x, float(np.linalg.norm(s.x_plus[0] - x)), iterations, J[:, _XC].copy(), J[:, _GC].copy(),
-                     J[:, _DC].ravel().copy(), mult, float(s.duration[0]),
-                     float(s.length[0]), Y[:, _XC].copy(), Y[:, _DC].ravel().copy(), Y[:, _GC].copy(),
-                     self.disturbance)
+        jx, yx = J[:, _XC].copy(), Y[:, _XC].copy()
+        full = {} if state_only else {
+            "d_gains": J[:, _GC].copy(), "d_couple": J[:, _DC].ravel().copy(), "indicators_d": Y[:, _DC].ravel().copy(),
+            "indicators_g": Y[:, _GC].copy(), "disturbance": self.disturbance,
+            "gsn": gait_sensitivity_norm(jx, J[:, _DC].ravel(), yx, Y[:, _DC].ravel())}
+        return FloquetResult(x, jx, _multipliers(jx), float(np.linalg.norm(s.x_plus[0] - x)), "variational",
+                             s.wall_time_s, settle_steps=settle_steps, newton_iterations=iterations,
+                             step_time=float(s.duration[0]), step_length=float(s.length[0]), indicators_x=yx, **full)
 
 
 def _multipliers(jacobian: np.ndarray) -> np.ndarray:

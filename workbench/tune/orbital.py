@@ -43,10 +43,12 @@ import numpy as np
 from workbench.core import layout as L
 from workbench.core.errors import ParameterError
 from workbench.core.progress import notify
+from workbench.core.result import Result
 from workbench.core.validate import check_bool, check_choice, check_int, check_real
 from workbench.model.closed_loop import closed_loop_expressions
 from workbench.model.control import SurfaceGains, surface_coupling
-from workbench.stability.orbit import Orbit, OrbitError, StepMap, smoothed_spectral_radius
+from workbench.stability.orbit import FloquetResult, OrbitError, StepMap, smoothed_spectral_radius
+from workbench.tune.gains_result import GainsResult
 from workbench.tune.options import TuneBounds
 from workbench.walk.walker import Walker
 
@@ -159,8 +161,8 @@ class OrbitalOptions:
 
 
 @dataclass(frozen=True)
-class OrbitalStart:
-    """One start: where it began, how Ipopt ended, and what it reached.
+class OrbitalStart(Result):
+    """One start: where it began, how Ipopt ended, and what it reached (a ``Result``).
 
     Attributes
     ----------
@@ -173,7 +175,7 @@ class OrbitalStart:
         same sign) with a stable cycle that improves on the start.
     iterations : int
         Ipopt iterations.
-    time : float
+    wall_time_s : float
         Seconds.
     objective : float
         The criterion reached (spectral radius, or GSN per N m); NaN if none.
@@ -191,17 +193,41 @@ class OrbitalStart:
     status: str
     success: bool
     iterations: int
-    time: float
+    wall_time_s: float
     objective: float
     radius: float
     gsn: float
     constraints: dict
     gains: SurfaceGains | None
 
+    kind = "orbital start"
+
+    @property
+    def message(self) -> str:
+        """One line: Ipopt's status (or why the start was skipped) and what it reached."""
+        if self.status.startswith("skipped"):
+            return self.status
+        return (f"{self.status} after {self.iterations} iterations: spectral radius {self.radius:.4f}, GSN "
+                f"{self.gsn:.3g} per N m" + ("" if self.success else " (not accepted)"))
+
+    def summary(self) -> dict:
+        """The start's record.
+
+        Returns
+        -------
+        dict
+            Strict-JSON-safe: the vocabulary, then u0, iterations, objective, radius, gsn (per N m), constraints
+            and gains (``to_dict``, or None).
+        """
+        return self._summary({"u0": self.u0, "iterations": int(self.iterations), "objective": self.objective,
+                              "radius": self.radius, "gsn": self.gsn, "constraints": dict(self.constraints),
+                              "gains": self.gains.to_dict() if self.gains is not None else None})
+
 
 @dataclass
-class OrbitalResult:
-    """What ``tune_orbital`` found; a failed search is a result (``success`` False), not an exception.
+class OrbitalResult(GainsResult):
+    """What ``tune_orbital`` found (a ``workbench.core.result.Result``); a failed search is a result (``success``
+    False), not an exception.
 
     Attributes
     ----------
@@ -213,21 +239,47 @@ class OrbitalResult:
         Every start, in order.
     options : OrbitalOptions
         The settings.
-    orbit : Orbit or None
-        The best gains' cycle.
+    orbit : FloquetResult or None
+        The best gains' cycle (``StepMap.linearise``).
     active : list of str
         The constraints (and bounds) active at the best point: what limits the criterion.
-    time : float
+    wall_time_s : float
         Seconds for the whole search.
+    status : str
+        Ipopt's return status of the best start, or ``"failed"``.
+    message : str
+        One line: what was found, or why not.
     """
 
     gains: SurfaceGains | None
     success: bool
     starts: list
     options: OrbitalOptions
-    orbit: Orbit | None
+    orbit: FloquetResult | None
     active: list
-    time: float
+    wall_time_s: float
+    status: str
+    message: str
+
+    kind = "orbital tune"
+
+    def summary(self) -> dict:
+        """The headline numbers; ``report()`` formats them.
+
+        Returns
+        -------
+        dict
+            Strict-JSON-safe: the vocabulary, then objective, starts (count), solve_time_s (per start),
+            spectral_radius and gsn (per N m) of the best cycle (None on failure), active, gains (``to_dict``, or
+            None) and orbit (the best cycle's ``FloquetResult.summary()``, or None).
+        """
+        o = self.orbit
+        return self._summary({"objective": self.options.objective, "starts": len(self.starts),
+                              "solve_time_s": [s.wall_time_s for s in self.starts],
+                              "spectral_radius": o.spectral_radius if o is not None else None,
+                              "gsn": o.gsn if o is not None else None, "active": list(self.active),
+                              "gains": self.gains.to_dict() if self.gains is not None else None,
+                              "orbit": o.summary() if o is not None else None})
 
     def report(self) -> str:
         """Every start and the result, for a person.
@@ -235,17 +287,13 @@ class OrbitalResult:
         Returns
         -------
         str
-            One line per start, then the best.
+            ``orbital tune: <status>: <message>``, one line per start, then the best.
         """
-        lines = [f"orbital tune ({self.options.objective}): {len(self.starts)} starts in {self.time:.1f} s"]
+        lines = [f"orbital tune: {self.status}: {self.message}",
+                 f"  objective {self.options.objective}: {len(self.starts)} starts in {self.wall_time_s:.1f} s"]
         for i, s in enumerate(self.starts):
-            lines.append(f"  start {i}: {s.status}, {s.iterations} iterations, {s.time:.1f} s, radius "
+            lines.append(f"  start {i}: {s.status}, {s.iterations} iterations, {s.wall_time_s:.1f} s, radius "
                          f"{s.radius:.4f}, GSN {s.gsn:.3g}" + (" (best)" if s.gains is self.gains and s.gains else ""))
-        if self.success:
-            lines.append(f"best: spectral radius {self.orbit.spectral_radius:.4f}, GSN {self.orbit.gsn:.3g} per N m; "
-                         f"active: {', '.join(self.active) or 'none'}")
-        else:
-            lines.append("no start succeeded")
         return "\n".join(lines)
 
 
@@ -280,14 +328,14 @@ class _Problem:
         v[:_S] = self.scale * np.asarray(u, dtype=float)
         return SurfaceGains.from_vector(v, check_sign=False)
 
-    def _objective(self, orbit: Orbit) -> float:
+    def _objective(self, orbit: FloquetResult) -> float:
         if self.o.objective == "gsn":
             return orbit.gsn
         if self.o.objective == "smoothed_radius":
             return smoothed_spectral_radius(orbit.jacobian, self.o.trace_bound)
         return orbit.spectral_radius
 
-    def _rows(self, g: SurfaceGains, orbit: Orbit, xg: np.ndarray):
+    def _rows(self, g: SurfaceGains, orbit: FloquetResult, xg: np.ndarray):
         """The points the path constraints are checked at, with dx/dg there: every sample of the cycle's step (and
         its touchdown, whose time moves: dt_d/dg), and every sample of the first ``transient_steps`` steps of the
         walk from the reference start (the start does not depend on the gains; each step's start state does,
@@ -381,7 +429,7 @@ class _Problem:
                     gj = SurfaceGains.from_vector(g.as_vector() + sgn * dv, check_sign=False)
                     xj = orbit.fixed_point + sgn * h * self.scale[j] * xg[:, j]
                     s = self.map.step(gj, xj, state_only=state_only)
-                    oj = self.map.orbit_at(xj, s)
+                    oj = self.map.orbit_at(xj, s, state_only=state_only)
                     vals.append(self._objective(oj))
                     mods.append(np.abs(oj.multipliers[:_TOP]))
                 if not all(math.isfinite(v) for v in vals):  # a neighbour crossed radius 1: one-sided, or none
@@ -625,8 +673,8 @@ def tune_orbital(options: OrbitalOptions | None = None, walker: Walker | None = 
         for k, u0 in enumerate(u0s):
             results[k] = search.run(k, u0)
             st = results[k][0]
-            notify(progress, f"start {k}: {st.status}, radius {st.radius:.4f}, GSN {st.gsn:.3g}, {st.time:.1f} s",
-                   k + 1, o.starts)
+            notify(progress, f"start {k}: {st.status}, radius {st.radius:.4f}, GSN {st.gsn:.3g}, "
+                             f"{st.wall_time_s:.1f} s", k + 1, o.starts)
     else:
         import multiprocessing as mp
 
@@ -641,15 +689,19 @@ def tune_orbital(options: OrbitalOptions | None = None, walker: Walker | None = 
                 results[k] = fut.result()
                 st = results[k][0]
                 notify(progress, f"start {k}: {st.status}, radius {st.radius:.4f}, GSN {st.gsn:.3g}, "
-                                 f"{st.time:.1f} s", n, o.starts)
+                                 f"{st.wall_time_s:.1f} s", n, o.starts)
     starts = [r[0] for r in results]
     good = [k for k, st in enumerate(starts) if st.success]
     if not good:
-        return OrbitalResult(None, False, starts, o, None, [], time.perf_counter() - t_all)
+        return OrbitalResult(None, False, starts, o, None, [], time.perf_counter() - t_all, "failed",
+                             "no start succeeded: " + "; ".join(st.status for st in starts))
     kb = min(good, key=lambda k: starts[k].objective)
     st, extra = results[kb]
     uk, cv = extra["u"], extra["c"]
     active = [name for name, v in zip(CONSTRAINTS, cv) if v < 1e-3 * max(1.0, abs(v) + 1.0)]
     active += [f"bound {L.SURFACE.names[i // 4]}[{i % 4}]" for i in range(_S)
                if min(uk[i] - ulo[i], uhi[i] - uk[i]) < 1e-6]
-    return OrbitalResult(st.gains, True, starts, o, extra["orbit"], active, time.perf_counter() - t_all)
+    orb = extra["orbit"]
+    msg = (f"best of {len(good)} succeeded start(s): spectral radius {orb.spectral_radius:.4f}, GSN {orb.gsn:.3g} "
+           f"per N m; active: {', '.join(active) or 'none'}")
+    return OrbitalResult(st.gains, True, starts, o, orb, active, time.perf_counter() - t_all, st.status, msg)
