@@ -96,10 +96,10 @@ walker = Walker()
 def study(gain_slice, n_floquet, title, name):
     """Margin, walk outcome and spectral radius of one slice; print the times, draw and save the figure."""
     maps = margin_slice(gain_slice, batch)
-    print(f"{title}: margin + det M of {maps.points:,} gain sets in {maps.seconds:.2f} s "
-          f"({maps.points / maps.seconds:,.0f} per s)")
+    print(f"{title}: margin + det M of {maps.points:,} gain sets in {maps.wall_time_s:.2f} s "
+          f"({maps.points / maps.wall_time_s:,.0f} per s)")
     outcomes = walk_outcomes(gain_slice.matrix(), WALK_STEPS, walker)
-    print(f"  walk outcome: {outcomes.status.size:,} {WALK_STEPS}-step walks in {outcomes.seconds:.1f} s "
+    print(f"  walk outcome: {outcomes.statuses.size:,} {WALK_STEPS}-step walks in {outcomes.wall_time_s:.1f} s "
           f"({outcomes.walks_per_second:.0f} walks/s, {outcomes.engine} engine): {outcomes.counts()}")
     coarse = GainSlice(gain_slice.x_name, np.linspace(gain_slice.x[0], gain_slice.x[-1], n_floquet),
                        gain_slice.y_name, np.linspace(gain_slice.y[0], gain_slice.y[-1], n_floquet),

@@ -67,7 +67,7 @@ for name, walker, guess in (("pinned foot", pinned, 300.0), ("point foot", point
     envelopes[name] = push_envelope(walker, push_gains, ONSETS, dataclasses.replace(push, torque=guess), limit,
                                     resolution=RESOLUTION)
     e = envelopes[name]
-    print(f"{name}: {e.walks.sum()} walks in {e.seconds:.1f} s; largest recovered (N m) per onset (s):")
+    print(f"{name}: {e.walks.sum()} walks in {e.wall_time_s:.1f} s; largest recovered (N m) per onset (s):")
     print("  " + ", ".join(f"{t:.3f}: {v:.0f}" for t, v in zip(e.onsets, e.torque)))
 
 # %%
@@ -103,7 +103,7 @@ for name, options in (("point foot", SimOptions(method="cvodes")),
                       ("pinned foot", SimOptions(method="cvodes", pinned=True))):
     runs[name] = model_error_monte_carlo(PLANTS, MC_STEPS, spread=0.10, seed=1, gains=paper, options=options)
     mc = runs[name]
-    print(f"{name}: {PLANTS} plants x {MC_STEPS} steps in {mc.seconds:.1f} s: {mc.walked_fraction:.0%} walk; "
+    print(f"{name}: {PLANTS} plants x {MC_STEPS} steps in {mc.wall_time_s:.1f} s: {mc.walked_fraction:.0%} walk; "
           f"{mc.counts()}; torso shift of those that walk: "
           f"{np.nanmin(mc.torso_shift_deg) if np.isfinite(mc.torso_shift_deg).any() else float('nan'):+.3f} to "
           f"{np.nanmax(mc.torso_shift_deg) if np.isfinite(mc.torso_shift_deg).any() else float('nan'):+.3f} deg")
@@ -132,8 +132,8 @@ ax2.set_title(f"mean torso angle of step {MC_STEPS} minus the nominal {runs[name
               fontsize=10)
 ax2.legend(fontsize=8)
 mc = runs["point foot"]
-ok = mc.status == "completed"
-jitter = np.random.default_rng(0).uniform(-0.15, 0.15, mc.status.size)
+ok = mc.statuses == "completed"
+jitter = np.random.default_rng(0).uniform(-0.15, 0.15, mc.statuses.size)
 for j, p in enumerate(PERTURBED):
     err = 100 * (mc.factor(p) - 1.0)
     ax3.plot(j + jitter[ok], err[ok], "o", color="tab:green", ms=4, label="walks" if j == 0 else None)

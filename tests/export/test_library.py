@@ -188,7 +188,8 @@ def test_export_summary_is_a_json_ready_dict_and_report_formats_it():
     res = ExportResult(out_dir=Path("out"), files=("biped.c", "biped.h"), functions={"gravity": "biped_gravity"},
                        work=work, golden_cases=3, stability=False, notes=("stability functions not exported",))
     summary = res.summary()
-    assert json.loads(json.dumps(summary)) == summary and summary["work"] == work and summary["out_dir"] == "out"
+    assert json.loads(json.dumps(summary, allow_nan=False)) == summary and summary["work"] == work
+    assert summary["out_dir"] == "out" and summary["status"] == "exported" and summary["success"] is True
     report = res.report()
     assert "biped_gravity" in report and "make -C out test" in report
     assert report.endswith("stability functions not exported")

@@ -111,7 +111,7 @@ def test_margin_slice_maps(batch):
     G = sl.matrix()
     np.testing.assert_array_equal(maps.same_sign.ravel(), G[:, 4] * G[:, 8] >= 0)
     assert np.all(maps.det_M_min <= maps.det_M_max) and np.all(maps.min_abs_det_M >= 0)
-    assert maps.seconds > 0
+    assert maps.wall_time_s > 0
 
 
 def _singular_alpha0(batch) -> float:
@@ -133,16 +133,16 @@ def test_walk_outcomes_match_walker(batch, rng):
     gains += [SurfaceGains.from_vector(g, check_sign=False) for g in random_gains(rng, 4)]
     gains.append(dataclasses.replace(PAPER, alpha0=(_singular_alpha0(batch),) * 4))
     out = walk_outcomes(gains, 6, walker)
-    assert out.status[0] == "completed" and out.steps_completed[0] == 6
-    assert out.status[-1] == "singular_M" and out.steps_completed[-1] == 0
-    for g, status, steps in zip(gains[:-1], out.status[:-1], out.steps_completed[:-1]):
+    assert out.statuses[0] == "completed" and out.steps_completed[0] == 6
+    assert out.statuses[-1] == "singular_M" and out.steps_completed[-1] == 0
+    for g, status, steps in zip(gains[:-1], out.statuses[:-1], out.steps_completed[:-1]):
         r = walker.walk(6, g)
         assert (status, steps) == (r.status, r.steps_completed)
-    assert set(out.status) <= set(OUTCOMES) and out.walks_per_second > 0 and out.engine == "compiled"
+    assert set(out.statuses) <= set(OUTCOMES) and out.walks_per_second > 0 and out.engine == "compiled"
     assert sum(out.counts().values()) == len(gains)
     assert out.codes()[0] == OUTCOMES.index("completed")
     matrix = walk_outcomes(np.array([g.as_vector() for g in gains[:2]]), 6, walker)
-    assert matrix.status.tolist() == out.status[:2].tolist()
+    assert matrix.statuses.tolist() == out.statuses[:2].tolist()
 
 
 def test_spectral_radii():
@@ -234,7 +234,7 @@ def test_model_error_monte_carlo_seeded():
     a = model_error_monte_carlo(2, steps=2, seed=3)
     b = model_error_monte_carlo(2, steps=2, seed=3)
     np.testing.assert_array_equal(a.factors, b.factors)
-    assert a.status.tolist() == b.status.tolist()
+    assert a.statuses.tolist() == b.statuses.tolist()
     assert np.all(np.abs(a.factors - 1) <= 0.1) and a.factor("m_torso").shape == (2,)
     exact = model_error_monte_carlo(1, steps=2, spread=0.0)
     assert exact.walked_fraction == 1.0 and abs(exact.torso_shift_deg[0]) < 1e-6

@@ -21,6 +21,7 @@ import numpy as np
 from workbench.analysis.push import largest_recovered_push, per_step_torso_mean
 from workbench.core.errors import ParameterError
 from workbench.core.progress import notify
+from workbench.core.result import CompletedResult
 from workbench.core.validate import check_int, check_real
 from workbench.model.control import SurfaceGains
 from workbench.model.params import BipedParams
@@ -57,8 +58,9 @@ def limit_cycle_torso_deg(walker, gains: SurfaceGains | None = None, steps: int 
 
 
 @dataclass
-class PushEnvelope:
-    """The largest recovered push per onset (``push_envelope``).
+class PushEnvelope(CompletedResult):
+    """The largest recovered push per onset (``push_envelope``; a ``workbench.core.result.Result`` whose ``status``
+    is ``"completed"``: every onset searched).
 
     Attributes
     ----------
@@ -74,7 +76,7 @@ class PushEnvelope:
         Whether the stance foot was held down (``SimOptions.pinned``).
     limit_deg : float
         The undisturbed limit cycle's mean torso angle (deg) the recovery is judged against.
-    seconds : float
+    wall_time_s : float
         Wall time.
     """
 
@@ -84,7 +86,29 @@ class PushEnvelope:
     push: PushParams
     pinned: bool
     limit_deg: float
-    seconds: float
+    wall_time_s: float
+
+    kind = "push envelope"
+
+    @property
+    def message(self) -> str:
+        """One line: the onsets searched, the range of the largest recovered couples and the walks it took."""
+        return (f"largest recovered {1000 * self.push.duration:.0f} ms push {self.torque.min():.0f} to "
+                f"{self.torque.max():.0f} N m over {self.onsets.size} onset(s) of step {self.push.step} "
+                f"({'pinned' if self.pinned else 'point'} foot, {int(self.walks.sum())} walks)")
+
+    def summary(self) -> dict:
+        """The envelope, for strict JSON.
+
+        Returns
+        -------
+        dict
+            The vocabulary, then onsets_s, torque_Nm, walks (per onset), the push (duration_s, step), pinned and
+            limit_deg.
+        """
+        return self._summary({"onsets_s": self.onsets, "torque_Nm": self.torque, "walks": self.walks,
+                              "push": {"duration_s": self.push.duration, "step": self.push.step},
+                              "pinned": bool(self.pinned), "limit_deg": self.limit_deg})
 
 
 def push_envelope(walker, gains: SurfaceGains, onsets, push: PushParams | None = None, limit_deg: float | None = None,
@@ -173,14 +197,15 @@ def perturbed_params(base: BipedParams, factors) -> BipedParams:
 
 
 @dataclass
-class MonteCarlo:
-    """The outcome of :func:`model_error_monte_carlo`, one row per sampled plant.
+class MonteCarlo(CompletedResult):
+    """The outcome of :func:`model_error_monte_carlo`, one row per sampled plant (a ``workbench.core.result.Result``
+    whose ``status`` is ``"completed"``: every plant walked, however its walk ended; ``statuses`` has each walk's).
 
     Attributes
     ----------
     factors : numpy.ndarray
         (n, 9) the multipliers of each plant (columns ``PERTURBED``).
-    status : numpy.ndarray
+    statuses : numpy.ndarray
         (n,) str: how each walk ended.
     steps_completed : numpy.ndarray
         (n,) int.
@@ -194,19 +219,44 @@ class MonteCarlo:
         The relative spread of the factors.
     seed : int
         The random seed.
-    seconds : float
+    wall_time_s : float
         Wall time.
     """
 
     factors: np.ndarray
-    status: np.ndarray
+    statuses: np.ndarray
     steps_completed: np.ndarray
     torso_shift_deg: np.ndarray
     steps: int
     nominal_deg: float
     spread: float
     seed: int
-    seconds: float
+    wall_time_s: float
+
+    kind = "model-error Monte Carlo"
+
+    @property
+    def message(self) -> str:
+        """One line: the plants, the fraction that walked, how the walks ended."""
+        return (f"{self.statuses.size} plants off the model by up to {100 * self.spread:g} %: "
+                f"{self.walked_fraction:.0%} walk {self.steps} steps; {self.counts()}")
+
+    def summary(self) -> dict:
+        """The sample's figures, for strict JSON.
+
+        Returns
+        -------
+        dict
+            The vocabulary, then plants, steps, spread, seed, walked_fraction, counts (status -> walks),
+            nominal_deg and the torso shift (deg) of the walks that completed: torso_shift_deg_mean, _min, _max.
+        """
+        shift = self.torso_shift_deg[np.isfinite(self.torso_shift_deg)]
+        return self._summary({"plants": int(self.statuses.size), "steps": int(self.steps), "spread": self.spread,
+                              "seed": int(self.seed), "walked_fraction": self.walked_fraction,
+                              "counts": self.counts(), "nominal_deg": self.nominal_deg,
+                              "torso_shift_deg_mean": float(shift.mean()) if shift.size else None,
+                              "torso_shift_deg_min": float(shift.min()) if shift.size else None,
+                              "torso_shift_deg_max": float(shift.max()) if shift.size else None})
 
     def factor(self, name: str) -> np.ndarray:
         """One column of :attr:`factors` by its name in ``PERTURBED`` (e.g. ``"m_torso"``).
@@ -228,7 +278,7 @@ class MonteCarlo:
     @property
     def walked_fraction(self) -> float:
         """The fraction of the plants that walked all ``steps`` steps."""
-        return float(np.mean(self.status == "completed")) if self.status.size else math.nan
+        return float(np.mean(self.statuses == "completed")) if self.statuses.size else math.nan
 
     def counts(self) -> dict:
         """How many walks ended each way.
@@ -238,7 +288,7 @@ class MonteCarlo:
         dict
             Status -> count, most frequent first.
         """
-        values, n = np.unique(self.status.astype(str), return_counts=True)
+        values, n = np.unique(self.statuses.astype(str), return_counts=True)
         return {str(v): int(c) for v, c in sorted(zip(values, n), key=lambda p: -p[1])}
 
 

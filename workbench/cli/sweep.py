@@ -73,8 +73,5 @@ def _run_cli(args) -> int:
     spec = load_spec(args.spec)
     out = check_writable_dir(args.out or Path(args.spec).with_suffix(".sweep").name)
     report = run_sweep(spec, out, args.workers, args.scheduler, progress)
-    rate = f", {report.rate:.1f} walks/s on {report.workers} {report.route} worker(s)" if report.walked else ""
-    print(f"{report.points} points ({report.skipped} done before, {report.walked} now in {report.seconds:.1f} s"
-          f"{rate}): {report.counts}")
-    print(f"wrote {report.table}")
+    print(report.report())
     return EXIT_OK

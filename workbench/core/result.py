@@ -24,7 +24,7 @@ from typing import Any, ClassVar
 
 from workbench.core.fileio import json_safe
 
-__all__ = ["Result", "VOCABULARY", "one_line"]
+__all__ = ["Result", "CompletedResult", "VOCABULARY", "one_line"]
 
 #: The names every result has, in the order ``summary()`` starts with them.
 VOCABULARY = ("status", "success", "message", "wall_time_s")
@@ -122,3 +122,19 @@ class Result:
                 value = f"{value:.3f}"
             lines.append(f"  {key}: {value}")
         return "\n".join(lines)
+
+
+class CompletedResult(Result):
+    """A ``Result`` of a run that always goes to its end: what fails inside it (a walk that falls among many) is
+    its data, and what stops it is an exception. ``status`` is ``"completed"`` and ``success`` True.
+
+    Attributes
+    ----------
+    status : str
+        ``"completed"``.
+    success : bool
+        True.
+    """
+
+    status = "completed"
+    success = True

@@ -37,6 +37,7 @@ import json
 import os
 import shutil
 import subprocess
+import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -46,6 +47,7 @@ from workbench._version import __version__
 from workbench.codegen.cache import CompileError
 from workbench.codegen.csource import generate_source
 from workbench.core.fileio import staged_folder
+from workbench.core.result import Result
 from workbench.export.files import CMAKELISTS, EXAMPLE_C, FUNCTION_DOCS, LIB, MAKEFILE, PREFIX, header_text
 from workbench.export.golden import GOLDEN_RTOL, TEST_GOLDEN_C, golden_data
 from workbench.model.biped import Biped
@@ -62,8 +64,8 @@ GOLDEN_CASES_MAX = 1000
 
 
 @dataclass(frozen=True)
-class ExportResult:
-    """What ``export_c`` wrote.
+class ExportResult(Result):
+    """What ``export_c`` wrote (a ``workbench.core.result.Result``; an export that cannot be written raises).
 
     Attributes
     ----------
@@ -81,6 +83,11 @@ class ExportResult:
         Whether the stability functions (A(t), Hurwitz quantities) are in.
     notes : tuple of str
         What was left out, and why.
+    status : str
+        ``"exported"``, or ``"exported_without_stability"`` when the stability functions were asked for but could
+        not be exported (``notes`` says why).
+    wall_time_s : float
+        Seconds the export took.
     """
 
     out_dir: Path
@@ -90,6 +97,21 @@ class ExportResult:
     golden_cases: int
     stability: bool
     notes: tuple = field(default_factory=tuple)
+    status: str = "exported"
+    wall_time_s: float = 0.0
+
+    kind = "export"
+
+    @property
+    def success(self) -> bool:
+        """Whether everything asked for was exported (``status == "exported"``)."""
+        return self.status == "exported"
+
+    @property
+    def message(self) -> str:
+        """One line: how many functions went where, and what was left out."""
+        return (f"{len(self.functions)} functions and {self.golden_cases} golden test cases written to {self.out_dir}"
+                + "".join(f"; {note}" for note in self.notes))
 
     def summary(self) -> dict:
         """The export's record; ``report()`` formats it.
@@ -97,11 +119,13 @@ class ExportResult:
         Returns
         -------
         dict
-            JSON-ready: out_dir (str), files, functions (name -> symbol), work, golden_cases, stability, notes.
+            Strict-JSON-safe: the vocabulary, then out_dir (str), files, functions (name -> symbol), work,
+            golden_cases, stability, notes.
         """
-        return {"out_dir": str(self.out_dir), "files": list(self.files), "functions": dict(self.functions),
-                "work": {k: dict(v) for k, v in self.work.items()}, "golden_cases": self.golden_cases,
-                "stability": self.stability, "notes": list(self.notes)}
+        return self._summary({"out_dir": str(self.out_dir), "files": list(self.files),
+                              "functions": dict(self.functions), "work": {k: dict(v) for k, v in self.work.items()},
+                              "golden_cases": self.golden_cases, "stability": self.stability,
+                              "notes": list(self.notes)})
 
     def report(self) -> str:
         """``summary()`` as text: the symbols, the golden cases and how to build and check, then the notes.
@@ -112,7 +136,8 @@ class ExportResult:
             A few lines.
         """
         s = self.summary()
-        lines = [f"exported {len(s['functions'])} functions to {s['out_dir']}: " + ", ".join(s["functions"].values())]
+        lines = [f"export: {s['status']}: {len(s['functions'])} functions to {s['out_dir']} in "
+                 f"{s['wall_time_s'] or 0.0:.1f} s: " + ", ".join(s["functions"].values())]
         lines += [f"golden test cases: {s['golden_cases']}; build and check: make -C {s['out_dir']} test"]
         lines += s["notes"]
         return "\n".join(lines)
@@ -230,6 +255,7 @@ def export_c(out_dir, gains=None, *, biped: BipedParams | None = None, gait: Gai
     ExportResult
         What was written.
     """
+    started = time.perf_counter()
     if int(golden_cases) < 1:
         raise ValueError(f"`golden_cases`={golden_cases} must be >= 1")
     ControllerOptions(torso_acceleration=torso_acceleration)  # a bad value is refused before any work
@@ -275,8 +301,11 @@ def export_c(out_dir, gains=None, *, biped: BipedParams | None = None, gait: Gai
     with staged_folder(out) as stage:
         for fname, text in files.items():
             (stage / fname).write_text(text)
+    included = any(n.startswith("A_") for n in symbols)
     return ExportResult(out_dir=out, files=tuple(files), functions=symbols, work=work, golden_cases=n_cases,
-                        stability=any(n.startswith("A_") for n in symbols), notes=notes)
+                        stability=included, notes=notes,
+                        status="exported" if included or not stability else "exported_without_stability",
+                        wall_time_s=time.perf_counter() - started)
 
 
 def build_export(out_dir, targets=("test", "run-example"), make: str | None = None, env: dict | None = None,

@@ -140,7 +140,7 @@ def plot_slice(maps, outcomes=None, radii=None, radii_slice: GainSlice | None = 
         handles.append(Patch(facecolor="none", edgecolor="none", label="same-sign guideline holds everywhere"))
     handles += _marks(ax, sl, marks)
     ax.set_title(f"frozen-time margin \u03c3 = min_t (\u2212max Re eig A(t))\n{maps.points:,} points in "
-                 f"{maps.seconds:.1f} s (batch); max \u03c3 = {np.nanmax(maps.margin):+.2f} 1/s", fontsize=10)
+                 f"{maps.wall_time_s:.1f} s (batch); max \u03c3 = {np.nanmax(maps.margin):+.2f} 1/s", fontsize=10)
     ax.legend(handles=handles, **_LEGEND)
 
     if outcomes is not None:
@@ -154,8 +154,8 @@ def plot_slice(maps, outcomes=None, radii=None, radii_slice: GainSlice | None = 
             handles.append(Line2D([], [], color="k", ls=":", lw=2.0, label="\u03c3 = 0 (frozen-time margin)"))
         handles += _marks(ax, sl, marks)
         ax.legend(handles=handles, **_LEGEND)
-        ax.set_title(f"outcome of a {outcomes.steps}-step walk\n{outcomes.status.size:,} walks in "
-                     f"{outcomes.seconds:.1f} s ({outcomes.walks_per_second:.0f} walks/s)", fontsize=10)
+        ax.set_title(f"outcome of a {outcomes.steps}-step walk\n{outcomes.statuses.size:,} walks in "
+                     f"{outcomes.wall_time_s:.1f} s ({outcomes.walks_per_second:.0f} walks/s)", fontsize=10)
 
     if radii is not None:
         ax = axes.pop(0)

@@ -285,6 +285,6 @@ def plot_gain_atlas(maps, outcomes, radii, marks, steps: int, settle_steps: int,
                          f"cycles of {radii.size:,} points: a {settle_steps}-step walk + Newton each "
                          f"(the sweep: {radius_seconds:.0f} s of worker time)", fontsize=10)
         if ax.get_title().startswith("outcome of a"):
-            ax.set_title(f"outcome of a {steps}-step walk\n{outcomes.status.size:,} walks", fontsize=10)
+            ax.set_title(f"outcome of a {steps}-step walk\n{outcomes.statuses.size:,} walks", fontsize=10)
     return fig
 

@@ -29,6 +29,7 @@ import numpy as np
 
 from workbench.core.errors import ParameterError
 from workbench.core.layout import GAINS
+from workbench.core.result import CompletedResult
 from workbench.core.validate import check_choice, check_int
 from workbench.model.control import SurfaceGains
 from workbench.model.reduced import N_STATES, gain_vector
@@ -378,8 +379,9 @@ class MarginBatch:
 
 
 @dataclass
-class SliceMaps:
-    """The frozen-time maps of one :class:`GainSlice` (``margin_slice``), each of the slice's ``shape``.
+class SliceMaps(CompletedResult):
+    """The frozen-time maps of one :class:`GainSlice` (``margin_slice``), each of the slice's ``shape`` (a
+    ``workbench.core.result.Result`` whose ``status`` is ``"completed"``: every point evaluated).
 
     Attributes
     ----------
@@ -391,7 +393,7 @@ class SliceMaps:
         The smallest and largest det M of eq 31 over the gait (M singular somewhere where they bracket 0).
     same_sign : numpy.ndarray
         Whether lam0_i alpha0_i >= 0 on every joint (the paper's guideline), bool.
-    seconds : float
+    wall_time_s : float
         Wall time of the margins and det M.
     """
 
@@ -400,7 +402,32 @@ class SliceMaps:
     det_M_min: np.ndarray
     det_M_max: np.ndarray
     same_sign: np.ndarray
-    seconds: float
+    wall_time_s: float
+
+    kind = "gain slice"
+
+    @property
+    def message(self) -> str:
+        """One line: the slice's axes and points, and how many are frozen-time Hurwitz."""
+        sl = self.slice
+        return (f"{self.points} gain sets over {sl.x_name} x {sl.y_name}: {int(np.sum(self.margin > 0))} frozen-time "
+                f"Hurwitz, {int(np.sum(self.min_abs_det_M == 0))} with det M changing sign")
+
+    def summary(self) -> dict:
+        """The maps' headline numbers, for strict JSON.
+
+        Returns
+        -------
+        dict
+            The vocabulary, then the axes (x_name, y_name), shape, points, hurwitz_points (margin > 0),
+            singular_points (det M changes sign), margin_max (1/s) and same_sign_points.
+        """
+        sl = self.slice
+        return self._summary({"x_name": sl.x_name, "y_name": sl.y_name, "shape": list(sl.shape),
+                              "points": self.points, "hurwitz_points": int(np.sum(self.margin > 0)),
+                              "singular_points": int(np.sum(self.min_abs_det_M == 0)),
+                              "margin_max": float(np.nanmax(self.margin)) if np.isfinite(self.margin).any()
+                              else None, "same_sign_points": int(np.sum(self.same_sign))})
 
     @property
     def min_abs_det_M(self) -> np.ndarray:
@@ -434,8 +461,8 @@ def margin_slice(gain_slice: GainSlice, batch: MarginBatch | None = None) -> Sli
     t0 = time.perf_counter()
     margin = batch(G)
     det = batch.det_M_range(G)
-    seconds = time.perf_counter() - t0
+    wall = time.perf_counter() - t0
     same = np.all(G[:, GAINS["lam0"]] * G[:, GAINS["alpha0"]] >= 0, axis=1)
     shape = gain_slice.shape
     return SliceMaps(gain_slice, margin.reshape(shape), det[:, 0].reshape(shape), det[:, 1].reshape(shape),
-                     same.reshape(shape), seconds)
+                     same.reshape(shape), wall)

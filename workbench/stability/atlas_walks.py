@@ -17,6 +17,7 @@ import numpy as np
 
 from workbench.core.errors import SingularMatrixError, WorkbenchError
 from workbench.core.progress import notify
+from workbench.core.result import CompletedResult
 from workbench.core.verdict import STATUSES
 from workbench.model.control import SurfaceGains
 from workbench.walk.options import DriverOptions, PushParams, SimOptions
@@ -38,36 +39,56 @@ def _gain_rows(gains) -> list:
 
 
 @dataclass
-class WalkOutcomes:
-    """How the walks of :func:`walk_outcomes` ended, one entry per gain set.
+class WalkOutcomes(CompletedResult):
+    """How the walks of :func:`walk_outcomes` ended, one entry per gain set (a ``workbench.core.result.Result``
+    whose ``status`` is ``"completed"``: every gain set classified; ``statuses`` has each walk's outcome).
 
     Attributes
     ----------
-    status : numpy.ndarray
+    statuses : numpy.ndarray
         (K,) str: a key of ``OUTCOMES``.
-    detail : numpy.ndarray
+    details : numpy.ndarray
         (K,) str: the walk's ``detail`` ('' for completed and singular_M).
     steps_completed : numpy.ndarray
         (K,) int.
     steps : int
         Steps requested per walk.
-    seconds : float
+    wall_time_s : float
         Wall time of all the walks (checks of M included).
     engine : str
         "compiled" or "cvodes" (no C compiler).
     """
 
-    status: np.ndarray
-    detail: np.ndarray
+    statuses: np.ndarray
+    details: np.ndarray
     steps_completed: np.ndarray
     steps: int
-    seconds: float
+    wall_time_s: float
     engine: str
+
+    kind = "walk outcomes"
 
     @property
     def walks_per_second(self) -> float:
         """Walks classified per second of wall time."""
-        return self.status.size / self.seconds if self.seconds > 0 else float("nan")
+        return self.statuses.size / self.wall_time_s if self.wall_time_s > 0 else float("nan")
+
+    @property
+    def message(self) -> str:
+        """One line: the walks, their rate and how they ended."""
+        return (f"{self.statuses.size} {self.steps}-step walks ({self.engine}, {self.walks_per_second:.0f} walks/s): "
+                f"{self.counts()}")
+
+    def summary(self) -> dict:
+        """The outcomes' counts, for strict JSON.
+
+        Returns
+        -------
+        dict
+            The vocabulary, then walks, steps, engine, walks_per_second and counts (outcome -> walks).
+        """
+        return self._summary({"walks": int(self.statuses.size), "steps": int(self.steps), "engine": self.engine,
+                              "walks_per_second": self.walks_per_second, "counts": self.counts()})
 
     def codes(self) -> np.ndarray:
         """Each status as its index in ``OUTCOMES`` (for a categorical colour map).
@@ -77,7 +98,7 @@ class WalkOutcomes:
         numpy.ndarray
             (K,) int.
         """
-        return np.array([OUTCOMES.index(s) for s in self.status], dtype=int)
+        return np.array([OUTCOMES.index(s) for s in self.statuses], dtype=int)
 
     def counts(self) -> dict:
         """How many walks ended each way (only the outcomes that occur, in ``OUTCOMES`` order).
@@ -87,7 +108,7 @@ class WalkOutcomes:
         dict
             Outcome -> count.
         """
-        return {o: int(np.sum(self.status == o)) for o in OUTCOMES if np.any(self.status == o)}
+        return {o: int(np.sum(self.statuses == o)) for o in OUTCOMES if np.any(self.statuses == o)}
 
 
 def walk_outcomes(gains, steps: int = 10, walker=None, options: SimOptions | None = None,
@@ -212,7 +233,7 @@ def compare_criteria(maps, outcomes: WalkOutcomes, radii=None) -> dict:
         with ``radii``: ``radius_points``, ``cycles`` (finite radius: 120 steps walked), ``stable_cycles``
         (radius < 1).
     """
-    walks = (outcomes.status == "completed").reshape(maps.margin.shape)
+    walks = (outcomes.statuses == "completed").reshape(maps.margin.shape)
     frozen = maps.margin > 0
     out = {"points": maps.points, "walks": int(walks.sum()), "frozen_hurwitz": int(frozen.sum()),
            "walks_and_frozen_hurwitz": int((walks & frozen).sum()),

@@ -16,6 +16,7 @@ re-exported here. """
 from __future__ import annotations
 
 import functools
+import time
 
 import casadi as ca
 import numpy as np
@@ -338,12 +339,14 @@ class Stability:
         HurwitzResult
             With ``source="reference"``.
         """
+        started = time.perf_counter()
         ts = self.sample_times(samples) if ts is None else np.asarray(ts, dtype=float).ravel()
         gains = SurfaceGains.paper() if gains is None else gains
         data = self.data(ts)
         A = self.matrices(data, gains)
         scale = np.array(self._mapped(self.scale, ts.size)(data, gain_vector(gains))).ravel()
-        return HurwitzResult.of_matrices(A, ts, TAYLOR.part(data.T, "q0_d"), gains, "reference", scale=scale)
+        return HurwitzResult.of_matrices(A, ts, TAYLOR.part(data.T, "q0_d"), gains, "reference", scale=scale,
+                                         started=started)
 
     def along_walk(self, t, q, dq, step, gains=None, t_step=None) -> HurwitzResult:
         """A, b, h and eigenvalues at the states of a simulated walk (the paper's Fig. 2).
@@ -371,6 +374,7 @@ class Stability:
         ParameterError
             Arrays of inconsistent shapes, or no sample.
         """
+        started = time.perf_counter()
         t = np.asarray(t, dtype=float).ravel()
         q = np.asarray(q, dtype=float)
         dq = np.asarray(dq, dtype=float)
@@ -393,7 +397,8 @@ class Stability:
         D00, Da0 = D[Q0, :, Q0], D[:Q0, :, Q0]
         alpha0 = as_gains(gains).alpha0
         scale = np.abs(D00 - np.asarray(alpha0) @ Da0)
-        return HurwitzResult.of_matrices(A, t, q[:, Q0], gains, "walk", step=step, scale=scale, t_step=t_step)
+        return HurwitzResult.of_matrices(A, t, q[:, Q0], gains, "walk", step=step, scale=scale, t_step=t_step,
+                                         started=started)
 
 
 def _time_in_step(t: np.ndarray, step: np.ndarray) -> np.ndarray:

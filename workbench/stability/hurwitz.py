@@ -15,12 +15,15 @@ from __future__ import annotations
 import functools
 import json
 import math
+import time
 import warnings
 from dataclasses import dataclass, field
+from pathlib import Path
 
 import casadi as ca
 import numpy as np
 
+from workbench.core.result import Result
 from workbench.core.validate import check_choice
 from workbench.model.control import SurfaceGains
 from workbench.model.reduced import N_STATES, as_gains, gain_vector
@@ -234,8 +237,10 @@ def _finite(v) -> float | None:
 
 
 @dataclass
-class HurwitzResult:
-    """A(t), b, h and eigenvalues at a sequence of N samples (along the reference or a walk).
+class HurwitzResult(Result):
+    """A(t), b, h and eigenvalues at a sequence of N samples (along the reference or a walk); a
+    ``workbench.core.result.Result`` whose ``status`` is ``"hurwitz"`` (every frozen A Hurwitz: margin > 0) or
+    ``"not_hurwitz"``, and ``success`` whether it is ``"hurwitz"``.
 
     Attributes
     ----------
@@ -265,6 +270,8 @@ class HurwitzResult:
         (N,) time in the step (s), walk only.
     units : dict
         The units of ``t``, ``q0``, ``sigma`` and ``eigenvalues``.
+    wall_time_s : float
+        Seconds the analysis took (0 when not timed).
 
     Examples
     --------
@@ -294,9 +301,13 @@ class HurwitzResult:
     scale: np.ndarray | None = None
     t_step: np.ndarray | None = None
     units: dict = field(default_factory=lambda: {"t": "s", "q0": "rad", "sigma": "1/s", "eigenvalues": "1/s"})
+    wall_time_s: float = 0.0
+
+    kind = "hurwitz"
 
     @classmethod
-    def of_matrices(cls, A, t, q0, gains, source: str, step=None, scale=None, t_step=None) -> HurwitzResult:
+    def of_matrices(cls, A, t, q0, gains, source: str, step=None, scale=None, t_step=None,
+                    started: float | None = None) -> HurwitzResult:
         """The polynomials, Hurwitz quantities and eigenvalues of a stack of frozen-time matrices.
 
         Parameters
@@ -315,6 +326,8 @@ class HurwitzResult:
             (N,) |D00 det M| (default ones).
         t_step : array_like, optional
             (N,) time in the step (s), walk only.
+        started : float, optional
+            ``time.perf_counter()`` when the analysis began: ``wall_time_s`` runs from it to the end of this call.
 
         Returns
         -------
@@ -331,12 +344,31 @@ class HurwitzResult:
                    sigma=-eig.real.max(axis=1), gains=as_gains(gains), source=source,
                    step=None if step is None else np.asarray(step, int),
                    scale=np.ones(n) if scale is None else np.asarray(scale, float),
-                   t_step=None if t_step is None else np.asarray(t_step, float))
+                   t_step=None if t_step is None else np.asarray(t_step, float),
+                   wall_time_s=0.0 if started is None else time.perf_counter() - started)
 
     @property
     def margin(self) -> float:
         """min over the samples of sigma = -max Re eig A (1/s); > 0 means every frozen A is Hurwitz."""
         return float(self.sigma.min())
+
+    @property
+    def status(self) -> str:
+        """``"hurwitz"`` (margin > 0) or ``"not_hurwitz"``."""
+        return "hurwitz" if self.margin > 0 else "not_hurwitz"
+
+    @property
+    def success(self) -> bool:
+        """Whether every frozen A is Hurwitz (margin > 0)."""
+        return self.margin > 0
+
+    @property
+    def message(self) -> str:
+        """One line: the margin, where it is, over how many samples."""
+        k = self.argmin
+        where = f"t = {self.t[k]:.4g} s" + (f" (step {int(self.step[k])})" if self.step is not None else "")
+        verdict = "every frozen A(t) Hurwitz" if self.success else "some frozen A(t) has an eigenvalue with Re >= 0"
+        return f"margin {self.margin:+.4g} 1/s at {where} over {self.t.size} samples along the {self.source}: {verdict}"
 
     @property
     def argmin(self) -> int:
@@ -369,7 +401,8 @@ class HurwitzResult:
         Returns
         -------
         dict
-            ``source``, ``samples``, ``gains`` (``SurfaceGains.to_dict``); ``margin`` (1/s, sigma_min) and where:
+            The vocabulary, then ``source``, ``samples``, ``gains`` (``SurfaceGains.to_dict``); ``margin`` (1/s,
+            sigma_min) and where:
             ``argmin``, ``t_min`` (s), ``step_min`` (None along the reference), ``q0_min_deg``;
             ``eigenvalues_at_min`` ([re, im] pairs, 1/s, sorted); ``all_hurwitz`` (margin > 0),
             ``hurwitz_fraction`` (share of samples with all h > 0), ``agree`` (:attr:`agree`); ``h_min``: the
@@ -380,7 +413,7 @@ class HurwitzResult:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", RuntimeWarning)  # an h that is NaN at every sample: None below
             h_min = np.nanmin(self.h, axis=0)
-        return {
+        return self._summary({
             "source": self.source, "samples": int(self.t.size), "gains": self.gains.to_dict(),
             "margin": self.margin, "argmin": k, "t_min": float(self.t[k]),
             "step_min": None if self.step is None else int(self.step[k]),
@@ -389,7 +422,7 @@ class HurwitzResult:
             "all_hurwitz": self.margin > 0, "hurwitz_fraction": float(np.mean(self.hurwitz)), "agree": self.agree,
             "h_min": {f"h{i + 1}": _finite(v) for i, v in enumerate(h_min)},
             "units": {"margin": "1/s", "t_min": "s", "q0_min_deg": "deg", "eigenvalues_at_min": "1/s"},
-        }
+        })
 
     def report(self) -> str:
         """:meth:`summary` as a few lines for a person: the margin and where, the eigenvalues there, the verdicts.
@@ -416,20 +449,30 @@ class HurwitzResult:
         ]
         return "\n".join(lines)
 
-    def save(self, path) -> None:
+    def save(self, path) -> Path:
         """Write the arrays, the source and the gains to one ``.npz`` file (read back by :meth:`load`).
 
         Parameters
         ----------
         path : str or os.PathLike
-            The file; numpy appends ``.npz`` when the name lacks it.
+            The file; ``.npz`` is appended when the name lacks it (as numpy does).
+
+        Returns
+        -------
+        pathlib.Path
+            The file written.
         """
+        path = Path(path)
+        if path.suffix != ".npz":
+            path = path.with_name(path.name + ".npz")
         arrays = {k: getattr(self, k) for k in ("t", "q0", "A", "b", "h", "eigenvalues", "sigma", "scale")}
         if self.step is not None:
             arrays["step"] = self.step
         if self.t_step is not None:
             arrays["t_step"] = self.t_step
-        np.savez(path, source=self.source, gains=json.dumps(self.gains.to_dict()), **arrays)
+        np.savez(path, source=self.source, gains=json.dumps(self.gains.to_dict()), wall_time_s=self.wall_time_s,
+                 **arrays)
+        return path
 
     @classmethod
     def load(cls, path) -> HurwitzResult:
@@ -446,5 +489,7 @@ class HurwitzResult:
             The result as saved.
         """
         with np.load(path, allow_pickle=False) as z:
-            kw = {k: z[k] for k in z.files if k not in ("source", "gains")}
-            return cls(source=str(z["source"]), gains=SurfaceGains.from_dict(json.loads(str(z["gains"]))), **kw)
+            kw = {k: z[k] for k in z.files if k not in ("source", "gains", "wall_time_s")}
+            wall = float(z["wall_time_s"]) if "wall_time_s" in z.files else 0.0  # absent from older files
+            return cls(source=str(z["source"]), gains=SurfaceGains.from_dict(json.loads(str(z["gains"]))),
+                       wall_time_s=wall, **kw)

@@ -66,6 +66,7 @@ from pathlib import Path
 
 from workbench.core.errors import ConfigError
 from workbench.core.progress import notify
+from workbench.core.result import Result
 from workbench.sweep.evaluate import evaluate_batch
 from workbench.sweep.spec import SweepSpec, load_spec, parse_spec
 from workbench.sweep.store import SweepFolderError, SweepStore, read_results  # noqa: F401 - SweepFolderError re-exported
@@ -94,22 +95,26 @@ def default_workers() -> int:
 
 
 @dataclass
-class SweepReport:
-    """What :func:`run_sweep` did.
+class SweepReport(Result):
+    """What :func:`run_sweep` did (a ``workbench.core.result.Result``; an interrupted sweep raises
+    ``KeyboardInterrupt`` after writing its finished rows, and the next run resumes it).
+
+    ``status`` is ``"completed"`` when every point has its row (a point that fails is a row with its own status,
+    ``counts``), ``"incomplete"`` without the table.
 
     Attributes
     ----------
     folder : pathlib.Path
         The results folder.
     table : pathlib.Path or None
-        ``results.parquet`` (None when interrupted).
+        ``results.parquet`` (None when not finished).
     points : int
         Points in the sweep.
     skipped : int
         Points already done by an earlier run.
     walked : int
         Points evaluated by this run.
-    seconds : float
+    wall_time_s : float
         Wall time of this run's evaluation.
     route : str
         ``"local"``, ``"process"`` (workers = 0) or ``"dask"``.
@@ -126,16 +131,59 @@ class SweepReport:
     points: int
     skipped: int
     walked: int
-    seconds: float
+    wall_time_s: float
     route: str
     workers: int
     batch: int
     counts: dict = field(default_factory=dict)
 
+    kind = "sweep"
+
     @property
     def rate(self) -> float:
         """Points per second of this run (NaN when nothing was walked)."""
-        return self.walked / self.seconds if self.walked and self.seconds > 0 else math.nan
+        return self.walked / self.wall_time_s if self.walked and self.wall_time_s > 0 else math.nan
+
+    @property
+    def status(self) -> str:
+        """``"completed"`` (the table holds every point) or ``"incomplete"``."""
+        return "completed" if self.table is not None else "incomplete"
+
+    @property
+    def success(self) -> bool:
+        """Whether every point has its row (``status == "completed"``)."""
+        return self.status == "completed"
+
+    @property
+    def message(self) -> str:
+        """One line: the points, those done before, this run's time and rate, and the rows' statuses."""
+        rate = f", {self.rate:.1f} walks/s on {self.workers} {self.route} worker(s)" if self.walked else ""
+        return (f"{self.points} points ({self.skipped} done before, {self.walked} now in {self.wall_time_s:.1f} s"
+                f"{rate}): {self.counts}")
+
+    def summary(self) -> dict:
+        """What the run did, for strict JSON.
+
+        Returns
+        -------
+        dict
+            The vocabulary, then folder and table (str or None), points, skipped, walked, rate (points/s),
+            route, workers, batch and counts (status -> rows).
+        """
+        return self._summary({"folder": str(self.folder), "table": None if self.table is None else str(self.table),
+                              "points": self.points, "skipped": self.skipped, "walked": self.walked,
+                              "rate": self.rate, "route": self.route, "workers": self.workers, "batch": self.batch,
+                              "counts": dict(self.counts)})
+
+    def report(self) -> str:
+        """The run for a person.
+
+        Returns
+        -------
+        str
+            ``sweep: <status>: <message>``, then the table written.
+        """
+        return f"sweep: {self.status}: {self.message}\nwrote {self.table}"
 
 
 def _format_seconds(s: float) -> str:
@@ -354,13 +402,14 @@ def run_sweep(spec: SweepSpec | str | os.PathLike, out: str | os.PathLike, worke
         else:
             results = _run_local(payload, tasks, min(n_workers, max(1, len(tasks))), spec.steps)
         walked = _drain(results, store, spec, len(points), len(done), len(todo), progress)
-        seconds = walked[1]
+        wall = walked[1]
+        # sweep.json keeps its key "seconds" (folders written before hold it, and resume reads them)
         store.record_run({"route": route, "workers": n_workers, "batch": batch, "walked": walked[0],
-                          "skipped": len(done), "seconds": round(seconds, 3),
+                          "skipped": len(done), "seconds": round(wall, 3),
                           "finished": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())})
         table = store.finish()
         counts = _counts(table)
-        return SweepReport(store.folder, table, len(points), len(done), walked[0], seconds, route, n_workers, batch,
+        return SweepReport(store.folder, table, len(points), len(done), walked[0], wall, route, n_workers, batch,
                            counts)
     finally:
         store.close()
