@@ -455,7 +455,7 @@ class HurwitzResult(Result):
         Parameters
         ----------
         path : str or os.PathLike
-            The file; ``.npz`` is appended when the name lacks it (as numpy does).
+            The file; ``.npz`` is appended when the name lacks it (as numpy does); folders are created if missing.
 
         Returns
         -------
@@ -465,6 +465,7 @@ class HurwitzResult(Result):
         path = Path(path)
         if path.suffix != ".npz":
             path = path.with_name(path.name + ".npz")
+        path.parent.mkdir(parents=True, exist_ok=True)
         arrays = {k: getattr(self, k) for k in ("t", "q0", "A", "b", "h", "eigenvalues", "sigma", "scale")}
         if self.step is not None:
             arrays["step"] = self.step
