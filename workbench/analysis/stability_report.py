@@ -50,9 +50,9 @@ def gain_set_report(gains: SurfaceGains | None = None, steps: int = 120, pushes:
     -------
     dict
         JSON-friendly: ``gains``, ``frozen_margin_reference`` and ``frozen_margin_walk`` (1/s), ``floquet``
-        (``Orbit.summary()`` or ``{"error": ...}``), ``walk`` (status, message, steps, peak torques, min vertical
-        ground force, friction needed), ``largest_push_Nm`` (``pinned``, ``point_foot``; None when not searched or
-        the walk fails) and ``times_s``.
+        (``FloquetResult.summary()`` or ``{"error": ...}``), ``walk`` (status, message, steps, peak torques, min
+        vertical ground force, friction needed), ``largest_push_Nm`` (``pinned``, ``point_foot``; None when not
+        searched or the walk fails) and ``times_s``.
     """
     gains = gains or SurfaceGains.paper()
     if not isinstance(gains, SurfaceGains):
