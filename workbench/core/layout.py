@@ -2,7 +2,10 @@
 
 A :class:`Layout` is an ordered list of named blocks. Python code slices with ``GAINS["lam0"]`` (a ``slice``) or
 ``GAINS.part(v, "lam0")``; the compiled walk's C driver gets the same offsets as ``#define`` lines generated from these
-objects (:func:`driver_header`), so the driver's ABI is written in this one place.
+objects (:func:`driver_header`), so the driver's ABI is written in this one place. So is the driver's call: the
+members of the struct its entry points take (:class:`CStruct`, ``DRIVER_CALL``) and the entry points' prototypes
+(``DRIVER_ENTRIES``), declared in the same header and typed for ctypes from the same objects
+(``workbench.walk.compiled.abi``).
 """
 
 from __future__ import annotations
@@ -15,7 +18,7 @@ from workbench.core.verdict import GROUND_TOL
 __all__ = ["Layout", "STATE", "Q", "Q0", "FLOATING", "REFERENCE", "GAINS", "SURFACE", "EVENTS", "PUSH", "COUNTS",
            "SAMPLE", "STEP", "SCUFF", "INFO", "STATS", "TRACE", "DRIVER_OPTIONS", "DRIVER_STATUS", "DRIVER_DETAILS",
            "SAMPLE_KINDS", "DRIVER_ABI", "SENS_COLUMNS", "SENS_STEP", "SENS_OPTIONS", "SENS_MESH",
-           "driver_header"]
+           "CStruct", "DRIVER_CALL", "DRIVER_ENTRIES", "driver_header"]
 
 
 @dataclass(frozen=True)
@@ -275,8 +278,105 @@ DRIVER_DETAILS = ("", "hip", "torso_forward", "torso_backward", "grf", "max_step
                   "underflow", "max_steps", "samples_truncated", "scuffs_truncated", "impulse", "trip", "invalid")
 #: sample kinds, indexed by sample["kind"]
 SAMPLE_KINDS = ("grid", "fine", "touchdown", "stop")
+
+
+@dataclass(frozen=True)
+class CStruct:
+    """A C struct shared by Python and the driver: its members in order, each with its C type and meaning.
+
+    The driver's header declares it (:meth:`c_declaration`) and ``workbench.walk.compiled.abi`` builds the ctypes
+    ``Structure`` from the same members, so the two cannot drift apart; both sides also compare its size at load.
+
+    Parameters
+    ----------
+    c_name : str
+        The C type's name (a ``typedef``).
+    members : sequence of (str, str, str)
+        Each member's name, C type (``int``, ``long`` or a pointer to ``double``, ``int`` or ``long``) and meaning.
+
+    Attributes
+    ----------
+    c_name : str
+        As given.
+    members : tuple of (str, str, str)
+        As given.
+
+    Raises
+    ------
+    ValueError
+        Two members with the same name, or a C type outside the list above.
+    """
+
+    c_name: str
+    members: tuple[tuple[str, str, str], ...]
+
+    #: the C types a member may have (what ctypes and C agree on without padding surprises)
+    C_TYPES = ("int", "long", "double *", "const double *", "int *", "long *")
+
+    def __init__(self, c_name: str, members: Sequence[tuple[str, str, str]]):
+        object.__setattr__(self, "c_name", c_name)
+        object.__setattr__(self, "members", tuple((str(n), str(t), str(d)) for n, t, d in members))
+        names = [n for n, _, _ in self.members]
+        if len(set(names)) != len(names):
+            raise ValueError(f"struct {c_name}: duplicate member names {names}")
+        bad = [t for _, t, _ in self.members if t not in self.C_TYPES]
+        if bad:
+            raise ValueError(f"struct {c_name}: C types {bad} are not among {self.C_TYPES}")
+
+    @property
+    def names(self) -> tuple[str, ...]:
+        """The members' names, in order."""
+        return tuple(n for n, _, _ in self.members)
+
+    def c_declaration(self) -> list[str]:
+        """The ``typedef struct {...} c_name;`` lines, one member a line with its meaning as a comment.
+
+        Returns
+        -------
+        list of str
+            The declaration's lines.
+        """
+        body = [f"    {t}{'' if t.endswith('*') else ' '}{n}; /* {d} */" for n, t, d in self.members]
+        return ["typedef struct {", *body, f"}} {self.c_name};"]
+
+
+#: the one argument of the driver's entry points: every input, buffer and capacity of a walk; the sensitivity
+#: members are read by fastwalk_run_sens only (fastwalk_run ignores them). Rows are C-contiguous, a row per record.
+DRIVER_CALL = CStruct("fastwalk_call", [
+    ("x0", "const double *", "the start state (STATE)"),
+    ("gains", "const double *", "the surface gains (GAINS)"),
+    ("push", "const double *", "the push (PUSH)"),
+    ("opt", "const double *", "the options (DRIVER_OPTIONS, indices O_*)"),
+    ("n_steps", "int", "steps to walk, >= 1"),
+    ("samples", "double *", "out: cap_samples rows of SAMPLE"),
+    ("cap_samples", "int", "rows of samples (0 with opt[O_SAMPLES] off)"),
+    ("steps", "double *", "out: n_steps rows of STEP, one per touchdown"),
+    ("scuffs", "double *", "out: cap_scuffs rows of SCUFF"),
+    ("cap_scuffs", "int", "rows of scuffs"),
+    ("counts", "int *", "out: the rows filled (COUNTS)"),
+    ("info", "double *", "out: how the walk ended (INFO)"),
+    ("stats", "long *", "out: the counters (STATS)"),
+    ("x_end", "double *", "out: the state at the end (STATE)"),
+    ("trace", "double *", "out: cap_trace rows of TRACE, or NULL"),
+    ("cap_trace", "int", "rows of trace"),
+    ("ref_table", "double *", "work: cap_table rows of REFERENCE (the sample grids' reference), or NULL"),
+    ("cap_table", "int", "rows of ref_table"),
+    ("sens_opt", "const double *", "fastwalk_run_sens: SENS_OPTIONS"),
+    ("sens", "double *", "fastwalk_run_sens, out: n_steps rows of SENS_STEP"),
+    ("mesh", "double *", "fastwalk_run_sens, out: cap_mesh rows of SENS_MESH, or NULL"),
+    ("cap_mesh", "long", "fastwalk_run_sens: rows of mesh"),
+    ("n_mesh", "long *", "fastwalk_run_sens, out: the rows mesh needed (more than cap_mesh: the rest not written)"),
+])
+#: the driver's entry points: (name, return type, parameter types), declared in its header, typed for ctypes by
+#: ``workbench.walk.compiled.abi``
+DRIVER_ENTRIES = (
+    ("fastwalk_abi_version", "int", ()),
+    ("fastwalk_layout", "int", ("int *", "int")),
+    ("fastwalk_run", "int", (f"const {DRIVER_CALL.c_name} *",)),
+    ("fastwalk_run_sens", "int", (f"const {DRIVER_CALL.c_name} *",)),
+)
 #: bump when anything above that the driver reads changes
-DRIVER_ABI = 7
+DRIVER_ABI = 8
 
 
 def _enum(prefix: str, names: Sequence[str]) -> list[str]:
@@ -285,7 +385,7 @@ def _enum(prefix: str, names: Sequence[str]) -> list[str]:
 
 def driver_header() -> str:
     """The C header ``fastwalk_layout.h``: every offset, width and code the driver shares with
-    ``workbench.walk.compiled.fastwalk``.
+    ``workbench.walk.compiled.fastwalk``, the call struct and the entry points' prototypes.
 
     Returns
     -------
@@ -307,5 +407,8 @@ def driver_header() -> str:
     lines += [f"#define N_OPT {len(DRIVER_OPTIONS)}"]
     lines += _enum("S", DRIVER_STATUS) + ["#define S_INVALID (-1)"]
     lines += _enum("D", DRIVER_DETAILS) + _enum("K", SAMPLE_KINDS)
+    lines += ["/* the one argument of fastwalk_run and fastwalk_run_sens (the sens* and mesh members: the latter's) */"]
+    lines += DRIVER_CALL.c_declaration()
+    lines += [f"{ret} {name}({', '.join(args) or 'void'});" for name, ret, args in DRIVER_ENTRIES]
     lines += ["#endif", ""]
     return "\n".join(lines)

@@ -22,7 +22,6 @@ record (the touchdown state's sensitivity, with the touchdown time's variation),
 
 from __future__ import annotations
 
-import ctypes
 import math
 import time
 from dataclasses import dataclass, replace
@@ -34,6 +33,7 @@ from workbench.core.errors import ParameterError, WorkbenchError
 from workbench.core.validate import check_int, check_real, validate_steps
 from workbench.core.verdict import walk_message
 from workbench.model.control import SurfaceGains
+from workbench.walk.compiled.abi import CallBuffers
 from workbench.walk.options import DriverOptions, SimOptions
 from workbench.walk.walker import Walker
 
@@ -376,13 +376,7 @@ class StepMap:
         if fast is None:
             raise OrbitError("the exact linearisation needs the compiled walk, which cannot be built here")
         self.fast = fast
-        fn = fast._lib.fastwalk_run_sens
-        fn.restype = ctypes.c_int
-        fn.argtypes = ([ctypes.c_void_p] * 4 + [ctypes.c_int, ctypes.c_void_p, ctypes.c_int, ctypes.c_void_p,
-                                                 ctypes.c_void_p, ctypes.c_int] + [ctypes.c_void_p] * 5
-                       + [ctypes.c_int, ctypes.c_void_p, ctypes.c_int] + [ctypes.c_void_p] * 3
-                       + [ctypes.c_long, ctypes.c_void_p])
-        self._fn = fn
+        self._run_sens = fast._driver.run_sens  # typed once, in workbench.walk.compiled.abi
         # the compiled walk's own option vector and buffer sizes: one packing of (options, driver) for both
         self._plan = fast._plan(self.options, replace(self.driver, samples=False))
         self._plan_sampled = fast._plan(self.options, replace(self.driver, samples=True))
@@ -430,30 +424,18 @@ class StepMap:
         return out["walk"]
 
     def _call(self, x, g, steps, cap_mesh, columns):
-        step_buf = np.zeros((steps, L.STEP.size))
-        sens = np.zeros((steps, L.SENS_STEP.size))
-        scuffs = np.zeros((16 * steps + 16, L.SCUFF.size))
-        counts = np.zeros(L.COUNTS.size, dtype=np.intc)
-        info = np.zeros(L.INFO.size)
-        stats = np.zeros(L.STATS.size, dtype=np.int_)
-        x_end = np.zeros(_NX)
-        opt, n_samples, n_table = self._opt, 0, 0
+        plan = self._plan
         if cap_mesh:  # Phi is recorded at the walk's sample times (the grid of SimOptions), so samples are on
             plan = self._plan_sampled
-            opt, n_samples, n_table = plan.opt, plan.capacity(steps), plan.n_table
-        samples = np.zeros((max(n_samples, 1), L.SAMPLE.size))
-        table = np.zeros((max(n_table, 1), L.REFERENCE.size))
-        mesh = np.zeros((max(cap_mesh, 1), L.SENS_MESH.size))
-        n_mesh = ctypes.c_long(0)
-        p = np.zeros(L.PUSH.size)
+        n_samples, n_table = plan.capacity(steps), plan.n_table
         sens_opt = np.array([*self.disturbance, columns], dtype=float)
+        buf = CallBuffers(steps, n_samples, n_table, sens_opt=sens_opt, cap_mesh=cap_mesh)
+        buf.inputs(x, g, np.zeros(L.PUSH.size), plan.opt)
         t0 = time.perf_counter()
-        code = self._fn(x.ctypes.data, g.ctypes.data, p.ctypes.data, opt.ctypes.data, steps,
-                        samples.ctypes.data, n_samples, step_buf.ctypes.data, scuffs.ctypes.data, scuffs.shape[0],
-                        counts.ctypes.data, info.ctypes.data, stats.ctypes.data, x_end.ctypes.data, None, 0,
-                        table.ctypes.data, n_table, sens_opt.ctypes.data, sens.ctypes.data,
-                        mesh.ctypes.data if cap_mesh else None, cap_mesh, ctypes.byref(n_mesh))
+        code = self._run_sens(buf.ref)
         wall = time.perf_counter() - t0
+        info, counts, step_buf, sens, mesh = buf.info, buf.counts, buf.steps, buf.sens, buf.mesh
+        n_mesh = int(buf.n_mesh[0])
         if code == -1:
             raise ParameterError(f"the compiled walk refused an input (index {int(L.INFO.part(info, 'value'))})")
         m = int(L.COUNTS.part(counts, "steps"))
@@ -471,7 +453,7 @@ class StepMap:
         shape = (m, _NP, _NX)  # column-major 10 x 32 blocks
         rec = None
         if cap_mesh:
-            k = min(int(n_mesh.value), cap_mesh)
+            k = min(n_mesh, cap_mesh)
             mm = L.SENS_MESH.split(mesh[:k].copy())
             rec = {"step": mm["step"].astype(int), "t_step": mm["t_step"], "x": mm["x"],
                    "phi": mm["phi"].reshape(k, _NP, _NX).transpose(0, 2, 1)}
@@ -479,7 +461,7 @@ class StepMap:
                                stp["length"].copy(), sn["dx_plus"].reshape(shape).transpose(0, 2, 1).copy(),
                                sn["dx_minus"].reshape(shape).transpose(0, 2, 1).copy(), sn["duration"].copy(),
                                sn["length"].copy(), rec, wall)
-        return {"walk": walk, "n_mesh": int(n_mesh.value), "cap_mesh": cap_mesh}
+        return {"walk": walk, "n_mesh": n_mesh, "cap_mesh": cap_mesh}
 
     def step(self, gains: SurfaceGains, x, state_only: bool = False) -> SensitivityWalk:
         """P at ``x``: one step with its linearisation; raises if the step does not end in a touchdown.

@@ -121,6 +121,8 @@ from workbench.core.validate import check_int, validate_allocation, validate_ste
 from workbench.core.verdict import walk_message
 from workbench.model.biped import Biped
 from workbench.model.control import Controller, SurfaceGains
+from workbench.walk.compiled.abi import LAYOUT_CHECK as _LAYOUT_CHECK
+from workbench.walk.compiled.abi import CallBuffers, Driver
 from workbench.walk.compiled.fastwalk_model import FLAGS, PREFIX, build_library, model_functions
 from workbench.walk.options import METHODS, DriverOptions, PushParams, SimOptions, check_walk_inputs
 from workbench.walk.results import StepRecords, WalkResult
@@ -133,10 +135,6 @@ STATUS = L.DRIVER_STATUS
 #: Names of the sample kinds in ``result["kind"]``.
 SAMPLE_KINDS = L.SAMPLE_KINDS
 _OPTS = L.DRIVER_OPTIONS
-#: what the driver must report from ``fastwalk_layout``
-_LAYOUT_CHECK = (L.DRIVER_ABI, L.STATE.size, L.REFERENCE.size, L.GAINS.size, L.EVENTS.size, len(L.DRIVER_OPTIONS),
-                 L.PUSH.size, L.COUNTS.size, L.SAMPLE.size, L.STEP.size, L.SCUFF.size, L.INFO.size, L.STATS.size,
-                 L.TRACE.size)
 _INVALID = -1  # the driver's return code for an out-of-range input
 _INT_MAX = 2**31 - 1  # the driver's push step is a C int
 
@@ -223,16 +221,15 @@ class FastWalk:
             self._lib = ctypes.CDLL(str(self.path))
         except OSError as exc:
             raise FastWalkUnavailable(f"loading {self.path} failed ({exc})") from None
+        try:
+            self._driver = Driver(self._lib)
+        except AttributeError as exc:
+            raise FastWalkUnavailable(f"{self.path} lacks a driver entry point ({exc})") from None
         compiled = self.compiled_layout()
         if compiled != _LAYOUT_CHECK:
             raise FastWalkUnavailable(f"{self.path} was built for the layout {compiled}, need {_LAYOUT_CHECK} "
-                                      f"(ABI, NX, NR, NG, NEV, N_OPT and the buffer widths of workbench.core.layout)")
-        run = self._lib.fastwalk_run
-        run.restype = ctypes.c_int
-        run.argtypes = ([ctypes.c_void_p] * 4 + [ctypes.c_int, ctypes.c_void_p, ctypes.c_int, ctypes.c_void_p,
-                                                  ctypes.c_void_p, ctypes.c_int] + [ctypes.c_void_p] * 5
-                        + [ctypes.c_int, ctypes.c_void_p, ctypes.c_int])
-        self._run = run
+                                      f"(ABI, NX, NR, NG, NEV, N_OPT, the buffer widths of workbench.core.layout "
+                                      f"and the size of its call struct)")
         q_d, dq_d, _ = controller.gait.reference(0.0)
         self.x_reference = np.concatenate([np.array(q_d, dtype=float).ravel(), np.array(dq_d, dtype=float).ravel()])
         self._plans: dict = {}  # (SimOptions, DriverOptions) -> _Plan: options checked and packed once
@@ -244,14 +241,10 @@ class FastWalk:
         Returns
         -------
         tuple of int
-            ``layout.DRIVER_ABI``, then the sizes of the state, reference, gains, events, options and buffers.
+            ``layout.DRIVER_ABI``, then the sizes of the state, reference, gains, events, options and buffers, and
+            of the call struct (``abi.LAYOUT_CHECK``'s order).
         """
-        fn = self._lib.fastwalk_layout
-        fn.restype, fn.argtypes = ctypes.c_int, [ctypes.c_void_p, ctypes.c_int]
-        n = fn(None, 0)
-        out = np.zeros(n, dtype=np.intc)
-        fn(_vp(out), n)
-        return tuple(int(v) for v in out)
+        return self._driver.compiled_layout()
 
     def external(self, name: str) -> ca.Function:
         """One of the compiled model Functions, loaded with ``casadi.external`` from the walk's library.
@@ -421,14 +414,9 @@ class FastWalk:
         """One worker of ``walk_many``: its own buffers, then blocks of walks until none is left."""
         try:
             n = len(batch)
-            cap, cap_scuffs, n_table = plan.capacity(steps), 16 * steps + 16, plan.n_table
-            sample_buf = np.empty((max(cap, 1), L.SAMPLE.size))
-            step_buf = np.zeros((steps, L.STEP.size))
-            scuff_buf = np.zeros((cap_scuffs, L.SCUFF.size))
-            table = np.empty((max(n_table, 1), L.REFERENCE.size))
-            run, opt_p = self._run, _vp(plan.opt)
-            smp_p, stp_p, scf_p, tab_p = _vp(sample_buf), _vp(step_buf), _vp(scuff_buf), _vp(table)
-            tab_p = tab_p if n_table else None
+            buf = CallBuffers(steps, plan.capacity(steps), plan.n_table)
+            call, ref, run, step_buf, sample_buf = buf.call, buf.ref, self._driver.run, buf.steps, buf.samples
+            call.opt = _vp(plan.opt)
             bx, bg, bp = (_vp(a) for a in (xs, gs, ps))
             cnt, inf, sta, xend = batch.counts, batch.info, batch.stats, batch.x_end
             bc, bi, bs, be = (_vp(a) for a in (cnt, inf, sta, xend))
@@ -445,9 +433,10 @@ class FastWalk:
                 if lo >= n:
                     return
                 for i in range(lo, min(lo + _BLOCK, n)):
-                    code = run(bx + i * sx, bg + i * sg, bp + i * sp, opt_p, steps, smp_p, cap, stp_p, scf_p,
-                               cap_scuffs, bc + i * sc, bi + i * si, bs + i * ss, be + i * sx, None, 0, tab_p,
-                               n_table)
+                    # the walk's inputs and its rows of the batch; the work buffers are the worker's
+                    call.x0, call.gains, call.push = bx + i * sx, bg + i * sg, bp + i * sp
+                    call.counts, call.info, call.stats, call.x_end = bc + i * sc, bi + i * si, bs + i * ss, be + i * sx
+                    code = run(ref)
                     if code == _INVALID:
                         raise self._invalid(inf[i], plan.opt, ps[i], steps)
                     codes[i] = code
@@ -538,29 +527,18 @@ class FastWalk:
         """
         plan = plan or _Plan(opts)
         opt = plan.opt
-        cap = plan.capacity(steps)
-        cap_scuffs, n_table = 16 * steps + 16, plan.n_table
         # fresh buffers, never copied: the result's arrays are views of them (the sample buffer is sized for the
         # longest possible walk, but its pages beyond the filled rows are never touched, so never resident)
-        sample_buf = np.empty((max(cap, 1), L.SAMPLE.size))
-        step_buf = np.empty((steps, L.STEP.size))
-        scuff_buf = np.empty((cap_scuffs, L.SCUFF.size))
-        counts = np.zeros(L.COUNTS.size, dtype=np.intc)
-        trace_buf = np.zeros((max(int(trace), 1), L.TRACE.size))
-        info = np.zeros(L.INFO.size)
-        stats = np.zeros(L.STATS.size, dtype=np.int_)
-        x_end = np.zeros(L.STATE.size)
-        table = np.empty((max(n_table, 1), L.REFERENCE.size))  # the reference on the sample grids (the driver fills)
+        buf = CallBuffers(steps, plan.capacity(steps), plan.n_table, int(trace)).inputs(x, g, pv, opt)
         t0 = time.perf_counter()
-        code = self._run(_vp(x), _vp(g), _vp(pv), _vp(opt), steps, _vp(sample_buf), cap, _vp(step_buf),
-                         _vp(scuff_buf), cap_scuffs, _vp(counts), _vp(info), _vp(stats), _vp(x_end),
-                         _vp(trace_buf) if trace else None, int(trace), _vp(table), n_table)
+        code = self._driver.run(buf.ref)
         wall = time.perf_counter() - t0
         if code == _INVALID:  # the driver's own range check (Python checks first, so this is a bug if reached)
-            raise self._invalid(info, opt, pv, steps)
-        out = self._result(code, sample_buf, step_buf, scuff_buf, counts, info, stats, x_end, wall, plan.opts, pv)
+            raise self._invalid(buf.info, opt, pv, steps)
+        out = self._result(code, buf.samples, buf.steps, buf.scuffs, buf.counts, buf.info, buf.stats, buf.x_end,
+                           wall, plan.opts, pv)
         if trace:
-            out["trace"] = trace_buf[:int(L.COUNTS.part(counts, "trace"))]
+            out["trace"] = buf.trace[:int(L.COUNTS.part(buf.counts, "trace"))]
         return out
 
     @staticmethod

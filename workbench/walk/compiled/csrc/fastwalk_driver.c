@@ -28,7 +28,12 @@
  *
  * No allocation: every work array lives on the stack or is passed in (the reference table of the sample grids);
  * the function is re-entrant (thread-safe).
- * The layouts of every array passed in or out are generated into fastwalk_layout.h from workbench/core/layout.py.
+ * The entry points fastwalk_run and fastwalk_run_sens take one struct, fastwalk_call, of every input, buffer and
+ * capacity. It, the entry points' prototypes and the layouts of every array passed in or out are generated into
+ * fastwalk_layout.h from workbench/core/layout.py (Python's ctypes twin: workbench/walk/compiled/abi.py).
+ * The walk itself is run_walk and the pieces after it (walk_begin, stride_begin, advance: plan_step, attempt,
+ * end_point, crossing, plain_step or event_step, touchdown; walk_finish), over three records: Walk, Stride and
+ * Attempt.
  */
 #include <float.h>
 #include <limits.h>
@@ -38,8 +43,9 @@
 #include "fastwalk_model.h"
 
 /* ABI_VERSION, NX, NQ, NR, NEV, NG, the buffers' column offsets (SMP_*, STP_*, SCF_*, INF_*, STA_*, TRC_*), the
- * option indices O_*, the status, detail and sample-kind codes S_*, D_*, K_* and GROUND_TOL: generated from
- * workbench/core/layout.py, the one place they are written */
+ * option indices O_*, the status, detail and sample-kind codes S_*, D_*, K_*, GROUND_TOL, the call struct
+ * fastwalk_call and the entry points' prototypes: generated from workbench/core/layout.py, the one place they are
+ * written */
 #include "fastwalk_layout.h"
 
 /* event kinds */
@@ -738,7 +744,6 @@ static void sched_pop(Sched *q) {
     }
 }
 
-/* Emit the scheduled samples with t_step in (t_lo, t_hi] (or [.., t_hi) if strict) from the dense output. */
 /* The earliest of the event kinds first..N_EVT-1 whose function crosses zero downwards in this step (GRF skipped
  * when pinned): returns its kind (or -1), with its time in *tau_best and the state and event values there. */
 static int earliest_crossing(Ctx *c, const Base *b, const Trial *tr, int first, double h, const double *g_prev,
@@ -763,6 +768,7 @@ static int earliest_crossing(Ctx *c, const Base *b, const Trial *tr, int first, 
     return kind;
 }
 
+/* Emit the scheduled samples with t_step in [b->t, t_hi] (or [b->t, t_hi) if strict) from the dense output. */
 static void emit_between(Ctx *c, Samples *S, Sched *q, const Base *b, const Trial *tr, double h, double t_hi,
                          int strict, double t0, int step) {
     int kind;
@@ -788,6 +794,7 @@ static void emit_between(Ctx *c, Samples *S, Sched *q, const Base *b, const Tria
     }
 }
 
+/* a scuff in progress: its row, and the deepest point seen so far (at the accepted points of the dip) */
 typedef struct {
     int active;
     double min_height;
@@ -796,9 +803,11 @@ typedef struct {
 
 int fastwalk_abi_version(void) { return ABI_VERSION; }
 
-/* The sizes this library was compiled with, in the order of workbench.walk.compiled.fastwalk._LAYOUT_CHECK (checked at load). */
+/* The sizes this library was compiled with, in the order of workbench.walk.compiled.abi.LAYOUT_CHECK (checked at
+ * load; the call struct's size catches a Python side typed from another description). */
 int fastwalk_layout(int *out, int n) {
-    const int v[] = {ABI_VERSION, NX, NR, NG, NEV, N_OPT, PSH_W, CNT_W, SMP_W, STP_W, SCF_W, INF_W, STA_W, TRC_W};
+    const int v[] = {ABI_VERSION, NX, NR, NG, NEV, N_OPT, PSH_W, CNT_W, SMP_W, STP_W, SCF_W, INF_W, STA_W, TRC_W,
+                     (int)sizeof(fastwalk_call)};
     const int count = (int)(sizeof v / sizeof v[0]);
     int i;
     for (i = 0; i < n && i < count; ++i) out[i] = v[i];
@@ -820,14 +829,18 @@ static double stop_value(int kind, const double *ev, const double *x) {
                                                                                    : x[X_Q + Q_Q0];
 }
 
-/* Range checks of every input the driver turns into an integer or divides by (Python checks them first; this
- * keeps the C entry point free of undefined behaviour for any caller). Returns the index of the first bad option
- * (N_OPT + 1 for the push step, N_OPT + 2 for the step count or a capacity), or -1. */
-static int check_inputs(const double *push, const double *opt, int n_steps, int cap_samples, int cap_scuffs,
-                        int cap_trace, int cap_table) {
+/* Range checks of every input the driver turns into an integer or divides by, and of the pointers it needs
+ * (Python checks them first; this keeps the C entry point free of undefined behaviour for any caller). Returns the
+ * index of the first bad option (N_OPT + 1 for the push step, N_OPT + 2 for the step count, a capacity or a
+ * missing buffer), or -1. */
+static int check_inputs(const fastwalk_call *io) {
     int i;
-    const int positive[] = {O_RTOL, O_ATOL, O_H_INIT, O_H_MAX, O_H_MIN, O_DT_OUT, O_MAX_STEP_TIME, O_MAX_TORSO_ANGLE, O_STEP_TIME, O_EVENT_TOL,
-                            O_VELOCITY_TOL};
+    const double *opt = io->opt, *push = io->push;
+    const int positive[] = {O_RTOL, O_ATOL, O_H_INIT, O_H_MAX, O_H_MIN, O_DT_OUT, O_MAX_STEP_TIME, O_MAX_TORSO_ANGLE,
+                            O_STEP_TIME, O_EVENT_TOL, O_VELOCITY_TOL};
+    if (!io->x0 || !io->gains || !push || !opt || !io->steps || !io->counts || !io->stats || !io->x_end ||
+        (io->cap_scuffs > 0 && !io->scuffs) || (io->cap_samples > 0 && !io->samples))
+        return N_OPT + 2;
     for (i = 0; i < N_OPT; ++i)
         if (!isfinite(opt[i])) return i;
     for (i = 0; i < (int)(sizeof positive / sizeof positive[0]); ++i)
@@ -843,473 +856,568 @@ static int check_inputs(const double *push, const double *opt, int n_steps, int 
           push[PSH_DURATION] >= 0 && push[PSH_START] >= 0))
         return N_OPT + 1;
     if (!(push[PSH_STEP] >= 0 && push[PSH_STEP] <= (double)INT_MAX)) return N_OPT + 1;
-    if (n_steps < 1 || cap_samples < 0 || cap_scuffs < 0 || cap_trace < 0 || cap_table < 0) return N_OPT + 2;
+    if (io->n_steps < 1 || io->cap_samples < 0 || io->cap_scuffs < 0 || io->cap_trace < 0 || io->cap_table < 0)
+        return N_OPT + 2;
     return -1;
 }
 
-/* Run a walk (and, with sn, its variational equations). See FastWalk (fastwalk.py) for every argument's layout.
- * Returns the status code. */
-static int run_walk(const double *x0, const double *gains, const double *push, const double *opt, int n_steps,
-                    double *samples, int cap_samples, double *steps_out, double *scuffs, int cap_scuffs, int *counts,
-                    double *info, long *stats, double *x_end, double *trace, int cap_trace, double *ref_table,
-                    int cap_table, Sens *sn) {
+/* the refusal of an input out of range: status S_INVALID, the input's index in info[INF_VALUE] */
+static int refuse(double *info, int what) {
+    memset(info, 0, INF_W * sizeof(double));
+    info[INF_STATUS] = S_INVALID;
+    info[INF_DETAIL] = D_INVALID;
+    info[INF_VALUE] = what;
+    return S_INVALID;
+}
+
+/* ------------------------------------------------------------------------------------------------------------
+ * The walk, in pieces, in the order run_walk calls them. Three records carry the state between them:
+ *   Walk    the whole walk: the caller's call, the counters, the records' fill levels, the state at the current
+ *           step's start or end, the step size to try next, and the verdict;
+ *   Stride  one walking step (touchdown to touchdown): its clock, its push window, the step-size controller's
+ *           memory and the event functions' values at the last accepted point;
+ *   Attempt one integration step: its end limit (breakpoint or kink), its couple and the accepted trial.
+ * ------------------------------------------------------------------------------------------------------------ */
+typedef struct {
     Ctx c;
+    const fastwalk_call *io;
     Samples S;
-    Base bases[2], *b = &bases[0], *bn = &bases[1];
-    Trial tr;
     Sched q;
     Dip dip;
-    double x[NX], ev[NEV], t0 = 0.0;
-    const double T = opt[O_STEP_TIME], tmax = opt[O_MAX_STEP_TIME], hmax = opt[O_H_MAX], hmin = opt[O_H_MIN];
-    const double p_mag = push[PSH_TORQUE], p_dur = push[PSH_DURATION], p_off = push[PSH_START];
-    int p_step;
-    int status = S_COMPLETED, detail = D_NONE, step, n_scuffs = 0, scuffs_dropped = 0, i, n_trace = 0;
-    double value = 0.0, t_stop = 0.0, ts_stop = 0.0, h;
-    int stop_step = 0;
-    const int bad = check_inputs(push, opt, n_steps, cap_samples, cap_scuffs, cap_trace, cap_table);
+    Base bases[2], *b, *bn; /* the integration step's base point and the next one (swapped, never copied) */
+    double x[NX], ev[NEV];  /* the state and the event values at the last accepted point */
+    double t0, h;           /* walk time of the current step's start; the integration step size to try next */
+    int p_step, n_scuffs, scuffs_dropped, n_trace;
+    int status, detail, stop_step; /* the verdict */
+    double value, t_stop, ts_stop;
+} Walk;
 
-    memset(info, 0, INF_W * sizeof(double));
-    if (bad >= 0) {
-        info[INF_STATUS] = S_INVALID;
-        info[INF_DETAIL] = D_INVALID;
-        info[INF_VALUE] = bad;
-        return S_INVALID;
+typedef struct {
+    int step;
+    double p_on, p_off; /* the push's window in step time (INFINITY: no push in this step) */
+    double ts, g_prev[N_EVT];
+    long n_acc, n_rej, n_int;
+    int at_bp, first, have_base, done; /* at_bp: ts is a jump breakpoint (the base takes its right limit) */
+    double h_acc, err_acc;             /* the last accepted step's size and error (Gustafsson's controller) */
+} Stride;
+
+typedef struct {
+    double tb, h_kink; /* the step's end limit, and the step size to restart with if it ends at a kink */
+    double hh, tnew;   /* the size attempted (accepted, at the end) and the step time it reaches */
+    double couple;
+    int jump, hit, rejected; /* tb is a jump of the right-hand side; the step ends at tb; a trial was rejected */
+    Trial tr;
+} Attempt;
+
+/* The walk stops in its current step at step time ts with (status, detail); returns 1. */
+static int walk_stop(Walk *w, int step, double ts, int status, int detail) {
+    w->status = status;
+    w->detail = detail;
+    w->t_stop = w->t0 + ts;
+    w->ts_stop = ts;
+    w->stop_step = step;
+    return 1;
+}
+
+/* The walk's state before its first step (inputs already checked): the context, the sample record and schedule,
+ * and the reference on the sample grids, tabulated once (the same times in every step). */
+static void walk_begin(Walk *w, const fastwalk_call *io, Sens *sn) {
+    const double *opt = io->opt;
+    Sched *q = &w->q;
+    int i;
+    memset(w, 0, sizeof *w);
+    w->io = io;
+    w->c.sn = sn;
+    w->c.gains = io->gains;
+    w->c.opt = opt;
+    w->b = &w->bases[0];
+    w->bn = &w->bases[1];
+    w->status = S_COMPLETED;
+    w->detail = D_NONE;
+    w->p_step = (int)io->push[PSH_STEP];
+    w->S.buf = io->samples;
+    w->S.cap = opt[O_SAMPLES] ? io->cap_samples : 0;
+    memcpy(w->x, io->x0, sizeof w->x);
+    w->h = opt[O_H_INIT];
+    io->counts[CNT_STEPS] = 0;
+    q->dt = opt[O_DT_OUT];
+    q->dtf = opt[O_DT_FINE];
+    q->nf = (opt[O_DT_FINE] > 0 && opt[O_IMPACT_WINDOW] > 0) ? (long)floor(opt[O_IMPACT_WINDOW] / opt[O_DT_FINE] + 1e-9) : 0;
+    q->ng = (long)floor(opt[O_MAX_STEP_TIME] / q->dt + 1e-9) + 1;
+    q->tab = 0;
+    if (opt[O_SAMPLES] && io->ref_table && q->ng + q->nf <= io->cap_table) {
+        for (i = 0; i < q->ng; ++i) reference(i * q->dt, io->ref_table + (long)i * NR, 0);
+        for (i = 1; i <= q->nf; ++i) reference(i * q->dtf, io->ref_table + (q->ng + i - 1) * NR, 0);
+        q->tab = io->ref_table;
     }
-    p_step = (int)push[PSH_STEP];
+}
 
-    memset(&c, 0, sizeof c);
-    c.sn = sn;
-    c.gains = gains;
-    c.opt = opt;
-    S.buf = samples;
-    S.cap = opt[O_SAMPLES] ? cap_samples : 0;
-    S.n = 0;
-    S.dropped = 0;
-    memcpy(x, x0, sizeof x);
-    h = opt[O_H_INIT];
-    q.dt = opt[O_DT_OUT];
-    q.dtf = opt[O_DT_FINE];
-    q.nf = (opt[O_DT_FINE] > 0 && opt[O_IMPACT_WINDOW] > 0) ? (long)floor(opt[O_IMPACT_WINDOW] / opt[O_DT_FINE] + 1e-9) : 0;
-    q.ng = (long)floor(tmax / q.dt + 1e-9) + 1;
-    q.tab = 0;
-    if (opt[O_SAMPLES] && ref_table && q.ng + q.nf <= cap_table) {
-        for (i = 0; i < q.ng; ++i) reference(i * q.dt, ref_table + (long)i * NR, 0);
-        for (i = 1; i <= q.nf; ++i) reference(i * q.dtf, ref_table + (q.ng + i - 1) * NR, 0);
-        q.tab = ref_table;
+/* A scuff starts: its row (or a count of the rows that did not fit), and the dip it begins. */
+static void scuff_open(Walk *w, int step, double t, double t_step, double depth, double height, double ahead) {
+    double *row;
+    if (w->n_scuffs >= w->io->cap_scuffs) {
+        w->scuffs_dropped++;
+        return;
     }
+    row = w->io->scuffs + (long)w->n_scuffs * SCF_W;
+    row[SCF_STEP] = step;
+    row[SCF_T] = t;
+    row[SCF_T_STEP] = t_step;
+    row[SCF_DEPTH] = depth;
+    row[SCF_AHEAD] = ahead;
+    w->dip.active = 1;
+    w->dip.min_height = height;
+    w->dip.index = w->n_scuffs;
+    w->n_scuffs++;
+}
 
-    for (step = 1; step <= n_steps; ++step) {
-        /* the push acts within its own step only: t_step in [p_on_s, p_off_s) of step p_step (a touchdown first
-         * ends it), the same window as workbench.walk.walker */
-        const int pushed = step == p_step && p_mag != 0.0 && p_dur > 0.0;
-        const double p_on_s = pushed ? p_off : INFINITY, p_off_s = pushed ? p_off + p_dur : INFINITY;
-        double ts = 0.0, g_prev[N_EVT];
-        long n_acc = 0, n_rej = 0, n_int = 0;
-        int at_bp = 0, done = 0, first = 1, have_base = 0;
-        double h_acc = 0.0, err_acc = 1.0;
-        q.iu = 0;
-        q.jf = 1;
-        dip.active = 0;
-        {
-            double couple = (ts >= p_on_s && ts < p_off_s) ? p_mag : 0.0;
-            for (i = 0; i < NX; ++i)
-                if (!isfinite(x[i])) {
-                    status = S_DIVERGED;
-                    detail = D_NAN;
-                }
-            if (status != S_COMPLETED) {
-                t_stop = t0;
-                ts_stop = 0.0;
-                stop_step = step;
-                break;
-            }
-            b->t = b->te = 0.0;
-            b->couple = couple;
-            memcpy(b->x, x, sizeof x);
-            reference(0.0, b->r, b->rd);
-            base_eval(&c, b);
-            have_base = 1;
-            memcpy(ev, b->ev, sizeof ev);
-            for (i = 0; i < N_EVT; ++i) g_prev[i] = evt_g(&c, i, ev, x);
-            if (c.opt[O_SAMPLES]) {
-                int kind;
-                const double *r0;
-                sched_next(&q, &kind, &r0);
-                put_sample(&c, &S, t0, 0.0, step, K_GRID, x, b->r, couple);
-                sched_pop(&q);
-            }
-            /* a stop condition already violated at the start of the step */
-            for (i = 0; i < N_EVT; ++i)
-                if (isnan(g_prev[i])) {
-                    status = S_DIVERGED;
-                    detail = D_NAN;
-                }
-            for (i = E_HIP; i <= E_GRF && status == S_COMPLETED; ++i) {
-                if (i == E_GRF && opt[O_PINNED]) continue;
-                if (!(g_prev[i] > 0)) {
-                    status = stop_status(i);
-                    detail = stop_detail(i);
-                    value = stop_value(i, ev, x);
-                    break;
-                }
-            }
-            if (status != S_COMPLETED) {
-                t_stop = t0;
-                ts_stop = 0.0;
-                stop_step = step;
-                break;
-            }
-            /* The new swing foot starts on the ground (up to rounding: height >= -GROUND_TOL counts as on it), so
-             * the guard is armed as from just above: a dip below the ground from t_step = 0 is a crossing (a scuff
-             * behind the stance foot), whatever the sign of the rounding. A foot that starts clearly below the
-             * ground behind the stance foot (a user's x0) starts a scuff at t_step = 0; ahead of it the guard
-             * arms once the foot is above the ground. */
-            if (g_prev[E_HEIGHT] >= -GROUND_TOL) {
-                if (!(g_prev[E_HEIGHT] > 0)) g_prev[E_HEIGHT] = DBL_MIN;
-            } else if (!(ev[EV_AHEAD] > 0)) {
-                if (n_scuffs < cap_scuffs) {
-                    double *row = scuffs + (long)n_scuffs * SCF_W;
-                    row[SCF_STEP] = step;
-                    row[SCF_T] = t0;
-                    row[SCF_T_STEP] = 0.0;
-                    row[SCF_DEPTH] = -ev[EV_HEIGHT];
-                    row[SCF_AHEAD] = ev[EV_AHEAD];
-                    dip.active = 1;
-                    dip.min_height = ev[EV_HEIGHT];
-                    dip.index = n_scuffs;
-                    n_scuffs++;
-                } else {
-                    scuffs_dropped++;
-                }
-            }
+/* Verdict at a step's start: a NaN event value, or a stop condition already violated there. Returns 1 if the
+ * walk stops. */
+static int stop_at_start(Walk *w, const Stride *s) {
+    int i;
+    for (i = 0; i < N_EVT; ++i)
+        if (isnan(s->g_prev[i])) return walk_stop(w, s->step, 0.0, S_DIVERGED, D_NAN);
+    for (i = E_HIP; i <= E_GRF; ++i) {
+        if (i == E_GRF && w->c.opt[O_PINNED]) continue;
+        if (!(s->g_prev[i] > 0)) {
+            w->value = stop_value(i, w->ev, w->x);
+            return walk_stop(w, s->step, 0.0, stop_status(i), stop_detail(i));
         }
-
-        if (sn) {
-            sens_reset(sn);
-            sens_record(sn, step, 0.0, x, sn->phi);
-        }
-
-        while (!done) {
-            double tb = tmax, hh = 0.0, couple, gnew[N_EVT], tau_best = INFINITY, evs[NEV], xs[NX];
-            int hit, kind_best = -1, rejected = 0, jump = 0;
-            double h_kink = INFINITY;
-            if (T > ts && T < tb) tb = T;
-            if (p_on_s > ts && p_on_s < tb) tb = p_on_s;
-            if (p_off_s > ts && p_off_s < tb) tb = p_off_s;
-            if (sn && sn->d_on > ts && sn->d_on < tb) tb = sn->d_on; /* B's couple column switches on and off */
-            if (sn && sn->d_off > ts && sn->d_off < tb) tb = sn->d_off;
-            /* the right-hand side jumps at T (the reference's continuation) and at the push's ends */
-            jump = tb == T || tb == p_on_s || tb == p_off_s;
-            couple = (ts >= p_on_s && ts < p_off_s) ? p_mag : 0.0;
-            if (!have_base) {
-                b->t = ts;
-                b->te = at_bp ? nextafter(ts, INFINITY) : ts;
-                b->couple = couple;
-                memcpy(b->x, x, sizeof x);
-                reference(b->te, b->r, b->rd);
-                base_eval(&c, b);
-            }
-            have_base = 0;
-            {
-                /* end the step just past the predicted kink of sat(s_i / phi_i) (linear extrapolation of
-                 * |s_i| - phi_i; exact in the reaching phase with an exact model), so no step straddles it */
-                const double *sg = b->sg, *dsg = b->dsg;
-                for (i = 0; i < 4; ++i) {
-                    double tau, hk;
-                    if (sg[i] == 0.0 || dsg[i] == 0.0 || (sg[i] > 0) == (dsg[i] > 0)) continue;
-                    tau = -sg[i] / dsg[i];
-                    if (tau < 1e-10 || !(tau < h)) continue;
-                    tau += fmax(1e-12, 1e-7 * tau);
-                    /* entering the layer starts a transient exp(-(k/phi) t) in s: the step after the kink
-                     * starts at a fraction of the transient's time constant phi / |ds/dt| */
-                    hk = sg[i] > 0 ? KINK_H * gains[G_PHI + i] / fabs(dsg[i]) : INFINITY;
-                    if (ts + tau < tb) {
-                        tb = ts + tau;
-                        jump = 0;
-                        h_kink = hk;
-                    } else if (ts + tau == tb) {
-                        h_kink = fmin(h_kink, hk);
-                    }
-                }
-            }
-            /* attempt steps until one is accepted */
-            for (;;) {
-                if (++n_int > (long)opt[O_MAX_STEPS]) {
-                    status = S_DIVERGED;
-                    detail = D_MAX_STEPS;
-                    break;
-                }
-                if (h > hmax) h = hmax;
-                hh = h;
-                hit = 0;
-                if (ts + hh >= tb - hmin) {
-                    hh = tb - ts;
-                    hit = 1;
-                }
-                {
-                    int ok = ros_step(&c, b, hh, &tr) == 0;
-                    if (!ok) tr.err = INFINITY;
-                    if (trace && n_trace < cap_trace) {
-                        double *row = trace + (long)n_trace * TRC_W;
-                        row[TRC_T] = t0 + ts;
-                        row[TRC_T_STEP] = ts;
-                        row[TRC_H] = hh;
-                        row[TRC_ERR] = tr.err;
-                        row[TRC_ACCEPTED] = tr.err <= 1.0;
-                        row[TRC_STEP] = step;
-                        n_trace++;
-                    }
-                }
-                if (tr.err <= 1.0) {
-                    /* accepted: Gustafsson's predictive controller (as in Hairer's RODAS) */
-                    const double e = fmax(tr.err, 1e-10);
-                    double fac = fmin(5.0, fmax(1.0 / 6.0, pow(e, ERR_EXP) / 0.9)), hn;
-                    if (!first) {
-                        double fg = (h_acc / hh) * pow(e * e / err_acc, ERR_EXP) / 0.9;
-                        fac = fmax(fac, fmin(5.0, fmax(1.0 / 6.0, fg)));
-                    }
-                    hn = hh / fac;
-                    if (rejected && hn > hh) hn = hh; /* no growth right after a rejection */
-                    /* a step cut short by a breakpoint keeps the size proposed before the cut */
-                    h = hit ? fmin(fmax(h, hn), h_kink) : hn;
-                    first = 0;
-                    h_acc = hh;
-                    err_acc = fmax(1e-2, tr.err);
-                    n_acc++;
-                    c.stats[STA_ACCEPTED]++;
-                    break;
-                }
-                {
-                    const double e = tr.err;
-                    double fac = isfinite(e) ? fmin(5.0, fmax(1.0, pow(e, ERR_EXP) / 0.9)) : 10.0;
-                    if (first && isfinite(e)) fac = fmax(fac, 10.0); /* the first guess was far off */
-                    h = hh / fac;
-                    rejected = 1;
-                    n_rej++;
-                    c.stats[STA_REJECTED]++;
-                    if (h < hmin) {
-                        status = S_DIVERGED;
-                        detail = isfinite(e) ? D_UNDERFLOW : D_NAN;
-                        break;
-                    }
-                }
-            }
-            if (status != S_COMPLETED) {
-                t_stop = t0 + ts;
-                ts_stop = ts;
-                stop_step = step;
-                value = hh;
-                break;
-            }
-            {
-                const double tnew = hit ? tb : ts + hh;
-                int finite = 1;
-                for (i = 0; i < NX; ++i)
-                    if (!isfinite(tr.xnew[i])) finite = 0;
-                if (hit && jump) {
-                    /* left limit at a jump breakpoint; the next base is evaluated at its right limit */
-                    events(&c, tnew, tr.xnew, tnew == tr.t_end ? tr.r : 0, couple, ev);
-                } else if (finite) {
-                    /* the end point is the next step's base point: one evaluation gives both */
-                    bn->t = bn->te = tnew;
-                    bn->couple = couple;
-                    memcpy(bn->x, tr.xnew, sizeof bn->x);
-                    if (tnew == tr.t_end) {
-                        memcpy(bn->r, tr.r, sizeof bn->r);
-                        memcpy(bn->rd, tr.rd, sizeof bn->rd);
-                    } else {
-                        reference(tnew, bn->r, bn->rd);
-                    }
-                    base_eval(&c, bn);
-                    have_base = 1;
-                    memcpy(ev, bn->ev, sizeof ev);
-                } else {
-                    for (i = 0; i < NEV; ++i) ev[i] = NAN;
-                }
-                for (i = 0; i < N_EVT; ++i) gnew[i] = evt_g(&c, i, ev, tr.xnew);
-                if (!finite) gnew[E_HEIGHT] = NAN;
-                for (i = 0; i < N_EVT; ++i)
-                    if (isnan(gnew[i])) gnew[E_HEIGHT] = NAN; /* a NaN ground force (or any event value) is divergence */
-                /* crossings in this step: the earliest one is handled */
-                c.trip_armed = !(g_prev[E_HEIGHT] > 0);
-                kind_best = earliest_crossing(&c, b, &tr, 0, hh, g_prev, gnew, ev, &tau_best, xs, evs);
-                /* a dip below the ground behind the stance foot is a scuff, not an impact */
-                if (kind_best == E_HEIGHT && !(evs[EV_AHEAD] > 0)) {
-                    if (n_scuffs < cap_scuffs) {
-                        double *row = scuffs + (long)n_scuffs * SCF_W;
-                        row[SCF_STEP] = step;
-                        row[SCF_T] = t0 + ts + tau_best;
-                        row[SCF_T_STEP] = ts + tau_best;
-                        row[SCF_DEPTH] = 0.0;
-                        row[SCF_AHEAD] = evs[EV_AHEAD];
-                        dip.active = 1;
-                        dip.min_height = 0.0;
-                        dip.index = n_scuffs;
-                        n_scuffs++;
-                    } else {
-                        scuffs_dropped++;
-                    }
-                    /* is there a stop condition (or a trip) later in the same step? */
-                    c.trip_armed = 1;
-                    kind_best = earliest_crossing(&c, b, &tr, E_HIP, hh, g_prev, gnew, ev, &tau_best, xs, evs);
-                }
-                if (dip.active) {
-                    if (gnew[E_HEIGHT] < dip.min_height) dip.min_height = gnew[E_HEIGHT];
-                    if (dip.index < cap_scuffs) scuffs[dip.index * SCF_W + SCF_DEPTH] = -dip.min_height;
-                    if (gnew[E_HEIGHT] >= 0) dip.active = 0;
-                }
-                if (kind_best < 0) {
-                    /* a plain accepted step */
-                    emit_between(&c, &S, &q, b, &tr, hh, tnew, 0, t0, step);
-                    if (sn) sens_advance(&c, sn, sn->phi, b, &tr, hh, hh);
-                    memcpy(x, tr.xnew, sizeof x);
-                    memcpy(g_prev, gnew, sizeof g_prev);
-                    at_bp = hit && jump;
-                    ts = tnew;
-                    if (have_base) { /* the end point's evaluation is the next base */
-                        Base *tmp = b;
-                        b = bn;
-                        bn = tmp;
-                    }
-                    if (!finite || !isfinite(gnew[E_HEIGHT])) {
-                        status = S_DIVERGED;
-                        detail = D_NAN;
-                    } else if (ts >= tmax) {
-                        status = S_NO_TOUCHDOWN;
-                        detail = D_MAX_STEP_TIME;
-                        value = tmax;
-                    }
-                    if (status != S_COMPLETED) {
-                        t_stop = t0 + ts;
-                        ts_stop = ts;
-                        stop_step = step;
-                        if (c.opt[O_SAMPLES]) put_sample(&c, &S, t0, ts, step, K_STOP, x, 0, couple);
-                        done = 1;
-                    }
-                    continue;
-                }
-                /* an event at ts + tau_best */
-                {
-                    double t_ev = ts + tau_best;
-                    emit_between(&c, &S, &q, b, &tr, hh, t_ev, 1, t0, step);
-                    memcpy(x, xs, sizeof x);
-                    if (kind_best == E_HEIGHT) {
-                        double *row = steps_out + (long)(step - 1) * STP_W;
-                        if (c.opt[O_SAMPLES]) put_sample(&c, &S, t0, t_ev, step, K_TOUCHDOWN, x, 0, couple);
-                        if (sn) {
-                            sens_advance(&c, sn, sn->phi, b, &tr, hh, tau_best);
-                            sens_record(sn, step, t_ev, x, sn->phi);
-                            sens_touchdown(&c, sn, x, t_ev, b->couple, sn->out + (long)(step - 1) * SNS_W);
-                        }
-                        row[STP_STEP] = step;
-                        row[STP_T_START] = t0;
-                        row[STP_T_TOUCHDOWN] = t0 + t_ev;
-                        row[STP_DURATION] = t_ev;
-                        memcpy(row + STP_X_PRE, x, NX * sizeof(double));
-                        impact(&c, x, row + STP_X_POST, row + STP_IMPULSE);
-                        row[STP_LENGTH] = evs[EV_AHEAD];
-                        row[STP_N_ACCEPTED] = (double)n_acc;
-                        row[STP_N_REJECTED] = (double)n_rej;
-                        memcpy(x, row + STP_X_POST, sizeof x);
-                        if (t_ev < opt[O_MIN_STEP_TIME]) {
-                            status = S_EARLY_TOUCHDOWN;
-                            detail = D_MIN_STEP_TIME;
-                            value = t_ev;
-                        } else if (!isfinite(row[STP_IMPULSE]) || !isfinite(row[STP_IMPULSE + 1])) {
-                            status = S_DIVERGED;
-                            detail = D_NAN;
-                        } else if (!(row[STP_IMPULSE + 1] > 0) && !opt[O_PINNED]) {
-                            /* the new stance foot would have to be pulled down onto the ground */
-                            status = S_LIFT_OFF;
-                            detail = D_IMPULSE;
-                            value = row[STP_IMPULSE + 1];
-                        }
-                        if (status != S_COMPLETED) {
-                            t_stop = t0 + t_ev;
-                            ts_stop = t_ev;
-                            stop_step = step;
-                        }
-                        t0 += t_ev;
-                        counts[CNT_STEPS] = step;
-                    } else {
-                        status = stop_status(kind_best);
-                        detail = stop_detail(kind_best);
-                        value = stop_value(kind_best, evs, x);
-                        t_stop = t0 + t_ev;
-                        ts_stop = t_ev;
-                        stop_step = step;
-                        if (c.opt[O_SAMPLES]) put_sample(&c, &S, t0, t_ev, step, K_STOP, x, 0, couple);
-                    }
-                    done = 1;
-                    /* the first step after an impact starts small */
-                    h = opt[O_H_INIT];
-                }
-            }
-        }
-        if (status != S_COMPLETED) break;
     }
-    if (status == S_COMPLETED) {
-        t_stop = t0;
-        ts_stop = 0.0;
-        stop_step = n_steps;
+    return 0;
+}
+
+/* Start walking step `step` from w->x: its push window, its base point at t_step = 0 (whose evaluation gives the
+ * event values), the first sample, the verdict at the start, the guard's arming and the sensitivity's reset.
+ * Returns 1 if the walk stops here. */
+static int stride_begin(Walk *w, Stride *s, int step) {
+    const double *push = w->io->push;
+    /* the push acts within its own step only: t_step in [p_on, p_off) of step p_step (a touchdown first ends it),
+     * the same window as workbench.walk.walker */
+    const int pushed = step == w->p_step && push[PSH_TORQUE] != 0.0 && push[PSH_DURATION] > 0.0;
+    Base *b = w->b;
+    Sens *sn = w->c.sn;
+    double couple;
+    int i;
+    memset(s, 0, sizeof *s);
+    s->step = step;
+    s->p_on = pushed ? push[PSH_START] : INFINITY;
+    s->p_off = pushed ? push[PSH_START] + push[PSH_DURATION] : INFINITY;
+    s->first = 1;
+    s->err_acc = 1.0;
+    w->q.iu = 0;
+    w->q.jf = 1;
+    w->dip.active = 0;
+    couple = (s->ts >= s->p_on && s->ts < s->p_off) ? push[PSH_TORQUE] : 0.0;
+    for (i = 0; i < NX; ++i)
+        if (!isfinite(w->x[i])) return walk_stop(w, step, 0.0, S_DIVERGED, D_NAN);
+    b->t = b->te = 0.0;
+    b->couple = couple;
+    memcpy(b->x, w->x, sizeof w->x);
+    reference(0.0, b->r, b->rd);
+    base_eval(&w->c, b);
+    s->have_base = 1;
+    memcpy(w->ev, b->ev, sizeof w->ev);
+    for (i = 0; i < N_EVT; ++i) s->g_prev[i] = evt_g(&w->c, i, w->ev, w->x);
+    if (w->c.opt[O_SAMPLES]) {
+        int kind;
+        const double *r0;
+        sched_next(&w->q, &kind, &r0);
+        put_sample(&w->c, &w->S, w->t0, 0.0, step, K_GRID, w->x, b->r, couple);
+        sched_pop(&w->q);
     }
-    if (S.dropped) {
+    if (stop_at_start(w, s)) return 1;
+    /* The new swing foot starts on the ground (up to rounding: height >= -GROUND_TOL counts as on it), so the
+     * guard is armed as from just above: a dip below the ground from t_step = 0 is a crossing (a scuff behind the
+     * stance foot), whatever the sign of the rounding. A foot that starts clearly below the ground behind the
+     * stance foot (a user's x0) starts a scuff at t_step = 0; ahead of it the guard arms once the foot is above
+     * the ground. */
+    if (s->g_prev[E_HEIGHT] >= -GROUND_TOL) {
+        if (!(s->g_prev[E_HEIGHT] > 0)) s->g_prev[E_HEIGHT] = DBL_MIN;
+    } else if (!(w->ev[EV_AHEAD] > 0)) {
+        scuff_open(w, step, w->t0, 0.0, -w->ev[EV_HEIGHT], w->ev[EV_HEIGHT], w->ev[EV_AHEAD]);
+    }
+    if (sn) {
+        sens_reset(sn);
+        sens_record(sn, step, 0.0, w->x, sn->phi);
+    }
+    return 0;
+}
+
+/* End the step just past the predicted kink of sat(s_i / phi_i) (linear extrapolation of |s_i| - phi_i; exact in
+ * the reaching phase with an exact model), so no step straddles it. */
+static void kink_limit(const Walk *w, const Stride *s, Attempt *a) {
+    const double *sg = w->b->sg, *dsg = w->b->dsg;
+    int i;
+    for (i = 0; i < 4; ++i) {
+        double tau, hk;
+        if (sg[i] == 0.0 || dsg[i] == 0.0 || (sg[i] > 0) == (dsg[i] > 0)) continue;
+        tau = -sg[i] / dsg[i];
+        if (tau < 1e-10 || !(tau < w->h)) continue;
+        tau += fmax(1e-12, 1e-7 * tau);
+        /* entering the layer starts a transient exp(-(k/phi) t) in s: the step after the kink starts at a
+         * fraction of the transient's time constant phi / |ds/dt| */
+        hk = sg[i] > 0 ? KINK_H * w->c.gains[G_PHI + i] / fabs(dsg[i]) : INFINITY;
+        if (s->ts + tau < a->tb) {
+            a->tb = s->ts + tau;
+            a->jump = 0;
+            a->h_kink = hk;
+        } else if (s->ts + tau == a->tb) {
+            a->h_kink = fmin(a->h_kink, hk);
+        }
+    }
+}
+
+/* The next integration step's limit: the first of the maximum step time, the breakpoints (T, the push's ends,
+ * the couple column's window) and the next kink; its couple; its base point, unless the last step's end gave it. */
+static void plan_step(Walk *w, Stride *s, Attempt *a) {
+    const Sens *sn = w->c.sn;
+    const double ts = s->ts, T = w->c.opt[O_STEP_TIME];
+    double tb = w->c.opt[O_MAX_STEP_TIME];
+    memset(a, 0, sizeof *a);
+    if (T > ts && T < tb) tb = T;
+    if (s->p_on > ts && s->p_on < tb) tb = s->p_on;
+    if (s->p_off > ts && s->p_off < tb) tb = s->p_off;
+    if (sn && sn->d_on > ts && sn->d_on < tb) tb = sn->d_on; /* B's couple column switches on and off */
+    if (sn && sn->d_off > ts && sn->d_off < tb) tb = sn->d_off;
+    /* the right-hand side jumps at T (the reference's continuation) and at the push's ends */
+    a->jump = tb == T || tb == s->p_on || tb == s->p_off;
+    a->couple = (ts >= s->p_on && ts < s->p_off) ? w->io->push[PSH_TORQUE] : 0.0;
+    a->tb = tb;
+    a->h_kink = INFINITY;
+    if (!s->have_base) {
+        Base *b = w->b;
+        b->t = ts;
+        b->te = s->at_bp ? nextafter(ts, INFINITY) : ts;
+        b->couple = a->couple;
+        memcpy(b->x, w->x, sizeof w->x);
+        reference(b->te, b->r, b->rd);
+        base_eval(&w->c, b);
+    }
+    s->have_base = 0;
+    kink_limit(w, s, a);
+}
+
+/* one row of the trace of attempted steps (when asked for) */
+static void trace_row(Walk *w, const Stride *s, const Attempt *a) {
+    double *row;
+    if (!w->io->trace || w->n_trace >= w->io->cap_trace) return;
+    row = w->io->trace + (long)w->n_trace * TRC_W;
+    row[TRC_T] = w->t0 + s->ts;
+    row[TRC_T_STEP] = s->ts;
+    row[TRC_H] = a->hh;
+    row[TRC_ERR] = a->tr.err;
+    row[TRC_ACCEPTED] = a->tr.err <= 1.0;
+    row[TRC_STEP] = s->step;
+    w->n_trace++;
+}
+
+/* The next size after an accepted step: Gustafsson's predictive controller (as in Hairer's RODAS). */
+static void accept_size(Walk *w, Stride *s, const Attempt *a) {
+    const double e = fmax(a->tr.err, 1e-10), hh = a->hh;
+    double fac = fmin(5.0, fmax(1.0 / 6.0, pow(e, ERR_EXP) / 0.9)), hn;
+    if (!s->first) {
+        double fg = (s->h_acc / hh) * pow(e * e / s->err_acc, ERR_EXP) / 0.9;
+        fac = fmax(fac, fmin(5.0, fmax(1.0 / 6.0, fg)));
+    }
+    hn = hh / fac;
+    if (a->rejected && hn > hh) hn = hh; /* no growth right after a rejection */
+    /* a step cut short by a breakpoint keeps the size proposed before the cut */
+    w->h = a->hit ? fmin(fmax(w->h, hn), a->h_kink) : hn;
+    s->first = 0;
+    s->h_acc = hh;
+    s->err_acc = fmax(1e-2, a->tr.err);
+    s->n_acc++;
+    w->c.stats[STA_ACCEPTED]++;
+}
+
+/* The next size after a rejected step; returns 1 if it is below h_min. */
+static int reject_size(Walk *w, const Stride *s, Attempt *a) {
+    const double e = a->tr.err;
+    double fac = isfinite(e) ? fmin(5.0, fmax(1.0, pow(e, ERR_EXP) / 0.9)) : 10.0;
+    if (s->first && isfinite(e)) fac = fmax(fac, 10.0); /* the first guess was far off */
+    w->h = a->hh / fac;
+    a->rejected = 1;
+    return w->h < w->c.opt[O_H_MIN];
+}
+
+/* the walk diverges in the integration: the step size concerned is the reported value */
+static int step_failed(Walk *w, Stride *s, const Attempt *a, int detail) {
+    w->value = a->hh;
+    s->done = 1;
+    return walk_stop(w, s->step, s->ts, S_DIVERGED, detail);
+}
+
+/* Attempt Rosenbrock steps from the base point until one passes the error control (returns 0, with a->tr, a->hh,
+ * a->hit and a->tnew), or the walk diverges: too many steps, or a step size below h_min (returns 1). */
+static int attempt(Walk *w, Stride *s, Attempt *a) {
+    const double hmax = w->c.opt[O_H_MAX], hmin = w->c.opt[O_H_MIN];
+    for (;;) {
+        if (++s->n_int > (long)w->c.opt[O_MAX_STEPS]) return step_failed(w, s, a, D_MAX_STEPS);
+        if (w->h > hmax) w->h = hmax;
+        a->hh = w->h;
+        a->hit = 0;
+        if (s->ts + a->hh >= a->tb - hmin) {
+            a->hh = a->tb - s->ts;
+            a->hit = 1;
+        }
+        if (ros_step(&w->c, w->b, a->hh, &a->tr)) a->tr.err = INFINITY;
+        trace_row(w, s, a);
+        if (a->tr.err <= 1.0) {
+            accept_size(w, s, a);
+            break;
+        }
+        s->n_rej++;
+        w->c.stats[STA_REJECTED]++;
+        if (reject_size(w, s, a)) return step_failed(w, s, a, isfinite(a->tr.err) ? D_UNDERFLOW : D_NAN);
+    }
+    a->tnew = a->hit ? a->tb : s->ts + a->hh;
+    return 0;
+}
+
+/* The accepted step's end point: the next base point (one fastwalk_jac call gives its event values too), or at a
+ * jump breakpoint the event values of its left limit only (the next base takes the right limit). gnew: the event
+ * functions there (a NaN in any, or a state not finite, makes the height's NaN: divergence). Returns whether the
+ * end state is finite. */
+static int end_point(Walk *w, Stride *s, const Attempt *a, double *gnew) {
+    const Trial *tr = &a->tr;
+    const double tnew = a->tnew;
+    int i, finite = 1;
+    for (i = 0; i < NX; ++i)
+        if (!isfinite(tr->xnew[i])) finite = 0;
+    if (a->hit && a->jump) {
+        events(&w->c, tnew, tr->xnew, tnew == tr->t_end ? tr->r : 0, a->couple, w->ev);
+    } else if (finite) {
+        Base *bn = w->bn;
+        bn->t = bn->te = tnew;
+        bn->couple = a->couple;
+        memcpy(bn->x, tr->xnew, sizeof bn->x);
+        if (tnew == tr->t_end) {
+            memcpy(bn->r, tr->r, sizeof bn->r);
+            memcpy(bn->rd, tr->rd, sizeof bn->rd);
+        } else {
+            reference(tnew, bn->r, bn->rd);
+        }
+        base_eval(&w->c, bn);
+        s->have_base = 1;
+        memcpy(w->ev, bn->ev, sizeof w->ev);
+    } else {
+        for (i = 0; i < NEV; ++i) w->ev[i] = NAN;
+    }
+    for (i = 0; i < N_EVT; ++i) gnew[i] = evt_g(&w->c, i, w->ev, tr->xnew);
+    if (!finite) gnew[E_HEIGHT] = NAN;
+    for (i = 0; i < N_EVT; ++i)
+        if (isnan(gnew[i])) gnew[E_HEIGHT] = NAN; /* a NaN ground force (or any event value) is divergence */
+    return finite;
+}
+
+/* The crossing handled in the accepted step: the earliest (-1: none), with its step-time offset *tau and the state
+ * and event values there. A dip below the ground behind the stance foot is a scuff, not an impact: it is recorded
+ * and the stop conditions (or a trip) later in the same step are looked for. The dip's depth follows the accepted
+ * points. */
+static int crossing(Walk *w, const Stride *s, const Attempt *a, const double *gnew, double *tau, double *xs,
+                    double *evs) {
+    Ctx *c = &w->c;
+    Dip *dip = &w->dip;
+    int kind;
+    c->trip_armed = !(s->g_prev[E_HEIGHT] > 0);
+    kind = earliest_crossing(c, w->b, &a->tr, 0, a->hh, s->g_prev, gnew, w->ev, tau, xs, evs);
+    if (kind == E_HEIGHT && !(evs[EV_AHEAD] > 0)) {
+        scuff_open(w, s->step, w->t0 + s->ts + *tau, s->ts + *tau, 0.0, 0.0, evs[EV_AHEAD]);
+        c->trip_armed = 1;
+        kind = earliest_crossing(c, w->b, &a->tr, E_HIP, a->hh, s->g_prev, gnew, w->ev, tau, xs, evs);
+    }
+    if (dip->active) {
+        if (gnew[E_HEIGHT] < dip->min_height) dip->min_height = gnew[E_HEIGHT];
+        if (dip->index < w->io->cap_scuffs) w->io->scuffs[dip->index * SCF_W + SCF_DEPTH] = -dip->min_height;
+        if (gnew[E_HEIGHT] >= 0) dip->active = 0;
+    }
+    return kind;
+}
+
+/* A plain accepted step (no crossing): its samples and sensitivity, then the walk moves to its end; the verdict
+ * there (divergence, the maximum step time) ends the walk with a stop sample. */
+static void plain_step(Walk *w, Stride *s, const Attempt *a, const double *gnew, int finite) {
+    Ctx *c = &w->c;
+    const double tmax = c->opt[O_MAX_STEP_TIME];
+    emit_between(c, &w->S, &w->q, w->b, &a->tr, a->hh, a->tnew, 0, w->t0, s->step);
+    if (c->sn) sens_advance(c, c->sn, c->sn->phi, w->b, &a->tr, a->hh, a->hh);
+    memcpy(w->x, a->tr.xnew, sizeof w->x);
+    memcpy(s->g_prev, gnew, sizeof s->g_prev);
+    s->at_bp = a->hit && a->jump;
+    s->ts = a->tnew;
+    if (s->have_base) { /* the end point's evaluation is the next base */
+        Base *tmp = w->b;
+        w->b = w->bn;
+        w->bn = tmp;
+    }
+    if (!finite || !isfinite(gnew[E_HEIGHT])) {
+        walk_stop(w, s->step, s->ts, S_DIVERGED, D_NAN);
+    } else if (s->ts >= tmax) {
+        w->value = tmax;
+        walk_stop(w, s->step, s->ts, S_NO_TOUCHDOWN, D_MAX_STEP_TIME);
+    }
+    if (w->status != S_COMPLETED) {
+        if (c->opt[O_SAMPLES]) put_sample(c, &w->S, w->t0, s->ts, s->step, K_STOP, w->x, 0, a->couple);
+        s->done = 1;
+    }
+}
+
+/* Phi up to the touchdown at tau into the accepted step, recorded there, and the step's row of the linearisation. */
+static void sens_at_touchdown(Walk *w, const Attempt *a, int step, double tau, double t_ev) {
+    Sens *sn = w->c.sn;
+    sens_advance(&w->c, sn, sn->phi, w->b, &a->tr, a->hh, tau);
+    sens_record(sn, step, t_ev, w->x, sn->phi);
+    sens_touchdown(&w->c, sn, w->x, t_ev, w->b->couple, sn->out + (long)(step - 1) * SNS_W);
+}
+
+/* Verdict of a touchdown (its row recorded): too early, an impulse not finite, or one that would pull the new
+ * stance foot down onto the ground (unless pinned). */
+static void touchdown_verdict(Walk *w, int step, double t_ev, const double *row) {
+    if (t_ev < w->c.opt[O_MIN_STEP_TIME]) {
+        w->value = t_ev;
+        walk_stop(w, step, t_ev, S_EARLY_TOUCHDOWN, D_MIN_STEP_TIME);
+    } else if (!isfinite(row[STP_IMPULSE]) || !isfinite(row[STP_IMPULSE + 1])) {
+        walk_stop(w, step, t_ev, S_DIVERGED, D_NAN);
+    } else if (!(row[STP_IMPULSE + 1] > 0) && !w->c.opt[O_PINNED]) {
+        w->value = row[STP_IMPULSE + 1];
+        walk_stop(w, step, t_ev, S_LIFT_OFF, D_IMPULSE);
+    }
+}
+
+/* The touchdown at t_ev (tau into the accepted step; w->x the located pre-impact state): its sample, its
+ * sensitivity, its row, the impact (w->x becomes the next step's start) and its verdict; the next step's clock
+ * starts here. */
+static void touchdown(Walk *w, const Stride *s, const Attempt *a, double tau, double t_ev, const double *evs) {
+    Ctx *c = &w->c;
+    const int step = s->step;
+    double *row = w->io->steps + (long)(step - 1) * STP_W;
+    if (c->opt[O_SAMPLES]) put_sample(c, &w->S, w->t0, t_ev, step, K_TOUCHDOWN, w->x, 0, a->couple);
+    if (c->sn) sens_at_touchdown(w, a, step, tau, t_ev);
+    row[STP_STEP] = step;
+    row[STP_T_START] = w->t0;
+    row[STP_T_TOUCHDOWN] = w->t0 + t_ev;
+    row[STP_DURATION] = t_ev;
+    memcpy(row + STP_X_PRE, w->x, NX * sizeof(double));
+    impact(c, w->x, row + STP_X_POST, row + STP_IMPULSE);
+    row[STP_LENGTH] = evs[EV_AHEAD];
+    row[STP_N_ACCEPTED] = (double)s->n_acc;
+    row[STP_N_REJECTED] = (double)s->n_rej;
+    memcpy(w->x, row + STP_X_POST, sizeof w->x);
+    touchdown_verdict(w, step, t_ev, row);
+    w->t0 += t_ev;
+    w->io->counts[CNT_STEPS] = step;
+}
+
+/* A crossing of kind `kind` at tau into the accepted step, which ends the walking step: the samples before it,
+ * then a touchdown or a stop (with a stop sample). The next walking step starts with a small step. */
+static void event_step(Walk *w, Stride *s, const Attempt *a, int kind, double tau, const double *xs,
+                       const double *evs) {
+    Ctx *c = &w->c;
+    const double t_ev = s->ts + tau;
+    emit_between(c, &w->S, &w->q, w->b, &a->tr, a->hh, t_ev, 1, w->t0, s->step);
+    memcpy(w->x, xs, sizeof w->x);
+    if (kind == E_HEIGHT) {
+        touchdown(w, s, a, tau, t_ev, evs);
+    } else {
+        w->value = stop_value(kind, evs, w->x);
+        walk_stop(w, s->step, t_ev, stop_status(kind), stop_detail(kind));
+        if (c->opt[O_SAMPLES]) put_sample(c, &w->S, w->t0, t_ev, s->step, K_STOP, w->x, 0, a->couple);
+    }
+    s->done = 1;
+    w->h = c->opt[O_H_INIT];
+}
+
+/* One accepted integration step of the walking step s, and what it leads to. */
+static void advance(Walk *w, Stride *s) {
+    Attempt a;
+    double gnew[N_EVT], tau, xs[NX], evs[NEV];
+    int finite, kind;
+    plan_step(w, s, &a);
+    if (attempt(w, s, &a)) return;
+    finite = end_point(w, s, &a, gnew);
+    kind = crossing(w, s, &a, gnew, &tau, xs, evs);
+    if (kind < 0)
+        plain_step(w, s, &a, gnew, finite);
+    else
+        event_step(w, s, &a, kind, tau, xs, evs);
+}
+
+/* The verdict and the counts into the caller's buffers; returns the status. */
+static int walk_finish(Walk *w) {
+    const fastwalk_call *io = w->io;
+    double *info = io->info;
+    int i;
+    if (w->status == S_COMPLETED) {
+        w->t_stop = w->t0;
+        w->ts_stop = 0.0;
+        w->stop_step = io->n_steps;
+    }
+    if (w->S.dropped) {
         /* never silent: a truncated sample record is reported (the capacity is computed by the caller) */
-        detail = status == S_COMPLETED ? D_SAMPLES_TRUNCATED : detail;
+        w->detail = w->status == S_COMPLETED ? D_SAMPLES_TRUNCATED : w->detail;
     }
-    counts[CNT_SAMPLES] = S.n;
-    counts[CNT_SCUFFS] = n_scuffs;
-    counts[CNT_TRACE] = n_trace;
-    info[INF_STATUS] = status;
-    info[INF_T] = t_stop;
-    info[INF_T_STEP] = ts_stop;
-    info[INF_STEP] = stop_step;
-    info[INF_DETAIL] = detail;
-    info[INF_VALUE] = value;
-    info[INF_SAMPLES_DROPPED] = S.dropped;
-    info[INF_SCUFFS_DROPPED] = scuffs_dropped;
-    for (i = 0; i < STA_W; ++i) stats[i] = c.stats[i];
-    memcpy(x_end, x, sizeof x);
-    return status;
+    io->counts[CNT_SAMPLES] = w->S.n;
+    io->counts[CNT_SCUFFS] = w->n_scuffs;
+    io->counts[CNT_TRACE] = w->n_trace;
+    info[INF_STATUS] = w->status;
+    info[INF_T] = w->t_stop;
+    info[INF_T_STEP] = w->ts_stop;
+    info[INF_STEP] = w->stop_step;
+    info[INF_DETAIL] = w->detail;
+    info[INF_VALUE] = w->value;
+    info[INF_SAMPLES_DROPPED] = w->S.dropped;
+    info[INF_SCUFFS_DROPPED] = w->scuffs_dropped;
+    for (i = 0; i < STA_W; ++i) io->stats[i] = w->c.stats[i];
+    memcpy(io->x_end, w->x, sizeof w->x);
+    return w->status;
 }
 
-int fastwalk_run(const double *x0, const double *gains, const double *push, const double *opt, int n_steps,
-                 double *samples, int cap_samples, double *steps_out, double *scuffs, int cap_scuffs, int *counts,
-                 double *info, long *stats, double *x_end, double *trace, int cap_trace, double *ref_table,
-                 int cap_table) {
-    return run_walk(x0, gains, push, opt, n_steps, samples, cap_samples, steps_out, scuffs, cap_scuffs, counts, info,
-                    stats, x_end, trace, cap_trace, ref_table, cap_table, 0);
+/* Run a walk (and, with sn, its variational equations): every walking step until the steps are done or the walk
+ * stops. See fastwalk_call (fastwalk_layout.h) for the inputs and buffers. Returns the status code. */
+static int run_walk(const fastwalk_call *io, Sens *sn) {
+    Walk w;
+    int step;
+    const int bad = check_inputs(io);
+    if (bad >= 0) return refuse(io->info, bad);
+    walk_begin(&w, io, sn);
+    for (step = 1; step <= io->n_steps; ++step) {
+        Stride s;
+        if (stride_begin(&w, &s, step)) break;
+        while (!s.done) advance(&w, &s);
+        if (w.status != S_COMPLETED) break;
+    }
+    return walk_finish(&w);
 }
 
-/* fastwalk_run, with the variational equations: sens_out gets one SNS_W row per recorded step (n_steps rows);
- * sens_opt is SENS_OPTIONS (the couple column's window in step time); mesh (optional, cap_mesh rows) gets Phi
- * along the walk (SENS_MESH), *n_mesh the rows it needed (more than cap_mesh: the rest were not written). A failed Radau solve or a non-transversal
- * touchdown makes that step's row NaN (the caller checks). */
-int fastwalk_run_sens(const double *x0, const double *gains, const double *push, const double *opt, int n_steps,
-                      double *samples, int cap_samples, double *steps_out, double *scuffs, int cap_scuffs,
-                      int *counts, double *info, long *stats, double *x_end, double *trace, int cap_trace,
-                      double *ref_table, int cap_table, const double *sens_opt, double *sens_out, double *mesh,
-                      long cap_mesh, long *n_mesh) {
+/* A walk: its samples, steps, scuffs and verdict (the sens and mesh members are not read). */
+int fastwalk_run(const fastwalk_call *call) {
+    if (!call || !call->info) return S_INVALID; /* nowhere to say why */
+    return run_walk(call, 0);
+}
+
+/* fastwalk_run, with the variational equations: call->sens gets one SNS_W row per recorded step (n_steps rows);
+ * call->sens_opt is SENS_OPTIONS (the couple column's window in step time); call->mesh (optional, cap_mesh rows)
+ * gets Phi along the walk (SENS_MESH), *call->n_mesh the rows it needed (more than cap_mesh: the rest were not
+ * written). A failed Radau solve or a non-transversal touchdown makes that step's row NaN (the caller checks). */
+int fastwalk_run_sens(const fastwalk_call *call) {
+    const double *so;
     int code;
     Sens sn;
+    if (!call || !call->info) return S_INVALID;
+    so = call->sens_opt;
+    if (!(so && call->sens && call->n_mesh && isfinite(so[SNO_D_START]) && isfinite(so[SNO_D_DURATION]) &&
+          so[SNO_D_START] >= 0 && so[SNO_D_DURATION] >= 0 && (so[SNO_COLUMNS] == NX || so[SNO_COLUMNS] == NPAR)))
+        return refuse(call->info, N_OPT + 3);
     memset(&sn, 0, sizeof sn);
-    if (!(isfinite(sens_opt[SNO_D_START]) && isfinite(sens_opt[SNO_D_DURATION]) && sens_opt[SNO_D_START] >= 0 &&
-          sens_opt[SNO_D_DURATION] >= 0 && (sens_opt[SNO_COLUMNS] == NX || sens_opt[SNO_COLUMNS] == NPAR))) {
-        memset(info, 0, INF_W * sizeof(double));
-        info[INF_STATUS] = S_INVALID;
-        info[INF_DETAIL] = D_INVALID;
-        info[INF_VALUE] = N_OPT + 3;
-        return S_INVALID;
-    }
-    sn.d_on = sens_opt[SNO_D_DURATION] > 0 ? sens_opt[SNO_D_START] : INFINITY;
-    sn.d_off = sens_opt[SNO_D_DURATION] > 0 ? sens_opt[SNO_D_START] + sens_opt[SNO_D_DURATION] : INFINITY;
-    sn.ncols = (int)sens_opt[SNO_COLUMNS];
-    sn.out = sens_out;
-    sn.mesh = mesh;
-    sn.cap_mesh = mesh ? cap_mesh : 0;
-    if (n_steps > 0) memset(sens_out, 0, (size_t)n_steps * SNS_W * sizeof(double));
-    code = run_walk(x0, gains, push, opt, n_steps, samples, cap_samples, steps_out, scuffs, cap_scuffs, counts, info,
-                    stats, x_end, trace, cap_trace, ref_table, cap_table, &sn);
-    *n_mesh = sn.n_mesh;
+    sn.d_on = so[SNO_D_DURATION] > 0 ? so[SNO_D_START] : INFINITY;
+    sn.d_off = so[SNO_D_DURATION] > 0 ? so[SNO_D_START] + so[SNO_D_DURATION] : INFINITY;
+    sn.ncols = (int)so[SNO_COLUMNS];
+    sn.out = call->sens;
+    sn.mesh = call->mesh;
+    sn.cap_mesh = call->mesh ? call->cap_mesh : 0;
+    if (call->n_steps > 0) memset(call->sens, 0, (size_t)call->n_steps * SNS_W * sizeof(double));
+    code = run_walk(call, &sn);
+    *call->n_mesh = sn.n_mesh;
     return code;
 }
