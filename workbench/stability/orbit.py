@@ -380,7 +380,6 @@ class StepMap:
         # the compiled walk's own option vector and buffer sizes: one packing of (options, driver) for both
         self._plan = fast._plan(self.options, replace(self.driver, samples=False))
         self._plan_sampled = fast._plan(self.options, replace(self.driver, samples=True))
-        self._opt = self._plan.opt
 
     def walk(self, gains: SurfaceGains, steps: int = 1, x0=None, mesh: bool = False, state_only: bool = False,
              mesh_capacity: int = 1024) -> SensitivityWalk:

@@ -76,7 +76,18 @@ class Driver:
 
 
 def scuff_capacity(steps: int) -> int:
-    """Rows of the scuff buffer for ``steps`` steps (a scuff or two per step is the most seen; more are counted)."""
+    """Rows of the scuff buffer (a scuff or two per step is the most seen; the driver counts those that do not fit).
+
+    Parameters
+    ----------
+    steps : int
+        Steps of the walk.
+
+    Returns
+    -------
+    int
+        ``16 steps + 16``.
+    """
     return 16 * steps + 16
 
 
@@ -106,8 +117,12 @@ class CallBuffers:
     ----------
     samples, steps, scuffs, counts, info, stats, x_end, trace, table, sens, mesh, n_mesh : numpy.ndarray
         The buffers (``sens``, ``mesh`` and ``n_mesh`` only with ``sens_opt``).
+    sens_opt : numpy.ndarray
+        As given (only with ``sens_opt``).
     call : Call
         The struct.
+    ref : ctypes byref
+        ``ctypes.byref(call)``, the entry points' argument.
     """
 
     def __init__(self, steps: int, cap_samples: int = 0, cap_table: int = 0, cap_trace: int = 0, *,
@@ -138,6 +153,12 @@ class CallBuffers:
 
     def inputs(self, x0: np.ndarray, gains: np.ndarray, push: np.ndarray, opt: np.ndarray) -> CallBuffers:
         """Point the call at the walk's inputs (float64, C-contiguous; kept alive by the caller).
+
+        Parameters
+        ----------
+        x0, gains, push, opt : numpy.ndarray
+            The start state (``layout.STATE``), the gains (``layout.GAINS``), the push (``layout.PUSH``) and the
+            option vector (``layout.DRIVER_OPTIONS``).
 
         Returns
         -------
