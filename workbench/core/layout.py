@@ -10,7 +10,7 @@ from __future__ import annotations
 from collections.abc import Sequence
 from dataclasses import dataclass
 
-from workbench.core.verdict import GROUND_TOL
+from workbench.core.verdict import CVODES_ONLY, DETAILS, GROUND_TOL, STATUSES
 
 __all__ = ["Layout", "STATE", "Q", "Q0", "FLOATING", "REFERENCE", "GAINS", "SURFACE", "EVENTS", "PUSH", "COUNTS",
            "SAMPLE", "STEP", "SCUFF", "INFO", "STATS", "TRACE", "DRIVER_OPTIONS", "DRIVER_STATUS", "DRIVER_DETAILS",
@@ -269,14 +269,13 @@ DRIVER_OPTIONS = ("rtol", "atol", "h_init", "h_max", "h_min", "dt_out", "impact_
                   "min_step_time", "min_hip_height", "max_torso_angle", "pinned", "step_time", "event_tol",
                   "max_steps", "samples", "velocity_tol")
 #: status names, indexed by the driver's return code (-1: an input out of range)
-DRIVER_STATUS = ("completed", "fell", "lift_off", "no_touchdown", "early_touchdown", "diverged", "tripped")
-#: detail names, indexed by info["detail"]
-DRIVER_DETAILS = ("", "hip", "torso_forward", "torso_backward", "grf", "max_step_time", "min_step_time", "nan",
-                  "underflow", "max_steps", "samples_truncated", "scuffs_truncated", "impulse", "trip", "invalid")
+DRIVER_STATUS = tuple(STATUSES)  # every status: both engines give each (``workbench.core.verdict``)
+#: detail names, indexed by info["detail"]: '' (completed) and ``verdict.DETAILS`` but the CVODES-only ones
+DRIVER_DETAILS = ("", *(d for d in DETAILS if d not in CVODES_ONLY))
 #: sample kinds, indexed by sample["kind"]
 SAMPLE_KINDS = ("grid", "fine", "touchdown", "stop")
 #: bump when anything above that the driver reads changes
-DRIVER_ABI = 7
+DRIVER_ABI = 8
 
 
 def _enum(prefix: str, names: Sequence[str]) -> list[str]:

@@ -19,7 +19,7 @@ time (and the impulse or the foot's depth, which carry information).
 
 from __future__ import annotations
 
-__all__ = ["STATUSES", "DETAILS", "GROUND_TOL", "walk_message"]
+__all__ = ["STATUSES", "DETAILS", "COMPILED_ONLY", "CVODES_ONLY", "GROUND_TOL", "walk_message"]
 
 #: At t_step = 0 the new swing foot is on the ground if within this height (m): the impact's rounding.
 GROUND_TOL = 1e-9
@@ -35,7 +35,8 @@ STATUSES = {
     "diverged": "the integrator failed or the state became non-finite",
 }
 
-#: Details of a status (the cause); '' for completed.
+#: Details of a status (the cause); '' for completed. The one list: the compiled driver's detail codes
+#: (``layout.DRIVER_DETAILS``) are these minus ``CVODES_ONLY``, in this order.
 DETAILS = {
     "hip": "fell: hip height crossed `min_hip_height`",
     "torso_forward": "fell: q0 crossed +`max_torso_angle`",
@@ -52,6 +53,15 @@ DETAILS = {
     "samples_truncated": "completed, but the sample buffer was full",
     "invalid": "an input out of the compiled driver's range (reported as a ParameterError, never as a walk)",
 }
+
+#: Details only the compiled engine gives. ``underflow`` and ``max_steps`` are its own Rosenbrock integrator's
+#: step-size and step-budget limits (``DriverOptions.h_min``, ``max_steps``; CVODES reports its own as
+#: ``integrator``); ``samples_truncated``: only the driver writes into a preallocated sample buffer (CVODES appends);
+#: ``invalid``: the driver's own range check of its inputs (never a walk's detail: a ``ParameterError``).
+COMPILED_ONLY = frozenset({"underflow", "max_steps", "samples_truncated", "invalid"})
+#: Details only the CVODES engine gives: ``integrator``, CasADi's CVODES raising an error (too many steps, an
+#: error test failing repeatedly); the compiled driver's failures of that kind are ``underflow`` and ``max_steps``.
+CVODES_ONLY = frozenset({"integrator"})
 
 
 def walk_message(status: str, detail: str, *, t: float, step: int, t_step: float, steps_done: int,
