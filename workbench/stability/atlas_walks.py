@@ -137,7 +137,7 @@ def walk_outcomes(gains, steps: int = 10, walker=None, options: SimOptions | Non
     for k, g in enumerate(rows):
         if g.alpha0 not in checked:
             try:
-                walker.controller.check_gains(g)
+                walker.check_gains(g)  # remembered: the walk below does not check it again
                 checked[g.alpha0] = True
             except SingularMatrixError:
                 checked[g.alpha0] = False

@@ -145,10 +145,10 @@ def _key(*parts) -> str:
 
 
 class _Entry:
-    """A cached walker, its cache key and the gain sets whose M of eq 31 it has checked."""
+    """A cached walker and its cache key."""
 
     def __init__(self, key: str, walker):
-        self.key, self.walker, self.checked = key, walker, set()
+        self.key, self.walker = key, walker
 
 
 def _walker(cfg: dict) -> _Entry:
@@ -310,9 +310,7 @@ def _evaluate_point(spec, k: int, values: dict, margin_rows: list, SurfaceGains)
         walker = entry.walker
         gains = cfg.get("gains") or SurfaceGains.paper()
         push, options = cfg.get("push"), cfg.get("options") or walker.options
-        if gains not in entry.checked:  # M of eq 31 along the gait: once per gain set (as Walker.walk)
-            walker.controller.check_gains(gains)
-            entry.checked.add(gains)
+        # the walk checks M of eq 31 along the gait, once per gain set (WalkEngine.check_gains)
         r = _walk(walker, gains, spec.steps, push, options, spec.series)
         limit = (_limit_deg(entry, gains, options, spec.series, cfg["_keys"].get("gains", "paper"))
                  if push is not None else None)

@@ -20,16 +20,14 @@ from dataclasses import fields
 import casadi as ca
 import numpy as np
 
-from workbench.core.errors import ParameterError
 from workbench.core.layout import FLOATING, GAINS, Q0, STATE
 from workbench.core.progress import notify
-from workbench.core.validate import validate_steps
 from workbench.core.verdict import GROUND_TOL, walk_message
 from workbench.model.biped import Biped
 from workbench.model.closed_loop import closed_loop_function, guard_function
 from workbench.model.control import Controller, SurfaceGains
-from workbench.model.gait import Gait
-from workbench.walk.options import METHODS, PushParams, SimOptions, check_walk_inputs
+from workbench.walk.engine import WalkEngine
+from workbench.walk.options import PushParams, SimOptions
 from workbench.walk.results import _SERIES, StepRecords, WalkResult
 
 __all__ = ["CvodesWalk"]
@@ -41,8 +39,9 @@ _STOP = {"hip": ("fell", "hip"), "torso_forward": ("fell", "torso_forward"),
          "torso_backward": ("fell", "torso_backward"), "grf": ("lift_off", "grf"), "trip": ("tripped", "trip")}
 
 
-class CvodesWalk:
-    """The CVODES engine of one plant and controller; ``walk`` as ``FastWalk.walk``.
+class CvodesWalk(WalkEngine):
+    """The CVODES engine of one plant and controller: a ``WalkEngine`` (``walk`` checks the inputs, ``_integrate``
+    walks), the tight reference (default rtol = atol = 1e-10); it takes no ``driver``.
 
     The integrators depend on the tolerances and the samples per chunk; they are built on first use for each
     combination and kept.
@@ -52,16 +51,16 @@ class CvodesWalk:
     plant : Biped
         The simulated robot.
     controller : Controller
-        The sliding-mode controller (on its own model of the robot).
-    gait : Gait
-        The reference gait (the controller's).
+        The sliding-mode controller (on its own model of the robot) and its reference gait.
     passive : bool
         Zero torques (the bare plant), for checks of the model.
 
     Attributes
     ----------
-    plant, controller, gait, passive
+    plant, controller, passive
         As given.
+    gait : Gait
+        The controller's reference gait.
     closed_loop : casadi.Function
         ``closed_loop(t, x, gains, torso_couple) -> (xdot, tau, s, grf, foot)`` (``workbench.model.closed_loop``).
     guard : casadi.Function
@@ -69,8 +68,12 @@ class CvodesWalk:
         and its vertical velocity.
     """
 
-    def __init__(self, plant: Biped, controller: Controller, gait: Gait, passive: bool = False):
-        self.plant, self.controller, self.gait, self.passive = plant, controller, gait, passive
+    name = "cvodes"
+    default_rtol = 1e-10
+
+    def __init__(self, plant: Biped, controller: Controller, *, passive: bool = False):
+        super().__init__(plant, controller)
+        self.passive = passive
         self.closed_loop = closed_loop_function(plant, controller, passive)
         self.guard = guard_function(plant)
         self._integrators: dict = {}
@@ -89,8 +92,7 @@ class CvodesWalk:
             (chunk integrator with ``samples_per_chunk`` outputs over [0, 1], single-interval integrator), both
             time-scaled: x' = h f(t_a + tau h, x) with p = [gains, couple, t_a, h].
         """
-        tol = METHODS["cvodes"]
-        key = (opt.rtol or tol, opt.atol or tol, opt.samples_per_chunk)
+        key = (*self.tolerances(opt), opt.samples_per_chunk)
         if key not in self._integrators:
             # Time-scaled so one integrator serves any interval: x' = h f(t_a + tau h, x), tau in [0, 1].
             x = ca.SX.sym("x", STATE.size)
@@ -107,43 +109,14 @@ class CvodesWalk:
                 ca.integrator("walk_point", "cvodes", dae, 0.0, 1.0, iopts))
         return self._integrators[key]
 
-    def walk(self, gains: SurfaceGains, steps: int, x0: np.ndarray, push: PushParams | None = None,
-             options: SimOptions | None = None, progress=None) -> WalkResult:
-        """Walk ``steps`` steps from ``x0``.
-
-        Parameters
-        ----------
-        gains : SurfaceGains
-            The controller's gains.
-        steps : int
-            Steps to walk.
-        x0 : array_like
-            Start state [q, dq] (10).
-        push : PushParams, optional
-            A torso couple during one step.
-        options : SimOptions, optional
-            The walk's options (tolerances, sampling, failure thresholds, ``pinned``).
-        progress : callable, optional
-            A ``workbench.core.progress`` callback, after each touchdown.
-
-        Returns
-        -------
-        WalkResult
-            The walk up to its end, with the verdict of ``workbench.core.verdict``.
-        """
-        options = options or SimOptions(method="cvodes")
-        check_walk_inputs(options, self.gait.step_time, push)
-        steps = validate_steps(steps)
-        if not isinstance(gains, SurfaceGains):
-            raise ParameterError(f"`gains` must be a SurfaceGains, got a {type(gains).__name__}")
-        x0 = np.asarray(x0, dtype=float).ravel()
-        if x0.shape != (STATE.size,) or not np.all(np.isfinite(x0)):
-            raise ParameterError(f"`x0` must be {STATE.size} finite numbers [q, dq], got shape {x0.shape}")
+    def _integrate(self, gains: SurfaceGains, steps: int, x0: np.ndarray, push: PushParams | None,
+                   options: SimOptions, driver=None, *, progress=None) -> WalkResult:
+        """The walk on checked inputs (``WalkEngine.walk``); ``progress`` after each touchdown."""
         run = _Run(self, gains, push, options)
-        run.go(np.asarray(x0, dtype=float).ravel().copy(), steps, progress)
+        run.go(x0, steps, progress)
         result = run.result()
         result.detail = run.detail
-        result.meta = {"method": "cvodes"}
+        result.meta = {"method": self.name}
         return result
 
 

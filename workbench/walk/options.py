@@ -22,7 +22,7 @@ from workbench.core.validate import (
     check_real,
 )
 
-__all__ = ["PushParams", "SimOptions", "DriverOptions", "METHODS", "check_walk_inputs"]
+__all__ = ["PushParams", "SimOptions", "DriverOptions", "ENGINE_NAMES", "check_walk_inputs"]
 
 
 @dataclass(frozen=True)
@@ -75,8 +75,9 @@ class PushParams:
         _set(self, "start", check_real("push.start", self.start, 0, unit="s"))
 
 
-#: Integration paths and their default tolerances (rtol = atol).
-METHODS = {"compiled": 3e-7, "cvodes": 1e-10}
+#: The walk engines' names, ``SimOptions.method``'s choices: the keys of ``workbench.walk.walker.ENGINES`` (each
+#: engine class carries its name and its default tolerance, ``WalkEngine.default_rtol``).
+ENGINE_NAMES = ("compiled", "cvodes")
 
 
 @dataclass(frozen=True)
@@ -93,7 +94,8 @@ class SimOptions:
         (``workbench.walk.compiled.fastwalk``);
         ``"cvodes"``: CasADi's CVODES driven from Python. The same results within the tolerances.
     rtol, atol : float or None
-        Integration tolerances in [``TOL_MIN``, ``TOL_MAX``]; None: the method's default (``METHODS``).
+        Integration tolerances in [``TOL_MIN``, ``TOL_MAX``]; None: the engine's default (its ``default_rtol``:
+        3e-7 compiled, 1e-10 cvodes).
     chunk : float
         Longest integration interval between checks (s), in [``CHUNK_MIN``, ``CHUNK_MAX``]: 0.05.
     samples_per_chunk : int
@@ -115,7 +117,7 @@ class SimOptions:
 
     Examples
     --------
-    >>> SimOptions(method="cvodes").rtol is None       # the method's default, METHODS["cvodes"]
+    >>> SimOptions(method="cvodes").rtol is None       # the engine's default, CvodesWalk.default_rtol
     True
     >>> SimOptions(impact_window=0.1)
     Traceback (most recent call last):
@@ -137,7 +139,7 @@ class SimOptions:
 
     def __post_init__(self) -> None:
         _set = object.__setattr__
-        check_choice("method", self.method, METHODS)
+        check_choice("method", self.method, ENGINE_NAMES)
         for name in ("rtol", "atol"):
             _set(self, name, check_real(name, getattr(self, name), TOL_MIN, TOL_MAX, optional=True,
                                         limit="TOL_MIN, TOL_MAX; None: the method's default"))

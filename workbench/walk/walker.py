@@ -3,17 +3,18 @@
 Shaped like ``scipy.integrate.solve_ivp`` with events: a guard with a direction (the swing foot's height crossing
 zero going down while the foot is ahead of the stance foot), a result with ``status``, ``message`` and ``success``,
 per-step records, and failures returned as data with everything computed up to them. ``Walker`` holds a plant, a
-controller and two engines chosen by ``SimOptions.method``:
+controller and the engines of ``ENGINES``, chosen by ``SimOptions.method`` (``workbench.walk.engine.WalkEngine``
+subclasses, like ``solve_ivp``'s ``OdeSolver`` subclasses):
 
 - ``"compiled"`` (the default, ``workbench.walk.compiled.fastwalk``): the whole hybrid loop in C (Rodas5P Rosenbrock
-steps with
-  the exact Jacobian, event location to 1e-13 s, impact in C), built once per plant and controller through the
-  hash-keyed build cache. Without a working C compiler the walk falls back to ``"cvodes"`` with one warning.
+  steps with the exact Jacobian, event location to 1e-13 s, impact in C), built once per plant and controller
+  through the hash-keyed build cache. Without a working C compiler the walk falls back to ``"cvodes"`` with one
+  warning.
 - ``"cvodes"`` (``workbench.walk.cvodes``): CasADi's CVODES from Python, the tight reference (rtol 1e-10).
 
-Both take the same ``SimOptions``, return the same ``WalkResult`` and give the same verdict by the rules of
-``workbench.core.verdict``; their touchdown times agree to a few 1e-6 s at the compiled default rtol 3e-7 (tested over
-200 gain sets).
+Both take the same inputs (checked once, in ``WalkEngine.walk``) and ``SimOptions``, return the same ``WalkResult``
+and give the same verdict by the rules of ``workbench.core.verdict``; their touchdown times agree to a few 1e-6 s at
+the compiled default rtol 3e-7 (tested over 200 gain sets).
 """
 
 from __future__ import annotations
@@ -25,30 +26,34 @@ from dataclasses import asdict
 import numpy as np
 
 from workbench.core.errors import ParameterError
-from workbench.core.layout import STATE
-from workbench.core.progress import notify
-from workbench.core.validate import validate_steps
 from workbench.model.biped import Biped
 from workbench.model.control import Controller, SurfaceGains, check_measured_pair
 from workbench.model.gait import Gait
 from workbench.model.params import BipedParams, GaitParams, to_dict
+from workbench.walk.compiled.fastwalk import FastWalk
 from workbench.walk.cvodes import CvodesWalk
-from workbench.walk.options import METHODS, DriverOptions, PushParams, SimOptions, check_walk_inputs
+from workbench.walk.engine import EngineUnavailable, WalkEngine
+from workbench.walk.options import ENGINE_NAMES, DriverOptions, PushParams, SimOptions
 from workbench.walk.results import STATUSES, StepRecords, WalkResult
 
-__all__ = ["CompiledWalkFallback", "METHODS", "PushParams", "SimOptions", "DriverOptions", "WalkResult",
+__all__ = ["CompiledWalkFallback", "ENGINES", "PushParams", "SimOptions", "DriverOptions", "WalkResult",
            "StepRecords", "Walker", "simulate", "STATUSES"]
+
+#: The walk engines by ``SimOptions.method``, like ``scipy.integrate.solve_ivp``'s ``METHODS``: each a ``WalkEngine``
+#: with its ``name`` and ``default_rtol``.
+ENGINES: dict[str, type[WalkEngine]] = {"compiled": FastWalk, "cvodes": CvodesWalk}
+if tuple(ENGINES) != ENGINE_NAMES or any(cls.name != name for name, cls in ENGINES.items()):
+    raise ImportError(f"ENGINES {list(ENGINES)} disagree with options.ENGINE_NAMES {ENGINE_NAMES}")
 
 
 class Walker:
     """A plant, a controller and their walk engines, built once and walked many times.
 
     The engine is chosen per walk by ``options.method``, like ``scipy.integrate.solve_ivp``'s ``method``:
-    "compiled" (``workbench.walk.compiled.fastwalk.FastWalk``, built on first use; without a C compiler it falls back to
-    CVODES with
-    one ``CompiledWalkFallback`` warning) or "cvodes" (``workbench.walk.cvodes.CvodesWalk``). Both take the same
-    options,
-    return the same ``WalkResult`` and apply the same verdict rules (``workbench.core.verdict``).
+    ``ENGINES[options.method]``, "compiled" (``workbench.walk.compiled.fastwalk.FastWalk``, built on first use;
+    without a C compiler it falls back to CVODES with one ``CompiledWalkFallback`` warning) or "cvodes"
+    (``workbench.walk.cvodes.CvodesWalk``). Both are ``workbench.walk.engine.WalkEngine`` subclasses: the same inputs,
+    checked once, the same ``WalkResult`` and the same verdict rules (``workbench.core.verdict``).
 
     Parameters
     ----------
@@ -85,7 +90,7 @@ class Walker:
     passive : bool
         As given.
     cvodes : CvodesWalk
-        The CVODES engine (the compiled one is built on the first compiled walk).
+        The CVODES engine (the compiled one is built on the first compiled walk, ``engine("compiled")``).
     closed_loop, guard : casadi.Function
         The CVODES engine's closed loop and touchdown guard (``CvodesWalk``).
 
@@ -110,10 +115,9 @@ class Walker:
         if torso_acceleration == "measured" and model_biped is not self.plant:
             check_measured_pair(self.plant, model_biped, self.gait)
         self.passive = passive
-        self.cvodes = CvodesWalk(self.plant, self.controller, self.gait, passive)
+        self.cvodes = CvodesWalk(self.plant, self.controller, passive=passive)
         self.closed_loop, self.guard = self.cvodes.closed_loop, self.cvodes.guard
-        self._fast = None  # the compiled engine, built on first use; False when unavailable
-        self._checked_gains: set = set()
+        self._engines: dict[str, WalkEngine] = {"cvodes": self.cvodes}  # the others built on first use
 
     def initial_state(self) -> np.ndarray:
         """The reference's state at t = 0 (the default start of a walk).
@@ -152,30 +156,15 @@ class Walker:
             Everything computed up to the end of the walk, with its ``status``, ``detail`` and ``message``: a walk
             that falls is a result, never an exception.
         """
-        steps = validate_steps(steps)
-        gains = SurfaceGains.paper() if gains is None else gains
-        if not isinstance(gains, SurfaceGains):
-            raise ParameterError(f"`gains` must be a SurfaceGains, got a {type(gains).__name__} "
-                                 f"(SurfaceGains.from_vector(v) packs a vector)")
         opt = options or self.options
-        check_walk_inputs(opt, self.gait.step_time, push)
-        if gains not in self._checked_gains:  # M of eq 31 along the gait: once per gain set, not per walk
-            self.controller.check_gains(gains)
-            self._checked_gains.add(gains)
-        x = self.initial_state() if x0 is None else np.asarray(x0, dtype=float).ravel().copy()
-        if x.shape != (STATE.size,) or not np.all(np.isfinite(x)):
-            raise ParameterError(f"`x0` must be {STATE.size} finite numbers [q, dq], got shape {x.shape}")
+        # the engine checks every input (a wrong `options` type included: then the walker's method picks it)
+        engine = self.engine(opt.method if isinstance(opt, SimOptions) else None)
         started = time.perf_counter()
-        fast = self._fast_walk() if opt.method == "compiled" else None
-        if fast is not None:
-            result = fast.walk(gains, steps, x, push, opt)
-            notify(progress, result.message, result.steps_completed, steps)
-        else:
-            result = self.cvodes.walk(gains, steps, x, push, opt, progress)
+        result = engine.walk(gains, steps, x0, push, opt, progress=progress)
         result.wall_time = time.perf_counter() - started
         result.meta = {
             "plant": to_dict(self.plant_params), "model": to_dict(self.model_params),
-            "gait": to_dict(self.gait_params), "gains": gains.to_dict(),
+            "gait": to_dict(self.gait_params), "gains": (SurfaceGains.paper() if gains is None else gains).to_dict(),
             "push": asdict(push) if push else None, "options": asdict(opt), "steps_requested": steps,
             "method": result.meta.get("method"), "passive": self.passive,
             "robust_gain": self.controller.robust_gain,
@@ -183,22 +172,64 @@ class Walker:
         }
         return result
 
-    def _fast_walk(self):
-        """The compiled engine (built on first use), or None with one warning when it cannot be built."""
-        if self._fast is None:
-            from workbench.walk.compiled.fastwalk import FastWalk, FastWalkUnavailable
+    def engine(self, method: str | None = None) -> WalkEngine:
+        """The engine of ``method`` (default: ``options.method``), ``ENGINES[method]`` built on first use and kept.
 
+        Parameters
+        ----------
+        method : {"compiled", "cvodes"}, optional
+            The engine's name.
+
+        Returns
+        -------
+        WalkEngine
+            The engine; the CVODES one, with one ``CompiledWalkFallback`` warning, where the compiled one cannot be
+            built (no C compiler).
+
+        Raises
+        ------
+        ParameterError
+            An unknown ``method``, or a ``passive`` walker asked for the compiled engine (the bare plant runs only
+            on CVODES).
+        """
+        method = self.options.method if method is None else method
+        engine = self._engines.get(method)
+        if engine is None:
+            if method not in ENGINES:
+                raise ParameterError(f"`method`={method!r} must be one of {list(ENGINES)}")
             if self.passive:
                 raise ParameterError("`passive` walks run only with SimOptions(method='cvodes')")
             try:
                 with warnings.catch_warnings():
                     warnings.simplefilter("ignore")  # the one warning is ours, below
-                    self._fast = FastWalk(self.plant, self.controller)
-            except FastWalkUnavailable as err:
+                    engine = ENGINES[method](self.plant, self.controller)
+            except EngineUnavailable as err:
                 warnings.warn(f"compiled walk unavailable, using CVODES instead (slower, same results): {err}",
                               CompiledWalkFallback, stacklevel=3)
-                self._fast = False
-        return self._fast or None
+                engine = self.cvodes
+            self._engines[method] = engine
+        return engine
+
+    def check_gains(self, gains: SurfaceGains) -> None:
+        """M of eq 31 along the gait, checked once per gain set for all of this walker's engines
+        (``WalkEngine.check_gains``; every walk checks it too).
+
+        Parameters
+        ----------
+        gains : SurfaceGains
+            The gains.
+
+        Raises
+        ------
+        SingularMatrixError
+            M is singular or ill-conditioned along the gait.
+        """
+        self.cvodes.check_gains(gains)
+
+    def _fast_walk(self) -> FastWalk | None:
+        """The compiled engine (built on first use), or None (with one warning) when it cannot be built."""
+        engine = self.engine("compiled")
+        return engine if isinstance(engine, FastWalk) else None
 
 
 class CompiledWalkFallback(RuntimeWarning):

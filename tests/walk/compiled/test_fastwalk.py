@@ -285,9 +285,10 @@ def test_no_touchdown_and_early_touchdown(fw):
 
 def test_diverged(fw, controller):
     x0 = fw.x_reference.copy()
-    x0[7] = np.nan
-    r = fw.walk(NOMINAL, 3, x0=x0)
-    assert r.status == "diverged" and r.detail == "nan", r.message
+    x0[7] = np.nan  # refused by walk (WalkEngine.check_inputs): the driver's own NaN check, called directly
+    opts = {k: v for k, v in fw.walk(NOMINAL, 1).engine["options"].items() if k != "push"}
+    r = fw._execute(x0, NOMINAL.as_vector(), np.zeros(4), opts, 3)
+    assert r["status"] == "diverged" and r["detail"] == "nan", r["message"]
     r = fw.walk(NOMINAL, 3, driver=DriverOptions(max_steps=5))
     assert r.status == "diverged" and r.detail == "max_steps", r.message
     assert set(STATUS) == {"completed", "fell", "lift_off", "no_touchdown", "early_touchdown", "diverged", "tripped"}
@@ -327,8 +328,12 @@ def test_walk_refuses_bad_inputs(fw):
         fw.walk(NOMINAL, 2, push={"torque": 1.0})
     with pytest.raises(ParameterError, match="`steps`=0"):
         fw.walk(NOMINAL, 0)
-    with pytest.raises(ParameterError, match="`x0` has 3 entries"):
+    with pytest.raises(ParameterError, match=r"`x0` must be 10 finite numbers .*got shape \(3,\)"):
         fw.walk(NOMINAL, 1, x0=[1, 2, 3])
+    with pytest.raises(ParameterError, match="`x0` must be 10 finite numbers"):
+        fw.walk(NOMINAL, 1, x0=np.full(10, np.nan))
+    with pytest.raises(ParameterError, match="`driver` of the compiled engine must be a DriverOptions"):
+        fw.walk(NOMINAL, 1, driver={"samples": False})
 
 
 def test_push_vector_follows_the_layout():

@@ -116,13 +116,15 @@ import casadi as ca
 import numpy as np
 
 from workbench.core import layout as L
-from workbench.core.errors import ParameterError, WorkbenchError
+from workbench.core.errors import ParameterError
+from workbench.core.progress import notify
 from workbench.core.validate import check_int, validate_allocation, validate_steps
 from workbench.core.verdict import walk_message
 from workbench.model.biped import Biped
 from workbench.model.control import Controller, SurfaceGains
 from workbench.walk.compiled.fastwalk_model import FLAGS, PREFIX, build_library, model_functions
-from workbench.walk.options import METHODS, DriverOptions, PushParams, SimOptions, check_walk_inputs
+from workbench.walk.engine import EngineUnavailable, WalkEngine
+from workbench.walk.options import DriverOptions, PushParams, SimOptions, check_walk_inputs
 from workbench.walk.results import StepRecords, WalkResult
 
 __all__ = ["FastWalk", "FastWalkUnavailable", "WalkBatch", "model_functions", "STATUS", "SAMPLE_KINDS", "FLAGS",
@@ -141,7 +143,7 @@ _INVALID = -1  # the driver's return code for an out-of-range input
 _INT_MAX = 2**31 - 1  # the driver's push step is a C int
 
 
-class FastWalkUnavailable(WorkbenchError, RuntimeError):
+class FastWalkUnavailable(EngineUnavailable):
     """The compiled walk cannot be built here (no C compiler, or compilation failed)."""
 
 
@@ -166,11 +168,13 @@ def _dq(x):
     return L.STATE.part(x, "dq")
 
 
-class FastWalk:
+class FastWalk(WalkEngine):
     """The compiled hybrid walk of one plant and controller; build once, call ``walk`` many times.
 
-    Built with ``workbench.codegen.cache.compile_library``; raises ``FastWalkUnavailable`` when it cannot be built or
-    loaded (no C compiler, a failed build, a library of another layout).
+    A ``WalkEngine`` (``walk`` checks the inputs, ``_integrate`` runs the driver) with the default rtol = atol = 3e-7
+    and its own integrator knobs, ``DriverOptions``. Built with ``workbench.codegen.cache.compile_library``; raises
+    ``FastWalkUnavailable`` when it cannot be built or loaded (no C compiler, a failed build, a library of another
+    layout).
 
     Parameters
     ----------
@@ -187,7 +191,7 @@ class FastWalk:
 
     Attributes
     ----------
-    plant : Biped
+    plant, controller : Biped, Controller
         As given.
     step_time : float
         The gait's step time T (s).
@@ -207,10 +211,13 @@ class FastWalk:
         (10,) the reference's state at t = 0, the default start.
     """
 
+    name = "compiled"
+    default_rtol = 3e-7
+    driver_options = DriverOptions
+
     def __init__(self, plant: Biped, controller: Controller, *, cache_dir: str | os.PathLike | None = None,
                  compiler: str | None = None, native: bool = True):
-        self.plant = plant
-        self.step_time = float(controller.gait.step_time)
+        super().__init__(plant, controller)
         self.functions = model_functions(plant, controller)
         flags = FLAGS + (("-march=native",) if native else ())
         self.flags = flags
@@ -233,8 +240,6 @@ class FastWalk:
                                                   ctypes.c_void_p, ctypes.c_int] + [ctypes.c_void_p] * 5
                         + [ctypes.c_int, ctypes.c_void_p, ctypes.c_int])
         self._run = run
-        q_d, dq_d, _ = controller.gait.reference(0.0)
-        self.x_reference = np.concatenate([np.array(q_d, dtype=float).ravel(), np.array(dq_d, dtype=float).ravel()])
         self._plans: dict = {}  # (SimOptions, DriverOptions) -> _Plan: options checked and packed once
         self._impact_maps: dict = {}  # k -> the impact map over k touchdowns
 
@@ -269,51 +274,23 @@ class FastWalk:
         """
         return self.library.functions[PREFIX + name]
 
-    def walk(self, gains: SurfaceGains, steps: int = 120, x0=None, push: PushParams | None = None,
-             options: SimOptions | None = None, driver: DriverOptions | None = None) -> WalkResult:
-        """Walk ``steps`` steps from ``x0`` and return the ``WalkResult``.
+    def _integrate(self, gains: SurfaceGains, steps: int, x0: np.ndarray, push: PushParams | None,
+                   options: SimOptions, driver: DriverOptions | None = None, *, progress=None) -> WalkResult:
+        """The walk on checked inputs (``WalkEngine.walk``; many walks of one set of options: ``walk_many``).
 
-        Many walks of the same options: ``walk_many`` (a summary row per walk, no ``WalkResult``).
-
-        Parameters
-        ----------
-        gains : SurfaceGains
-            The controller's gains (runtime inputs: no rebuild).
-        steps : int
-            Steps to walk (1 to ``validate.MAX_STEPS``).
-        x0 : array_like, optional
-            Start state [q, dq] (10); default: the reference at t = 0.
-        push : PushParams, optional
-            A torso couple during one step.
-        options : SimOptions, optional
-            The walk's options, shared with the CVODES engine (tolerances, sampling, failure thresholds,
-            ``pinned``; ``method`` is ignored: this is the compiled method).
-        driver : DriverOptions, optional
-            The Rosenbrock integrator's own knobs.
-
-        Returns
-        -------
-        WalkResult
-            The walk; ``result.engine`` holds this engine's diagnostics: ``kind`` per sample (0 grid, 1 fine grid,
-            2 touchdown, 3 stop point), ``x_end``, ``t_end``, ``t_step_end``, ``step_end``, ``detail_value``,
-            ``stats``, ``n_accepted``/``n_rejected`` per step, ``scuff_ahead``, ``trace``, ``options`` (the
-            driver's option vector by name) and ``wall_time`` of the C run.
+        ``driver`` defaults to ``DriverOptions()``; ``progress`` is called once, at the end. The result's ``engine``
+        holds this engine's diagnostics: ``kind`` per sample (0 grid, 1 fine grid, 2 touchdown, 3 stop point),
+        ``x_end``, ``t_end``, ``t_step_end``, ``step_end``, ``detail_value``, ``stats``, ``n_accepted``/``n_rejected``
+        per step, ``scuff_ahead``, ``trace``, ``options`` (the driver's option vector by name) and ``wall_time`` of
+        the C run.
         """
-        options = options or SimOptions()
         driver = driver or DriverOptions()
-        if not isinstance(gains, SurfaceGains):
-            raise ParameterError(f"`gains` must be a SurfaceGains, got a {type(gains).__name__} "
-                                 f"(SurfaceGains.from_vector(v) packs a vector)")
         g = np.ascontiguousarray(gains.as_vector(), dtype=float)
-        steps = validate_steps(steps)
-        x = self.x_reference.copy() if x0 is None else np.array(x0, dtype=float).ravel().copy()
-        if x.size != L.STATE.size:
-            raise ParameterError(f"`x0` has {x.size} entries, expected {L.STATE.size} ([q (5), dq (5)])")
         plan = self._plan(options, driver)
-        if push is not None and not isinstance(push, PushParams):
-            raise ParameterError(f"`push` must be a PushParams or None, got a {type(push).__name__}")
-        raw = self._execute(x, g, _push_vector(push), plan.opts, steps, driver.trace, plan=plan)
-        return self._to_result(raw, push, options)
+        raw = self._execute(x0, g, _push_vector(push), plan.opts, steps, driver.trace, plan=plan)
+        result = self._to_result(raw, push, options)
+        notify(progress, result.message, result.steps_completed, steps)
+        return result
 
     def walk_many(self, gains: SurfaceGains | list, steps: int = 10, x0=None, push=None,
                   options: SimOptions | None = None, driver: DriverOptions | None = None, *,
@@ -474,9 +451,9 @@ class FastWalk:
         plan = self._plans.get(key)
         if plan is None:
             check_walk_inputs(options, self.step_time)
-            tol = METHODS["compiled"]
+            rtol, atol = self.tolerances(options)
             n = options.samples_per_chunk
-            opts = {"rtol": options.rtol or tol, "atol": options.atol or tol, "h_init": driver.h_init,
+            opts = {"rtol": rtol, "atol": atol, "h_init": driver.h_init,
                     "h_max": driver.h_max, "h_min": driver.h_min, "dt_out": options.chunk / n,
                     "impact_window": options.impact_window, "dt_fine": options.impact_window / n,
                     "max_step_time": options.max_step_time_factor * self.step_time,
