@@ -34,7 +34,7 @@ import workbench as wb
 from workbench import plots
 from workbench.analysis.push import per_step_torso_mean, recovery
 from workbench.core.verdict import DETAILS, STATUSES
-from workbench.model.control import SurfaceGains
+from workbench.model.control import ControllerOptions, SurfaceGains
 from workbench.report.notebooks import figure_path, short_mode
 from workbench.stability.poincare import floquet
 from workbench.walk.options import PushParams, SimOptions
@@ -195,7 +195,7 @@ show(plots.push_torso_plot(pushes[300.0, "pinned"], dataclasses.replace(push, to
 # (D00 - Da0ᵀ Daa⁻¹ Da0): the paper's push is then recovered, at the price of torques no actuator has.
 
 # %%
-coupled_walker = Walker(robust_gain="coupled")
+coupled_walker = Walker(controller=ControllerOptions(robust_gain="coupled"))
 coupled = coupled_walker.walk(PUSH_STEPS, push_gains, push)
 ok, after = recovery(coupled, push, limit_deg)
 print(f"coupled k, point foot: {coupled.status} ({coupled.message}); recovered {ok} (steps to recover {after}); "

@@ -163,8 +163,8 @@ def test_bad_option_values_name_the_parameter(gait):
         Controller(gait, torso_acceleration="imu")
     with pytest.raises(ParameterError, match="`robust_gain`=3 must be one of"):
         ControllerOptions(robust_gain=3)
-    with pytest.raises(ParameterError, match="`torso_acceleration`"):
-        wb.Walker(torso_acceleration="measure")
+    with pytest.raises(ParameterError, match="`controller` must be a ControllerOptions"):
+        wb.Walker(controller={"torso_acceleration": "measured"})
 
 
 def test_measured_law_takes_ddq0_as_input(gait):
@@ -182,7 +182,7 @@ def test_both_engines_agree_on_a_measured_push_walk():
 
     with warnings.catch_warnings():
         warnings.simplefilter("error")  # a silent fallback to CVODES would make the comparison vacuous
-        walker = Walker(torso_acceleration="measured", options=SimOptions(pinned=True))
+        walker = Walker(controller=ControllerOptions(torso_acceleration="measured"), options=SimOptions(pinned=True))
         a = walker.walk(7, SurfaceGains.paper(F0=1500.0), PushParams.paper())
     b = walker.walk(7, SurfaceGains.paper(F0=1500.0), PushParams.paper(),
                     options=SimOptions(pinned=True, method="cvodes"))
@@ -207,7 +207,7 @@ def test_both_engines_agree_with_a_plant_off_the_model():
     push = dataclasses.replace(PushParams.paper(), torque=300.0)
     with warnings.catch_warnings():
         warnings.simplefilter("error")
-        walker = Walker(plant, model=p, torso_acceleration="measured")
+        walker = Walker(plant, model=p, controller=ControllerOptions(torso_acceleration="measured"))
         a = walker.walk(6, SurfaceGains.paper(F0=1500.0), push)
     b = walker.walk(6, SurfaceGains.paper(F0=1500.0), push, options=SimOptions(method="cvodes"))
     assert (a.status, a.detail, a.steps_completed) == (b.status, b.detail, b.steps_completed)
@@ -220,7 +220,8 @@ def test_compiled_library_key_includes_the_option():
 
     with warnings.catch_warnings():
         warnings.simplefilter("error")
-        keys = {ta: Walker(torso_acceleration=ta)._fast_walk().library.key for ta in ("model", "measured")}
+        keys = {ta: Walker(controller=ControllerOptions(torso_acceleration=ta))._fast_walk().library.key
+                for ta in ("model", "measured")}
     assert keys["model"] != keys["measured"]
 
 

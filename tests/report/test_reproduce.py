@@ -17,7 +17,7 @@ import pytest
 from workbench.analysis.push import push_applied, recovery
 from workbench.core.errors import ParameterError
 from workbench.core.fileio import MANIFEST, OutputError, read_manifest, sha256_file, staged_folder
-from workbench.model.control import SurfaceGains
+from workbench.model.control import ControllerOptions, SurfaceGains
 from workbench.report.reproduce import OUTPUT_FILES, PUSH_F0, check_arguments, reproduce
 from workbench.walk.walker import PushParams, SimOptions, Walker
 
@@ -181,7 +181,8 @@ def test_reproduce_killed_leaves_old_or_new_set_many(tmp_path):
 def test_push_step_table_reports_each_step_and_the_next_touchdown():
     from workbench.analysis.push import push_step_table
 
-    walk = Walker(torso_acceleration="measured").walk(6, SurfaceGains.paper(F0=PUSH_F0), PUSH)
+    walk = Walker(controller=ControllerOptions(torso_acceleration="measured")).walk(6, SurfaceGains.paper(F0=PUSH_F0),
+                                                                                   PUSH)
     rows = push_step_table(walk, PUSH)
     assert [r["step"] for r in rows] == list(range(PUSH.step - 1, min(PUSH.step + 3, int(walk.step.max())) + 1))
     for r in rows:

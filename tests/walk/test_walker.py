@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from workbench.core.errors import ConfigError, ParameterError
-from workbench.model.control import SurfaceGains
+from workbench.model.control import ControllerOptions, SurfaceGains
 from workbench.walk.config import load_config
 from workbench.walk.walker import (
     CompiledWalkFallback,
@@ -237,9 +237,13 @@ def test_method_is_validated():
 
 def test_coupled_robust_gain_runs_the_same_on_both_paths():
     gains = SurfaceGains.paper(F0=1500.0)
-    a = Walker(robust_gain="coupled").walk(3, gains)
-    b = Walker(options=SimOptions(method="cvodes"), robust_gain="coupled").walk(3, gains)
+    coupled = ControllerOptions(robust_gain="coupled")
+    a = Walker(controller=coupled).walk(3, gains)
+    b = Walker(options=SimOptions(method="cvodes"), controller=coupled).walk(3, gains)
     assert a.meta["method"] == "compiled" and a.meta["robust_gain"] == "coupled"
+    assert simulate(1, gains, controller=coupled).meta["robust_gain"] == "coupled"
+    with pytest.raises(ParameterError, match="`controller` must be a ControllerOptions, got a str"):
+        Walker(controller="coupled")
     assert a.success and b.success, (a.message, b.message)
     np.testing.assert_allclose(a.steps.touchdown_time, b.steps.touchdown_time, atol=1e-6)
     np.testing.assert_allclose(np.abs(a.tau).max(axis=0), np.abs(b.tau).max(axis=0), rtol=1e-3)

@@ -94,7 +94,7 @@ def gain_set_report(gains: SurfaceGains | None = None, steps: int = 120, pushes:
     if pushes and walk.success:
         t0 = time.perf_counter()
         pinned = Walker(walker.plant_params, walker.gait_params, walker.model_params,
-                        SimOptions(pinned=True), robust_gain=walker.controller.robust_gain)
+                        SimOptions(pinned=True), controller=walker.controller_options)
         for label, w in (("pinned", pinned), ("point_foot", walker)):
             limit = limit_cycle_torso_deg(w, gains)
             if math.isfinite(limit):

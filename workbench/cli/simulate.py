@@ -78,8 +78,7 @@ def _run_cli(args) -> int:
 
     try:
         result = simulate(cfg["steps"], cfg.get("gains"), cfg.get("push"), cfg.get("plant"), cfg.get("gait"),
-                          cfg.get("model"), cfg.get("options"), progress=progress,
-                          robust_gain=controller.robust_gain, torso_acceleration=controller.torso_acceleration)
+                          cfg.get("model"), cfg.get("options"), progress=progress, controller=controller)
     except BaseException:
         if created and out.is_dir() and not any(out.iterdir()):
             out.rmdir()  # a refused input (an unreachable gait, ...) leaves no empty destination behind

@@ -34,7 +34,7 @@ from workbench.core.fileio import atomic_write_text, check_writable_dir, json_sa
 from workbench.core.layout import Q0
 from workbench.core.progress import notify
 from workbench.core.validate import MAX_STEPS, is_integer
-from workbench.model.control import SurfaceGains
+from workbench.model.control import ControllerOptions, SurfaceGains
 from workbench.report.results_page import paper_context, render_readme
 from workbench.walk.walker import PushParams, SimOptions, Walker, WalkResult
 
@@ -200,7 +200,8 @@ def reproduce(out: str | Path = "results", steps: int = 120, push_steps: int = 5
         "mean_torso_angle_deg": pushed.summary()["mean_torso_angle_deg"] if pushed.t.size else None,
     }
     say("push walk again with robust_gain='coupled' (k sized for how the couple really reaches ds/dt)")
-    coupled = Walker(robust_gain="coupled").walk(push_steps, push_gains, push, progress=_progress(say, started))
+    coupled = Walker(controller=ControllerOptions(robust_gain="coupled")).walk(push_steps, push_gains, push,
+                                                                               progress=_progress(say, started))
     ok, n_rec = recovery(coupled, push, limit_deg)
     summary["push_coupled_gain"] = {
         "status": coupled.status, "message": coupled.message, "applied": push_applied(coupled, push),
@@ -213,8 +214,9 @@ def reproduce(out: str | Path = "results", steps: int = 120, push_steps: int = 5
     summary["push"]["steps"] = push_step_table(pushed, push)
     summary["push"]["steps_point_foot"] = push_step_table(strict, push)
     say("push walk again with torso_acceleration='measured' (eq 26 reads the plant's torso acceleration)")
-    measured_walkers = {"pinned": Walker(options=SimOptions(pinned=True), torso_acceleration="measured"),
-                        "point_foot": Walker(torso_acceleration="measured")}
+    measured_ddq0 = ControllerOptions(torso_acceleration="measured")
+    measured_walkers = {"pinned": Walker(options=SimOptions(pinned=True), controller=measured_ddq0),
+                        "point_foot": Walker(controller=measured_ddq0)}
     # the last run: the point foot with k = eta (F0 = 0), since with the measured ddq0 the large k of F0 = 1500 is
     # what makes the reaching phase after the next touchdown pull on the ground
     runs = {"pinned": ("pinned", push_gains), "point_foot": ("point_foot", push_gains),

@@ -158,10 +158,9 @@ def _walker(cfg: dict) -> _Entry:
 
     keys = cfg.get("_keys", {})
     key = _key([keys.get(k, "") for k in ("plant", "model", "gait", "options", "controller")]) if keys else \
-        _key({k: asdict(cfg[k]) if k in cfg else None for k in ("plant", "model", "gait", "options")},
-             cfg.get("controller"))
+        _key({k: asdict(cfg[k]) if k in cfg else None for k in ("plant", "model", "gait", "options", "controller")})
     return _cached(_walkers, key, lambda: _Entry(key, Walker(cfg.get("plant"), cfg.get("gait"), cfg.get("model"),
-                                                             cfg.get("options"), **(cfg.get("controller") or {}))))
+                                                             cfg.get("options"), controller=cfg.get("controller"))))
 
 
 def _fast_walk(walker):

@@ -3,7 +3,7 @@ one row per walk in a Parquet table; interrupted sweeps resume.
 
 **The spec.** A sweep spec is a walk config (``workbench simulate --config``: ``steps`` and the tables
 ``[plant]``, ``[model]``, ``[gait]``, ``[gains]``, ``[push]``, ``[options]``, and ``[controller]`` with
-``robust_gain`` and, where the controller has it, ``torso_acceleration``), which is the base of every point, plus a
+``robust_gain`` and ``torso_acceleration``, ``ControllerOptions``), which is the base of every point, plus a
 ``[sweep]`` table::
 
     steps = 18                          # steps per walk

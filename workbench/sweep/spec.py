@@ -14,23 +14,22 @@ import hashlib
 import itertools
 import json
 import math
-from dataclasses import asdict, dataclass
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
 from workbench.core.errors import ConfigError, ParameterError
 from workbench.core.validate import MAX_STEPS
-from workbench.model.control import SurfaceGains
+from workbench.model.control import ControllerOptions, SurfaceGains
 from workbench.model.params import BipedParams, GaitParams, from_dict
 from workbench.walk.options import PushParams, SimOptions
 
-__all__ = ["TABLES", "MEASURES", "KINDS", "MAX_POINTS", "SweepSpec", "load_spec", "parse_spec", "controller_class"]
+__all__ = ["TABLES", "MEASURES", "KINDS", "MAX_POINTS", "SweepSpec", "load_spec", "parse_spec"]
 
-#: The tables of a walk config a sweep may set or vary, and the dataclass of each (``[controller]``: see
-#: :func:`controller_class`).
+#: The tables of a walk config a sweep may set or vary, and the dataclass of each.
 TABLES = {"plant": BipedParams, "model": BipedParams, "gait": GaitParams, "gains": SurfaceGains,
-          "push": PushParams, "options": SimOptions, "controller": None}
+          "push": PushParams, "options": SimOptions, "controller": ControllerOptions}
 #: What each point computes besides its walk: ``floquet`` the walking cycle's spectral radius
 #: (``poincare.floquet``), ``margin`` the frozen-time margin (``atlas.MarginBatch``).
 MEASURES = ("walk", "floquet", "margin")
@@ -45,40 +44,8 @@ _SWEEP_KEYS = {"kind", "samples", "seed", "axes", "measures", "last", "series", 
 _RUN_KEYS = {"batch", "chunk"}
 
 
-def controller_class():
-    """The dataclass of the ``[controller]`` table: ``control.ControllerOptions`` where it exists.
-
-    Returns
-    -------
-    type or None
-        ``ControllerOptions`` (``robust_gain``, ``torso_acceleration``, ...), or None on a workbench without it
-        (then the table takes only ``robust_gain``, ``Walker``'s keyword).
-    """
-    from workbench.model import control
-
-    return getattr(control, "ControllerOptions", None)
-
-
-def _controller(data: dict, where: str) -> dict:
-    """The ``[controller]`` table as ``Walker`` keywords, checked."""
-    cls = controller_class()
-    if cls is not None:
-        return asdict(from_dict(cls, data, where=where))
-    if not isinstance(data, dict):
-        raise ConfigError(f"{where} must be a table of key = value (got {type(data).__name__})")
-    unknown = sorted(set(data) - {"robust_gain"})
-    if unknown:
-        raise ConfigError(f"unknown key(s) {unknown} in {where}; known keys: ['robust_gain']")
-    from workbench.model.control import ROBUST_GAINS
-
-    value = data.get("robust_gain", "eq34")
-    if value not in ROBUST_GAINS:
-        raise ParameterError(f"{where}: `robust_gain`={value!r} must be one of {list(ROBUST_GAINS)}")
-    return {"robust_gain": value}
-
-
 def build_table(name: str, data: dict, where: str):
-    """One table of a point (its dataclass instance; ``controller``: a dict of ``Walker`` keywords).
+    """One table of a point: its dataclass instance (``TABLES``).
 
     Parameters
     ----------
@@ -92,10 +59,8 @@ def build_table(name: str, data: dict, where: str):
     Returns
     -------
     object
-        The dataclass instance (or the controller's keyword dict).
+        The dataclass instance.
     """
-    if name == "controller":
-        return _controller(data, where)
     data = dict(data)
     if name == "push" and "sign" in data:
         sign = data.pop("sign")
@@ -232,7 +197,7 @@ class SweepSpec:
 
     def point_config(self, values: dict, where: str = "") -> dict:
         """The dataclasses of one point (``plant``, ``model``, ``gait``, ``gains``, ``push``, ``options``, and
-        ``controller`` as ``Walker`` keywords), checked.
+        ``controller``), checked.
 
         Parameters
         ----------
@@ -291,13 +256,9 @@ def _check_axis_key(source: str, key: str) -> None:
     table, _, name = key.partition(".")
     if table not in TABLES or not name:
         _fail(source, f'[sweep.axes] "{key}"', f"an axis is \"table.field\" with a table of {list(TABLES)}")
-    if table == "controller":
-        cls = controller_class()
-        known = [f for f in cls.__dataclass_fields__] if cls is not None else ["robust_gain"]
-    else:
-        known = [f for f in TABLES[table].__dataclass_fields__ if f != "check_sign"]
-        if table == "push":
-            known.append("sign")
+    known = [f for f in TABLES[table].__dataclass_fields__ if f != "check_sign"]
+    if table == "push":
+        known.append("sign")
     if name not in known:
         _fail(source, f'[sweep.axes] "{key}"', f"unknown field {name!r} of [{table}]; known: {known}")
 

@@ -455,8 +455,7 @@ class _Jacobian(ca.Callback):
 def _walker_spec(walker: Walker) -> dict:
     """What rebuilds ``walker`` in a worker process."""
     return {"plant": walker.plant_params, "gait": walker.gait_params, "model": walker.model_params,
-            "options": walker.options, "robust_gain": walker.controller.robust_gain,
-            "torso_acceleration": walker.controller.torso_acceleration}
+            "options": walker.options, "controller": walker.controller_options}
 
 
 class _Search:

@@ -27,7 +27,7 @@ import numpy as np
 
 from workbench.core.errors import ParameterError
 from workbench.model.biped import Biped
-from workbench.model.control import Controller, SurfaceGains, check_measured_pair
+from workbench.model.control import Controller, ControllerOptions, SurfaceGains, check_measured_pair
 from workbench.model.gait import Gait
 from workbench.model.params import BipedParams, GaitParams, to_dict
 from workbench.walk.compiled.fastwalk import FastWalk
@@ -67,13 +67,13 @@ class Walker:
         The default options of this walker's walks (each ``walk`` may pass its own).
     passive : bool
         Switch the controller off (zero torques, CVODES only), for checks on the bare plant.
-    robust_gain : str
-        How k is sized from F0 (``Controller``): "eq34", the paper's, or "coupled".
-    torso_acceleration : str
-        Where eq 26 takes ddq0 from (``Controller``): "model", eq 25's prediction, or "measured", the plant's own
-        (both engines then solve plant and law together, ``control.measured_torso_pair``). With "measured" and a
-        model that differs from the plant, the pair's pivot is checked along the gait first
-        (``control.check_measured_pair``, a ``ParameterError`` where it is singular).
+    controller : ControllerOptions, optional
+        The controller's variants (default ``ControllerOptions()``): ``robust_gain``, how k is sized from F0
+        ("eq34", the paper's, or "coupled"), and ``torso_acceleration``, where eq 26 takes ddq0 from ("model", eq
+        25's prediction, or "measured", the plant's own: both engines then solve plant and law together,
+        ``control.measured_torso_pair``). With "measured" and a model that differs from the plant, the pair's pivot
+        is checked along the gait first (``control.check_measured_pair``, a ``ParameterError`` where it is
+        singular).
 
     Attributes
     ----------
@@ -81,6 +81,8 @@ class Walker:
         The parameters, defaults filled in.
     options : SimOptions
         The default options of ``walk``.
+    controller_options : ControllerOptions
+        As given (default filled in).
     plant : Biped
         The simulated robot's model.
     gait : Gait
@@ -96,23 +98,28 @@ class Walker:
 
     Examples
     --------
-    >>> w = Walker()
+    >>> w = Walker(controller=ControllerOptions(robust_gain="coupled"))
     >>> w.initial_state().shape       # [q, dq] of the reference at t = 0
     (10,)
     """
 
     def __init__(self, plant: BipedParams | None = None, gait: GaitParams | None = None,
                  model: BipedParams | None = None, options: SimOptions | None = None, passive: bool = False,
-                 robust_gain: str = "eq34", torso_acceleration: str = "model"):
+                 controller: ControllerOptions | None = None):
+        controller = ControllerOptions() if controller is None else controller
+        if not isinstance(controller, ControllerOptions):
+            raise ParameterError(f"`controller` must be a ControllerOptions, got a {type(controller).__name__} "
+                                 f"(ControllerOptions(robust_gain=..., torso_acceleration=...))")
         self.plant_params = plant or BipedParams.paper()
         self.model_params = model or self.plant_params
         self.gait_params = gait or GaitParams.paper()
         self.options = options or SimOptions()
+        self.controller_options = controller
         self.plant = Biped(self.plant_params)
         self.gait = Gait(self.gait_params, self.model_params)
         model_biped = self.plant if self.model_params == self.plant_params else Biped(self.model_params)
-        self.controller = Controller(self.gait, model_biped, robust_gain, torso_acceleration)
-        if torso_acceleration == "measured" and model_biped is not self.plant:
+        self.controller = Controller(self.gait, model_biped, controller.robust_gain, controller.torso_acceleration)
+        if controller.torso_acceleration == "measured" and model_biped is not self.plant:
             check_measured_pair(self.plant, model_biped, self.gait)
         self.passive = passive
         self.cvodes = CvodesWalk(self.plant, self.controller, passive=passive)
@@ -238,27 +245,27 @@ class CompiledWalkFallback(RuntimeWarning):
 
 def simulate(steps: int = 120, gains: SurfaceGains | None = None, push: PushParams | None = None,
              plant: BipedParams | None = None, gait: GaitParams | None = None, model: BipedParams | None = None,
-             options: SimOptions | None = None, x0=None, progress=None, robust_gain: str = "eq34",
-             torso_acceleration: str = "model") -> WalkResult:
+             options: SimOptions | None = None, x0=None, progress=None,
+             controller: ControllerOptions | None = None) -> WalkResult:
     """Walk the biped ``steps`` steps under the sliding-mode law (see the module docstring for what is guaranteed).
 
-    One ``Walker(plant, gait, model, options).walk(...)``; build a ``Walker`` to walk the same robot many times.
+    One ``Walker(plant, gait, model, options, controller=controller).walk(...)``; build a ``Walker`` to walk the
+    same robot many times.
 
     Parameters
     ----------
     steps, gains, push, x0, progress
         As for ``Walker.walk``; with a ``push`` (the torso disturbance of section 6.1) give the controller a bound
         too, ``SurfaceGains(F0=...)``.
-    plant, gait, model, options
+    plant, gait, model, options, controller
         As for ``Walker``: the simulated robot, the reference gait, the controller's estimate of the robot (default:
-        exact) and the walk's options (default: ``SimOptions()``, compiled).
-    robust_gain, torso_acceleration : str
-        The controller's variants, as for ``Walker`` (defaults "eq34" and "model").
+        exact), the walk's options (default: ``SimOptions()``, compiled) and the controller's variants (default:
+        ``ControllerOptions()``, "eq34" and "model").
 
     Returns
     -------
     WalkResult
         Failures come back as its ``status`` with a message and the data up to them, never as exceptions.
     """
-    walker = Walker(plant, gait, model, options, robust_gain=robust_gain, torso_acceleration=torso_acceleration)
+    walker = Walker(plant, gait, model, options, controller=controller)
     return walker.walk(steps, gains, push, x0, progress)
