@@ -25,7 +25,15 @@ from workbench.model.biped import Biped
 from workbench.model.control import SurfaceGains, sliding_mode_law
 from workbench.model.gait import Gait
 
-__all__ = ["TuneBounds", "EtaRule", "TuneOptions", "eta_rule"]
+__all__ = ["TuneBounds", "EtaRule", "TuneOptions", "eta_rule", "STARTS_MAX", "SEED_MAX", "GAIT_SAMPLES_MAX"]
+
+#: Most starts of a multi-start tuner (each one a full NLP solve), shared by ``TuneOptions`` and
+#: ``workbench.tune.orbital.OrbitalOptions``.
+STARTS_MAX = 10_000
+#: Largest seed of a tuner's random starts: a signed 64-bit integer (JSON, numpy and C all keep it exactly).
+SEED_MAX = 2**63 - 1
+#: Most sample times over one step of a tuner's gait grid (``EtaRule.samples``, ``TuneOptions.samples``).
+GAIT_SAMPLES_MAX = 100_000
 
 
 @dataclass(frozen=True)
@@ -104,7 +112,7 @@ class EtaRule:
                                                    unit="N m"))
         _set(self, "eta_min", check_real("eta_min", self.eta_min, 0, lo_open=True))
         _set(self, "eta_max", check_real("eta_max", self.eta_max, self.eta_min, limit="`eta_min`"))
-        _set(self, "samples", check_int("samples", self.samples, 2, 100_000))
+        _set(self, "samples", check_int("samples", self.samples, 2, GAIT_SAMPLES_MAX, limit="GAIT_SAMPLES_MAX"))
 
 
 @dataclass(frozen=True)
@@ -163,9 +171,10 @@ class TuneOptions:
 
     def __post_init__(self) -> None:
         _set = object.__setattr__
-        _set(self, "samples", check_int("samples", self.samples, 2, 100_000, limit="sample times over one step"))
-        _set(self, "starts", check_int("starts", self.starts, 1, 10_000))
-        _set(self, "seed", check_int("seed", self.seed, 0, 2**63 - 1))
+        _set(self, "samples", check_int("samples", self.samples, 2, GAIT_SAMPLES_MAX,
+                                        limit="GAIT_SAMPLES_MAX sample times over one step"))
+        _set(self, "starts", check_int("starts", self.starts, 1, STARTS_MAX, limit="STARTS_MAX"))
+        _set(self, "seed", check_int("seed", self.seed, 0, SEED_MAX, limit="SEED_MAX"))
         _set(self, "same_sign", check_bool("same_sign", self.same_sign))
         _set(self, "det_M_min", check_real("det_M_min", self.det_M_min, 0, optional=True))
         _set(self, "dense_samples", check_int("dense_samples", self.dense_samples, 2, 1_000_000))

@@ -43,11 +43,19 @@ import numpy as np
 from workbench.core import layout as L
 from workbench.core.errors import ParameterError
 from workbench.core.progress import notify
-from workbench.core.validate import check_bool, check_choice, check_int, check_real
+from workbench.core.validate import (
+    SAMPLES_PER_CHUNK_MAX,
+    SAMPLES_PER_CHUNK_MIN,
+    TOL_MIN,
+    check_bool,
+    check_choice,
+    check_int,
+    check_real,
+)
 from workbench.model.closed_loop import closed_loop_expressions
 from workbench.model.control import SurfaceGains, surface_coupling
 from workbench.stability.orbit import Orbit, OrbitError, StepMap, smoothed_spectral_radius
-from workbench.tune.options import TuneBounds
+from workbench.tune.options import SEED_MAX, STARTS_MAX, TuneBounds
 from workbench.walk.walker import Walker
 
 __all__ = ["OrbitalOptions", "OrbitalStart", "OrbitalResult", "tune_orbital", "CONSTRAINTS"]
@@ -60,6 +68,10 @@ _FAILED_F, _FAILED_C = 10.0, -1e4  # a point without a walking cycle
 #: times until it walks a stable cycle (most factors of 2 do not walk at all)
 RANDOM_SPREAD, DRAWS = math.log(1.3), 20
 _TOP = 4  # the largest multipliers bounded by the epigraph variable of the "radius" objective
+#: Loosest ``OrbitalOptions.rtol``, tighter than a walk's ``validate.TOL_MAX``: the tuner differences the exact
+#: sensitivities with the relative ``step`` (1e-4), which amplifies the integration error by 1/step, so a looser
+#: linearisation gives gradients of noise.
+LINEARISATION_RTOL_MAX = 1e-4
 
 
 @dataclass(frozen=True)
@@ -103,7 +115,8 @@ class OrbitalOptions:
         The path constraints also hold over this many steps of the walk from the reference start (the transient
         before the cycle, where the reaching phases are largest), so the result walks inside its limits from there.
     rtol : float
-        The linearisation's integration tolerance (rtol = atol; the differences above amplify its noise by 1/step).
+        The linearisation's integration tolerance (rtol = atol), in [``validate.TOL_MIN``,
+        ``LINEARISATION_RTOL_MAX``]: the differences above amplify its noise by 1/step.
     samples_per_chunk : int
         The path constraints' grid: samples per 50 ms chunk (10: every 5 ms, every 0.5 ms over the first 5 ms
         after touchdown, where the reaching phase's peaks are); the accepted gains' 120-step walk re-checks them
@@ -138,16 +151,18 @@ class OrbitalOptions:
         _set(self, "mu", check_real("mu", self.mu, 0.0, 10.0, lo_open=True))
         _set(self, "torque_max", check_real("torque_max", self.torque_max, 0.0, lo_open=True, unit="N m"))
         _set(self, "det_M_min", check_real("det_M_min", self.det_M_min, 0.0))
-        _set(self, "starts", check_int("starts", self.starts, 1, 10_000))
-        _set(self, "seed", check_int("seed", self.seed, 0, 2**63 - 1))
+        _set(self, "starts", check_int("starts", self.starts, 1, STARTS_MAX, limit="STARTS_MAX"))
+        _set(self, "seed", check_int("seed", self.seed, 0, SEED_MAX, limit="SEED_MAX"))
         _set(self, "max_iter", check_int("max_iter", self.max_iter, 1, 100_000))
         _set(self, "tol", check_real("tol", self.tol, 0.0, 1.0, lo_open=True))
         _set(self, "same_sign", check_bool("same_sign", self.same_sign))
         _set(self, "step", check_real("step", self.step, 0.0, 0.1, lo_open=True))
-        _set(self, "rtol", check_real("rtol", self.rtol, 1e-14, 1e-4))
+        _set(self, "rtol", check_real("rtol", self.rtol, TOL_MIN, LINEARISATION_RTOL_MAX,
+                                      limit="validate.TOL_MIN, LINEARISATION_RTOL_MAX"))
         _set(self, "transient_steps", check_int("transient_steps", self.transient_steps, 0, 1000))
         _set(self, "max_radius", check_real("max_radius", self.max_radius, 0.0, 1.0, lo_open=True))
-        _set(self, "samples_per_chunk", check_int("samples_per_chunk", self.samples_per_chunk, 2, 1000))
+        _set(self, "samples_per_chunk", check_int("samples_per_chunk", self.samples_per_chunk, SAMPLES_PER_CHUNK_MIN,
+                                                  SAMPLES_PER_CHUNK_MAX, limit="SAMPLES_PER_CHUNK_MAX"))
         _set(self, "trace_bound", check_real("trace_bound", self.trace_bound, L.STATE.size, lo_open=True))
         if not isinstance(self.bounds, TuneBounds):
             raise ParameterError(f"`bounds` must be a TuneBounds, got a {type(self.bounds).__name__}")
