@@ -1,105 +1,20 @@
-"""The whole hybrid walk (plant, controller, guard, impact, relabelling) stepped in compiled code.
+"""The compiled walk engine: the whole hybrid walk (plant, controller, guard, impact, relabelling) stepped in C.
 
-``FastWalk(plant, controller)`` generates C for the closed loop (``closed_loop_function``'s loop, with the reference
-gait as a separate function of the step time), its exact Jacobian (CasADi AD), the event quantities and the impact map
-(``model_functions``), compiles it once together with the driver ``csrc/fastwalk_driver.c``
-into one shared library (cached on disk, keyed by a hash of all sources, the CasADi version, the compiler and its
-flags), and then runs any number of walks with different gains, pushes, start states and step counts: those are
-runtime inputs. ``workbench.walk.walker.Walker`` builds one on its first compiled walk and keeps it.
+``FastWalk(plant, controller)`` generates C for the closed loop, its exact Jacobian, the event quantities and the
+impact map (``fastwalk_model.model_functions``), compiles them with the driver ``csrc/fastwalk_driver.c`` into one
+shared library (``workbench.codegen.cache``: cached on disk, keyed by a hash of every source, the CasADi version, the
+compiler and its flags) and runs any number of walks on it: gains, pushes, start states and step counts are runtime
+inputs. The driver integrates with Rodas5P (an 8-stage Rosenbrock method of order 5, L-stable, with the exact
+Jacobian: steps set by accuracy, not by the boundary layer's fast rate k/phi), never steps over a breakpoint (t = T,
+the push's start and end, the kinks of sat(s/phi)) and locates touchdown and every stop condition to
+``DriverOptions.event_tol`` (1e-13 s). ``FastWalk.walk`` (``WalkEngine.walk``) gives a ``WalkResult``;
+``FastWalk.walk_many`` gives one ``WalkBatch`` row per walk of a batch, on ``workers`` threads (the driver is
+re-entrant and runs without the GIL), with the same verdicts and touchdown times as ``walk``, bit for bit. Without a C
+compiler ``FastWalk`` raises ``FastWalkUnavailable`` and ``Walker`` falls back to CVODES.
 
-Method. Rodas5P (Steinebach 2023): an 8-stage Rosenbrock method of order 5 with an embedded order-4 solution,
-L-stable and stiffly accurate, with the exact Jacobian d xdot / dx and d xdot / dt from CasADi. Being linearly
-implicit it takes steps set by accuracy, not by the boundary layer's fast rate k/phi (4e3 1/s nominal, about 2e5 1/s
-with F0 = 1500), where an explicit method is stability-bound. Local error control: RMS norm of the embedded
-difference with the scale ``atol + rtol max(|x|, |x_new|)`` (defaults 3e-7: touchdown times within about 1.2e-7 s
-nominal and 2.6e-7 s for the F0 = 1500 push walk of a scipy Radau rtol 1e-10 reference over 120 steps); the method's
-order-4 dense output gives the samples between steps. One generated function gives, at the base point of each
-step, xdot, the Jacobian, the event values and the boundary-layer distances (the end point of an accepted step is
-the next base point, so the event check costs nothing extra); the reference gait is evaluated once per distinct time
-(the stages at c = 1 and the next base point share one) and, on the sample grids, from a per-walk table. Integration
-breakpoints (never stepped over): t = T (the reference's continuation joins there and its acceleration jumps; the
-step after it evaluates the right limit), the push's start and end, the predicted kinks of sat(s/phi) and the
-maximum step time.
-
-Hybrid semantics (the same as the CVODES engine, ``workbench.walk.cvodes``; the rules are ``workbench.core.verdict``'s):
-
-- each step integrates from t_step = 0 (the step clock, the reference's time) until touchdown: the swing foot
-  ``height`` crosses zero going down while ``ahead`` > 0. The crossing is located to ``event_tol`` (1e-13 s): the
-  root on the step's dense output, then chord-Newton steps on re-integrations of the step that crossed from the same
-  base point (usually two or three, inside a bracket, Illinois as the fallback), so the located state is as accurate
-  as an accepted step. Then ``impact`` (eq 7 and the relabelling) gives the next
-  step's start state, and the clock restarts.
-- a downward crossing with ``ahead`` <= 0 is a scuff: recorded (step, time, depth = the deepest penetration seen at
-  the accepted points of the dip, >= 0), not an impact. At t_step = 0 the new swing foot is on the ground: a height
-  >= -1e-9 m counts as on it, and the guard is armed as from just above, so a dip from t_step = 0 is always seen
-  (whatever the sign of the rounding of the impact's height); a foot starting clearly below the ground behind the
-  stance foot (a user's ``x0``) starts a scuff at t_step = 0.
-- push (``PushParams``): a couple ``torque`` (N m, + pitches the torso forward) on the torso while t_step is in
-  [``start``, ``start`` + ``duration``) of step ``step`` (1-based), and only in that step: if the step ends first,
-  the push ends with it (the window of the CVODES engine).
-- stop conditions (the rules of ``workbench.core.verdict``, shared with the CVODES path), located like touchdown
-  (crossings at accepted steps; a condition already violated at a step's start stops at once): ``fell`` (hip height
-  below ``min_hip_height`` or |q0| above ``max_torso_angle``), ``lift_off`` (vertical ground force below zero, or a
-  touchdown impulse whose vertical component is <= 0, unless ``pinned``), ``tripped`` (the swing foot passes the
-  stance foot,
-  ``ahead`` crossing zero upward, while below the ground: watched only while a scuff is in progress, since passing
-  is a slow crossing that cannot hide inside a step, unlike the brief dip below the ground ahead), ``no_touchdown``
-  (step clock reaches ``max_step_time``), ``early_touchdown`` (a touchdown before ``min_step_time``; that step is
-  recorded, with its impact), ``diverged`` (a NaN in the state or in an event value such as the ground force, the
-  step size below ``DriverOptions.h_min``, or more than ``DriverOptions.max_steps`` integration steps in one walking
-  step).
-- inputs: every option is range-checked here and again by the driver (which returns -1, reported as a
-  ``ParameterError`` naming the option), so no value reaches an integer conversion or a division out of range.
-
-Sampling (``SimOptions``, the same as the CVODES engine's): the uniform grid ``dt_out`` = ``chunk`` /
-``samples_per_chunk`` (1 ms by default) plus the fine grid ``dt_fine`` = ``impact_window`` / ``samples_per_chunk``
-(0.1 ms) over the first ``impact_window`` (5 ms) of every step; each sample costs one evaluation of the outputs
-(about 0.5 us). ``DriverOptions(samples=False)`` records only the steps and the verdict.
-
-The driver's output (``FastWalk._execute``: plain numpy arrays; n samples, m recorded steps, k scuffs), which
-``FastWalk.walk`` turns into a ``WalkResult`` (the engine's own parts in ``WalkResult.engine``):
-
-samples, on the uniform grid t_step = i dt_out of every step, plus a fine grid j dt_fine in (0, impact_window] after
-every step start (the GRF peaks within ~2 ms of an impact), plus the touchdown point (pre-impact state) and the stop
-point:
-
-- ``t`` (n,) walk time [s]; ``t_step`` (n,) time since the step's start [s]; ``step`` (n,) int, 1-based;
-  ``kind`` (n,) int8: 0 uniform grid, 1 fine grid, 2 touchdown (pre-impact), 3 stop point
-- ``x`` (n, 10) state [q1..q4, q0 (rad), dq (rad/s)]; ``tau`` (n, 4) joint torques [N m]; ``s`` (n, 4) sliding
-  variables [1/s]; ``grf`` (n, 2) stance-foot force (x, y) [N] (with the push's couple where it acts)
-
-per step (one row per touchdown; step i's post-impact state is step i+1's t_step = 0 sample):
-
-- ``step_index`` (m,) int; ``step_start`` (m,) [s]; ``touchdown_time`` (m,) walk time [s]; ``step_duration`` (m,) [s]
-- ``x_pre`` (m, 10), ``x_post`` (m, 10) (after relabelling); ``impulse`` (m, 2) [N s] on the new stance foot
-- ``step_length`` (m,) swing-foot x ahead of the stance foot at touchdown [m]
-- ``n_accepted`` (m,), ``n_rejected`` (m,) integration steps in that walking step
-
-scuffs: ``scuff_step`` (k,) int, ``scuff_time`` (k,) walk time, ``scuff_t_step`` (k,), ``scuff_depth`` (k,) [m]
-(>= 0), ``scuff_ahead`` (k,) [m] (<= 0)
-
-status: ``status`` (str: completed, fell, lift_off, no_touchdown, early_touchdown, diverged, tripped), ``status_code``
-(int, index in ``STATUS``), ``success`` (bool), ``message`` (str), ``t_end`` (walk time of the stop or of the last
-touchdown), ``t_step_end``, ``step_end`` (int), ``x_end`` (10,) (state at the stop; post-impact after the last
-step), ``detail`` (str: hip, torso_forward, torso_backward, grf, impulse, trip, max_step_time, min_step_time, nan,
-underflow, max_steps, or ''), ``detail_value`` (float: the hip height, q0, grf_y, the vertical impulse, the swing
-foot's height at a trip, the step time or step size concerned),
-``stats`` (dict: accepted, rejected, rhs, jacobian, lu, outputs, events, event_iterations), ``wall_time`` [s] of
-the compiled run, ``options`` (dict of the options used).
-
-Batches (``FastWalk.walk_many``): many walks of one ``SimOptions`` and ``DriverOptions`` (gains, pushes and start
-states per walk), checked and packed once, one C call per walk into buffers allocated once per worker, one summary
-row per walk (``WalkBatch``: status, detail, touchdown times, end state, counters, and with samples the smallest
-vertical ground force, the peak torques and the largest torso angle) and no ``WalkResult``. The driver is
-re-entrant and ctypes releases the GIL during the call, so ``workers=2`` runs two walks at once on two cores. The
-same driver on the same inputs: the verdicts and touchdown times equal ``walk``'s bit for bit. ``walk`` itself
-checks and packs each (options, driver) pair once (cached) and hands out views of its freshly allocated buffers
-instead of copies.
-
-Build: ``workbench.walk.compiled.fastwalk_model`` generates the model's Functions (``model_functions``) and hands them
-with the
-driver to ``workbench.codegen.cache.compile_library`` (one library, ``libfastwalk_model.so``, in its cache). Without a C
-compiler (codegen's fallback) ``FastWalk`` raises ``FastWalkUnavailable``: the CVODES engine is the fallback.
+How a walk ends (the guard, scuffs, the push's window, the stop conditions and their order, every status and detail)
+is written once, in docs/verdicts.md, and coded in ``workbench.core.verdict``; the driver's buffers are laid out in
+``workbench.core.layout``.
 """
 
 from __future__ import annotations
