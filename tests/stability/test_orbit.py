@@ -203,3 +203,13 @@ def test_smoothed_radius_of_a_defective_or_nilpotent_matrix():
         n = J.shape[0]
         P = np.linalg.solve(np.eye(n * n) - np.kron(A.T, A.T), np.eye(n).ravel()).reshape(n, n)
         assert np.trace(P) == pytest.approx(100.0, rel=1e-6)
+
+
+def test_no_cycle_where_M_is_singular(step_map):
+    """The settling walk refuses gains whose M of eq 31 is singular along the gait: no cycle, an OrbitError."""
+    ctrl = step_map.walker.controller
+    q = np.array(ctrl.gait.reference(t=0.5 * ctrl.gait.step_time)["q_d"]).ravel()
+    D = np.array(ctrl.model.mass_matrix(q))
+    a = 1.0 / (D[:4, 4].sum() / D[4, 4])  # alpha0 = a (1, 1, 1, 1): det M = 0 mid-step
+    with pytest.raises(OrbitError, match="no walking cycle to start from: M of eq 31 is singular"):
+        step_map.linearise(SurfaceGains(alpha0=(a,) * 4, check_sign=False))

@@ -30,7 +30,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from workbench.core import layout as L
-from workbench.core.errors import ParameterError, WorkbenchError
+from workbench.core.errors import ParameterError, SingularMatrixError, WorkbenchError
 from workbench.core.validate import check_int, check_real, validate_steps
 from workbench.core.verdict import walk_message
 from workbench.model.control import SurfaceGains
@@ -550,7 +550,11 @@ class StepMap:
         max_iter = check_int("max_iter", max_iter, 0, 10_000)
         tol = check_real("tol", tol, 0.0, 1.0, lo_open=True)
         if x0 is None:
-            r = self.fast.walk(gains, settle_steps, options=self.options, driver=replace(self.driver, samples=False))
+            try:  # the walk checks M of eq 31 along the gait first
+                r = self.fast.walk(gains, settle_steps, options=self.options,
+                                   driver=replace(self.driver, samples=False))
+            except SingularMatrixError as err:
+                raise OrbitError(f"no walking cycle to start from: {err}") from None
             if not r.success:
                 raise OrbitError(f"no walking cycle to start from: the walk ended with `{r.status}`: {r.message}")
             x = np.concatenate([r.steps.q_plus[-1], r.steps.dq_plus[-1]])
