@@ -1,105 +1,20 @@
-"""The whole hybrid walk (plant, controller, guard, impact, relabelling) stepped in compiled code.
+"""The compiled walk engine: the whole hybrid walk (plant, controller, guard, impact, relabelling) stepped in C.
 
-``FastWalk(plant, controller)`` generates C for the closed loop (``closed_loop_function``'s loop, with the reference
-gait as a separate function of the step time), its exact Jacobian (CasADi AD), the event quantities and the impact map
-(``model_functions``), compiles it once together with the driver ``csrc/fastwalk_driver.c``
-into one shared library (cached on disk, keyed by a hash of all sources, the CasADi version, the compiler and its
-flags), and then runs any number of walks with different gains, pushes, start states and step counts: those are
-runtime inputs. ``workbench.walk.walker.Walker`` builds one on its first compiled walk and keeps it.
+``FastWalk(plant, controller)`` generates C for the closed loop, its exact Jacobian, the event quantities and the
+impact map (``fastwalk_model.model_functions``), compiles them with the driver ``csrc/fastwalk_driver.c`` into one
+shared library (``workbench.codegen.cache``: cached on disk, keyed by a hash of every source, the CasADi version, the
+compiler and its flags) and runs any number of walks on it: gains, pushes, start states and step counts are runtime
+inputs. The driver integrates with Rodas5P (an 8-stage Rosenbrock method of order 5, L-stable, with the exact
+Jacobian: steps set by accuracy, not by the boundary layer's fast rate k/phi), never steps over a breakpoint (t = T,
+the push's start and end, the kinks of sat(s/phi)) and locates touchdown and every stop condition to
+``DriverOptions.event_tol`` (1e-13 s). ``FastWalk.walk`` (``WalkEngine.walk``) gives a ``WalkResult``;
+``FastWalk.walk_many`` gives one ``WalkBatch`` row per walk of a batch, on ``workers`` threads (the driver is
+re-entrant and runs without the GIL), with the same verdicts and touchdown times as ``walk``, bit for bit. Without a C
+compiler ``FastWalk`` raises ``FastWalkUnavailable`` and ``Walker`` falls back to CVODES.
 
-Method. Rodas5P (Steinebach 2023): an 8-stage Rosenbrock method of order 5 with an embedded order-4 solution,
-L-stable and stiffly accurate, with the exact Jacobian d xdot / dx and d xdot / dt from CasADi. Being linearly
-implicit it takes steps set by accuracy, not by the boundary layer's fast rate k/phi (4e3 1/s nominal, about 2e5 1/s
-with F0 = 1500), where an explicit method is stability-bound. Local error control: RMS norm of the embedded
-difference with the scale ``atol + rtol max(|x|, |x_new|)`` (defaults 3e-7: touchdown times within about 1.2e-7 s
-nominal and 2.6e-7 s for the F0 = 1500 push walk of a scipy Radau rtol 1e-10 reference over 120 steps); the method's
-order-4 dense output gives the samples between steps. One generated function gives, at the base point of each
-step, xdot, the Jacobian, the event values and the boundary-layer distances (the end point of an accepted step is
-the next base point, so the event check costs nothing extra); the reference gait is evaluated once per distinct time
-(the stages at c = 1 and the next base point share one) and, on the sample grids, from a per-walk table. Integration
-breakpoints (never stepped over): t = T (the reference's continuation joins there and its acceleration jumps; the
-step after it evaluates the right limit), the push's start and end, the predicted kinks of sat(s/phi) and the
-maximum step time.
-
-Hybrid semantics (the same as the CVODES engine, ``workbench.walk.cvodes``; the rules are ``workbench.core.verdict``'s):
-
-- each step integrates from t_step = 0 (the step clock, the reference's time) until touchdown: the swing foot
-  ``height`` crosses zero going down while ``ahead`` > 0. The crossing is located to ``event_tol`` (1e-13 s): the
-  root on the step's dense output, then chord-Newton steps on re-integrations of the step that crossed from the same
-  base point (usually two or three, inside a bracket, Illinois as the fallback), so the located state is as accurate
-  as an accepted step. Then ``impact`` (eq 7 and the relabelling) gives the next
-  step's start state, and the clock restarts.
-- a downward crossing with ``ahead`` <= 0 is a scuff: recorded (step, time, depth = the deepest penetration seen at
-  the accepted points of the dip, >= 0), not an impact. At t_step = 0 the new swing foot is on the ground: a height
-  >= -1e-9 m counts as on it, and the guard is armed as from just above, so a dip from t_step = 0 is always seen
-  (whatever the sign of the rounding of the impact's height); a foot starting clearly below the ground behind the
-  stance foot (a user's ``x0``) starts a scuff at t_step = 0.
-- push (``PushParams``): a couple ``torque`` (N m, + pitches the torso forward) on the torso while t_step is in
-  [``start``, ``start`` + ``duration``) of step ``step`` (1-based), and only in that step: if the step ends first,
-  the push ends with it (the window of the CVODES engine).
-- stop conditions (the rules of ``workbench.core.verdict``, shared with the CVODES path), located like touchdown
-  (crossings at accepted steps; a condition already violated at a step's start stops at once): ``fell`` (hip height
-  below ``min_hip_height`` or |q0| above ``max_torso_angle``), ``lift_off`` (vertical ground force below zero, or a
-  touchdown impulse whose vertical component is <= 0, unless ``pinned``), ``tripped`` (the swing foot passes the
-  stance foot,
-  ``ahead`` crossing zero upward, while below the ground: watched only while a scuff is in progress, since passing
-  is a slow crossing that cannot hide inside a step, unlike the brief dip below the ground ahead), ``no_touchdown``
-  (step clock reaches ``max_step_time``), ``early_touchdown`` (a touchdown before ``min_step_time``; that step is
-  recorded, with its impact), ``diverged`` (a NaN in the state or in an event value such as the ground force, the
-  step size below ``DriverOptions.h_min``, or more than ``DriverOptions.max_steps`` integration steps in one walking
-  step).
-- inputs: every option is range-checked here and again by the driver (which returns -1, reported as a
-  ``ParameterError`` naming the option), so no value reaches an integer conversion or a division out of range.
-
-Sampling (``SimOptions``, the same as the CVODES engine's): the uniform grid ``dt_out`` = ``chunk`` /
-``samples_per_chunk`` (1 ms by default) plus the fine grid ``dt_fine`` = ``impact_window`` / ``samples_per_chunk``
-(0.1 ms) over the first ``impact_window`` (5 ms) of every step; each sample costs one evaluation of the outputs
-(about 0.5 us). ``DriverOptions(samples=False)`` records only the steps and the verdict.
-
-The driver's output (``FastWalk._execute``: plain numpy arrays; n samples, m recorded steps, k scuffs), which
-``FastWalk.walk`` turns into a ``WalkResult`` (the engine's own parts in ``WalkResult.engine``):
-
-samples, on the uniform grid t_step = i dt_out of every step, plus a fine grid j dt_fine in (0, impact_window] after
-every step start (the GRF peaks within ~2 ms of an impact), plus the touchdown point (pre-impact state) and the stop
-point:
-
-- ``t`` (n,) walk time [s]; ``t_step`` (n,) time since the step's start [s]; ``step`` (n,) int, 1-based;
-  ``kind`` (n,) int8: 0 uniform grid, 1 fine grid, 2 touchdown (pre-impact), 3 stop point
-- ``x`` (n, 10) state [q1..q4, q0 (rad), dq (rad/s)]; ``tau`` (n, 4) joint torques [N m]; ``s`` (n, 4) sliding
-  variables [1/s]; ``grf`` (n, 2) stance-foot force (x, y) [N] (with the push's couple where it acts)
-
-per step (one row per touchdown; step i's post-impact state is step i+1's t_step = 0 sample):
-
-- ``step_index`` (m,) int; ``step_start`` (m,) [s]; ``touchdown_time`` (m,) walk time [s]; ``step_duration`` (m,) [s]
-- ``x_pre`` (m, 10), ``x_post`` (m, 10) (after relabelling); ``impulse`` (m, 2) [N s] on the new stance foot
-- ``step_length`` (m,) swing-foot x ahead of the stance foot at touchdown [m]
-- ``n_accepted`` (m,), ``n_rejected`` (m,) integration steps in that walking step
-
-scuffs: ``scuff_step`` (k,) int, ``scuff_time`` (k,) walk time, ``scuff_t_step`` (k,), ``scuff_depth`` (k,) [m]
-(>= 0), ``scuff_ahead`` (k,) [m] (<= 0)
-
-status: ``status`` (str: completed, fell, lift_off, no_touchdown, early_touchdown, diverged, tripped), ``status_code``
-(int, index in ``STATUS``), ``success`` (bool), ``message`` (str), ``t_end`` (walk time of the stop or of the last
-touchdown), ``t_step_end``, ``step_end`` (int), ``x_end`` (10,) (state at the stop; post-impact after the last
-step), ``detail`` (str: hip, torso_forward, torso_backward, grf, impulse, trip, max_step_time, min_step_time, nan,
-underflow, max_steps, or ''), ``detail_value`` (float: the hip height, q0, grf_y, the vertical impulse, the swing
-foot's height at a trip, the step time or step size concerned),
-``stats`` (dict: accepted, rejected, rhs, jacobian, lu, outputs, events, event_iterations), ``wall_time`` [s] of
-the compiled run, ``options`` (dict of the options used).
-
-Batches (``FastWalk.walk_many``): many walks of one ``SimOptions`` and ``DriverOptions`` (gains, pushes and start
-states per walk), checked and packed once, one C call per walk into buffers allocated once per worker, one summary
-row per walk (``WalkBatch``: status, detail, touchdown times, end state, counters, and with samples the smallest
-vertical ground force, the peak torques and the largest torso angle) and no ``WalkResult``. The driver is
-re-entrant and ctypes releases the GIL during the call, so ``workers=2`` runs two walks at once on two cores. The
-same driver on the same inputs: the verdicts and touchdown times equal ``walk``'s bit for bit. ``walk`` itself
-checks and packs each (options, driver) pair once (cached) and hands out views of its freshly allocated buffers
-instead of copies.
-
-Build: ``workbench.walk.compiled.fastwalk_model`` generates the model's Functions (``model_functions``) and hands them
-with the
-driver to ``workbench.codegen.cache.compile_library`` (one library, ``libfastwalk_model.so``, in its cache). Without a C
-compiler (codegen's fallback) ``FastWalk`` raises ``FastWalkUnavailable``: the CVODES engine is the fallback.
+How a walk ends (the guard, scuffs, the push's window, the stop conditions and their order, every status and detail)
+is written once, in docs/verdicts.md, and coded in ``workbench.core.verdict``; the driver's buffers are laid out in
+``workbench.core.layout``.
 """
 
 from __future__ import annotations
@@ -110,21 +25,23 @@ import math
 import os
 import threading
 import time
-from dataclasses import asdict, dataclass
+from dataclasses import asdict
 
 import casadi as ca
 import numpy as np
 
 from workbench.core import layout as L
-from workbench.core.errors import ParameterError, WorkbenchError
+from workbench.core.errors import ParameterError
+from workbench.core.progress import notify
 from workbench.core.validate import check_int, validate_allocation, validate_steps
-from workbench.core.verdict import walk_message
 from workbench.model.biped import Biped
 from workbench.model.control import Controller, SurfaceGains
 from workbench.walk.compiled.abi import LAYOUT_CHECK as _LAYOUT_CHECK
 from workbench.walk.compiled.abi import CallBuffers, Driver
+from workbench.walk.compiled.batch import WalkBatch, _as_list, _pack, driver_message
 from workbench.walk.compiled.fastwalk_model import FLAGS, PREFIX, build_library, model_functions
-from workbench.walk.options import METHODS, DriverOptions, PushParams, SimOptions, check_walk_inputs
+from workbench.walk.engine import EngineUnavailable, WalkEngine
+from workbench.walk.options import DriverOptions, PushParams, SimOptions, check_walk_inputs
 from workbench.walk.results import StepRecords, WalkResult
 
 __all__ = ["FastWalk", "FastWalkUnavailable", "WalkBatch", "model_functions", "STATUS", "SAMPLE_KINDS", "FLAGS",
@@ -139,7 +56,7 @@ _INVALID = -1  # the driver's return code for an out-of-range input
 _INT_MAX = 2**31 - 1  # the driver's push step is a C int
 
 
-class FastWalkUnavailable(WorkbenchError, RuntimeError):
+class FastWalkUnavailable(EngineUnavailable):
     """The compiled walk cannot be built here (no C compiler, or compilation failed)."""
 
 
@@ -164,11 +81,13 @@ def _dq(x):
     return L.STATE.part(x, "dq")
 
 
-class FastWalk:
+class FastWalk(WalkEngine):
     """The compiled hybrid walk of one plant and controller; build once, call ``walk`` many times.
 
-    Built with ``workbench.codegen.cache.compile_library``; raises ``FastWalkUnavailable`` when it cannot be built or
-    loaded (no C compiler, a failed build, a library of another layout).
+    A ``WalkEngine`` (``walk`` checks the inputs, ``_integrate`` runs the driver) with the default rtol = atol = 3e-7
+    and its own integrator knobs, ``DriverOptions``. Built with ``workbench.codegen.cache.compile_library``; raises
+    ``FastWalkUnavailable`` when it cannot be built or loaded (no C compiler, a failed build, a library of another
+    layout).
 
     Parameters
     ----------
@@ -185,7 +104,7 @@ class FastWalk:
 
     Attributes
     ----------
-    plant : Biped
+    plant, controller : Biped, Controller
         As given.
     step_time : float
         The gait's step time T (s).
@@ -205,10 +124,13 @@ class FastWalk:
         (10,) the reference's state at t = 0, the default start.
     """
 
+    name = "compiled"
+    default_rtol = 3e-7
+    driver_options = DriverOptions
+
     def __init__(self, plant: Biped, controller: Controller, *, cache_dir: str | os.PathLike | None = None,
                  compiler: str | None = None, native: bool = True):
-        self.plant = plant
-        self.step_time = float(controller.gait.step_time)
+        super().__init__(plant, controller)
         self.functions = model_functions(plant, controller)
         flags = FLAGS + (("-march=native",) if native else ())
         self.flags = flags
@@ -230,8 +152,6 @@ class FastWalk:
             raise FastWalkUnavailable(f"{self.path} was built for the layout {compiled}, need {_LAYOUT_CHECK} "
                                       f"(ABI, NX, NR, NG, NEV, N_OPT, the buffer widths of workbench.core.layout "
                                       f"and the size of its call struct)")
-        q_d, dq_d, _ = controller.gait.reference(0.0)
-        self.x_reference = np.concatenate([np.array(q_d, dtype=float).ravel(), np.array(dq_d, dtype=float).ravel()])
         self._plans: dict = {}  # (SimOptions, DriverOptions) -> _Plan: options checked and packed once
         self._impact_maps: dict = {}  # k -> the impact map over k touchdowns
 
@@ -262,51 +182,23 @@ class FastWalk:
         """
         return self.library.functions[PREFIX + name]
 
-    def walk(self, gains: SurfaceGains, steps: int = 120, x0=None, push: PushParams | None = None,
-             options: SimOptions | None = None, driver: DriverOptions | None = None) -> WalkResult:
-        """Walk ``steps`` steps from ``x0`` and return the ``WalkResult``.
+    def _integrate(self, gains: SurfaceGains, steps: int, x0: np.ndarray, push: PushParams | None,
+                   options: SimOptions, driver: DriverOptions | None = None, *, progress=None) -> WalkResult:
+        """The walk on checked inputs (``WalkEngine.walk``; many walks of one set of options: ``walk_many``).
 
-        Many walks of the same options: ``walk_many`` (a summary row per walk, no ``WalkResult``).
-
-        Parameters
-        ----------
-        gains : SurfaceGains
-            The controller's gains (runtime inputs: no rebuild).
-        steps : int
-            Steps to walk (1 to ``validate.MAX_STEPS``).
-        x0 : array_like, optional
-            Start state [q, dq] (10); default: the reference at t = 0.
-        push : PushParams, optional
-            A torso couple during one step.
-        options : SimOptions, optional
-            The walk's options, shared with the CVODES engine (tolerances, sampling, failure thresholds,
-            ``pinned``; ``method`` is ignored: this is the compiled method).
-        driver : DriverOptions, optional
-            The Rosenbrock integrator's own knobs.
-
-        Returns
-        -------
-        WalkResult
-            The walk; ``result.engine`` holds this engine's diagnostics: ``kind`` per sample (0 grid, 1 fine grid,
-            2 touchdown, 3 stop point), ``x_end``, ``t_end``, ``t_step_end``, ``step_end``, ``detail_value``,
-            ``stats``, ``n_accepted``/``n_rejected`` per step, ``scuff_ahead``, ``trace``, ``options`` (the
-            driver's option vector by name) and ``wall_time`` of the C run.
+        ``driver`` defaults to ``DriverOptions()``; ``progress`` is called once, at the end. The result's ``engine``
+        holds this engine's diagnostics: ``kind`` per sample (0 grid, 1 fine grid, 2 touchdown, 3 stop point),
+        ``x_end``, ``t_end``, ``t_step_end``, ``step_end``, ``detail_value``, ``stats``, ``n_accepted``/``n_rejected``
+        per step, ``scuff_ahead``, ``trace``, ``options`` (the driver's option vector by name) and ``wall_time`` of
+        the C run.
         """
-        options = options or SimOptions()
         driver = driver or DriverOptions()
-        if not isinstance(gains, SurfaceGains):
-            raise ParameterError(f"`gains` must be a SurfaceGains, got a {type(gains).__name__} "
-                                 f"(SurfaceGains.from_vector(v) packs a vector)")
         g = np.ascontiguousarray(gains.as_vector(), dtype=float)
-        steps = validate_steps(steps)
-        x = self.x_reference.copy() if x0 is None else np.array(x0, dtype=float).ravel().copy()
-        if x.size != L.STATE.size:
-            raise ParameterError(f"`x0` has {x.size} entries, expected {L.STATE.size} ([q (5), dq (5)])")
         plan = self._plan(options, driver)
-        if push is not None and not isinstance(push, PushParams):
-            raise ParameterError(f"`push` must be a PushParams or None, got a {type(push).__name__}")
-        raw = self._execute(x, g, _push_vector(push), plan.opts, steps, driver.trace, plan=plan)
-        return self._to_result(raw, push, options)
+        raw = self._execute(x0, g, _push_vector(push), plan.opts, steps, driver.trace, plan=plan)
+        result = self._to_result(raw, push, options)
+        notify(progress, result.message, result.steps_completed, steps)
+        return result
 
     def walk_many(self, gains: SurfaceGains | list, steps: int = 10, x0=None, push=None,
                   options: SimOptions | None = None, driver: DriverOptions | None = None, *,
@@ -463,9 +355,9 @@ class FastWalk:
         plan = self._plans.get(key)
         if plan is None:
             check_walk_inputs(options, self.step_time)
-            tol = METHODS["compiled"]
+            rtol, atol = self.tolerances(options)
             n = options.samples_per_chunk
-            opts = {"rtol": options.rtol or tol, "atol": options.atol or tol, "h_init": driver.h_init,
+            opts = {"rtol": rtol, "atol": atol, "h_init": driver.h_init,
                     "h_max": driver.h_max, "h_min": driver.h_min, "dt_out": options.chunk / n,
                     "impact_window": options.impact_window, "dt_fine": options.impact_window / n,
                     "max_step_time": options.max_step_time_factor * self.step_time,
@@ -579,17 +471,7 @@ class FastWalk:
         out["message"] = self._message(out, m, int(inf["samples_dropped"]), int(inf["scuffs_dropped"]))
         return out
 
-    @staticmethod
-    def _message(r: dict, m: int, dropped: int, scuffs_dropped: int) -> str:
-        o = r["options"]
-        limits = {k: o[k] for k in ("min_hip_height", "max_torso_angle", "min_step_time", "max_step_time")}
-        extra = []
-        if dropped:
-            extra.append(f"{dropped} samples dropped (buffer full)")
-        if scuffs_dropped:
-            extra.append(f"{scuffs_dropped} scuffs not recorded (buffer full)")
-        return walk_message(r["status"], r["detail"], t=r["t_end"], step=r["step_end"], t_step=r["t_step_end"],
-                            steps_done=m, value=r["detail_value"], options=limits, extra="; ".join(extra))
+    _message = staticmethod(driver_message)  # batch.driver_message: the message of a walk, or of a batch row
 
 
 #: Most threads of one ``walk_many`` call.
@@ -623,175 +505,3 @@ class _Plan:
         if cap > np.iinfo(np.intc).max:
             raise ParameterError(f"the sample buffer needs {cap} rows, above the driver's C int limit")
         return cap
-
-
-@dataclass
-class WalkBatch:
-    """One summary row per walk of ``FastWalk.walk_many``, as numpy columns (n walks, each of ``steps`` steps).
-
-    Attributes
-    ----------
-    status_code : numpy.ndarray
-        (n,) int, the index of each walk's status in ``STATUS`` (0 ``completed``).
-    touchdown_time : numpy.ndarray
-        (n, steps) walk time of each touchdown (s); NaN after the last one.
-    counts, info, stats : numpy.ndarray
-        (n, 4), (n, 8), (n, 8): the driver's ``layout.COUNTS``, ``layout.INFO`` and ``layout.STATS`` rows.
-    x_end : numpy.ndarray
-        (n, 10) the state at the stop (post-impact after the last step).
-    min_grf_y, max_abs_torso : numpy.ndarray
-        (n,) the smallest vertical ground force (N) and the largest |q0| (rad) over the samples; NaN without samples.
-    peak_tau : numpy.ndarray
-        (n, 4) the largest |tau| per joint over the samples (N m); NaN without samples.
-    options : dict
-        The driver's options by name (shared by every walk).
-    wall_time : float
-        Seconds of the whole ``walk_many`` call.
-    """
-
-    status_code: np.ndarray
-    touchdown_time: np.ndarray
-    counts: np.ndarray
-    info: np.ndarray
-    stats: np.ndarray
-    x_end: np.ndarray
-    min_grf_y: np.ndarray
-    peak_tau: np.ndarray
-    max_abs_torso: np.ndarray
-    options: dict
-    wall_time: float = 0.0
-
-    @classmethod
-    def empty(cls, n: int, steps: int, plan: _Plan) -> WalkBatch:
-        """Rows for ``n`` walks of ``steps`` steps, to be filled by the driver.
-
-        Parameters
-        ----------
-        n : int
-            Walks.
-        steps : int
-            Steps per walk.
-        plan : _Plan
-            The batch's options.
-
-        Returns
-        -------
-        WalkBatch
-            Touchdown times and sampled extremes NaN, counters zero.
-        """
-        nan = np.full
-        return cls(np.zeros(n, dtype=np.int8), nan((n, steps), np.nan), np.zeros((n, L.COUNTS.size), dtype=np.intc),
-                   np.zeros((n, L.INFO.size)), np.zeros((n, L.STATS.size), dtype=np.int_),
-                   np.zeros((n, L.STATE.size)), nan(n, np.nan), nan((n, 4), np.nan), nan(n, np.nan),
-                   dict(plan.opts))
-
-    def __len__(self) -> int:
-        return len(self.status_code)
-
-    @property
-    def status(self) -> np.ndarray:
-        """(n,) each walk's status name (``STATUS``)."""
-        return np.array(STATUS, dtype=object)[self.status_code]
-
-    @property
-    def detail(self) -> np.ndarray:
-        """(n,) each walk's detail name (``layout.DRIVER_DETAILS``; '' when completed)."""
-        return np.array(L.DRIVER_DETAILS, dtype=object)[self.info[:, L.INFO.index("detail")].astype(int)]
-
-    @property
-    def success(self) -> np.ndarray:
-        """(n,) bool, every step walked."""
-        return self.status_code == 0
-
-    @property
-    def steps_completed(self) -> np.ndarray:
-        """(n,) touchdowns each walk made."""
-        return self.counts[:, L.COUNTS.index("steps")].astype(int)
-
-    @property
-    def walks_per_second(self) -> float:
-        """Walks of the batch per second of ``wall_time``."""
-        return len(self) / self.wall_time if self.wall_time > 0 else float("nan")
-
-    def columns(self) -> dict[str, np.ndarray]:
-        """The rows as flat columns (one value per walk), for a table (pandas, polars, Parquet).
-
-        Returns
-        -------
-        dict
-            ``status``, ``detail``, ``status_code``, ``steps_completed``, ``t_end``, ``t_step_end``, ``step_end``,
-            ``detail_value``, ``scuffs``, ``accepted``, ``rejected``, ``min_grf_y``, ``max_abs_torso``,
-            ``peak_tau_1`` .. ``peak_tau_4``, ``touchdown_time_1`` .. ``touchdown_time_<steps>``.
-        """
-        inf, sta = L.INFO.split(self.info), L.STATS.split(self.stats)
-        cols = {"status": self.status, "detail": self.detail, "status_code": self.status_code.astype(int),
-                "steps_completed": self.steps_completed, "t_end": inf["t"], "t_step_end": inf["t_step"],
-                "step_end": inf["step"].astype(int), "detail_value": inf["value"],
-                "scuffs": self.counts[:, L.COUNTS.index("scuffs")].astype(int), "accepted": sta["accepted"],
-                "rejected": sta["rejected"], "min_grf_y": self.min_grf_y, "max_abs_torso": self.max_abs_torso}
-        cols.update({f"peak_tau_{j + 1}": self.peak_tau[:, j] for j in range(self.peak_tau.shape[1])})
-        cols.update({f"touchdown_time_{j + 1}": self.touchdown_time[:, j] for j in range(self.touchdown_time.shape[1])})
-        return cols
-
-    def row(self, i: int) -> dict:
-        """Walk ``i``'s row, JSON-friendly, with its one-line message.
-
-        Parameters
-        ----------
-        i : int
-            The walk (0-based, in input order).
-
-        Returns
-        -------
-        dict
-            ``columns()``'s values for walk ``i`` (touchdown times as one list, NaN-free) and ``message``.
-
-        Raises
-        ------
-        ParameterError
-            ``i`` outside the batch.
-        """
-        n = len(self)
-        if not (isinstance(i, (int, np.integer)) and -n <= i < n):
-            raise ParameterError(f"`i`={i!r} is not a walk of this batch (0..{n - 1})")
-        i = int(i) % n
-        cols = self.columns()
-        row = {k: (v[i].item() if hasattr(v[i], "item") else v[i]) for k, v in cols.items()
-               if not k.startswith("touchdown_time_")}
-        m = row["steps_completed"]
-        row["touchdown_time"] = self.touchdown_time[i, :m].tolist()
-        inf = L.INFO.split(self.info[i])
-        row["message"] = FastWalk._message(dict(row, options=self.options), m, int(inf["samples_dropped"]),
-                                           int(inf["scuffs_dropped"]))
-        return row
-
-
-def _as_list(name: str, value, kind: type, hint: str, optional: bool = False) -> list:
-    """``value`` as a list of ``kind`` (a single ``kind`` (or None if ``optional``) is a list of one)."""
-    if value is None and optional:
-        return [None]
-    if isinstance(value, kind):
-        return [value]
-    if isinstance(value, (str, bytes, dict)) or not hasattr(value, "__len__"):
-        raise ParameterError(f"`{name}` must be a {kind.__name__} or a sequence of them, got a {type(value).__name__}"
-                             f" ({hint})")
-    items = list(value)
-    for i, v in enumerate(items):
-        if not (isinstance(v, kind) or (optional and v is None)):
-            raise ParameterError(f"`{name}[{i}]` must be a {kind.__name__}{' or None' if optional else ''}, got a "
-                                 f"{type(v).__name__} ({hint})")
-    return items
-
-
-def _pack(items: list, n: int, vector, width: int) -> np.ndarray:
-    """(n, width) rows of ``vector(item)``, a single item broadcast; each distinct object packed once."""
-    if len(items) == 1:
-        return np.ascontiguousarray(np.broadcast_to(np.asarray(vector(items[0]), dtype=float), (n, width)))
-    out = np.empty((n, width))
-    seen: dict = {}
-    for i, item in enumerate(items):
-        v = seen.get(id(item))
-        if v is None:
-            v = seen[id(item)] = np.asarray(vector(item), dtype=float)
-        out[i] = v
-    return out
