@@ -29,6 +29,9 @@ whole walks):
 - Hessian: Ipopt's limited-memory (L-BFGS) approximation: second derivatives of the step map would need the
   variational equations' own variations (a 10 x 32 x 32 tensor per step), and the objective is not smooth
   enough for them to pay.
+
+The module stays whole: the problem, its two CasADi callbacks and the multi-start search share one linearised cycle
+per iterate (``_Problem``'s cache), and the options and results are the search's own interface.
 """
 
 from __future__ import annotations
