@@ -27,7 +27,7 @@ from workbench.core.result import VOCABULARY, Result
 
 #: Public classes that the test below takes for results but are not one, and why.
 NOT_RESULTS = {
-    "workbench.walk.compiled.fastwalk.WalkBatch": "a table of n walks (status, detail and success are per-walk "
+    "workbench.walk.compiled.batch.WalkBatch": "a table of n walks (status, detail and success are per-walk "
                                                   "arrays), one row per walk of FastWalk.walk_many",
     "workbench.codegen.cache.CompiledLibrary": "a handle on a built library; compile_time, build_time and "
                                                "codegen_time are its build record",

@@ -324,7 +324,7 @@ def test_push_window(fw):
 def test_walk_refuses_bad_inputs(fw):
     with pytest.raises(ParameterError, match="`gains`.*must be a SurfaceGains"):
         fw.walk(NOMINAL.as_vector(), 2)
-    with pytest.raises(ParameterError, match="`push` must be a PushParams"):
+    with pytest.raises(ParameterError, match="`push` must be a .*PushParams"):
         fw.walk(NOMINAL, 2, push={"torque": 1.0})
     with pytest.raises(ParameterError, match="`steps`=0"):
         fw.walk(NOMINAL, 0)
