@@ -33,8 +33,11 @@ give a ``[model]`` table (even empty: Table I) so the controller keeps its own m
 the plant, as in ``workbench simulate``. ``[sweep]`` also takes ``batch`` (points per task; default chosen from the
 sweep's size and the workers) and ``chunk`` (rows per chunk file at most), which do not change the rows.
 
-Every key, type and value is checked before any work (every point's tables are built once): a bad spec is one line
-naming the key, exit status 2.
+A sweep has at least one axis. ``push.sign`` is +1 or -1; ``uniform`` and ``loguniform`` draw real numbers (for a
+real-valued field or a vector field such as ``gains.lam_a``, one number for the four joints) and ``factor`` scales a
+real-valued field's base value (not 0); the values of a vector field are all numbers or all lists of 4. Every key,
+type and value is checked before any work (every point's tables are built once; integers beyond 64 bits and float
+ranges that overflow are refused too): a bad spec is one line naming the key, exit status 2, and no ``--out`` folder.
 
 **The table.** One row per point (``workbench.sweep.evaluate.COLUMNS``): ``point``, the outcome (``status``,
 ``detail``, ``message``, ``steps_requested``, ``steps_completed``, ``t_end_s``), the headline figures

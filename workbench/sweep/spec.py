@@ -14,13 +14,14 @@ import hashlib
 import itertools
 import json
 import math
+import typing
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
 import numpy as np
 
 from workbench.core.errors import ConfigError, ParameterError
-from workbench.core.validate import MAX_STEPS
+from workbench.core.validate import MAX_STEPS, is_real
 from workbench.model.control import SurfaceGains
 from workbench.model.params import BipedParams, GaitParams, from_dict
 from workbench.walk.options import PushParams, SimOptions
@@ -98,9 +99,31 @@ def build_table(name: str, data: dict, where: str):
         return _controller(data, where)
     data = dict(data)
     if name == "push" and "sign" in data:
-        sign = data.pop("sign")
-        data["torque"] = float(sign) * abs(float(data.get("torque", PushParams().torque)))
+        sign = _check_sign(data.pop("sign"), where)
+        torque = data.get("torque", PushParams().torque)
+        if is_real(torque) and math.isfinite(float(torque)):  # anything else: from_dict names `torque`
+            data["torque"] = sign * abs(float(torque))
     return from_dict(TABLES[name], data, where=where)
+
+
+def _check_sign(sign, where: str) -> float:
+    """``push.sign`` is +1 or -1 (an int or a float; not true, not 3, not "x")."""
+    if not is_real(sign):
+        raise ConfigError(f"{where}: `sign`={_short(sign)} must be +1 or -1 (the push's direction: torque = sign * "
+                          f"|torque|), got {type(sign).__name__}")
+    if float(sign) not in (1.0, -1.0):
+        raise ParameterError(f"{where}: `sign`={_short(sign)} must be +1 or -1 (the push's direction: torque = sign "
+                             f"* |torque|)")
+    return float(sign)
+
+
+def _short(value, width: int = 60) -> str:
+    """``repr(value)`` cut to about ``width`` characters (a 400-digit integer as its first digits and its length)."""
+    if isinstance(value, int) and not isinstance(value, bool) and abs(value) >= 10**18:
+        digits = str(abs(value))
+        return f"{'-' if value < 0 else ''}{digits[:6]}...({len(digits)} digits)"
+    text = repr(value)
+    return text if len(text) <= width else text[:width - 3] + "..."
 
 
 def _plain(value):
@@ -270,24 +293,40 @@ def _make_points(spec: SweepSpec) -> list[dict]:
             columns[key] = np.exp(rng.uniform(math.log(lo), math.log(hi), spec.samples)).tolist()
         else:  # factor: the base value times a uniform factor
             table, name = key.split(".", 1)
-            base = _base_value(spec.base, table, name)
+            base = float(_base_value(spec.base, table, name))
             columns[key] = (base * rng.uniform(lo, hi, spec.samples)).tolist()
     return [{k: columns[k][i] for k in names} for i in range(spec.samples)]
 
 
-def _base_value(base: dict, table: str, name: str) -> float:
+def _base_value(base: dict, table: str, name: str):
     """The value a ``factor`` axis multiplies: the base table's, else the dataclass default."""
     if name in base.get(table, {}):
-        return float(base[table][name])
-    cls = TABLES[table]
-    return float(getattr(cls(), name))
+        return base[table][name]
+    return getattr(TABLES[table](), name)
 
 
 def _fail(source: str, key: str, message: str, cls=ConfigError):
     raise cls(f"{source}: {key}: {message}")
 
 
-def _check_axis_key(source: str, key: str) -> None:
+def _field_kind(table: str, name: str) -> str:
+    """What values a field takes: ``"real"`` (a float, or float | None), ``"vector"`` (a number or 4 numbers),
+    ``"sign"`` (``push.sign``: +1 or -1), ``"int"``, ``"bool"`` or ``"other"`` (a string, a choice)."""
+    if table == "push" and name == "sign":
+        return "sign"
+    cls = controller_class() if table == "controller" else TABLES[table]
+    if cls is None:
+        return "other"
+    hint = typing.get_type_hints(cls).get(name)
+    args = [a for a in typing.get_args(hint) if a is not type(None)] if typing.get_origin(hint) is not None else []
+    if hint is float or (typing.get_origin(hint) is not typing.Literal and args == [float]):
+        return "real"
+    return {tuple: "vector", int: "int", bool: "bool"}.get(hint, "other")
+
+
+def _check_axis_key(source: str, key: str) -> str:
+    """Check an axis's key (``"table.field"`` of a known table and field); return the field's kind
+    (:func:`_field_kind`)."""
     table, _, name = key.partition(".")
     if table not in TABLES or not name:
         _fail(source, f'[sweep.axes] "{key}"', f"an axis is \"table.field\" with a table of {list(TABLES)}")
@@ -300,46 +339,118 @@ def _check_axis_key(source: str, key: str) -> None:
             known.append("sign")
     if name not in known:
         _fail(source, f'[sweep.axes] "{key}"', f"unknown field {name!r} of [{table}]; known: {known}")
+    return _field_kind(table, name)
 
 
 def _number_pair(source: str, key: str, how: str, pair) -> tuple[float, float]:
     ok = (isinstance(pair, list) and len(pair) == 2
           and all(isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) for v in pair))
     if not ok or pair[0] > pair[1]:
-        _fail(source, f'[sweep.axes] "{key}"', f"{how} = {pair!r} must be two finite numbers [low, high], low <= high")
+        _fail(source, f'[sweep.axes] "{key}"',
+              f"{how} = {_short(pair)} must be two finite numbers [low, high], low <= high")
     lo, hi = float(pair[0]), float(pair[1])
     if how in ("loguniform", "factor") and lo <= 0:
-        _fail(source, f'[sweep.axes] "{key}"', f"{how} = {pair!r} needs low > 0", ParameterError)
+        _fail(source, f'[sweep.axes] "{key}"', f"{how} = {_short(pair)} needs low > 0", ParameterError)
+    if how == "uniform" and not math.isfinite(hi - lo):
+        _fail(source, f'[sweep.axes] "{key}"', f"uniform = {_short(pair)}: high - low overflows a float",
+              ParameterError)
     return lo, hi
 
 
-def _grid_values(source: str, key: str, value) -> list:
+def _check_values(source: str, key: str, kind: str, values: list) -> None:
+    """The values of a list axis make one column: a vector field's are all numbers or all lists of one length."""
+    if kind != "vector":
+        return
+    shapes = {len(v) if isinstance(v, list) else None for v in values}
+    if len(shapes) > 1:
+        _fail(source, f'[sweep.axes] "{key}"',
+              f"{_short(values)} mixes numbers and lists (or lists of other lengths): give every value as one "
+              f"number (the same for the four joints) or every value as a list of 4 numbers")
+
+
+def _grid_values(source: str, key: str, kind: str, value) -> list:
     if isinstance(value, list):
         if not value:
             _fail(source, f'[sweep.axes] "{key}"', "an empty list of values")
+        _check_values(source, key, kind, value)
         return _plain(value)
     if isinstance(value, dict) and set(value) == {"start", "stop", "num"}:
         start, stop, num = value["start"], value["stop"], value["num"]
         if not (isinstance(num, int) and not isinstance(num, bool) and 1 <= num <= MAX_POINTS):
-            _fail(source, f'[sweep.axes] "{key}"', f"num = {num!r} must be an integer in 1..{MAX_POINTS}")
+            _fail(source, f'[sweep.axes] "{key}"', f"num = {_short(num)} must be an integer in 1..{MAX_POINTS}")
         for end in (start, stop):
             if not (isinstance(end, (int, float)) and not isinstance(end, bool) and math.isfinite(end)):
-                _fail(source, f'[sweep.axes] "{key}"', f"start, stop = {start!r}, {stop!r} must be finite numbers")
+                _fail(source, f'[sweep.axes] "{key}"',
+                      f"start, stop = {_short(start)}, {_short(stop)} must be finite numbers")
+        if kind not in ("real", "vector"):
+            _fail(source, f'[sweep.axes] "{key}"', f"{{start, stop, num}} makes real numbers, but {key} is "
+                  f"{_KIND_NAMES[kind]}: give a list of values")
+        if not math.isfinite(float(stop) - float(start)):
+            _fail(source, f'[sweep.axes] "{key}"', f"start, stop = {start!r}, {stop!r}: stop - start overflows a float",
+                  ParameterError)
         return [float(v) for v in np.linspace(start, stop, num)]
     _fail(source, f'[sweep.axes] "{key}"',
-          f"{value!r}: a grid axis is a list of values or {{start = a, stop = b, num = n}}")
+          f"{_short(value)}: a grid axis is a list of values or {{start = a, stop = b, num = n}}")
 
 
-def _random_axis(source: str, key: str, value):
+#: What the messages call each kind of field (``_field_kind``).
+_KIND_NAMES = {"real": "a real number", "vector": "a number or 4 numbers", "sign": "+1 or -1 (the push's sign)",
+               "int": "an integer", "bool": "true or false", "other": "a string or a choice"}
+
+
+def _random_axis(source: str, key: str, kind: str, value, base: dict):
     if isinstance(value, list):
         if not value:
             _fail(source, f'[sweep.axes] "{key}"', "an empty list to choose from")
+        _check_values(source, key, kind, value)
         return _plain(value)
     if isinstance(value, dict) and len(value) == 1 and next(iter(value)) in DISTRIBUTIONS:
         how, pair = next(iter(value.items()))
-        return {how: list(_number_pair(source, key, how, pair))}
-    _fail(source, f'[sweep.axes] "{key}"', f"{value!r}: a random axis is a list to choose from or one of "
+        real = kind == "real" or (kind == "vector" and how != "factor")
+        if not real:
+            what = "multiplies a real-valued field" if how == "factor" else "draws real numbers"
+            _fail(source, f'[sweep.axes] "{key}"', f"{{{how} = ...}} {what}, but {key} is {_KIND_NAMES[kind]}: "
+                  f"give a list to choose from" + (" ([1, -1])" if kind == "sign" else ""))
+        lo, hi = _number_pair(source, key, how, pair)
+        if how == "factor":
+            table, name = key.split(".", 1)
+            b = _base_value(base, table, name)
+            if not (is_real(b) and math.isfinite(float(b)) and float(b) != 0.0):
+                _fail(source, f'[sweep.axes] "{key}"', f"{{factor = ...}} multiplies the base value, which is "
+                      f"{_short(b)}: set {name} in [{table}] or use {{uniform = [a, b]}}")
+            if not (math.isfinite(float(b) * hi) and math.isfinite(float(b) * lo)):
+                _fail(source, f'[sweep.axes] "{key}"', f"factor = {_short(pair)} times the base value {b!r} "
+                      f"overflows a float", ParameterError)
+        return {how: [lo, hi]}
+    _fail(source, f'[sweep.axes] "{key}"', f"{_short(value)}: a random axis is a list to choose from or one of "
           f"{{uniform = [a, b]}}, {{loguniform = [a, b]}}, {{factor = [a, b]}} (the base value times a factor)")
+
+
+#: Integers a spec may hold: what a 64-bit integer (a Parquet column, numpy) takes.
+_INT_LIMIT = 2**63 - 1
+
+
+def _check_numbers(source: str, data, path: tuple = ()) -> None:
+    """Refuse an integer that overflows 64 bits anywhere in the document (a 400-digit ``torque``), naming its key,
+    before anything converts it to a float (which raises OverflowError) or a column."""
+    if isinstance(data, dict):
+        for key, value in data.items():
+            _check_numbers(source, value, (*path, str(key)) if len(path) < 3 else path)
+    elif isinstance(data, list):
+        for value in data:
+            _check_numbers(source, value, path)
+    elif isinstance(data, int) and not isinstance(data, bool) and abs(data) > _INT_LIMIT:
+        _fail(source, _key_name(path), f"{_short(data)} overflows: integers in a sweep spec are at most "
+              f"2**63 - 1 = {_INT_LIMIT:.3g} in magnitude", ParameterError)
+
+
+def _key_name(path: tuple) -> str:
+    """A key of the document as the messages name it: `steps`, [push] torque, [sweep] seed, [sweep.axes] "a.b"."""
+    if len(path) == 1:
+        return f"`{path[0]}`"
+    if path[:2] == ("sweep", "axes") and len(path) > 2:
+        return f'[sweep.axes] "{path[2]}"'
+    return f"[{path[0]}] {path[1]}"
 
 
 def _int(source: str, key: str, value, lo: int, hi: int) -> int:
@@ -387,6 +498,7 @@ def parse_spec(data: dict, source: str = "spec", text: str = "") -> SweepSpec:
     """
     if not isinstance(data, dict):
         raise ConfigError(f"{source}: a sweep spec is a TOML document, got {type(data).__name__}")
+    _check_numbers(source, data)
     unknown = sorted(set(data) - set(TABLES) - {"steps", "sweep"})
     if unknown:
         _fail(source, f"key(s) {unknown}", f"unknown; known: steps, sweep, {', '.join(TABLES)}")
@@ -405,15 +517,19 @@ def parse_spec(data: dict, source: str = "spec", text: str = "") -> SweepSpec:
     if unknown:
         _fail(source, f"[sweep] key(s) {unknown}", f"unknown; known: {sorted(_SWEEP_KEYS | _RUN_KEYS)}")
     kind = sweep.get("kind", "grid")
-    if kind not in KINDS:
-        _fail(source, "[sweep] kind", f"{kind!r} must be one of {list(KINDS)}")
+    if not isinstance(kind, str) or kind not in KINDS:
+        _fail(source, "[sweep] kind", f"{_short(kind)} must be one of {list(KINDS)}")
     axes_in = sweep.get("axes", {})
     if not isinstance(axes_in, dict):
-        _fail(source, "[sweep.axes]", f"must be a table of \"table.field\" = values, got {axes_in!r}")
+        _fail(source, "[sweep.axes]", f"must be a table of \"table.field\" = values, got {_short(axes_in)}")
+    if not axes_in:
+        _fail(source, "[sweep.axes]", f"{'empty' if 'axes' in sweep else 'missing'}: a sweep varies at least one "
+              f"field, \"table.field\" = values (e.g. \"push.torque\" = [0.0, 300.0])")
     axes = []
     for key, value in axes_in.items():
-        _check_axis_key(source, key)
-        axes.append((key, _grid_values(source, key, value) if kind == "grid" else _random_axis(source, key, value)))
+        field_kind = _check_axis_key(source, key)
+        axes.append((key, _grid_values(source, key, field_kind, value) if kind == "grid"
+                     else _random_axis(source, key, field_kind, value, base)))
     if kind == "random":
         samples = _int(source, "[sweep] samples", sweep.get("samples", 0), 1, MAX_POINTS)
         seed = _int(source, "[sweep] seed", sweep.get("seed", 0), 0, 2**63 - 1)
