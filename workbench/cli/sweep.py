@@ -51,7 +51,6 @@ def add_cli(sub) -> None:
 def _run_cli(args) -> int:
     """Check the spec, the folder and the scheduler before any work; run; print what was done."""
     from workbench.cli.common import EXIT_OK
-    from workbench.core.fileio import check_writable_dir
 
     progress = None if args.quiet else ProgressBar()
     if args.bench:
@@ -73,8 +72,8 @@ def _run_cli(args) -> int:
     if not args.spec:
         raise ConfigError("give a sweep spec SPEC.toml (or --envelopes)")
     spec = load_spec(args.spec)
-    out = check_writable_dir(args.out or Path(args.spec).with_suffix(".sweep").name)
-    report = run_sweep(spec, out, args.workers, args.scheduler, progress)
+    out = Path(args.out or Path(args.spec).with_suffix(".sweep").name)  # created (and checked) once the spec and
+    report = run_sweep(spec, out, args.workers, args.scheduler, progress)  # its table are known to be sound
     rate = f", {report.rate:.1f} walks/s on {report.workers} {report.route} worker(s)" if report.walked else ""
     print(f"{report.points} points ({report.skipped} done before, {report.walked} now in {report.seconds:.1f} s"
           f"{rate}): {report.counts}")

@@ -359,7 +359,7 @@ def run_sweep(spec: SweepSpec | str | os.PathLike, out: str | os.PathLike, worke
         walked = _drain(results, store, spec, len(points), len(done), len(todo), progress)
         seconds = walked[1]
         store.record_run({"route": route, "workers": n_workers, "batch": batch, "walked": walked[0],
-                          "skipped": len(done), "seconds": round(seconds, 3),
+                          "skipped": len(done), "seconds": round(seconds, 3), "quarantined": len(store.quarantined),
                           "finished": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())})
         table = store.finish()
         counts = _counts(table)

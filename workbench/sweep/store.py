@@ -6,37 +6,61 @@ The folder of one sweep (``workbench sweep --out DIR``)::
     DIR/spec.toml         the spec file as given
     DIR/chunks/part-*.parquet   rows written while the sweep runs, each file written atomically
     DIR/results.parquet   every row, sorted by point, with the spec and versions in its metadata (when complete)
+    DIR/quarantine/       damaged chunks moved aside (their points are walked again)
     DIR/sweep.lock        held (flock) while a sweep runs in the folder: a second one is refused (removed when done)
 
 A sweep started again on the same folder with the same spec (and the same workbench, CasADi and NumPy versions)
 skips the points already in a chunk or in ``results.parquet``; any other spec, or other versions, is refused
 (:class:`SweepFolderError`) so rows of two specs are never mixed. A kill (SIGINT, SIGKILL) loses at most the rows
 not yet in a chunk, which the next run walks again.
+
+**Integrity.** Every chunk and ``results.parquet`` carries a seal in its Parquet metadata (``SEAL_KEY``): the spec's
+identity, the chunk's point indices, and the sha256 of all that and of its rows (:func:`rows_sha256`). Each file is
+checked when the folder is reused and again at the final merge:
+
+- a chunk that cannot be read (cut short, emptied, flipped bytes) or whose rows do not match its sha256 is damaged:
+  it is moved to ``DIR/quarantine/``, named in one line on stderr, and its points are walked again;
+- a readable chunk of another spec, one without a seal, or one whose points or axis values are not this spec's is
+  refused (:class:`SweepFolderError`, naming the file): it was put there, and is left for a person to look at;
+- a ``results.parquet`` that cannot be read, has no seal or does not match it (an edited table), or a ``sweep.json``
+  that is not a JSON object of the expected fields, is refused naming the file.
+
+Every refusal is one line naming the file; the command's exit status is 2.
 """
 
 from __future__ import annotations
 
 import contextlib
 import fcntl
+import hashlib
 import json
 import os
 import platform
+import re
+import sys
 import time
 from pathlib import Path
 
-from workbench.core.errors import WorkbenchError
-from workbench.core.fileio import atomic_path, atomic_write_json, atomic_write_text
+from workbench.core.errors import ConfigError, WorkbenchError
+from workbench.core.fileio import atomic_path, atomic_write_json, atomic_write_text, check_writable_dir
 from workbench.sweep.evaluate import COLUMNS
 from workbench.sweep.spec import SweepSpec
 
-__all__ = ["SweepFolderError", "SweepStore", "versions", "read_results", "METADATA_KEY", "RESULTS", "INFO"]
+__all__ = ["SweepFolderError", "SweepStore", "versions", "read_results", "rows_sha256", "METADATA_KEY", "SEAL_KEY",
+           "RESULTS", "INFO", "QUARANTINE"]
 
 #: The Parquet metadata key holding the sweep's JSON (spec, identity, versions, columns).
 METADATA_KEY = b"workbench.sweep.run"
+#: The Parquet metadata key holding a file's seal: JSON ``identity``, ``points`` (a chunk's point indices; None for
+#: ``results.parquet``), ``rows`` and ``sha256`` (of the identity, the points, the ``METADATA_KEY`` text and the
+#: rows: :func:`rows_sha256`).
+SEAL_KEY = b"workbench.sweep.seal"
 #: The merged table's file name.
 RESULTS = "results.parquet"
 #: The sweep's description file.
 INFO = "sweep.json"
+#: The folder (in the sweep's) where damaged chunks are moved.
+QUARANTINE = "quarantine"
 
 
 class SweepFolderError(WorkbenchError, RuntimeError):
@@ -81,12 +105,125 @@ def _schema(spec: SweepSpec):
     fields = [pa.field(name, types[t]) for name, (t, _) in COLUMNS.items()]
     points = spec.points()
     for key in spec.axis_names:
-        fields.append(pa.field(key, pa.array([p[key] for p in points]).type))
+        try:
+            fields.append(pa.field(key, pa.array([p[key] for p in points]).type))
+        except (pa.ArrowException, OverflowError, TypeError, ValueError) as err:  # parse_spec refuses these first
+            raise ConfigError(f"{spec.source}: [sweep.axes] \"{key}\": its values do not make one column "
+                              f"({str(err).splitlines()[0] if str(err) else type(err).__name__})") from None
     return pa.schema(fields)
 
 
+def rows_sha256(table, head: dict | None = None) -> str:
+    """The sha256 of a table's rows: every column's name, type, validity and values (independent of how the table is
+    split into record batches or how Parquet compressed it), after ``head`` as canonical JSON.
+
+    Parameters
+    ----------
+    table : pyarrow.Table
+        The rows.
+    head : dict, optional
+        JSON-ready data hashed first (a seal's identity and points).
+
+    Returns
+    -------
+    str
+        The hex digest.
+    """
+    import numpy as np
+
+    pa, _ = _pyarrow()
+    h = hashlib.sha256(json.dumps(head or {}, sort_keys=True, separators=(",", ":")).encode())
+    h.update(json.dumps([table.num_rows, table.column_names]).encode())
+    for name in table.column_names:
+        column = table.column(name)
+        arr = column.combine_chunks() if column.num_chunks != 1 else column.chunk(0)
+        h.update(f"\0{name}\0{arr.type}\0".encode())
+        h.update(np.packbits(np.asarray(arr.is_valid().to_numpy(zero_copy_only=False), dtype=bool)).tobytes())
+        t = arr.type
+        if pa.types.is_boolean(t) or pa.types.is_integer(t) or pa.types.is_floating(t):
+            filled = arr.fill_null(False if pa.types.is_boolean(t) else 0)
+            h.update(np.ascontiguousarray(filled.to_numpy(zero_copy_only=False)).tobytes())
+        else:  # strings, lists (a vector axis): their plain values
+            h.update(json.dumps(arr.to_pylist(), allow_nan=True).encode())
+    return h.hexdigest()
+
+
+class _Damaged(Exception):
+    """A file that cannot be read, or whose rows do not match its seal (the reason is the message)."""
+
+
+class _Unsealed(Exception):
+    """A readable Parquet file without a seal: not written by a sweep of this workbench (or edited)."""
+
+
+def _first_line(err: BaseException) -> str:
+    text = (str(err) or type(err).__name__).strip().splitlines()
+    line = text[0] if text else type(err).__name__
+    return re.sub(r"^Could not open Parquet input source '[^']*': ", "", line)
+
+
+def _read_sealed(path: Path):
+    """A sealed file's table and seal, checked: :class:`_Damaged` or :class:`_Unsealed` otherwise."""
+    _, pq = _pyarrow()
+    try:
+        with open(path, "rb") as fh:
+            table = pq.read_table(fh)
+    except Exception as err:  # noqa: BLE001 - any way a damaged file fails to read (ArrowInvalid, OSError, ...)
+        raise _Damaged(f"cannot be read: {_first_line(err)}") from None
+    raw = (table.schema.metadata or {}).get(SEAL_KEY)
+    if raw is None:
+        raise _Unsealed()
+    try:
+        seal = json.loads(raw)
+        ok = (isinstance(seal, dict) and isinstance(seal.get("identity"), str)
+              and isinstance(seal.get("sha256"), str) and isinstance(seal.get("rows"), int)
+              and (seal.get("points") is None or isinstance(seal.get("points"), list)))
+    except ValueError:
+        ok = False
+    if not ok:
+        raise _Damaged("its seal is malformed")
+    try:
+        digest = rows_sha256(table, _seal_head(table, seal["identity"], seal["points"]))
+    except Exception as err:  # noqa: BLE001 - bytes that decode to no valid column (a name that is not UTF-8, ...)
+        raise _Damaged(f"cannot be read: {_first_line(err)}") from None
+    if seal["rows"] != table.num_rows or digest != seal["sha256"]:
+        raise _Damaged("its rows do not match the sha256 in its seal")
+    return table, seal
+
+
+def _seal_head(table, identity: str, points: list | None) -> dict:
+    """What a seal's sha256 covers besides the rows: the identity, the points and the sweep's metadata (the spec)."""
+    meta = (table.schema.metadata or {}).get(METADATA_KEY, b"")
+    return {"identity": identity, "points": points, "metadata": hashlib.sha256(meta).hexdigest()}
+
+
+def _with_seal(table, identity: str, points: list | None):
+    """``table`` with its seal added to the schema's metadata."""
+    seal = {"identity": identity, "points": points, "rows": table.num_rows,
+            "sha256": rows_sha256(table, _seal_head(table, identity, points))}
+    return table.replace_schema_metadata({**(table.schema.metadata or {}), SEAL_KEY: json.dumps(seal)})
+
+
+def _read_results_file(path: Path, identity: str | None = None):
+    """``results.parquet`` read and checked against its seal (and ``identity``): SweepFolderError naming it."""
+    fix = "remove the folder to walk the sweep again, or give another --out"
+    try:
+        table, seal = _read_sealed(path)
+    except _Damaged as err:
+        raise SweepFolderError(f"{path} is damaged ({err}): {fix}") from None
+    except _Unsealed:
+        raise SweepFolderError(f"{path} carries no seal (the sha256 of its rows): it was edited or written by "
+                               f"another program; {fix}") from None
+    if seal["points"] is not None or METADATA_KEY not in table.schema.metadata:
+        raise SweepFolderError(f"{path} is not a sweep's merged table (a chunk's seal, or no sweep metadata); {fix}")
+    if identity is not None and seal["identity"] != identity:
+        raise SweepFolderError(f"{path} holds the rows of another spec (identity {seal['identity'][:12]}; this "
+                               f"spec's is {identity[:12]}): {fix}")
+    return table
+
+
 def read_results(folder: str | os.PathLike):
-    """The merged table of a finished sweep, with its description.
+    """The merged table of a finished sweep, with its description (checked against its seal).
 
     Parameters
     ----------
@@ -99,10 +236,23 @@ def read_results(folder: str | os.PathLike):
         One row per point, sorted by ``point`` (``table.to_pandas()`` or ``polars.from_arrow(table)``).
     info : dict
         The metadata: ``identity``, ``spec``, ``versions``, ``columns``.
+
+    Raises
+    ------
+    SweepFolderError
+        ``results.parquet`` cannot be read, has no seal or does not match it (edited or damaged).
     """
-    _, pq = _pyarrow()
-    table = pq.read_table(Path(folder) / RESULTS)
+    table = _read_results_file(Path(folder) / RESULTS)
     return table, json.loads(table.schema.metadata[METADATA_KEY])
+
+
+#: The fields of ``sweep.json`` a run relies on, and their JSON types.
+_INFO_FIELDS = {"identity": str, "columns": dict, "versions": dict, "runs": list, "quarantined": list}
+_PART = re.compile(r"part-(\d+)\.parquet")
+
+
+def _stderr(message: str) -> None:
+    print(message, file=sys.stderr, flush=True)
 
 
 class SweepStore:
@@ -114,6 +264,8 @@ class SweepStore:
         The folder (created if missing).
     spec : SweepSpec
         The spec whose rows it holds.
+    notice : callable, optional
+        Called with one line when a damaged chunk is moved aside (default: printed on stderr).
 
     Attributes
     ----------
@@ -125,9 +277,13 @@ class SweepStore:
         The table's columns (``COLUMNS`` then the axes), with the metadata.
     info : dict
         What ``sweep.json`` holds.
+    notice : callable
+        Where the one-line notices go.
+    quarantined : list of dict
+        The chunks this run moved to ``quarantine/`` (``file``, ``moved_to``, ``reason``).
     """
 
-    def __init__(self, folder: str | os.PathLike, spec: SweepSpec):
+    def __init__(self, folder: str | os.PathLike, spec: SweepSpec, notice=None):
         self.folder = Path(folder)
         self.spec = spec
         self.info = {"identity": spec.identity(), "source": spec.source, "spec": spec.normalized(),
@@ -135,6 +291,8 @@ class SweepStore:
                      "columns": {k: v[1] for k, v in COLUMNS.items()} | {k: "axis" for k in spec.axis_names}}
         meta = {k: self.info[k] for k in ("identity", "spec", "versions", "columns")}
         self.schema = _schema(spec).with_metadata({METADATA_KEY: json.dumps(meta)})
+        self.notice = notice or _stderr
+        self.quarantined: list[dict] = []
         self._lock = None
         self._seq = 0
 
@@ -146,6 +304,9 @@ class SweepStore:
     def open(self) -> set[int]:
         """Lock the folder, check it belongs to this spec (or make it), and return the points already done.
 
+        Every chunk and the merged table are checked against their seals: a damaged chunk is moved to
+        ``quarantine/`` (its points are not done), anything else wrong is refused.
+
         Returns
         -------
         set of int
@@ -154,9 +315,12 @@ class SweepStore:
         Raises
         ------
         SweepFolderError
-            Another spec's or other versions' rows are in the folder, or another sweep holds its lock.
+            Another spec's or other versions' rows are in the folder, a file of it is foreign, damaged beyond a
+            chunk or malformed (the message names it), or another sweep holds its lock.
+        OutputError
+            The folder cannot be created or written in.
         """
-        self.folder.mkdir(parents=True, exist_ok=True)
+        check_writable_dir(self.folder)
         self._lock = open(self.folder / "sweep.lock", "a+")  # noqa: SIM115 - held until close()
         try:
             fcntl.flock(self._lock, fcntl.LOCK_EX | fcntl.LOCK_NB)
@@ -168,18 +332,21 @@ class SweepStore:
         if old is not None:
             self._check_same(old)
             self.info["runs"] = old.get("runs", [])
+            self.info["quarantined"] = old.get("quarantined", [])
         else:
             self.info["runs"] = []
         self.chunks.mkdir(exist_ok=True)
         for stale in self.chunks.glob(".part-*"):  # temporary files of a killed run (we hold the lock)
             stale.unlink(missing_ok=True)
+        done: set[int] = set()
+        for _, table in self._parts():
+            done.update(table.column("point").to_pylist())
         if self.spec.text:
             atomic_write_text(self.folder / "spec.toml", self.spec.text)
         self.info["state"] = "running"
         atomic_write_json(self.folder / INFO, self.info)
-        done = self._done_points()
-        parts = sorted(self.chunks.glob("part-*.parquet"))
-        self._seq = max((int(p.stem.split("-")[1]) for p in parts), default=0)
+        numbers = [_PART.fullmatch(p.name) for p in self.chunks.glob("part-*.parquet")]
+        self._seq = max((int(m.group(1)) for m in numbers if m), default=0)
         return done
 
     def _old_info(self) -> dict | None:
@@ -189,10 +356,20 @@ class SweepStore:
                 raise SweepFolderError(f"`--out`={str(self.folder)!r} holds sweep results without {INFO}; "
                                        "give another --out")
             return None
+        fix = "remove the folder to start over, or give another --out"
         try:
-            return json.loads(path.read_text())
+            old = json.loads(path.read_text())
         except (OSError, ValueError) as err:
-            raise SweepFolderError(f"{path} cannot be read ({err}); give another --out") from None
+            raise SweepFolderError(f"{path} cannot be read ({_first_line(err)}): {fix}") from None
+        if not isinstance(old, dict):
+            raise SweepFolderError(f"{path} holds a JSON {type(old).__name__}, not a sweep's description (an "
+                                   f"object): {fix}")
+        bad = [f"{k} is not a JSON {'string' if t is str else 'object' if t is dict else 'array'}"
+               for k, t in _INFO_FIELDS.items() if (k in old or k in ("identity", "columns", "versions"))
+               and not isinstance(old.get(k), t)]
+        if bad:
+            raise SweepFolderError(f"{path} is malformed ({'; '.join(bad)}): {fix}")
+        return old
 
     def _check_same(self, old: dict) -> None:
         if old.get("identity") != self.info["identity"]:
@@ -209,16 +386,67 @@ class SweepStore:
             raise SweepFolderError(f"`--out`={str(self.folder)!r} was started with other versions "
                                    f"({', '.join(differ)}): its rows would mix; give another --out")
 
-    def _done_points(self) -> set[int]:
-        _, pq = _pyarrow()
-        done: set[int] = set()
-        for path in [self.folder / RESULTS, *sorted(self.chunks.glob("part-*.parquet"))]:
-            if path.exists():
-                done.update(pq.read_table(path, columns=["point"]).column("point").to_pylist())
-        return done
+    def _parts(self) -> list:
+        """The merged table and every chunk, each checked against its seal and this spec: ``(path, table)`` pairs.
+        A damaged chunk is moved to ``quarantine/`` and left out; anything else wrong raises SweepFolderError."""
+        out = []
+        results = self.folder / RESULTS
+        if results.exists():
+            out.append((results, _read_results_file(results, self.info["identity"])))
+        for path in sorted(self.chunks.glob("part-*.parquet")):
+            table = self._chunk(path)
+            if table is not None:
+                out.append((path, table))
+        return out
+
+    def _chunk(self, path: Path):
+        """One chunk checked (see the module docstring); None when it was damaged and has been moved aside."""
+        fix = "remove it (its points are then walked again), or give another --out"
+        try:
+            table, seal = _read_sealed(path)
+        except _Damaged as err:
+            self._quarantine(path, str(err))
+            return None
+        except _Unsealed:
+            raise SweepFolderError(f"{path} is not a chunk of this sweep (it carries no sweep seal): {fix}") from None
+        identity = self.info["identity"]
+        if seal["identity"] != identity:
+            raise SweepFolderError(f"{path} is a chunk of another sweep (identity {seal['identity'][:12]}; this "
+                                   f"spec's is {identity[:12]}): {fix}")
+        if [(f.name, str(f.type)) for f in table.schema] != [(f.name, str(f.type)) for f in self.schema]:
+            raise SweepFolderError(f"{path} has other columns than this sweep's table: {fix}")
+        points = table.column("point").to_pylist()
+        spec_points = self.spec.points()
+        wrong = None
+        if seal["points"] is None or points != seal["points"]:
+            wrong = "its rows' points differ from the point indices in its seal"
+        elif any(not isinstance(k, int) or not 0 <= k < len(spec_points) for k in points):
+            wrong = f"it has points outside 0..{len(spec_points) - 1}"
+        else:
+            axes = {key: table.column(key).to_pylist() for key in self.spec.axis_names}
+            bad = [k for i, k in enumerate(points) if any(axes[a][i] != spec_points[k][a] for a in axes)]
+            if bad:
+                wrong = f"the axis values of point {bad[0]} are not this spec's"
+        if wrong:
+            raise SweepFolderError(f"{path} does not match this sweep ({wrong}): {fix}")
+        return table
+
+    def _quarantine(self, path: Path, reason: str) -> None:
+        folder = self.folder / QUARANTINE
+        folder.mkdir(exist_ok=True)
+        dest, n = folder / path.name, 1
+        while dest.exists():
+            dest, n = folder / f"{path.stem}.{n}{path.suffix}", n + 1
+        os.replace(path, dest)
+        self.quarantined.append({"file": str(path), "moved_to": str(dest), "reason": reason})
+        self.info.setdefault("quarantined", []).append(
+            {"file": path.name, "moved_to": str(dest.relative_to(self.folder)), "reason": reason,
+             "when": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())})
+        self.notice(f"workbench: warning: {path} is damaged ({reason}): moved to {dest}; its points will be "
+                    f"walked again")
 
     def write(self, rows: list[dict]) -> Path | None:
-        """Write rows as one new chunk file, atomically (a kill leaves the whole file or none of it).
+        """Write rows as one new chunk file, atomically (a kill leaves the whole file or none of it), sealed.
 
         Parameters
         ----------
@@ -236,6 +464,7 @@ class SweepStore:
         self._seq += 1
         path = self.chunks / f"part-{self._seq:06d}.parquet"
         table = pa.Table.from_pylist(rows, schema=self.schema)
+        table = _with_seal(table, self.info["identity"], table.column("point").to_pylist())
         with atomic_path(path) as tmp:
             pq.write_table(table, tmp)
         return path
@@ -252,7 +481,8 @@ class SweepStore:
         atomic_write_json(self.folder / INFO, self.info)
 
     def finish(self) -> Path:
-        """Merge every row into ``results.parquet`` (sorted by point, one row per point), then drop the chunks.
+        """Merge every row into ``results.parquet`` (sorted by point, one row per point, sealed), then drop the
+        chunks. Every part is checked against its seal again first.
 
         Returns
         -------
@@ -262,11 +492,12 @@ class SweepStore:
         Raises
         ------
         SweepFolderError
-            Points are missing (the sweep is not complete).
+            Points are missing (the sweep is not complete, or a chunk was found damaged now and moved aside), or a
+            part is foreign or damaged (see :meth:`open`).
         """
         pa, pq = _pyarrow()
-        parts = [p for p in [self.folder / RESULTS, *sorted(self.chunks.glob("part-*.parquet"))] if p.exists()]
-        tables = [pq.read_table(p).cast(self.schema) for p in parts]
+        parts = self._parts()
+        tables = [t.cast(self.schema) for _, t in parts]
         table = pa.concat_tables(tables) if tables else self.schema.empty_table()
         table = table.sort_by("point")
         points = table.column("point").to_pylist()
@@ -275,12 +506,14 @@ class SweepStore:
             table = table.take(pa.array(keep))
         missing = len(self.spec) - table.num_rows
         if missing:
+            if self.quarantined:
+                atomic_write_json(self.folder / INFO, self.info)
             raise SweepFolderError(f"{self.folder}: {missing} points have no row yet; run the sweep again")
-        table = table.replace_schema_metadata(self.schema.metadata)
+        table = _with_seal(table.replace_schema_metadata(self.schema.metadata), self.info["identity"], None)
         out = self.folder / RESULTS
         with atomic_path(out) as tmp:
             pq.write_table(table, tmp)
-        for p in parts:
+        for p, _ in parts:
             if p != out:
                 p.unlink(missing_ok=True)
         self.info["state"] = "complete"
