@@ -70,7 +70,11 @@ def main(argv: list[str] | None = None) -> int:
     """
     from workbench.core.errors import WorkbenchError
 
-    parser = build_parser()
+    try:
+        parser = build_parser()  # imports every command module: Ctrl-C meanwhile is an interrupt like any other
+    except KeyboardInterrupt:
+        print("workbench: interrupted", file=sys.stderr)
+        return EXIT_INTERRUPTED
     try:
         args = parser.parse_args(argv)
     except SystemExit as exc:  # --help, --version, usage errors: argparse has printed what it had to
