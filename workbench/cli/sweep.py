@@ -2,10 +2,11 @@
 
 from __future__ import annotations
 
+import sys
 from pathlib import Path
 
 from workbench.core.errors import ConfigError
-from workbench.sweep.run import ProgressBar, default_workers, run_sweep
+from workbench.sweep.run import NO_WORKER_TIMEOUT, ProgressBar, SweepWorkersLost, default_workers, run_sweep
 from workbench.sweep.spec import load_spec
 
 __all__ = ["add_cli"]
@@ -29,7 +30,8 @@ def add_cli(sub) -> None:
                                    "Started again with the same spec and --out it skips the finished points. "
                                    "--envelopes runs the robustness envelopes of sweeps/envelopes/ and writes their "
                                    "tables and figures into results/envelopes/. Exit 0 done (failed walks are rows), "
-                                   "2 a bad spec or folder, 130 interrupted.")
+                                   "2 a bad spec or folder, 3 no Dask worker left (--no-worker-timeout), "
+                                   "130 interrupted.")
     p.add_argument("spec", nargs="?", metavar="SPEC.toml", help="the sweep spec")
     p.add_argument("--out", metavar="DIR", help="results folder (default: the spec's name with .sweep, in the "
                                                 "working folder; --envelopes: results/envelopes)")
@@ -37,6 +39,10 @@ def add_cli(sub) -> None:
                    help=f"local worker processes (default: one per core, here {default_workers()}; 0: this process)")
     p.add_argument("--scheduler", metavar="ADDRESS", help="run on this Dask scheduler (tcp://host:8786; the dask "
                                                           "extra) instead of local processes")
+    p.add_argument("--no-worker-timeout", type=_seconds, default=NO_WORKER_TIMEOUT,
+                   metavar="SECONDS", help=f"with --scheduler: fail (exit 3) after this long with no live Dask "
+                                           f"worker while points are left, instead of waiting (default "
+                                           f"{NO_WORKER_TIMEOUT:g})")
     p.add_argument("--envelopes", action="store_true", help="run the envelope sweeps and draw their figures")
     p.add_argument("--bench", action="store_true", help="measure walks per second on 1 and 2 workers (workbench."
                                                         "bench.sweep) into --out (default results/envelopes/"
@@ -48,8 +54,31 @@ def add_cli(sub) -> None:
     p.set_defaults(func=_run_cli)
 
 
+def _seconds(text: str) -> float:
+    """argparse type: a finite number of seconds > 0."""
+    import argparse
+
+    from workbench.cli.common import finite_float
+
+    value = finite_float(text)
+    if value <= 0:
+        raise argparse.ArgumentTypeError(f"{text!r} must be > 0 (seconds)")
+    return value
+
+
 def _run_cli(args) -> int:
-    """Check the spec, the folder and the scheduler before any work; run; print what was done."""
+    """Check the spec, the folder and the scheduler before any work; run; print what was done. A Dask cluster left
+    without workers is a failure verdict (exit 3), not a usage error."""
+    from workbench.cli.common import EXIT_FAILED
+
+    try:
+        return _run(args)
+    except SweepWorkersLost as err:
+        print(f"workbench: error: {err}", file=sys.stderr)
+        return EXIT_FAILED
+
+
+def _run(args) -> int:
     from workbench.cli.common import EXIT_OK
 
     progress = None if args.quiet else ProgressBar()
@@ -72,8 +101,9 @@ def _run_cli(args) -> int:
     if not args.spec:
         raise ConfigError("give a sweep spec SPEC.toml (or --envelopes)")
     spec = load_spec(args.spec)
-    out = Path(args.out or Path(args.spec).with_suffix(".sweep").name)  # created (and checked) once the spec and
-    report = run_sweep(spec, out, args.workers, args.scheduler, progress)  # its table are known to be sound
+    # --out is created (and checked) by run_sweep once the spec and its table are known to be sound
+    out = Path(args.out or Path(args.spec).with_suffix(".sweep").name)
+    report = run_sweep(spec, out, args.workers, args.scheduler, progress, no_worker_timeout=args.no_worker_timeout)
     rate = f", {report.rate:.1f} walks/s on {report.workers} {report.route} worker(s)" if report.walked else ""
     print(f"{report.points} points ({report.skipped} done before, {report.walked} now in {report.seconds:.1f} s"
           f"{rate}): {report.counts}")

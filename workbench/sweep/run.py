@@ -54,32 +54,54 @@ extra): the same tasks (:func:`workbench.sweep.evaluate.evaluate_batch` on batch
 Finished rows are written in atomic chunks every few seconds; a sweep interrupted (Ctrl-C, a kill) and started
 again with the same spec and ``--out`` skips its finished points. A progress bar on stderr shows the rate and the
 time left.
+
+No process outlives its sweep: local workers die with the ``workbench sweep`` process however it ends (a SIGKILL
+too: ``prctl(PR_SET_PDEATHSIG)`` on Linux, a thread watching the parent elsewhere), and multiprocessing's resource
+tracker with them; Ctrl-C is exit status 130 and the finished rows are kept. A Dask run that has had no live worker
+for ``--no-worker-timeout`` seconds (default ``NO_WORKER_TIMEOUT``) while points are left fails with one line, exit
+status 3 (``SweepWorkersLost``), instead of waiting; its finished rows are kept for the next run.
 """
 
 from __future__ import annotations
 
+import contextlib
+import ctypes
 import math
 import os
 import signal
 import sys
+import threading
 import time
 from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from workbench.core.errors import ConfigError
+from workbench.core.errors import ConfigError, WorkbenchError
 from workbench.core.progress import notify
 from workbench.sweep.evaluate import evaluate_batch
 from workbench.sweep.spec import SweepSpec, load_spec, parse_spec
 from workbench.sweep.store import SweepFolderError, SweepStore, read_results  # noqa: F401 - SweepFolderError re-exported
 
 __all__ = ["SweepReport", "run_sweep", "load_spec", "parse_spec", "read_results", "SweepSpec", "ProgressBar",
-           "default_workers", "FLUSH_SECONDS"]
+           "default_workers", "FLUSH_SECONDS", "NO_WORKER_TIMEOUT", "SweepWorkersLost"]
 
 #: Seconds to wait for a Dask scheduler to answer.
 CONNECT_TIMEOUT = 20.0
 #: Finished rows are written as a chunk at least this often (s), so a kill loses at most this much work.
 FLUSH_SECONDS = 3.0
+#: Seconds a Dask run waits with no live worker before it fails (``SweepWorkersLost``; ``--no-worker-timeout``).
+NO_WORKER_TIMEOUT = 60.0
+#: Seconds between checks that a local worker's parent, or some Dask worker, is still alive.
+WATCH_SECONDS = 1.0
+#: Seconds a Dask liveness check or cancel may wait for the scheduler's answer.
+POLL_TIMEOUT = 5.0
+_POLL_SECONDS = 0.05
+_PR_SET_PDEATHSIG = 1  # linux/prctl.h
+
+
+class SweepWorkersLost(WorkbenchError, RuntimeError):
+    """A Dask run had no live worker for ``no_worker_timeout`` seconds: the finished rows are written, the rest left
+    for the next run (``workbench sweep`` exits 3)."""
 
 
 def default_workers() -> int:
@@ -208,9 +230,52 @@ def _auto_batch(todo: int, workers: int) -> int:
     return max(1, min(64, todo // max(1, 8 * workers)))
 
 
-def _init_worker() -> None:
-    """Worker processes ignore Ctrl-C: the parent handles it (writes what is done, then stops them)."""
+def _init_worker(parent: int) -> None:
+    """A local worker process ignores Ctrl-C (the parent handles it: it writes what is done, then stops them) and
+    dies with its parent however the parent ends (SIGKILL too), so no worker outlives a sweep."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    if hasattr(signal, "pthread_sigmask"):  # born with SIGINT blocked (see _sigint_deferred); ignored from now on
+        signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT})
+    _die_with_parent(parent)
+
+
+def _die_with_parent(parent: int) -> None:
+    """End this process when ``parent`` ends: at once on Linux (``prctl(PR_SET_PDEATHSIG, SIGKILL)``), and within
+    ``WATCH_SECONDS`` elsewhere (a thread watching ``os.getppid()``). The resource tracker of ``multiprocessing``
+    ends by itself once the parent and every worker are gone (its pipe is closed)."""
+    if sys.platform.startswith("linux"):
+        try:
+            libc = ctypes.CDLL(None, use_errno=True)
+            libc.prctl(_PR_SET_PDEATHSIG, int(signal.SIGKILL), 0, 0, 0)
+        except (OSError, AttributeError):  # no prctl: the thread below does it
+            pass
+    if os.getppid() != parent:  # the parent died before this process could ask to die with it
+        os._exit(1)
+
+    def watch() -> None:
+        while os.getppid() == parent:
+            time.sleep(WATCH_SECONDS)
+        os._exit(1)
+
+    threading.Thread(target=watch, name="workbench-parent-watch", daemon=True).start()
+
+
+@contextlib.contextmanager
+def _sigint_deferred():
+    """Hold back Ctrl-C (SIGINT blocked, not lost) while worker processes are started: they inherit the mask, so a
+    Ctrl-C while one imports its modules cannot give it a KeyboardInterrupt traceback; the parent gets the Ctrl-C
+    as soon as the block ends."""
+    if not hasattr(signal, "pthread_sigmask"):
+        yield
+        return
+    from multiprocessing import resource_tracker
+
+    resource_tracker.ensure_running()  # first: starting it unblocks SIGINT (it ignores SIGINT itself)
+    old = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
+    try:
+        yield
+    finally:
+        signal.pthread_sigmask(signal.SIG_SETMASK, old)
 
 
 def _error_rows(task, message: str, steps: int) -> list[dict]:
@@ -241,12 +306,15 @@ def _run_local(payload, tasks, workers: int, steps: int) -> Iterator[list[dict]]
     for attempt, pending in enumerate(rounds):
         if not pending:
             continue
-        pool = ProcessPoolExecutor(max_workers=workers, mp_context=mp.get_context("spawn"),
-                                   initializer=_init_worker)
-        procs = []
+        procs, futures = [], {}
+        with _sigint_deferred():  # the workers are started by submit()
+            pool = ProcessPoolExecutor(max_workers=workers, mp_context=mp.get_context("spawn"),
+                                       initializer=_init_worker, initargs=(os.getpid(),))
+            try:
+                futures = {pool.submit(evaluate_batch, payload, task): task for task in pending}
+            finally:
+                procs = list((getattr(pool, "_processes", None) or {}).values())  # shutdown() forgets them
         try:
-            futures = {pool.submit(evaluate_batch, payload, task): task for task in pending}
-            procs = list((getattr(pool, "_processes", None) or {}).values())  # shutdown() forgets them
             for fut in as_completed(futures):
                 try:
                     yield fut.result()
@@ -278,7 +346,18 @@ def _dask_client(address: str):
         raise ConfigError(f"`--scheduler`={address!r}: cannot connect to a Dask scheduler there ({err})") from None
 
 
-def _run_dask(client, payload, tasks, identity: str, steps: int) -> Iterator[list[dict]]:
+def _live_workers(client) -> int:
+    """The workers the Dask scheduler knows now (0 when the scheduler does not answer within ``POLL_TIMEOUT``)."""
+    try:
+        return len(client.nthreads(callback_timeout=POLL_TIMEOUT))
+    except Exception:  # noqa: BLE001 - a scheduler gone or not answering: no worker can walk our points
+        return 0
+
+
+def _run_dask(client, payload, tasks, identity: str, steps: int,
+              no_worker_timeout: float = NO_WORKER_TIMEOUT) -> Iterator[list[dict]]:
+    """The tasks on a Dask cluster, results as they finish; :class:`SweepWorkersLost` once the cluster has had no
+    worker for ``no_worker_timeout`` seconds while tasks are left (a Dask cluster would wait for one forever)."""
     from distributed import as_completed
 
     futures = {}
@@ -286,18 +365,49 @@ def _run_dask(client, payload, tasks, identity: str, steps: int) -> Iterator[lis
         fut = client.submit(evaluate_batch, payload, task, pure=False,
                             key=f"sweep-{identity[:12]}-{task[0][0]}-{time.monotonic_ns()}")
         futures[fut] = task
+    # with_results: the results are fetched in the background, so a result whose worker left before it was fetched
+    # (Dask computes it again) never blocks this loop and its liveness checks
+    pending = as_completed(list(futures), with_results=True, raise_errors=False)
+    left, points_left = len(futures), sum(len(t) for t in futures.values())
+    last_seen = last_check = time.monotonic()
     try:
-        for fut in as_completed(list(futures)):
-            try:
-                yield fut.result()
-            except Exception as err:  # noqa: BLE001 - a lost task (its worker died) is error rows, not a crash
-                yield _error_rows(futures[fut], f"the Dask task failed: {type(err).__name__}: {err}"[:500], steps)
+        while left:
+            ready = pending.next_batch(block=False)
+            for fut, result in ready:
+                if fut.status == "error" or isinstance(result, BaseException):
+                    err = result[1] if isinstance(result, tuple) else result  # (type, exception, traceback)
+                    result = _error_rows(futures[fut], f"the Dask task failed: {type(err).__name__}: {err}"[:500],
+                                         steps)  # a lost task (its worker died): error rows, not a crash
+                left, points_left = left - 1, points_left - len(futures[fut])
+                yield result
+            now = time.monotonic()
+            if ready:
+                last_seen = now  # a task finished: some worker is alive
+            elif now - last_check >= WATCH_SECONDS:
+                last_check = now
+                if _live_workers(client):
+                    last_seen = time.monotonic()
+                elif time.monotonic() - last_seen >= no_worker_timeout:
+                    raise SweepWorkersLost(
+                        f"the Dask cluster has had no worker for {no_worker_timeout:g} s with {points_left} points "
+                        f"left to walk; the finished rows are written: start workers and run the sweep again "
+                        f"(--no-worker-timeout sets how long to wait)")
+            if not ready:
+                time.sleep(_POLL_SECONDS)
     finally:
-        client.cancel(list(futures))
+        if left:  # interrupted, or no worker: drop what is queued (without hanging on a scheduler that is gone)
+            def drop():
+                with contextlib.suppress(Exception):  # the scheduler may be gone too
+                    client.cancel(list(futures))
+
+            cancel = threading.Thread(target=drop, name="workbench-dask-cancel", daemon=True)
+            cancel.start()
+            cancel.join(POLL_TIMEOUT)
 
 
 def run_sweep(spec: SweepSpec | str | os.PathLike, out: str | os.PathLike, workers: int | None = None,
-              scheduler: str | None = None, progress=None, client=None) -> SweepReport:
+              scheduler: str | None = None, progress=None, client=None,
+              no_worker_timeout: float = NO_WORKER_TIMEOUT) -> SweepReport:
     """Run a sweep into ``out`` (resuming it if ``out`` holds an unfinished run of the same spec).
 
     Parameters
@@ -314,6 +424,9 @@ def run_sweep(spec: SweepSpec | str | os.PathLike, out: str | os.PathLike, worke
         A ``workbench.core.progress`` callback (``ProgressBar()`` draws a bar), after each finished task.
     client : distributed.Client, optional
         A connected Dask client to use instead of ``scheduler``.
+    no_worker_timeout : float, optional
+        Dask: seconds with no live worker (while points are left) after which the run fails
+        (``SweepWorkersLost``) instead of waiting for one; default ``NO_WORKER_TIMEOUT``.
 
     Returns
     -------
@@ -325,7 +438,9 @@ def run_sweep(spec: SweepSpec | str | os.PathLike, out: str | os.PathLike, worke
     ConfigError, ParameterError
         A bad spec, before any work.
     SweepFolderError
-        ``out`` holds another spec's rows, or another sweep is running in it.
+        ``out`` holds another spec's rows, a file of it is foreign or damaged, or another sweep is running in it.
+    SweepWorkersLost
+        Dask: no live worker for ``no_worker_timeout`` seconds (the finished rows are written).
     KeyboardInterrupt
         Interrupted: the finished rows are written first, and the workers stopped.
     """
@@ -333,6 +448,9 @@ def run_sweep(spec: SweepSpec | str | os.PathLike, out: str | os.PathLike, worke
         spec = load_spec(spec)
     if workers is not None and (not isinstance(workers, int) or isinstance(workers, bool) or workers < 0):
         raise ConfigError(f"`workers`={workers!r} must be an integer >= 0")
+    if isinstance(no_worker_timeout, bool) or not isinstance(no_worker_timeout, (int, float)) \
+            or not 0 < no_worker_timeout < math.inf:
+        raise ConfigError(f"`no_worker_timeout`={no_worker_timeout!r} must be a finite number of seconds > 0")
     own_client = False
     if scheduler is not None and client is None:
         client = _dask_client(scheduler)
@@ -351,7 +469,7 @@ def run_sweep(spec: SweepSpec | str | os.PathLike, out: str | os.PathLike, worke
         tasks = [[(k, points[k]) for k in todo[i:i + batch]] for i in range(0, len(todo), batch)]
         payload = spec.normalized()
         if route == "dask":
-            results = _run_dask(client, payload, tasks, spec.identity(), spec.steps)
+            results = _run_dask(client, payload, tasks, spec.identity(), spec.steps, no_worker_timeout)
         elif route == "process":
             results = _run_process(payload, tasks)
         else:
