@@ -119,7 +119,7 @@ def _slow_batch(payload, task):
     return evaluate_batch(payload, task)
 
 
-@pytest.mark.parametrize("when", ["before", pytest.param("during", marks=pytest.mark.slow)])
+@pytest.mark.parametrize("when", ["before", "during", "scheduler"])
 def test_a_dask_cluster_without_workers_fails_in_bounded_time(tmp_path, capsys, monkeypatch, when):
     distributed = pytest.importorskip("distributed")
     monkeypatch.setattr("workbench.sweep.run.evaluate_batch", _slow_batch)
@@ -130,11 +130,14 @@ def test_a_dask_cluster_without_workers_fails_in_bounded_time(tmp_path, capsys, 
                                   dashboard_address=None) as cluster:
         gone = {}
 
-        def close_workers():  # every worker leaves: at once, or once the first rows are written
+        def close_workers():  # every worker leaves (or the whole cluster): at once, or once the first rows are written
             end = time.monotonic() + 60
-            while when == "during" and not any((out / "chunks").glob("part-*.parquet")) and time.monotonic() < end:
+            while when != "before" and not any((out / "chunks").glob("part-*.parquet")) and time.monotonic() < end:
                 time.sleep(0.02)
-            cluster.scale(0)
+            if when == "scheduler":
+                cluster.close()
+            else:
+                cluster.scale(0)
             while cluster.scheduler_info.get("workers") and time.monotonic() < end:
                 time.sleep(0.02)
             gone["at"] = time.monotonic()
@@ -152,8 +155,9 @@ def test_a_dask_cluster_without_workers_fails_in_bounded_time(tmp_path, capsys, 
     err = capsys.readouterr().err.strip().splitlines()
     assert code == 3, err
     lines = [line for line in err if line.startswith("workbench:")]
-    assert len(lines) == 1 and "no worker for 1.5 s" in lines[0], err
+    assert len(lines) == 1 and ("dropped the sweep's tasks" if when == "scheduler" else "no worker for 1.5 s") \
+        in lines[0], err
     assert failed - gone["at"] < 1.5 + 8, f"failed {failed - gone['at']:.1f} s after the workers left"
     assert not (out / "results.parquet").exists()
-    if when == "during":
+    if when != "before":
         assert any((out / "chunks").glob("part-*.parquet")), "the rows walked before are kept"

@@ -78,9 +78,24 @@ def _run_cli(args) -> int:
         return EXIT_FAILED
 
 
+#: The loggers kept off stderr below CRITICAL when the command runs on a Dask scheduler: reconnect attempts and the
+#: tracebacks of results lost with a cluster going away (also while the process exits); the command says what
+#: happened in one line, and the cluster's own logs keep the details.
+DASK_LOGGERS = ("distributed.client", "distributed.utils", "distributed.comm", "tornado.application")
+
+
 def _run(args) -> int:
+    import logging
+
     from workbench.cli.common import EXIT_OK
 
+    if args.scheduler and not getattr(args, "debug", False):
+        try:
+            import distributed  # noqa: F401 - first: importing it sets its loggers' levels
+        except ImportError:  # run_sweep says what to install
+            pass
+        for name in DASK_LOGGERS:
+            logging.getLogger(name).setLevel(logging.CRITICAL)
     progress = None if args.quiet else ProgressBar()
     if args.bench:
         if args.spec or args.envelopes:

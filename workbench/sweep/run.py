@@ -374,10 +374,15 @@ def _run_dask(client, payload, tasks, identity: str, steps: int,
         while left:
             ready = pending.next_batch(block=False)
             for fut, result in ready:
-                if fut.status == "error" or isinstance(result, BaseException):
-                    err = result[1] if isinstance(result, tuple) else result  # (type, exception, traceback)
+                if fut.status == "error":  # (type, exception, traceback): the task failed, e.g. it killed workers
+                    err = result[1] if isinstance(result, tuple) else result
                     result = _error_rows(futures[fut], f"the Dask task failed: {type(err).__name__}: {err}"[:500],
-                                         steps)  # a lost task (its worker died): error rows, not a crash
+                                         steps)
+                elif fut.cancelled() or isinstance(result, BaseException):  # not walked: never rows
+                    raise SweepWorkersLost(
+                        f"the Dask cluster dropped the sweep's tasks (the scheduler went away or cancelled them) "
+                        f"with {points_left} points left to walk; the finished rows are written: run the sweep "
+                        f"again")
                 left, points_left = left - 1, points_left - len(futures[fut])
                 yield result
             now = time.monotonic()
@@ -451,17 +456,17 @@ def run_sweep(spec: SweepSpec | str | os.PathLike, out: str | os.PathLike, worke
     if isinstance(no_worker_timeout, bool) or not isinstance(no_worker_timeout, (int, float)) \
             or not 0 < no_worker_timeout < math.inf:
         raise ConfigError(f"`no_worker_timeout`={no_worker_timeout!r} must be a finite number of seconds > 0")
-    own_client = False
-    if scheduler is not None and client is None:
-        client = _dask_client(scheduler)
-        own_client = True
-    store = SweepStore(out, spec)
-    try:
+    store = SweepStore(out, spec)  # the table's columns checked before anything is created
+    with contextlib.ExitStack() as stack:
+        if scheduler is not None and client is None:
+            client = _dask_client(scheduler)
+            stack.callback(_close_quietly, client)
+        stack.callback(store.close)
         done = store.open()
         points = spec.points()
         todo = [k for k in range(len(points)) if k not in done]
         if client is not None:
-            route, n_workers = "dask", max(1, len(client.scheduler_info().get("workers", {})))
+            route, n_workers = "dask", max(1, _live_workers(client))
         else:
             n_workers = default_workers() if workers is None else workers
             route = "process" if n_workers == 0 else "local"
@@ -483,10 +488,12 @@ def run_sweep(spec: SweepSpec | str | os.PathLike, out: str | os.PathLike, worke
         counts = _counts(table)
         return SweepReport(store.folder, table, len(points), len(done), walked[0], seconds, route, n_workers, batch,
                            counts)
-    finally:
-        store.close()
-        if own_client:
-            client.close()
+
+
+def _close_quietly(client) -> None:
+    """Close our own Dask client without hanging on a scheduler that is gone."""
+    with contextlib.suppress(Exception):  # noqa: BLE001 - nothing left to tell: the run's own outcome stands
+        client.close(timeout=POLL_TIMEOUT)
 
 
 def _drain(results, store: SweepStore, spec: SweepSpec, total: int, skipped: int, todo: int, progress):
