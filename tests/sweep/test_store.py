@@ -107,10 +107,29 @@ def test_an_unsealed_or_mismatched_chunk_is_refused(tmp_path, capsys):
     code, err = _sweep(tmp_path, folder, capsys)
     _one_error(code, err, str(chunk))
     assert "does not match" in err
-    pq.write_table(table.replace_schema_metadata(meta), chunk)  # no seal: a file someone put there
+    pq.write_table(pa.Table.from_pylist(table.to_pylist()), chunk)  # no seal, no sweep metadata: put there
     code, err = _sweep(tmp_path, folder, capsys)
     _one_error(code, err, str(chunk))
     assert "no sweep seal" in err
+
+
+def test_files_written_before_seals_are_checked_against_the_spec_and_sealed(tmp_path, capsys):
+    folder = tmp_path / "out"
+    chunk = _interrupted(folder, TINY, points=(1,))[0]
+    table = pq.read_table(chunk)
+    unsealed = table.replace_schema_metadata({k: v for k, v in table.schema.metadata.items() if k != SEAL_KEY})
+    pq.write_table(unsealed, chunk)  # as a run of the workbench before seals left it: resumed, not walked again
+    code, err = _sweep(tmp_path, folder, capsys)
+    assert code == 0 and len(err.splitlines()) == 1 and "carry no seal" in err and "match this spec" in err, err
+    assert json.loads((folder / "sweep.json").read_text())["runs"][-1]["skipped"] == 1
+    results = folder / "results.parquet"
+    sealed = pq.read_table(results)
+    pq.write_table(sealed.replace_schema_metadata({k: v for k, v in sealed.schema.metadata.items()
+                                                  if k != SEAL_KEY}), results)
+    with pytest.raises(SweepFolderError, match="carries no seal"):
+        read_results(folder)
+    assert _sweep(tmp_path, folder, capsys)[0] == 0  # checked, merged again, sealed
+    assert read_results(folder)[0].num_rows == 4
 
 
 def _truncate(path: Path) -> None:
@@ -164,8 +183,7 @@ def test_an_edited_unsealed_or_damaged_results_table_is_refused(tmp_path, capsys
     edited = table.set_column(table.schema.get_field_index("steps_requested"), "steps_requested",
                               pa.array([24] * len(steps), pa.int64()))
     for what, write in (("edited", lambda: pq.write_table(edited, results)),  # its old seal kept
-                        ("unsealed", lambda: pq.write_table(edited.replace_schema_metadata(
-                            {k: v for k, v in table.schema.metadata.items() if k != SEAL_KEY}), results)),
+                        ("rewritten", lambda: pq.write_table(pa.Table.from_pylist(edited.to_pylist()), results)),
                         ("cut short", lambda: results.write_bytes(good[: len(good) // 2])),
                         ("emptied", lambda: results.write_bytes(b""))):
         write()

@@ -22,8 +22,13 @@ checked when the folder is reused and again at the final merge:
   it is moved to ``DIR/quarantine/``, named in one line on stderr, and its points are walked again;
 - a readable chunk of another spec, one without a seal, or one whose points or axis values are not this spec's is
   refused (:class:`SweepFolderError`, naming the file): it was put there, and is left for a person to look at;
-- a ``results.parquet`` that cannot be read, has no seal or does not match it (an edited table), or a ``sweep.json``
-  that is not a JSON object of the expected fields, is refused naming the file.
+- a ``results.parquet`` that cannot be read, does not match its seal (an edited table) or has neither a seal nor
+  sweep metadata (rewritten by another program), or a ``sweep.json`` that is not a JSON object of the expected
+  fields, is refused naming the file.
+
+A file without a seal but with this spec's identity in its sweep metadata was written before sweeps sealed their
+files (the committed envelope tables, an interrupted run of an older workbench): its points and axis values are
+checked against the spec, one line says so, and the merge seals it. :func:`read_results` reads sealed tables only.
 
 Every refusal is one line naming the file; the command's exit status is 2.
 """
@@ -152,10 +157,6 @@ class _Damaged(Exception):
     """A file that cannot be read, or whose rows do not match its seal (the reason is the message)."""
 
 
-class _Unsealed(Exception):
-    """A readable Parquet file without a seal: not written by a sweep of this workbench (or edited)."""
-
-
 def _first_line(err: BaseException) -> str:
     text = (str(err) or type(err).__name__).strip().splitlines()
     line = text[0] if text else type(err).__name__
@@ -163,7 +164,7 @@ def _first_line(err: BaseException) -> str:
 
 
 def _read_sealed(path: Path):
-    """A sealed file's table and seal, checked: :class:`_Damaged` or :class:`_Unsealed` otherwise."""
+    """A file's table and its seal (None: it has none), checked against the seal: :class:`_Damaged` otherwise."""
     _, pq = _pyarrow()
     try:
         with open(path, "rb") as fh:
@@ -172,7 +173,7 @@ def _read_sealed(path: Path):
         raise _Damaged(f"cannot be read: {_first_line(err)}") from None
     raw = (table.schema.metadata or {}).get(SEAL_KEY)
     if raw is None:
-        raise _Unsealed()
+        return table, None
     try:
         seal = json.loads(raw)
         ok = (isinstance(seal, dict) and isinstance(seal.get("identity"), str)
@@ -191,6 +192,20 @@ def _read_sealed(path: Path):
     return table, seal
 
 
+def _unsealed_identity(table) -> str | None:
+    """The spec identity in the sweep metadata of a file without a seal (written before sweeps sealed their
+    files), or None (no sweep metadata: not a sweep's file)."""
+    meta = table.schema.metadata or {}
+    for key in (METADATA_KEY, _OLD_METADATA_KEY):
+        try:
+            identity = json.loads(meta[key]).get("identity")
+        except (KeyError, ValueError, AttributeError):
+            continue
+        if isinstance(identity, str):
+            return identity
+    return None
+
+
 def _seal_head(table, identity: str, points: list | None) -> dict:
     """What a seal's sha256 covers besides the rows: the identity, the points and the sweep's metadata (the spec)."""
     meta = (table.schema.metadata or {}).get(METADATA_KEY, b"")
@@ -202,24 +217,6 @@ def _with_seal(table, identity: str, points: list | None):
     seal = {"identity": identity, "points": points, "rows": table.num_rows,
             "sha256": rows_sha256(table, _seal_head(table, identity, points))}
     return table.replace_schema_metadata({**(table.schema.metadata or {}), SEAL_KEY: json.dumps(seal)})
-
-
-def _read_results_file(path: Path, identity: str | None = None):
-    """``results.parquet`` read and checked against its seal (and ``identity``): SweepFolderError naming it."""
-    fix = "remove the folder to walk the sweep again, or give another --out"
-    try:
-        table, seal = _read_sealed(path)
-    except _Damaged as err:
-        raise SweepFolderError(f"{path} is damaged ({err}): {fix}") from None
-    except _Unsealed:
-        raise SweepFolderError(f"{path} carries no seal (the sha256 of its rows): it was edited or written by "
-                               f"another program; {fix}") from None
-    if seal["points"] is not None or METADATA_KEY not in table.schema.metadata:
-        raise SweepFolderError(f"{path} is not a sweep's merged table (a chunk's seal, or no sweep metadata); {fix}")
-    if identity is not None and seal["identity"] != identity:
-        raise SweepFolderError(f"{path} holds the rows of another spec (identity {seal['identity'][:12]}; this "
-                               f"spec's is {identity[:12]}): {fix}")
-    return table
 
 
 def read_results(folder: str | os.PathLike):
@@ -242,10 +239,22 @@ def read_results(folder: str | os.PathLike):
     SweepFolderError
         ``results.parquet`` cannot be read, has no seal or does not match it (edited or damaged).
     """
-    table = _read_results_file(Path(folder) / RESULTS)
+    path = Path(folder) / RESULTS
+    try:
+        table, seal = _read_sealed(path)
+    except _Damaged as err:
+        raise SweepFolderError(f"{path} is damaged ({err})") from None
+    if seal is None:
+        raise SweepFolderError(f"{path} carries no seal (the sha256 of its rows): edited, or written before sweeps "
+                               f"sealed their files (then `workbench sweep SPEC.toml --out {folder}` checks it "
+                               f"against its spec and seals it)")
+    if seal["points"] is not None or METADATA_KEY not in table.schema.metadata:
+        raise SweepFolderError(f"{path} is not a sweep's merged table (a chunk's seal, or no sweep metadata)")
     return table, json.loads(table.schema.metadata[METADATA_KEY])
 
 
+#: The sweep metadata key of the files written before ``METADATA_KEY`` (read for their identity only).
+_OLD_METADATA_KEY = b"workbench.sweep"
 #: The fields of ``sweep.json`` a run relies on, and their JSON types.
 _INFO_FIELDS = {"identity": str, "columns": dict, "versions": dict, "runs": list, "quarantined": list}
 _PART = re.compile(r"part-(\d+)\.parquet")
@@ -293,6 +302,8 @@ class SweepStore:
         self.schema = _schema(spec).with_metadata({METADATA_KEY: json.dumps(meta)})
         self.notice = notice or _stderr
         self.quarantined: list[dict] = []
+        self._unsealed: list[Path] = []
+        self._told_unsealed = False
         self._lock = None
         self._seq = 0
 
@@ -389,47 +400,67 @@ class SweepStore:
     def _parts(self) -> list:
         """The merged table and every chunk, each checked against its seal and this spec: ``(path, table)`` pairs.
         A damaged chunk is moved to ``quarantine/`` and left out; anything else wrong raises SweepFolderError."""
-        out = []
+        out, self._unsealed = [], []
         results = self.folder / RESULTS
         if results.exists():
-            out.append((results, _read_results_file(results, self.info["identity"])))
+            out.append((results, self._check(results, "merged")))
         for path in sorted(self.chunks.glob("part-*.parquet")):
-            table = self._chunk(path)
+            table = self._check(path, "chunk")
             if table is not None:
                 out.append((path, table))
+        if self._unsealed and not self._told_unsealed:
+            self._told_unsealed = True
+            self.notice(f"workbench: note: {len(self._unsealed)} file(s) of {self.folder} carry no seal (written "
+                        f"before sweeps sealed their files, e.g. {self._unsealed[0].name}): their points and axis "
+                        f"values match this spec, and the merge seals them")
         return out
 
-    def _chunk(self, path: Path):
-        """One chunk checked (see the module docstring); None when it was damaged and has been moved aside."""
-        fix = "remove it (its points are then walked again), or give another --out"
+    def _check(self, path: Path, kind: str):
+        """One part checked (see the module docstring): its table; None for a damaged chunk, now moved aside."""
+        fix = ("remove it (its points are then walked again), or give another --out" if kind == "chunk"
+               else "remove the folder to walk the sweep again, or give another --out")
         try:
             table, seal = _read_sealed(path)
         except _Damaged as err:
-            self._quarantine(path, str(err))
-            return None
-        except _Unsealed:
-            raise SweepFolderError(f"{path} is not a chunk of this sweep (it carries no sweep seal): {fix}") from None
-        identity = self.info["identity"]
-        if seal["identity"] != identity:
-            raise SweepFolderError(f"{path} is a chunk of another sweep (identity {seal['identity'][:12]}; this "
-                                   f"spec's is {identity[:12]}): {fix}")
+            if kind == "chunk":
+                self._quarantine(path, str(err))
+                return None
+            raise SweepFolderError(f"{path} is damaged ({err}): {fix}") from None
+        identity = seal["identity"] if seal is not None else _unsealed_identity(table)
+        if identity is None:
+            what = "not a chunk of this sweep" if kind == "chunk" else "not this sweep's merged table"
+            raise SweepFolderError(f"{path} is {what}: it carries no sweep seal (the sha256 of its rows) and no "
+                                   f"sweep metadata, so it was edited or written by another program; {fix}")
+        ours = self.info["identity"]
+        if identity != ours:
+            what = "a chunk of another sweep" if kind == "chunk" else "the merged table of another spec"
+            raise SweepFolderError(f"{path} is {what} (identity {identity[:12]}; this spec's is {ours[:12]}): {fix}")
         if [(f.name, str(f.type)) for f in table.schema] != [(f.name, str(f.type)) for f in self.schema]:
             raise SweepFolderError(f"{path} has other columns than this sweep's table: {fix}")
         points = table.column("point").to_pylist()
-        spec_points = self.spec.points()
         wrong = None
-        if seal["points"] is None or points != seal["points"]:
+        if seal is not None and (kind == "chunk") != (seal["points"] is not None):
+            wrong = "its seal is a chunk's" if kind != "chunk" else "its seal is a merged table's"
+        elif seal is not None and kind == "chunk" and points != seal["points"]:
             wrong = "its rows' points differ from the point indices in its seal"
-        elif any(not isinstance(k, int) or not 0 <= k < len(spec_points) for k in points):
-            wrong = f"it has points outside 0..{len(spec_points) - 1}"
         else:
-            axes = {key: table.column(key).to_pylist() for key in self.spec.axis_names}
-            bad = [k for i, k in enumerate(points) if any(axes[a][i] != spec_points[k][a] for a in axes)]
-            if bad:
-                wrong = f"the axis values of point {bad[0]} are not this spec's"
+            wrong = self._wrong_rows(table, points)
         if wrong:
             raise SweepFolderError(f"{path} does not match this sweep ({wrong}): {fix}")
+        if seal is None:
+            self._unsealed.append(path)
         return table
+
+    def _wrong_rows(self, table, points: list) -> str | None:
+        """Why rows are not this spec's (points out of range, axis values not the points'), or None."""
+        spec_points = self.spec.points()
+        if any(not isinstance(k, int) or not 0 <= k < len(spec_points) for k in points):
+            return f"it has points outside 0..{len(spec_points) - 1}"
+        axes = {key: table.column(key).to_pylist() for key in self.spec.axis_names}
+        for i, k in enumerate(points):
+            if any(axes[a][i] != spec_points[k][a] for a in axes):
+                return f"the axis values of point {k} are not this spec's"
+        return None
 
     def _quarantine(self, path: Path, reason: str) -> None:
         folder = self.folder / QUARANTINE
