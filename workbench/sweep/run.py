@@ -306,15 +306,15 @@ def _run_local(payload, tasks, workers: int, steps: int) -> Iterator[list[dict]]
     for attempt, pending in enumerate(rounds):
         if not pending:
             continue
-        procs, futures = [], {}
-        with _sigint_deferred():  # the workers are started by submit()
-            pool = ProcessPoolExecutor(max_workers=workers, mp_context=mp.get_context("spawn"),
-                                       initializer=_init_worker, initargs=(os.getpid(),))
-            try:
-                futures = {pool.submit(evaluate_batch, payload, task): task for task in pending}
-            finally:
-                procs = list((getattr(pool, "_processes", None) or {}).values())  # shutdown() forgets them
-        try:
+        pool, procs, futures = None, [], {}
+        try:  # a Ctrl-C held back while the workers start arrives as the block ends: inside this try
+            with _sigint_deferred():  # the workers are started by submit()
+                pool = ProcessPoolExecutor(max_workers=workers, mp_context=mp.get_context("spawn"),
+                                           initializer=_init_worker, initargs=(os.getpid(),))
+                try:
+                    futures = {pool.submit(evaluate_batch, payload, task): task for task in pending}
+                finally:
+                    procs = list((getattr(pool, "_processes", None) or {}).values())  # shutdown() forgets them
             for fut in as_completed(futures):
                 try:
                     yield fut.result()
@@ -326,7 +326,8 @@ def _run_local(payload, tasks, workers: int, steps: int) -> Iterator[list[dict]]
                         yield _error_rows(task, "the worker process died walking this point", steps)
             pool.shutdown(wait=True)
         finally:
-            pool.shutdown(wait=False, cancel_futures=True)
+            if pool is not None:
+                pool.shutdown(wait=False, cancel_futures=True)
             for proc in procs:
                 if proc.is_alive():  # our own workers, mid-task after an interrupt: stop them now
                     proc.terminate()
