@@ -248,7 +248,7 @@ INFO = Layout("info", [("status", 1), ("t", 1), ("t_step", 1), ("step", 1), ("de
                        ("samples_dropped", 1), ("scuffs_dropped", 1)])
 #: counters of the run
 STATS = Layout("stats", [("accepted", 1), ("rejected", 1), ("rhs", 1), ("jacobian", 1), ("lu", 1), ("outputs", 1),
-                         ("events", 1), ("event_iterations", 1)])
+                         ("events", 1), ("event_iterations", 1), ("hidden_crossings", 1)])
 #: one attempted integration step, when traced
 TRACE = Layout("trace", [("t", 1), ("t_step", 1), ("h", 1), ("err", 1), ("accepted", 1), ("step", 1)])
 #: the columns of the variational equations' sensitivity matrix (``fastwalk_run_sens``): d/d of the step's start
@@ -375,7 +375,7 @@ DRIVER_ENTRIES = (
     ("fastwalk_run_sens", "int", (f"const {DRIVER_CALL.c_name} *",)),
 )
 #: bump when anything above that the driver reads changes
-DRIVER_ABI = 8
+DRIVER_ABI = 9
 
 
 def _enum(prefix: str, names: Sequence[str]) -> list[str]:

@@ -216,12 +216,12 @@ class _Run:
         foot, a trip if below the ground there; see ``workbench.core.verdict``)."""
         opt = self.opt
         g = self.w.guard.map(len(ts))(x=X.T)
-        height, ahead = (np.array(g[k]).ravel() for k in ("height", "ahead"))
+        height, ahead, descent = (np.array(g[k]).ravel() for k in ("height", "ahead", "descent"))
         hip = self.hip_heights(X)
         return {"height": height, "ahead": ahead, "hip": hip - opt.min_hip_height,
                 "torso_forward": opt.max_torso_angle - _q(X)[:, Q0],
                 "torso_backward": opt.max_torso_angle + _q(X)[:, Q0],
-                "grf": grf[:, 1], "trip": -ahead}
+                "grf": grf[:, 1], "trip": -ahead, "foot_vy": descent}
 
     def event_at(self, kind, k, t, x, couple):
         """One event function at one state (for locating its crossing)."""
@@ -275,13 +275,18 @@ class _Run:
             skip: set = set()
             while True:
                 first, kinds = self.first_crossing(prev, ev, n_ok, skip)
+                dip = self.hidden_dip(k, prev, ev, ts, X, prev_t, prev_x, n_ok if first is None else first + 1)
+                if dip is not None and (first is None or dip[0] <= first):
+                    first, kinds, dip_found = dip[0], (kinds if dip[0] == first else []), [dip[1]]
+                else:
+                    dip_found = []
                 if first is None:
                     break
                 t_lo = prev_t if first == 0 else ts[first - 1]
                 x_lo = prev_x if first == 0 else X[first - 1]
                 g_lo = {key: (prev[key] if first == 0 else ev[key][first - 1]) for key in prev}
                 g_hi = {key: ev[key][first] for key in ev}
-                located = self.locate_all(k, kinds, t_lo, x_lo, ts[first], g_lo, g_hi, couple)
+                located = self.locate_all(k, kinds, t_lo, x_lo, ts[first], g_lo, g_hi, couple) + dip_found
                 if located:
                     break
                 skip.add(first)  # the foot passed the stance foot above the ground
@@ -299,6 +304,73 @@ class _Run:
             prev_x, prev_t = X[-1], ts[-1]
         self.record(k, np.array([t_max]), prev_x[None, :], couple)
         self.fail("no_touchdown", "max_step_time", k, t_max, t_max)
+        return None
+
+    def hidden_dip(self, k, prev, ev, ts, X, prev_t, prev_x, n):
+        """The first crossing between two samples that the samples do not show (``docs/verdicts.md``): the foot's
+        height (or the torso's margin) positive at both but its rate turning from negative to positive between
+        them. The minimum is found by Illinois on the rate over re-integrations from the earlier sample; where the
+        value there (or on the way) is <= 0, the crossing is located in (t_lo, t_min]. Returns (sample index,
+        (t, kind, x)) or None."""
+        if not n:
+            return None
+        opt = self.opt
+        dq0 = np.concatenate([[_dq(prev_x[None, :])[0, Q0]], _dq(X[:n])[:, Q0]])
+        rates = {"height": np.concatenate([[prev["foot_vy"]], ev["foot_vy"][:n]]), "torso_forward": -dq0,
+                 "torso_backward": dq0}
+        best = None
+        for kind, rate in rates.items():
+            g = np.concatenate([[prev[kind]], ev[kind][:n]])
+            dt = np.diff(np.concatenate([[prev_t], ts[:n]]))
+            # as the compiled driver's dip_is_shallow: only where an end is within twice its rate's travel of zero
+            near = ~((g[:-1] > 2 * np.abs(rate[:-1]) * dt) & (g[1:] > 2 * np.abs(rate[1:]) * dt))
+            cand = np.flatnonzero((g[:-1] > 0) & (g[1:] > 0) & (rate[:-1] < 0) & (rate[1:] > 0) & near)
+            for j in cand:
+                if best is not None and j > best[0]:
+                    break
+                t_lo, x_lo = (prev_t, prev_x) if j == 0 else (ts[j - 1], X[j - 1])
+                found = self._dip_crossing(kind, k, t_lo, x_lo, ts[j] - t_lo, g[j], rate[j], rate[j + 1], opt)
+                if found is not None:
+                    if best is None or (j, found[0]) < (best[0], best[1][0]):
+                        best = (int(j), found)
+                    break
+        return best
+
+    def _dip_crossing(self, kind, k, t_lo, x_lo, h, g_lo, r_lo, r_hi, opt):
+        """Illinois on the rate of ``kind``'s g over (0, h] from (t_lo, x_lo); the located crossing or None."""
+        a, b, side = 0.0, h, 0
+        for _ in range(80):
+            dt = (r_lo * b - r_hi * a) / (r_lo - r_hi)
+            if not a < dt < b:
+                dt = 0.5 * (a + b)
+            x = self.integrate(x_lo, k, t_lo, dt, single=True).ravel()
+            guard = self.w.guard(x=x)
+            if kind == "height":
+                g, r = float(guard["height"]), float(guard["descent"])
+            else:
+                sign = -1.0 if kind == "torso_forward" else 1.0
+                g = opt.max_torso_angle + sign * float(x[Q0])
+                r = sign * float(_dq(x[None, :])[0, Q0])
+            if not g > 0:
+                if kind == "height":
+                    if not float(guard["ahead"]) > 0:
+                        return None  # behind the stance foot: a scuff, not a touchdown
+                    t_e, x_e = self.locate(k, t_lo, x_lo, t_lo + dt, g_lo, g)
+                else:
+                    t_e, x_e = self.locate_event(kind, k, t_lo, x_lo, t_lo + dt, g_lo, g, self.couple_at(k, t_lo))
+                return (t_e, kind, x_e)
+            if r < 0:
+                a, r_lo = dt, r
+                if side == -1:
+                    r_hi *= 0.5
+                side = -1
+            else:
+                b, r_hi = dt, r
+                if side == 1:
+                    r_lo *= 0.5
+                side = 1
+            if b - a < 1e-12:
+                return None
         return None
 
     def first_crossing(self, prev, ev, n, skip=()):

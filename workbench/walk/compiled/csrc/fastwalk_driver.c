@@ -606,15 +606,16 @@ static double g_dense(Ctx *c, const Base *b, const Trial *tr, double h, int kind
     return evt_g(c, kind, ev, x);
 }
 
-/* Locate the crossing of event `kind` in (0, h] of the accepted step (b, tr): g = ga > 0 at 0, gb <= 0 at h.
+/* Locate the crossing of event `kind` in (0, tb] of the accepted step (b, tr) of size h: g = ga > 0 at 0, gb <= 0 at
+ * tb <= h (tb < h for a dip that the step's ends do not show, see hidden_dip).
  * 1. the root of g along the step's dense output (Illinois; evaluations of the kinematics only);
  * 2. re-integration from the base point to that time, then chord-Newton steps with the dense output's slope on
  *    re-integrated values (each an accepted-quality Rosenbrock step), inside a bracket kept from both sides, until
  *    the step is below event_tol and the point is on the g <= 0 side (Illinois on re-integrations as a fallback).
  * Returns tau, with the state and the event values there (g <= 0). */
-static double locate(Ctx *c, const Base *b, const Trial *tr, int kind, double h, double ga, double gb,
+static double locate(Ctx *c, const Base *b, const Trial *tr, int kind, double h, double tb, double ga, double gb,
                      double *xs, double *evs) {
-    double lo = 0.0, hi = h, glo = ga, ghi = gb, tau, slope, d;
+    double lo = 0.0, hi = tb, glo = ga, ghi = gb, tau, slope, d;
     int side = 0, it;
     Trial t2;
     double ev[NEV];
@@ -622,7 +623,7 @@ static double locate(Ctx *c, const Base *b, const Trial *tr, int kind, double h,
     memcpy(xs, tr->xnew, NX * sizeof(double));
     /* 1. on the dense output */
     {
-        double dlo = 0.0, dhi = h, gdl = ga, gdh = gb;
+        double dlo = 0.0, dhi = tb, gdl = ga, gdh = gb;
         int dside = 0;
         for (it = 0; it < 60 && dhi - dlo > 1e-3 * tol; ++it) {
             double tt = (gdl * dhi - gdh * dlo) / (gdl - gdh), g;
@@ -645,8 +646,8 @@ static double locate(Ctx *c, const Base *b, const Trial *tr, int kind, double h,
         tau = dhi;
         d = fmax(1e-6 * h, 4.0 * tol);
         {
-            double ta = fmax(0.0, tau - d), tb = fmin(h, tau + d);
-            slope = (g_dense(c, b, tr, h, kind, tb) - g_dense(c, b, tr, h, kind, ta)) / (tb - ta);
+            double ta = fmax(0.0, tau - d), te = fmin(h, tau + d);
+            slope = (g_dense(c, b, tr, h, kind, te) - g_dense(c, b, tr, h, kind, ta)) / (te - ta);
         }
     }
     /* 2. on re-integrations */
@@ -744,6 +745,65 @@ static void sched_pop(Sched *q) {
     }
 }
 
+/* The rate of g for the kinds whose rate the state or the event values give: the swing foot's height (its vertical
+ * speed) and the torso angle (its rate); 0 for the others. */
+static double evt_rate(int kind, const double *ev, const double *x) {
+    switch (kind) {
+    case E_HEIGHT: return ev[EV_FOOT_VY];
+    case E_TORSO_FWD: return -x[X_DQ + Q_Q0];
+    case E_TORSO_BACK: return x[X_DQ + Q_Q0];
+    default: return 0.0;
+    }
+}
+
+/* Too far from zero for g to reach it: a dip whose rate goes from r0 < 0 to r1 > 0 over h falls below the ends by
+ * about r0^2 h / (2 (r1 - r0)) <= |r0| h / 2 (a parabola); the search runs only where an end is within twice its
+ * rate's travel over the step (four times the parabola's), so the torso's turns and the foot's far from the ground
+ * cost nothing. */
+static int dip_is_shallow(double g0, double r0, double g1, double r1, double h) {
+    return g0 > 2.0 * fabs(r0) * h && g1 > 2.0 * fabs(r1) * h;
+}
+
+/* A crossing that the accepted step's ends do not show: g > 0 at both ends but its rate turns from negative to
+ * positive inside the step, so g has a minimum there and may have dipped below zero and come back (a grazing
+ * touchdown, seen only in the dense output). The minimum is the rate's root on the dense output (Illinois); returns
+ * the time of the first point found with g <= 0 on the way there, or of the minimum if g <= 0 there (with *g_min),
+ * else -1. Costs a few kinematics evaluations, and only in a step whose rate turns upwards. */
+static double hidden_dip(Ctx *c, const Base *b, const Trial *tr, int kind, double h, const double *ev_end,
+                         double *g_min) {
+    double lo = 0.0, hi = h, rlo = evt_rate(kind, b->ev, b->x), rhi = evt_rate(kind, ev_end, tr->xnew), x[NX],
+           ev[NEV], tt = 0.0, g;
+    int it, side = 0;
+    if (!(rlo < 0 && rhi > 0)) return -1.0;
+    if (dip_is_shallow(evt_g(c, kind, b->ev, b->x), rlo, evt_g(c, kind, ev_end, tr->xnew), rhi, h)) return -1.0;
+    for (it = 0; it < 60 && hi - lo > 1e-3 * c->opt[O_EVENT_TOL]; ++it) {
+        double r;
+        tt = (rlo * hi - rhi * lo) / (rlo - rhi);
+        if (!(tt > lo && tt < hi)) tt = 0.5 * (lo + hi);
+        dense(b, tr, tt / h, x);
+        events(c, b->t + tt, x, 0, b->couple, ev);
+        g = evt_g(c, kind, ev, x);
+        if (!(g > 0)) { /* below already: the crossing lies in (0, tt] */
+            *g_min = g;
+            return isfinite(g) ? tt : -1.0;
+        }
+        r = evt_rate(kind, ev, x);
+        if (!isfinite(r)) return -1.0;
+        if (r < 0) {
+            lo = tt;
+            rlo = r;
+            if (side == -1) rhi *= 0.5;
+            side = -1;
+        } else {
+            hi = tt;
+            rhi = r;
+            if (side == 1) rlo *= 0.5;
+            side = 1;
+        }
+    }
+    return -1.0; /* the minimum is above zero */
+}
+
 /* The earliest of the event kinds first..N_EVT-1 whose function crosses zero downwards in this step (GRF skipped
  * when pinned): returns its kind (or -1), with its time in *tau_best and the state and event values there. */
 static int earliest_crossing(Ctx *c, const Base *b, const Trial *tr, int first, double h, const double *g_prev,
@@ -751,12 +811,19 @@ static int earliest_crossing(Ctx *c, const Base *b, const Trial *tr, int first, 
     int i, kind = -1;
     *tau_best = INFINITY;
     for (i = first; i < N_EVT; ++i) {
-        double tau, evi[NEV], xi[NX];
+        double tau, tb, gb, evi[NEV], xi[NX];
         if (i == E_GRF && c->opt[O_PINNED]) continue;
         if (i == E_TRIP && !c->trip_armed) continue;
-        if (!(g_prev[i] > 0 && gnew[i] <= 0)) continue;
-        memcpy(evi, ev, sizeof evi);
-        tau = locate(c, b, tr, i, h, g_prev[i], gnew[i], xi, evi);
+        if (g_prev[i] > 0 && gnew[i] <= 0) {
+            memcpy(evi, ev, sizeof evi);
+            tau = locate(c, b, tr, i, h, h, g_prev[i], gnew[i], xi, evi);
+        } else if (g_prev[i] > 0 && gnew[i] > 0 && (tb = hidden_dip(c, b, tr, i, h, ev, &gb)) > 0) {
+            c->stats[STA_HIDDEN_CROSSINGS]++;
+            memcpy(evi, ev, sizeof evi);
+            tau = locate(c, b, tr, i, h, tb, g_prev[i], gb, xi, evi);
+        } else {
+            continue;
+        }
         if (i == E_TRIP && !(evi[EV_HEIGHT] < 0)) continue; /* passed above the ground: no trip */
         if (tau < *tau_best) {
             *tau_best = tau;
