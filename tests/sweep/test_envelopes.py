@@ -28,9 +28,17 @@ def test_every_envelope_spec_is_valid_and_scaled_down(scale, full):
     assert mc.kind == "random" and "model" in mc.base and len(mc.axis_names) == 9
 
 
-def _row(accel, pinned, sign, onset, torque, recovered):
+def _row(accel, pinned, sign, onset, torque, recovered, applied=True):
     return {"controller.torso_acceleration": accel, "options.pinned": pinned, "push.sign": sign,
-            "push.start": onset, "push.torque": torque, "recovered": recovered}
+            "push.start": onset, "push.torque": torque, "recovered": recovered, "push_applied": applied}
+
+
+def test_a_push_that_never_acted_is_neither_a_recovery_nor_a_failure():
+    """The zero magnitude's row (push_applied False, recovered None) does not end the contiguous run at 0."""
+    rows = [_row("model", True, 1, 0.1, 0.0, None, False), _row("model", True, 1, 0.1, 100.0, True),
+            _row("model", True, 1, 0.1, 200.0, False)]
+    (c,) = push_curves(rows)
+    assert (c["largest_recovered"], c["first_failure"], c["largest_any"]) == (100.0, 200.0, 100.0)
 
 
 def test_the_largest_recovered_push_is_the_contiguous_one_from_zero():

@@ -100,9 +100,11 @@ def test_rows_outcomes_headline_figures_and_metadata(tmp_path):
     rows = table.to_pylist()
     assert [r["point"] for r in rows] == [0, 1, 2, 3]
     nominal, pushed_point_foot = rows[0], rows[3]
-    assert nominal["status"] == "completed" and nominal["steps_completed"] == 6 and nominal["recovered"] is True
+    assert nominal["status"] == "completed" and nominal["steps_completed"] == 6
+    assert nominal["push_applied"] is False and nominal["recovered"] is None  # a zero push is no push to recover from
     assert nominal["min_grf_y_N"] > 0 and nominal["peak_tau_Nm"] > 0 and abs(nominal["mean_torso_deg"] - 5) < 1
-    assert pushed_point_foot["status"] == "lift_off" and pushed_point_foot["recovered"] is False
+    assert pushed_point_foot["status"] == "lift_off" and pushed_point_foot["push_applied"] is True
+    assert pushed_point_foot["recovered"] is False
     assert pushed_point_foot["message"]
     assert info["identity"] == spec.identity() and info["spec"] == spec.normalized()
     assert {"workbench", "casadi", "numpy", "pyarrow"} <= set(info["versions"])

@@ -48,7 +48,8 @@ def per_step_torso_mean(result: WalkResult) -> np.ndarray:
 
 
 def push_applied(result: WalkResult, push: PushParams) -> bool:
-    """Whether the walk reached the push: it has samples of step ``push.step`` from ``push.start`` on.
+    """Whether the push acted on the walk (``WalkResult.push_outcome``): its couple is at least ``PUSH_TORQUE_MIN``
+    and the walk was still in step ``push.step`` after ``push.start`` into it.
 
     Parameters
     ----------
@@ -60,17 +61,19 @@ def push_applied(result: WalkResult, push: PushParams) -> bool:
     Returns
     -------
     bool
-        True when the couple acted (a walk that ended before it never saw it).
+        True when the couple acted; False for a (nearly) zero couple, a step the walk never reached (beyond its steps
+        or after it ended early) or an onset after that step's touchdown.
     """
-    return bool(np.any((result.step == push.step) & (result.t_step >= push.start)))
+    return bool(result.push_outcome(push)[0])
 
 
 def recovery(result: WalkResult, push: PushParams, limit_deg: float, tol_deg: float = RECOVERY_TOL_DEG):
     """Whether the push walk recovered: it completed and, from some step on, every step's mean torso angle stays
     within ``tol_deg`` of the undisturbed limit cycle's ``limit_deg``.
 
-    A push that did not happen, or a walk that ended before or at the push step (no step after it to judge), is never
-    "recovered".
+    A push that never acted (``push_applied`` False: a couple below ``PUSH_TORQUE_MIN``, a step never reached, an onset
+    after the step's touchdown), or a walk that ended before or at the push step (no step after it to judge), is
+    never "recovered": (False, None). Callers that report it say ``push_applied`` beside it.
 
     Parameters
     ----------

@@ -87,6 +87,9 @@ def _run_cli(args) -> int:
         raise
     with staged_folder(out, owned=SIMULATE_FILES) as stage:
         result.save(stage / SIMULATE_FILES[0])
-    print(json.dumps(result.summary(), indent=2))
+    summary = result.summary()
+    print(json.dumps(summary, indent=2))
+    if summary.get("push_applied") is False:
+        print(f"the push never acted: {summary['push_never_acted']}")
     print(f"wrote {out / SIMULATE_FILES[0]} and {out / SIMULATE_FILES[1]}")
     return EXIT_OK if result.success else EXIT_FAILED

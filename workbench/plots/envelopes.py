@@ -16,9 +16,10 @@ __all__ = ["PUSH_CLASSES", "push_class", "plot_push_envelope", "plot_push_curves
 
 #: How a push walk ended, in the colour order of the envelope maps.
 PUSH_CLASSES = ("recovered", "completed, not settled", "lift_off", "fell", "tripped", "no_touchdown",
-                "early_touchdown", "diverged", "other")
+                "early_touchdown", "diverged", "other", "push never acted")
 _PUSH_COLORS = {"recovered": "#2ca02c", "completed, not settled": "#bcbd22", **{
-    k: OUTCOME_COLORS.get(k, "#000000") for k in PUSH_CLASSES[2:8]}, "other": "#000000"}
+    k: OUTCOME_COLORS.get(k, "#000000") for k in PUSH_CLASSES[2:8]}, "other": "#000000",
+    "push never acted": "#d9d9d9"}
 _VARIANTS = [("model", True), ("model", False), ("measured", True), ("measured", False)]
 _ACCEL = {"model": "model torso acceleration (eq 25)", "measured": "measured torso acceleration"}
 _FOOT = {True: "stance foot pinned", False: "point foot"}
@@ -36,12 +37,13 @@ def push_class(row: dict) -> str:
     Returns
     -------
     str
-        ``recovered``, ``completed, not settled`` or the failure status.
+        ``recovered``, ``completed, not settled``, the failure status, or ``push never acted`` for a completed walk
+        whose push never acted (``push_applied`` False: the zero magnitude, an onset after the touchdown).
     """
     if row["recovered"]:
         return "recovered"
     if row["status"] == "completed":
-        return "completed, not settled"
+        return "push never acted" if row.get("push_applied") is False else "completed, not settled"
     return row["status"] if row["status"] in PUSH_CLASSES else "other"
 
 

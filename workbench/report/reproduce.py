@@ -57,11 +57,18 @@ _FIGURE_ORDER = ["fig2_hurwitz.png", "fig3_stick_figure.png", "fig4_phase_plots.
 OUTPUT_FILES = (*_FIGURE_ORDER, "summary.json", "README.md")
 
 
+def _recovery_fields(result: WalkResult, push: PushParams, limit_deg: float) -> dict:
+    """``applied``, why not (``push_never_acted``, None when it acted), ``recovered`` and ``steps_to_recover``: both
+    None for a push that never acted (nothing to recover from), never "recovered"."""
+    applied, why = result.push_outcome(push)
+    ok, n_rec = recovery(result, push, limit_deg) if applied else (None, None)
+    return {"applied": bool(applied), "push_never_acted": why or None, "recovered": ok, "steps_to_recover": n_rec}
+
+
 def _push_record(result: WalkResult, push: PushParams, limit_deg: float) -> dict:
     """The summary's record of one push walk (status, recovery, GRF and torques, the step-by-step table)."""
-    ok, n_rec = recovery(result, push, limit_deg)
-    return {"status": result.status, "message": result.message, "applied": push_applied(result, push),
-            "recovered": ok, "steps_to_recover": n_rec, "steps_completed": result.steps_completed,
+    return {"status": result.status, "message": result.message, **_recovery_fields(result, push, limit_deg),
+            "steps_completed": result.steps_completed,
             "min_grf_vertical_N": float(result.grf[:, 1].min()) if result.t.size else None,
             "peak_torque_Nm": [float(v) for v in np.abs(result.tau).max(axis=0)] if result.t.size else None,
             "steps": push_step_table(result, push)}
@@ -186,13 +193,11 @@ def reproduce(out: str | Path = "results", steps: int = 120, push_steps: int = 5
     pushed = pinned.walk(push_steps, push_gains, push, progress=_progress(say, started))
     say(f"  {pushed.message}")
     strict = walker.walk(push_steps, push_gains, push)
-    recovered, to_recover = recovery(pushed, push, limit_deg)
     neg = np.flatnonzero(pushed.grf[:, 1] < 0)
     summary["push"] = {
         "torque_Nm": push.torque, "duration_s": push.duration, "step": push.step, "start_s": push.start,
-        "F0_Nm": PUSH_F0, "status": pushed.status, "message": pushed.message, "recovered": recovered,
-        "steps_to_recover": to_recover, "foot": "pinned",
-        "applied": push_applied(pushed, push), "steps_completed": pushed.steps_completed,
+        "F0_Nm": PUSH_F0, "status": pushed.status, "message": pushed.message,
+        **_recovery_fields(pushed, push, limit_deg), "foot": "pinned", "steps_completed": pushed.steps_completed,
         "status_point_foot": strict.status, "message_point_foot": strict.message,
         "negative_grf_time_s": float(np.ptp(pushed.t[neg])) if neg.size else 0.0,
         "min_grf_vertical_N": float(pushed.grf[:, 1].min()),
@@ -202,10 +207,8 @@ def reproduce(out: str | Path = "results", steps: int = 120, push_steps: int = 5
     say("push walk again with robust_gain='coupled' (k sized for how the couple really reaches ds/dt)")
     coupled = Walker(controller=ControllerOptions(robust_gain="coupled")).walk(push_steps, push_gains, push,
                                                                                progress=_progress(say, started))
-    ok, n_rec = recovery(coupled, push, limit_deg)
     summary["push_coupled_gain"] = {
-        "status": coupled.status, "message": coupled.message, "applied": push_applied(coupled, push),
-        "recovered": ok, "steps_to_recover": n_rec,
+        "status": coupled.status, "message": coupled.message, **_recovery_fields(coupled, push, limit_deg),
         "torso_angle_range_deg": coupled.summary().get("torso_angle_range_deg"),
         "peak_torque_Nm": [float(v) for v in np.abs(coupled.tau).max(axis=0)],
         "min_grf_vertical_N": float(coupled.grf[:, 1].min()) if coupled.t.size else None,

@@ -82,7 +82,8 @@ def _recovered_cell(record: dict) -> str:
     if not record:
         return "-"
     if not record.get("applied", True):
-        return f"not applied: the walk ended in step {record.get('steps_completed', 0) + 1}, before the push"
+        return "not applied: " + (record.get("push_never_acted") or
+                                  f"the walk ended in step {record.get('steps_completed', 0) + 1}, before the push")
     return (f"{record.get('status')}, recovered: {'yes' if record.get('recovered') else 'no'} (steps to recover: "
             f"{_dash(record.get('steps_to_recover'))})")
 
@@ -214,7 +215,9 @@ def render_readme(summary: dict) -> str:
         "push_cell": (f"{'yes' if push.get('recovered') else 'no'} (steps to recover: "
                       f"{_dash(push.get('steps_to_recover'))})"
                       if push.get("applied", True) else
-                      f"not applied: the push walk ended in step {push.get('steps_completed', 0) + 1}, before it"),
+                      "not applied: " + (push.get("push_never_acted") or
+                                         f"the push walk ended in step {push.get('steps_completed', 0) + 1}, "
+                                         "before it")),
         "length_note": ("Same." if s.get("steps_completed") == s.get("paper", {}).get("steps")
                         and s.get("status") == "completed" else
                         "A shorter run (`--steps`)." if s.get("status") == "completed" else

@@ -109,7 +109,9 @@ def push_curves(rows: list[dict]) -> list[dict]:
     """The largest recovered push per onset, sign, foot and torso acceleration, from the push sweep's rows.
 
     "Largest recovered" is the largest magnitude on the grid up to which every magnitude recovered (so an isolated
-    recovery above a failure does not count); ``largest_any`` is the largest that recovered at all.
+    recovery above a failure does not count); ``largest_any`` is the largest that recovered at all. A row whose push
+    never acted (``push_applied`` False: the zero magnitude, an onset after the step's touchdown) is neither a
+    recovery nor a failure: it is passed over.
 
     Parameters
     ----------
@@ -125,19 +127,22 @@ def push_curves(rows: list[dict]) -> list[dict]:
     groups: dict = {}
     for r in rows:
         key = (r["controller.torso_acceleration"], r["options.pinned"], r["push.sign"], r["push.start"])
-        groups.setdefault(key, []).append((r["push.torque"], bool(r["recovered"])))
+        groups.setdefault(key, []).append((r["push.torque"], bool(r["recovered"]), r.get("push_applied", True)
+                                           is not False))
     out = []
     for (accel, pinned, sign, onset), items in sorted(groups.items()):
         items.sort()
         largest, first_failure = 0.0, None
-        for m, ok in items:
+        for m, ok, applied in items:
+            if not applied:
+                continue
             if not ok:
                 first_failure = m
                 break
             largest = m
         out.append({"torso_acceleration": accel, "pinned": bool(pinned), "sign": int(sign), "onset": float(onset),
                     "largest_recovered": float(largest), "first_failure": first_failure,
-                    "largest_any": float(max([m for m, ok in items if ok], default=0.0)),
+                    "largest_any": float(max([m for m, ok, applied in items if ok and applied], default=0.0)),
                     "grid_max": float(items[-1][0])})
     return out
 

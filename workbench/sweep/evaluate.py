@@ -47,8 +47,10 @@ COLUMNS = {
     "step_time_s": ("float64", "the last step's duration (s)"),
     "step_length_m": ("float64", "the last step's length (m)"),
     "lift_off_samples": ("int64", "samples with F_y < 0 (a pinned walk goes on through them)"),
-    "recovered": ("bool", "with a push: the walk completed and settled back within 0.05 deg of the undisturbed "
-                          "cycle's mean torso angle (reproduce.recovery)"),
+    "push_applied": ("bool", "with a push: whether it acted (analysis.push.push_applied; False for a couple below "
+                             "PUSH_TORQUE_MIN, a step never reached or an onset after that step's touchdown)"),
+    "recovered": ("bool", "with a push that acted: the walk completed and settled back within 0.05 deg of the "
+                          "undisturbed cycle's mean torso angle (reproduce.recovery); empty when it never acted"),
     "steps_to_recover": ("int64", "steps after the push until it stays settled"),
     "limit_torso_deg": ("float64", "the undisturbed walk's last-step mean torso angle (deg), for `recovered`"),
     "spectral_radius": ("float64", "measures floquet: the walking cycle's largest |Floquet multiplier|"),
@@ -114,10 +116,12 @@ def row_of_walk(row: dict, r, push, last: int, limit_deg: float | None) -> dict:
     dict
         ``row``, filled.
     """
-    from workbench.analysis.push import per_step_torso_mean, recovery
+    from workbench.analysis.push import per_step_torso_mean, push_applied, recovery
 
     n = r.steps_completed
     row.update(status=r.status, detail=r.detail or "", message=r.message, steps_completed=int(n))
+    applied = None if push is None else push_applied(r, push)
+    row["push_applied"] = applied
     if n:
         row.update(step_time_s=_finite(r.steps.step_time[-1]), step_length_m=_finite(r.steps.step_length[-1]),
                    impulse_y_min_Ns=_finite(r.steps.impulse[:, 1].min()), t_end_s=_finite(r.steps.touchdown_time[-1]))
@@ -134,9 +138,10 @@ def row_of_walk(row: dict, r, push, last: int, limit_deg: float | None) -> dict:
     if n:
         row["last_step_torso_deg"] = _finite(per_step_torso_mean(r)[-1])
     if push is not None and limit_deg is not None:
-        ok, after = recovery(r, push, limit_deg)
-        row.update(recovered=bool(ok), steps_to_recover=None if after is None else int(after),
-                   limit_torso_deg=float(limit_deg))
+        row["limit_torso_deg"] = float(limit_deg)
+        if applied:  # a push that never acted has nothing to recover from: `recovered` stays empty (None)
+            ok, after = recovery(r, push, limit_deg)
+            row.update(recovered=bool(ok), steps_to_recover=None if after is None else int(after))
     return row
 
 

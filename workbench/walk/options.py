@@ -22,7 +22,12 @@ from workbench.core.validate import (
     check_real,
 )
 
-__all__ = ["PushParams", "SimOptions", "DriverOptions", "ENGINE_NAMES", "check_walk_inputs"]
+__all__ = ["PUSH_TORQUE_MIN", "PushParams", "SimOptions", "DriverOptions", "ENGINE_NAMES", "check_walk_inputs"]
+
+#: Smallest |couple| (N m) that counts as a push. Below it the push never acted: for 0.02 s it changes the torso's
+#: angular momentum by under 2e-8 N m s, below what either engine's tolerances resolve, so a walk "pushed" with it is
+#: reported ``push_applied = False`` and never "recovered" (a zero push is no push).
+PUSH_TORQUE_MIN = 1e-6
 
 
 @dataclass(frozen=True)
@@ -65,6 +70,11 @@ class PushParams:
             ``PushParams()``: the defaults are the paper's.
         """
         return cls()
+
+    @property
+    def acts(self) -> bool:
+        """Whether the couple is large enough to count as a push: ``abs(torque) >= PUSH_TORQUE_MIN``."""
+        return abs(self.torque) >= PUSH_TORQUE_MIN
 
     def __post_init__(self) -> None:
         _set = object.__setattr__

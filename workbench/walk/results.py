@@ -176,6 +176,53 @@ class WalkResult(Result):
             raise ParameterError(f"`k`={k} is not a step of this walk (steps 1..{int(self.step.max(initial=0))})")
         return slice(int(idx[0]), int(idx[-1]) + 1)
 
+    def push_outcome(self, push=None) -> tuple[bool | None, str]:
+        """Whether the push acted on this walk, and why not.
+
+        A push acted when its couple is at least ``PUSH_TORQUE_MIN`` and the walk was still in step ``push.step``
+        strictly after ``push.start`` into it. It never acted when it is (nearly) zero, due in a step the walk never
+        reached (beyond the steps asked for, or after the walk ended early), or due after that step's touchdown.
+        Judged from the step records and the end of the walk, so a walk without samples is judged too.
+
+        Parameters
+        ----------
+        push : PushParams, optional
+            The push (default: the one in ``meta``, as ``Walker.walk`` records it).
+
+        Returns
+        -------
+        tuple
+            (applied, reason): ``applied`` None when the walk had no push (``reason`` ''), else a bool; ``reason``
+            says why a push never acted ('' when it did).
+        """
+        from workbench.walk.options import PUSH_TORQUE_MIN, PushParams
+
+        if push is None:
+            given = self.meta.get("push")
+            if not given:
+                return None, ""
+            push = PushParams(**given)
+        if not push.acts:
+            return False, f"its couple {push.torque:g} N m is below PUSH_TORQUE_MIN = {PUSH_TORQUE_MIN:g} N m"
+        n, k = self.steps_completed, push.step
+        if n >= k:
+            elapsed = float(self.steps.step_time[k - 1])
+        elif n == k - 1 and not self.success:  # the walk ended in the push step
+            if self.t.size:
+                elapsed = float(self.t_step[-1]) if self.step[-1] == k else 0.0
+            else:
+                end = self.engine.get("t_end")
+                begin = float(self.steps.touchdown_time[n - 1]) if n else 0.0
+                elapsed = float(end) - begin if end is not None else 0.0
+        elif self.success:
+            return False, f"it was due in step {k}, beyond the {n} step{'s' if n != 1 else ''} walked"
+        else:
+            return False, f"it was due in step {k} but the walk ended early, in step {n + 1} ({self.status})"
+        if not elapsed > push.start:
+            how = "touched down" if n >= k else "ended"
+            return False, (f"it was due {push.start:g} s into step {k} but that step {how} {elapsed:g} s into it")
+        return True, ""
+
     def summary(self, last: int = 20) -> dict[str, Any]:
         """Headline numbers of the walk, JSON-friendly.
 
@@ -191,10 +238,16 @@ class WalkResult(Result):
             when there are samples: the mean and range of the torso angle (deg), the last step's time (s) and length
             (m), the mean speed (m/s), peak torques (N m), vertical and horizontal ground forces (N), the friction
             needed in single support and at the impacts, the smallest vertical impulse (N s), scuffs and lift-off
-            samples.
+            samples. A walk with a push (in ``meta``) also has ``push_applied`` (see :meth:`push_outcome`) and, when
+            the push never acted, ``push_never_acted`` saying why.
         """
         n = self.steps_completed
         out: dict[str, Any] = {"steps_completed": n}
+        applied, why = self.push_outcome()
+        if applied is not None:
+            out["push_applied"] = applied
+            if not applied:
+                out["push_never_acted"] = why
         if self.t.size == 0:
             return self._summary(out)
         first = max(1, n - last + 1)
@@ -252,6 +305,8 @@ class WalkResult(Result):
             lines.append(f"  peak |tau| {', '.join(f'{v:.1f}' for v in s['peak_torque_Nm'])} N m; vertical GRF in "
                          f"[{f('min_grf_vertical_N', '.1f')}, {f('peak_grf_vertical_N', '.1f')}] N; scuffs "
                          f"{s['scuffs']}")
+        if s.get("push_applied") is False:
+            lines.append(f"  the push never acted: {s['push_never_acted']}")
         return "\n".join(lines)
 
     def save(self, path: str | Path) -> Path:
