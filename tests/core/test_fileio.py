@@ -3,6 +3,7 @@ checked), save_figure, fileio.staged_folder, and `workbench simulate` SIGKILLed 
 
 from __future__ import annotations
 
+import errno
 import json
 import os
 import shutil
@@ -287,3 +288,90 @@ def test_load_refuses_a_truncated_or_incomplete_pair(tmp_path):
     with pytest.raises(ResultFileError, match=r"a\.json` cannot be read .*scuffs"):
         type(walk).load(npz)
     assert walk.save(tmp_path / "c.json") == tmp_path / "c.npz", "a .json name means the same pair"
+
+
+# ---------------------------------------------------------------- checked writes: a short write is an error
+def _no_partial(folder) -> None:
+    assert not [p.name for p in Path(folder).iterdir() if ".part" in p.name], "a partial temporary file was left"
+
+
+def test_a_short_write_is_an_error_naming_the_file(tmp_path, monkeypatch):
+    """The low-level write drops half the bytes (and says it wrote them all): refused, the old file kept."""
+    from workbench.core import fileio
+
+    target = tmp_path / "walk.json"
+    fileio.atomic_write_text(target, "old")
+    real = os.write
+    monkeypatch.setattr(fileio, "_os_write", lambda fd, data: real(fd, bytes(data[: len(data) // 2])) and len(data))
+    with pytest.raises(fileio.OutputError, match=r"writing .*walk\.json fell short: 5 bytes reached the disk where "
+                                                 r"10 bytes were due"):
+        fileio.atomic_write_text(target, "0123456789")
+    assert target.read_text() == "old"
+    _no_partial(tmp_path)
+
+
+def test_a_write_error_names_the_file(tmp_path, monkeypatch):
+    from workbench.core import fileio
+
+    def efbig(fd, data):
+        raise OSError(errno.EFBIG, "File too large")
+
+    monkeypatch.setattr(fileio, "_os_write", efbig)
+    with pytest.raises(fileio.OutputError, match=r"cannot write .*lib\.c \(File too large\)"):
+        fileio.atomic_write_text(tmp_path / "lib.c", "int x;\n")
+    assert not list(tmp_path.iterdir())
+
+
+def test_a_parquet_chunk_that_does_not_read_back_is_refused(tmp_path):
+    from workbench.core.fileio import OutputError, atomic_path
+
+    def cut(tmp):
+        raise ValueError("Parquet magic bytes not found in footer")
+
+    with pytest.raises(OutputError, match=r"part-000001\.parquet fell short: what reached the disk does not read"), \
+            atomic_path(tmp_path / "part-000001.parquet", verify=cut) as tmp:
+        tmp.write_bytes(b"PAR1 cut")
+    assert not list(tmp_path.iterdir())
+
+
+_FSIZE = """
+import resource, signal, sys
+signal.signal(signal.SIGXFSZ, signal.SIG_IGN)
+resource.setrlimit(resource.RLIMIT_FSIZE, (4096, 4096))
+from workbench.core.fileio import OutputError, atomic_write_bytes
+try:
+    atomic_write_bytes(sys.argv[1], b"x" * 100_000)
+except OutputError as exc:
+    print(exc)
+    sys.exit(7)
+"""
+
+
+def test_under_a_file_size_limit(tmp_path):
+    """`ulimit -f`: the write fails with EFBIG (SIGXFSZ ignored); the error names the file, nothing is left."""
+    target = tmp_path / "big.bin"
+    r = subprocess.run([sys.executable, "-c", _FSIZE, str(target)], capture_output=True, text=True, timeout=60)
+    assert r.returncode == 7, r.stderr
+    assert "big.bin" in r.stdout and "File too large" in r.stdout, r.stdout
+    assert not list(tmp_path.iterdir())
+
+
+def test_casadi_short_source_is_rebuilt_or_refused(tmp_path):
+    """casadi writes its generated C without checking: a source cut short is rebuilt from `dump()` (the same text in
+    memory) when the file is its exact beginning, and refused, naming the file, when not."""
+    from workbench.codegen.csource import _CASADI_TAIL, _checked_source
+    from workbench.core.fileio import OutputError
+
+    head, body = "/* preamble */\n", "int f(void) { return 1; }\n" * 40
+    full = head + body + _CASADI_TAIL
+    path = tmp_path / "lib.c"
+    path.write_text(full)
+    assert _checked_source(path, body) == full
+    path.write_text(full[:400])
+    assert _checked_source(path, body) == full
+    path.write_text(full[:300] + "garbage")
+    with pytest.raises(OutputError, match=r"casadi wrote 307 characters of .*lib\.c"):
+        _checked_source(path, body)
+    path.write_text(head[:5])
+    with pytest.raises(OutputError, match=r"lib\.c"):
+        _checked_source(path, body)

@@ -59,7 +59,7 @@ from workbench.codegen.csource import (
     source_files,
 )
 from workbench.core.errors import WorkbenchError
-from workbench.core.fileio import _exchange, atomic_write_json, sha256_file
+from workbench.core.fileio import _exchange, atomic_write_json, atomic_write_text, sha256_file
 
 __all__ = [
     "CompiledLibrary", "CodegenFallbackWarning", "CompileError", "DEFAULT_FLAGS", "CACHE_ENV", "COMPILER_ENV",
@@ -439,10 +439,8 @@ def compile_library(functions: Sequence[ca.Function], name: str, *, prefix: str 
             tmp = Path(tempfile.mkdtemp(prefix=f".{name}-", dir=root))
             atomic_write_json(tmp / _OWNER, {"pid": os.getpid(), "host": socket.gethostname(),
                                              "pidns": _pid_namespace()})
-            (tmp / f"{name}.c").write_text(src)
-            (tmp / f"{name}.h").write_text(hdr)
-            for fname, text in extras + headers:
-                (tmp / fname).write_text(text)
+            for fname, text in ((f"{name}.c", src), (f"{name}.h", hdr), *extras, *headers):
+                atomic_write_text(tmp / fname, text)  # checked: a short write names its file
         except OSError as exc:
             return fail(f"cannot write the cache folder {root} ({exc})")
         command = (cc, *flags, "-I.", f"{name}.c", *(f for f, _ in extras), "-o", so.name, *LINK_LIBS)

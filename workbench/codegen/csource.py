@@ -19,6 +19,8 @@ from pathlib import Path
 
 import casadi as ca
 
+from workbench.core.fileio import OutputError
+
 __all__ = ["generate_source", "source_files", "find_compiler", "compiler_version", "missing_compiler", "COMPILER_ENV",
            "COMPILER_CANDIDATES"]
 
@@ -130,9 +132,33 @@ def generate_source(functions: Sequence[ca.Function], name: str, prefix: str = "
         cg.add(_renamed(f, prefix + f.name()))
     with tempfile.TemporaryDirectory() as tmp:
         cg.generate(tmp + os.sep)
-        src = (Path(tmp) / f"{name}.c").read_text()
-        hdr = (Path(tmp) / f"{name}.h").read_text()
+        src = _checked_source(Path(tmp) / f"{name}.c", cg.dump())
+        hdr_path = Path(tmp) / f"{name}.h"
+        hdr = hdr_path.read_text()
+        if not hdr.endswith(_CASADI_TAIL):
+            raise OutputError(f"casadi wrote {len(hdr):,} characters of {hdr_path} and not its end (a short write: a "
+                              f"file-size limit or a full disk?)")
     return _postprocess(src), hdr, symbols
+
+
+#: How casadi (3.8) ends a generated source and header: the close of their ``extern "C"`` block.
+_CASADI_TAIL = '#ifdef __cplusplus\n} /* extern "C" */\n#endif\n'
+
+
+def _checked_source(path: Path, body: str) -> str:
+    """The source casadi meant to write to ``path``: its preamble, ``body`` (``CodeGenerator.dump()``, the same text
+    in memory) and its tail. casadi writes without checking, so under a file-size limit (``ulimit -f``) or a full
+    disk the file is cut short silently: the text is then rebuilt from memory when what was written is its exact
+    beginning, else ``OutputError`` names the file. Either way a truncated text never reaches the cache key."""
+    written = path.read_text()
+    head = written.find(body[:256])
+    if head >= 0 and written[head:head + len(body)] == body and written.endswith(_CASADI_TAIL):
+        return written
+    full = written[:head] + body + _CASADI_TAIL if head >= 0 else ""
+    if not full or not full.startswith(written):
+        raise OutputError(f"casadi wrote {len(written):,} characters of {path} where {len(body):,} or more were "
+                          f"due, and not the text it generated (a short write: a file-size limit or a full disk?)")
+    return full
 
 
 def missing_compiler(compiler: str | None = None) -> str:

@@ -40,22 +40,45 @@ def _fsync_dir(folder: Path) -> None:
             os.close(fd)
 
 
+#: The low-level write of :func:`atomic_write_bytes` (``os.write``; a test replaces it to write short).
+_os_write = os.write
+
+
+def _check_size(tmp: Path, path: Path, expected: int | None) -> None:
+    """``OutputError`` naming ``path`` when what is on disk at ``tmp`` is empty or not ``expected`` bytes."""
+    size = tmp.stat().st_size
+    if (expected is None and size == 0) or (expected is not None and size != expected):
+        due = f"{expected:,} bytes" if expected is not None else "a non-empty file"
+        raise OutputError(f"writing {path} fell short: {size:,} bytes reached the disk where {due} were due "
+                          f"(a file-size limit or a full disk?); {path} is unchanged")
+
+
 @contextlib.contextmanager
-def atomic_path(path: str | os.PathLike) -> Iterator[Path]:
-    """A context manager for writers that want a file name (``savefig``, ``np.savez``): write there, then publish.
+def atomic_path(path: str | os.PathLike, verify=None) -> Iterator[Path]:
+    """A context manager for writers that want a file name (``savefig``, ``pq.write_table``): write there, then
+    publish.
 
     The temporary file is in ``path``'s folder (created if missing), so the final rename is atomic; on normal exit it
-    is fsync'ed and renamed onto ``path``, on an exception it is removed and ``path`` is untouched.
+    is fsync'ed, checked (not empty, and ``verify`` if given) and renamed onto ``path``, on an exception (an
+    ``OutputError`` from the check included) it is removed and ``path`` is untouched.
 
     Parameters
     ----------
     path : str or os.PathLike
         The file to (re)write.
+    verify : callable, optional
+        Called with the temporary file once written and fsync'ed; raises (any exception) when what is on disk is not
+        what was meant, e.g. by reading it back.
 
     Yields
     ------
     pathlib.Path
         The temporary file to write to (it ends with ``path``'s suffix, which some writers look at).
+
+    Raises
+    ------
+    OutputError
+        The file on disk is empty or ``verify`` refused it (the message names ``path``).
 
     Examples
     --------
@@ -73,9 +96,24 @@ def atomic_path(path: str | os.PathLike) -> Iterator[Path]:
     os.close(fd)
     tmp_path = Path(tmp)
     try:
-        yield tmp_path
+        try:
+            yield tmp_path
+        except OutputError:
+            raise
+        except OSError as exc:  # EFBIG, ENOSPC, ...: the file named, nothing partial left
+            raise OutputError(f"cannot write {path} ({exc.strerror or exc}); {path} is unchanged") from None
         with open(tmp_path, "rb+") as fh:
             os.fsync(fh.fileno())
+        if verify is None:
+            _check_size(tmp_path, path, None)
+        else:
+            try:
+                verify(tmp_path)
+            except OutputError:
+                raise
+            except Exception as exc:
+                raise OutputError(f"writing {path} fell short: what reached the disk does not read back "
+                                  f"({type(exc).__name__}: {exc}); {path} is unchanged") from None
         os.chmod(tmp_path, 0o644)
         os.replace(tmp_path, path)
         _fsync_dir(folder)
@@ -85,7 +123,12 @@ def atomic_path(path: str | os.PathLike) -> Iterator[Path]:
 
 
 def atomic_write_bytes(path: str | os.PathLike, data: bytes) -> Path:
-    """Write ``data`` to ``path`` atomically: a kill leaves the old file or the new one.
+    """Write ``data`` to ``path`` atomically and checked: the one writer of every file the workbench writes itself.
+
+    The bytes go to a temporary file beside ``path`` (every partial ``os.write`` continued), which is fsync'ed, then
+    checked: its size on disk, and its sha256 read back against ``data``'s; only then is it renamed onto ``path``. A
+    kill leaves the old file or the new one; a short write (a file-size limit, a full disk) is an ``OutputError``
+    naming the file, and leaves no partial file.
 
     Parameters
     ----------
@@ -98,10 +141,38 @@ def atomic_write_bytes(path: str | os.PathLike, data: bytes) -> Path:
     -------
     pathlib.Path
         ``path``.
+
+    Raises
+    ------
+    OutputError
+        Fewer bytes, or other bytes, reached the disk than ``data`` (``path`` is unchanged).
     """
-    with atomic_path(path) as tmp:
-        tmp.write_bytes(data)
-    return Path(path)
+    path = Path(path)
+    data = bytes(data)
+
+    def same(tmp: Path) -> None:
+        _check_size(tmp, path, len(data))
+        if sha256_file(tmp) != hashlib.sha256(data).hexdigest():
+            raise OutputError(f"writing {path} went wrong: the bytes on disk differ from those written; {path} is "
+                              f"unchanged")
+
+    try:
+        with atomic_path(path, verify=same) as tmp:
+            fd = os.open(tmp, os.O_WRONLY | os.O_TRUNC)
+            try:
+                view, done = memoryview(data), 0
+                while done < len(data):
+                    n = _os_write(fd, view[done:])
+                    if n <= 0:
+                        break
+                    done += n
+            finally:
+                os.close(fd)
+    except OutputError:
+        raise
+    except OSError as exc:  # the folder or the temporary file could not be made
+        raise OutputError(f"cannot write {path} ({exc.strerror or exc}); {path} is unchanged") from None
+    return path
 
 
 def atomic_write_text(path: str | os.PathLike, text: str) -> Path:

@@ -46,7 +46,7 @@ import casadi as ca
 from workbench._version import __version__
 from workbench.codegen.cache import CompileError
 from workbench.codegen.csource import generate_source
-from workbench.core.fileio import staged_folder
+from workbench.core.fileio import atomic_write_text, staged_folder
 from workbench.core.result import Result
 from workbench.export.files import CMAKELISTS, EXAMPLE_C, FUNCTION_DOCS, LIB, MAKEFILE, PREFIX, header_text
 from workbench.export.golden import GOLDEN_RTOL, TEST_GOLDEN_C, golden_data
@@ -300,7 +300,7 @@ def export_c(out_dir, gains=None, *, biped: BipedParams | None = None, gait: Gai
     }
     with staged_folder(out) as stage:
         for fname, text in files.items():
-            (stage / fname).write_text(text)
+            atomic_write_text(stage / fname, text)
     included = any(n.startswith("A_") for n in symbols)
     return ExportResult(out_dir=out, files=tuple(files), functions=symbols, work=work, golden_cases=n_cases,
                         stability=included, notes=notes,

@@ -471,8 +471,11 @@ class HurwitzResult(Result):
             arrays["step"] = self.step
         if self.t_step is not None:
             arrays["t_step"] = self.t_step
-        np.savez(path, source=self.source, gains=json.dumps(self.gains.to_dict()), wall_time_s=self.wall_time_s,
-                 **arrays)
+        from workbench.core.fileio import atomic_write_bytes, npz_bytes
+
+        arrays.update(source=np.asarray(self.source), gains=np.asarray(json.dumps(self.gains.to_dict())),
+                      wall_time_s=np.asarray(self.wall_time_s))
+        atomic_write_bytes(path, npz_bytes(arrays))  # checked and atomic, as every file written
         return path
 
     @classmethod

@@ -72,6 +72,16 @@ class SweepFolderError(WorkbenchError, RuntimeError):
     """The results folder belongs to another spec or other versions, or another sweep is running in it."""
 
 
+def _rows_of(pq, rows: int):
+    """A check for ``fileio.atomic_path``: the parquet file written reads back (its footer, so not cut short) with
+    ``rows`` rows."""
+    def verify(tmp: Path) -> None:
+        got = pq.read_metadata(tmp).num_rows
+        if got != rows:
+            raise ValueError(f"{got} rows read back where {rows} were written")
+    return verify
+
+
 def _pyarrow():
     try:
         import pyarrow as pa
@@ -496,7 +506,7 @@ class SweepStore:
         path = self.chunks / f"part-{self._seq:06d}.parquet"
         table = pa.Table.from_pylist(rows, schema=self.schema)
         table = _with_seal(table, self.info["identity"], table.column("point").to_pylist())
-        with atomic_path(path) as tmp:
+        with atomic_path(path, verify=_rows_of(pq, table.num_rows)) as tmp:
             pq.write_table(table, tmp)
         return path
 
@@ -542,7 +552,7 @@ class SweepStore:
             raise SweepFolderError(f"{self.folder}: {missing} points have no row yet; run the sweep again")
         table = _with_seal(table.replace_schema_metadata(self.schema.metadata), self.info["identity"], None)
         out = self.folder / RESULTS
-        with atomic_path(out) as tmp:
+        with atomic_path(out, verify=_rows_of(pq, table.num_rows)) as tmp:
             pq.write_table(table, tmp)
         for p, _ in parts:
             if p != out:
