@@ -113,6 +113,25 @@ USER_ERRORS = {
                                 r"--repeats: 100000000 must be an integer in 1\.\.1000"),
     "reproduce push walk too long": (lambda tmp: ["reproduce", "--push-steps", "100000000", "--out", str(tmp / "r")],
                                      r"--push-steps=100000000 must be an integer in \[5, 100000\]"),
+    # the issue "Reliability": an overflow, a huge integer, a key twice
+    "gait step length overflows": (lambda tmp: ["simulate", "--config", _toml(tmp, "[gait]\nstep_length = 1e300\n")],
+                                   r"\[gait\] of .*walk\.toml: `step_length`=1e\+300 m must be a finite number in "
+                                   r"\(0, 100\] \(GAIT_LENGTH_MAX\)"),
+    "gait hip height overflows": (lambda tmp: ["simulate", "--config", _toml(tmp, "[gait]\nhip_height_mid = 1e200\n")],
+                                  r"`hip_height_mid`=1e\+200 m must be"),
+    "gains 400-digit integer": (lambda tmp: ["simulate", "--gains", _gains_file(tmp, '{"F0": 1' + "0" * 400 + "}")],
+                                r"gains\.json'?: `F0`=10000000000000000000\.\.\. \(401 characters\) N m must be a "
+                                r"finite number"),
+    "gains 400-digit integer in a list": (lambda tmp: ["simulate", "--gains",
+                                                       _gains_file(tmp, '{"eta": [1, 1, 1, -1' + "0" * 400 + "]}")],
+                                          r"gains\.json.*must be"),
+    "gains key twice": (lambda tmp: ["simulate", "--gains", _gains_file(tmp, '{"F0": 100, "phi": 0.1, "F0": 200}')],
+                        r"gains\.json' cannot be read as JSON \(the key 'F0' appears twice in one object\)"),
+    "gains nested key twice": (lambda tmp: ["export", "--out", str(tmp / "e"), "--gains",
+                                            _gains_file(tmp, '{"F0": 1, "x": {"a": 1, "a": 2}}')],
+                               r"the key 'a' appears twice"),
+    "config push step huge": (lambda tmp: ["simulate", "--config", _toml(tmp, "[push]\nstep = 1" + "0" * 400 + "\n")],
+                              r"push\.step"),
 }
 
 

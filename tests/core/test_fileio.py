@@ -375,3 +375,12 @@ def test_casadi_short_source_is_rebuilt_or_refused(tmp_path):
     path.write_text(head[:5])
     with pytest.raises(OutputError, match=r"lib\.c"):
         _checked_source(path, body)
+
+
+def test_a_key_twice_in_user_json_is_refused():
+    from workbench.core.fileio import loads_json
+
+    assert loads_json('{"a": {"b": 1}, "c": [1, {"d": 2}]}') == {"a": {"b": 1}, "c": [1, {"d": 2}]}
+    for text, key in [('{"F0": 1, "F0": 2}', "F0"), ('{"x": [{"y": 1, "y": 1}]}', "y")]:
+        with pytest.raises(ValueError, match=f"the key '{key}' appears twice"):
+            loads_json(text)

@@ -374,3 +374,15 @@ def test_from_dict_names_the_table_and_key():
     with pytest.raises(ConfigError, match=r"must be a table of key = value \(got list\)"):
         from_dict(SimOptions, [1, 2])
     assert from_dict(SimOptions, {"rtol": None}).rtol is None  # to_dict's None (the method's default) reads back
+
+
+def test_an_integer_beyond_float_is_refused_not_an_overflow():
+    """The issue "Reliability": a 400-digit integer from a JSON file raised OverflowError out of float()."""
+    from workbench.core.errors import ParameterError
+    from workbench.core.validate import check_real
+
+    with pytest.raises(ParameterError, match=r"`F0`=10000000000000000000\.\.\. \(401 characters\) must be a finite"):
+        check_real("F0", 10**400, 0, 1e7)
+    with pytest.raises(ParameterError, match=r"`F0`=-1000000000000000000\.\.\. \(402 characters\)"):
+        check_real("F0", -(10**400))
+    assert check_real("F0", 10**400, finite=False) == float("inf")

@@ -56,9 +56,11 @@ def test_central_inertia_about_com_is_accepted():
 
 
 @pytest.mark.parametrize("kwargs, match", [
-    ({"step_length": -0.45}, r"`step_length`=-0.45 must be a finite number > 0"),
+    ({"step_length": -0.45}, r"`step_length`=-0.45 m must be a finite number in \(0, 100\] \(GAIT_LENGTH_MAX\)"),
+    ({"step_length": 1e300}, r"`step_length`=1e\+300 m must be a finite number in \(0, 100\]"),
+    ({"step_height": 10**400}, r"`step_height`=1000000000000000000\d\.\.\. \(401 characters\) m must be"),
     ({"step_time": 0}, r"`step_time`=0 must be a finite number > 0"),
-    ({"hip_height_end": -0.1}, r"`hip_height_end`=-0.1 must be a finite number > 0"),
+    ({"hip_height_end": -0.1}, r"`hip_height_end`=-0.1 m must be a finite number in \(0, 100\]"),
     ({"foot_speed": float("nan")}, r"`foot_speed`=nan m/s must be a finite number"),
     ({"torso_angle": 2.0}, r"`torso_angle`=2.0 rad must be within \(-pi/2, pi/2\)"),
 ])

@@ -23,7 +23,7 @@ from typing import Any
 from workbench.core.errors import WorkbenchError
 
 __all__ = ["OutputError", "atomic_write_bytes", "atomic_write_text", "atomic_write_json", "json_safe", "atomic_path",
-           "sha256_file", "check_writable_dir", "check_writable_file", "staged_folder",
+           "loads_json", "sha256_file", "check_writable_dir", "check_writable_file", "staged_folder",
            "read_manifest", "npz_bytes", "MANIFEST"]
 
 
@@ -256,6 +256,44 @@ def atomic_write_json(path: str | os.PathLike, obj: Any, **dump_kwargs) -> Path:
     """
     dump_kwargs.setdefault("indent", 2)
     return atomic_write_text(path, json.dumps(obj, **dump_kwargs) + "\n")
+
+
+def _unique_keys(pairs: list) -> dict:
+    seen: dict = {}
+    for key, value in pairs:
+        if key in seen:
+            raise ValueError(f"the key {key!r} appears twice in one object")
+        seen[key] = value
+    return seen
+
+
+def loads_json(text: str) -> Any:
+    """``json.loads`` for files a person may have written: an object that holds a key twice is refused (Python's
+    ``json`` would keep the last silently).
+
+    Parameters
+    ----------
+    text : str
+        The JSON text.
+
+    Returns
+    -------
+    object
+        The value.
+
+    Raises
+    ------
+    ValueError
+        Malformed JSON (``json.JSONDecodeError``), or a key twice in one object (the message names it).
+
+    Examples
+    --------
+    >>> loads_json('{"F0": 100, "F0": 200}')
+    Traceback (most recent call last):
+    ...
+    ValueError: the key 'F0' appears twice in one object
+    """
+    return json.loads(text, object_pairs_hook=_unique_keys)
 
 
 def sha256_file(path: str | os.PathLike) -> str:

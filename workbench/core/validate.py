@@ -192,10 +192,19 @@ def check_real(name: str, value: Any, lo: float | None = None, hi: float | None 
     if not is_real(value):
         alt = " (or None)" if optional else ""
         raise ParameterError(f"`{name}`={value!r}{u} must be a real number{alt} (got {_kind(value)})")
-    v = float(value)
+    try:
+        v = float(value)
+    except OverflowError:  # an int beyond float's range (a 400-digit number in a JSON file)
+        v = math.inf if value > 0 else -math.inf
     if (finite and not math.isfinite(v)) or math.isnan(v) or not _in_range(v, lo, hi, lo_open, hi_open):
-        raise ParameterError(f"`{name}`={value!r}{u} must be {what}{lim}")
+        raise ParameterError(f"`{name}`={_shown(value)}{u} must be {what}{lim}")
     return v
+
+
+def _shown(value: Any) -> str:
+    """``repr(value)``, a huge integer cut to its first digits and its length."""
+    text = repr(value)
+    return text if len(text) <= 40 else f"{text[:20]}... ({len(text)} characters)"
 
 
 def check_int(name: str, value: Any, lo: int | None = None, hi: int | None = None, *, limit: str = "") -> int:

@@ -26,7 +26,6 @@ the gains' own checks (the sign guideline, M of eq 31 along the gait) are the la
 
 from __future__ import annotations
 
-import json
 import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -35,7 +34,7 @@ import casadi as ca
 import numpy as np
 
 from workbench.core.errors import ConfigError, ParameterError, SingularMatrixError
-from workbench.core.fileio import atomic_write_json
+from workbench.core.fileio import atomic_write_json, loads_json
 from workbench.core.layout import GAINS, REFERENCE
 from workbench.core.validate import GAIN_MAX, PHI_MIN, TORQUE_MAX, check_bool, check_real, check_vector
 from workbench.model.biped import Biped
@@ -263,8 +262,8 @@ class SurfaceGains:
         """
         path = Path(path)
         try:
-            data = json.loads(path.read_text())
-        except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+            data = loads_json(path.read_text())
+        except (OSError, UnicodeDecodeError, ValueError) as exc:  # json.JSONDecodeError, a key twice
             raise ConfigError(f"`gains` file {str(path)!r} cannot be read as JSON ({exc})") from None
         if not isinstance(data, dict):
             raise ConfigError(f"`gains` file {str(path)!r} must hold a JSON object (SurfaceGains.to_dict())")

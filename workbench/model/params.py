@@ -17,16 +17,21 @@ from workbench.core.validate import check_choice, check_real, check_type
 __all__ = ["BipedParams", "GaitParams", "from_dict", "to_dict"]
 
 
-def _positive(obj: Any, *names: str) -> None:
-    """Check each field is a finite real > 0 and store it as a float (numpy scalars become plain floats)."""
+def _positive(obj: Any, *names: str, hi: float | None = None, unit: str = "", limit: str = "") -> None:
+    """Check each field is a finite real > 0 (and <= ``hi``) and store it as a float (numpy scalars become plain
+    floats)."""
     for name in names:
-        object.__setattr__(obj, name, check_real(name, getattr(obj, name), 0, lo_open=True))
+        object.__setattr__(obj, name, check_real(name, getattr(obj, name), 0, hi, lo_open=True, unit=unit,
+                                                 limit=limit))
 
 
 #: Shortest and longest step time a gait may have (s).
 STEP_TIME_MIN, STEP_TIME_MAX = 0.01, 100.0
 #: Fastest swing-foot speed at the step ends a gait may ask for (m/s).
 FOOT_SPEED_MAX = 100.0
+#: Longest step length, step height or hip height a gait may ask for (m): far beyond any leg's reach (the reach
+#: check then says why), and small enough that the quintic's coefficients (eqs 8-9) stay finite.
+GAIT_LENGTH_MAX = 100.0
 
 @dataclass(frozen=True)
 class BipedParams:
@@ -207,7 +212,9 @@ class GaitParams:
         return cls()
 
     def __post_init__(self) -> None:
-        _positive(self, "step_length", "step_height", "step_time", "hip_height_mid", "hip_height_end")
+        _positive(self, "step_length", "step_height", "hip_height_mid", "hip_height_end", hi=GAIT_LENGTH_MAX,
+                  unit="m", limit="GAIT_LENGTH_MAX")
+        _positive(self, "step_time")
         # a step shorter than STEP_TIME_MIN or a foot faster than FOOT_SPEED_MAX is no walk, and makes the quintic's
         # boundary-condition matrix (eqs 8-9) singular or its coefficients overflow
         object.__setattr__(self, "step_time", check_real("step_time", self.step_time, STEP_TIME_MIN, STEP_TIME_MAX,

@@ -4,7 +4,6 @@ with a content hash."""
 from __future__ import annotations
 
 import hashlib
-import json
 import zipfile
 from dataclasses import dataclass, field, fields
 from pathlib import Path
@@ -369,6 +368,8 @@ class WalkResult(Result):
         ResultFileError
             A file is missing or unreadable, or the arrays do not match the hash in the ``.json``.
         """
+        from workbench.core.fileio import loads_json
+
         npz, js = _pair(path, loading=True)
         try:
             with np.load(npz, allow_pickle=False) as data:
@@ -376,7 +377,7 @@ class WalkResult(Result):
         except (OSError, ValueError, EOFError, zipfile.BadZipFile) as exc:
             raise ResultFileError(f"walk arrays `{npz}` cannot be read ({type(exc).__name__}: {exc})") from None
         try:
-            meta = json.loads(js.read_text())
+            meta = loads_json(js.read_text())
             digest = meta["sha256"]
             if "wall_time_s" not in meta and "wall_time" in meta:  # saved before `wall_time` became `wall_time_s`
                 meta["wall_time_s"] = meta["wall_time"]
