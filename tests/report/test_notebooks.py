@@ -43,3 +43,22 @@ def test_a_failing_cell_names_the_notebook(tmp_path):
     bad.write_text("# %%\nraise ValueError('boom in a cell')\n")
     with pytest.raises(NotebookError, match="bad.py: a cell failed: .*boom in a cell"):
         run_notebook(bad, tmp_path, short=True, figures=tmp_path)
+
+
+@pytest.mark.slow  # a kernel start: about 5 s
+def test_the_kernel_talks_over_ipc_not_unencrypted_tcp(tmp_path, capfd):
+    """The issue "Reliability": each kernel ran over TCP, and Jupyter warned its traffic was unencrypted. Now its
+    sockets are Unix sockets in a private folder, removed afterwards."""
+    pytest.importorskip("jupytext")
+    pytest.importorskip("nbclient")
+    import glob
+    import tempfile
+
+    before = set(glob.glob(str(Path(tempfile.gettempdir()) / "wb-kernel-*")))
+    nb = tmp_path / "ipc.py"
+    nb.write_text("# %%\nfrom ipykernel.kernelapp import IPKernelApp\n\napp = IPKernelApp.instance()\n"
+                  "assert app.transport == 'ipc', app.transport\nassert app.ip.startswith('/'), app.ip\n")
+    run_notebook(nb, tmp_path, short=True, figures=tmp_path)
+    err = capfd.readouterr().err
+    assert "without encryption" not in err and "over TCP" not in err, err
+    assert set(glob.glob(str(Path(tempfile.gettempdir()) / "wb-kernel-*"))) == before, "socket folder left behind"

@@ -10,6 +10,8 @@ run, ``workbench notebooks``, executes every notebook in a temporary folder and 
 from __future__ import annotations
 
 import os
+import shutil
+import tempfile
 import time
 from pathlib import Path
 
@@ -93,6 +95,8 @@ def run_notebook(path: str | os.PathLike, workdir: str | os.PathLike, *, short: 
     try:
         import jupytext
         import nbclient
+        from jupyter_client.manager import KernelManager
+        from traitlets.config import Config
     except ImportError as exc:
         raise NotebookError(f"running notebooks needs the notebooks extra (pip install -e '.[notebooks]'): {exc}"
                             ) from None
@@ -102,14 +106,21 @@ def run_notebook(path: str | os.PathLike, workdir: str | os.PathLike, *, short: 
     os.environ.update(env)  # the kernel inherits this process's environment
     try:
         nb = jupytext.read(Path(path))
-        client = nbclient.NotebookClient(nb, timeout=int(timeout), kernel_name="python3",
-                                         resources={"metadata": {"path": str(workdir)}})
-        t0 = time.perf_counter()
+        # the kernel talks over Unix sockets in a private folder (IPC), not unencrypted TCP on localhost; the socket
+        # path is absolute, as the kernel runs in `workdir`
+        sockets = tempfile.mkdtemp(prefix="wb-kernel-")  # mode 0700: only this user reaches the sockets
         try:
+            ipc = Config({"KernelManager": {"transport": "ipc", "ip": os.path.join(sockets, "k")}})
+            client = nbclient.NotebookClient(nb, timeout=int(timeout), kernel_name="python3", config=ipc,
+                                             kernel_manager_class=KernelManager,
+                                             resources={"metadata": {"path": str(workdir)}})
+            t0 = time.perf_counter()
             client.execute()
         except nbclient.exceptions.CellExecutionError as exc:
             first = str(exc).strip().splitlines()[-1] if str(exc).strip() else type(exc).__name__
             raise NotebookError(f"{Path(path).name}: a cell failed: {first}") from None
+        finally:
+            shutil.rmtree(sockets, ignore_errors=True)
         return time.perf_counter() - t0
     finally:
         for k, v in saved.items():
