@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import ctypes
 import json
+import subprocess
+import sys
 import warnings
 
 import casadi as ca
@@ -155,3 +157,37 @@ def test_duplicate_names_and_bad_identifiers_are_rejected():
         codegen.generate_source([f, f], "dup")
     with pytest.raises(ValueError, match="`name`='a-b' must be a C identifier"):
         codegen.generate_source([f], "a-b")
+
+
+_FSIZE_SOURCE = """
+import resource, signal, sys
+import casadi as ca
+from workbench.codegen.csource import generate_source
+from workbench.core.fileio import OutputError
+x = ca.SX.sym("x", 40)
+e = x
+for _ in range(30):
+    e = ca.sin(e * x[::-1] + 1)
+fs = [ca.Function("big", [x], [e])]
+free = generate_source(fs, "biglib")
+signal.signal(signal.SIGXFSZ, signal.SIG_IGN)
+resource.setrlimit(resource.RLIMIT_FSIZE, (int(sys.argv[1]), resource.getrlimit(resource.RLIMIT_FSIZE)[1]))
+try:
+    print(len(free[0]) > 60000, generate_source(fs, "biglib") == free)
+except OutputError as exc:
+    print(exc)
+"""
+
+
+@pytest.mark.parametrize("limit, expect", [
+    (8192, "True True"),  # the 66 kB source cut at 8 kB by casadi: rebuilt from memory, the same text and key
+    (1024, "casadi wrote 1,024 characters of"),  # the header cut short too: refused, naming it
+])
+def test_generated_source_under_a_file_size_limit(limit, expect):
+    """The issue "Reliability": under `ulimit -f 200` casadi wrote 205,122 of 1,295,714 characters silently, so the
+    cache key changed, a valid cached library was skipped and the walk fell back to CVODES."""
+    r = subprocess.run([sys.executable, "-c", _FSIZE_SOURCE, str(limit)], capture_output=True, text=True, timeout=60)
+    assert r.returncode == 0, r.stderr[-2000:]
+    assert r.stdout.strip().startswith(expect), r.stdout
+    if limit == 1024:
+        assert "biglib.h" in r.stdout, r.stdout
