@@ -42,7 +42,9 @@ ranges that overflow are refused too): a bad spec is one line naming the key, ex
 **The table.** One row per point (``workbench.sweep.evaluate.COLUMNS``): ``point``, the outcome (``status``,
 ``detail``, ``message``, ``steps_requested``, ``steps_completed``, ``t_end_s``), the headline figures
 (``min_grf_y_N``, ``peak_tau_Nm``, ``mean_torso_deg`` over the last ``last`` steps, ``last_step_torso_deg``, ...),
-with a push ``recovered`` and ``steps_to_recover`` (``reproduce.recovery`` against the same walk without the push),
+with a push ``push_applied`` (whether it acted at all: a zero couple, a step never reached or an onset after the
+step's touchdown is False) and, when it acted, ``recovered`` and ``steps_to_recover`` (``reproduce.recovery``
+against the same walk without the push; empty when it never acted),
 ``spectral_radius`` and ``frozen_margin`` when measured, ``wall_time_s``, then one column per axis (named by its
 key). A point that fails (an unreachable gait, a singular M of eq 31, an exception) is a row with its status and
 message. The folder (see ``workbench.sweep.store``) keeps the spec, its identity, the versions and every run's
