@@ -1,5 +1,3 @@
-import sys
+from workbench.cli.entry import run
 
-from workbench.cli.main import main
-
-sys.exit(main())
+run()

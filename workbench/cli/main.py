@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import signal
 import sys
 import traceback
 
@@ -68,13 +69,18 @@ def main(argv: list[str] | None = None) -> int:
     workbench ...
     0
     """
-    from workbench.core.errors import WorkbenchError
-
-    try:
-        parser = build_parser()  # imports every command module: Ctrl-C meanwhile is an interrupt like any other
+    signal.signal(signal.SIGINT, signal.default_int_handler)  # cli.entry's start-up handler hands over here
+    try:  # a Ctrl-C at any moment from here on, the imports of every command module included, is one line
+        return _run(argv)
     except KeyboardInterrupt:
         print("workbench: interrupted", file=sys.stderr)
         return EXIT_INTERRUPTED
+
+
+def _run(argv: list[str] | None) -> int:
+    from workbench.core.errors import WorkbenchError
+
+    parser = build_parser()  # imports every command module
     try:
         args = parser.parse_args(argv)
     except SystemExit as exc:  # --help, --version, usage errors: argparse has printed what it had to
