@@ -6,6 +6,7 @@ once walked on through the dip (case 9: `fell` at 5 steps where CVODES completes
 
 from __future__ import annotations
 
+import functools
 import math
 import warnings
 
@@ -51,7 +52,7 @@ def engines():
 
 def _below_ahead(walk, tol=1e-9):
     """Samples where the swing foot is below the ground ahead of the stance foot, other than at a touchdown."""
-    guard = _GUARD[0] if _GUARD else _GUARD.append(walk_guard()) or _GUARD[0]
+    guard = _guard()
     out = []
     for t, x in zip(walk.t, np.hstack([walk.q, walk.dq])):
         height, ahead = (float(v) for v in guard(x)[:2])
@@ -60,10 +61,9 @@ def _below_ahead(walk, tol=1e-9):
     return out
 
 
-_GUARD: list = []
-
-
-def walk_guard():
+@functools.cache
+def _guard():
+    """The touchdown guard of Table I's biped, built once."""
     from workbench.model.biped import Biped
     from workbench.model.closed_loop import guard_function
 

@@ -314,7 +314,6 @@ class _Run:
         (t, kind, x)) or None."""
         if not n:
             return None
-        opt = self.opt
         dq0 = np.concatenate([[_dq(prev_x[None, :])[0, Q0]], _dq(X[:n])[:, Q0]])
         rates = {"height": np.concatenate([[prev["foot_vy"]], ev["foot_vy"][:n]]), "torso_forward": -dq0,
                  "torso_backward": dq0}
@@ -329,14 +328,14 @@ class _Run:
                 if best is not None and j > best[0]:
                     break
                 t_lo, x_lo = (prev_t, prev_x) if j == 0 else (ts[j - 1], X[j - 1])
-                found = self._dip_crossing(kind, k, t_lo, x_lo, ts[j] - t_lo, g[j], rate[j], rate[j + 1], opt)
+                found = self._dip_crossing(kind, k, t_lo, x_lo, ts[j] - t_lo, g[j], rate[j], rate[j + 1])
                 if found is not None:
                     if best is None or (j, found[0]) < (best[0], best[1][0]):
                         best = (int(j), found)
                     break
         return best
 
-    def _dip_crossing(self, kind, k, t_lo, x_lo, h, g_lo, r_lo, r_hi, opt):
+    def _dip_crossing(self, kind, k, t_lo, x_lo, h, g_lo, r_lo, r_hi):
         """Illinois on the rate of ``kind``'s g over (0, h] from (t_lo, x_lo); the located crossing or None."""
         a, b, side = 0.0, h, 0
         for _ in range(80):
@@ -349,7 +348,7 @@ class _Run:
                 g, r = float(guard["height"]), float(guard["descent"])
             else:
                 sign = -1.0 if kind == "torso_forward" else 1.0
-                g = opt.max_torso_angle + sign * float(x[Q0])
+                g = self.opt.max_torso_angle + sign * float(x[Q0])
                 r = sign * float(_dq(x[None, :])[0, Q0])
             if not g > 0:
                 if kind == "height":
