@@ -15,8 +15,8 @@ from dataclasses import dataclass
 
 from workbench.core.verdict import CVODES_ONLY, DETAILS, GROUND_TOL, STATUSES
 
-__all__ = ["Layout", "STATE", "Q", "Q0", "FLOATING", "REFERENCE", "GAINS", "SURFACE", "EVENTS", "PUSH", "COUNTS",
-           "SAMPLE", "STEP", "SCUFF", "INFO", "STATS", "TRACE", "DRIVER_OPTIONS", "DRIVER_STATUS", "DRIVER_DETAILS",
+__all__ = ["Layout", "STATE", "Q", "Q0", "FLOATING", "REFERENCE", "GAINS", "SURFACE", "EVENTS", "PLANT", "THETA",
+           "DISTURBANCE", "COUNTS", "SAMPLE", "STEP", "SCUFF", "INFO", "STATS", "TRACE", "DRIVER_OPTIONS", "DRIVER_STATUS", "DRIVER_DETAILS",
            "SAMPLE_KINDS", "DRIVER_ABI", "SENS_COLUMNS", "SENS_STEP", "SENS_OPTIONS", "SENS_MESH",
            "CStruct", "DRIVER_CALL", "DRIVER_ENTRIES", "driver_header"]
 
@@ -227,12 +227,20 @@ REFERENCE = Layout("reference", [("q_d", 5), ("dq_d", 5), ("ddq_d", 5)])
 GAINS = Layout("gains", [("lam_a", 4), ("lam0", 4), ("alpha0", 4), ("eta", 4), ("phi", 4), ("F0", 1)])
 #: the surface parameters (the first blocks of GAINS): all the frozen-time analysis and the tuner depend on
 SURFACE = Layout("surface", GAINS.blocks[:3])
+#: the plant's parameters as the compiled walk reads them at run time (``BipedParams.as_vector()``): masses (kg),
+#: centre-of-mass distances from the proximal joint (m), CENTRAL inertias (kg m^2), link lengths (m) and g (m/s^2)
+PLANT = Layout("plant", [("m_torso", 1), ("m_femur", 1), ("m_tibia", 1), ("com_torso", 1), ("com_femur", 1),
+                         ("com_tibia", 1), ("inertia_torso", 1), ("inertia_femur", 1), ("inertia_tibia", 1),
+                         ("len_torso", 1), ("len_femur", 1), ("len_tibia", 1), ("gravity", 1)])
+#: the run-time parameters of a compiled walk: the simulated plant's and the controller's model's (PLANT each)
+THETA = Layout("theta", [("plant", PLANT.size), ("model", PLANT.size)])
 #: the event values the generated ``evt``/``jac`` functions give the driver
 EVENTS = Layout("events", [("height", 1), ("ahead", 1), ("hip_y", 1), ("grf_y", 1), ("foot_vy", 1)])
 
 # ----------------------------------------------------------------------------------- the compiled walk's buffers
-#: the push of one walk, as the driver reads it
-PUSH = Layout("push", [("torque", 1), ("duration", 1), ("step", 1), ("start", 1)])
+#: one step's disturbance (a row per step of the walk): a torso couple (N m, 0: none) over t_step in
+#: [start, start + duration), and the rise of the foothold the step lands on above its stance foot (m)
+DISTURBANCE = Layout("disturbance", [("torque", 1), ("start", 1), ("duration", 1), ("rise", 1)])
 #: how many rows the driver filled in each buffer
 COUNTS = Layout("counts", [("samples", 1), ("steps", 1), ("scuffs", 1), ("trace", 1)])
 #: one output sample (row of the sample buffer)
@@ -344,7 +352,8 @@ class CStruct:
 DRIVER_CALL = CStruct("fastwalk_call", [
     ("x0", "const double *", "the start state (STATE)"),
     ("gains", "const double *", "the surface gains (GAINS)"),
-    ("push", "const double *", "the push (PUSH)"),
+    ("theta", "const double *", "the plant's and the controller's model's parameters (THETA)"),
+    ("dist", "const double *", "n_steps rows of DISTURBANCE: each step's couple and the rise it lands on"),
     ("opt", "const double *", "the options (DRIVER_OPTIONS, indices O_*)"),
     ("n_steps", "int", "steps to walk, >= 1"),
     ("samples", "double *", "out: cap_samples rows of SAMPLE"),
@@ -375,7 +384,7 @@ DRIVER_ENTRIES = (
     ("fastwalk_run_sens", "int", (f"const {DRIVER_CALL.c_name} *",)),
 )
 #: bump when anything above that the driver reads changes
-DRIVER_ABI = 9
+DRIVER_ABI = 10
 
 
 def _enum(prefix: str, names: Sequence[str]) -> list[str]:
@@ -397,7 +406,8 @@ def driver_header() -> str:
              f"#define NEV {EVENTS.size}", f"#define NG {GAINS.size}", f"#define Q_Q0 {Q.index('q0')}",
              f"#define GROUND_TOL {GROUND_TOL!r}"]
     lines += STATE.c_defines("X") + REFERENCE.c_defines("R") + GAINS.c_defines("G") + EVENTS.c_defines("EV")
-    buffers = ((PUSH, "PSH"), (COUNTS, "CNT"), (SAMPLE, "SMP"), (STEP, "STP"), (SCUFF, "SCF"), (INFO, "INF"),
+    buffers = ((PLANT, "PL"), (THETA, "TH"), (DISTURBANCE, "DST"), (COUNTS, "CNT"),
+               (SAMPLE, "SMP"), (STEP, "STP"), (SCUFF, "SCF"), (INFO, "INF"),
                (STATS, "STA"), (TRACE, "TRC"), (SENS_COLUMNS, "SNC"), (SENS_STEP, "SNS"), (SENS_OPTIONS, "SNO"),
                (SENS_MESH, "SNM"))
     for layout, prefix in buffers:

@@ -142,6 +142,50 @@ class BipedParams:
         m, d, i = (getattr(self, f"{p}_{link}") for p in ("m", "com", "inertia"))
         return i - m * d * d if self.inertia_about == "proximal" else i
 
+    def as_vector(self):
+        """The parameters as the compiled walk reads them at run time (``layout.PLANT``), central inertias.
+
+        Returns
+        -------
+        numpy.ndarray
+            (13,) float: the masses, centre-of-mass distances, central inertias (``central_inertia``), lengths and g.
+        """
+        import numpy as np
+
+        from workbench.core.layout import PLANT
+
+        values = {n: getattr(self, n) for n in PLANT.names if not n.startswith("inertia_")}
+        values.update({f"inertia_{k}": self.central_inertia(k) for k in ("torso", "femur", "tibia")})
+        return np.array([values[n] for n in PLANT.names], dtype=float)
+
+    @classmethod
+    def from_vector(cls, v) -> BipedParams:
+        """The inverse of :meth:`as_vector`: central inertias (``inertia_about="com"``).
+
+        Parameters
+        ----------
+        v : array_like
+            (13,) in ``layout.PLANT``'s order.
+
+        Returns
+        -------
+        BipedParams
+            Checked as any (``ParameterError`` on a bad value).
+
+        Raises
+        ------
+        ParameterError
+            ``v`` of the wrong length, or a value out of range.
+        """
+        import numpy as np
+
+        from workbench.core.layout import PLANT
+
+        v = np.asarray(v, dtype=float).ravel()
+        if v.shape != (PLANT.size,):
+            raise ParameterError(f"`v` must have {PLANT.size} entries ({', '.join(PLANT.names)}), got {v.size}")
+        return cls(**{n: float(x) for n, x in zip(PLANT.names, v)}, inertia_about="com")
+
     @property
     def leg_length(self) -> float:
         """L1 + L2 (m): the length of a straight leg, foot to hip."""

@@ -21,7 +21,15 @@ from workbench.core.layout import STATE
 from workbench.core.validate import validate_steps
 from workbench.model.biped import Biped
 from workbench.model.control import Controller, SurfaceGains
-from workbench.walk.options import ENGINE_NAMES, DriverOptions, PushParams, SimOptions, check_walk_inputs
+from workbench.walk.options import (
+    ENGINE_NAMES,
+    Disturbance,
+    DriverOptions,
+    PushParams,
+    SimOptions,
+    as_disturbance,
+    check_walk_inputs,
+)
 from workbench.walk.results import WalkResult
 
 __all__ = ["WalkEngine", "EngineUnavailable"]
@@ -118,18 +126,19 @@ class WalkEngine:
             checked.add(key)
 
     def check_inputs(self, gains: SurfaceGains | None, steps: int, x0, push: PushParams | None,
-                     options: SimOptions | None, driver=None) -> tuple:
+                     options: SimOptions | None, driver=None, disturbance: Disturbance | None = None) -> tuple:
         """The inputs of ``walk``, checked and with their defaults filled in.
 
         Parameters
         ----------
-        gains, steps, x0, push, options, driver
+        gains, steps, x0, push, options, driver, disturbance
             As for ``walk``.
 
         Returns
         -------
         tuple
-            (gains, steps, x0 as a fresh (10,) float array, push, options, driver).
+            (gains, steps, x0 as a fresh (10,) float array, the ``Disturbance`` of ``push`` and ``disturbance``
+            together, options, driver).
 
         Raises
         ------
@@ -146,6 +155,7 @@ class WalkEngine:
                                  f"(SurfaceGains.from_vector(v) packs a vector)")
         options = SimOptions(method=self.name) if options is None else options
         check_walk_inputs(options, self.step_time, push)
+        disturbance = as_disturbance(push, disturbance)
         if driver is not None and (self.driver_options is None or not isinstance(driver, self.driver_options)):
             takes = f"a {self.driver_options.__name__} or None" if self.driver_options else "None (it has no knobs)"
             raise ParameterError(f"`driver` of the {self.name} engine must be {takes}, got a {type(driver).__name__}")
@@ -153,10 +163,11 @@ class WalkEngine:
         if x.shape != (STATE.size,) or not np.all(np.isfinite(x)):
             raise ParameterError(f"`x0` must be {STATE.size} finite numbers [q (5), dq (5)], got shape {x.shape}")
         self.check_gains(gains)
-        return gains, steps, x, push, options, driver
+        return gains, steps, x, disturbance, options, driver
 
     def walk(self, gains: SurfaceGains | None = None, steps: int = 120, x0=None, push: PushParams | None = None,
-             options: SimOptions | None = None, driver: DriverOptions | None = None, *, progress=None) -> WalkResult:
+             options: SimOptions | None = None, driver: DriverOptions | None = None, *,
+             disturbance: Disturbance | None = None, progress=None) -> WalkResult:
         """Walk ``steps`` steps from ``x0`` and return the ``WalkResult`` (a fall is a result, never an exception).
 
         Parameters
@@ -174,6 +185,8 @@ class WalkEngine:
             engine is this one.
         driver : DriverOptions, optional
             The compiled engine's integrator knobs (``driver_options``); an engine without knobs takes only None.
+        disturbance : Disturbance, optional
+            Torso couples in any steps (with ``push``: both, at most one per step) and the ground (``Ground``).
         progress : callable, optional
             A ``workbench.core.progress`` callback (the CVODES engine calls it after each touchdown, the compiled
             one once, at the end).
@@ -183,9 +196,10 @@ class WalkEngine:
         WalkResult
             The walk up to its end, with its ``status``, ``detail`` and ``message`` (``workbench.core.verdict``).
         """
-        return self._integrate(*self.check_inputs(gains, steps, x0, push, options, driver), progress=progress)
+        return self._integrate(*self.check_inputs(gains, steps, x0, push, options, driver, disturbance),
+                               progress=progress)
 
-    def _integrate(self, gains: SurfaceGains, steps: int, x0: np.ndarray, push: PushParams | None,
+    def _integrate(self, gains: SurfaceGains, steps: int, x0: np.ndarray, disturbance: Disturbance,
                    options: SimOptions, driver, *, progress=None) -> WalkResult:
-        """The engine's walk on checked inputs (``check_inputs``' tuple)."""
+        """The engine's walk on checked inputs (``check_inputs``' tuple: the push is in ``disturbance``)."""
         raise NotImplementedError

@@ -22,7 +22,8 @@ from workbench.core.validate import (
     check_real,
 )
 
-__all__ = ["PUSH_TORQUE_MIN", "PushParams", "SimOptions", "DriverOptions", "ENGINE_NAMES", "check_walk_inputs"]
+__all__ = ["PUSH_TORQUE_MIN", "RISE_MAX", "PushParams", "Ground", "Disturbance", "SimOptions", "DriverOptions",
+           "ENGINE_NAMES", "check_walk_inputs", "disturbance_table"]
 
 #: Smallest |couple| (N m) that counts as a push. Below it the push never acted: for 0.02 s it changes the torso's
 #: angular momentum by under 2e-8 N m s, below what either engine's tolerances resolve, so a walk "pushed" with it is
@@ -83,6 +84,278 @@ class PushParams:
         _set(self, "duration", check_real("push.duration", self.duration, 0, lo_open=True, unit="s"))
         _set(self, "step", check_int("push.step", self.step, 1, MAX_STEPS, limit="steps are counted from 1; MAX_STEPS"))
         _set(self, "start", check_real("push.start", self.start, 0, unit="s"))
+
+
+#: Largest |rise| of one foothold over the last (m): a third of the leg (0.81 m); a rise beyond it is no walk.
+RISE_MAX = 0.25
+
+
+@dataclass(frozen=True)
+class Ground:
+    """The ground the walk meets: the height of each foothold above the one before (flat by default).
+
+    The walk is blind to it: the reference gait and the law are unchanged, only the touchdown guard meets the ground.
+    ``rise[k - 1]`` is how far the foothold step k lands on lies above the foot it started from (its stance foot);
+    steps beyond the tuple land on flat ground (rise 0). While the swing foot is behind its stance foot the ground
+    under it is the level of the foothold it left; ahead of it, the level of the foothold it is heading for
+    (docs/verdicts.md, "Rough ground"): a foot that passes the stance foot below a step up has tripped on the riser.
+
+    Parameters
+    ----------
+    rise : sequence of float
+        Per-step rises (m, each within +-``RISE_MAX``; negative is a step down).
+
+    Raises
+    ------
+    ParameterError
+        A rise not finite or beyond ``RISE_MAX``, or more rises than ``MAX_STEPS``.
+
+    Examples
+    --------
+    >>> Ground.step(at=3, rise=-0.02).rise
+    (0.0, 0.0, -0.02)
+    >>> Ground.random(sigma=0.01, steps=4, seed=1).rise == Ground.random(sigma=0.01, steps=4, seed=1).rise
+    True
+    """
+
+    rise: tuple[float, ...] = ()
+
+    def __post_init__(self) -> None:
+        rise = self.rise
+        if isinstance(rise, (str, bytes)) or not hasattr(rise, "__len__"):
+            from workbench.core.errors import ParameterError
+
+            raise ParameterError(f"`ground.rise` must be a sequence of heights (m), got a {type(rise).__name__}")
+        if len(rise) > MAX_STEPS:
+            from workbench.core.errors import ParameterError
+
+            raise ParameterError(f"`ground.rise` has {len(rise)} entries, above MAX_STEPS = {MAX_STEPS}")
+        object.__setattr__(self, "rise", tuple(
+            check_real(f"ground.rise[{i}]", v, -RISE_MAX, RISE_MAX, unit="m", limit="RISE_MAX")
+            for i, v in enumerate(rise)))
+
+    @classmethod
+    def flat(cls) -> Ground:
+        """Level ground (the paper's).
+
+        Returns
+        -------
+        Ground
+            ``Ground()``.
+        """
+        return cls()
+
+    @classmethod
+    def step(cls, at: int, rise: float) -> Ground:
+        """One step up (``rise`` > 0) or down (< 0), landed on by step ``at``; flat before and after.
+
+        Parameters
+        ----------
+        at : int
+            The step (1-based) that lands on the new level.
+        rise : float
+            Its height (m).
+
+        Returns
+        -------
+        Ground
+            The profile.
+        """
+        at = check_int("at", at, 1, MAX_STEPS, limit="steps are counted from 1; MAX_STEPS")
+        return cls((0.0,) * (at - 1) + (float(rise),))
+
+    @classmethod
+    def stairs(cls, rise: float, steps: int, first: int = 1) -> Ground:
+        """A staircase: ``steps`` consecutive steps of ``rise`` each, from step ``first`` on.
+
+        Parameters
+        ----------
+        rise : float
+            The rise of each stair (m).
+        steps : int
+            How many stairs.
+        first : int
+            The step (1-based) that lands on the first stair.
+
+        Returns
+        -------
+        Ground
+            The profile.
+        """
+        steps = check_int("steps", steps, 1, MAX_STEPS, limit="MAX_STEPS")
+        first = check_int("first", first, 1, MAX_STEPS, limit="steps are counted from 1; MAX_STEPS")
+        return cls((0.0,) * (first - 1) + (float(rise),) * steps)
+
+    @classmethod
+    def random(cls, sigma: float, steps: int, seed: int, first: int = 1) -> Ground:
+        """Stochastically rough ground: each foothold's rise over the last drawn from N(0, sigma^2).
+
+        Independent rises per step, as in the step-to-step terrain of Byl and Tedrake (2009) and Saglam and Byl
+        (2013); the heights themselves are then a random walk. Draws beyond +-``RISE_MAX`` are redrawn (at the
+        sigmas of interest, a few millimetres to centimetres, that never happens).
+
+        Parameters
+        ----------
+        sigma : float
+            The standard deviation of a rise (m, >= 0).
+        steps : int
+            Rises to draw (one per step).
+        seed : int
+            The seed of ``numpy.random.default_rng``: the same seed gives the same ground.
+        first : int
+            The first step landing on rough ground (earlier ones are flat).
+
+        Returns
+        -------
+        Ground
+            The profile.
+        """
+        import numpy as np
+
+        sigma = check_real("sigma", sigma, 0, RISE_MAX, unit="m", limit="RISE_MAX")
+        steps = check_int("steps", steps, 1, MAX_STEPS, limit="MAX_STEPS")
+        first = check_int("first", first, 1, MAX_STEPS, limit="steps are counted from 1; MAX_STEPS")
+        rng = np.random.default_rng(check_int("seed", seed, 0))
+        rise = rng.normal(0.0, sigma, steps)
+        bad = np.abs(rise) > RISE_MAX
+        while bad.any():
+            rise[bad] = rng.normal(0.0, sigma, int(bad.sum()))
+            bad = np.abs(rise) > RISE_MAX
+        return cls((0.0,) * (first - 1) + tuple(float(v) for v in rise))
+
+    def at(self, step: int) -> float:
+        """The rise step ``step`` (1-based) lands on (m; 0 beyond the profile)."""
+        return self.rise[step - 1] if 1 <= step <= len(self.rise) else 0.0
+
+    @property
+    def is_flat(self) -> bool:
+        """Every rise is zero."""
+        return not any(self.rise)
+
+
+@dataclass(frozen=True)
+class Disturbance:
+    """What a walk meets besides its own dynamics: torso couples in any number of steps, and the ground.
+
+    ``PushParams`` is one couple in one step; a ``Disturbance`` holds several (at most one per step) and a
+    ``Ground``. Both engines read it as one table, a row per step (``disturbance_table``).
+
+    Parameters
+    ----------
+    pushes : sequence of PushParams
+        The couples, at most one per step.
+    ground : Ground
+        The ground (default flat).
+
+    Raises
+    ------
+    ParameterError
+        A push that is not a ``PushParams``, two in one step, or ``ground`` not a ``Ground``.
+
+    Examples
+    --------
+    >>> d = Disturbance((PushParams(torque=50.0, step=2), PushParams(torque=-30.0, step=5)), Ground.step(3, 0.01))
+    >>> disturbance_table(d, 5)[:, 0].tolist()
+    [0.0, 50.0, 0.0, 0.0, -30.0]
+    """
+
+    pushes: tuple = ()
+    ground: Ground = Ground()
+
+    def __post_init__(self) -> None:
+        from workbench.core.errors import ParameterError
+
+        pushes = self.pushes
+        if isinstance(pushes, PushParams):
+            pushes = (pushes,)
+        if isinstance(pushes, (str, bytes, dict)) or not hasattr(pushes, "__len__"):
+            raise ParameterError(f"`pushes` must be a sequence of PushParams, got a {type(pushes).__name__}")
+        pushes = tuple(sorted(pushes, key=lambda p: getattr(p, "step", 0)))
+        seen = set()
+        for i, p in enumerate(pushes):
+            if not isinstance(p, PushParams):
+                raise ParameterError(f"`pushes[{i}]` must be a PushParams, got a {type(p).__name__}")
+            if p.step in seen:
+                raise ParameterError(f"two pushes in step {p.step}: a walk takes at most one couple per step")
+            seen.add(p.step)
+        if not isinstance(self.ground, Ground):
+            raise ParameterError(f"`ground` must be a Ground, got a {type(self.ground).__name__}")
+        object.__setattr__(self, "pushes", pushes)
+
+    def push_in(self, step: int) -> PushParams | None:
+        """The push of step ``step`` (1-based), or None."""
+        for p in self.pushes:
+            if p.step == step:
+                return p
+        return None
+
+    @property
+    def is_none(self) -> bool:
+        """No push and flat ground: the undisturbed walk."""
+        return not self.pushes and self.ground.is_flat
+
+
+def as_disturbance(push=None, disturbance: Disturbance | None = None) -> Disturbance:
+    """One ``Disturbance`` of a walk's ``push`` (a PushParams, or None) and ``disturbance`` (or None).
+
+    Parameters
+    ----------
+    push : PushParams or None
+        A single couple.
+    disturbance : Disturbance or None
+        Couples and ground.
+
+    Returns
+    -------
+    Disturbance
+        Both together (``push`` added to the disturbance's couples).
+
+    Raises
+    ------
+    ParameterError
+        A wrong type, or ``push`` in a step that ``disturbance`` already pushes.
+    """
+    from workbench.core.errors import ParameterError
+
+    if push is not None and not isinstance(push, PushParams):
+        raise ParameterError(f"`push` must be a workbench.walk.options.PushParams or None, got a {type(push).__name__}")
+    if disturbance is None:
+        return Disturbance((push,) if push is not None else ())
+    if not isinstance(disturbance, Disturbance):
+        raise ParameterError(f"`disturbance` must be a Disturbance or None, got a {type(disturbance).__name__}")
+    if push is None:
+        return disturbance
+    return Disturbance((push, *disturbance.pushes), disturbance.ground)
+
+
+def disturbance_table(disturbance: Disturbance, steps: int):
+    """The per-step table both engines read (``layout.DISTURBANCE``: torque, start, duration, rise), a row per step.
+
+    Parameters
+    ----------
+    disturbance : Disturbance
+        The walk's couples and ground.
+    steps : int
+        Rows (the walk's steps); couples and rises beyond them are never reached.
+
+    Returns
+    -------
+    numpy.ndarray
+        (steps, 4), C-contiguous; a step without a couple has torque 0 (start and duration 0 too).
+    """
+    import numpy as np
+
+    from workbench.core.layout import DISTURBANCE
+
+    table = np.zeros((steps, DISTURBANCE.size))
+    for p in disturbance.pushes:
+        if p.step <= steps:
+            table[p.step - 1, DISTURBANCE.index("torque")] = p.torque
+            table[p.step - 1, DISTURBANCE.index("start")] = p.start
+            table[p.step - 1, DISTURBANCE.index("duration")] = p.duration
+    rise = disturbance.ground.rise[:steps]
+    table[:len(rise), DISTURBANCE.index("rise")] = rise
+    return table
 
 
 #: The walk engines' names, ``SimOptions.method``'s choices: the keys of ``workbench.walk.walker.ENGINES`` (each

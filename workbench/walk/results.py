@@ -152,6 +152,14 @@ class WalkResult(Result):
         """How many touchdowns the walk made."""
         return len(self.steps)
 
+    @property
+    def stance_y(self) -> np.ndarray:
+        """(N,) world height of the stance foot (m): the rises of ``meta["ground"]`` up to each sample's step (0 on
+        flat ground)."""
+        rise = np.asarray(self.meta.get("ground") or [], dtype=float)
+        heights = np.concatenate([[0.0], np.cumsum(rise)])
+        return heights[np.clip(np.asarray(self.step, dtype=int) - 1, 0, len(heights) - 1)]
+
     def step_slice(self, k: int) -> slice:
         """The samples of one step.
 

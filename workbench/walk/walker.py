@@ -33,7 +33,7 @@ from workbench.model.params import BipedParams, GaitParams, to_dict
 from workbench.walk.compiled.fastwalk import FastWalk
 from workbench.walk.cvodes import CvodesWalk
 from workbench.walk.engine import EngineUnavailable, WalkEngine
-from workbench.walk.options import ENGINE_NAMES, DriverOptions, PushParams, SimOptions
+from workbench.walk.options import ENGINE_NAMES, Disturbance, DriverOptions, PushParams, SimOptions
 from workbench.walk.results import STATUSES, StepRecords, WalkResult
 
 __all__ = ["CompiledWalkFallback", "ENGINES", "PushParams", "SimOptions", "DriverOptions", "WalkResult",
@@ -138,7 +138,8 @@ class Walker:
         return np.concatenate([np.array(q_d).ravel(), np.array(dq_d).ravel()])
 
     def walk(self, steps: int = 120, gains: SurfaceGains | None = None, push: PushParams | None = None,
-             x0=None, progress=None, options: SimOptions | None = None) -> WalkResult:
+             x0=None, progress=None, options: SimOptions | None = None,
+             disturbance: Disturbance | None = None) -> WalkResult:
         """Walk ``steps`` steps from ``x0`` with ``options``; failures come back as the result's ``status``.
 
         Parameters
@@ -156,6 +157,8 @@ class Walker:
             touchdown (the compiled engine: once, at the end).
         options : SimOptions, optional
             This walk's options (default: the walker's ``options``); ``options.method`` picks the engine.
+        disturbance : Disturbance, optional
+            Torso couples in any steps (with ``push``: both) and the ground (``workbench.walk.options.Ground``).
 
         Returns
         -------
@@ -167,12 +170,15 @@ class Walker:
         # the engine checks every input (a wrong `options` type included: then the walker's method picks it)
         engine = self.engine(opt.method if isinstance(opt, SimOptions) else None)
         started = time.perf_counter()
-        result = engine.walk(gains, steps, x0, push, opt, progress=progress)
+        result = engine.walk(gains, steps, x0, push, opt, disturbance=disturbance, progress=progress)
         result.wall_time_s = time.perf_counter() - started
         result.meta = {
             "plant": to_dict(self.plant_params), "model": to_dict(self.model_params),
             "gait": to_dict(self.gait_params), "gains": (SurfaceGains.paper() if gains is None else gains).to_dict(),
             "push": asdict(push) if push else None, "options": asdict(opt), "steps_requested": steps,
+            **({"disturbance": {"pushes": [asdict(p) for p in disturbance.pushes],
+                                "ground": list(disturbance.ground.rise)}} if disturbance is not None else {}),
+            **({"ground": result.meta["ground"]} if "ground" in result.meta else {}),
             "method": result.meta.get("method"), "passive": self.passive,
             "robust_gain": self.controller.robust_gain,
             "torso_acceleration": self.controller.torso_acceleration, "detail": result.detail,
