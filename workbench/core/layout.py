@@ -16,9 +16,9 @@ from dataclasses import dataclass
 from workbench.core.verdict import CVODES_ONLY, DETAILS, GROUND_TOL, STATUSES
 
 __all__ = ["Layout", "STATE", "Q", "Q0", "FLOATING", "REFERENCE", "GAINS", "SURFACE", "EVENTS", "PLANT", "THETA",
-           "DISTURBANCE", "COUNTS", "SAMPLE", "STEP", "SCUFF", "INFO", "STATS", "TRACE", "DRIVER_OPTIONS", "DRIVER_STATUS", "DRIVER_DETAILS",
-           "SAMPLE_KINDS", "DRIVER_ABI", "SENS_COLUMNS", "SENS_STEP", "SENS_OPTIONS", "SENS_MESH",
-           "CStruct", "DRIVER_CALL", "DRIVER_ENTRIES", "driver_header"]
+           "DISTURBANCE", "COUNTS", "SAMPLE", "STEP", "SCUFF", "INFO", "STATS", "TRACE", "DRIVER_OPTIONS",
+           "DRIVER_STATUS", "DRIVER_DETAILS", "SAMPLE_KINDS", "DRIVER_ABI", "SENS_COLUMNS", "SENS_STEP",
+           "SENS_OPTIONS", "SENS_MESH", "CStruct", "DRIVER_CALL", "DRIVER_ENTRIES", "driver_header"]
 
 
 @dataclass(frozen=True)
