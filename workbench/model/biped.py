@@ -15,7 +15,7 @@ import casadi as ca
 from workbench.core.layout import FLOATING
 from workbench.model.params import BipedParams
 
-__all__ = ["Biped", "Kinematics", "symbolic_kinematics", "LINKS", "COORDINATES"]
+__all__ = ["Biped", "BoundBiped", "PlantSymbols", "Kinematics", "symbolic_kinematics", "LINKS", "COORDINATES"]
 
 #: Names of q's entries, in order: q1 stance knee, q2 stance hip, q3 swing hip, q4 swing knee (relative angles), q0
 #: torso (absolute, from the upward vertical, positive leaning forward).
@@ -107,6 +107,40 @@ def symbolic_kinematics(p: BipedParams, q: ca.SX, base: ca.SX | None = None) -> 
     # (sin a, cos a) turns clockwise with a; (sin a, -cos a) turns counter-clockwise with a.
     angles_ccw = (-q0, -th_f, -th_t, ps_f, ps_t)
     return Kinematics(base, stance_knee, hip, swing_knee, swing_foot, hip + p.len_torso * _up(q0), coms, angles_ccw)
+
+
+class PlantSymbols:
+    """The plant's parameters as the entries of one CasADi symbol (``layout.PLANT``), read like ``BipedParams``.
+
+    What ``Biped.parametric`` builds on, so the same derivation gives Functions of a run-time parameter vector: the
+    compiled walk's one library serves every plant. The inertias are central (``PLANT``'s convention).
+
+    Parameters
+    ----------
+    theta : casadi.SX
+        The symbol, ``layout.PLANT.size`` entries.
+    """
+
+    def __init__(self, theta: ca.SX):
+        from workbench.core.layout import PLANT
+
+        self.theta = theta
+        for name in PLANT.names:
+            setattr(self, name, PLANT.part(theta, name))
+
+    def central_inertia(self, link: str):
+        """The link's central inertia (an entry of the symbol)."""
+        return getattr(self, f"inertia_{link}")
+
+    @property
+    def total_mass(self):
+        """The whole robot's mass (an expression)."""
+        return self.m_torso + 2 * (self.m_femur + self.m_tibia)
+
+    @property
+    def leg_length(self):
+        """L1 + L2 (an expression)."""
+        return self.len_femur + self.len_tibia
 
 
 def _link_masses(p: BipedParams):
@@ -227,10 +261,19 @@ class Biped:
     (5, 1)
     """
 
-    def __init__(self, params: BipedParams | None = None):
+    def __init__(self, params: BipedParams | None = None, *, _symbols: PlantSymbols | None = None):
         from workbench.model.impact import build_impact_functions
 
-        self.params = p = params or BipedParams.paper()
+        if _symbols is None:
+            self.params = p = params or BipedParams.paper()
+            extra, extra_names = [], []
+        else:
+            self.params, p = None, _symbols
+            extra, extra_names = [_symbols.theta], ["plant"]
+
+        def Function(name, ins, outs, in_names, out_names):  # noqa: N802 - ca.Function, with the parameters appended
+            return ca.Function(name, [*ins, *extra], outs, [*in_names, *extra_names], out_names)
+
         q = ca.SX.sym("q", 5)
         dq = ca.SX.sym("dq", 5)
         ddq = ca.SX.sym("ddq", 5)
@@ -241,12 +284,12 @@ class Biped:
         kinetic, potential = _energies(p, kin, q, dq)
         D, C, G = _lagrange(kinetic, potential, q, dq)
 
-        self.mass_matrix = ca.Function("mass_matrix", [q], [D], ["q"], ["D"])
-        self.coriolis = ca.Function("coriolis", [q, dq], [C], ["q", "dq"], ["C"])
-        self.gravity = ca.Function("gravity", [q], [G], ["q"], ["G"])
-        self.energy = ca.Function("energy", [q, dq], [kinetic, potential], ["q", "dq"], ["kinetic", "potential"])
+        self.mass_matrix = Function("mass_matrix", [q], [D], ["q"], ["D"])
+        self.coriolis = Function("coriolis", [q, dq], [C], ["q", "dq"], ["C"])
+        self.gravity = Function("gravity", [q], [G], ["q"], ["G"])
+        self.energy = Function("energy", [q, dq], [kinetic, potential], ["q", "dq"], ["kinetic", "potential"])
         U = ca.vertcat(tau, couple)
-        self.forward_dynamics = ca.Function(
+        self.forward_dynamics = Function(
             "forward_dynamics", [q, dq, tau, couple], [ca.solve(D, U - C - G)],
             ["q", "dq", "tau", "torso_couple"], ["ddq"])
 
@@ -255,16 +298,16 @@ class Biped:
         # Newton for the whole robot: F_foot + m g = m a_com (the only external force in single support).
         a_com = ca.jtimes(com, q, ddq) + ca.jtimes(ca.jtimes(com, q, dq), q, dq)
         grf = p.total_mass * (a_com + ca.vertcat(0, p.gravity))
-        self.ground_reaction = ca.Function("ground_reaction", [q, dq, ddq], [grf], ["q", "dq", "ddq"], ["grf"])
+        self.ground_reaction = Function("ground_reaction", [q, dq, ddq], [grf], ["q", "dq", "ddq"], ["grf"])
 
         coms = ca.horzcat(*kin.coms)
-        self.kinematics = ca.Function(
+        self.kinematics = Function(
             "kinematics", [q], [kin.stance_knee, kin.hip, kin.swing_knee, kin.swing_foot, kin.torso_top, coms, com],
             ["q"], ["stance_knee", "hip", "swing_knee", "swing_foot", "torso_top", "coms", "com"])
-        self.hip = ca.Function("hip", [q, dq], [kin.hip, ca.jtimes(kin.hip, q, dq)], ["q", "dq"], ["p", "v"])
-        self.swing_foot = ca.Function(
+        self.hip = Function("hip", [q, dq], [kin.hip, ca.jtimes(kin.hip, q, dq)], ["q", "dq"], ["p", "v"])
+        self.swing_foot = Function(
             "swing_foot", [q, dq], [kin.swing_foot, ca.jtimes(kin.swing_foot, q, dq)], ["q", "dq"], ["p", "v"])
-        self.angular_momentum = ca.Function(
+        self.angular_momentum = Function(
             "angular_momentum", [q, dq, point], [_angular_momentum(p, kin, q, dq, point)],
             ["q", "dq", "point"], ["h"])
 
@@ -275,18 +318,99 @@ class Biped:
         kinetic_c, potential_c = _energies(p, kin_c, qc, dqc)
         Dc, Cc, Gc = _lagrange(kinetic_c, potential_c, qc, dqc)
         J = ca.jacobian(kin_c.swing_foot, qc)
-        self.floating_mass_matrix = ca.Function("floating_mass_matrix", [qc], [Dc], ["qc"], ["Dc"])
-        self.floating_bias = ca.Function("floating_bias", [qc, dqc], [Cc + Gc], ["qc", "dqc"], ["f"])
-        self.swing_foot_jacobian = ca.Function("swing_foot_jacobian", [qc], [J], ["qc"], ["J"])
-        self.stance_foot_jacobian = ca.Function(
+        self.floating_mass_matrix = Function("floating_mass_matrix", [qc], [Dc], ["qc"], ["Dc"])
+        self.floating_bias = Function("floating_bias", [qc, dqc], [Cc + Gc], ["qc", "dqc"], ["f"])
+        self.swing_foot_jacobian = Function("swing_foot_jacobian", [qc], [J], ["qc"], ["J"])
+        self.stance_foot_jacobian = Function(
             "stance_foot_jacobian", [qc], [ca.jacobian(kin_c.stance_foot, qc)], ["qc"], ["J"])
-        self.floating_angular_momentum = ca.Function(
+        self.floating_angular_momentum = Function(
             "floating_angular_momentum", [qc, dqc, point], [_angular_momentum(p, kin_c, qc, dqc, point)],
             ["qc", "dqc", "point"], ["h"])
-        self.floating_energy = ca.Function(
+        self.floating_energy = Function(
             "floating_energy", [qc, dqc], [kinetic_c, potential_c], ["qc", "dqc"], ["kinetic", "potential"])
 
-        self.impact_map, self.relabel, self.impact = build_impact_functions(Dc, J, qc, dqc)
+        self.impact_map, self.relabel, self.impact = build_impact_functions(Dc, J, qc, dqc, extra)
+
+    @classmethod
+    def parametric(cls) -> Biped:
+        """The model with the plant's parameters as a run-time input: every Function takes a last input ``plant``.
+
+        ``plant`` is ``BipedParams.as_vector()`` (``layout.PLANT``: central inertias), so one Function (and one
+        compiled library) serves every plant. ``params`` is None. :meth:`bind` gives a view that supplies ``plant``.
+
+        Returns
+        -------
+        Biped
+            The parametric model.
+
+        Examples
+        --------
+        >>> import numpy as np
+        >>> from workbench.model.params import BipedParams
+        >>> p = BipedParams(m_torso=55.0)
+        >>> q = np.linspace(-0.3, 0.3, 5)
+        >>> D1 = np.array(Biped.parametric().mass_matrix(q, p.as_vector()))
+        >>> bool(np.allclose(D1, np.array(Biped(p).mass_matrix(q))))
+        True
+        """
+        from workbench.core.layout import PLANT
+
+        return cls(_symbols=PlantSymbols(ca.SX.sym("plant", PLANT.size)))
+
+    def bind(self, theta) -> BoundBiped:
+        """A view of this parametric model whose Functions take ``theta`` as their ``plant`` input.
+
+        Parameters
+        ----------
+        theta : casadi.SX or array_like
+            The plant's parameters (``layout.PLANT``): a symbol (to build Functions of it) or numbers.
+
+        Returns
+        -------
+        BoundBiped
+            Called like a ``Biped`` (``bound.mass_matrix(q)``).
+
+        Raises
+        ------
+        ValueError
+            This model is not parametric.
+        """
+        if self.params is not None:
+            raise ValueError("bind() is for Biped.parametric(); this Biped has fixed parameters")
+        return BoundBiped(self, theta)
 
     def __repr__(self) -> str:
-        return f"Biped({self.params!r})"
+        return f"Biped({self.params!r})" if self.params is not None else "Biped.parametric()"
+
+
+class BoundBiped:
+    """A parametric ``Biped`` with its ``plant`` input supplied: called like a ``Biped`` (what the closed loop and the
+    controller's law compose), its Functions' values depending on ``theta``.
+
+    Parameters
+    ----------
+    biped : Biped
+        A ``Biped.parametric()``.
+    theta : casadi.SX or array_like
+        The plant's parameters (``layout.PLANT``).
+
+    Attributes
+    ----------
+    params : None
+        No fixed parameters.
+    theta : casadi.SX or array_like
+        As given.
+    """
+
+    def __init__(self, biped: Biped, theta):
+        self.biped, self.theta, self.params = biped, theta, None
+
+    def __getattr__(self, name: str):
+        fn = getattr(self.biped, name)
+        if not isinstance(fn, ca.Function):
+            raise AttributeError(name)
+        theta = self.theta
+        return lambda *args: fn(*args, theta)
+
+    def __repr__(self) -> str:
+        return f"BoundBiped({self.theta!r})"

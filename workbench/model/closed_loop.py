@@ -98,7 +98,8 @@ def same_model(plant: Biped, model: Biped) -> bool:
     bool
         True when the two give the same dynamics.
     """
-    return plant is model or (type(plant) is type(model) and plant.params == model.params)
+    # a parametric view (BoundBiped, params None) is the model only if it is the same object
+    return plant is model or (type(plant) is type(model) and plant.params is not None and plant.params == model.params)
 
 
 def closed_loop_function(plant: Biped, controller: Controller, passive: bool = False) -> ca.Function:

@@ -26,6 +26,7 @@ the gains' own checks (the sign guideline, M of eq 31 along the gait) are the la
 
 from __future__ import annotations
 
+import functools
 import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -559,6 +560,11 @@ class Controller:
         self.robust_gain, self.torso_acceleration = options.robust_gain, options.torso_acceleration
         self.gait = gait or Gait()
         self.model = model or Biped(self.gait.biped)
+
+    # the law and M are built on first use: a controller on a run-time model (a ``BoundBiped`` of symbols, what
+    # the compiled walk composes) only ever gives ``law_expressions``
+    @functools.cached_property
+    def law(self) -> ca.Function:  # documented in the class docstring
         t = ca.SX.sym("t")
         q = ca.SX.sym("q", 5)
         dq = ca.SX.sym("dq", 5)
@@ -570,10 +576,15 @@ class Controller:
             ins, names = ins + [ddq0], names + ["ddq0"]
         law = self.law_expressions(q, dq, ca.vertcat(*self.gait.reference(t)), gains, ddq0)
         outs = ["tau", "s", "u", "k", "det_M"]
-        self.law = ca.Function("sliding_mode_law", ins, [law[k] for k in outs], names, outs)
+        return ca.Function("sliding_mode_law", ins, [law[k] for k in outs], names, outs)
+
+    @functools.cached_property
+    def M(self) -> ca.Function:  # noqa: N802 - eq 31's name; documented in the class docstring
+        q = ca.SX.sym("q", 5)
+        gains = ca.SX.sym("gains", N_GAIN_PARAMS)
         lam_a, lam0, alpha0, *_ = unpack_gains(gains)
         M, _ = surface_coupling(self.model.mass_matrix(q), alpha0)
-        self.M = ca.Function("surface_coupling", [q, gains], [M], ["q", "gains"], ["M"])
+        return ca.Function("surface_coupling", [q, gains], [M], ["q", "gains"], ["M"])
 
     def law_expressions(self, q, dq, r, gains, ddq0=None) -> dict:
         """The law's symbolic pieces on this controller's model and ``robust_gain``, for a given reference.

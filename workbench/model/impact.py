@@ -30,7 +30,7 @@ RELABEL = np.array([
 ], dtype=float)
 
 
-def build_impact_functions(Dc: ca.SX, J: ca.SX, qc: ca.SX, dqc: ca.SX):
+def build_impact_functions(Dc: ca.SX, J: ca.SX, qc: ca.SX, dqc: ca.SX, extra: list | None = None):
     """The ``impact_map``, ``relabel`` and ``impact`` Functions from the floating model's symbols.
 
     ``Biped`` calls this once and keeps the three as its attributes of the same names. Before touchdown the old
@@ -45,6 +45,9 @@ def build_impact_functions(Dc: ca.SX, J: ca.SX, qc: ca.SX, dqc: ca.SX):
     qc, dqc : casadi.SX
         The symbols (7 each) of the floating coordinates [q, x_s, y_s] and their rates that ``Dc`` and ``J`` are
         written in.
+    extra : list of casadi.SX, optional
+        Further symbols ``Dc`` and ``J`` depend on (``Biped.parametric``'s ``plant``), appended to every Function's
+        inputs as ``plant``.
 
     Returns
     -------
@@ -78,11 +81,15 @@ def build_impact_functions(Dc: ca.SX, J: ca.SX, qc: ca.SX, dqc: ca.SX):
     DinvJt = ca.solve(Dc_q, J_q.T)
     impulse = -ca.solve(ca.mtimes(J_q, DinvJt), ca.mtimes(J_q, dqc_minus))
     dqc_plus = dqc_minus + ca.mtimes(DinvJt, impulse)
-    impact_map = ca.Function("impact_map", [q, dq], [dqc_plus, impulse], ["q", "dq"], ["dqc_plus", "impulse"])
+    extra = list(extra or [])
+    names = ["plant"] if extra else []
+    impact_map = ca.Function("impact_map", [q, dq, *extra], [dqc_plus, impulse], ["q", "dq", *names],
+                             ["dqc_plus", "impulse"])
 
     R = ca.DM(RELABEL)
-    relabel = ca.Function("relabel", [q, dq], [ca.mtimes(R, q), ca.mtimes(R, dq)], ["q", "dq"], ["q_new", "dq_new"])
-    q_plus, dq_plus = relabel(q, FLOATING.part(dqc_plus, "q"))
-    impact = ca.Function("impact", [q, dq], [q_plus, dq_plus, impulse], ["q", "dq"],
+    relabel = ca.Function("relabel", [q, dq, *extra], [ca.mtimes(R, q), ca.mtimes(R, dq)], ["q", "dq", *names],
+                          ["q_new", "dq_new"])
+    q_plus, dq_plus = ca.mtimes(R, q), ca.mtimes(R, FLOATING.part(dqc_plus, "q"))
+    impact = ca.Function("impact", [q, dq, *extra], [q_plus, dq_plus, impulse], ["q", "dq", *names],
                          ["q_plus", "dq_plus", "impulse"])
     return impact_map, relabel, impact

@@ -362,7 +362,8 @@ class StepMap:
         n_samples, n_table = plan.capacity(steps), plan.n_table
         sens_opt = np.array([*self.disturbance, columns], dtype=float)
         buf = CallBuffers(steps, n_samples, n_table, sens_opt=sens_opt, cap_mesh=cap_mesh)
-        buf.inputs(x, g, np.zeros(L.PUSH.size), plan.opt)
+        dist = np.zeros((steps, L.DISTURBANCE.size))  # no couple (the couple column is the sensitivity's), flat
+        buf.inputs(x, g, dist, self.fast.theta, plan.opt)
         t0 = time.perf_counter()
         code = self._run_sens(buf.ref)
         wall = time.perf_counter() - t0

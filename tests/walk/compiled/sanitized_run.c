@@ -16,14 +16,15 @@ static double *rd(FILE *f, long n) {
 
 int main(int argc, char **argv) {
     FILE *f = fopen(argv[1], "rb"), *o = fopen(argv[2], "wb");
-    double *hdr, *x0, *gains, *push, *opt, *sens_opt;
+    double *hdr, *x0, *gains, *dist, *theta, *opt, *sens_opt;
     fastwalk_call c;
     long n_mesh = 0;
     int code, sens;
     memset(&c, 0, sizeof c);
     hdr = rd(f, 6); /* n_steps, cap_samples, cap_table, cap_trace, sens, cap_mesh */
-    x0 = rd(f, NX); gains = rd(f, NG); push = rd(f, PSH_W); opt = rd(f, N_OPT); sens_opt = rd(f, SNO_W);
-    c.x0 = x0; c.gains = gains; c.push = push; c.opt = opt;
+    x0 = rd(f, NX); gains = rd(f, NG); dist = rd(f, (long)hdr[0] * DST_W); theta = rd(f, TH_W); opt = rd(f, N_OPT);
+    sens_opt = rd(f, SNO_W);
+    c.x0 = x0; c.gains = gains; c.dist = dist; c.theta = theta; c.opt = opt;
     c.n_steps = (int)hdr[0]; c.cap_samples = (int)hdr[1]; c.cap_table = (int)hdr[2]; c.cap_trace = (int)hdr[3];
     sens = (int)hdr[4]; c.cap_mesh = (long)hdr[5];
     c.samples = c.cap_samples ? malloc((size_t)c.cap_samples * SMP_W * sizeof(double)) : NULL;
@@ -54,6 +55,6 @@ int main(int argc, char **argv) {
     fclose(o);
     free(c.samples); free(c.steps); free(c.scuffs); free(c.counts); free(c.info); free(c.stats); free(c.x_end);
     free(c.trace); free(c.ref_table); free(c.sens); free(c.mesh);
-    free(hdr); free(x0); free(gains); free(push); free(opt); free(sens_opt);
+    free(hdr); free(x0); free(gains); free(dist); free(theta); free(opt); free(sens_opt);
     return 0;
 }

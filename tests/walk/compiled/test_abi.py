@@ -63,9 +63,9 @@ def test_a_library_of_another_layout_is_refused(fast, biped, controller, monkeyp
 @pytest.mark.codegen
 @needs_cc
 def test_entry_points_refuse_a_call_without_its_buffers(fast):
-    x, g, p = fast.x_reference.copy(), SurfaceGains.paper().as_vector(), np.zeros(L.PUSH.size)
+    x, g, p = fast.x_reference.copy(), SurfaceGains.paper().as_vector(), np.zeros((2, L.DISTURBANCE.size))
     plan = fast._plan(SimOptions(), DriverOptions(samples=False))
-    buf = abi.CallBuffers(2).inputs(x, g, p, plan.opt)
+    buf = abi.CallBuffers(2).inputs(x, g, p, fast.theta, plan.opt)
     assert fast._driver.run(buf.ref) == 0  # the buffers as given: a walk
     assert fast._driver.run(None) == -1  # no call at all: refused, nothing written
     buf.call.steps = None
@@ -73,7 +73,7 @@ def test_entry_points_refuse_a_call_without_its_buffers(fast):
     assert int(L.INFO.part(buf.info, "value")) == len(L.DRIVER_OPTIONS) + 2  # "steps or a buffer size"
     with pytest.raises(ParameterError, match="steps or a buffer size"):
         raise FastWalk._invalid(buf.info, plan.opt, p, 2)
-    sens = abi.CallBuffers(1, sens_opt=np.array([0.1, 0.02, 7.0])).inputs(x, g, p, plan.opt)
+    sens = abi.CallBuffers(1, sens_opt=np.array([0.1, 0.02, 7.0])).inputs(x, g, p, fast.theta, plan.opt)
     assert fast._driver.run_sens(sens.ref) == -1  # a column count that is neither NX nor all
     assert int(L.INFO.part(sens.info, "value")) == len(L.DRIVER_OPTIONS) + 3
     sens.sens_opt[2] = L.STATE.size
@@ -81,4 +81,18 @@ def test_entry_points_refuse_a_call_without_its_buffers(fast):
     assert fast._driver.run_sens(sens.ref) == -1
     sens.call.n_mesh = sens.n_mesh.ctypes.data
     assert fast._driver.run_sens(sens.ref) == 0 and np.all(np.isfinite(sens.sens[0, :L.STATE.size]))
+    # a disturbance row or a plant parameter out of range: refused, naming it
+    buf.call.steps = buf.steps.ctypes.data
+    p[1, L.DISTURBANCE.index("rise")] = np.nan
+    assert fast._driver.run(buf.ref) == -1
+    assert int(L.INFO.part(buf.info, "value")) == len(L.DRIVER_OPTIONS) + 1
+    with pytest.raises(ParameterError, match="disturbance table"):
+        raise FastWalk._invalid(buf.info, plan.opt, p, 2)
+    p[1, L.DISTURBANCE.index("rise")] = 0.0
+    theta = fast.theta.copy()
+    theta[L.THETA["model"].start] = -1.0  # a negative mass of the model's torso
+    buf.inputs(x, g, p, theta, plan.opt)
+    assert fast._driver.run(buf.ref) == -1
+    with pytest.raises(ParameterError, match="theta"):
+        raise FastWalk._invalid(buf.info, plan.opt, p, 2)
 

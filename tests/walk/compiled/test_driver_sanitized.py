@@ -16,8 +16,7 @@ import pytest
 from workbench.core import layout as L
 from workbench.model.control import SurfaceGains
 from workbench.walk.compiled import abi
-from workbench.walk.compiled.fastwalk import _push_vector
-from workbench.walk.options import DriverOptions, PushParams, SimOptions
+from workbench.walk.options import DriverOptions, PushParams, SimOptions, as_disturbance, disturbance_table
 from workbench.walk.walker import Walker
 
 pytestmark = [pytest.mark.slow, pytest.mark.codegen]
@@ -60,16 +59,17 @@ def test_driver_runs_clean_under_the_sanitizers(sanitized, case):
     sens = case == "sens"
     plan = fast._plan(options, driver)
     cap, n_table = plan.capacity(steps), plan.n_table
-    x0, g, p = fast.x_reference.copy(), gains.as_vector(), _push_vector(push)
+    x0, g, theta = fast.x_reference.copy(), gains.as_vector(), fast.theta
+    p = np.ascontiguousarray(disturbance_table(as_disturbance(push), steps))
     sens_opt = np.array([0.1, 0.02, L.SENS_COLUMNS.size])
     head = np.array([steps, cap, n_table, driver.trace, float(sens), cap_mesh], dtype=float)
-    np.concatenate([head, x0, g, p, plan.opt, sens_opt]).tofile(tmp / f"{case}.in")
+    np.concatenate([head, x0, g, p.ravel(), theta, plan.opt, sens_opt]).tofile(tmp / f"{case}.in")
     env = dict(os.environ, ASAN_OPTIONS="detect_leaks=1", UBSAN_OPTIONS="print_stacktrace=1")
     run = subprocess.run([str(exe), str(tmp / f"{case}.in"), str(tmp / f"{case}.out")], capture_output=True,
                          text=True, env=env, timeout=600)
     assert run.returncode == 0 and "Sanitizer" not in run.stderr and "runtime error" not in run.stderr, run.stderr
     buf = abi.CallBuffers(steps, cap, n_table, driver.trace, sens_opt=sens_opt if sens else None, cap_mesh=cap_mesh)
-    code = (fast._driver.run_sens if sens else fast._driver.run)(buf.inputs(x0, g, p, plan.opt).ref)
+    code = (fast._driver.run_sens if sens else fast._driver.run)(buf.inputs(x0, g, p, theta, plan.opt).ref)
     m, n = int(L.COUNTS.part(buf.counts, "steps")), int(L.COUNTS.part(buf.counts, "samples"))
     parts = [buf.info, buf.x_end, buf.steps[:m].ravel(), buf.samples[:n].ravel()]
     expected = np.concatenate(parts + ([buf.sens[:m].ravel()] if sens else []))

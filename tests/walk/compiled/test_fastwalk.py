@@ -116,6 +116,7 @@ def _compare(fast, ref, what):
 
 def test_compiled_functions_match_casadi(fw, biped, controller, rng):
     cl = closed_loop_function(biped, controller)
+    th = fw.theta
     guard = guard_function(biped)
     ref, refd, rhs, out, evt, imp, jac = (fw.external(n) for n in ("ref", "refd", "rhs", "out", "evt", "impact",
                                                                      "jac"))
@@ -128,23 +129,23 @@ def test_compiled_functions_match_casadi(fw, biped, controller, rng):
         xdot, tau, s, grf, _ = (np.ravel(np.array(v)) for v in cl(t, x, g, c))
         r = ref(t)
         np.testing.assert_array_equal(np.ravel(np.array(r)), np.ravel(np.array(refd(t=t)["r"])))
-        np.testing.assert_allclose(np.ravel(np.array(rhs(x, r, g, c))), xdot, rtol=1e-12, atol=1e-9,
+        np.testing.assert_allclose(np.ravel(np.array(rhs(x, r, g, c, th))), xdot, rtol=1e-12, atol=1e-9,
                                    err_msg="rhs")
-        for got, want, name in zip(out(x, r, g, c), (tau, s, grf), ("tau", "s", "grf")):
+        for got, want, name in zip(out(x, r, g, c, th), (tau, s, grf), ("tau", "s", "grf")):
             np.testing.assert_allclose(np.ravel(np.array(got)), want, rtol=1e-12, atol=1e-9, err_msg=name)
         height, ahead, descent = (float(v) for v in guard(x))
-        ev = np.ravel(np.array(evt(x, r, g, c)))
+        ev = np.ravel(np.array(evt(x, r, g, c, th)))
         np.testing.assert_allclose(ev[[0, 1, 3, 4]], [height, ahead, grf[1], descent], rtol=1e-12, atol=1e-12)
         # the fused base-point function against finite differences (the oracle) and the separate functions
         rdot = refd(t=t)["rdot"]
-        xd, jab, ft, ev2, sigma, dsigma = (np.array(v) for v in jac(x, r, rdot, g, c))
-        np.testing.assert_array_equal(xd.ravel(), np.ravel(np.array(rhs(x, r, g, c))))
+        xd, jab, ft, ev2, sigma, dsigma = (np.array(v) for v in jac(x, r, rdot, g, c, th))
+        np.testing.assert_array_equal(xd.ravel(), np.ravel(np.array(rhs(x, r, g, c, th))))
         np.testing.assert_array_equal(ev2.ravel(), ev)
         np.testing.assert_allclose(sigma.ravel(), np.abs(s) - ROBUST.phi, rtol=1e-12, atol=1e-12)
         e = 1e-6
 
         def rhs_np(xx, rr, c=c):
-            return np.array(rhs(xx, rr, g, c)).ravel()
+            return np.array(rhs(xx, rr, g, c, th)).ravel()
 
         fd_x = np.column_stack([(rhs_np(x + e * np.eye(10)[i], r) - rhs_np(x - e * np.eye(10)[i], r))[5:] / (2 * e)
                                 for i in range(10)])
@@ -152,10 +153,12 @@ def test_compiled_functions_match_casadi(fw, biped, controller, rng):
         fd_t = (rhs_np(x, ref(t + e)) - rhs_np(x, ref(t - e)))[5:] / (2 * e)
         np.testing.assert_allclose(ft.ravel(), fd_t, rtol=1e-5, atol=1e-3, err_msg="ft vs finite differences")
         qp, dqp, impulse = biped.impact(x[:5], x[5:])
-        xp, ip = imp(x)
+        xp, ip = imp(x, th)
+        # the library's parameters are run-time inputs, so its constants are not folded at build as Biped's are:
+        # the impact's 7x7 solves round differently, by a few 1e-12
         np.testing.assert_allclose(np.ravel(np.array(xp)), np.r_[np.ravel(np.array(qp)), np.ravel(np.array(dqp))],
-                                   rtol=1e-12, atol=1e-12)
-        np.testing.assert_allclose(np.ravel(np.array(ip)), np.ravel(np.array(impulse)), rtol=1e-12, atol=1e-10)
+                                   rtol=1e-10, atol=1e-12)
+        np.testing.assert_allclose(np.ravel(np.array(ip)), np.ravel(np.array(impulse)), rtol=1e-10, atol=1e-10)
 
 
 def test_library_is_cached_and_reused(fw, biped, controller, cache):
@@ -287,7 +290,7 @@ def test_diverged(fw, controller):
     x0 = fw.x_reference.copy()
     x0[7] = np.nan  # refused by walk (WalkEngine.check_inputs): the driver's own NaN check, called directly
     opts = {k: v for k, v in fw.walk(NOMINAL, 1).engine["options"].items() if k != "push"}
-    r = fw._execute(x0, NOMINAL.as_vector(), np.zeros(4), opts, 3)
+    r = fw._execute(x0, NOMINAL.as_vector(), np.zeros((3, 4)), fw.theta, opts, 3)
     assert r["status"] == "diverged" and r["detail"] == "nan", r["message"]
     r = fw.walk(NOMINAL, 3, driver=DriverOptions(max_steps=5))
     assert r.status == "diverged" and r.detail == "max_steps", r.message
@@ -336,11 +339,13 @@ def test_walk_refuses_bad_inputs(fw):
         fw.walk(NOMINAL, 1, driver={"samples": False})
 
 
-def test_push_vector_follows_the_layout():
-    from workbench.walk.compiled.fastwalk import _push_vector
+def test_disturbance_table_follows_the_layout():
+    from workbench.walk.options import as_disturbance, disturbance_table
 
-    np.testing.assert_array_equal(_push_vector(PushParams()), [700.0, 0.02, 4, 0.10])
-    np.testing.assert_array_equal(_push_vector(None), [0, 0, 0, 0])
+    table = disturbance_table(as_disturbance(PushParams()), 5)
+    np.testing.assert_array_equal(table[3], [700.0, 0.10, 0.02, 0.0])
+    assert not table[[0, 1, 2, 4]].any()
+    assert not disturbance_table(as_disturbance(None), 3).any()
 
 
 def test_scuff_from_the_start_does_not_depend_on_rounding(fw, biped):
@@ -432,14 +437,21 @@ def test_bench_quick_writes_figures(tmp_path):
 
 
 def test_couple_free_variants_and_model_mismatch(fw, biped, controller, rng):
-    """The couple-free functions (used whenever the couple is zero) equal the general ones at c = 0, and a plant that
-    differs from the controller's model keeps the plant's own forward dynamics (no model-equality shortcut)."""
+    """The couple-free functions (used whenever the couple is zero) equal the general ones at c = 0, for the plant
+    equal to the model and for any plant (``_p``); a plant that differs from the controller's model keeps the
+    plant's own forward dynamics (no model-equality shortcut), and the ``_p`` functions give the plain ones' values
+    when the two halves of theta are equal."""
     import dataclasses
 
     import workbench as wb
+    from workbench.walk.compiled.fastwalk import theta_vector
 
     g = ROBUST.as_vector()
     ref, refd = fw.external("ref"), fw.external("refd")
+    fields = [f.name for f in dataclasses.fields(biped.params)
+              if isinstance(getattr(biped.params, f.name), float)]
+    other_params = dataclasses.replace(biped.params, **{fields[0]: 1.1 * getattr(biped.params, fields[0])})
+    same, mixed = fw.theta, theta_vector(other_params, biped.params)
     for _ in range(3):
         t = rng.uniform(0, 0.9)
         x = np.r_[controller.gait.reference(t=min(t, 0.45))["q_d"].full().ravel() + rng.normal(0, 0.05, 5),
@@ -447,20 +459,26 @@ def test_couple_free_variants_and_model_mismatch(fw, biped, controller, rng):
         r, rdot = refd(t)
         for name, args in (("rhs", (x, r, g, 0.0)), ("out", (x, r, g, 0.0)), ("evt", (x, r, g, 0.0)),
                            ("jac", (x, r, rdot, g, 0.0))):
-            got, want = fw.external(name + "0")(*args), fw.external(name)(*args)
+            for family, theta in (("", same), ("_p", mixed), ("_p", same)):
+                got = fw.external(name + "0" + family)(*args, theta)
+                want = fw.external(name + family)(*args, theta)
+                got, want = (got, want) if isinstance(got, tuple) else ((got,), (want,))
+                for a, b in zip(got, want):
+                    np.testing.assert_allclose(np.array(a), np.array(b), rtol=1e-11, atol=1e-9, err_msg=name)
+            got, want = fw.external(name + "_p")(*args, same), fw.external(name)(*args, same)
             got, want = (got, want) if isinstance(got, tuple) else ((got,), (want,))
             for a, b in zip(got, want):
-                np.testing.assert_allclose(np.array(a), np.array(b), rtol=1e-11, atol=1e-9, err_msg=name)
-    fields = [f.name for f in dataclasses.fields(biped.params)
-              if isinstance(getattr(biped.params, f.name), float)]
-    other = wb.Biped(dataclasses.replace(biped.params, **{fields[0]: 1.1 * getattr(biped.params, fields[0])}))
+                np.testing.assert_allclose(np.array(a), np.array(b), rtol=1e-9, atol=1e-7, err_msg=name + " _p")
+    other = wb.Biped(other_params)
     cl = closed_loop_function(other, controller)
     xs, rs, gs, cs = ca.SX.sym("x", 10), ca.SX.sym("r", 15), ca.SX.sym("g", g.size), ca.SX.sym("c")
     f = ca.Function("f", [xs, rs, gs, cs], [closed_loop_expressions(other, controller, xs, rs, gs, cs)[0]])
     t = 0.2
     x = np.r_[controller.gait.reference(t=t)["q_d"].full().ravel() + 0.01, np.zeros(5)]
-    np.testing.assert_allclose(np.ravel(np.array(f(x, ref(t), g, 5.0))),
-                               np.ravel(np.array(cl(t=t, x=x, gains=g, torso_couple=5.0)["xdot"])),
+    want = np.ravel(np.array(cl(t=t, x=x, gains=g, torso_couple=5.0)["xdot"]))
+    np.testing.assert_allclose(np.ravel(np.array(f(x, ref(t), g, 5.0))), want, rtol=1e-11, atol=1e-9)
+    # the run-time library's general function on that plant: the same loop
+    np.testing.assert_allclose(np.ravel(np.array(fw.external("rhs_p")(x, ref(t), g, 5.0, mixed))), want,
                                rtol=1e-11, atol=1e-9)
 
 

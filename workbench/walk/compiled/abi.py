@@ -27,10 +27,11 @@ def _structure(desc: L.CStruct) -> type[ctypes.Structure]:
 #: the ctypes twin of the header's ``fastwalk_call``
 Call = _structure(L.DRIVER_CALL)
 #: what the driver must report from ``fastwalk_layout``: the ABI version, the sizes of the state, reference, gains,
-#: events and options, the buffers' row widths and ``sizeof(fastwalk_call)``
+#: events and options, the disturbance row's and theta's widths, the buffers' row widths and
+#: ``sizeof(fastwalk_call)``
 LAYOUT_CHECK = (L.DRIVER_ABI, L.STATE.size, L.REFERENCE.size, L.GAINS.size, L.EVENTS.size, len(L.DRIVER_OPTIONS),
-                L.PUSH.size, L.COUNTS.size, L.SAMPLE.size, L.STEP.size, L.SCUFF.size, L.INFO.size, L.STATS.size,
-                L.TRACE.size, ctypes.sizeof(Call))
+                L.DISTURBANCE.size, L.THETA.size, L.COUNTS.size, L.SAMPLE.size, L.STEP.size, L.SCUFF.size,
+                L.INFO.size, L.STATS.size, L.TRACE.size, ctypes.sizeof(Call))
 
 
 def _ctype(name: str):
@@ -151,13 +152,15 @@ class CallBuffers:
             self.call.n_mesh = _vp(self.n_mesh)
         self.ref = ctypes.byref(self.call)
 
-    def inputs(self, x0: np.ndarray, gains: np.ndarray, push: np.ndarray, opt: np.ndarray) -> CallBuffers:
+    def inputs(self, x0: np.ndarray, gains: np.ndarray, dist: np.ndarray, theta: np.ndarray,
+               opt: np.ndarray) -> CallBuffers:
         """Point the call at the walk's inputs (float64, C-contiguous; kept alive by the caller).
 
         Parameters
         ----------
-        x0, gains, push, opt : numpy.ndarray
-            The start state (``layout.STATE``), the gains (``layout.GAINS``), the push (``layout.PUSH``) and the
+        x0, gains, dist, theta, opt : numpy.ndarray
+            The start state (``layout.STATE``), the gains (``layout.GAINS``), the disturbance table (a
+            ``layout.DISTURBANCE`` row per step), the plant's and model's parameters (``layout.THETA``) and the
             option vector (``layout.DRIVER_OPTIONS``).
 
         Returns
@@ -166,5 +169,5 @@ class CallBuffers:
             ``self``.
         """
         c = self.call
-        c.x0, c.gains, c.push, c.opt = x0.ctypes.data, gains.ctypes.data, push.ctypes.data, opt.ctypes.data
+        c.x0, c.gains, c.dist, c.theta, c.opt = (a.ctypes.data for a in (x0, gains, dist, theta, opt))
         return self

@@ -36,12 +36,21 @@ from workbench.core.progress import notify
 from workbench.core.validate import check_int, validate_allocation, validate_steps
 from workbench.model.biped import Biped
 from workbench.model.control import Controller, SurfaceGains
+from workbench.model.params import BipedParams
 from workbench.walk.compiled.abi import LAYOUT_CHECK as _LAYOUT_CHECK
 from workbench.walk.compiled.abi import CallBuffers, Driver
 from workbench.walk.compiled.batch import WalkBatch, _as_list, _pack, driver_message
 from workbench.walk.compiled.fastwalk_model import FLAGS, PREFIX, build_library, model_functions
 from workbench.walk.engine import EngineUnavailable, WalkEngine
-from workbench.walk.options import DriverOptions, PushParams, SimOptions, check_walk_inputs
+from workbench.walk.options import (
+    Disturbance,
+    DriverOptions,
+    PushParams,
+    SimOptions,
+    as_disturbance,
+    check_walk_inputs,
+    disturbance_table,
+)
 from workbench.walk.results import StepRecords, WalkResult
 
 __all__ = ["FastWalk", "FastWalkUnavailable", "WalkBatch", "model_functions", "STATUS", "SAMPLE_KINDS", "FLAGS",
@@ -60,13 +69,34 @@ class FastWalkUnavailable(EngineUnavailable):
     """The compiled walk cannot be built here (no C compiler, or compilation failed)."""
 
 
-def _push_vector(push: PushParams | None) -> np.ndarray:
-    """The driver's push vector (``layout.PUSH``) of a ``PushParams`` (None: no push)."""
-    if push is None:
-        return np.zeros(L.PUSH.size)
-    if not isinstance(push, PushParams):
-        raise ParameterError(f"`push` must be a PushParams or None, got a {type(push).__name__}")
-    return np.array([float(getattr(push, n)) for n in L.PUSH.names])
+def theta_vector(plant: BipedParams, model: BipedParams) -> np.ndarray:
+    """The driver's run-time parameters (``layout.THETA``): the plant's and the controller's model's.
+
+    Parameters
+    ----------
+    plant, model : BipedParams
+        The simulated robot and the controller's model of it.
+
+    Returns
+    -------
+    numpy.ndarray
+        (26,) ``[plant.as_vector(), model.as_vector()]``.
+
+    Raises
+    ------
+    ParameterError
+        Either is not a ``BipedParams``.
+    """
+    for name, p in (("plant", plant), ("model", model)):
+        if not isinstance(p, BipedParams):
+            raise ParameterError(f"`{name}` must be a BipedParams, got a {type(p).__name__}")
+    return np.concatenate([plant.as_vector(), model.as_vector()])
+
+
+#: (gait, robust_gain, torso_acceleration, flags, cache_dir, compiler) -> (functions, library): a process builds
+#: (or loads) one library per gait and law, whatever the plants walked on it
+_LIBRARIES: dict = {}
+_MAX_LIBRARIES = 16
 
 
 def _vp(a: np.ndarray) -> int:
@@ -109,7 +139,7 @@ class FastWalk(WalkEngine):
     step_time : float
         The gait's step time T (s).
     functions : dict
-        ``model_functions(plant, controller)``.
+        ``model_functions(controller)``: built once per gait and law in a process, whatever the plant.
     flags : tuple of str
         The compiler flags of the build.
     library : CompiledLibrary
@@ -122,6 +152,8 @@ class FastWalk(WalkEngine):
         Compiled now (not a cache hit).
     x_reference : numpy.ndarray
         (10,) the reference's state at t = 0, the default start.
+    theta : numpy.ndarray
+        (26,) the run-time parameters of the plant and the controller's model (``theta_vector``).
     """
 
     name = "compiled"
@@ -131,14 +163,33 @@ class FastWalk(WalkEngine):
     def __init__(self, plant: Biped, controller: Controller, *, cache_dir: str | os.PathLike | None = None,
                  compiler: str | None = None, native: bool = True):
         super().__init__(plant, controller)
-        self.functions = model_functions(plant, controller)
+        if plant.params is None or controller.model.params is None:
+            raise ParameterError("the compiled walk takes a plant and a controller's model with fixed parameters "
+                                 "(Biped(BipedParams)); their numbers are its run-time input `theta`")
+        self.theta = theta_vector(plant.params, controller.model.params)
         flags = FLAGS + (("-march=native",) if native else ())
         self.flags = flags
-        self.library = build_library(self.functions, cache_dir=cache_dir, compiler=compiler, flags=flags)
+        gait = controller.gait
+        key = (repr(gait.params), repr(gait.biped), controller.robust_gain, controller.torso_acceleration, flags,
+               None if cache_dir is None else str(cache_dir), compiler)
+        built = _LIBRARIES.get(key)
+        fresh = built is None or not built[1].path.exists()
+        if fresh:
+            functions = model_functions(controller)
+            library = build_library(functions, cache_dir=cache_dir, compiler=compiler, flags=flags)
+            built = (functions, library)
+            if not library.fallback:
+                if len(_LIBRARIES) >= _MAX_LIBRARIES:
+                    _LIBRARIES.clear()
+                _LIBRARIES[key] = built
+        self.functions, self.library = built
         if self.library.fallback:
             raise FastWalkUnavailable(f"the compiled walk cannot be built: {self.library.message}; "
                                       "use SimOptions(method='cvodes')")
-        self.path, self.compile_time, self.built = self.library.path, self.library.compile_time, not self.library.cached
+        self.path = self.library.path
+        # taken from the process's own cache: nothing was compiled for this engine
+        self.compile_time = self.library.compile_time if fresh else 0.0
+        self.built = fresh and not self.library.cached
         try:
             self._lib = ctypes.CDLL(str(self.path))
         except OSError as exc:
@@ -182,7 +233,7 @@ class FastWalk(WalkEngine):
         """
         return self.library.functions[PREFIX + name]
 
-    def _integrate(self, gains: SurfaceGains, steps: int, x0: np.ndarray, push: PushParams | None,
+    def _integrate(self, gains: SurfaceGains, steps: int, x0: np.ndarray, disturbance: Disturbance,
                    options: SimOptions, driver: DriverOptions | None = None, *, progress=None) -> WalkResult:
         """The walk on checked inputs (``WalkEngine.walk``; many walks of one set of options: ``walk_many``).
 
@@ -195,14 +246,15 @@ class FastWalk(WalkEngine):
         driver = driver or DriverOptions()
         g = np.ascontiguousarray(gains.as_vector(), dtype=float)
         plan = self._plan(options, driver)
-        raw = self._execute(x0, g, _push_vector(push), plan.opts, steps, driver.trace, plan=plan)
-        result = self._to_result(raw, push, options)
+        raw = self._execute(x0, g, disturbance_table(disturbance, steps), self.theta, plan.opts, steps, driver.trace,
+                            plan=plan)
+        result = self._to_result(raw, disturbance, options)
         notify(progress, result.message, result.steps_completed, steps)
         return result
 
     def walk_many(self, gains: SurfaceGains | list, steps: int = 10, x0=None, push=None,
                   options: SimOptions | None = None, driver: DriverOptions | None = None, *,
-                  workers: int = 1) -> WalkBatch:
+                  disturbance=None, plants=None, models=None, workers: int = 1) -> WalkBatch:
         """Walk a batch of walks with one set of options and return one summary row per walk (no ``WalkResult``).
 
         The lean path for sweeps: the inputs are checked and packed once per batch, the driver's buffers are
@@ -222,6 +274,12 @@ class FastWalk(WalkEngine):
             Start states: (10,) for every walk or (n, 10), one per walk; default: the reference at t = 0.
         push : PushParams or None or sequence of them, optional
             One push for every walk, or one per walk (None: no push).
+        disturbance : Disturbance or None or sequence of them, optional
+            Couples in any steps and the ground (``Disturbance``), for every walk or one per walk; with ``push``,
+            both (at most one couple per step).
+        plants, models : BipedParams or sequence of BipedParams, optional
+            The simulated plant and the controller's model, for every walk or one per walk (default: this engine's
+            plant and the controller's model): run-time inputs of the one library, no rebuild.
         options : SimOptions, optional
             The options of every walk (as ``walk``).
         driver : DriverOptions, optional
@@ -254,11 +312,23 @@ class FastWalk(WalkEngine):
         plan = self._plan(options, driver)
         gain_list = _as_list("gains", gains, SurfaceGains, "SurfaceGains.from_vector(v) packs a vector")
         push_list = _as_list("push", push, PushParams, "or None", optional=True)
+        dist_list = _as_list("disturbance", disturbance, Disturbance, "or None", optional=True)
+        plant_list = _as_list("plants", self.plant.params if plants is None else plants, BipedParams,
+                              "BipedParams.from_vector(v) packs a vector")
+        model_list = _as_list("models", self.controller.model.params if models is None else models, BipedParams,
+                              "BipedParams.from_vector(v) packs a vector")
         x_arr = None if x0 is None else np.asarray(x0, dtype=float)
         n_x = None if x_arr is None or x_arr.ndim == 1 else len(x_arr)
         lengths = {k: v for k, v in (("gains", None if isinstance(gains, SurfaceGains) else len(gain_list)),
                                      ("push", None if push is None or isinstance(push, PushParams)
-                                      else len(push_list)), ("x0", n_x)) if v is not None}
+                                      else len(push_list)),
+                                     ("disturbance", None if disturbance is None or isinstance(disturbance, Disturbance)
+                                      else len(dist_list)),
+                                     ("plants", None if plants is None or isinstance(plants, BipedParams)
+                                      else len(plant_list)),
+                                     ("models", None if models is None or isinstance(models, BipedParams)
+                                      else len(model_list)),
+                                     ("x0", n_x)) if v is not None}
         if len(set(lengths.values())) > 1:
             raise ParameterError("the per-walk inputs have different lengths ("
                                  + ", ".join(f"`{k}` {v}" for k, v in lengths.items())
@@ -281,16 +351,19 @@ class FastWalk(WalkEngine):
             raise ParameterError(f"`x0` of walk {bad} is not finite: {xs[bad].tolist()}")
         xs = np.ascontiguousarray(xs, dtype=float)
         gs = _pack(gain_list, n, lambda v: v.as_vector(), L.GAINS.size)
-        ps = _pack(push_list, n, _push_vector, L.PUSH.size)
+        ds = _pack_tables(push_list, dist_list, n, steps)
+        plant_v = _pack(plant_list, n, lambda p: p.as_vector(), L.PLANT.size)
+        model_v = _pack(model_list, n, lambda p: p.as_vector(), L.PLANT.size)
+        ts = np.ascontiguousarray(np.hstack([plant_v, model_v]))
         batch = WalkBatch.empty(n, steps, plan)
         if n < 2 * _BLOCK:
             workers = 1
         blocks = itertools.count(0, _BLOCK)  # next() on a count is atomic under the GIL: the workers share it
         errors: list = []
         if workers == 1:
-            self._run_blocks(plan, steps, xs, gs, ps, batch, blocks, errors)
+            self._run_blocks(plan, steps, xs, gs, ds, ts, batch, blocks, errors)
         else:
-            threads = [threading.Thread(target=self._run_blocks, args=(plan, steps, xs, gs, ps, batch, blocks,
+            threads = [threading.Thread(target=self._run_blocks, args=(plan, steps, xs, gs, ds, ts, batch, blocks,
                                                                         errors), daemon=True)
                        for _ in range(workers)]
             for th in threads:
@@ -302,17 +375,18 @@ class FastWalk(WalkEngine):
         batch.wall_time = time.perf_counter() - started
         return batch
 
-    def _run_blocks(self, plan: _Plan, steps: int, xs, gs, ps, batch: WalkBatch, blocks, errors: list) -> None:
+    def _run_blocks(self, plan: _Plan, steps: int, xs, gs, ds, ts, batch: WalkBatch, blocks, errors: list) -> None:
         """One worker of ``walk_many``: its own buffers, then blocks of walks until none is left."""
         try:
             n = len(batch)
             buf = CallBuffers(steps, plan.capacity(steps), plan.n_table)
             call, ref, run, step_buf, sample_buf = buf.call, buf.ref, self._driver.run, buf.steps, buf.samples
             call.opt = _vp(plan.opt)
-            bx, bg, bp = (_vp(a) for a in (xs, gs, ps))
+            bx, bg, bd, bt = (_vp(a) for a in (xs, gs, ds, ts))
             cnt, inf, sta, xend = batch.counts, batch.info, batch.stats, batch.x_end
             bc, bi, bs, be = (_vp(a) for a in (cnt, inf, sta, xend))
-            sx, sg, sp = 8 * L.STATE.size, 8 * L.GAINS.size, 8 * L.PUSH.size
+            sx, sg, st = 8 * L.STATE.size, 8 * L.GAINS.size, 8 * L.THETA.size
+            sd = ds.strides[0]  # 0: one table for every walk
             sc, si, ss = cnt.strides[0], inf.strides[0], sta.strides[0]
             codes, td = batch.status_code, batch.touchdown_time
             col_td = L.STEP["t_touchdown"].start
@@ -326,11 +400,11 @@ class FastWalk(WalkEngine):
                     return
                 for i in range(lo, min(lo + _BLOCK, n)):
                     # the walk's inputs and its rows of the batch; the work buffers are the worker's
-                    call.x0, call.gains, call.push = bx + i * sx, bg + i * sg, bp + i * sp
+                    call.x0, call.gains, call.dist, call.theta = bx + i * sx, bg + i * sg, bd + i * sd, bt + i * st
                     call.counts, call.info, call.stats, call.x_end = bc + i * sc, bi + i * si, bs + i * ss, be + i * sx
                     code = run(ref)
                     if code == _INVALID:
-                        raise self._invalid(inf[i], plan.opt, ps[i], steps)
+                        raise self._invalid(inf[i], plan.opt, ds[i], steps)
                     codes[i] = code
                     m = cnt[i, 1]
                     if m:
@@ -381,14 +455,14 @@ class FastWalk(WalkEngine):
             fn = self._impact_maps[k] = self.plant.impact_map.map(k)
         return fn
 
-    def _to_result(self, out: dict, push: PushParams | None, options: SimOptions) -> WalkResult:
+    def _to_result(self, out: dict, disturbance: Disturbance, options: SimOptions) -> WalkResult:
         """The ``WalkResult`` of the driver's buffers (``_result``'s dict)."""
         step = out["step"]
         x = out["x"]
         lengths = out["step_length"]
         stance = np.concatenate([[0.0], np.cumsum(lengths)])
         couple = np.zeros(len(step))
-        if push is not None:
+        for push in disturbance.pushes:
             on = (step == push.step) & (out["t_step"] >= push.start) & (out["t_step"] < push.start + push.duration)
             couple[on] = push.torque
         k = len(out["touchdown_time"])
@@ -408,10 +482,14 @@ class FastWalk(WalkEngine):
             engine["trace"] = out["trace"]
         return WalkResult(out["t"], out["t_step"], step, _q(x), _dq(x), out["tau"], out["s"], out["grf"], couple,
                           stance[np.clip(step - 1, 0, len(stance) - 1)], steps, scuffs, out["status"], out["message"],
-                          meta={"method": "compiled", "options": asdict(options)}, wall_time_s=out["wall_time"],
+                          meta={"method": "compiled", "options": asdict(options),
+                                **({} if disturbance.ground.is_flat else
+                                   {"ground": list(disturbance.ground.rise[:max(len(out["touchdown_time"]) + 1,
+                                                                                 1)])})},
+                          wall_time_s=out["wall_time"],
                           detail=out["detail"], engine=engine)
 
-    def _execute(self, x, g, pv, opts: dict, steps: int, trace: int = 0, plan: _Plan | None = None) -> dict:
+    def _execute(self, x, g, dist, theta, opts: dict, steps: int, trace: int = 0, plan: _Plan | None = None) -> dict:
         """Allocate the buffers and call the driver (inputs already checked; the driver checks them again).
 
         ``plan`` (from ``_plan``) carries ``opts`` already packed; without it ``opts`` (a dict by option name) is
@@ -421,30 +499,35 @@ class FastWalk(WalkEngine):
         opt = plan.opt
         # fresh buffers, never copied: the result's arrays are views of them (the sample buffer is sized for the
         # longest possible walk, but its pages beyond the filled rows are never touched, so never resident)
-        buf = CallBuffers(steps, plan.capacity(steps), plan.n_table, int(trace)).inputs(x, g, pv, opt)
+        dist = np.ascontiguousarray(dist, dtype=float)
+        theta = np.ascontiguousarray(theta, dtype=float)
+        buf = CallBuffers(steps, plan.capacity(steps), plan.n_table, int(trace)).inputs(x, g, dist, theta, opt)
         t0 = time.perf_counter()
         code = self._driver.run(buf.ref)
         wall = time.perf_counter() - t0
         if code == _INVALID:  # the driver's own range check (Python checks first, so this is a bug if reached)
-            raise self._invalid(buf.info, opt, pv, steps)
+            raise self._invalid(buf.info, opt, dist, steps)
         out = self._result(code, buf.samples, buf.steps, buf.scuffs, buf.counts, buf.info, buf.stats, buf.x_end,
-                           wall, plan.opts, pv)
+                           wall, plan.opts, dist)
         if trace:
             out["trace"] = buf.trace[:int(L.COUNTS.part(buf.counts, "trace"))]
         return out
 
     @staticmethod
-    def _invalid(info, opt, pv, steps) -> ParameterError:
+    def _invalid(info, opt, dist, steps) -> ParameterError:
         """The error of the driver's refusal (its return code -1, the refused input's index in ``info``)."""
         bad = int(L.INFO.part(info, "value"))
         if bad < len(_OPTS):
             what, value = _OPTS[bad], opt[bad]
+        elif bad == len(_OPTS) + 1:
+            what, value = "disturbance table", np.asarray(dist).tolist()
+        elif bad == len(_OPTS) + 4:
+            what, value = "theta (the plant's and model's parameters)", "not all finite and > 0"
         else:
-            what, value = ("push", np.asarray(pv).tolist()) if bad == len(_OPTS) + 1 else ("steps or a buffer size",
-                                                                                          steps)
+            what, value = "steps or a buffer size", steps
         return ParameterError(f"the compiled walk refused `{what}`={value!r} (out of the driver's range)")
 
-    def _result(self, code, sample_buf, step_buf, scuff_buf, counts, info, stats, x_end, wall, opts, pv) -> dict:
+    def _result(self, code, sample_buf, step_buf, scuff_buf, counts, info, stats, x_end, wall, opts, dist) -> dict:
         c = L.COUNTS.split(counts)
         n, m, k = int(c["samples"]), int(c["steps"]), int(c["scuffs"])
         # views of the filled rows of the (fresh, walk-owned) buffers
@@ -466,12 +549,29 @@ class FastWalk(WalkEngine):
             "t_end": inf["t"], "t_step_end": inf["t_step"], "step_end": int(inf["step"]), "x_end": x_end,
             "detail": L.DRIVER_DETAILS[int(inf["detail"])], "detail_value": inf["value"],
             "stats": {key: int(v) for key, v in L.STATS.split(stats).items()},
-            "wall_time": wall, "options": dict(opts, push=np.asarray(pv).tolist()),
+            "wall_time": wall, "options": dict(opts),
         }
         out["message"] = self._message(out, m, int(inf["samples_dropped"]), int(inf["scuffs_dropped"]))
         return out
 
     _message = staticmethod(driver_message)  # batch.driver_message: the message of a walk, or of a batch row
+
+
+def _pack_tables(push_list: list, dist_list: list, n: int, steps: int) -> np.ndarray:
+    """(n, steps * DISTURBANCE.size) disturbance tables, one per walk (a shared one broadcast: row stride 0)."""
+    if len(push_list) == 1 and len(dist_list) == 1:
+        one = disturbance_table(as_disturbance(push_list[0], dist_list[0]), steps).reshape(1, -1)
+        return np.broadcast_to(one, (n, one.shape[1]))
+    out = np.empty((n, steps * L.DISTURBANCE.size))
+    seen: dict = {}
+    for i in range(n):
+        p, d = push_list[i if len(push_list) > 1 else 0], dist_list[i if len(dist_list) > 1 else 0]
+        key = (id(p), id(d))
+        row = seen.get(key)
+        if row is None:
+            row = seen[key] = disturbance_table(as_disturbance(p, d), steps).ravel()
+        out[i] = row
+    return out
 
 
 #: Most threads of one ``walk_many`` call.

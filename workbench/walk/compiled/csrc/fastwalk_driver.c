@@ -3,15 +3,17 @@
  * Compiled together with the CasADi-generated "fastwalk_model.c" (header "fastwalk_model.h"), which provides
  *   fastwalk_ref(t)                       -> r = [q_d, dq_d, ddq_d] (15)
  *   fastwalk_refd(t)                      -> r, rdot = dr/dt (15)
- *   fastwalk_rhs(x, r, gains, couple)     -> xdot (10)
- *   fastwalk_jac(x, r, rdot, gains, couple) -> xdot (10), [d ddq/dq, d ddq/ddq] (5x10, column-major), d ddq/dt (5),
+ * (theta = [plant, model] parameters, THETA; each closed-loop function also comes as fastwalk_<name>_p, for a plant
+ * that differs from the model: the driver calls the plain one when the two halves of theta are equal)
+ *   fastwalk_rhs(x, r, gains, couple, theta) -> xdot (10)
+ *   fastwalk_jac(x, r, rdot, gains, couple, theta) -> xdot (10), [d ddq/dq, d ddq/ddq] (5x10, column-major), d ddq/dt (5),
  *                                            ev (5), |s| - phi (4), its rate along xdot (4)
- *   fastwalk_evt(x, r, gains, couple)     -> ev = [height, ahead, hip_y, grf_y, foot_vy]
- *   fastwalk_out(x, r, gains, couple)     -> tau (4), s (4), grf (2)
- *   fastwalk_impact(x)                    -> x_plus (10), impulse (2)
- *   fastwalk_var(x, r, gains, couple)     -> d ddq/dx (5x10), d ddq/d gains (5xNG), d ddq/d couple (5)
- *   fastwalk_varx(x, r, gains, couple)    -> d ddq/dx (5x10)
- *   fastwalk_touchdown(x)                 -> d height/dx, d ahead/dx (10 each), d x_plus/dx (10x10)
+ *   fastwalk_evt(x, r, gains, couple, theta) -> ev = [height, ahead, hip_y, grf_y, foot_vy]
+ *   fastwalk_out(x, r, gains, couple, theta) -> tau (4), s (4), grf (2)
+ *   fastwalk_impact(x, theta)             -> x_plus (10), impulse (2)
+ *   fastwalk_var(x, r, gains, couple, theta) -> d ddq/dx (5x10), d ddq/d gains (5xNG), d ddq/d couple (5)
+ *   fastwalk_varx(x, r, gains, couple, theta) -> d ddq/dx (5x10)
+ *   fastwalk_touchdown(x, theta)          -> d height/dx, d ahead/dx (10 each), d x_plus/dx (10x10)
  * (var, varx and touchdown: for fastwalk_run_sens)
  * (every output dense). One fastwalk_jac call per accepted step gives everything at its base point; it is made at
  * the end point of the previous step, whose event values it also gives.
@@ -24,7 +26,9 @@
  * Jacobian is [0 I] (xdot = [dq, ddq]), so (I/(gamma h) - J) is solved through a 5x5 Schur complement.
  * Events (touchdown, scuff, fall, lift-off) are located on the step's dense output, then refined by re-integrating
  * the accepted step with a shorter step (the same Jacobian; chord-Newton inside a bracket), so the located state is
- * as accurate as an accepted step. The push acts only within its own step (t_step in [offset, offset + duration)).
+ * as accurate as an accepted step. Each step's couple acts only within its own step (t_step in [start, start +
+ * duration) of its row of the disturbance table), and the ground's levels (the row's rise ahead of the stance foot,
+ * the previous row's below it behind) are subtracted from the swing foot's height in every event evaluation.
  *
  * No allocation: every work array lives on the stack or is passed in (the reference table of the sample grids);
  * the function is re-entrant (thread-safe).
@@ -64,12 +68,24 @@ enum { E_HEIGHT, E_HIP, E_TORSO_FWD, E_TORSO_BACK, E_GRF, E_TRIP, N_EVT };
                    MAXI(MAXI(fastwalk_impact_SZ_IW, fastwalk_ref_SZ_IW), MAXI(fastwalk_refd_SZ_IW, 1)))
 #define W_SZ2 MAXI(MAXI(fastwalk_var_SZ_W, fastwalk_varx_SZ_W), fastwalk_touchdown_SZ_W)
 #define IW_SZ2 MAXI(MAXI(fastwalk_var_SZ_IW, fastwalk_varx_SZ_IW), fastwalk_touchdown_SZ_IW)
-#define W_SZ MAXI(MAXI(W_SZ0, W_SZ1), W_SZ2)
-#define IW_SZ MAXI(MAXI(IW_SZ0, IW_SZ1), IW_SZ2)
+#define W_SZP MAXI(MAXI(MAXI(fastwalk_rhs0_p_SZ_W, fastwalk_jac0_p_SZ_W), MAXI(fastwalk_evt0_p_SZ_W, fastwalk_out0_p_SZ_W)), \
+                  MAXI(MAXI(MAXI(fastwalk_rhs_p_SZ_W, fastwalk_jac_p_SZ_W), MAXI(fastwalk_evt_p_SZ_W, fastwalk_out_p_SZ_W)), \
+                       MAXI(fastwalk_var_p_SZ_W, fastwalk_varx_p_SZ_W)))
+#define IW_SZP MAXI(MAXI(MAXI(fastwalk_rhs0_p_SZ_IW, fastwalk_jac0_p_SZ_IW), MAXI(fastwalk_evt0_p_SZ_IW, fastwalk_out0_p_SZ_IW)), \
+                   MAXI(MAXI(MAXI(fastwalk_rhs_p_SZ_IW, fastwalk_jac_p_SZ_IW), MAXI(fastwalk_evt_p_SZ_IW, fastwalk_out_p_SZ_IW)), \
+                        MAXI(fastwalk_var_p_SZ_IW, fastwalk_varx_p_SZ_IW)))
+#define W_SZ MAXI(MAXI(MAXI(W_SZ0, W_SZ1), W_SZ2), W_SZP)
+#define IW_SZ MAXI(MAXI(MAXI(IW_SZ0, IW_SZ1), IW_SZ2), IW_SZP)
 #define ARG_SZ MAXI(MAXI(MAXI(fastwalk_rhs_SZ_ARG, fastwalk_jac_SZ_ARG), MAXI(fastwalk_evt_SZ_ARG, fastwalk_out_SZ_ARG)), \
                     MAXI(MAXI(fastwalk_rhs0_SZ_ARG, fastwalk_jac0_SZ_ARG), MAXI(fastwalk_evt0_SZ_ARG, fastwalk_out0_SZ_ARG)))
+#define ARG_SZP MAXI(MAXI(MAXI(fastwalk_rhs_p_SZ_ARG, fastwalk_jac_p_SZ_ARG), MAXI(fastwalk_evt_p_SZ_ARG, fastwalk_out_p_SZ_ARG)), \
+                     MAXI(MAXI(fastwalk_rhs0_p_SZ_ARG, fastwalk_jac0_p_SZ_ARG), MAXI(fastwalk_evt0_p_SZ_ARG, fastwalk_out0_p_SZ_ARG)))
 #define RES_SZ MAXI(MAXI(MAXI(fastwalk_rhs_SZ_RES, fastwalk_jac_SZ_RES), MAXI(fastwalk_evt_SZ_RES, fastwalk_out_SZ_RES)), \
                     MAXI(MAXI(fastwalk_rhs0_SZ_RES, fastwalk_jac0_SZ_RES), MAXI(fastwalk_evt0_SZ_RES, fastwalk_out0_SZ_RES)))
+#define RES_SZP MAXI(MAXI(MAXI(fastwalk_rhs_p_SZ_RES, fastwalk_jac_p_SZ_RES), MAXI(fastwalk_evt_p_SZ_RES, fastwalk_out_p_SZ_RES)), \
+                     MAXI(MAXI(fastwalk_rhs0_p_SZ_RES, fastwalk_jac0_p_SZ_RES), MAXI(fastwalk_evt0_p_SZ_RES, fastwalk_out0_p_SZ_RES)))
+#define NARG MAXI(MAXI(ARG_SZ, ARG_SZP), 6)
+#define NRES MAXI(MAXI(RES_SZ, RES_SZP), 6)
 
 /* Rodas5P coefficients (Steinebach 2023, "Construction of Rosenbrock-Wanner method Rodas5P and numerical
  * benchmarks within the Julia Differential Equations package", BIT 63:27), in the W-transformed form of Hairer &
@@ -120,6 +136,9 @@ static const double RH[3][NS] = {
 typedef struct {
     const double *gains;
     const double *opt;
+    const double *theta; /* THETA: the plant's and the model's parameters */
+    int same;            /* the two halves of theta are equal: the plant is the model (the plain functions) */
+    double level_ahead, level_behind; /* the ground's height ahead of and behind the stance foot (this step) */
     long stats[STA_W];
     int trip_armed; /* the swing foot is (or has gone) below the ground in the current integration step */
     struct Sens_ *sn; /* the variational equations (fastwalk_run_sens), or NULL */
@@ -139,8 +158,8 @@ typedef struct {
 
 /* the model's functions of (x, r, gains, couple) */
 static int callx(Ctx *c, int which, const double *x, const double *r, double couple, double **res) {
-    const double *arg[ARG_SZ > 5 ? ARG_SZ : 5];
-    double *rr[RES_SZ > 6 ? RES_SZ : 6];
+    const double *arg[NARG];
+    double *rr[NRES];
     casadi_int iw[IW_SZ];
     double w[W_SZ];
     int i;
@@ -148,13 +167,28 @@ static int callx(Ctx *c, int which, const double *x, const double *r, double cou
     arg[1] = r;
     arg[2] = c->gains;
     arg[3] = &couple;
+    arg[4] = c->theta;
     for (i = 0; i < 6; ++i) rr[i] = res[i];
-    /* couple == 0 (nearly always): the couple-free variants, which skip the couple's D^-1 e5 */
-    switch (which) {
-    case 0: c->stats[STA_RHS]++; return couple == 0.0 ? fastwalk_rhs0(arg, rr, iw, w, 0) : fastwalk_rhs(arg, rr, iw, w, 0);
-    case 2: c->stats[STA_EVENTS]++; return couple == 0.0 ? fastwalk_evt0(arg, rr, iw, w, 0) : fastwalk_evt(arg, rr, iw, w, 0);
-    default: c->stats[STA_OUTPUTS]++; return couple == 0.0 ? fastwalk_out0(arg, rr, iw, w, 0) : fastwalk_out(arg, rr, iw, w, 0);
+    /* couple == 0 (nearly always): the couple-free variants, which skip the couple's D^-1 e5; the plant equal to
+     * the model: the variants without the plant's own 5x5 solve */
+    if (c->same) {
+        switch (which) {
+        case 0: c->stats[STA_RHS]++; return couple == 0.0 ? fastwalk_rhs0(arg, rr, iw, w, 0) : fastwalk_rhs(arg, rr, iw, w, 0);
+        case 2: c->stats[STA_EVENTS]++; return couple == 0.0 ? fastwalk_evt0(arg, rr, iw, w, 0) : fastwalk_evt(arg, rr, iw, w, 0);
+        default: c->stats[STA_OUTPUTS]++; return couple == 0.0 ? fastwalk_out0(arg, rr, iw, w, 0) : fastwalk_out(arg, rr, iw, w, 0);
+        }
     }
+    switch (which) {
+    case 0: c->stats[STA_RHS]++; return couple == 0.0 ? fastwalk_rhs0_p(arg, rr, iw, w, 0) : fastwalk_rhs_p(arg, rr, iw, w, 0);
+    case 2: c->stats[STA_EVENTS]++; return couple == 0.0 ? fastwalk_evt0_p(arg, rr, iw, w, 0) : fastwalk_evt_p(arg, rr, iw, w, 0);
+    default: c->stats[STA_OUTPUTS]++; return couple == 0.0 ? fastwalk_out0_p(arg, rr, iw, w, 0) : fastwalk_out_p(arg, rr, iw, w, 0);
+    }
+}
+
+/* The swing foot's height above the ground under it: the level ahead of the stance foot (the foothold the step
+ * lands on) or behind it (the foothold it left); on flat ground both are 0 and ev is unchanged. */
+static void ground_events(const Ctx *c, double *ev) {
+    ev[EV_HEIGHT] -= ev[EV_AHEAD] > 0 ? c->level_ahead : c->level_behind;
 }
 
 /* the reference r(t) (and its rate rd(t) if rd) */
@@ -182,8 +216,8 @@ static void rhs(Ctx *c, const double *x, const double *r, double couple, double 
 /* xdot, Jacobian, d ddq/dt, event values and the boundary-layer distances at the base point (one call; b->r and
  * b->rd must hold the reference at b->te) */
 static void base_eval(Ctx *c, Base *b) {
-    const double *arg[ARG_SZ > 5 ? ARG_SZ : 5];
-    double *res[RES_SZ > 6 ? RES_SZ : 6];
+    const double *arg[NARG];
+    double *res[NRES];
     casadi_int iw[IW_SZ];
     double w[W_SZ];
     arg[0] = b->x;
@@ -191,6 +225,7 @@ static void base_eval(Ctx *c, Base *b) {
     arg[2] = b->rd;
     arg[3] = c->gains;
     arg[4] = &b->couple;
+    arg[5] = c->theta;
     res[0] = b->f;
     res[1] = b->jab;
     res[2] = b->ft;
@@ -198,10 +233,18 @@ static void base_eval(Ctx *c, Base *b) {
     res[4] = b->sg;
     res[5] = b->dsg;
     c->stats[STA_JACOBIAN]++;
-    if (b->couple == 0.0)
-        fastwalk_jac0(arg, res, iw, w, 0);
-    else
-        fastwalk_jac(arg, res, iw, w, 0);
+    if (c->same) {
+        if (b->couple == 0.0)
+            fastwalk_jac0(arg, res, iw, w, 0);
+        else
+            fastwalk_jac(arg, res, iw, w, 0);
+    } else {
+        if (b->couple == 0.0)
+            fastwalk_jac0_p(arg, res, iw, w, 0);
+        else
+            fastwalk_jac_p(arg, res, iw, w, 0);
+    }
+    ground_events(c, b->ev);
 }
 
 /* ev = [height, ahead, hip_y, grf_y, foot_vy]; r = NULL: the reference at t is evaluated here */
@@ -212,6 +255,7 @@ static void events(Ctx *c, double t, const double *x, const double *r, double co
         r = rt;
     }
     callx(c, 2, x, r, couple, res);
+    ground_events(c, ev);
 }
 
 static void outputs(Ctx *c, double t, const double *x, const double *r, double couple, double *tau, double *s,
@@ -225,12 +269,12 @@ static void outputs(Ctx *c, double t, const double *x, const double *r, double c
 }
 
 static void impact(Ctx *c, const double *x, double *xp, double *impulse) {
-    const double *arg[fastwalk_impact_SZ_ARG > 1 ? fastwalk_impact_SZ_ARG : 1];
+    const double *arg[fastwalk_impact_SZ_ARG > 2 ? fastwalk_impact_SZ_ARG : 2];
     double *res[fastwalk_impact_SZ_RES > 2 ? fastwalk_impact_SZ_RES : 2];
     casadi_int iw[IW_SZ];
     double w[W_SZ];
-    (void)c;
     arg[0] = x;
+    arg[1] = c->theta;
     res[0] = xp;
     res[1] = impulse;
     fastwalk_impact(arg, res, iw, w, 0);
@@ -434,22 +478,29 @@ static void sens_record(Sens *sn, int step, double t, const double *x, const dou
 /* the accelerations' Jacobians at x: d ddq/dx always, d ddq/d gains and d ddq/d couple when full */
 static void var_eval(Ctx *c, int full, const double *x, const double *r, double couple, double *jx, double *jg,
                      double *jc) {
-    const double *arg[MAXI(fastwalk_var_SZ_ARG, fastwalk_varx_SZ_ARG) > 4 ? MAXI(fastwalk_var_SZ_ARG,
-                                                                              fastwalk_varx_SZ_ARG) : 4];
-    double *res[fastwalk_var_SZ_RES > 3 ? fastwalk_var_SZ_RES : 3];
+    const double *arg[NARG];
+    double *res[NRES];
     casadi_int iw[IW_SZ];
     double w[W_SZ];
     arg[0] = x;
     arg[1] = r;
     arg[2] = c->gains;
     arg[3] = &couple;
+    arg[4] = c->theta;
     res[0] = jx;
     res[1] = jg;
     res[2] = jc;
-    if (full)
-        fastwalk_var(arg, res, iw, w, 0);
-    else
-        fastwalk_varx(arg, res, iw, w, 0);
+    if (c->same) {
+        if (full)
+            fastwalk_var(arg, res, iw, w, 0);
+        else
+            fastwalk_varx(arg, res, iw, w, 0);
+    } else {
+        if (full)
+            fastwalk_var_p(arg, res, iw, w, 0);
+        else
+            fastwalk_varx_p(arg, res, iw, w, 0);
+    }
 }
 
 /* Advance Phi over [b->t, b->t + tau] of the accepted step (b, tr) of size hh (tau <= hh: a touchdown inside it).
@@ -552,7 +603,7 @@ static void sens_advance(Ctx *c, const Sens *sn, double *phi, const Base *b, con
 
 /* The touchdown-time correction and the impact's Jacobian at the located pre-impact state x (step time t). */
 static void sens_touchdown(Ctx *c, Sens *sn, const double *x, double t, double couple, double *row) {
-    const double *arg[fastwalk_touchdown_SZ_ARG > 1 ? fastwalk_touchdown_SZ_ARG : 1];
+    const double *arg[fastwalk_touchdown_SZ_ARG > 2 ? fastwalk_touchdown_SZ_ARG : 2];
     double *res[fastwalk_touchdown_SZ_RES > 3 ? fastwalk_touchdown_SZ_RES : 3];
     casadi_int iw[IW_SZ];
     double w[W_SZ], hx[NX], ax[NX], dxp[NX * NX], f[NX], rt[NR], hf = 0.0;
@@ -560,6 +611,7 @@ static void sens_touchdown(Ctx *c, Sens *sn, const double *x, double t, double c
     reference(t, rt, 0);
     rhs(c, x, rt, couple, f);
     arg[0] = x;
+    arg[1] = c->theta;
     res[0] = hx;
     res[1] = ax;
     res[2] = dxp;
@@ -873,7 +925,7 @@ int fastwalk_abi_version(void) { return ABI_VERSION; }
 /* The sizes this library was compiled with, in the order of workbench.walk.compiled.abi.LAYOUT_CHECK (checked at
  * load; the call struct's size catches a Python side typed from another description). */
 int fastwalk_layout(int *out, int n) {
-    const int v[] = {ABI_VERSION, NX, NR, NG, NEV, N_OPT, PSH_W, CNT_W, SMP_W, STP_W, SCF_W, INF_W, STA_W, TRC_W,
+    const int v[] = {ABI_VERSION, NX, NR, NG, NEV, N_OPT, DST_W, TH_W, CNT_W, SMP_W, STP_W, SCF_W, INF_W, STA_W, TRC_W,
                      (int)sizeof(fastwalk_call)};
     const int count = (int)(sizeof v / sizeof v[0]);
     int i;
@@ -898,14 +950,14 @@ static double stop_value(int kind, const double *ev, const double *x) {
 
 /* Range checks of every input the driver turns into an integer or divides by, and of the pointers it needs
  * (Python checks them first; this keeps the C entry point free of undefined behaviour for any caller). Returns the
- * index of the first bad option (N_OPT + 1 for the push step, N_OPT + 2 for the step count, a capacity or a
- * missing buffer), or -1. */
+ * index of the first bad option (N_OPT + 1 for the disturbance table, N_OPT + 2 for the step count, a capacity or a
+ * missing buffer, N_OPT + 4 for theta), or -1. */
 static int check_inputs(const fastwalk_call *io) {
     int i;
-    const double *opt = io->opt, *push = io->push;
+    const double *opt = io->opt, *dist = io->dist;
     const int positive[] = {O_RTOL, O_ATOL, O_H_INIT, O_H_MAX, O_H_MIN, O_DT_OUT, O_MAX_STEP_TIME, O_MAX_TORSO_ANGLE,
                             O_STEP_TIME, O_EVENT_TOL, O_VELOCITY_TOL};
-    if (!io->x0 || !io->gains || !push || !opt || !io->steps || !io->counts || !io->stats || !io->x_end ||
+    if (!io->x0 || !io->gains || !dist || !io->theta || !opt || !io->steps || !io->counts || !io->stats || !io->x_end ||
         (io->cap_scuffs > 0 && !io->scuffs) || (io->cap_samples > 0 && !io->samples))
         return N_OPT + 2;
     for (i = 0; i < N_OPT; ++i)
@@ -919,10 +971,15 @@ static int check_inputs(const fastwalk_call *io) {
     /* the sample grids' indices are longs */
     if (!(opt[O_MAX_STEP_TIME] / opt[O_DT_OUT] < 1e15)) return O_DT_OUT;
     if (opt[O_IMPACT_WINDOW] > 0 && !(opt[O_IMPACT_WINDOW] / opt[O_DT_FINE] < 1e15)) return O_DT_FINE;
-    if (!(isfinite(push[PSH_TORQUE]) && isfinite(push[PSH_DURATION]) && isfinite(push[PSH_START]) &&
-          push[PSH_DURATION] >= 0 && push[PSH_START] >= 0))
-        return N_OPT + 1;
-    if (!(push[PSH_STEP] >= 0 && push[PSH_STEP] <= (double)INT_MAX)) return N_OPT + 1;
+    if (io->n_steps < 1) return N_OPT + 2;
+    for (i = 0; i < io->n_steps; ++i) {
+        const double *row = dist + (long)i * DST_W;
+        if (!(isfinite(row[DST_TORQUE]) && isfinite(row[DST_DURATION]) && isfinite(row[DST_START]) &&
+              isfinite(row[DST_RISE]) && row[DST_DURATION] >= 0 && row[DST_START] >= 0 && fabs(row[DST_RISE]) < 1.0))
+            return N_OPT + 1;
+    }
+    for (i = 0; i < TH_W; ++i)
+        if (!(isfinite(io->theta[i]) && io->theta[i] > 0)) return N_OPT + 4;
     if (io->n_steps < 1 || io->cap_samples < 0 || io->cap_scuffs < 0 || io->cap_trace < 0 || io->cap_table < 0)
         return N_OPT + 2;
     return -1;
@@ -954,14 +1011,14 @@ typedef struct {
     Base bases[2], *b, *bn; /* the integration step's base point and the next one (swapped, never copied) */
     double x[NX], ev[NEV];  /* the state and the event values at the last accepted point */
     double t0, h;           /* walk time of the current step's start; the integration step size to try next */
-    int p_step, n_scuffs, scuffs_dropped, n_trace;
+    int n_scuffs, scuffs_dropped, n_trace;
     int status, detail, stop_step; /* the verdict */
     double value, t_stop, ts_stop;
 } Walk;
 
 typedef struct {
     int step;
-    double p_on, p_off; /* the push's window in step time (INFINITY: no push in this step) */
+    double p_on, p_off, torque; /* this step's couple and its window in step time (INFINITY: none) */
     double ts, g_prev[N_EVT];
     long n_acc, n_rej, n_int;
     int at_bp, first, have_base, done; /* at_bp: ts is a jump breakpoint (the base takes its right limit) */
@@ -997,11 +1054,12 @@ static void walk_begin(Walk *w, const fastwalk_call *io, Sens *sn) {
     w->c.sn = sn;
     w->c.gains = io->gains;
     w->c.opt = opt;
+    w->c.theta = io->theta;
+    w->c.same = memcmp(io->theta + TH_PLANT, io->theta + TH_MODEL, PL_W * sizeof(double)) == 0;
     w->b = &w->bases[0];
     w->bn = &w->bases[1];
     w->status = S_COMPLETED;
     w->detail = D_NONE;
-    w->p_step = (int)io->push[PSH_STEP];
     w->S.buf = io->samples;
     w->S.cap = opt[O_SAMPLES] ? io->cap_samples : 0;
     memcpy(w->x, io->x0, sizeof w->x);
@@ -1058,24 +1116,28 @@ static int stop_at_start(Walk *w, const Stride *s) {
  * event values), the first sample, the verdict at the start, the guard's arming and the sensitivity's reset.
  * Returns 1 if the walk stops here. */
 static int stride_begin(Walk *w, Stride *s, int step) {
-    const double *push = w->io->push;
-    /* the push acts within its own step only: t_step in [p_on, p_off) of step p_step (a touchdown first ends it),
-     * the same window as workbench.walk.walker */
-    const int pushed = step == w->p_step && push[PSH_TORQUE] != 0.0 && push[PSH_DURATION] > 0.0;
+    const double *row = w->io->dist + (long)(step - 1) * DST_W;
+    /* a couple acts within its own step only: t_step in [p_on, p_off) (a touchdown first ends it), the same window
+     * as the CVODES engine's */
+    const int pushed = row[DST_TORQUE] != 0.0 && row[DST_DURATION] > 0.0;
     Base *b = w->b;
     Sens *sn = w->c.sn;
     double couple;
     int i;
     memset(s, 0, sizeof *s);
     s->step = step;
-    s->p_on = pushed ? push[PSH_START] : INFINITY;
-    s->p_off = pushed ? push[PSH_START] + push[PSH_DURATION] : INFINITY;
+    s->p_on = pushed ? row[DST_START] : INFINITY;
+    s->p_off = pushed ? row[DST_START] + row[DST_DURATION] : INFINITY;
+    s->torque = pushed ? row[DST_TORQUE] : 0.0;
+    /* the ground: the foothold this step lands on ahead, the one its swing foot left behind */
+    w->c.level_ahead = row[DST_RISE];
+    w->c.level_behind = step > 1 ? -row[DST_RISE - DST_W] : 0.0;
     s->first = 1;
     s->err_acc = 1.0;
     w->q.iu = 0;
     w->q.jf = 1;
     w->dip.active = 0;
-    couple = (s->ts >= s->p_on && s->ts < s->p_off) ? push[PSH_TORQUE] : 0.0;
+    couple = (s->ts >= s->p_on && s->ts < s->p_off) ? s->torque : 0.0;
     for (i = 0; i < NX; ++i)
         if (!isfinite(w->x[i])) return walk_stop(w, step, 0.0, S_DIVERGED, D_NAN);
     b->t = b->te = 0.0;
@@ -1149,7 +1211,7 @@ static void plan_step(Walk *w, Stride *s, Attempt *a) {
     if (sn && sn->d_off > ts && sn->d_off < tb) tb = sn->d_off;
     /* the right-hand side jumps at T (the reference's continuation) and at the push's ends */
     a->jump = tb == T || tb == s->p_on || tb == s->p_off;
-    a->couple = (ts >= s->p_on && ts < s->p_off) ? w->io->push[PSH_TORQUE] : 0.0;
+    a->couple = (ts >= s->p_on && ts < s->p_off) ? s->torque : 0.0;
     a->tb = tb;
     a->h_kink = INFINITY;
     if (!s->have_base) {
@@ -1384,6 +1446,9 @@ static void event_step(Walk *w, Stride *s, const Attempt *a, int kind, double ta
     const double t_ev = s->ts + tau;
     emit_between(c, &w->S, &w->q, w->b, &a->tr, a->hh, t_ev, 1, w->t0, s->step);
     memcpy(w->x, xs, sizeof w->x);
+    /* the height's crossing is the level's jump at the stance foot (ahead higher than behind) with the foot below
+     * the level ahead: the foot has hit the riser, a trip at the passing (the locator converges on the jump) */
+    if (kind == E_HEIGHT && c->level_ahead > c->level_behind && evs[EV_HEIGHT] < -GROUND_TOL) kind = E_TRIP;
     if (kind == E_HEIGHT) {
         touchdown(w, s, a, tau, t_ev, evs);
     } else {
