@@ -69,6 +69,9 @@ class WalkBatch:
         The driver's options by name (shared by every walk).
     wall_time : float
         Seconds of the whole ``walk_many`` call.
+    x_post : numpy.ndarray or None
+        (n, steps, 10) each step's post-impact state (NaN after the last touchdown); only with
+        ``walk_many(post_impact=True)``.
     """
 
     status_code: np.ndarray
@@ -82,6 +85,7 @@ class WalkBatch:
     max_abs_torso: np.ndarray
     options: dict
     wall_time: float = 0.0
+    x_post: np.ndarray | None = None
 
     @classmethod
     def empty(cls, n: int, steps: int, plan) -> WalkBatch:

@@ -254,7 +254,8 @@ class FastWalk(WalkEngine):
 
     def walk_many(self, gains: SurfaceGains | list, steps: int = 10, x0=None, push=None,
                   options: SimOptions | None = None, driver: DriverOptions | None = None, *,
-                  disturbance=None, plants=None, models=None, workers: int = 1) -> WalkBatch:
+                  disturbance=None, plants=None, models=None, post_impact: bool = False,
+                  workers: int = 1) -> WalkBatch:
         """Walk a batch of walks with one set of options and return one summary row per walk (no ``WalkResult``).
 
         The lean path for sweeps: the inputs are checked and packed once per batch, the driver's buffers are
@@ -280,6 +281,9 @@ class FastWalk(WalkEngine):
         plants, models : BipedParams or sequence of BipedParams, optional
             The simulated plant and the controller's model, for every walk or one per walk (default: this engine's
             plant and the controller's model): run-time inputs of the one library, no rebuild.
+        post_impact : bool
+            Also keep every step's post-impact state (``WalkBatch.x_post``, n x steps x 10): the step-to-step map's
+            samples (a Markov chain of the post-impact states, ``workbench.analysis.mfpt``).
         options : SimOptions, optional
             The options of every walk (as ``walk``).
         driver : DriverOptions, optional
@@ -356,6 +360,10 @@ class FastWalk(WalkEngine):
         model_v = _pack(model_list, n, lambda p: p.as_vector(), L.PLANT.size)
         ts = np.ascontiguousarray(np.hstack([plant_v, model_v]))
         batch = WalkBatch.empty(n, steps, plan)
+        if post_impact:
+            validate_allocation(f"the post-impact states ({n} walks of {steps} steps)", n * steps, 8 * L.STATE.size,
+                                "walk fewer or shorter walks per batch")
+            batch.x_post = np.full((n, steps, L.STATE.size), np.nan)
         if n < 2 * _BLOCK:
             workers = 1
         blocks = itertools.count(0, _BLOCK)  # next() on a count is atomic under the GIL: the workers share it
@@ -390,6 +398,7 @@ class FastWalk(WalkEngine):
             sc, si, ss = cnt.strides[0], inf.strides[0], sta.strides[0]
             codes, td = batch.status_code, batch.touchdown_time
             col_td = L.STEP["t_touchdown"].start
+            x_post, col_xp = batch.x_post, L.STEP["x_post"]
             sampled = plan.samples
             if sampled:
                 s_grf, s_tau, s_q0 = (L.SAMPLE["grf"].start + 1, L.SAMPLE["tau"], L.SAMPLE["x"].start + L.Q0)
@@ -409,6 +418,8 @@ class FastWalk(WalkEngine):
                     m = cnt[i, 1]
                     if m:
                         td[i, :m] = step_buf[:m, col_td]
+                        if x_post is not None:
+                            x_post[i, :m] = step_buf[:m, col_xp]
                     if sampled:
                         k = cnt[i, 0]
                         if k:
