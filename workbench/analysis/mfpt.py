@@ -36,7 +36,8 @@ MAX_CELLS = 2000
 #: integrator, not the robot, and counting it as a fall would bias the MFPT down.
 CENSORED_STATUSES = frozenset({"completed", "diverged"})
 _CHUNK = 65536  # rows per block of the nearest-centre search (a distance block of a few MB)
-_LLOYD = 100    # most Lloyd iterations of the k-means
+_LLOYD = 30     # most Lloyd iterations of the k-means (a mesh needs no converged clustering)
+_FIT = 20       # the k-means is fitted on a seeded sample of 20 pre-states per cell (at least 20 000): speed
 
 
 def _readonly(a) -> np.ndarray:
@@ -486,6 +487,8 @@ def _nearest(z: np.ndarray, centres: np.ndarray) -> np.ndarray:
 def _kmeans(z: np.ndarray, cells: int, seed: int) -> np.ndarray:
     """Seeded k-means++ then Lloyd's iterations: at most ``cells`` centres (fewer with fewer distinct points)."""
     rng = np.random.default_rng(seed)
+    fit = max(20_000, _FIT * cells)
+    z = z[rng.choice(len(z), fit, replace=False)] if len(z) > fit else z
     c = [z[rng.integers(len(z))]]
     d2 = ((z - c[0]) ** 2).sum(1)
     while len(c) < cells and d2.sum() > 0:
@@ -494,8 +497,8 @@ def _kmeans(z: np.ndarray, cells: int, seed: int) -> np.ndarray:
     c = np.array(c)
     labels = _nearest(z, c)
     for _ in range(_LLOYD):
-        counts, sums = np.bincount(labels, minlength=len(c)), np.zeros_like(c)
-        np.add.at(sums, labels, z)
+        counts = np.bincount(labels, minlength=len(c))
+        sums = np.stack([np.bincount(labels, weights=col, minlength=len(c)) for col in z.T], axis=1)
         c = np.where(counts[:, None] > 0, sums / np.maximum(counts, 1)[:, None], c)   # an emptied centre stays
         new = _nearest(z, c)
         if (new == labels).all():
