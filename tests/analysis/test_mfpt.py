@@ -270,8 +270,10 @@ def test_transitions_from_walks_by_hand():
     assert t.steps_walked.tolist() == [3, 1, 0, 2] and t.walk_fell.tolist() == [False, True, True, False]
     assert t.pre[:, 0].tolist() == [0, 1, 2, 0, 1, 0, 0, 5]
     np.testing.assert_array_equal(t.post[:, 0], [1, 2, 3, 1, np.nan, np.nan, 5, 6])
-    same = transitions_from_walks(x, np.array([False, True, True, False]), np.zeros((4, 2)))
-    np.testing.assert_array_equal(same.post, t.post)
+    for status in (np.array([False, True, True, False]),   # bools, and WalkBatch.status: an object array of str
+                   np.array(["completed", "fell", "lift_off", "diverged"], dtype=object)):
+        same = transitions_from_walks(x, status, np.zeros((4, 2)))
+        np.testing.assert_array_equal(same.post, t.post)
     with pytest.raises(dataclasses.FrozenInstanceError):
         t.pre = None
     with pytest.raises(ValueError):

@@ -301,8 +301,8 @@ def transitions_from_walks(post_states, status, initial) -> Transitions:
     post_states : array_like
         (n_walks, steps, d) post-impact states: finite rows, then NaN rows.
     status : array_like of str or of bool
-        (n_walks,) walk statuses (``workbench.core.verdict.STATUSES``; those in CENSORED_STATUSES are censored,
-        the others falls), or bools (True: fell).
+        (n_walks,) walk statuses (``workbench.core.verdict.STATUSES``, as ``WalkBatch.status``; those in
+        CENSORED_STATUSES are censored, the others falls), or bools (True: fell).
     initial : array_like
         (d,) or (n_walks, d) the state each walk started from.
 
@@ -334,6 +334,7 @@ def transitions_from_walks(post_states, status, initial) -> Transitions:
         raise ParameterError(f"`post_states`[{np.argwhere(~rows_ok)[0].tolist()}] breaks the rule: finite rows, then "
                              "all-NaN rows (a row partly NaN, or finite after a NaN one)")
     st = np.asarray(status)
+    st = st.astype(str) if st.dtype.kind == "O" and all(isinstance(v, str) for v in st.flat) else st   # WalkBatch
     unknown = sorted(set(st.tolist()) - set(STATUSES)) if st.dtype.kind == "U" else []
     if st.shape != (w,) or st.dtype.kind not in "bU" or unknown:
         raise ParameterError(f"`status` must be ({w},) bools or statuses among {sorted(STATUSES)} (got shape "
