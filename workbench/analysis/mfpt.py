@@ -3,8 +3,8 @@
 After Byl & Tedrake (IJRR 2009) and Saglam & Byl (ICRA 2013, ISRR 2015); pure numpy. K is the number of steps a
 walker *completes* before it falls (K = 0: it fell in its first step); MFPT = E[K]. Under a constant per-step hazard
 h, P(K = k) = (1 - h)^k h and MFPT = (1 - h) / h. Byl & Tedrake's 1 / (1 - lambda_2) counts the fatal step too: it
-is MFPT + 1 in these terms. From walks: :func:`survival`, :func:`mfpt_estimate`; from step-to-step transitions
-(:func:`transitions_from_walks`): :func:`markov_mfpt` (Saglam & Byl's mesh) and :func:`chain_mfpt`.
+is the quasi-stationary walker's MFPT + 1 in these terms. From walks: :func:`survival`, :func:`mfpt_estimate`; from
+step-to-step transitions (:func:`transitions_from_walks`): :func:`markov_mfpt` (Saglam & Byl), :func:`chain_mfpt`.
 """
 
 from __future__ import annotations
@@ -48,11 +48,10 @@ def _readonly(a) -> np.ndarray:
 
 def _walks(steps_walked, fell) -> tuple[np.ndarray, np.ndarray]:
     k, f = np.asarray(steps_walked), np.asarray(fell)
-    if k.ndim != 1 or k.size == 0 or k.dtype.kind not in "iu":
-        raise ParameterError(f"`steps_walked` must be (n,) integers, n >= 1 (got shape {k.shape}, dtype {k.dtype})")
-    if k.min() < 0 or k.max() > MAX_STEPS:
-        raise ParameterError(f"`steps_walked` has {k.min() if k.min() < 0 else k.max()}; must be in [0, {MAX_STEPS}]"
-                             " (MAX_STEPS)")
+    if k.ndim != 1 or k.size == 0 or k.dtype.kind not in "iu" or k.min() < 0 or k.max() > MAX_STEPS:
+        span = f", {k.min()} to {k.max()}" if k.size and k.dtype.kind in "iuf" else ""
+        raise ParameterError(f"`steps_walked` must be (n,) integers in [0, {MAX_STEPS}] (MAX_STEPS), n >= 1 (got "
+                             f"shape {k.shape}, dtype {k.dtype}{span})")
     if f.shape != k.shape or f.dtype.kind != "b":
         raise ParameterError(f"`fell` must be bools of shape {k.shape} (got shape {f.shape}, dtype {f.dtype})")
     return k.astype(np.int64), f.astype(bool)
@@ -71,8 +70,7 @@ class Survival:
         (m+1,) Greenwood's variance of S(k) and the pointwise band (1 before the first fall); NaN where S is 0
         (every walk at risk fell: undefined, as in scipy.stats.ecdf).
     confidence : float
-        The band's level. The band is log-log (Kalbfleisch & Prentice: Greenwood's variance of log(-log S)), which
-        stays in [0, 1] and covers better near 0 and 1 than S +- z sd.
+        The band's level; the band is log-log (Greenwood on log(-log S): in [0, 1], better near 0 and 1 than S +- z sd).
     """
 
     steps: np.ndarray
@@ -508,10 +506,11 @@ def _kmeans(z: np.ndarray, cells: int, seed: int) -> np.ndarray:
     return c
 
 
-def _states(name: str, value, dim: int | None, finite: bool = True) -> np.ndarray:
+def _states(name: str, value, dim: int | None, finite: bool = True, rows: int | None = None) -> np.ndarray:
     a = np.asarray(value, dtype=float)
-    if a.ndim != 2 or a.shape[0] == 0 or a.shape[1] == 0 or (dim is not None and a.shape[1] != dim):
-        raise ParameterError(f"`{name}` must be (n, {dim or 'd'}) states, n >= 1 (got shape {a.shape})")
+    if a.ndim != 2 or not 1 <= a.shape[0] <= (rows or a.shape[0]) or a.shape[1] == 0 or dim not in (None, a.shape[1]):
+        limit = f", n <= {rows} (MAX_CELLS)" if rows else ""
+        raise ParameterError(f"`{name}` must be (n, {dim or 'd'}) states, n >= 1{limit} (got shape {a.shape})")
     if finite and not np.isfinite(a).all():
         raise ParameterError(f"`{name}` must be finite (a fall is a NaN row of `post`)")
     return a
@@ -555,9 +554,7 @@ def markov_mfpt(pre, post, *, start=None, mesh=None, cells: int = 50, scale=None
         Shapes that disagree, non-finite states, a partly NaN ``post`` row, a bad ``cells``, ``scale`` or ``seed``.
     """
     cells, seed = check_int("cells", cells, 1, MAX_CELLS, limit="MAX_CELLS"), check_int("seed", seed, 0)
-    points = None if mesh is None else _states("mesh", mesh, None)
-    if points is not None and len(points) > MAX_CELLS:
-        raise ParameterError(f"`mesh` has {len(points)} points; at most {MAX_CELLS} (MAX_CELLS)")
+    points = None if mesh is None else _states("mesh", mesh, None, rows=MAX_CELLS)
     xpre = _states("pre", pre, None if points is None else points.shape[1])
     n, dim = xpre.shape
     xpost = _states("post", post, dim, finite=False)
