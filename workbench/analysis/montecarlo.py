@@ -195,7 +195,7 @@ class RobustnessRun(CompletedResult):
 
     Attributes
     ----------
-    status, detail : numpy.ndarray
+    statuses, details : numpy.ndarray
         (n,) how each walk ended (``workbench.core.verdict``).
     steps_completed : numpy.ndarray
         (n,) touchdowns made.
@@ -228,8 +228,8 @@ class RobustnessRun(CompletedResult):
         Seconds inside ``walk_many`` (the walks themselves).
     """
 
-    status: np.ndarray
-    detail: np.ndarray
+    statuses: np.ndarray
+    details: np.ndarray
     steps_completed: np.ndarray
     peak_tau: np.ndarray
     min_grf_y: np.ndarray
@@ -250,12 +250,12 @@ class RobustnessRun(CompletedResult):
     @property
     def walks(self) -> int:
         """How many walks."""
-        return int(self.status.size)
+        return int(self.statuses.size)
 
     @property
     def survival(self) -> float:
         """The fraction that walked every step."""
-        return float(np.mean(self.status == "completed"))
+        return float(np.mean(self.statuses == "completed"))
 
     @property
     def walks_per_second(self) -> float:
@@ -270,13 +270,13 @@ class RobustnessRun(CompletedResult):
         dict
             ``"completed"`` or ``"status/detail"`` -> count.
         """
-        keys = np.array([s if s == "completed" else f"{s}/{d}" for s, d in zip(self.status, self.detail)])
+        keys = np.array([s if s == "completed" else f"{s}/{d}" for s, d in zip(self.statuses, self.details)])
         values, n = np.unique(keys, return_counts=True)
         return {str(v): int(c) for v, c in sorted(zip(values, n), key=lambda p: -p[1])}
 
     def within_torque(self, limit: float) -> np.ndarray:
         """(n,) bool: the walk completed and every joint's |tau| stayed within ``limit`` (N m; needs samples)."""
-        return (self.status == "completed") & np.all(self.peak_tau <= limit, axis=1)
+        return (self.statuses == "completed") & np.all(self.peak_tau <= limit, axis=1)
 
     @property
     def message(self) -> str:
@@ -310,10 +310,10 @@ class RobustnessRun(CompletedResult):
         if self.markov is not None:
             ch = self.markov.chain
             out["markov"] = {"mfpt": float(ch.mfpt_start), "lambda2": float(ch.lambda2),
-                             "mfpt_lambda2": float(ch.mfpt_lambda2), "cells": int(len(self.markov.mesh))}
+                             "byl_tedrake_mfpt": float(ch.byl_tedrake_mfpt), "cells": int(len(self.markov.mesh))}
         tau = np.max(self.peak_tau, axis=1)
         if np.isfinite(tau).any():
-            done = self.status == "completed"
+            done = self.statuses == "completed"
             out["peak_tau_Nm"] = {q: float(np.nanquantile(tau[done], v)) if done.any() else None
                                   for q, v in (("median", 0.5), ("p95", 0.95), ("max", 1.0))}
             out["within_600Nm"] = float(np.mean(self.within_torque(600.0)))
