@@ -15,6 +15,9 @@ compiler ``FastWalk`` raises ``FastWalkUnavailable`` and ``Walker`` falls back t
 How a walk ends (the guard, scuffs, the push's window, the stop conditions and their order, every status and detail)
 is written once, in docs/verdicts.md, and coded in ``workbench.core.verdict``; the driver's buffers are laid out in
 ``workbench.core.layout``.
+
+The module stays whole: the engine, its batch route and their shared packing of the driver's inputs are one
+contract with the C driver (a split would put one ctypes call's buffers in two places).
 """
 
 from __future__ import annotations
