@@ -2,14 +2,15 @@
 
 CVODES (variable-order BDF with the exact Jacobian from AD, suited to the stiff boundary layer, k/phi ~ 4e3 to 1e5
 1/s) runs over chunks of at most ``SimOptions.chunk`` seconds, each sampled on a uniform output grid of
-``samples_per_chunk`` points (the first ``impact_window`` after a touchdown 10x finer). Push start and end, and the
-step time T (where the reference's acceleration jumps), are chunk breakpoints, so no discontinuity sits inside an
-integration interval. The guard and the stop conditions of ``workbench.core.verdict`` are checked on the samples and
-each crossing is then located (the touchdown by safeguarded Newton on the swing foot's height, the others by Illinois on
-re-integrations from the last sample before it, to 1e-12 s), so this engine reports the same status, at the same
-time, as the compiled one. CVODES controls the local error to ``rtol``/``atol`` per step; at the default 1e-10 the
-touchdown times agree with a 1e-12 run to 4e-9 s over 10 steps. A foot that dips below the ground and back up
-between two samples (1 ms apart, 0.1 ms after touchdown) is missed.
+``samples_per_chunk`` points (the first ``impact_window`` after a touchdown 10x finer). The start and end of each
+step's push (``Disturbance.push_in``), and the step time T (where the reference's acceleration jumps), are chunk
+breakpoints, so no discontinuity sits inside an integration interval. The guard and the stop conditions of
+``workbench.core.verdict`` are checked on the samples and each crossing is then located (the touchdown by
+safeguarded Newton on the swing foot's height, the others by Illinois on re-integrations from the last sample before
+it, to 1e-12 s), so this engine reports the same status, at the same time, as the compiled one. CVODES controls the
+local error to ``rtol``/``atol`` per step; at the default 1e-10 the touchdown times agree with a 1e-12 run to 4e-9 s
+over 10 steps. A foot that dips below the ground and back up between two samples (1 ms apart, 0.1 ms after
+touchdown) is missed.
 """
 
 from __future__ import annotations
@@ -27,7 +28,7 @@ from workbench.model.biped import Biped
 from workbench.model.closed_loop import closed_loop_function, guard_function
 from workbench.model.control import Controller, SurfaceGains
 from workbench.walk.engine import WalkEngine
-from workbench.walk.options import PushParams, SimOptions
+from workbench.walk.options import Disturbance, SimOptions
 from workbench.walk.results import _SERIES, StepRecords, WalkResult
 
 __all__ = ["CvodesWalk"]
@@ -109,10 +110,10 @@ class CvodesWalk(WalkEngine):
                 ca.integrator("walk_point", "cvodes", dae, 0.0, 1.0, iopts))
         return self._integrators[key]
 
-    def _integrate(self, gains: SurfaceGains, steps: int, x0: np.ndarray, push: PushParams | None,
+    def _integrate(self, gains: SurfaceGains, steps: int, x0: np.ndarray, disturbance: Disturbance,
                    options: SimOptions, driver=None, *, progress=None) -> WalkResult:
         """The walk on checked inputs (``WalkEngine.walk``); ``progress`` after each touchdown."""
-        run = _Run(self, gains, push, options)
+        run = _Run(self, gains, disturbance, options)
         run.go(x0, steps, progress)
         result = run.result()
         result.detail = run.detail
@@ -131,12 +132,12 @@ def _dq(x):
 class _Run:
     """The mutable state of one walk (kept out of Walker so walks never share hidden state)."""
 
-    def __init__(self, engine: CvodesWalk, gains: SurfaceGains, push: PushParams | None, options: SimOptions):
+    def __init__(self, engine: CvodesWalk, gains: SurfaceGains, disturbance: Disturbance, options: SimOptions):
         self.w = engine
         self.opt = options
         self._chunk, self._single = engine.integrators(options)
         self.g = gains.as_vector()
-        self.push = push
+        self.disturbance = disturbance
         self.series: dict[str, list] = {k: [] for k in _SERIES}
         self.steps: dict[str, list] = {f.name: [] for f in fields(StepRecords)}
         self.scuffs: list[dict] = []
@@ -146,8 +147,8 @@ class _Run:
 
     # helpers ---------------------------------------------------------------
     def couple_at(self, k: int, t: float) -> float:
-        p = self.push
-        if p and k == p.step and p.start <= t < p.start + p.duration:
+        p = self.disturbance.push_in(k)
+        if p is not None and p.start <= t < p.start + p.duration:
             return p.torque
         return 0.0
 
@@ -156,8 +157,8 @@ class _Run:
         # T is a breakpoint: the reference's continuation joins there and its acceleration jumps.
         pts = {0.0, min(opt.impact_window, t_max), t_max, min(self.w.gait.step_time, t_max)}
         pts.update(np.arange(opt.impact_window, t_max, opt.chunk).tolist())
-        p = self.push
-        if p and k == p.step:
+        p = self.disturbance.push_in(k)
+        if p is not None:
             pts.update(v for v in (p.start, p.start + p.duration) if v < t_max)
         return sorted(pts)
 
