@@ -19,7 +19,7 @@ STATUSES = {
     "lift_off": "the stance foot would have to pull on the ground (vertical GRF or touchdown impulse below zero)",
     "early_touchdown": "the swing foot touched down before `min_step_time`",
     "no_touchdown": "the swing foot did not reach the ground ahead within `max_step_time`",
-    "tripped": "the swing foot passed the stance foot below the ground (after a scuff)",
+    "tripped": "the swing foot passed the stance foot below the ground ahead (after a scuff, or at a step up's riser)",
     "diverged": "the integrator failed or the state became non-finite",
 }
 
@@ -73,7 +73,7 @@ def walk_message(status: str, detail: str, *, t: float, step: int, t_step: float
     value : float, optional
         The quantity that carries information, by status: the touchdown impulse's vertical component (N s) for
         ``lift_off``/``impulse``, the step's duration (s) for ``early_touchdown``, the swing foot's height (m,
-        negative) for ``tripped``.
+        negative: its height above the ground ahead of the stance foot) for ``tripped``.
     options : dict, optional
         The limits by their ``SimOptions`` names: ``min_hip_height`` (m), ``max_torso_angle`` (rad),
         ``min_step_time`` and ``max_step_time`` (s).

@@ -10,7 +10,9 @@ safeguarded Newton on the swing foot's height, the others by Illinois on re-inte
 it, to 1e-12 s), so this engine reports the same status, at the same time, as the compiled one. CVODES controls the
 local error to ``rtol``/``atol`` per step; at the default 1e-10 the touchdown times agree with a 1e-12 run to 4e-9 s
 over 10 steps. A foot that dips below the ground and back up between two samples (1 ms apart, 0.1 ms after
-touchdown) is missed.
+touchdown) is looked for on its vertical velocity (``_Run.hidden_dip``). On rough ground (``Ground``) the foot's
+height is measured from the ground under it, and where that ground jumps at the stance foot the passing is located
+first (``_Run.passing``; docs/verdicts.md, "Rough ground").
 """
 
 from __future__ import annotations
@@ -118,6 +120,9 @@ class CvodesWalk(WalkEngine):
         result = run.result()
         result.detail = run.detail
         result.meta = {"method": self.name}
+        rise = disturbance.ground.rise[:steps]
+        if any(rise):  # rough ground: the rises walked on (``WalkResult.stance_y``); nothing on flat ground
+            result.meta["ground"] = list(rise)
         return result
 
 
@@ -138,6 +143,7 @@ class _Run:
         self._chunk, self._single = engine.integrators(options)
         self.g = gains.as_vector()
         self.disturbance = disturbance
+        self.ground = disturbance.ground
         self.series: dict[str, list] = {k: [] for k in _SERIES}
         self.steps: dict[str, list] = {f.name: [] for f in fields(StepRecords)}
         self.scuffs: list[dict] = []
@@ -151,6 +157,22 @@ class _Run:
         if p is not None and p.start <= t < p.start + p.duration:
             return p.torque
         return 0.0
+
+    def levels(self, k: int) -> tuple[float, float]:
+        """The ground under step k's swing foot relative to its stance foot (m): (behind, ahead). Behind, the
+        foothold it left (-rise of step k - 1); ahead, the one it is heading for (rise of step k); docs/verdicts.md,
+        "Rough ground"."""
+        return -self.ground.at(k - 1), self.ground.at(k)
+
+    def riser(self, k: int) -> bool:
+        """Whether the ground jumps where the swing foot passes the stance foot in step k (the levels differ)."""
+        behind, ahead = self.levels(k)
+        return behind != ahead
+
+    def level(self, k: int, ahead):
+        """The ground's height under the swing foot at ``ahead`` (m, scalar or array) in step k."""
+        behind, front = self.levels(k)
+        return front if behind == front else np.where(np.asarray(ahead) > 0, front, behind)
 
     def breakpoints(self, k: int, t_max: float) -> list[float]:
         opt = self.opt
@@ -211,15 +233,18 @@ class _Run:
             notify(progress, f"step {k}/{steps} ({self.t_walk0:.3f} s)", k, steps)
         self.message = walk_message("completed", "", t=self.t_walk0, step=steps, t_step=0.0, steps_done=steps)
 
-    def events(self, ts, X, couple, grf):
-        """Event functions at the samples (rows), each crossing from > 0 to <= 0 when its condition starts:
-        height, ahead, hip, torso_forward, torso_backward, grf, trip (-ahead: the swing foot passing the stance
-        foot, a trip if below the ground there; see ``workbench.core.verdict``)."""
+    def events(self, k, ts, X, couple, grf):
+        """Event functions of step k at the samples (rows), each crossing from > 0 to <= 0 when its condition
+        starts: height (the swing foot above the ground under it, ``level``), ahead, hip, torso_forward,
+        torso_backward, grf, trip (-ahead: the swing foot passing the stance foot, a trip if below the ground ahead
+        there; see ``workbench.core.verdict``); besides, foot_y (the foot's height above the stance foot) and
+        foot_vy (its vertical velocity)."""
         opt = self.opt
         g = self.w.guard.map(len(ts))(x=X.T)
-        height, ahead, descent = (np.array(g[k]).ravel() for k in ("height", "ahead", "descent"))
+        foot_y, ahead, descent = (np.array(g[key]).ravel() for key in ("height", "ahead", "descent"))
         hip = self.hip_heights(X)
-        return {"height": height, "ahead": ahead, "hip": hip - opt.min_hip_height,
+        return {"height": foot_y - self.level(k, ahead), "foot_y": foot_y, "ahead": ahead,
+                "hip": hip - opt.min_hip_height,
                 "torso_forward": opt.max_torso_angle - _q(X)[:, Q0],
                 "torso_backward": opt.max_torso_angle + _q(X)[:, Q0],
                 "grf": grf[:, 1], "trip": -ahead, "foot_vy": descent}
@@ -227,7 +252,7 @@ class _Run:
     def event_at(self, kind, k, t, x, couple):
         """One event function at one state (for locating its crossing)."""
         grf = self.outputs(np.array([t]), x[None, :], couple)[2]
-        return float(self.events(np.array([t]), x[None, :], couple, grf)[kind][0])
+        return float(self.events(k, np.array([t]), x[None, :], couple, grf)[kind][0])
 
     def one_step(self, k: int, x: np.ndarray):
         w, opt = self.w, self.opt
@@ -240,12 +265,12 @@ class _Run:
             self.fail("diverged", "nan", k, 0.0)
             return None
         self.record(k, np.array([0.0]), x0, couple0, outs)
-        ev0 = self.events(np.array([0.0]), x0, couple0, outs[2])
+        ev0 = self.events(k, np.array([0.0]), x0, couple0, outs[2])
         for kind in _START_CHECKS:
             if kind == "grf" and opt.pinned:
                 continue
             if not ev0[kind][0] > 0:  # already violated as the step starts
-                self.fail(*_STOP[kind], k, 0.0, self._value(kind, ev0, x0, 0))
+                self.fail(*_STOP[kind], k, 0.0, self._value(kind, k, ev0, x0, 0))
                 return None
         # the new swing foot starts on the ground: armed as from just above (a dip from t_step = 0 is seen)
         prev = {key: v[0] for key, v in ev0.items()}
@@ -272,10 +297,10 @@ class _Run:
             if bad_out.any():
                 n_ok = int(np.argmax(bad_out))
                 outs = tuple(o[:n_ok] for o in outs)
-            ev = self.events(ts[:n_ok], X[:n_ok], couple, outs[2]) if n_ok else None
+            ev = self.events(k, ts[:n_ok], X[:n_ok], couple, outs[2]) if n_ok else None
             skip: set = set()
             while True:
-                first, kinds = self.first_crossing(prev, ev, n_ok, skip)
+                first, kinds = self.first_crossing(k, prev, ev, n_ok, skip)
                 dip = self.hidden_dip(k, prev, ev, ts, X, prev_t, prev_x, n_ok if first is None else first + 1)
                 if dip is not None and (first is None or dip[0] <= first):
                     first, kinds, dip_found = dip[0], (kinds if dip[0] == first else []), [dip[1]]
@@ -311,7 +336,8 @@ class _Run:
         """The first crossing between two samples that the samples do not show (``docs/verdicts.md``): the foot's
         height (or the torso's margin) positive at both but its rate turning from negative to positive between
         them. The minimum is found by Illinois on the rate over re-integrations from the earlier sample; where the
-        value there (or on the way) is <= 0, the crossing is located in (t_lo, t_min]. Returns (sample index,
+        value there (or on the way) is <= 0, the crossing is located in (t_lo, t_min]. Where the ground jumps at the
+        stance foot, an interval in which the foot passes it is left to ``passing``. Returns (sample index,
         (t, kind, x)) or None."""
         if not n:
             return None
@@ -324,7 +350,11 @@ class _Run:
             dt = np.diff(np.concatenate([[prev_t], ts[:n]]))
             # as the compiled driver's dip_is_shallow: only where an end is within twice its rate's travel of zero
             near = ~((g[:-1] > 2 * np.abs(rate[:-1]) * dt) & (g[1:] > 2 * np.abs(rate[1:]) * dt))
-            cand = np.flatnonzero((g[:-1] > 0) & (g[1:] > 0) & (rate[:-1] < 0) & (rate[1:] > 0) & near)
+            dips = (g[:-1] > 0) & (g[1:] > 0) & (rate[:-1] < 0) & (rate[1:] > 0) & near
+            if kind == "height" and self.riser(k):  # where the ground jumps, the passing's own search (``passing``)
+                ahead = np.concatenate([[prev["ahead"]], ev["ahead"][:n]])
+                dips &= ~((ahead[:-1] < 0) & (ahead[1:] >= 0))
+            cand = np.flatnonzero(dips)
             for j in cand:
                 if best is not None and j > best[0]:
                     break
@@ -336,9 +366,10 @@ class _Run:
                     break
         return best
 
-    def _dip_crossing(self, kind, k, t_lo, x_lo, h, g_lo, r_lo, r_hi):
-        """Illinois on the rate of ``kind``'s g over (0, h] from (t_lo, x_lo); the located crossing or None."""
-        a, b, side = 0.0, h, 0
+    def _dip_crossing(self, kind, k, t_lo, x_lo, h, g_lo, r_lo, r_hi, a0=0.0):
+        """Illinois on the rate of ``kind``'s g over (a0, h] from (t_lo, x_lo) (g_lo, r_lo: at a0); the located
+        crossing or None."""
+        a, b, side = a0, h, 0
         for _ in range(80):
             dt = (r_lo * b - r_hi * a) / (r_lo - r_hi)
             if not a < dt < b:
@@ -346,7 +377,8 @@ class _Run:
             x = self.integrate(x_lo, k, t_lo, dt, single=True).ravel()
             guard = self.w.guard(x=x)
             if kind == "height":
-                g, r = float(guard["height"]), float(guard["descent"])
+                g = float(guard["height"]) - float(self.level(k, float(guard["ahead"])))
+                r = float(guard["descent"])
             else:
                 sign = -1.0 if kind == "torso_forward" else 1.0
                 g = self.opt.max_torso_angle + sign * float(x[Q0])
@@ -355,7 +387,7 @@ class _Run:
                 if kind == "height":
                     if not float(guard["ahead"]) > 0:
                         return None  # behind the stance foot: a scuff, not a touchdown
-                    t_e, x_e = self.locate(k, t_lo, x_lo, t_lo + dt, g_lo, g)
+                    t_e, x_e = self.locate(k, t_lo, x_lo, t_lo + dt, g_lo, g, a0=a0)
                 else:
                     t_e, x_e = self.locate_event(kind, k, t_lo, x_lo, t_lo + dt, g_lo, g, self.couple_at(k, t_lo))
                 return (t_e, kind, x_e)
@@ -373,9 +405,10 @@ class _Run:
                 return None
         return None
 
-    def first_crossing(self, prev, ev, n, skip=()):
+    def first_crossing(self, k, prev, ev, n, skip=()):
         """Index of the first sample at which some event has crossed, and the kinds crossing there (``skip``:
-        sample indices whose trip candidate was found above the ground)."""
+        sample indices whose trip candidate was found above the ground ahead). Where the ground jumps at the
+        stance foot (``riser``), every passing is a trip candidate."""
         if not n:
             return None, []
         pinned = self.opt.pinned
@@ -388,9 +421,10 @@ class _Run:
         h = np.concatenate([[prev["height"]], ev["height"]])
         # touchdown (a crossing behind the stance foot is a scuff, tracked on the samples)
         cross["height"] = (h[:-1] > 0) & (h[1:] <= 0) & (ev["ahead"] > 0)
-        if "trip" in cross:  # passing the stance foot is a trip candidate only next to a sample below the ground
-            below = h < 0
-            cross["trip"] &= below[:-1] | below[1:]
+        if "trip" in cross:
+            if not self.riser(k):  # on level ground a passing is a trip candidate only next to a sample below it
+                below = h < 0
+                cross["trip"] &= below[:-1] | below[1:]
             cross["trip"][list(skip)] = False
         idx = {kind: np.flatnonzero(c) for kind, c in cross.items()}
         firsts = {kind: int(i[0]) for kind, i in idx.items() if i.size}
@@ -429,17 +463,45 @@ class _Run:
 
     def locate_all(self, k, kinds, t_lo, x_lo, t_hi, g_lo, g_hi, couple):
         """Every event crossing in (t_lo, t_hi], located: a list of (t, kind, x); a trip candidate found above the
-        ground is dropped."""
+        ground ahead is dropped. Where the ground jumps at the stance foot, the passing is located first
+        (``passing``), and a touchdown in the same interval only after it."""
         found = []
+        riser = self.riser(k) and "trip" in kinds
         for kind in kinds:
+            if riser and kind in ("trip", "height"):
+                continue
             if kind == "height":
                 t_e, x_e = self.locate(k, t_lo, x_lo, t_hi, g_lo["height"], g_hi["height"])
             else:
                 t_e, x_e = self.locate_event(kind, k, t_lo, x_lo, t_hi, g_lo[kind], g_hi[kind], couple)
-                if kind == "trip" and not float(self.w.guard(x=x_e)["height"]) < 0:
+                if kind == "trip" and not float(self.w.guard(x=x_e)["height"]) < self.levels(k)[1]:
                     continue
             found.append((t_e, kind, x_e))
+        if riser:
+            found += self.passing(k, t_lo, x_lo, t_hi, g_lo, g_hi, couple)
         return found
+
+    def passing(self, k, t_lo, x_lo, t_hi, g_lo, g_hi, couple):
+        """The swing foot passing the stance foot in (t_lo, t_hi] where the ground jumps there (docs/verdicts.md,
+        "Rough ground"): located by Illinois on -ahead; below the level ahead it is a trip; above it, the rest of the
+        interval is searched for the touchdown (the height's sign change against the level ahead, by ``locate``
+        from the passing on) and for a dip below that level (``_dip_crossing``). A list of (t, kind, x), empty when
+        the foot passes above the ground ahead and stays above it to t_hi."""
+        t_p, x_p = self.locate_event("trip", k, t_lo, x_lo, t_hi, g_lo["trip"], g_hi["trip"], couple)
+        guard = self.w.guard(x=x_p)
+        front = self.levels(k)[1]
+        foot_y, vy = float(guard["height"]), float(guard["descent"])
+        if foot_y < front:
+            return [(t_p, "trip", x_p)]
+        g_p, a0 = foot_y - front, t_p - t_lo
+        if g_hi["height"] <= 0 and g_hi["ahead"] > 0:
+            t_e, x_e = self.locate(k, t_lo, x_lo, t_hi, g_p, g_hi["height"], a0=a0)
+            return [(t_e, "height", x_e)]
+        if g_p > 0 and g_hi["height"] > 0 and vy < 0 < g_hi["foot_vy"]:
+            found = self._dip_crossing("height", k, t_lo, x_lo, t_hi - t_lo, g_p, vy, g_hi["foot_vy"], a0=a0)
+            if found is not None:
+                return [found]
+        return []
 
     def stop_or_touchdown(self, k, found, couple):
         """Act on the earliest located crossing."""
@@ -448,14 +510,16 @@ class _Run:
             return self.touchdown(k, t_e, x_e)
         outs = self.outputs(np.array([t_e]), x_e[None, :], couple)
         self.record(k, np.array([t_e]), x_e[None, :], couple, outs)
-        ev = self.events(np.array([t_e]), x_e[None, :], couple, outs[2])
-        self.fail(*_STOP[kind], k, t_e, self._value(kind, ev, x_e[None, :], 0))
+        ev = self.events(k, np.array([t_e]), x_e[None, :], couple, outs[2])
+        self.fail(*_STOP[kind], k, t_e, self._value(kind, k, ev, x_e[None, :], 0))
         return None
 
-    @staticmethod
-    def _value(kind, ev, X, i):
-        return {"hip": ev["hip"][i], "torso_forward": X[i, Q0], "torso_backward": X[i, Q0], "grf": ev["grf"][i],
-                "trip": ev["height"][i]}[kind]
+    def _value(self, kind, k, ev, X, i):
+        """The quantity a stop's message gives: for a trip the foot's height above the ground ahead (negative)."""
+        if kind == "trip":
+            return ev["foot_y"][i] - self.levels(k)[1]
+        return {"hip": ev["hip"][i], "torso_forward": X[i, Q0], "torso_backward": X[i, Q0],
+                "grf": ev["grf"][i]}[kind]
 
     def track_scuffs(self, k, ts, height, ahead, scuff):
         for t, hgt, a in zip(ts, height, ahead):
@@ -471,16 +535,18 @@ class _Run:
     def hip_heights(self, X):
         return np.array(self.w.plant.kinematics.map(len(X))(q=_q(X).T)["hip"])[1]
 
-    def locate(self, k, t_lo, x_lo, t_hi, h_lo, h_hi):
-        """Touchdown time and state: safeguarded Newton on the foot height, bracket [t_lo, t_hi]."""
-        a, b = 0.0, t_hi - t_lo
+    def locate(self, k, t_lo, x_lo, t_hi, h_lo, h_hi, a0=0.0):
+        """Touchdown time and state: safeguarded Newton on the foot's height above the ground ahead, bracket
+        [t_lo + a0, t_hi] (re-integrated from t_lo; h_lo is the height at t_lo + a0)."""
+        a, b = a0, t_hi - t_lo
         ha, hb = h_lo, h_hi
-        dt = b * ha / (ha - hb)
+        dt = b * ha / (ha - hb) if a == 0 else a + (b - a) * ha / (ha - hb)
         x = x_lo
+        front = self.levels(k)[1]
         for _ in range(40):
             x = self.integrate(x_lo, k, t_lo, dt, single=True).ravel() if dt > 0 else x_lo
             g = self.w.guard(x=x)
-            height, vy = float(g["height"]), float(g["descent"])
+            height, vy = float(g["height"]) - front, float(g["descent"])
             if height > 0:
                 a, ha = dt, height
             else:
