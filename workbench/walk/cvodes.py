@@ -159,15 +159,13 @@ class _Run:
         return 0.0
 
     def levels(self, k: int) -> tuple[float, float]:
-        """The ground under step k's swing foot relative to its stance foot (m): (behind, ahead). Behind, the
-        foothold it left (-rise of step k - 1); ahead, the one it is heading for (rise of step k); docs/verdicts.md,
-        "Rough ground"."""
+        """The ground under step k's swing foot above its stance foot (m): behind, the foothold it left (-rise of step
+        k - 1); ahead, the one it is heading for (rise of step k). docs/verdicts.md, "Rough ground"."""
         return -self.ground.at(k - 1), self.ground.at(k)
 
     def riser(self, k: int) -> bool:
         """Whether the ground jumps where the swing foot passes the stance foot in step k (the levels differ)."""
-        behind, ahead = self.levels(k)
-        return behind != ahead
+        return self.levels(k)[0] != self.levels(k)[1]
 
     def level(self, k: int, ahead):
         """The ground's height under the swing foot at ``ahead`` (m, scalar or array) in step k."""
@@ -235,10 +233,9 @@ class _Run:
 
     def events(self, k, ts, X, couple, grf):
         """Event functions of step k at the samples (rows), each crossing from > 0 to <= 0 when its condition
-        starts: height (the swing foot above the ground under it, ``level``), ahead, hip, torso_forward,
-        torso_backward, grf, trip (-ahead: the swing foot passing the stance foot, a trip if below the ground ahead
-        there; see ``workbench.core.verdict``); besides, foot_y (the foot's height above the stance foot) and
-        foot_vy (its vertical velocity)."""
+        starts: height (above the ground under the foot, ``level``), ahead, hip, torso_forward, torso_backward, grf,
+        trip (-ahead: passing the stance foot, a trip if below the ground ahead); and foot_y, foot_vy (the foot's
+        height above the stance foot and its vertical velocity). See ``workbench.core.verdict``."""
         opt = self.opt
         g = self.w.guard.map(len(ts))(x=X.T)
         foot_y, ahead, descent = (np.array(g[key]).ravel() for key in ("height", "ahead", "descent"))
@@ -488,8 +485,7 @@ class _Run:
         from the passing on) and for a dip below that level (``_dip_crossing``). A list of (t, kind, x), empty when
         the foot passes above the ground ahead and stays above it to t_hi."""
         t_p, x_p = self.locate_event("trip", k, t_lo, x_lo, t_hi, g_lo["trip"], g_hi["trip"], couple)
-        guard = self.w.guard(x=x_p)
-        front = self.levels(k)[1]
+        guard, front = self.w.guard(x=x_p), self.levels(k)[1]
         foot_y, vy = float(guard["height"]), float(guard["descent"])
         if foot_y < front:
             return [(t_p, "trip", x_p)]
@@ -499,8 +495,7 @@ class _Run:
             return [(t_e, "height", x_e)]
         if g_p > 0 and g_hi["height"] > 0 and vy < 0 < g_hi["foot_vy"]:
             found = self._dip_crossing("height", k, t_lo, x_lo, t_hi - t_lo, g_p, vy, g_hi["foot_vy"], a0=a0)
-            if found is not None:
-                return [found]
+            return [] if found is None else [found]
         return []
 
     def stop_or_touchdown(self, k, found, couple):
@@ -515,11 +510,9 @@ class _Run:
         return None
 
     def _value(self, kind, k, ev, X, i):
-        """The quantity a stop's message gives: for a trip the foot's height above the ground ahead (negative)."""
-        if kind == "trip":
-            return ev["foot_y"][i] - self.levels(k)[1]
-        return {"hip": ev["hip"][i], "torso_forward": X[i, Q0], "torso_backward": X[i, Q0],
-                "grf": ev["grf"][i]}[kind]
+        """The quantity a stop's message gives (a trip: the foot's height above the ground ahead, negative)."""
+        return {"hip": ev["hip"][i], "torso_forward": X[i, Q0], "torso_backward": X[i, Q0], "grf": ev["grf"][i],
+                "trip": ev["foot_y"][i] - self.levels(k)[1]}[kind]
 
     def track_scuffs(self, k, ts, height, ahead, scuff):
         for t, hgt, a in zip(ts, height, ahead):
