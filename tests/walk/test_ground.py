@@ -1,4 +1,4 @@
-"""Per-step disturbances on the CVODES engine: torso couples in any steps, and rough ground (docs/verdicts.md,
+"""Per-step disturbances on both engines: torso couples in any steps, and rough ground (docs/verdicts.md,
 "Rough ground"). Physics, not snapshots: flat ground and a single push walk bit for bit as before; a step down lands
 later on the lower foothold, a step up too high trips on its riser where the foot passes the stance foot, the impact
 is the flat one, and each couple acts in its own step."""
@@ -18,9 +18,13 @@ from workbench.walk.options import RISE_MAX, Disturbance, Ground, PushParams, Si
 ARRAYS = ("t", "t_step", "step", "q", "dq", "tau", "s", "grf", "couple", "stance_x")
 
 
-@pytest.fixture(scope="module")
-def engine(biped, controller):
-    return CvodesWalk(biped, controller)
+@pytest.fixture(scope="module", params=["cvodes", "compiled"])
+def engine(request, biped, controller):
+    if request.param == "cvodes":
+        return CvodesWalk(biped, controller)
+    from workbench.walk.compiled.fastwalk import FastWalk
+
+    return FastWalk(biped, controller)
 
 
 def on_ground(engine, steps, ground):
@@ -68,13 +72,15 @@ def test_each_couple_acts_in_its_own_step(engine):
               PushParams(torque=-80.0, duration=0.03, step=3, start=0.05))
     r = engine.walk(SurfaceGains(F0=400.0), 3, disturbance=Disturbance(pushes))
     assert r.success
-    on = np.zeros(r.t.size, bool)
+    near = np.zeros(r.t.size, bool)
     for p in pushes:
-        # a chunk's samples carry the couple it was integrated with: (start, start + duration] of the push's step
-        window = (r.step == p.step) & (r.t_step > p.start + 1e-12) & (r.t_step <= p.start + p.duration + 1e-12)
-        assert window.sum() >= 10 and np.all(r.couple[window] == p.torque)
-        on |= window
-    assert np.all(r.couple[~on] == 0.0)
+        # strictly inside the window every sample has the couple; at its two ends the engines' samples differ (a
+        # CVODES chunk's end sample carries the couple it was integrated with, the compiled samples the couple at
+        # their own time), so the ends are left out of both checks
+        inside = (r.step == p.step) & (r.t_step > p.start + 1e-9) & (r.t_step < p.start + p.duration - 1e-9)
+        assert inside.sum() >= 10 and np.all(r.couple[inside] == p.torque)
+        near |= (r.step == p.step) & (r.t_step >= p.start - 1e-9) & (r.t_step <= p.start + p.duration + 1e-9)
+    assert np.all(r.couple[~near] == 0.0)
 
 
 @pytest.mark.parametrize("ground", [Ground(), Ground((0.0,) * 3), Ground.flat()], ids=["empty", "zeros", "flat"])
@@ -150,17 +156,31 @@ def test_a_foot_passing_just_above_a_step_up_lands_on_it(biped, engine):
     assert 0 < ahead < 1e-3 and abs(height - rise) < 1e-9 and r.steps.touchdown_time[0] > trip.t[-1]
 
 
-def test_stance_y_through_the_walker_is_the_cumulative_rise():
-    try:
-        from workbench.walk.walker import Walker
-    except AttributeError as err:  # only while the compiled engine's modules are mid-change (driver ABI 10)
-        if "workbench.core.layout" not in str(err):
-            raise
-        pytest.skip(f"workbench.walk.walker does not import in this tree: {err}")
+@pytest.mark.parametrize("method", ["cvodes", "compiled"])
+def test_stance_y_through_the_walker_is_the_cumulative_rise(method):
+    from workbench.walk.walker import Walker
+
     rise = (0.004, -0.006, 0.003)
-    r = Walker(options=SimOptions(method="cvodes")).walk(3, disturbance=Disturbance(ground=Ground(rise)))
-    assert r.success and r.meta["ground"] == list(rise) and r.meta["method"] == "cvodes"
+    r = Walker(options=SimOptions(method=method)).walk(3, disturbance=Disturbance(ground=Ground(rise)))
+    assert r.success and r.meta["ground"] == list(rise) and r.meta["method"] == method
     assert np.allclose(r.stance_y, np.cumsum((0.0,) + rise)[r.step - 1], rtol=0, atol=1e-15)
+
+
+@pytest.mark.parametrize("ground, steps", [(Ground.step(at=2, rise=-DOWN), 3), (Ground.step(at=2, rise=HIGH), 2),
+                                           (Ground.random(sigma=0.006, steps=5, seed=3), 5)],
+                         ids=["step_down", "riser", "random"])
+def test_both_engines_meet_the_ground_alike(biped, controller, ground, steps):
+    """The same ground, the same verdict on both engines, and touchdowns (or the trip) within their agreement."""
+    from agreement import TOUCHDOWN_TOL
+    from workbench.walk.compiled.fastwalk import FastWalk
+
+    a = on_ground(FastWalk(biped, controller), steps, ground)
+    b = on_ground(CvodesWalk(biped, controller), steps, ground)
+    assert (a.status, a.detail, a.steps_completed) == (b.status, b.detail, b.steps_completed), (a.message,
+                                                                                               b.message)
+    np.testing.assert_allclose(a.steps.touchdown_time, b.steps.touchdown_time, rtol=0, atol=TOUCHDOWN_TOL)
+    if not a.success:
+        assert abs(a.t[-1] - b.t[-1]) < 1e-4, (a.message, b.message)
 
 
 BAD = [
