@@ -12,7 +12,7 @@ import casadi as ca
 import numpy as np
 
 from workbench._version import __version__
-from workbench.core.layout import GAINS
+from workbench.core.layout import GAINS, PLANT
 from workbench.model.params import BipedParams, GaitParams, to_dict
 
 __all__ = ["LIB", "PREFIX", "FUNCTION_DOCS", "EXAMPLE_C", "MAKEFILE", "CMAKELISTS", "header_text", "c_array"]
@@ -51,6 +51,8 @@ _IO_DOC = {
     "xdot": "state derivative [dq, ddq]", "foot": "swing foot [x, y, vx, vy]",
     "height": "swing-foot height (m)", "ahead": "swing-foot x ahead of the stance foot (m)",
     "descent": "swing-foot vertical velocity (m/s)",
+    "plant": "the simulated plant's parameters (BIPED_N_PLANT, see BIPED_PLANT_*; e.g. BIPED_PLANT_DEFAULT)",
+    "model": "the controller's model's parameters (BIPED_N_PLANT, same layout as plant)",
     "A": "A(t): Jacobian of the 6-state sliding-phase field (6x6)",
     "b": "characteristic polynomial b6..b0 of A (monic)", "h": "Hurwitz quantities h1..h13",
 }
@@ -59,6 +61,16 @@ _IO_DOC = {
 _GAIN_DOC = {"lam_a": "diagonal of lambda_a (1/s, > 0)", "lam0": "torso position weights (1/s)",
              "alpha0": "torso velocity weights (-)", "eta": "reaching rates (1/s^2, > 0)",
              "phi": "boundary layers (1/s, > 0)", "F0": "bound on the torso's model error (N m, >= 0)"}
+#: what each entry of the plant vector is (``layout.PLANT``; the header's comments)
+_PLANT_DOC = {"m_torso": "torso mass (kg)", "m_femur": "femur mass (kg)", "m_tibia": "tibia mass (kg)",
+              "com_torso": "torso centre of mass from the hip (m)",
+              "com_femur": "femur centre of mass from the hip (m)",
+              "com_tibia": "tibia centre of mass from the knee (m)",
+              "inertia_torso": "torso inertia about its OWN centre of mass (kg m^2)",
+              "inertia_femur": "femur inertia about its own centre of mass (kg m^2)",
+              "inertia_tibia": "tibia inertia about its own centre of mass (kg m^2)",
+              "len_torso": "torso length (m)", "len_femur": "femur length (m)", "len_tibia": "tibia length (m)",
+              "gravity": "gravitational acceleration (m/s^2)"}
 #: One line on each exported function (the header's comments and ``export.json``'s "doc").
 FUNCTION_DOCS = {
     "mass_matrix": "D(q) of eq 1.",
@@ -74,9 +86,10 @@ FUNCTION_DOCS = {
     "reference": "Reference gait q_d(t), dq_d(t), ddq_d(t) (eqs 8-22), continued smoothly beyond T.",
     "sliding_mode_law": "One control step: the sliding-mode law of eqs 27-34 (includes the reference gait); with "
                         "BIPED_TORSO_ACCELERATION_MEASURED, eq 26 reads the measured torso acceleration ddq0.",
-    "closed_loop": "Closed-loop right-hand side (plant = controller model), for on-board simulation.",
+    "closed_loop": "Closed-loop right-hand side of a plant under the controller built on the model (each its own "
+                   "parameter vector: equal vectors for plant = model), for on-board simulation.",
     "guard": "Touchdown guard: height crosses 0 going down while ahead > 0.",
-    "A_reference": "A(t) at x = 0 along the reference (paper section 5).",
+    "A_reference": "A(t) at x = 0 along the reference (paper section 5), the plant equal to the model.",
     "A_state": "A at the error state of a measured (q, dq).",
     "hurwitz_reference": "Characteristic polynomial of A(t) and the 13 Hurwitz quantities (Routh first rows).",
 }
@@ -118,7 +131,7 @@ def c_array(values) -> str:
 
 def header_text(fns, symbols: dict, work: dict, gains_vec, biped: BipedParams, gait: GaitParams,
                 notes, torso_acceleration: str = "model") -> tuple[str, str]:
-    """The documentation part of ``biped.h``: conventions, parameters, gain offsets and every function's I/O and work.
+    """The documentation part of ``biped.h``: conventions, parameters, gain and plant offsets, every function's I/O.
 
     Parameters
     ----------
@@ -130,8 +143,10 @@ def header_text(fns, symbols: dict, work: dict, gains_vec, biped: BipedParams, g
         Function name -> {"sz_arg", "sz_res", "sz_iw", "sz_w"}.
     gains_vec : array_like
         (21,) the gains of ``BIPED_GAINS_DEFAULT``.
-    biped, gait : BipedParams, GaitParams
-        The parameters the code was generated with (recorded in the comment).
+    biped : BipedParams
+        The export's robot: ``BIPED_PLANT_DEFAULT`` (its ``as_vector()``) and the leg lengths of the gait.
+    gait : GaitParams
+        The reference gait, constants of the generated code (recorded in the comment).
     notes : sequence of str
         Notes on what was left out.
     torso_acceleration : {"model", "measured"}, optional
@@ -162,9 +177,21 @@ def header_text(fns, symbols: dict, work: dict, gains_vec, biped: BipedParams, g
         " * Coordinates: q = [q1 q2 q3 q4 q0] (stance knee, stance hip, swing hip, swing knee: relative angles; q0",
         " * torso angle from the upward vertical, + leaning forward); frame at the stance foot, x forward, y up.",
         " *",
-        " * Model parameters (constants of the generated code):",
-        f" *   biped: {json.dumps(to_dict(biped))}",
+        " * Run-time parameters: the plant's and the controller's model's numbers are inputs, not constants: the",
+        " * dynamics, kinematics, impact, relabel and guard functions take the plant's BIPED_N_PLANT-vector `plant`",
+        " * last, biped_sliding_mode_law (and A_reference, A_state, hurwitz_reference) the controller's model's",
+        " * `model`, biped_closed_loop both (plant, then model: a plant other than the controller's model). The",
+        " * layout is BIPED_PLANT_* below, with CENTRAL inertias; BIPED_PLANT_DEFAULT is the robot of this export.",
+        " * The gains are inputs too (BIPED_GAINS_DEFAULT: the gain set of this export).",
+        " *",
+        " * Constants of the generated code: the reference gait (biped_reference and the gait inside the law and the",
+        " * closed loop) is part of the controller's design, so its numbers stay fixed, including the leg lengths",
+        " * its inverse kinematics used (len_femur, len_tibia of the robot below): a plant or model with other leg",
+        " * lengths is tracked along this same reference, whose swing foot then does not meet the ground exactly at T.",
         f" *   gait:  {json.dumps(to_dict(gait))}",
+        f" *   robot: {json.dumps(to_dict(biped))}",
+        f" *   (inertias about the {'proximal joint' if biped.inertia_about == 'proximal' else 'centre of mass'};"
+        " BIPED_PLANT_DEFAULT is this robot with central inertias)",
     ]
     for note in notes:
         lines.append(f" * Note: {note}")
@@ -178,6 +205,14 @@ def header_text(fns, symbols: dict, work: dict, gains_vec, biped: BipedParams, g
               for n in GAINS.names]
     lines += ["/* The gain set this export was made with (an initializer: copy it into your own array). */",
               f"#define {P}_GAINS_DEFAULT {c_array(gains_vec).replace(chr(10), ' ')}",
+              "",
+              "/* ---- plant and model: the robot's parameters, a runtime vector (plant: the robot simulated or",
+              " * driven; model: the controller's). Inertias are about each link's own centre of mass. ---- */",
+              f"#define {P}_N_PLANT {PLANT.size}"]
+    lines += [f"#define {P}_PLANT_{n.upper()} {PLANT.offset(n)}  /* {n}: {_PLANT_DOC[n]} */" for n in PLANT.names]
+    lines += ["/* The robot this export was made with (Table I unless export_c was given biped=), in the order",
+              f" * {', '.join(PLANT.names)}. */",
+              f"#define {P}_PLANT_DEFAULT {c_array(biped.as_vector()).replace(chr(10), ' ')}",
               ""]
     for key in ("sz_arg", "sz_res", "sz_iw", "sz_w"):
         lines.append(f"#define {P}_{key.upper()}_MAX {max(w[key] for w in work.values())}")
@@ -201,8 +236,9 @@ def header_text(fns, symbols: dict, work: dict, gains_vec, biped: BipedParams, g
 
 #: ``example.c``: one control step with the exported library, with static work arrays (no allocation).
 EXAMPLE_C = r"""/* example.c: one control step with the exported library (generated by `workbench export`).
- * Reads the reference at t, perturbs it as a "measured" state, computes the sliding-mode torques and the
- * resulting accelerations of the model. Work arrays are static: no allocation. */
+ * Reads the reference at t, perturbs it as a "measured" state, computes the sliding-mode torques on the
+ * controller's model and the resulting accelerations of the plant (both the export's robot here: put a robot's
+ * identified numbers in plant, the controller's belief in model). Work arrays are static: no allocation. */
 #include <math.h>
 #include <stdio.h>
 #include "biped.h"
@@ -214,6 +250,8 @@ static casadi_real w[BIPED_SZ_W_MAX + 1];
 
 int main(void) {
   const casadi_real gains[BIPED_N_GAINS] = BIPED_GAINS_DEFAULT;
+  const casadi_real plant[BIPED_N_PLANT] = BIPED_PLANT_DEFAULT;
+  const casadi_real model[BIPED_N_PLANT] = BIPED_PLANT_DEFAULT;
   const casadi_real t = 0.1, couple = 0.0;
   casadi_real q_d[5], dq_d[5], ddq_d[5], q[5], dq[5];
   casadi_real tau[4], s[4], u[4], k[4], det_M, ddq[5];
@@ -229,11 +267,14 @@ int main(void) {
   /* the torso's measured acceleration (rad/s^2): on a robot, the IMU's reading at this instant */
   const casadi_real ddq0_measured = ddq_d[4];
   arg[4] = &ddq0_measured;
+  arg[5] = model;
+#else
+  arg[4] = model;
 #endif
   res[0] = tau; res[1] = s; res[2] = u; res[3] = k; res[4] = &det_M;
   if (biped_sliding_mode_law(arg, res, iw, w, 0)) return 1;
 
-  arg[0] = q; arg[1] = dq; arg[2] = tau; arg[3] = &couple;
+  arg[0] = q; arg[1] = dq; arg[2] = tau; arg[3] = &couple; arg[4] = plant;
   res[0] = ddq;
   if (biped_forward_dynamics(arg, res, iw, w, 0)) return 1;
 

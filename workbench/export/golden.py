@@ -10,16 +10,64 @@ import casadi as ca
 import numpy as np
 
 from workbench.codegen.cache import CompileError
+from workbench.core.errors import ParameterError
 from workbench.export.files import c_array
 from workbench.model.gait import Gait
+from workbench.model.params import BipedParams
 
-__all__ = ["GOLDEN_RTOL", "TEST_GOLDEN_C", "golden_data"]
+__all__ = ["GOLDEN_RTOL", "PLANT_SPREAD", "TEST_GOLDEN_C", "golden_data", "perturbed_plant"]
 
 #: Relative tolerance of the C golden test (scaled by each output's largest entry).
 GOLDEN_RTOL = 1e-12
+#: The golden cases' plant and model vectors: each entry of the export's robot scaled by a factor in 1 +- this.
+PLANT_SPREAD = 0.2
+_PLANT_DRAWS = 1000
 
 
-def _inputs(fn: ca.Function, gait: Gait, gains: np.ndarray, rng) -> list[np.ndarray]:
+def perturbed_plant(nominal, rng, spread: float = PLANT_SPREAD) -> np.ndarray:
+    """A plausible robot near ``nominal``: each entry scaled by an independent factor uniform in [1 - spread,
+    1 + spread].
+
+    A draw that ``BipedParams.from_vector`` refuses (a centre of mass beyond its link) is drawn again, so the
+    result is a valid robot from the uniform distribution over the valid factors. With Table I and the default
+    spread every draw is valid: the largest centre-of-mass distance over the shortest length is
+    1.2 * 0.27 / (0.8 * 0.41) = 0.99 (the femur).
+
+    Parameters
+    ----------
+    nominal : array_like
+        (13,) a robot's ``BipedParams.as_vector()`` (``layout.PLANT``).
+    rng : numpy.random.Generator
+        The draws' source.
+    spread : float
+        Half-width of the factors' interval, in [0, 1).
+
+    Returns
+    -------
+    numpy.ndarray
+        (13,) the perturbed vector, accepted by ``BipedParams.from_vector``.
+
+    Raises
+    ------
+    ParameterError
+        ``spread`` out of [0, 1), ``nominal`` not a valid robot, or no valid draw in 1000.
+    """
+    if not 0.0 <= spread < 1.0:
+        raise ParameterError(f"`spread`={spread} must be in [0, 1)")
+    nominal = np.asarray(nominal, dtype=float).ravel()
+    BipedParams.from_vector(nominal)
+    for _ in range(_PLANT_DRAWS):
+        v = nominal * rng.uniform(1.0 - spread, 1.0 + spread, nominal.size)
+        try:
+            BipedParams.from_vector(v)
+        except ParameterError:
+            continue
+        return v
+    raise ParameterError(f"no valid robot in {_PLANT_DRAWS} draws of factors within 1 +- `spread`={spread} of "
+                         f"`nominal`={nominal.tolist()}; lower the spread")
+
+
+def _inputs(fn: ca.Function, gait: Gait, gains: np.ndarray, plants: dict, rng) -> list[np.ndarray]:
     T = gait.step_time
     t = rng.uniform(0.0, T)
     q_d, dq_d, _ = (np.array(v, dtype=float).ravel() for v in gait.reference(t))
@@ -28,7 +76,7 @@ def _inputs(fn: ca.Function, gait: Gait, gains: np.ndarray, rng) -> list[np.ndar
     values = {"t": np.array([t]), "q": q, "dq": dq, "x": np.concatenate([q, dq]), "gains": gains,
               "tau": rng.normal(0.0, 50.0, 4), "torso_couple": np.array([rng.normal(0.0, 100.0)]),
               "ddq": rng.normal(0.0, 5.0, 5), "point": rng.uniform(-0.5, 0.5, 2),
-              "ddq0": np.array([rng.normal(0.0, 5.0)])}
+              "ddq0": np.array([rng.normal(0.0, 5.0)]), **plants}
     out = []
     for i, name in enumerate(fn.name_in()):
         n = fn.nnz_in(i)
@@ -39,8 +87,13 @@ def _inputs(fn: ca.Function, gait: Gait, gains: np.ndarray, rng) -> list[np.ndar
     return out
 
 
-def golden_data(fns, symbols: dict, gait: Gait, gains_vec, cases: int, seed: int) -> tuple[str, int]:
+def golden_data(fns, symbols: dict, gait: Gait, gains_vec, cases: int, seed: int,
+                plant_vec=None) -> tuple[str, int]:
     """``golden_data.h``: inputs and outputs of each Function at ``cases`` random states around the reference gait.
+
+    Inputs named ``plant`` and ``model`` (the run-time robot parameters) get ``plant_vec`` in each Function's case 0
+    and independent :func:`perturbed_plant` draws (each entry scaled within 1 +- ``PLANT_SPREAD``) in the others, so
+    the check covers robots other than the export's, and a plant other than the controller's model.
 
     The outputs are CasADi's SX interpreter's; ``test_golden.c`` (``TEST_GOLDEN_C``) compares the C functions with
     them to ``GOLDEN_RTOL``, relative to each output's largest entry.
@@ -59,6 +112,8 @@ def golden_data(fns, symbols: dict, gait: Gait, gains_vec, cases: int, seed: int
         Random states per function.
     seed : int
         Seed of the states.
+    plant_vec : array_like, optional
+        (13,) the export's robot (``BipedParams.as_vector()``); default Table I.
 
     Returns
     -------
@@ -68,8 +123,11 @@ def golden_data(fns, symbols: dict, gait: Gait, gains_vec, cases: int, seed: int
         Golden cases in all (functions times ``cases``).
     """
     rng = np.random.default_rng(seed)
+    nominal = BipedParams.paper().as_vector() if plant_vec is None else np.asarray(plant_vec, dtype=float).ravel()
     parts = ["/* golden_data.h: inputs and outputs of the Python Functions (CasADi's SX interpreter) at random",
-             f" * states around the reference gait (seed {seed}). Generated by `workbench export`. */",
+             f" * states around the reference gait (seed {seed}); case 0 of each function at the export's robot, the",
+             f" * others at robots (plant, model) with each parameter scaled within 1 +- {PLANT_SPREAD}. Generated by",
+             " * `workbench export`. */",
              "#ifndef BIPED_GOLDEN_DATA_H", "#define BIPED_GOLDEN_DATA_H", "",
              f"#define BIPED_GOLDEN_RTOL {GOLDEN_RTOL!r}", "",
              "typedef int (*golden_eval_t)(const casadi_real**, casadi_real**, casadi_int*, casadi_real*, int);",
@@ -88,7 +146,8 @@ def golden_data(fns, symbols: dict, gait: Gait, gains_vec, cases: int, seed: int
         parts.append(f"static const int {sym}_in_sizes[] = {{{', '.join(map(str, in_sizes))}}};")
         parts.append(f"static const int {sym}_out_sizes[] = {{{', '.join(map(str, out_sizes))}}};")
         for c in range(cases):
-            ins = _inputs(f, gait, gains_vec, rng)
+            plants = {n: nominal if c == 0 else perturbed_plant(nominal, rng) for n in ("plant", "model")}
+            ins = _inputs(f, gait, gains_vec, plants, rng)
             outs = f.call(ins)
             flat_out = np.concatenate([np.array(ca.densify(ca.DM(o)), dtype=float).ravel(order="F") for o in outs])
             if not np.all(np.isfinite(flat_out)):

@@ -18,11 +18,27 @@ casadi_real* w, int mem)``, returning 0 on success, with ``biped_<name>_work`` g
 the dynamics (``mass_matrix``, ``coriolis``, ``gravity``, ``forward_dynamics``, ``ground_reaction``), kinematics
 (``kinematics``, ``hip``, ``swing_foot``), the impact map with relabelling (``impact``, ``relabel``), the reference
 gait (``reference``), the sliding-mode law with the gains as a runtime 21-vector (``sliding_mode_law``), the closed
-loop and touchdown guard (``closed_loop``, ``guard``) and, from ``workbench.stability.frozen``, A(t) and the Hurwitz
-quantities (``A_reference``, ``A_state``, ``hurwitz_reference``). The model's parameters (Table I, the gait) are
-constants of the generated code; the gains are not: the ``--gains`` file only sets ``BIPED_GAINS_DEFAULT``.
+loop and touchdown guard (``closed_loop``, ``guard``) and A(t) and the Hurwitz quantities of
+``workbench.stability.frozen`` (``A_reference``, ``A_state``, ``hurwitz_reference``).
+
+The robot's parameters are run-time inputs, 13-vectors of ``BipedParams.as_vector()`` (``layout.PLANT``: masses,
+centre-of-mass distances, CENTRAL inertias, lengths, g; ``BIPED_N_PLANT``, ``BIPED_PLANT_*``): the simulated or
+driven plant's ``plant`` and the controller's model's ``model``::
+
+    mass_matrix(q, plant)  coriolis(q, dq, plant)  gravity(q, plant)  forward_dynamics(q, dq, tau, torso_couple, plant)
+    ground_reaction(q, dq, ddq, plant)  kinematics(q, plant)  hip(q, dq, plant)  swing_foot(q, dq, plant)
+    impact(q, dq, plant)  relabel(q, dq, plant)  reference(t)
+    sliding_mode_law(t, q, dq, gains[, ddq0], model)
+    closed_loop(t, x, gains, torso_couple, plant, model)  guard(x, plant)
+    A_reference(t, gains, model)  A_state(t, q, dq, gains, model)  hurwitz_reference(t, gains, model)
+
+The stability functions are the frozen-time analysis' (the plant equal to the model), composed from the same
+expressions as ``Stability`` (which itself needs a model of numbers). What stays a constant of the generated code is
+the reference gait: part of the controller's design, its numbers (``gait``) and the leg lengths its inverse
+kinematics used (those of ``biped``) are fixed; ``biped`` (default Table I) otherwise only sets
+``BIPED_PLANT_DEFAULT`` and the golden vectors' robot, as ``--gains`` only sets ``BIPED_GAINS_DEFAULT``.
 ``--torso-acceleration measured`` exports the controller whose eq 26 reads the measured torso acceleration:
-``sliding_mode_law(t, q, dq, gains, ddq0)`` (``BIPED_TORSO_ACCELERATION_MEASURED`` is 1 in the header).
+``sliding_mode_law(t, q, dq, gains, ddq0, model)`` (``BIPED_TORSO_ACCELERATION_MEASURED`` is 1 in the header).
 
 The generated code uses no malloc: the caller provides arg/res pointer arrays and the iw/w work arrays, whose
 lengths are the header's ``BIPED_<NAME>_SZ_*`` macros (and ``BIPED_SZ_*_MAX`` over all functions).
@@ -47,11 +63,12 @@ from workbench._version import __version__
 from workbench.codegen.cache import CompileError
 from workbench.codegen.csource import generate_source
 from workbench.core.fileio import atomic_write_text, staged_folder
+from workbench.core.layout import PLANT, Q0, STATE
 from workbench.core.result import Result
 from workbench.export.files import CMAKELISTS, EXAMPLE_C, FUNCTION_DOCS, LIB, MAKEFILE, PREFIX, header_text
-from workbench.export.golden import GOLDEN_RTOL, TEST_GOLDEN_C, golden_data
-from workbench.model.biped import Biped
-from workbench.model.closed_loop import closed_loop_function, guard_function
+from workbench.export.golden import GOLDEN_RTOL, PLANT_SPREAD, TEST_GOLDEN_C, golden_data
+from workbench.model.biped import Biped, BoundBiped
+from workbench.model.closed_loop import closed_loop_expressions
 from workbench.model.control import N_GAIN_PARAMS, Controller, ControllerOptions, SurfaceGains
 from workbench.model.gait import Gait
 from workbench.model.params import BipedParams, GaitParams, to_dict
@@ -151,32 +168,56 @@ def _dense(fn: ca.Function) -> ca.Function:
     return ca.Function(fn.name(), ins, outs, fn.name_in(), fn.name_out())
 
 
-def _stability_functions(gait: Gait, model: Biped) -> tuple[list, str]:
+def _stability_functions(gait: Gait, model: BoundBiped, model_sym: ca.SX) -> tuple[list, str]:
+    """A(t) and the Hurwitz quantities with the controller's model's parameters ``model`` as their last input.
+
+    ``Stability(gait, model)`` cannot take a run-time model (it also builds gait-only Functions of t, whose model
+    numbers would be free symbols), so these are the same expressions composed here from its building blocks:
+    ``reduced.field_expr`` and ``reduced.jacobian_expr`` on the bound model, the plant equal to it (the frozen-time
+    analysis' assumption), and ``hurwitz.polynomial_functions``.
+    """
     try:
-        from workbench.stability import frozen as stability
+        from workbench.model import reduced
+        from workbench.stability.hurwitz import polynomial_functions
     except ImportError as exc:  # the stability module is optional for the export
-        return [], f"stability functions not exported: workbench.stability.frozen does not import ({exc})"
+        return [], f"stability functions not exported: workbench.stability does not import ({exc})"
     try:
-        st = stability.Stability(gait, model)
-        A_ref, A_state, charpoly, routh = st.A_reference, st.A_state, st.charpoly, st.routh
+        t = ca.SX.sym("t")
+        x = ca.SX.sym("x", reduced.N_STATES)
+        g = ca.SX.sym("gains", N_GAIN_PARAMS)
+        q = ca.SX.sym("q", 5)
+        dq = ca.SX.sym("dq", 5)
+        q_d, dq_d, ddq_d = gait.reference(t)
+        F, _ = reduced.field_expr(model, x, g, q_d, dq_d, ddq_d)
+        J = reduced.jacobian_expr(F, x)
+        A = ca.substitute(J, x, ca.DM.zeros(reduced.N_STATES))
+        x_walk = ca.vertcat(q[:Q0] - q_d[:Q0], q[Q0] - q_d[Q0], dq[Q0] - dq_d[Q0])
+        A_walk = ca.substitute(J, x, x_walk)
+        charpoly, routh = polynomial_functions()
     except AttributeError as exc:
         return [], f"stability functions not exported: {exc}"
-    t = ca.SX.sym("t")
-    g = ca.SX.sym("gains", N_GAIN_PARAMS)
-    A = A_ref(t, g)
     b = charpoly(A)
-    hurwitz = ca.Function("hurwitz_reference", [t, g], [b, routh(b)], ["t", "gains"], ["b", "h"])
-    return [A_ref, A_state, hurwitz], ""
+    return [ca.Function("A_reference", [t, g, model_sym], [A], ["t", "gains", "model"], ["A"]),
+            ca.Function("A_state", [t, q, dq, g, model_sym], [A_walk], ["t", "q", "dq", "gains", "model"], ["A"]),
+            ca.Function("hurwitz_reference", [t, g, model_sym], [b, routh(b)], ["t", "gains", "model"],
+                        ["b", "h"])], ""
 
 
 def export_functions(biped: BipedParams | None = None, gait: GaitParams | None = None,
                      stability: bool = True, torso_acceleration: str = "model") -> tuple[list, tuple]:
     """The Functions ``export_c`` generates, with dense outputs.
 
+    The plant's and the controller's model's parameters are run-time inputs (each ``BipedParams.as_vector()``,
+    ``layout.PLANT``): the dynamics, kinematics, impact and relabel Functions and ``guard`` take ``plant`` last,
+    ``sliding_mode_law`` and the stability Functions take ``model`` last, ``closed_loop`` takes ``plant`` then
+    ``model``. The reference gait is a function of t only: its numbers, with the leg lengths of ``biped`` its inverse
+    kinematics used, are constants.
+
     Parameters
     ----------
     biped : BipedParams, optional
-        The model's parameters (default: Table I).
+        The parameters the reference gait is built for (its leg lengths; default: Table I); the other Functions
+        take theirs at run time.
     gait : GaitParams, optional
         The reference gait's (default: the paper's).
     stability : bool
@@ -194,14 +235,41 @@ def export_functions(biped: BipedParams | None = None, gait: GaitParams | None =
     """
     biped = biped or BipedParams.paper()
     g = Gait(gait or GaitParams.paper(), biped)
-    model = Biped(biped)
+    parametric = Biped.parametric()
+    plant_sym = ca.SX.sym("plant", PLANT.size)
+    model_sym = ca.SX.sym("model", PLANT.size)
+    plant = parametric.bind(plant_sym)
+    model = parametric.bind(model_sym)
     ctrl = Controller(g, model, torso_acceleration=torso_acceleration)
-    fns = [model.mass_matrix, model.coriolis, model.gravity, model.forward_dynamics, model.ground_reaction,
-           model.kinematics, model.hip, model.swing_foot, model.impact, model.relabel, g.reference, ctrl.law,
-           closed_loop_function(model, ctrl), guard_function(model)]
+
+    t = ca.SX.sym("t")
+    q = ca.SX.sym("q", 5)
+    dq = ca.SX.sym("dq", 5)
+    x = ca.SX.sym("x", STATE.size)
+    gains = ca.SX.sym("gains", N_GAIN_PARAMS)
+    couple = ca.SX.sym("torso_couple")
+    r = ca.vertcat(*g.reference(t))
+    ins, names = [t, q, dq, gains], ["t", "q", "dq", "gains"]
+    ddq0 = None
+    if torso_acceleration == "measured":
+        ddq0 = ca.SX.sym("ddq0")
+        ins, names = [*ins, ddq0], [*names, "ddq0"]
+    law = ctrl.law_expressions(q, dq, r, gains, ddq0)
+    law_outs = ["tau", "s", "u", "k", "det_M"]
+    law_fn = ca.Function("sliding_mode_law", [*ins, model_sym], [law[k] for k in law_outs], [*names, "model"],
+                         law_outs)
+    loop = closed_loop_expressions(plant, ctrl, x, r, gains, couple)
+    loop_fn = ca.Function("closed_loop", [t, x, gains, couple, plant_sym, model_sym], list(loop),
+                          ["t", "x", "gains", "torso_couple", "plant", "model"], ["xdot", "tau", "s", "grf", "foot"])
+    p, v = plant.swing_foot(STATE.part(x, "q"), STATE.part(x, "dq"))
+    guard_fn = ca.Function("guard", [x, plant_sym], [p[1], p[0], v[1]], ["x", "plant"],
+                           ["height", "ahead", "descent"])
+    m = parametric
+    fns = [m.mass_matrix, m.coriolis, m.gravity, m.forward_dynamics, m.ground_reaction, m.kinematics, m.hip,
+           m.swing_foot, m.impact, m.relabel, g.reference, law_fn, loop_fn, guard_fn]
     notes = []
     if stability:
-        extra, note = _stability_functions(g, model)
+        extra, note = _stability_functions(g, model, model_sym)
         fns += extra
         if note:
             notes.append(note)
@@ -236,9 +304,10 @@ def export_c(out_dir, gains=None, *, biped: BipedParams | None = None, gait: Gai
         None (the paper's), a ``SurfaceGains``, its ``to_dict()`` dict, a path to that dict as JSON, or the
         21-vector; it sets ``BIPED_GAINS_DEFAULT`` and the golden vectors' gains, never the generated functions.
     biped : BipedParams, optional
-        The model's parameters (default: Table I), constants of the generated code.
+        The robot (default: Table I): ``BIPED_PLANT_DEFAULT``, the golden vectors' nominal robot and the leg lengths
+        the reference gait is built for; the plant's and model's parameters are otherwise run-time inputs.
     gait : GaitParams, optional
-        The reference gait's (default: the paper's).
+        The reference gait's (default: the paper's), constants of the generated code.
     golden_cases : int
         Random states per function in ``golden_data.h`` (>= 1).
     seed : int
@@ -276,7 +345,7 @@ def export_c(out_dir, gains=None, *, biped: BipedParams | None = None, gait: Gai
     doc, guard = header_text(fns, symbols, work, gains_vec, biped, gait_params, notes, torso_acceleration)
     header = doc + "\n" + casadi_header + f"\n#endif /* {guard} */\n"
     gait_obj = Gait(gait_params, biped)
-    golden, n_cases = golden_data(fns, symbols, gait_obj, gains_vec, int(golden_cases), seed)
+    golden, n_cases = golden_data(fns, symbols, gait_obj, gains_vec, int(golden_cases), seed, biped.as_vector())
     manifest = {
         "workbench": __version__, "casadi": ca.__version__, "prefix": PREFIX,
         "functions": {f.name(): {"symbol": symbols[f.name()], "doc": FUNCTION_DOCS.get(f.name(), ""),
@@ -284,8 +353,13 @@ def export_c(out_dir, gains=None, *, biped: BipedParams | None = None, gait: Gai
                                  "outputs": {n: list(f.size_out(i)) for i, n in enumerate(f.name_out())},
                                  "work": work[f.name()]} for f in fns},
         "gains": surface.to_dict(), "biped": to_dict(biped), "gait": to_dict(gait_params),
+        "plant": {"inputs": ["plant", "model"], "size": PLANT.size,
+                  "layout": [{"name": n, "offset": PLANT.offset(n), "width": PLANT.width(n)} for n in PLANT.names],
+                  "inertias": "central", "default": biped.as_vector().tolist(),
+                  "constant": "the reference gait, built for the leg lengths of `biped`"},
         "torso_acceleration": torso_acceleration,
-        "golden": {"cases_per_function": int(golden_cases), "seed": seed, "rtol": GOLDEN_RTOL},
+        "golden": {"cases_per_function": int(golden_cases), "seed": seed, "rtol": GOLDEN_RTOL,
+                   "plant_spread": PLANT_SPREAD},
         "notes": list(notes),
     }
     files = {
