@@ -40,7 +40,7 @@ from workbench import plots
 from workbench.codegen import cache as codegen
 from workbench.export.library import GOLDEN_RTOL, build_export, export_c, export_functions
 from workbench.model.control import SurfaceGains
-from workbench.model.params import GaitParams
+from workbench.model.params import BipedParams, GaitParams
 from workbench.report.notebooks import figure_path, short_mode
 from workbench.walk.walker import Walker
 
@@ -67,9 +67,11 @@ def show(fig, name):
 # %% [markdown]
 # ## Export
 #
-# `export_c(out_dir, gains)` writes the files as one set (staged, then published with `MANIFEST.json`). The model's
-# parameters (Table I, the gait) are constants of the generated code; the gains are not: every controller function
-# takes the packed 21-vector [lam_a (4), lam0 (4), alpha0 (4), eta (4), phi (4), F0] at run time, and the `gains`
+# `export_c(out_dir, gains)` writes the files as one set (staged, then published with `MANIFEST.json`). The robot's
+# parameters are run-time inputs: the plant's 13-vector `plant` (the dynamics, kinematics, impact, guard) and the
+# controller's model's `model` (the law), both `BipedParams.as_vector()` (the header's `BIPED_PLANT_DEFAULT` is Table
+# I's); only the reference gait is a constant of the generated code. The gains are run-time too: every controller
+# function takes the packed 21-vector [lam_a (4), lam0 (4), alpha0 (4), eta (4), phi (4), F0], and the `gains`
 # argument only sets the header's `BIPED_GAINS_DEFAULT` and the golden vectors. Here the paper's gains with the push
 # bound F0 = 1500 N m, so the robustness gain k of eq 34 is not trivially eta.
 
@@ -92,7 +94,8 @@ header = (out / "biped.h").read_text()
 start = header.index("/* biped_sliding_mode_law:")
 print(header[start:header.index("*/", start) + 2])
 print("\n".join(line for line in header.splitlines() if line.startswith("#define biped_sliding_mode_law_SZ")))
-print("\n".join(line for line in header.splitlines() if "BIPED_GAINS_DEFAULT" in line)[:300])
+print("\n".join(line for line in header.splitlines() if "#define BIPED_GAINS_DEFAULT" in line)[:300])
+print("\n".join(line for line in header.splitlines() if "#define BIPED_PLANT_DEFAULT" in line)[:300])
 
 # %% [markdown]
 # ## Build with make, run the golden test and the example
@@ -121,11 +124,12 @@ else:
 
 # %%
 fns = {f.name(): f for f in export_functions()[0]}  # the very Functions export_c generated, dense outputs
+robot = BipedParams.paper().as_vector()  # the plant and the controller's model: Table I, as the example's
 t_ex = 0.1
 q_d, dq_d, _ = (np.array(v).ravel() for v in fns["reference"](t_ex))
 q_m, dq_m = q_d + 0.01, dq_d - 0.1
-law = fns["sliding_mode_law"](t=t_ex, q=q_m, dq=dq_m, gains=gains.as_vector())
-ddq = np.array(fns["forward_dynamics"](q=q_m, dq=dq_m, tau=law["tau"], torso_couple=0.0)["ddq"]).ravel()
+law = fns["sliding_mode_law"](t=t_ex, q=q_m, dq=dq_m, gains=gains.as_vector(), model=robot)
+ddq = np.array(fns["forward_dynamics"](q=q_m, dq=dq_m, tau=law["tau"], torso_couple=0.0, plant=robot)["ddq"]).ravel()
 python_values = np.r_[np.array(law["tau"]).ravel(), np.array(law["s"]).ravel(), ddq, float(law["det_M"])]
 if CAN_BUILD:
     run = subprocess.run([str(out / "example")], capture_output=True, text=True, check=True)
@@ -180,7 +184,7 @@ if CAN_BUILD:
     # CasADi can load the same library too: casadi.external gives back a Function with the names and shapes
     ext = ca.external("biped_sliding_mode_law", str(out / "libbiped.so"))
     print("casadi.external:", ext)
-    ext_tau = np.array(ext(t_ex, q_m, dq_m, gains.as_vector())[0]).ravel()
+    ext_tau = np.array(ext(t_ex, q_m, dq_m, gains.as_vector(), robot)[0]).ravel()
     print(f"  at the example's state: max |external - law| = {np.abs(ext_tau - python_values[:4]).max():.1e} N m")
 
 # %%
@@ -195,7 +199,8 @@ for name in ("sliding_mode_law", "forward_dynamics", "impact", "reference"):
         t = rng.uniform(0.0, T)
         q_r, dq_r, _ = (np.array(v).ravel() for v in fns["reference"](t))
         q, dq = q_r + rng.normal(0, 0.05, 5), dq_r + rng.normal(0, 0.5, 5)
-        ins = {"t": t, "q": q, "dq": dq, "gains": g_vec, "tau": rng.normal(0, 50, 4), "torso_couple": 0.0}
+        ins = {"t": t, "q": q, "dq": dq, "gains": g_vec, "tau": rng.normal(0, 50, 4), "torso_couple": 0.0,
+               "plant": robot, "model": robot}
         args = [ins[n] for n in f.name_in()]
         expected = [np.array(v, dtype=float).ravel(order="F") for v in f.call(args)]
         if cf is None:
@@ -222,9 +227,9 @@ walker = Walker()
 steps = 2 if SHORT else 4
 walk = walker.walk(steps, gains)
 n = len(walk.t)
-py_tau = np.array(fns["sliding_mode_law"].map(n)(walk.t_step, walk.q.T, walk.dq.T, g_vec)[0]).T  # (n, 4)
-c_tau = np.array([c_law(ts, q, dq, g_vec)[0] for ts, q, dq in zip(walk.t_step, walk.q, walk.dq)]) if CAN_BUILD \
-    else None
+py_tau = np.array(fns["sliding_mode_law"].map(n)(walk.t_step, walk.q.T, walk.dq.T, g_vec, robot)[0]).T  # (n, 4)
+c_tau = np.array([c_law(ts, q, dq, g_vec, robot)[0] for ts, q, dq in zip(walk.t_step, walk.q, walk.dq)]) \
+    if CAN_BUILD else None
 print(f"{walk.status}: {walk.message}; {n} samples")
 print(f"walk's own torques vs CasADi Function: max |difference| = {np.abs(walk.tau - py_tau).max():.1e} N m")
 if CAN_BUILD:
