@@ -275,7 +275,18 @@ class RobustnessRun(CompletedResult):
         return {str(v): int(c) for v, c in sorted(zip(values, n), key=lambda p: -p[1])}
 
     def within_torque(self, limit: float) -> np.ndarray:
-        """(n,) bool: the walk completed and every joint's |tau| stayed within ``limit`` (N m; needs samples)."""
+        """Which walks completed with every joint's |tau| within ``limit`` (needs samples).
+
+        Parameters
+        ----------
+        limit : float
+            The actuators' limit (N m).
+
+        Returns
+        -------
+        numpy.ndarray
+            (n,) bool.
+        """
         return (self.statuses == "completed") & np.all(self.peak_tau <= limit, axis=1)
 
     @property

@@ -119,6 +119,11 @@ class PlantSymbols:
     ----------
     theta : casadi.SX
         The symbol, ``layout.PLANT.size`` entries.
+
+    Attributes
+    ----------
+    theta : casadi.SX
+        As given; each ``PLANT`` name (``m_torso``, ...) is an attribute holding its entry.
     """
 
     def __init__(self, theta: ca.SX):
@@ -129,7 +134,18 @@ class PlantSymbols:
             setattr(self, name, PLANT.part(theta, name))
 
     def central_inertia(self, link: str):
-        """The link's central inertia (an entry of the symbol)."""
+        """The link's central inertia.
+
+        Parameters
+        ----------
+        link : {"torso", "femur", "tibia"}
+            Which link.
+
+        Returns
+        -------
+        casadi.SX
+            Its entry of the symbol.
+        """
         return getattr(self, f"inertia_{link}")
 
     @property
@@ -192,6 +208,8 @@ class Biped:
     ----------
     params : BipedParams, optional
         The robot's geometry and inertia; default Table I (``BipedParams.paper()``).
+    _symbols : PlantSymbols, optional
+        Internal (``Biped.parametric``): build on these symbols, every Function taking them as a last input.
 
     Attributes
     ----------
@@ -400,6 +418,8 @@ class BoundBiped:
 
     Attributes
     ----------
+    biped : Biped
+        The parametric model.
     params : None
         No fixed parameters.
     theta : casadi.SX or array_like

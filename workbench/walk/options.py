@@ -224,7 +224,18 @@ class Ground:
         return cls((0.0,) * (first - 1) + tuple(float(v) for v in rise))
 
     def at(self, step: int) -> float:
-        """The rise step ``step`` (1-based) lands on (m; 0 beyond the profile)."""
+        """The rise a step lands on.
+
+        Parameters
+        ----------
+        step : int
+            The step (1-based).
+
+        Returns
+        -------
+        float
+            Its rise (m; 0 beyond the profile).
+        """
         return self.rise[step - 1] if 1 <= step <= len(self.rise) else 0.0
 
     @property
@@ -283,7 +294,18 @@ class Disturbance:
         object.__setattr__(self, "pushes", pushes)
 
     def push_in(self, step: int) -> PushParams | None:
-        """The push of step ``step`` (1-based), or None."""
+        """The couple of one step.
+
+        Parameters
+        ----------
+        step : int
+            The step (1-based).
+
+        Returns
+        -------
+        PushParams or None
+            Its push, or None.
+        """
         for p in self.pushes:
             if p.step == step:
                 return p
