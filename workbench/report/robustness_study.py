@@ -35,11 +35,11 @@ __all__ = ["VARIANTS", "SCALES", "gain_sets", "run_study"]
 VARIANTS = {"model_F0_0": ("model", 0.0), "model_F0_1500": ("model", 1500.0), "measured_F0_0": ("measured", 0.0),
             "measured_F0_1500": ("measured", 1500.0)}
 #: Sizes: (Monte Carlo plants per cell, MFPT walks per point, MFPT steps, Markov walks).
-SCALES = {"full": (1000, 200, 100, 2000), "quick": (200, 60, 60, 400), "tiny": (8, 6, 6, 30)}
+SCALES = {"full": (1000, 100, 100, 2000), "quick": (200, 40, 60, 400), "tiny": (8, 6, 6, 30)}
 SPREADS = (0.10, 0.20, 0.30)
-GROUND_SIGMA_MM = (2.5, 5.0, 7.5, 10.0, 15.0)
-PUSH_SIGMA_NM = (25.0, 50.0, 100.0, 200.0)
-CURVE_SPREADS = (0.10, 0.20, 0.30)
+GROUND_SIGMA_MM = (2.5, 5.0, 10.0, 15.0)
+PUSH_SIGMA_NM = (50.0, 100.0, 200.0)
+CURVE_SPREADS = (0.10, 0.30)
 MARKOV_SIGMA_MM = 7.5
 
 
@@ -218,10 +218,14 @@ def _readme(s: dict) -> str:
             cells.append(f"{p['value']:g}: " + (p["error"] if "error" in p else _fmt_mfpt(p["mfpt"])))
         lines.append(f"- `{key}`: " + "; ".join(cells))
     m = s["markov"]
+
+    def num(v):
+        return "inf" if v is None or (isinstance(v, float) and math.isinf(v)) else f"{v:.3g}"
+
     lines += ["", f"## Markov chain against survival (paper's gains, eq 25, F0 = 0, ground sigma "
                   f"{m['ground_sigma_mm']} mm, {m['walks']} walks)", "",
               f"- survival estimate: MFPT {_fmt_mfpt(m['mfpt'])} steps",
               f"- meshed chain ({m['markov']['cells']} cells of the post-impact states): MFPT from the start "
-              f"{m['markov']['mfpt']:.3g} steps, lambda_2 = {m['markov']['lambda2']:.4f}, Byl and Tedrake's "
-              f"1 / (1 - lambda_2) = {m['markov']['byl_tedrake_mfpt']:.3g} steps (it counts the fatal step)", ""]
+              f"{num(m['markov']['mfpt'])} steps, lambda_2 = {m['markov']['lambda2']:.4f}, Byl and Tedrake's "
+              f"1 / (1 - lambda_2) = {num(m['markov']['byl_tedrake_mfpt'])} steps (it counts the fatal step)", ""]
     return "\n".join(lines)
