@@ -172,6 +172,7 @@ def test_stance_y_through_the_walker_is_the_cumulative_rise(method):
 def test_both_engines_meet_the_ground_alike(biped, controller, ground, steps):
     """The same ground, the same verdict on both engines, and touchdowns (or the trip) within their agreement."""
     from agreement import TOUCHDOWN_TOL
+
     from workbench.walk.compiled.fastwalk import FastWalk
 
     a = on_ground(FastWalk(biped, controller), steps, ground)

@@ -10,8 +10,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-
 from agreement import TOUCHDOWN_TOL
+
 from workbench.model.control import ControllerOptions, SurfaceGains
 from workbench.model.params import BipedParams
 from workbench.walk.compiled.fastwalk import theta_vector

@@ -7,7 +7,8 @@ from Python, events for the guard: what a user would write without the workbench
 (d) the tuner at N = 50, 100, 200 and one margin evaluation (``bench.tuner``); (f) the batch throughput of
 ``FastWalk.walk_many``: 10,000 ten-step push walks on 1 and 2 threads and processes (``bench.walk``); (g) the
 cycle's fixed point + Floquet multipliers by finite differences of whole steps vs the exact linearisation, and the
-orbital tuner with its default settings (``bench.orbit``).
+orbital tuner with its default settings (``bench.orbit``); (h) model-error walks with a new plant each on the lean
+path against CVODES, and the MFPT of 10,000 walks (``bench.robustness``).
 ``bench.export`` times the C export (not part of the run). Speed targets are ratios and figures in this file, never
 assertions in the tests.
 
@@ -26,6 +27,7 @@ from workbench.bench.dynamics import bench_compile, bench_dynamics
 from workbench.bench.export import bench_export
 from workbench.bench.machine import machine_info
 from workbench.bench.orbit import bench_floquet, bench_orbital_tune
+from workbench.bench.robustness import bench_robustness
 from workbench.bench.tuner import bench_tune
 from workbench.bench.walk import bench_fastwalk_compile, bench_throughput, bench_walk, lsoda_walk, reference_walker
 from workbench.core.fileio import atomic_write_json
@@ -33,7 +35,7 @@ from workbench.core.progress import notify
 
 __all__ = ["bench", "lsoda_walk", "bench_walk", "bench_throughput", "bench_fastwalk_compile", "bench_dynamics",
            "bench_compile",
-           "bench_tune", "bench_export", "bench_floquet", "bench_orbital_tune", "machine_info"]
+           "bench_tune", "bench_export", "bench_floquet", "bench_orbital_tune", "bench_robustness", "machine_info"]
 
 
 #: Most repeats of one timing (each repeat of the section (a) walk costs about 0.1 s).
@@ -61,7 +63,8 @@ def bench(out: str | Path | None = "results/bench.json", quick: bool = False, re
         ``machine``, ``quick``, ``repeats``, ``walk_steps``, ``compile_fastwalk_cold_s``, ``walk``
         (``bench_walk``), ``throughput`` (``bench_throughput``: 200 walks when ``quick``, else 10,000),
         ``dynamics`` (``bench_dynamics``), ``compile`` (``bench_compile``), ``tune``
-        (``bench_tune``), ``floquet`` (``bench_floquet``), ``orbital_tune`` (``bench_orbital_tune``).
+        (``bench_tune``), ``floquet`` (``bench_floquet``), ``orbital_tune`` (``bench_orbital_tune``),
+        ``robustness`` (``bench_robustness``: 40 plants and 400 MFPT walks when ``quick``).
     """
     say = partial(notify, progress)
     repeats = repeats or (1 if quick else 3)
@@ -79,6 +82,7 @@ def bench(out: str | Path | None = "results/bench.json", quick: bool = False, re
     res["tune"] = bench_tune(quick=quick, progress=progress, repeats=repeats)
     res["floquet"] = bench_floquet(repeats=repeats, progress=progress)  # the compiled walker, as poincare.floquet
     res["orbital_tune"] = bench_orbital_tune(quick=quick, progress=progress)
+    res["robustness"] = bench_robustness(*((40, 1, 400) if quick else (400, 3, 10_000)), progress=progress)
     if out:
         atomic_write_json(out, res, default=float)
         say(f"wrote {out}")
