@@ -31,6 +31,7 @@ import dataclasses
 
 import numpy as np
 
+from workbench.analysis.montecarlo import DisturbanceModel, robustness_walks
 from workbench.analysis.robustness import PERTURBED, limit_cycle_torso_deg, model_error_monte_carlo, push_envelope
 from workbench.model.control import SurfaceGains
 from workbench.plots import new_figure, save_figure
@@ -92,15 +93,14 @@ fig
 #
 # Each plant draws nine factors uniformly in [0.9, 1.1] (mass, COM distance and central inertia of the torso, the
 # femurs and the tibias; `workbench.analysis.robustness.perturbed_params`); the controller's model, the reference gait
-# and the gains stay the paper's (F0 = 0: no robustness budget). The compiled engine builds one C library per plant
-# (about 10 s each), so these walks run on CVODES. A walk counts when it completes all its steps; the torso-angle
+# and the gains stay the paper's (F0 = 0: no robustness budget). The compiled engine's one library walks every plant
+# (the plant's numbers are a run-time input). A walk counts when it completes all its steps; the torso-angle
 # shift is the last step's mean torso angle minus the nominal limit cycle's. With a point foot the failures are
 # lift-offs; pinned, the same plants trip.
 
 # %%
 runs = {}
-for name, options in (("point foot", SimOptions(method="cvodes")),
-                      ("pinned foot", SimOptions(method="cvodes", pinned=True))):
+for name, options in (("point foot", SimOptions()), ("pinned foot", SimOptions(pinned=True))):
     runs[name] = model_error_monte_carlo(PLANTS, MC_STEPS, spread=0.10, seed=1, gains=paper, options=options)
     mc = runs[name]
     print(f"{name}: {PLANTS} plants x {MC_STEPS} steps in {mc.wall_time_s:.1f} s: {mc.walked_fraction:.0%} walk; "
@@ -147,6 +147,44 @@ ax3.legend(fontsize=8, loc="upper right")
 fig.suptitle(f"model error: {PLANTS} seeded plants off Table I by up to ±10 %, controller on Table I "
              f"(paper's gains, F0 = 0)")
 save_figure(fig, figure_path("05_model_error.png"))
+fig
+
+# %% [markdown]
+# ## The mean first-passage time on rough ground
+#
+# How long does the walk last on ground it cannot see? Each walk starts from the settled cycle and meets a seeded
+# rough ground: each foothold's rise over the last drawn from N(0, sigma^2) (`Ground.random`). The MFPT is the
+# expected number of steps completed before a fall, estimated from censored walks under a constant per-step hazard
+# (`workbench.analysis.mfpt`), with its 95 % interval; `workbench robustness --study` draws the full curves into
+# `results/robustness/`, with model error and random pushes too.
+
+# %%
+engine = Walker().engine("compiled")
+SIGMAS = [0.005, 0.015] if SHORT else [0.0025, 0.005, 0.0075, 0.01, 0.015]
+MFPT_WALKS, MFPT_STEPS = (30, 20) if SHORT else (400, 100)
+rough = {s: robustness_walks(engine, paper, DisturbanceModel(ground_sigma=s), MFPT_WALKS, MFPT_STEPS, seed=5)
+         for s in SIGMAS}
+for run in rough.values():
+    print(run.message, "|", ", ".join(f"{k} {v}" for k, v in run.counts().items() if k != "completed"))
+
+# %%
+fig, ax = new_figure(figsize=(7.5, 4.5))
+est = np.array([r.mfpt.mfpt for r in rough.values()])
+lo = np.array([r.mfpt.mfpt_low for r in rough.values()])
+hi = np.array([r.mfpt.mfpt_high for r in rough.values()])
+mm = 1000 * np.array(SIGMAS)
+shown = np.where(np.isfinite(est), est, MFPT_STEPS)
+ax.plot(mm, shown, "o-", color="tab:blue", label="MFPT (arrow: no fall seen)")
+ax.fill_between(mm, lo, np.where(np.isfinite(hi), hi, 10 * MFPT_STEPS), color="tab:blue", alpha=0.15,
+                label="95 % interval")
+for x in mm[~np.isfinite(est)]:
+    ax.annotate("", (x, 3 * MFPT_STEPS), (x, MFPT_STEPS), arrowprops={"arrowstyle": "->"})
+ax.set_yscale("log")
+ax.set_xlabel("ground roughness sigma (mm per step)")
+ax.set_ylabel("steps before a fall")
+ax.set_title(f"paper's gains, eq 25, F0 = 0: {MFPT_WALKS} walks of {MFPT_STEPS} steps per point", fontsize=10)
+ax.legend(fontsize=8)
+save_figure(fig, figure_path("05_mfpt_rough_ground.png"))
 fig
 
 # %% [markdown]

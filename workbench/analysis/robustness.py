@@ -6,8 +6,9 @@ A stopgap until the sweep API (another issue) exists; both are plain loops over 
   (``reproduce.largest_recovered_push``: bisection on the magnitude; "recovered" as ``reproduce.recovery``).
 - :func:`model_error_monte_carlo`: seeded plants whose masses, COM distances and central inertias are off by up to
   ``spread`` (uniform, each independently) while the controller keeps the nominal model; the fraction that walks
-  the requested steps and the shift of the limit cycle's mean torso angle. The compiled engine bakes the plant's
-  numbers into its C code (one build per plant, about 10 s), so these walks run on CVODES by default.
+  the requested steps and the shift of the limit cycle's mean torso angle, one ``Walker.walk`` per plant (with the
+  time series; the compiled engine's one library walks every plant, its numbers a run-time input). For thousands of
+  plants without time series, ``workbench.analysis.montecarlo.robustness_walks`` walks them in batches.
 """
 
 from __future__ import annotations
@@ -313,8 +314,7 @@ def model_error_monte_carlo(samples: int, steps: int = 20, spread: float = 0.10,
     gains : SurfaceGains, optional
         The gains (default: the paper's).
     options : SimOptions, optional
-        The walks' options (default ``SimOptions(method="cvodes")``: the compiled engine would build one library per
-        plant).
+        The walks' options (default ``SimOptions()``: the compiled engine).
     model : BipedParams, optional
         The controller's model and the nominal plant (default: Table I).
     progress : callable, optional
@@ -329,7 +329,7 @@ def model_error_monte_carlo(samples: int, steps: int = 20, spread: float = 0.10,
 
     samples = check_int("samples", samples, 1, 100_000)
     spread = check_real("spread", spread, 0.0, 0.5)
-    options = options or SimOptions(method="cvodes")
+    options = options or SimOptions()
     model = model or BipedParams.paper()
     gains = gains or SurfaceGains.paper()
     t0 = time.perf_counter()
