@@ -251,7 +251,7 @@ class FastWalk(WalkEngine):
         plan = self._plan(options, driver)
         raw = self._execute(x0, g, disturbance_table(disturbance, steps), self.theta, plan.opts, steps, driver.trace,
                             plan=plan)
-        result = self._to_result(raw, disturbance, options)
+        result = self._to_result(raw, disturbance, options, steps)
         notify(progress, result.message, result.steps_completed, steps)
         return result
 
@@ -469,7 +469,7 @@ class FastWalk(WalkEngine):
             fn = self._impact_maps[k] = self.plant.impact_map.map(k)
         return fn
 
-    def _to_result(self, out: dict, disturbance: Disturbance, options: SimOptions) -> WalkResult:
+    def _to_result(self, out: dict, disturbance: Disturbance, options: SimOptions, steps: int) -> WalkResult:
         """The ``WalkResult`` of the driver's buffers (``_result``'s dict)."""
         step = out["step"]
         x = out["x"]
@@ -497,9 +497,7 @@ class FastWalk(WalkEngine):
         return WalkResult(out["t"], out["t_step"], step, _q(x), _dq(x), out["tau"], out["s"], out["grf"], couple,
                           stance[np.clip(step - 1, 0, len(stance) - 1)], steps, scuffs, out["status"], out["message"],
                           meta={"method": "compiled", "options": asdict(options),
-                                **({} if disturbance.ground.is_flat else
-                                   {"ground": list(disturbance.ground.rise[:max(len(out["touchdown_time"]) + 1,
-                                                                                 1)])})},
+                                **({"ground": list(rise)} if any(rise := disturbance.ground.rise[:steps]) else {})},
                           wall_time_s=out["wall_time"],
                           detail=out["detail"], engine=engine)
 
