@@ -26,6 +26,9 @@ def add_cli(sub) -> None:
     p.add_argument("--quick", action="store_true", help="10-step walks and single repeats")
     p.add_argument("--repeats", type=bounded_int(1, MAX_REPEATS),
                    help=f"repeats per timing (default 3, quick 1; at most {MAX_REPEATS})")
+    p.add_argument("--only", choices=("robustness",), default=None,
+                   help="run only this section and replace its key in --out (the other sections keep their run; the "
+                        "section records its own machine and time)")
     p.set_defaults(func=_run_cli)
 
 
@@ -34,5 +37,23 @@ def _run_cli(args) -> int:
     from workbench.cli.common import EXIT_OK
     from workbench.core.fileio import check_writable_file
 
-    bench(check_writable_file(args.out), args.quick, args.repeats)
+    out = check_writable_file(args.out)
+    if args.only:
+        import json
+        from pathlib import Path
+
+        from workbench.bench import bench_robustness, machine_info
+        from workbench.core.errors import ConfigError
+        from workbench.core.fileio import atomic_write_json
+
+        try:
+            res = json.loads(Path(out).read_text()) if Path(out).exists() else {}
+        except ValueError as err:
+            raise ConfigError(f"{out}: not a bench JSON ({err}); run the whole bench") from None
+        section = bench_robustness(*((40, 1, 400) if args.quick else (400, 3, 10_000)), progress=print)
+        res[args.only] = dict(section, machine=machine_info(), quick=args.quick)
+        atomic_write_json(out, res, default=float)
+        print(f"wrote the {args.only} section of {out}")
+        return EXIT_OK
+    bench(out, args.quick, args.repeats)
     return EXIT_OK
