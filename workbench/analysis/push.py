@@ -14,11 +14,11 @@ from workbench.core.layout import Q0
 from workbench.core.progress import notify
 from workbench.model.control import SurfaceGains
 from workbench.walk.options import PushParams
-from workbench.walk.results import WalkResult
+from workbench.walk.results import WalkResult, step_torso_means
 from workbench.walk.walker import Walker
 
 __all__ = ["RECOVERY_TOL_DEG", "STEPS_AFTER_PUSH", "per_step_torso_mean", "push_applied", "recovery",
-           "push_step_table", "largest_recovered_push"]
+           "recovery_of", "push_step_table", "largest_recovered_push"]
 
 #: A step is back on the limit cycle when its mean torso angle is within this of the cycle's (deg).
 RECOVERY_TOL_DEG = 0.05
@@ -39,12 +39,7 @@ def per_step_torso_mean(result: WalkResult) -> np.ndarray:
     numpy.ndarray
         (steps_completed,) mean q0 over each step, in degrees.
     """
-    out = []
-    for k in range(1, result.steps_completed + 1):
-        sl = result.step_slice(k)
-        t, q0 = result.t[sl], np.degrees(result.q[sl, Q0])
-        out.append(np.trapezoid(q0, t) / (t[-1] - t[0]) if t[-1] > t[0] else q0.mean())
-    return np.array(out)
+    return step_torso_means(result.t, result.step, result.q[:, Q0], result.steps_completed)
 
 
 def push_applied(result: WalkResult, push: PushParams) -> bool:
@@ -93,8 +88,38 @@ def recovery(result: WalkResult, push: PushParams, limit_deg: float, tol_deg: fl
         ``tol_deg`` (None when not recovered).
     """
     if not result.success or result.steps_completed <= push.step or not push_applied(result, push):
+        return False, None  # what recovery_of says, without the step means
+    return recovery_of(per_step_torso_mean(result), True, True, push, limit_deg, tol_deg)
+
+
+def recovery_of(step_means, success: bool, applied: bool, push: PushParams, limit_deg: float,
+                tol_deg: float = RECOVERY_TOL_DEG):
+    """:func:`recovery` from a walk's figures: its per-step torso means, whether it completed and whether the push
+    acted (for a walk known by its figures only, e.g. a ``WalkBatch`` row).
+
+    Parameters
+    ----------
+    step_means : array_like
+        (steps_completed,) the mean torso angle (deg) of each complete step (``per_step_torso_mean``).
+    success : bool
+        Whether the walk walked every step asked for.
+    applied : bool
+        Whether the push acted (``push_applied``).
+    push : PushParams
+        The push.
+    limit_deg : float
+        Mean torso angle (deg) of a step of the undisturbed limit cycle.
+    tol_deg : float
+        How close (deg) a recovered step's mean must be.
+
+    Returns
+    -------
+    tuple
+        (recovered, steps_to_recover), as :func:`recovery`.
+    """
+    means = np.asarray(step_means, dtype=float)
+    if not success or len(means) <= push.step or not applied:
         return False, None
-    means = per_step_torso_mean(result)
     off = np.abs(means - limit_deg) > tol_deg
     off[: push.step - 1] = False
     if off[-1]:

@@ -18,7 +18,8 @@ from workbench.core.layout import Q0
 from workbench.core.result import Result
 from workbench.core.verdict import STATUSES
 
-__all__ = ["STATUSES", "StepRecords", "WalkResult", "ResultFileError"]
+__all__ = ["STATUSES", "StepRecords", "WalkResult", "ResultFileError", "push_outcome_of", "sample_figures",
+           "step_torso_means"]
 
 
 
@@ -72,6 +73,140 @@ class StepRecords:
 
 
 _SERIES = ("t", "t_step", "step", "q", "dq", "tau", "s", "grf", "couple", "stance_x")
+
+
+#: The vertical force (N) above which a sample counts for the friction needed in single support.
+FRICTION_FY_MIN = 1e-9
+
+
+def sample_figures(t, step, q0, tau, grf, steps_completed: int, last: int) -> dict[str, Any]:
+    """The headline figures of a walk's samples (``WalkResult.summary``'s, and ``WalkBatch.record``'s of the
+    driver's buffers: one function, so the same values).
+
+    Parameters
+    ----------
+    t, step, q0 : numpy.ndarray
+        (N,) the samples' walk time (s), step (1-based) and torso angle (rad); N >= 1.
+    tau, grf : numpy.ndarray
+        (N, 4) the torques (N m) and (N, 2) the ground force (x, y; N).
+    steps_completed : int
+        Touchdowns made.
+    last : int
+        The torso angle's figures are over the samples of the last ``last`` complete steps (of step 1 when none is
+        complete).
+
+    Returns
+    -------
+    dict
+        ``averaged_over_steps``, ``mean_torso_angle_deg`` (the time average, trapezoids), ``torso_angle_range_deg``
+        ([min, max]), ``peak_torque_Nm`` (4, max |tau| per joint), ``peak_grf_vertical_N``,
+        ``min_grf_vertical_N``, ``peak_grf_horizontal_N`` (max |F_x|), ``required_friction`` (max |F_x| / F_y
+        over the samples with F_y > ``FRICTION_FY_MIN``; None without one) and ``lift_off_samples`` (F_y < 0);
+        plain floats and ints.
+    """
+    n = steps_completed
+    first = max(1, n - last + 1)
+    sel = (step >= first) & (step <= max(n, 1))
+    deg, ts = np.degrees(q0[sel]), t[sel]
+    span = np.ptp(ts)
+    fy, fx = grf[:, 1], grf[:, 0]
+    pos = fy > FRICTION_FY_MIN
+    return {"averaged_over_steps": n - first + 1 if n else 0,
+            "mean_torso_angle_deg": float(np.trapezoid(deg, ts) / span) if span > 0 else float(deg.mean()),
+            "torso_angle_range_deg": [float(deg.min()), float(deg.max())],
+            "peak_torque_Nm": [float(v) for v in np.abs(tau).max(axis=0)],
+            "peak_grf_vertical_N": float(fy.max()), "min_grf_vertical_N": float(fy.min()),
+            "peak_grf_horizontal_N": float(np.abs(fx).max()),
+            "required_friction": float(np.max(np.abs(fx[pos]) / fy[pos])) if pos.any() else None,
+            "lift_off_samples": int(np.sum(fy < 0))}
+
+
+def step_torso_means(t, step, q0, steps_completed: int) -> np.ndarray:
+    """The time-averaged torso angle (deg) of each complete step, over its samples (trapezoids; the plain mean of
+    a step whose samples span no time): ``analysis.push.per_step_torso_mean``'s and ``WalkBatch.record``'s.
+
+    Parameters
+    ----------
+    t, step, q0 : numpy.ndarray
+        (N,) the samples' walk time (s), step (1-based) and torso angle (rad).
+    steps_completed : int
+        Touchdowns made: steps 1 .. ``steps_completed`` are averaged.
+
+    Returns
+    -------
+    numpy.ndarray
+        (steps_completed,) the means (deg).
+
+    Raises
+    ------
+    ParameterError
+        A complete step without a sample.
+    """
+    n = int(steps_completed)
+    out = np.empty(n)
+    if not n:
+        return out
+    deg = np.degrees(q0)
+    ks = np.arange(1, n + 1)
+    if np.all(step[1:] >= step[:-1]):  # in time order (always): each step's samples are one run
+        lo, hi = np.searchsorted(step, ks, "left"), np.searchsorted(step, ks, "right")
+    else:  # each step from its first sample to its last
+        runs = [np.flatnonzero(step == k) for k in ks]
+        lo = [r[0] if r.size else 0 for r in runs]
+        hi = [r[-1] + 1 if r.size else 0 for r in runs]
+    for j in range(n):
+        a, b = int(lo[j]), int(hi[j])
+        if b <= a:
+            raise ParameterError(f"`k`={j + 1} is not a step of this walk (steps 1..{int(step.max(initial=0))})")
+        ts, d = t[a:b], deg[a:b]
+        out[j] = np.trapezoid(d, ts) / (ts[-1] - ts[0]) if ts[-1] > ts[0] else d.mean()
+    return out
+
+
+def push_outcome_of(push, steps_completed: int, success: bool, status: str, step_time, end_elapsed: float):
+    """Whether a push acted on a walk, and why not, from the walk's figures (``WalkResult.push_outcome``'s rule, for
+    a walk known by its figures only, e.g. a ``WalkBatch`` row).
+
+    A push acted when its couple is at least ``PUSH_TORQUE_MIN`` and the walk was still in step ``push.step``
+    strictly after ``push.start`` into it.
+
+    Parameters
+    ----------
+    push : PushParams
+        The push.
+    steps_completed : int
+        Touchdowns the walk made.
+    success : bool
+        Whether it walked every step asked for.
+    status : str
+        How it ended (for the reason).
+    step_time : array_like
+        (steps_completed,) each step's duration (s).
+    end_elapsed : float
+        Time into step ``steps_completed + 1`` when the walk ended (s; read only when it ended in the push step).
+
+    Returns
+    -------
+    tuple
+        (applied, reason): a bool, and why the push never acted ('' when it did).
+    """
+    from workbench.walk.options import PUSH_TORQUE_MIN
+
+    if not push.acts:
+        return False, f"its couple {push.torque:g} N m is below PUSH_TORQUE_MIN = {PUSH_TORQUE_MIN:g} N m"
+    n, k = steps_completed, push.step
+    if n >= k:
+        elapsed = float(step_time[k - 1])
+    elif n == k - 1 and not success:  # the walk ended in the push step
+        elapsed = float(end_elapsed)
+    elif success:
+        return False, f"it was due in step {k}, beyond the {n} step{'s' if n != 1 else ''} walked"
+    else:
+        return False, f"it was due in step {k} but the walk ended early, in step {n + 1} ({status})"
+    if not elapsed > push.start:
+        how = "touched down" if n >= k else "ended"
+        return False, (f"it was due {push.start:g} s into step {k} but that step {how} {elapsed:g} s into it")
+    return True, ""
 
 
 @dataclass
@@ -194,33 +329,21 @@ class WalkResult(Result):
             (applied, reason): ``applied`` None when the walk had no push (``reason`` ''), else a bool; ``reason``
             says why a push never acted ('' when it did).
         """
-        from workbench.walk.options import PUSH_TORQUE_MIN, PushParams
+        from workbench.walk.options import PushParams
 
         if push is None:
             given = self.meta.get("push")
             if not given:
                 return None, ""
             push = PushParams(**given)
-        if not push.acts:
-            return False, f"its couple {push.torque:g} N m is below PUSH_TORQUE_MIN = {PUSH_TORQUE_MIN:g} N m"
-        n, k = self.steps_completed, push.step
-        if n >= k:
-            elapsed = float(self.steps.step_time[k - 1])
-        elif n == k - 1 and not self.success:  # the walk ended in the push step
-            if self.t.size:
-                elapsed = float(self.t_step[-1]) if self.step[-1] == k else 0.0
-            else:
-                end = self.engine.get("t_end")
-                begin = float(self.steps.touchdown_time[n - 1]) if n else 0.0
-                elapsed = float(end) - begin if end is not None else 0.0
-        elif self.success:
-            return False, f"it was due in step {k}, beyond the {n} step{'s' if n != 1 else ''} walked"
+        n = self.steps_completed
+        if self.t.size:  # the time into step n + 1 at the end
+            end_elapsed = float(self.t_step[-1]) if self.step[-1] == n + 1 else 0.0
         else:
-            return False, f"it was due in step {k} but the walk ended early, in step {n + 1} ({self.status})"
-        if not elapsed > push.start:
-            how = "touched down" if n >= k else "ended"
-            return False, (f"it was due {push.start:g} s into step {k} but that step {how} {elapsed:g} s into it")
-        return True, ""
+            end = self.engine.get("t_end")
+            begin = float(self.steps.touchdown_time[n - 1]) if n else 0.0
+            end_elapsed = float(end) - begin if end is not None else 0.0
+        return push_outcome_of(push, n, self.success, self.status, self.steps.step_time, end_elapsed)
 
     def summary(self, last: int = 20) -> dict[str, Any]:
         """Headline numbers of the walk, JSON-friendly.
@@ -249,31 +372,21 @@ class WalkResult(Result):
                 out["push_never_acted"] = why
         if self.t.size == 0:
             return self._summary(out)
-        first = max(1, n - last + 1)
-        out["averaged_over_steps"] = n - first + 1 if n else 0
-        sel = (self.step >= first) & (self.step <= max(n, 1))
-        q0 = np.degrees(self.q[sel, Q0])
-        out["mean_torso_angle_deg"] = float(np.trapezoid(q0, self.t[sel]) / np.ptp(self.t[sel])) \
-            if np.ptp(self.t[sel]) > 0 else float(q0.mean())
-        out["torso_angle_range_deg"] = [float(q0.min()), float(q0.max())]
+        fig = sample_figures(self.t, self.step, self.q[:, Q0], self.tau, self.grf, n, last)
+        out.update({k: fig[k] for k in ("averaged_over_steps", "mean_torso_angle_deg", "torso_angle_range_deg")})
         out["step_time_s"] = float(self.steps.step_time[-1]) if n else None
         out["step_length_m"] = float(self.steps.step_length[-1]) if n else None
         out["mean_speed_m_s"] = float(self.steps.step_length[-last:].sum() / self.steps.step_time[-last:].sum()) \
             if n else None
-        out["peak_torque_Nm"] = [float(v) for v in np.abs(self.tau).max(axis=0)]
-        fy, fx = self.grf[:, 1], self.grf[:, 0]
-        out["peak_grf_vertical_N"] = float(fy.max())
-        out["min_grf_vertical_N"] = float(fy.min())
-        out["peak_grf_horizontal_N"] = float(np.abs(fx).max())
-        pos = fy > 1e-9
-        out["required_friction"] = float(np.max(np.abs(fx[pos]) / fy[pos])) if pos.any() else None
+        out.update({k: fig[k] for k in ("peak_torque_Nm", "peak_grf_vertical_N", "min_grf_vertical_N",
+                                        "peak_grf_horizontal_N", "required_friction")})
         if n:
             out["impulse_vertical_min_Ns"] = float(self.steps.impulse[:, 1].min())
             out["required_friction_impact"] = float(np.max(np.abs(self.steps.impulse[:, 0]) / self.steps.impulse[:, 1]))
             out["trailing_foot_down_at_impact"] = int(np.sum(self.steps.trailing_foot_velocity[:, 1] < 0))
         out["scuffs"] = len(self.scuffs)
         out["pinned"] = bool(self.meta.get("options", {}).get("pinned", False))
-        out["lift_off_samples"] = int(np.sum(fy < 0))
+        out["lift_off_samples"] = fig["lift_off_samples"]
         return self._summary(out)
 
     def report(self, last: int = 20) -> str:
