@@ -503,6 +503,50 @@ def test_walk_many_gives_the_single_walks_verdicts(fw, pinned):
                 assert batch.max_abs_torso[i] == np.abs(r.q[:, 4]).max()
 
 
+@pytest.mark.parametrize("samples", [False, True])
+def test_walk_many_rows_hold_the_walk_results_figures(fw, samples):
+    """WalkBatch.record reads from the driver's buffers what the walk's WalkResult gives: the step records, the end,
+    how WalkResult.push_outcome judges the push and, with samples, WalkResult.summary's figures (over the last
+    `last` steps) and the per-step torso means, equal bit for bit; without samples those stay NaN (-1)."""
+    from workbench.analysis.push import per_step_torso_mean
+    from workbench.walk.results import push_outcome_of
+
+    pushes = _batch_cases() + [PushParams(torque=700.0, step=3, start=0.5), PushParams(torque=0.0, step=2)]
+    gains = [ROBUST, NOMINAL] * 4
+    driver = DriverOptions(samples=samples)
+    last = 2
+    batch = fw.walk_many(gains, 5, push=pushes, driver=driver, last=last)
+    assert batch.last == last
+    for i, (g, p) in enumerate(zip(gains, pushes)):
+        r = fw.walk(g, 5, push=p, driver=driver)
+        m = r.steps_completed
+        for name, ours in (("step_time", batch.step_time), ("step_length", batch.step_length)):
+            np.testing.assert_array_equal(ours[i, :m], getattr(r.steps, name), err_msg=name)
+            assert np.isnan(ours[i, m:]).all()
+        assert batch.impulse_y_min[i] == r.steps.impulse[:, 1].min() if m else np.isnan(batch.impulse_y_min[i])
+        assert batch.end_time[i] == (r.t[-1] if samples else r.engine["t_end"])
+        if p is not None:
+            assert push_outcome_of(p, m, bool(batch.success[i]), batch.status[i], batch.step_time[i, :m],
+                                   batch.end_elapsed[i]) == r.push_outcome(p), i
+        assert batch.message(i) == r.message
+        if not samples:
+            assert np.isnan(batch.mean_torso_deg[i]) and np.isnan(batch.step_torso_deg[i]).all()
+            assert batch.lift_off_samples[i] == -1
+            continue
+        s = r.summary(last)
+        assert batch.peak_grf_y[i] == s["peak_grf_vertical_N"] and batch.min_grf_y[i] == s["min_grf_vertical_N"]
+        assert (batch.required_friction[i] == s["required_friction"] if s["required_friction"] is not None
+                else np.isnan(batch.required_friction[i]))
+        assert batch.lift_off_samples[i] == s["lift_off_samples"]
+        assert batch.mean_torso_deg[i] == s["mean_torso_angle_deg"]
+        assert [batch.torso_min_deg[i], batch.torso_max_deg[i]] == s["torso_angle_range_deg"]
+        np.testing.assert_array_equal(batch.step_torso_deg[i, :m], per_step_torso_mean(r))
+        assert np.isnan(batch.step_torso_deg[i, m:]).all()
+    assert {"completed"} < set(batch.status), batch.status
+    cols = batch.columns()
+    assert {"peak_grf_y", "required_friction", "mean_torso_deg", "impulse_y_min", "end_elapsed"} <= set(cols)
+
+
 def test_walk_many_broadcasts_and_tabulates(fw):
     x0 = fw.walk(NOMINAL, 1, driver=NO_SAMPLES).engine["x_end"]
     batch = fw.walk_many(NOMINAL, 2, x0=[fw.x_reference, x0])
@@ -540,6 +584,8 @@ def test_walk_many_refuses_bad_inputs(fw):
         fw.walk_many(NOMINAL, 2, options={"pinned": True})
     with pytest.raises(ParameterError, match="`steps`=0"):
         fw.walk_many(NOMINAL, 0)
+    with pytest.raises(ParameterError, match="`last`=0 .*MAX_STEPS"):
+        fw.walk_many(NOMINAL, 2, last=0)
 
 
 def test_bench_throughput_section_reports_rates():

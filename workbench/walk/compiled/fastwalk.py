@@ -33,7 +33,7 @@ import numpy as np
 from workbench.core import layout as L
 from workbench.core.errors import ParameterError
 from workbench.core.progress import notify
-from workbench.core.validate import check_int, validate_allocation, validate_steps
+from workbench.core.validate import MAX_STEPS, check_int, validate_allocation, validate_steps
 from workbench.model.biped import Biped
 from workbench.model.control import Controller, SurfaceGains
 from workbench.walk.compiled.abi import LAYOUT_CHECK as _LAYOUT_CHECK
@@ -202,15 +202,16 @@ class FastWalk(WalkEngine):
 
     def walk_many(self, gains: SurfaceGains | list, steps: int = 10, x0=None, push=None,
                   options: SimOptions | None = None, driver: DriverOptions | None = None, *,
-                  workers: int = 1) -> WalkBatch:
+                  workers: int = 1, last: int = 20) -> WalkBatch:
         """Walk a batch of walks with one set of options and return one summary row per walk (no ``WalkResult``).
 
         The lean path for sweeps: the inputs are checked and packed once per batch, the driver's buffers are
         allocated once per worker and reused, and each walk costs one C call plus a few array writes. The walks are
         the same as ``walk``'s (the same driver on the same inputs: identical statuses, details and touchdown times,
         bit for bit). Without samples (the default here, ``DriverOptions(samples=False)``) the rows hold the
-        verdict and the per-step figures; with ``driver=DriverOptions(samples=True)`` they also hold the sampled
-        extremes (``min_grf_y``, ``peak_tau``, ``max_abs_torso``).
+        verdict and the per-step figures; with ``driver=DriverOptions(samples=True)`` they also hold the figures of
+        the samples (``WalkBatch.record``: the extremes, the torso angle's means, the friction needed, lift-offs),
+        equal to those of the walk's ``WalkResult``.
 
         Parameters
         ----------
@@ -229,6 +230,9 @@ class FastWalk(WalkEngine):
         workers : int
             Threads running walks side by side (1 to ``MAX_WORKERS``): the C driver is re-entrant and runs without
             the GIL, so two workers use two cores from one process.
+        last : int
+            Complete steps the torso figures average over (as ``WalkResult.summary(last)``; 1 to
+            ``validate.MAX_STEPS``).
 
         Returns
         -------
@@ -239,13 +243,14 @@ class FastWalk(WalkEngine):
         ------
         ParameterError
             A wrong type, sequences of different lengths, a start state of the wrong shape or not finite, a trace
-            asked for, ``workers`` out of range, or outputs beyond ``validate.MAX_ALLOCATION_BYTES``.
+            asked for, ``workers`` or ``last`` out of range, or outputs beyond ``validate.MAX_ALLOCATION_BYTES``.
         """
         started = time.perf_counter()
         options = options or SimOptions()
         driver = driver or DriverOptions(samples=False)
         steps = validate_steps(steps)
         workers = check_int("workers", workers, 1, MAX_WORKERS, limit="MAX_WORKERS")
+        last = check_int("last", last, 1, MAX_STEPS, limit="MAX_STEPS")
         if not isinstance(driver, DriverOptions):
             raise ParameterError(f"`driver` must be a DriverOptions, got a {type(driver).__name__}")
         if driver.trace:
@@ -267,8 +272,7 @@ class FastWalk(WalkEngine):
         if n == 0:
             raise ParameterError("the batch is empty: " + ", ".join(f"`{k}` has no entries" for k in lengths))
         validate_allocation(f"the batch's summary rows ({n} walks of {steps} steps)", n,
-                            8 * (steps + 2 * L.STATE.size + L.INFO.size + L.STATS.size + 12),
-                            "walk fewer or shorter walks per batch")
+                            WalkBatch.bytes_per_walk(steps), "walk fewer or shorter walks per batch")
         if x_arr is None:
             xs = np.broadcast_to(self.x_reference, (n, L.STATE.size))
         elif x_arr.shape == (L.STATE.size,) or x_arr.shape == (n, L.STATE.size):
@@ -282,7 +286,7 @@ class FastWalk(WalkEngine):
         xs = np.ascontiguousarray(xs, dtype=float)
         gs = _pack(gain_list, n, lambda v: v.as_vector(), L.GAINS.size)
         ps = _pack(push_list, n, _push_vector, L.PUSH.size)
-        batch = WalkBatch.empty(n, steps, plan)
+        batch = WalkBatch.empty(n, steps, plan, last)
         if n < 2 * _BLOCK:
             workers = 1
         blocks = itertools.count(0, _BLOCK)  # next() on a count is atomic under the GIL: the workers share it
@@ -314,12 +318,8 @@ class FastWalk(WalkEngine):
             bc, bi, bs, be = (_vp(a) for a in (cnt, inf, sta, xend))
             sx, sg, sp = 8 * L.STATE.size, 8 * L.GAINS.size, 8 * L.PUSH.size
             sc, si, ss = cnt.strides[0], inf.strides[0], sta.strides[0]
-            codes, td = batch.status_code, batch.touchdown_time
-            col_td = L.STEP["t_touchdown"].start
-            sampled = plan.samples
-            if sampled:
-                s_grf, s_tau, s_q0 = (L.SAMPLE["grf"].start + 1, L.SAMPLE["tau"], L.SAMPLE["x"].start + L.Q0)
-                min_fy, peak_tau, max_q0 = batch.min_grf_y, batch.peak_tau, batch.max_abs_torso
+            codes, record = batch.status_code, batch.record
+            samples = sample_buf if plan.samples else None
             while True:
                 lo = next(blocks)
                 if lo >= n:
@@ -332,16 +332,7 @@ class FastWalk(WalkEngine):
                     if code == _INVALID:
                         raise self._invalid(inf[i], plan.opt, ps[i], steps)
                     codes[i] = code
-                    m = cnt[i, 1]
-                    if m:
-                        td[i, :m] = step_buf[:m, col_td]
-                    if sampled:
-                        k = cnt[i, 0]
-                        if k:
-                            rows = sample_buf[:k]
-                            min_fy[i] = rows[:, s_grf].min()
-                            peak_tau[i] = np.abs(rows[:, s_tau]).max(axis=0)
-                            max_q0[i] = np.abs(rows[:, s_q0]).max()
+                    record(i, step_buf, samples)  # the walk's figures from the buffers (batch.WalkBatch.record)
         except BaseException as err:  # noqa: BLE001 - handed to walk_many's thread, which raises it
             errors.append(err)
 
