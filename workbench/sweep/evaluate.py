@@ -7,8 +7,20 @@ singular, an exception) is a row with its ``status`` and ``message``, never an e
 process keeps its ``Walker`` and compiled walk per plant, model, gait and controller between batches (a few, least
 recently used dropped), so a batch costs its walks and little else.
 
-Every column is a deterministic function of the spec and the point (both routes, local and Dask, give the same
-rows) except ``wall_time_s``.
+Two routes to a row, with the same values. The batched route (the default) serves the points on the compiled
+engine when the spec measures only the walk: their inputs are checked point by point (``WalkEngine.check_inputs``),
+then the points of the batch that share a plant, model, gait, controller and options walk in one
+``FastWalk.walk_many`` call (their gains and pushes per walk) and each row is read from its ``WalkBatch`` row
+(:func:`row_of_batch`: the figures ``WalkBatch.record`` took from the driver's buffers). The walk route walks one
+point at a time into a ``WalkResult`` (``FastWalk.walk``, or ``Walker.walk`` on CVODES) and reads its row from it
+(:func:`row_of_walk`); it serves the points on CVODES, the specs that measure ``floquet`` or ``margin``, a group
+whose ``walk_many`` call fails, and every point with ``batched=False``. Both run the same driver on the same
+inputs and read the same numbers with the same operations, so their rows agree column for column (``wall_time_s``
+aside); the undisturbed walk that ``recovered`` is judged against is walked by the walk route in both, once per
+process and walker.
+
+Every column is a deterministic function of the spec and the point (the routes, local and Dask, and the batch
+sizes give the same rows) except ``wall_time_s``.
 """
 
 from __future__ import annotations
@@ -23,7 +35,7 @@ import numpy as np
 
 from workbench.core.errors import SingularMatrixError, WorkbenchError
 
-__all__ = ["COLUMNS", "evaluate_batch", "row_of_walk"]
+__all__ = ["COLUMNS", "evaluate_batch", "row_of_walk", "row_of_batch"]
 
 #: The fixed columns of a sweep's table: name -> (pyarrow type name, meaning); the axis columns follow.
 COLUMNS = {
@@ -141,6 +153,58 @@ def row_of_walk(row: dict, r, push, last: int, limit_deg: float | None) -> dict:
         row["limit_torso_deg"] = float(limit_deg)
         if applied:  # a push that never acted has nothing to recover from: `recovered` stays empty (None)
             ok, after = recovery(r, push, limit_deg)
+            row.update(recovered=bool(ok), steps_to_recover=None if after is None else int(after))
+    return row
+
+
+def row_of_batch(row: dict, batch, i: int, push, limit_deg: float | None) -> dict:
+    """Fill a row's outcome and headline columns from walk ``i`` of a ``WalkBatch`` (:func:`row_of_walk`'s values).
+
+    Parameters
+    ----------
+    row : dict
+        The row (its ``point`` and ``steps_requested`` set).
+    batch : WalkBatch
+        The batch (``FastWalk.walk_many``, its ``last`` the spec's).
+    i : int
+        The walk in the batch.
+    push : PushParams or None
+        Its push.
+    limit_deg : float or None
+        The undisturbed cycle's last-step mean torso angle (deg); None: ``recovered`` is not judged.
+
+    Returns
+    -------
+    dict
+        ``row``, filled.
+    """
+    from workbench.analysis.push import recovery_of
+    from workbench.core.layout import COUNTS
+    from workbench.walk.results import push_outcome_of
+
+    n = int(batch.steps_completed[i])
+    status, success = str(batch.status[i]), bool(batch.success[i])
+    row.update(status=status, detail=str(batch.detail[i]) or "", message=batch.message(i), steps_completed=n)
+    applied = None if push is None else bool(
+        push_outcome_of(push, n, success, status, batch.step_time[i, :n], batch.end_elapsed[i])[0])
+    row["push_applied"] = applied
+    if n:
+        row.update(step_time_s=_finite(batch.step_time[i, n - 1]), step_length_m=_finite(batch.step_length[i, n - 1]),
+                   impulse_y_min_Ns=_finite(batch.impulse_y_min[i]))
+    row["t_end_s"] = _finite(batch.end_time[i])
+    if not batch.counts[i, COUNTS.index("samples")]:  # no time series
+        return row
+    lift_offs = int(batch.lift_off_samples[i])
+    row.update(min_grf_y_N=_finite(batch.min_grf_y[i]), peak_grf_y_N=_finite(batch.peak_grf_y[i]),
+               peak_tau_Nm=_finite(batch.peak_tau[i].max()), required_friction=_finite(batch.required_friction[i]),
+               mean_torso_deg=_finite(batch.mean_torso_deg[i]), torso_min_deg=_finite(batch.torso_min_deg[i]),
+               torso_max_deg=_finite(batch.torso_max_deg[i]), lift_off_samples=lift_offs)
+    if n:
+        row["last_step_torso_deg"] = _finite(batch.step_torso_deg[i, n - 1])
+    if push is not None and limit_deg is not None:
+        row["limit_torso_deg"] = float(limit_deg)
+        if applied:
+            ok, after = recovery_of(batch.step_torso_deg[i, :n], success, applied, push, limit_deg)
             row.update(recovered=bool(ok), steps_to_recover=None if after is None else int(after))
     return row
 
@@ -277,7 +341,7 @@ def _spec(payload: dict):
     return _cached(_specs, _key(payload), build)
 
 
-def evaluate_batch(payload: dict, points: list) -> list[dict]:
+def evaluate_batch(payload: dict, points: list, batched: bool = True) -> list[dict]:
     """Walk a batch of points and return one row per point (never raises for a failing point).
 
     Parameters
@@ -286,6 +350,10 @@ def evaluate_batch(payload: dict, points: list) -> list[dict]:
         The spec's plain form, ``SweepSpec.normalized()``.
     points : list of tuple
         ``(point index, {axis key: value})`` pairs.
+    batched : bool, optional
+        Walk the points that can be batched (compiled engine, no ``floquet`` or ``margin`` measure) with
+        ``FastWalk.walk_many`` (default); False: every point through its own ``WalkResult`` (the same rows, slower;
+        kept for comparison).
 
     Returns
     -------
@@ -295,17 +363,100 @@ def evaluate_batch(payload: dict, points: list) -> list[dict]:
     from workbench.model.control import SurfaceGains
 
     spec = _spec(payload)
-    rows, margin_rows = [], []
+    rows, margin_rows, groups = [], [], {}
+    lean = batched and not {"floquet", "margin"} & set(spec.measures)
     with warnings.catch_warnings():  # a sweep crossing lam0 alpha0 < 0 would warn at every point: the rows say it
         warnings.simplefilter("ignore", UserWarning)
         for k, values in points:
-            rows.append(_evaluate_point(spec, k, values, margin_rows, SurfaceGains))
+            job = _batch_job(spec, k, values, SurfaceGains) if lean else None
+            if job is None:  # the walk route
+                rows.append(_evaluate_point(spec, k, values, margin_rows, SurfaceGains))
+            elif isinstance(job, dict):  # refused before walking: its row
+                rows.append(job)
+            else:
+                rows.append(job.row)
+                groups.setdefault((id(job.fast), job.options), []).append(job)
+        for jobs in groups.values():
+            _walk_group(spec, jobs, rows, SurfaceGains)
     _margins_of(margin_rows)
     return rows
 
 
+class _Job:
+    """A point of the batched route, checked and waiting for its group's ``walk_many`` call."""
+
+    __slots__ = ("k", "values", "row", "entry", "fast", "gains", "gains_key", "push", "options", "seconds")
+
+    def __init__(self, k, values, row, entry, fast, gains, gains_key, push, options, seconds):
+        self.k, self.values, self.row, self.entry, self.fast = k, values, row, entry, fast
+        self.gains, self.gains_key, self.push, self.options, self.seconds = gains, gains_key, push, options, seconds
+
+
+def _failed(row: dict, err: BaseException) -> None:
+    """A point that failed: its status, detail and message (both routes)."""
+    if isinstance(err, SingularMatrixError):
+        row.update(status="singular_M", detail="", message=_one_line(err))
+    elif isinstance(err, WorkbenchError):  # a point the robot, gait or controller refuses (an unreachable gait, ...)
+        row.update(status="invalid", detail=type(err).__name__, message=_one_line(err))
+    else:
+        row.update(status="error", detail=type(err).__name__, message=_one_line(err))
+
+
+def _batch_job(spec, k: int, values: dict, SurfaceGains):
+    """A point for the batched route, its inputs checked as ``FastWalk.walk`` checks them: a ``_Job``; the row of a
+    point refused by the checks (the walk route's row); None for a point on CVODES (the walk route)."""
+    from workbench.walk.options import DriverOptions
+
+    t0 = time.perf_counter()
+    row = _empty_row(k, spec.steps)
+    try:
+        cfg = _point_config(spec, values)
+        entry = _walker(cfg)
+        gains = cfg.get("gains") or SurfaceGains.paper()
+        push, options = cfg.get("push"), cfg.get("options") or entry.walker.options
+        fast = _fast_walk(entry.walker) if options.method == "compiled" else None
+        if fast is None:
+            return None
+        fast.check_inputs(gains, spec.steps, None, push, options, DriverOptions(samples=spec.series))
+    except Exception as err:  # noqa: BLE001 - a failed point is a row, never a crashed sweep
+        _failed(row, err)
+        row.update(values)
+        row["wall_time_s"] = time.perf_counter() - t0
+        return row
+    return _Job(k, values, row, entry, fast, gains, cfg["_keys"].get("gains", "paper"), push, options,
+                time.perf_counter() - t0)
+
+
+def _walk_group(spec, jobs: list, rows: list, SurfaceGains) -> None:
+    """One ``walk_many`` call for the points of one compiled walk and one set of options, then their rows; if the
+    call fails, each of its points takes the walk route (which gives each its own row)."""
+    from workbench.walk.options import DriverOptions
+
+    t0 = time.perf_counter()
+    try:
+        batch = jobs[0].fast.walk_many([j.gains for j in jobs], spec.steps, None, [j.push for j in jobs],
+                                       jobs[0].options, DriverOptions(samples=spec.series), last=spec.last)
+    except Exception:  # noqa: BLE001 - e.g. the driver refusing one walk's input: that point's row says it
+        index = {id(row): n for n, row in enumerate(rows)}
+        for j in jobs:
+            rows[index[id(j.row)]] = _evaluate_point(spec, j.k, j.values, [], SurfaceGains)
+        return
+    share = (time.perf_counter() - t0) / len(jobs)
+    for i, j in enumerate(jobs):
+        t1 = time.perf_counter()
+        try:
+            limit = (_limit_deg(j.entry, j.gains, j.options, spec.series, j.gains_key)
+                     if j.push is not None else None)
+            row_of_batch(j.row, batch, i, j.push, limit)
+        except Exception as err:  # noqa: BLE001 - a failed point is a row, never a crashed sweep
+            _failed(j.row, err)
+        j.row.update(j.values)
+        j.row["wall_time_s"] = j.seconds + share + time.perf_counter() - t1
+
+
 def _evaluate_point(spec, k: int, values: dict, margin_rows: list, SurfaceGains) -> dict:
-    """One point's row (see ``evaluate_batch``); a margin to compute is queued on ``margin_rows``."""
+    """One point's row by the walk route (see ``evaluate_batch``); a margin to compute is queued on
+    ``margin_rows``."""
     t0 = time.perf_counter()
     row = _empty_row(k, spec.steps)
     try:
@@ -323,12 +474,8 @@ def _evaluate_point(spec, k: int, values: dict, margin_rows: list, SurfaceGains)
             row["spectral_radius"] = _spectral_radius(entry, gains, options, spec.floquet_steps)
         if "margin" in spec.measures:
             margin_rows.append((row, walker, gains.as_vector()))
-    except SingularMatrixError as err:
-        row.update(status="singular_M", detail="", message=_one_line(err))
-    except WorkbenchError as err:  # a point the robot, gait or controller refuses (an unreachable gait, ...)
-        row.update(status="invalid", detail=type(err).__name__, message=_one_line(err))
     except Exception as err:  # noqa: BLE001 - a failed point is a row, never a crashed sweep
-        row.update(status="error", detail=type(err).__name__, message=_one_line(err))
+        _failed(row, err)
     row.update(values)
     row["wall_time_s"] = time.perf_counter() - t0
     return row

@@ -53,6 +53,10 @@ timing in ``sweep.json``, and ``results.parquet`` carries the same in its metada
 **Running.** Local worker processes, one per core by default (``--workers N``; 0 runs in this process), each keeping its
 ``Walker`` and compiled walk between tasks, or an existing Dask cluster (``--scheduler ADDRESS``, the ``dask``
 extra): the same tasks (:func:`workbench.sweep.evaluate.evaluate_batch` on batches of points) and the same rows.
+Within a task, the points that share a compiled walk and options walk in one ``FastWalk.walk_many`` call (their
+gains and pushes per walk) and each row is read from the ``WalkBatch``; CVODES points and specs measuring
+``floquet`` or ``margin`` walk one point at a time into a ``WalkResult`` (``run_sweep(batched=False)`` sends every
+point that way): the rows are the same either way.
 Finished rows are written in atomic chunks every few seconds; a sweep interrupted (Ctrl-C, a kill) and started
 again with the same spec and ``--out`` skips its finished points. A progress bar on stderr shows the rate and the
 time left.
@@ -68,6 +72,7 @@ from __future__ import annotations
 
 import contextlib
 import ctypes
+import functools
 import math
 import os
 import signal
@@ -340,12 +345,18 @@ def _error_rows(task, message: str, steps: int) -> list[dict]:
     return rows
 
 
-def _run_process(payload, tasks) -> Iterator[list[dict]]:
+def _task_function(batched: bool):
+    """What a task runs: ``evaluate_batch`` (looked up now), or it on the walk route only."""
+    return evaluate_batch if batched else functools.partial(evaluate_batch, batched=False)
+
+
+def _run_process(payload, tasks, batched: bool = True) -> Iterator[list[dict]]:
+    evaluate = _task_function(batched)
     for task in tasks:
-        yield evaluate_batch(payload, task)
+        yield evaluate(payload, task)
 
 
-def _run_local(payload, tasks, workers: int, steps: int) -> Iterator[list[dict]]:
+def _run_local(payload, tasks, workers: int, steps: int, batched: bool = True) -> Iterator[list[dict]]:
     """The tasks on a pool of worker processes, results as they finish. A task whose worker died is split into
     single points and run again once; a point that kills its worker again is an error row."""
     import multiprocessing as mp
@@ -362,7 +373,8 @@ def _run_local(payload, tasks, workers: int, steps: int) -> Iterator[list[dict]]
                 pool = ProcessPoolExecutor(max_workers=workers, mp_context=mp.get_context("spawn"),
                                            initializer=_init_worker, initargs=(os.getpid(),))
                 try:
-                    futures = {pool.submit(evaluate_batch, payload, task): task for task in pending}
+                    evaluate = _task_function(batched)
+                    futures = {pool.submit(evaluate, payload, task): task for task in pending}
                 finally:
                     procs = list((getattr(pool, "_processes", None) or {}).values())  # shutdown() forgets them
             for fut in as_completed(futures):
@@ -406,14 +418,15 @@ def _live_workers(client) -> int:
 
 
 def _run_dask(client, payload, tasks, identity: str, steps: int,
-              no_worker_timeout: float = NO_WORKER_TIMEOUT) -> Iterator[list[dict]]:
+              no_worker_timeout: float = NO_WORKER_TIMEOUT, batched: bool = True) -> Iterator[list[dict]]:
     """The tasks on a Dask cluster, results as they finish; :class:`SweepWorkersLost` once the cluster has had no
     worker for ``no_worker_timeout`` seconds while tasks are left (a Dask cluster would wait for one forever)."""
     from distributed import as_completed
 
     futures = {}
+    evaluate = _task_function(batched)
     for task in tasks:
-        fut = client.submit(evaluate_batch, payload, task, pure=False,
+        fut = client.submit(evaluate, payload, task, pure=False,
                             key=f"sweep-{identity[:12]}-{task[0][0]}-{time.monotonic_ns()}")
         futures[fut] = task
     # with_results: the results are fetched in the background, so a result whose worker left before it was fetched
@@ -463,7 +476,7 @@ def _run_dask(client, payload, tasks, identity: str, steps: int,
 
 def run_sweep(spec: SweepSpec | str | os.PathLike, out: str | os.PathLike, workers: int | None = None,
               scheduler: str | None = None, progress=None, client=None,
-              no_worker_timeout: float = NO_WORKER_TIMEOUT) -> SweepReport:
+              no_worker_timeout: float = NO_WORKER_TIMEOUT, batched: bool = True) -> SweepReport:
     """Run a sweep into ``out`` (resuming it if ``out`` holds an unfinished run of the same spec).
 
     Parameters
@@ -483,6 +496,10 @@ def run_sweep(spec: SweepSpec | str | os.PathLike, out: str | os.PathLike, worke
     no_worker_timeout : float, optional
         Dask: seconds with no live worker (while points are left) after which the run fails
         (``SweepWorkersLost``) instead of waiting for one; default ``NO_WORKER_TIMEOUT``.
+    batched : bool, optional
+        True (default): the points that can be batched walk in ``FastWalk.walk_many`` calls
+        (``workbench.sweep.evaluate``); False: every point through its own ``WalkResult``, the walk route (the same
+        rows, slower; for comparison, ``workbench sweep --bench``). Not part of the spec's identity.
 
     Returns
     -------
@@ -507,6 +524,8 @@ def run_sweep(spec: SweepSpec | str | os.PathLike, out: str | os.PathLike, worke
     if isinstance(no_worker_timeout, bool) or not isinstance(no_worker_timeout, (int, float)) \
             or not 0 < no_worker_timeout < math.inf:
         raise ConfigError(f"`no_worker_timeout`={no_worker_timeout!r} must be a finite number of seconds > 0")
+    if not isinstance(batched, bool):
+        raise ConfigError(f"`batched`={batched!r} must be True or False")
     store = SweepStore(out, spec)  # the table's columns checked before anything is created
     with contextlib.ExitStack() as stack:
         if scheduler is not None and client is None:
@@ -525,15 +544,15 @@ def run_sweep(spec: SweepSpec | str | os.PathLike, out: str | os.PathLike, worke
         tasks = [[(k, points[k]) for k in todo[i:i + batch]] for i in range(0, len(todo), batch)]
         payload = spec.normalized()
         if route == "dask":
-            results = _run_dask(client, payload, tasks, spec.identity(), spec.steps, no_worker_timeout)
+            results = _run_dask(client, payload, tasks, spec.identity(), spec.steps, no_worker_timeout, batched)
         elif route == "process":
-            results = _run_process(payload, tasks)
+            results = _run_process(payload, tasks, batched)
         else:
-            results = _run_local(payload, tasks, min(n_workers, max(1, len(tasks))), spec.steps)
+            results = _run_local(payload, tasks, min(n_workers, max(1, len(tasks))), spec.steps, batched)
         walked = _drain(results, store, spec, len(points), len(done), len(todo), progress)
         wall = walked[1]
         # sweep.json keeps its key "seconds" (folders written before hold it, and resume reads them)
-        store.record_run({"route": route, "workers": n_workers, "batch": batch, "walked": walked[0],
+        store.record_run({"route": route, "workers": n_workers, "batch": batch, "batched": batched, "walked": walked[0],
                           "skipped": len(done), "seconds": round(wall, 3), "quarantined": len(store.quarantined),
                           "finished": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())})
         table = store.finish()
