@@ -1,9 +1,13 @@
 """The sweep benchmark: ``workbench sweep``'s walks per second on 1 and 2 local workers, per core, against the same
-walks called one by one in one process; the overhead per walk and the 1 -> 2 worker scaling, measured in one run.
+walks called one by one in one process; the overhead per walk and the 1 -> 2 worker scaling; and the push envelope
+(``sweeps/envelopes/push.toml``) on 2 workers by the walk route and by the batched route (``workbench.sweep.
+evaluate``), their ratio and whether their rows agree: all measured in one run.
 
 Run it with ``workbench sweep --bench [--scale quick] [--out FILE]`` (default ``results/envelopes/
-bench_sweep.json``). The sweep is ten-step walks with the paper's push (700 N m from 0.10 s into step 4) scaled
-from 0 to 700 N m, F0 = 1500, pinned and point foot (half each): the kind of walk the push envelope is made of.
+bench_sweep.json``). The first sweep is ten-step walks with the paper's push (700 N m from 0.10 s into step 4)
+scaled from 0 to 700 N m, F0 = 1500, pinned and point foot (half each): the kind of walk the push envelope is made
+of. The envelope is the whole push envelope (11664 walks of 18 steps, about ten minutes for both routes), or with
+``--scale quick`` its quick scale (1296 walks).
 """
 
 from __future__ import annotations
@@ -15,7 +19,7 @@ import time
 
 from workbench.core.progress import notify
 
-__all__ = ["bench_sweep", "sweep_spec", "direct_rate", "direct_parallel", "run_bench"]
+__all__ = ["bench_sweep", "bench_envelope", "sweep_spec", "direct_rate", "direct_parallel", "run_bench"]
 
 
 def sweep_spec(points: int, steps: int = 10, series: bool = True):
@@ -106,8 +110,17 @@ def direct_parallel(spec, processes: int = 2) -> dict:
     return {"processes": processes, "walks": walks, "seconds": seconds, "walks_per_s": walks / seconds}
 
 
-def _timed_sweep(spec, workers: int) -> dict:
-    from workbench.sweep.run import run_sweep
+def _cpu_seconds() -> float:
+    """CPU seconds of this process and of its finished children (the sweep's worker processes once joined)."""
+    import resource
+
+    own, kids = resource.getrusage(resource.RUSAGE_SELF), resource.getrusage(resource.RUSAGE_CHILDREN)
+    return own.ru_utime + own.ru_stime + kids.ru_utime + kids.ru_stime
+
+
+def _timed_sweep(spec, workers: int, batched: bool = True, rows: list | None = None) -> dict:
+    """One sweep into a temporary folder, timed (``rows``: a list to receive the table's rows)."""
+    from workbench.sweep.run import read_results, run_sweep
 
     marks = []
 
@@ -116,18 +129,74 @@ def _timed_sweep(spec, workers: int) -> dict:
 
     folder = tempfile.mkdtemp(prefix="bench-sweep-")
     try:
-        t0 = time.perf_counter()
-        report = run_sweep(spec, folder, workers=workers, progress=progress)
-        total = time.perf_counter() - t0
+        cpu0, t0 = _cpu_seconds(), time.perf_counter()
+        report = run_sweep(spec, folder, workers=workers, progress=progress, batched=batched)
+        total, cpu = time.perf_counter() - t0, _cpu_seconds() - cpu0
+        if rows is not None:
+            rows.extend(read_results(folder)[0].to_pylist())
     finally:
         shutil.rmtree(folder, ignore_errors=True)
     first = next(((t, d) for t, d in marks if d), (t0, 0))  # the first finished task: the workers are up
     steady = (report.walked - first[1]) / (marks[-1][0] - first[0]) if marks[-1][0] > first[0] else float("nan")
     cores = max(1, workers)
-    return {"workers": workers, "walks": report.walked, "batch": report.batch, "seconds": total,
+    return {"workers": workers, "batched": batched, "walks": report.walked, "batch": report.batch, "seconds": total,
             "walks_per_s": report.walked / total, "walks_per_s_per_core": report.walked / total / cores,
             "startup_s": first[0] - t0, "steady_walks_per_s": steady, "steady_walks_per_s_per_core": steady / cores,
+            "cpu_s": cpu, "cpu_ms_per_walk": 1e3 * cpu / report.walked if report.walked else float("nan"),
             "counts": report.counts}
+
+
+def _load() -> list | None:
+    return list(os.getloadavg()) if hasattr(os, "getloadavg") else None
+
+
+def bench_envelope(scale: str = "full", workers: int = 2, progress=None) -> dict:
+    """The push envelope (``sweeps/envelopes/push.toml``) as ``workbench sweep`` runs it on ``workers`` local
+    workers: by the walk route (every point through its own ``WalkResult``, ``run_sweep(batched=False)``) and by
+    the batched route (``FastWalk.walk_many``, the default), one after the other in this run, and their rows
+    compared.
+
+    Parameters
+    ----------
+    scale : {"full", "quick", "tiny"}, optional
+        The envelope's scale (``sweep.envelopes.envelope_spec``): full is its 11664 walks of 18 steps.
+    workers : int, optional
+        Local worker processes.
+    progress : callable, optional
+        A ``workbench.core.progress`` callback, at each stage.
+
+    Returns
+    -------
+    dict
+        ``spec``, ``scale``, ``points``, ``steps``, ``workers``; ``walk_route`` and ``batched_route`` (each:
+        ``seconds``, ``walks_per_s``, ``steady_walks_per_s``, ``startup_s``, ``cpu_s`` and ``cpu_ms_per_walk``
+        (the parent's and the workers' CPU time), ``counts``, ...); ``speedup`` (the batched route's walks per
+        second over the walk route's), ``steady_speedup`` (after the workers started), ``cpu_speedup`` (CPU time
+        per walk, walk route over batched route: the least sensitive to other work on the machine);
+        ``rows_equal`` (every column but ``wall_time_s`` the same in both tables), ``rows_differing``;
+        ``load_average`` before, between and after.
+    """
+    from workbench.sweep.envelopes import envelope_spec
+
+    spec = envelope_spec("push", scale)
+    res: dict = {"spec": "sweeps/envelopes/push.toml", "scale": scale, "points": len(spec), "steps": spec.steps,
+                 "workers": workers, "load_average": {"before": _load()}}
+    tables: dict = {}
+    for name, batched in (("walk_route", False), ("batched_route", True)):
+        notify(progress, f"sweep bench: the push envelope ({len(spec)} walks) on {workers} workers, {name}")
+        tables[name] = []
+        res[name] = _timed_sweep(spec, workers, batched, tables[name])
+        res["load_average"]["after_" + name] = _load()
+    walk, fast = res["walk_route"], res["batched_route"]
+    res["speedup"] = fast["walks_per_s"] / walk["walks_per_s"]
+    res["steady_speedup"] = fast["steady_walks_per_s"] / walk["steady_walks_per_s"]
+    res["cpu_speedup"] = walk["cpu_ms_per_walk"] / fast["cpu_ms_per_walk"]
+    differing = [a["point"] for a, b in zip(tables["walk_route"], tables["batched_route"])
+                 if {k: v for k, v in a.items() if k != "wall_time_s"} != {k: v for k, v in b.items()
+                                                                         if k != "wall_time_s"}]
+    res["rows_equal"] = not differing and len(tables["walk_route"]) == len(tables["batched_route"])
+    res["rows_differing"] = differing[:20]
+    return res
 
 
 def bench_sweep(points: int = 4000, steps: int = 10, series: bool = True, progress=None) -> dict:
@@ -150,7 +219,8 @@ def bench_sweep(points: int = 4000, steps: int = 10, series: bool = True, progre
         ``points``, ``steps``, ``series``; ``direct`` (``direct_rate``), ``direct_2_processes``
         (``direct_parallel``); ``process``, ``workers_1``, ``workers_2``
         (each: ``seconds``, ``walks_per_s``, ``walks_per_s_per_core``, ``startup_s``, ``steady_walks_per_s``, ...);
-        ``overhead_ms_per_walk`` (in-process sweep minus direct, per walk); ``scaling_1_to_2`` (2 workers' rate over
+        ``overhead_ms_per_walk`` (in-process sweep minus direct, per walk; negative where the sweep's batched route
+        beats the walks called one by one); ``scaling_1_to_2`` (2 workers' rate over
         1 worker's, whole run), ``steady_scaling_1_to_2`` (after the workers started), ``machine_scaling_1_to_2``
         (the same walks on 2 bare processes over 1: what this machine allows) and ``load_average`` at the end.
     """
@@ -167,7 +237,7 @@ def bench_sweep(points: int = 4000, steps: int = 10, series: bool = True, progre
     res["scaling_1_to_2"] = res["workers_2"]["walks_per_s"] / res["workers_1"]["walks_per_s"]
     res["steady_scaling_1_to_2"] = res["workers_2"]["steady_walks_per_s"] / res["workers_1"]["steady_walks_per_s"]
     res["machine_scaling_1_to_2"] = res["direct_2_processes"]["walks_per_s"] / res["direct"]["walks_per_s"]
-    res["load_average"] = list(os.getloadavg()) if hasattr(os, "getloadavg") else None
+    res["load_average"] = _load()
     return res
 
 
@@ -179,20 +249,21 @@ def run_bench(out="results/envelopes/bench_sweep.json", quick: bool = False, pro
     out : str or os.PathLike
         The JSON file (checked before the work).
     quick : bool, optional
-        200 walks per run instead of 4000.
+        200 walks per run instead of 4000, and the push envelope at its quick scale.
     progress : callable, optional
         A ``workbench.core.progress`` callback.
 
     Returns
     -------
     dict
-        What was written.
+        What was written: ``machine``, :func:`bench_sweep`'s keys and ``push_envelope`` (:func:`bench_envelope`).
     """
     from workbench.bench.machine import machine_info
     from workbench.core.fileio import atomic_write_json, check_writable_file
 
     out = check_writable_file(out)
-    res = {"machine": machine_info(), **bench_sweep(200 if quick else 4000, progress=progress)}
+    res = {"machine": machine_info(), **bench_sweep(200 if quick else 4000, progress=progress),
+           "push_envelope": bench_envelope("quick" if quick else "full", progress=progress)}
     atomic_write_json(out, res, default=float)
     notify(progress, f"wrote {out}")
     return res

@@ -373,7 +373,16 @@ def _readme(s: dict) -> str:
                   f"{b['scaling_1_to_2']:.2f} (after start-up {b['steady_scaling_1_to_2']:.2f}), while the same walks "
                   f"on two bare processes scaled {b['machine_scaling_1_to_2']:.2f} (load average "
                   f"{', '.join(f'{v:.1f}' for v in b['load_average'] or [])}: a shared machine). The sweep's "
-                  f"overhead: {b['overhead_ms_per_walk']:.1f} ms per walk (rows, headline figures, the table)."]
+                  f"overhead against the walks called one by one: {b['overhead_ms_per_walk']:.1f} ms per walk "
+                  f"(rows, headline figures, the table; below 0 where its batched route is the faster)."]
+        e = b.get("push_envelope")
+        if e:
+            lines += ["", f"The push envelope ({e['points']:,} walks of {e['steps']} steps, scale {e['scale']}) on "
+                          f"{e['workers']} workers: the walk route (one WalkResult per point) "
+                          f"{e['walk_route']['walks_per_s']:.0f} walks/s, the batched route (FastWalk.walk_many) "
+                          f"{e['batched_route']['walks_per_s']:.0f} walks/s: x{e['speedup']:.2f} "
+                          f"(x{e['cpu_speedup']:.2f} in CPU time per walk); the two tables' rows "
+                          f"{'agree' if e['rows_equal'] else 'differ'}."]
     if "gain_atlas" in s:
         a = s["gain_atlas"]
         lines += ["", "## (c) Gain atlas: lam0 x alpha0", "", "![gain atlas](gain_atlas.png)", "",
