@@ -85,10 +85,14 @@ def test_the_batched_route_gives_the_walk_routes_rows(spec, calls, monkeypatch):
         assert statuses & {"singular_M", "fell", "diverged", "lift_off", "tripped", "no_touchdown"}, statuses
 
 
-def test_batch_sizes_do_not_change_a_row(calls):
+def test_batch_sizes_do_not_change_a_row(calls, monkeypatch):
     one, all_ = _rows(PUSHES, batched=True, size=1), _rows(PUSHES, batched=True, size=32)
     assert set(calls) == {1, 16}  # 16 walks per compiled walk and options (pinned or not)
     _same(one, all_)
+    calls.clear()
+    monkeypatch.setattr(evaluate, "WALKS_PER_CALL", 5)  # a group larger than a call walks in several calls
+    _same(one, _rows(PUSHES, batched=True, size=32))
+    assert calls == [5, 5, 5, 1] * 2
 
 
 def test_a_failing_walk_many_call_gives_each_point_its_walk_route_row(monkeypatch):

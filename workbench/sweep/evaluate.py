@@ -70,6 +70,8 @@ COLUMNS = {
     "wall_time_s": ("float64", "seconds this point took (the only column that varies between runs)"),
 }
 
+#: Most walks of one ``walk_many`` call (a larger group is walked in several: the batch's rows stay small).
+WALKS_PER_CALL = 1024
 _CACHE_SIZE = 8
 _walkers: OrderedDict = OrderedDict()
 _fast: OrderedDict = OrderedDict()
@@ -377,7 +379,8 @@ def evaluate_batch(payload: dict, points: list, batched: bool = True) -> list[di
                 rows.append(job.row)
                 groups.setdefault((id(job.fast), job.options), []).append(job)
         for jobs in groups.values():
-            _walk_group(spec, jobs, rows, SurfaceGains)
+            for i in range(0, len(jobs), WALKS_PER_CALL):
+                _walk_group(spec, jobs[i:i + WALKS_PER_CALL], rows, SurfaceGains)
     _margins_of(margin_rows)
     return rows
 
