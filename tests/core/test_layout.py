@@ -44,7 +44,8 @@ def test_gains_split_matches_the_dataclass(v):
 def test_c_header_carries_every_offset():
     header = L.driver_header()
     for lay, prefix in ((L.SAMPLE, "SMP"), (L.STEP, "STP"), (L.SCUFF, "SCF"), (L.INFO, "INF"), (L.GAINS, "G"),
-                        (L.EVENTS, "EV"), (L.PUSH, "PSH"), (L.COUNTS, "CNT")):
+                        (L.EVENTS, "EV"), (L.DISTURBANCE, "DST"), (L.PLANT, "PL"), (L.THETA, "TH"),
+                        (L.COUNTS, "CNT")):
         for name in lay.names:
             assert f"#define {prefix}_{name.upper()} {lay.offset(name)}\n" in header
         assert f"#define {prefix}_W {lay.size}\n" in header

@@ -36,7 +36,7 @@ import numpy as np
 from workbench.core import layout as L
 from workbench.core.errors import ParameterError
 from workbench.core.progress import notify
-from workbench.core.validate import check_int, validate_allocation, validate_steps
+from workbench.core.validate import MAX_STEPS, check_int, validate_allocation, validate_steps
 from workbench.model.biped import Biped
 from workbench.model.control import Controller, SurfaceGains
 from workbench.model.params import BipedParams
@@ -258,15 +258,16 @@ class FastWalk(WalkEngine):
     def walk_many(self, gains: SurfaceGains | list, steps: int = 10, x0=None, push=None,
                   options: SimOptions | None = None, driver: DriverOptions | None = None, *,
                   disturbance=None, plants=None, models=None, post_impact: bool = False,
-                  workers: int = 1) -> WalkBatch:
+                  workers: int = 1, last: int = 20) -> WalkBatch:
         """Walk a batch of walks with one set of options and return one summary row per walk (no ``WalkResult``).
 
         The lean path for sweeps: the inputs are checked and packed once per batch, the driver's buffers are
         allocated once per worker and reused, and each walk costs one C call plus a few array writes. The walks are
         the same as ``walk``'s (the same driver on the same inputs: identical statuses, details and touchdown times,
         bit for bit). Without samples (the default here, ``DriverOptions(samples=False)``) the rows hold the
-        verdict and the per-step figures; with ``driver=DriverOptions(samples=True)`` they also hold the sampled
-        extremes (``min_grf_y``, ``peak_tau``, ``max_abs_torso``).
+        verdict and the per-step figures; with ``driver=DriverOptions(samples=True)`` they also hold the figures of
+        the samples (``WalkBatch.record``: the extremes, the torso angle's means, the friction needed, lift-offs),
+        equal to those of the walk's ``WalkResult``.
 
         Parameters
         ----------
@@ -294,6 +295,9 @@ class FastWalk(WalkEngine):
         workers : int
             Threads running walks side by side (1 to ``MAX_WORKERS``): the C driver is re-entrant and runs without
             the GIL, so two workers use two cores from one process.
+        last : int
+            Complete steps the torso figures average over (as ``WalkResult.summary(last)``; 1 to
+            ``validate.MAX_STEPS``).
 
         Returns
         -------
@@ -304,13 +308,14 @@ class FastWalk(WalkEngine):
         ------
         ParameterError
             A wrong type, sequences of different lengths, a start state of the wrong shape or not finite, a trace
-            asked for, ``workers`` out of range, or outputs beyond ``validate.MAX_ALLOCATION_BYTES``.
+            asked for, ``workers`` or ``last`` out of range, or outputs beyond ``validate.MAX_ALLOCATION_BYTES``.
         """
         started = time.perf_counter()
         options = options or SimOptions()
         driver = driver or DriverOptions(samples=False)
         steps = validate_steps(steps)
         workers = check_int("workers", workers, 1, MAX_WORKERS, limit="MAX_WORKERS")
+        last = check_int("last", last, 1, MAX_STEPS, limit="MAX_STEPS")
         if not isinstance(driver, DriverOptions):
             raise ParameterError(f"`driver` must be a DriverOptions, got a {type(driver).__name__}")
         if driver.trace:
@@ -344,8 +349,7 @@ class FastWalk(WalkEngine):
         if n == 0:
             raise ParameterError("the batch is empty: " + ", ".join(f"`{k}` has no entries" for k in lengths))
         validate_allocation(f"the batch's summary rows ({n} walks of {steps} steps)", n,
-                            8 * (steps + 2 * L.STATE.size + L.INFO.size + L.STATS.size + 12),
-                            "walk fewer or shorter walks per batch")
+                            WalkBatch.bytes_per_walk(steps), "walk fewer or shorter walks per batch")
         if x_arr is None:
             xs = np.broadcast_to(self.x_reference, (n, L.STATE.size))
         elif x_arr.shape == (L.STATE.size,) or x_arr.shape == (n, L.STATE.size):
@@ -362,7 +366,7 @@ class FastWalk(WalkEngine):
         plant_v = _pack(plant_list, n, lambda p: p.as_vector(), L.PLANT.size)
         model_v = _pack(model_list, n, lambda p: p.as_vector(), L.PLANT.size)
         ts = np.ascontiguousarray(np.hstack([plant_v, model_v]))
-        batch = WalkBatch.empty(n, steps, plan)
+        batch = WalkBatch.empty(n, steps, plan, last)
         if post_impact:
             validate_allocation(f"the post-impact states ({n} walks of {steps} steps)", n * steps, 8 * L.STATE.size,
                                 "walk fewer or shorter walks per batch")
@@ -399,13 +403,9 @@ class FastWalk(WalkEngine):
             sx, sg, st = 8 * L.STATE.size, 8 * L.GAINS.size, 8 * L.THETA.size
             sd = ds.strides[0]  # 0: one table for every walk
             sc, si, ss = cnt.strides[0], inf.strides[0], sta.strides[0]
-            codes, td = batch.status_code, batch.touchdown_time
-            col_td = L.STEP["t_touchdown"].start
+            codes, record = batch.status_code, batch.record
+            samples = sample_buf if plan.samples else None
             x_post, col_xp = batch.x_post, L.STEP["x_post"]
-            sampled = plan.samples
-            if sampled:
-                s_grf, s_tau, s_q0 = (L.SAMPLE["grf"].start + 1, L.SAMPLE["tau"], L.SAMPLE["x"].start + L.Q0)
-                min_fy, peak_tau, max_q0 = batch.min_grf_y, batch.peak_tau, batch.max_abs_torso
             while True:
                 lo = next(blocks)
                 if lo >= n:
@@ -418,18 +418,9 @@ class FastWalk(WalkEngine):
                     if code == _INVALID:
                         raise self._invalid(inf[i], plan.opt, ds[i], steps)
                     codes[i] = code
-                    m = cnt[i, 1]
-                    if m:
-                        td[i, :m] = step_buf[:m, col_td]
-                        if x_post is not None:
-                            x_post[i, :m] = step_buf[:m, col_xp]
-                    if sampled:
-                        k = cnt[i, 0]
-                        if k:
-                            rows = sample_buf[:k]
-                            min_fy[i] = rows[:, s_grf].min()
-                            peak_tau[i] = np.abs(rows[:, s_tau]).max(axis=0)
-                            max_q0[i] = np.abs(rows[:, s_q0]).max()
+                    record(i, step_buf, samples)  # the walk's figures from the buffers (batch.WalkBatch.record)
+                    if x_post is not None and cnt[i, 1]:
+                        x_post[i, :cnt[i, 1]] = step_buf[:cnt[i, 1], col_xp]
         except BaseException as err:  # noqa: BLE001 - handed to walk_many's thread, which raises it
             errors.append(err)
 
