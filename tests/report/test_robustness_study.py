@@ -34,6 +34,9 @@ def test_a_small_study_writes_its_folder(tmp_path, monkeypatch):
     row = s["monte_carlo"]["model_F0_0_spread_20"]
     assert f"| model_F0_0 | +-20 % | {row['survival']:.1%} |" in readme
     assert "Markov chain" in readme and "![MFPT curves](mfpt_curves.png)" in readme
+    (tmp_path / "rob" / "README.md").unlink()
+    assert study.redraw(tmp_path / "rob")["plants_per_cell"] == 6
+    assert (tmp_path / "rob" / "README.md").read_text() == readme
 
 
 def test_gain_sets_read_the_recorded_tuned_sets(tmp_path):

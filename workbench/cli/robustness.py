@@ -58,6 +58,8 @@ def add_cli(subparsers) -> None:
     p.add_argument("--study", action="store_true",
                    help="run the study of results/robustness/ (model-error Monte Carlo, MFPT curves, Markov chain)")
     p.add_argument("--scale", choices=("full", "quick", "tiny"), default="full", help="--study: its size")
+    p.add_argument("--redraw", action="store_true",
+                   help="--study: draw the figures and README again from --out's summary.json, walking nothing")
     p.add_argument("--out", type=Path, default=Path("results/robustness"), help="--study: the folder written")
     p.set_defaults(func=_run_cli)
 
@@ -73,6 +75,12 @@ def _run_cli(args) -> int:
     def say(p):
         print(f"  {p}", file=sys.stderr, flush=True)
 
+    if args.study and args.redraw:
+        from workbench.report.robustness_study import redraw
+
+        redraw(args.out)
+        print(f"redrew the figures and README.md of {args.out} from its summary.json")
+        return EXIT_OK
     if args.study:
         from workbench.report.robustness_study import run_study
 

@@ -84,8 +84,8 @@ def mfpt_curves_figure(summary: dict):
     Returns
     -------
     matplotlib.figure.Figure
-        A grid of variants x (ground sigma, push sigma, spread), log MFPT with its 95 % interval shaded; an MFPT
-        with no fall seen is drawn at the walks' length with an upward arrow (its interval is open above).
+        A grid of variants x (ground sigma, push sigma, spread), log MFPT with its 95 % interval shaded; where no
+        walk fell the MFPT is drawn at its lower bound (a triangle and an arrow up: the interval is open above).
     """
     axes_names = [("ground_sigma_mm", "ground roughness sigma (mm per step)"),
                   ("push_sigma_Nm", "torso couple sigma (N m, every step, 20 ms)"),
@@ -109,12 +109,14 @@ def mfpt_curves_figure(summary: dict):
                 hi = np.array([p["mfpt"]["high"] for p in points], dtype=float)
                 capped = ~np.isfinite(est)
                 c = colors[set_name]
-                ax.plot(xs, np.where(capped, steps, est), _STYLES.get(set_name, "-."), color=c, marker="o", ms=3,
-                        lw=1.3, label=set_name)
-                ax.fill_between(xs, np.maximum(lo, 0.1), np.where(np.isfinite(hi), hi, steps * 10), color=c,
-                                alpha=0.12)
-                for xv in xs[capped]:
-                    ax.annotate("", (xv, steps * 4), (xv, steps), arrowprops={"arrowstyle": "->", "color": c})
+                # no fall seen: the MFPT is at least its exact one-sided lower bound, drawn there with an arrow up
+                y = np.where(capped, lo, est)
+                ax.plot(xs, y, _STYLES.get(set_name, "-."), color=c, lw=1.3, label=set_name)
+                ax.plot(xs[~capped], y[~capped], "o", color=c, ms=3)
+                ax.plot(xs[capped], y[capped], "^", color=c, ms=6)
+                ax.fill_between(xs, np.maximum(lo, 0.1), np.where(np.isfinite(hi), hi, 4 * y), color=c, alpha=0.12)
+                for xv, yv in zip(xs[capped], y[capped]):
+                    ax.annotate("", (xv, yv * 4), (xv, yv), arrowprops={"arrowstyle": "->", "color": c})
             ax.set_yscale("log")
             ax.grid(True, which="both", alpha=0.3)
             if row == len(variants) - 1:
@@ -125,7 +127,7 @@ def mfpt_curves_figure(summary: dict):
         axes[0, col].set_title(title)
     axes[0, 0].legend(fontsize=8, title="gains", title_fontsize=8)
     fig.suptitle(f"mean first-passage time: steps before a fall ({summary.get('mfpt_walks_per_point', '?')} walks "
-                 f"of {steps} steps per point; arrow: no fall seen)", fontsize=11)
+                 f"of {steps} steps per point; triangle and arrow: no fall seen, at least this)", fontsize=11)
     fig.tight_layout()
     return fig
 

@@ -29,7 +29,7 @@ from workbench.core.errors import ConfigError
 from workbench.core.progress import notify
 from workbench.model.control import ControllerOptions, SurfaceGains
 
-__all__ = ["VARIANTS", "SCALES", "gain_sets", "run_study"]
+__all__ = ["VARIANTS", "SCALES", "gain_sets", "run_study", "redraw"]
 
 #: The controller variants: (torso acceleration in eq 26, F0).
 VARIANTS = {"model_F0_0": ("model", 0.0), "model_F0_1500": ("model", 1500.0), "measured_F0_0": ("measured", 0.0),
@@ -170,6 +170,37 @@ def run_study(out: str | Path = "results/robustness", scale: str = "full", summa
                "wall_time_s": time.perf_counter() - started}
     _figures(out, summary)
     atomic_write_json(out / "summary.json", summary, default=float)
+    atomic_write_text(out / "README.md", _readme(summary))
+    return summary
+
+
+def redraw(out: str | Path = "results/robustness") -> dict:
+    """Draw the figures and the README again from the folder's ``summary.json`` (no walk).
+
+    Parameters
+    ----------
+    out : str or pathlib.Path
+        A folder ``run_study`` wrote.
+
+    Returns
+    -------
+    dict
+        The summary read.
+
+    Raises
+    ------
+    ConfigError
+        No readable ``summary.json`` of a study there.
+    """
+    from workbench.core.fileio import atomic_write_text
+
+    out = Path(out)
+    try:
+        summary = json.loads((out / "summary.json").read_text())
+        summary["monte_carlo"], summary["curves"], summary["markov"]
+    except (OSError, ValueError, KeyError) as err:
+        raise ConfigError(f"{out / 'summary.json'}: not a robustness study's summary ({err})") from None
+    _figures(out, summary)
     atomic_write_text(out / "README.md", _readme(summary))
     return summary
 
