@@ -460,7 +460,7 @@ class FastWalk(WalkEngine):
             fn = self._impact_maps[k] = self.plant.impact_map.map(k)
         return fn
 
-    def _to_result(self, out: dict, disturbance: Disturbance, options: SimOptions, steps: int) -> WalkResult:
+    def _to_result(self, out: dict, disturbance: Disturbance, options: SimOptions, n_steps: int) -> WalkResult:
         """The ``WalkResult`` of the driver's buffers (``_result``'s dict)."""
         step = out["step"]
         x = out["x"]
@@ -488,7 +488,7 @@ class FastWalk(WalkEngine):
         return WalkResult(out["t"], out["t_step"], step, _q(x), _dq(x), out["tau"], out["s"], out["grf"], couple,
                           stance[np.clip(step - 1, 0, len(stance) - 1)], steps, scuffs, out["status"], out["message"],
                           meta={"method": "compiled", "options": asdict(options),
-                                **({"ground": list(rise)} if any(rise := disturbance.ground.rise[:steps]) else {})},
+                                **({"ground": list(rise)} if any(rise := disturbance.ground.rise[:n_steps]) else {})},
                           wall_time_s=out["wall_time"],
                           detail=out["detail"], engine=engine)
 
