@@ -139,6 +139,7 @@ def _fake_sections(monkeypatch, shape, fail_tune=False):
     monkeypatch.setattr(wb_bench, "bench_throughput", lambda *a, **kw: shape["throughput"])
     monkeypatch.setattr(wb_bench, "bench_floquet", lambda **kw: shape["floquet"])
     monkeypatch.setattr(wb_bench, "bench_orbital_tune", lambda **kw: shape["orbital_tune"])
+    monkeypatch.setattr(wb_bench, "bench_robustness", lambda *a, **kw: shape["robustness"])
     monkeypatch.setattr(wb_bench, "reference_walker", lambda: None)
 
 

@@ -171,6 +171,13 @@ def _push_envelope(tmp: Path):
                           resolution=1000.0, upper=2000.0)]
 
 
+def _robustness_run(tmp: Path):
+    from workbench.analysis.montecarlo import DisturbanceModel, robustness_walks
+    from workbench.walk.walker import Walker
+
+    return [robustness_walks(Walker().engine("compiled"), None, DisturbanceModel(ground_sigma=0.01), 4, 3, seed=1)]
+
+
 def _monte_carlo(tmp: Path):
     from workbench.analysis.robustness import model_error_monte_carlo
 
@@ -194,6 +201,7 @@ FACTORIES = {
     "workbench.sweep.run.SweepReport": _sweep,
     "workbench.analysis.robustness.PushEnvelope": _push_envelope,
     "workbench.analysis.robustness.MonteCarlo": _monte_carlo,
+    "workbench.analysis.montecarlo.RobustnessRun": _robustness_run,
 }
 
 

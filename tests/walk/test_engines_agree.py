@@ -131,7 +131,7 @@ def test_driver_refuses_out_of_range_input_itself(fast):
     good = {k: v for k, v in good.items() if k != "push"}
     for name, value in (("velocity_tol", 0.0), ("max_steps", 1e30), ("h_min", 0.0), ("rtol", np.nan)):
         with pytest.raises(ParameterError, match=f"refused `{name}`"):
-            fast._execute(fast.x_reference.copy(), g, np.zeros(4), dict(good, **{name: value}), 1)
+            fast._execute(fast.x_reference.copy(), g, np.zeros((1, 4)), fast.theta, dict(good, **{name: value}), 1)
     with pytest.raises(ParameterError, match="refused `push`"):
         fast._execute(fast.x_reference.copy(), g, np.array([1.0, 0.02, 2.0**40, 0.1]), good, 1)
 
@@ -142,7 +142,7 @@ def test_nan_ground_force_is_divergence_not_lift_off(fast):
     g = SurfaceGains.paper().as_vector()
     g[20] = np.nan
     opts = {k: v for k, v in fast.walk(SurfaceGains.paper(), 1).engine["options"].items() if k != "push"}
-    r = fast._execute(fast.x_reference.copy(), g, np.zeros(4), opts, 2)
+    r = fast._execute(fast.x_reference.copy(), g, np.zeros((2, 4)), fast.theta, opts, 2)
     assert r["status"] == "diverged" and r["detail"] == "nan", r["message"]
 
 

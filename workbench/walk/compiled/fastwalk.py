@@ -33,6 +33,8 @@ from dataclasses import asdict
 import casadi as ca
 import numpy as np
 
+from workbench.codegen.cache import default_cache_dir
+from workbench.codegen.csource import find_compiler
 from workbench.core import layout as L
 from workbench.core.errors import ParameterError
 from workbench.core.progress import notify
@@ -173,8 +175,9 @@ class FastWalk(WalkEngine):
         flags = FLAGS + (("-march=native",) if native else ())
         self.flags = flags
         gait = controller.gait
+        # the cache folder and the compiler as resolved now (WORKBENCH_CACHE_DIR, WORKBENCH_CC may change)
         key = (repr(gait.params), repr(gait.biped), controller.robust_gain, controller.torso_acceleration, flags,
-               None if cache_dir is None else str(cache_dir), compiler)
+               str(default_cache_dir() if cache_dir is None else cache_dir), find_compiler(compiler))
         built = _LIBRARIES.get(key)
         fresh = built is None or not built[1].path.exists()
         if fresh:
