@@ -132,8 +132,14 @@ def test_driver_refuses_out_of_range_input_itself(fast):
     for name, value in (("velocity_tol", 0.0), ("max_steps", 1e30), ("h_min", 0.0), ("rtol", np.nan)):
         with pytest.raises(ParameterError, match=f"refused `{name}`"):
             fast._execute(fast.x_reference.copy(), g, np.zeros((1, 4)), fast.theta, dict(good, **{name: value}), 1)
-    with pytest.raises(ParameterError, match="refused `push`"):
-        fast._execute(fast.x_reference.copy(), g, np.array([1.0, 0.02, 2.0**40, 0.1]), good, 1)
+    bad = np.zeros((1, 4))
+    bad[0, 2] = -0.02  # a couple of negative duration
+    with pytest.raises(ParameterError, match="refused `disturbance table`"):
+        fast._execute(fast.x_reference.copy(), g, bad, fast.theta, good, 1)
+    theta = fast.theta.copy()
+    theta[3] = np.inf  # the plant's torso COM distance
+    with pytest.raises(ParameterError, match="refused `theta"):
+        fast._execute(fast.x_reference.copy(), g, np.zeros((1, 4)), theta, good, 1)
 
 
 def test_nan_ground_force_is_divergence_not_lift_off(fast):
