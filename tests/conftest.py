@@ -1,4 +1,6 @@
-"""Shared fixtures: one symbolic model, one reference gait and one controller per test session, a seeded rng."""
+"""Shared fixtures: one symbolic model, one reference gait and one controller per test session, the paper's walkers
+(built once per session: their compiled engine costs seconds to build; the tests walk them, never change them), a
+seeded rng."""
 
 from __future__ import annotations
 
@@ -7,6 +9,9 @@ import pytest
 
 import workbench as wb
 from workbench.model.control import Controller
+from workbench.walk.compiled.fastwalk import FastWalk
+from workbench.walk.options import SimOptions
+from workbench.walk.walker import Walker
 
 
 @pytest.fixture(scope="session")
@@ -22,6 +27,33 @@ def gait() -> wb.Gait:
 @pytest.fixture(scope="session")
 def controller(gait, biped) -> Controller:
     return Controller(gait, biped)
+
+
+@pytest.fixture(scope="session")
+def walker() -> Walker:
+    """The paper's walker, its compiled engine built here (a fallback to CVODES warns once, as it would anywhere)."""
+    w = Walker()
+    w.engine("compiled")
+    return w
+
+
+@pytest.fixture(scope="session")
+def cvodes_walker() -> Walker:
+    return Walker(options=SimOptions(method="cvodes"))
+
+
+@pytest.fixture(scope="session")
+def pinned_walker() -> Walker:
+    """The paper's walker with the stance foot pinned (its engines built on first use)."""
+    return Walker(options=SimOptions(pinned=True))
+
+
+@pytest.fixture(scope="session")
+def engines(walker, cvodes_walker) -> tuple[Walker, Walker]:
+    """(compiled, CVODES) walkers of the paper's robot, for the engine-agreement tests."""
+    # a silent fallback to CVODES would make every comparison vacuous: both engines must be the real ones
+    assert isinstance(walker.engine("compiled"), FastWalk), "the compiled engine fell back to CVODES"
+    return walker, cvodes_walker
 
 
 @pytest.fixture

@@ -16,15 +16,9 @@ from workbench.report.reproduce import _recovery_fields
 from workbench.sweep.evaluate import COLUMNS, _empty_row, row_of_walk
 from workbench.walk.options import PUSH_TORQUE_MIN, PushParams
 from workbench.walk.results import StepRecords
-from workbench.walk.walker import Walker
 
 PUSH = PushParams.paper()  # 700 N m, 0.02 s, step 4, 0.1 s in
 LIMIT = 5.13
-
-
-@pytest.fixture(scope="module")
-def walker():
-    return Walker()
 
 
 @pytest.fixture(scope="module")

@@ -22,13 +22,11 @@ import pytest  # noqa: E402
 from workbench.core.fileio import MANIFEST, read_manifest, sha256_file, staged_folder  # noqa: E402
 from workbench.plots import save_figure  # noqa: E402
 from workbench.walk.results import ResultFileError, WalkResult  # noqa: E402
-from workbench.walk.walker import Walker  # noqa: E402
 
 
 @pytest.fixture(scope="module")
-def walks():
-    w = Walker()
-    return w.walk(2), w.walk(3)
+def walks(walker):
+    return walker.walk(2), walker.walk(3)
 
 
 # ---------------------------------------------------------------- WalkResult.save / load
@@ -265,16 +263,15 @@ def test_staged_folder_keeps_executables_executable(tmp_path):
     assert not os.stat(tmp_path / "out" / "data.txt").st_mode & stat.S_IXUSR
 
 
-def test_load_refuses_a_truncated_or_incomplete_pair(tmp_path):
+def test_load_refuses_a_truncated_or_incomplete_pair(tmp_path, walker):
     """A half-written .npz (a copy cut short) or metadata without its keys is a ResultFileError naming the file."""
     import json
 
     import pytest
 
     from workbench.walk.results import ResultFileError
-    from workbench.walk.walker import Walker
 
-    walk = Walker().walk(1)
+    walk = walker.walk(1)
     npz = walk.save(tmp_path / "a")
     data = npz.read_bytes()
     cut = tmp_path / "b.npz"

@@ -63,10 +63,10 @@ def test_driver_source_has_no_layout_of_its_own():
 
 
 @pytest.mark.codegen
-def test_compiled_driver_reports_the_layout(controller, biped):
-    from workbench.walk.compiled.fastwalk import _LAYOUT_CHECK, FastWalk
+def test_compiled_driver_reports_the_layout(walker):
+    from workbench.walk.compiled.fastwalk import _LAYOUT_CHECK
 
-    fw = FastWalk(biped, controller)
+    fw = walker._fast_walk()
     assert fw.compiled_layout() == _LAYOUT_CHECK
 
 

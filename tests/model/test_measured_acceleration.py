@@ -174,7 +174,7 @@ def test_measured_law_takes_ddq0_as_input(gait):
 
 
 @pytest.mark.codegen
-def test_both_engines_agree_on_a_measured_push_walk():
+def test_both_engines_agree_on_a_measured_push_walk(pinned_walker):
     """The paper's push (700 N m, F0 = 1500) with the measured torso acceleration, foot pinned, 7 steps: the
     compiled engine and CVODES give the same status and touchdown times."""
     from workbench.walk.options import PushParams, SimOptions
@@ -191,7 +191,7 @@ def test_both_engines_agree_on_a_measured_push_walk():
     assert (a.status, a.detail, a.steps_completed) == (b.status, b.detail, b.steps_completed) == ("completed", "", 7)
     np.testing.assert_allclose(a.steps.touchdown_time, b.steps.touchdown_time, atol=1e-5)
     # the same push with eq 25's torso acceleration falls in step 5
-    model = Walker(options=SimOptions(pinned=True)).walk(7, SurfaceGains.paper(F0=1500.0), PushParams.paper())
+    model = pinned_walker.walk(7, SurfaceGains.paper(F0=1500.0), PushParams.paper())
     assert model.status == "fell"
 
 

@@ -18,17 +18,11 @@ from matplotlib.image import imread
 from workbench import plots
 from workbench.model.control import SurfaceGains
 from workbench.stability.frozen import hurwitz_along_reference, hurwitz_of_walk
-from workbench.walk.options import PushParams, SimOptions
-from workbench.walk.walker import Walker
+from workbench.walk.options import PushParams
 
 PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
 #: a push early in a short walk, small enough to recover from (the paper's 700 N m makes this biped fall)
 PUSH = PushParams(torque=250.0, duration=0.02, step=2, start=0.10)
-
-
-@pytest.fixture(scope="module")
-def walker():
-    return Walker()
 
 
 @pytest.fixture(scope="module")
@@ -39,8 +33,8 @@ def walk(walker):
 
 
 @pytest.fixture(scope="module")
-def pushed():
-    result = Walker(options=SimOptions(pinned=True)).walk(6, SurfaceGains.paper(F0=1500.0), PUSH)
+def pushed(pinned_walker):
+    result = pinned_walker.walk(6, SurfaceGains.paper(F0=1500.0), PUSH)
     assert result.success and np.any(result.couple != 0), "the push did not happen or the walk fell"
     return result
 

@@ -19,14 +19,14 @@ from workbench.core.errors import ParameterError
 from workbench.core.fileio import MANIFEST, OutputError, read_manifest, sha256_file, staged_folder
 from workbench.model.control import ControllerOptions, SurfaceGains
 from workbench.report.reproduce import OUTPUT_FILES, PUSH_F0, check_arguments, reproduce
-from workbench.walk.walker import PushParams, SimOptions, Walker
+from workbench.walk.walker import PushParams, Walker
 
 PUSH = PushParams.paper()
 
 
 @pytest.fixture(scope="module")
-def pinned():
-    return Walker(options=SimOptions(pinned=True))
+def pinned(pinned_walker):
+    return pinned_walker
 
 
 def test_no_recovery_from_a_push_that_never_happened(pinned):

@@ -125,10 +125,7 @@ def _singular_alpha0(batch) -> float:
     return float(a[inside[inside.size // 2]])
 
 
-def test_walk_outcomes_match_walker(batch, rng):
-    from workbench.walk.walker import Walker
-
-    walker = Walker()
+def test_walk_outcomes_match_walker(batch, rng, walker):
     gains = [PAPER, dataclasses.replace(PAPER, lam0=(-143.0,) * 4, check_sign=False)]
     gains += [SurfaceGains.from_vector(g, check_sign=False) for g in random_gains(rng, 4)]
     gains.append(dataclasses.replace(PAPER, alpha0=(_singular_alpha0(batch),) * 4))
@@ -145,11 +142,9 @@ def test_walk_outcomes_match_walker(batch, rng):
     assert matrix.statuses.tolist() == out.statuses[:2].tolist()
 
 
-def test_spectral_radii():
+def test_spectral_radii(walker):
     from workbench.stability.poincare import floquet
-    from workbench.walk.walker import Walker
 
-    walker = Walker()
     bad = dataclasses.replace(PAPER, lam_a=(35.0, 30.0, 7.0, 7.0))  # lifts off (notebook 03's lam_a slice)
     r = spectral_radii([PAPER, bad], walker, settle_steps=30)
     assert r[0] == pytest.approx(floquet(PAPER, walker, settle_steps=30).spectral_radius, rel=1e-12)
@@ -240,13 +235,12 @@ def test_model_error_monte_carlo_seeded():
     assert exact.walked_fraction == 1.0 and abs(exact.torso_shift_deg[0]) < 1e-6
 
 
-def test_push_envelope_small():
+def test_push_envelope_small(pinned_walker):
     from workbench.analysis.push import recovery
     from workbench.analysis.robustness import limit_cycle_torso_deg, push_envelope
-    from workbench.walk.options import PushParams, SimOptions
-    from workbench.walk.walker import Walker
+    from workbench.walk.options import PushParams
 
-    walker = Walker(options=SimOptions(pinned=True))
+    walker = pinned_walker
     gains = SurfaceGains.paper(F0=1500.0)
     limit = limit_cycle_torso_deg(walker, gains)
     env = push_envelope(walker, gains, [0.1], PushParams(torque=200.0), limit, resolution=100.0)

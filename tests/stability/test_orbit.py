@@ -28,8 +28,8 @@ GAIN_SETS = {
 
 
 @pytest.fixture(scope="module")
-def step_map():
-    return StepMap()
+def step_map(walker):
+    return StepMap(walker)
 
 
 @pytest.fixture(scope="module")

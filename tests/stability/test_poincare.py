@@ -11,11 +11,6 @@ from workbench.walk.walker import SimOptions, Walker
 
 
 @pytest.fixture(scope="module")
-def walker():
-    return Walker()
-
-
-@pytest.fixture(scope="module")
 def cycle(walker):
     return floquet(SurfaceGains.paper(), walker, settle_steps=80)
 

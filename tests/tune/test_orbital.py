@@ -10,8 +10,8 @@ from workbench.tune.orbital import CONSTRAINTS, OrbitalOptions, _Problem, tune_o
 
 
 @pytest.fixture(scope="module")
-def problem():
-    return _Problem(StepMap(), OrbitalOptions())
+def problem(walker):
+    return _Problem(StepMap(walker), OrbitalOptions())
 
 
 def _path_values(problem, u):

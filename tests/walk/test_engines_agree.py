@@ -4,7 +4,6 @@ walk, with touchdown times that agree to the engines' tolerances (``workbench.co
 from __future__ import annotations
 
 import re
-import warnings
 
 import numpy as np
 import pytest
@@ -13,7 +12,6 @@ from agreement import assert_same_verdict, near_paper
 from workbench.core.errors import ParameterError
 from workbench.model.control import SurfaceGains
 from workbench.walk.options import DriverOptions, PushParams, SimOptions
-from workbench.walk.walker import Walker
 
 pytestmark = pytest.mark.codegen
 
@@ -27,23 +25,14 @@ TRIP_CASE = SurfaceGains(lam_a=(29.63, 4.975, 6.592, 8.699), lam0=(82.41, 121.3,
                          phi=(0.003815, 0.0179, 0.012, 0.006305))
 
 
-@pytest.fixture(scope="module")
-def engines():
-    with warnings.catch_warnings():
-        warnings.simplefilter("error")  # a silent fallback to CVODES would make the comparison vacuous
-        compiled = Walker()
-        compiled._fast_walk()
-    return compiled, Walker(options=SimOptions(method="cvodes"))
-
-
-def test_negative_touchdown_impulse_is_lift_off_on_both_engines(engines):
+def test_negative_touchdown_impulse_is_lift_off_on_both_engines(engines, pinned_walker):
     a, b = (w.walk(3, IMPULSE_CASE) for w in engines)
     assert_same_verdict(a, b)
     assert a.status == "lift_off" and a.detail == "impulse", a.message
     assert a.steps.impulse[-1, 1] <= 0 and np.all(a.steps.impulse[:-1, 1] > 0)
     assert "touchdown impulse" in a.message and f"{a.steps.impulse[-1, 1]:.3f} N s" in a.message
     # pinned, the stance foot is held: the same walk goes on
-    pinned = Walker(options=SimOptions(pinned=True)).walk(3, IMPULSE_CASE)
+    pinned = pinned_walker.walk(3, IMPULSE_CASE)
     assert pinned.detail != "impulse", pinned.message
 
 

@@ -8,7 +8,6 @@ from __future__ import annotations
 
 import functools
 import math
-import warnings
 
 import numpy as np
 import pytest
@@ -39,15 +38,6 @@ _CASES = {
                eta=(27.52610725265408, 26.69877030355758, 21.80687257551256, 35.070321193396744),
                phi=(0.02949905939455145, 0.009574315673848898, 0.007841444923267918, 0.009817445122429212)), 6),
 }
-
-
-@pytest.fixture(scope="module")
-def engines():
-    with warnings.catch_warnings():
-        warnings.simplefilter("error")  # a silent fallback to CVODES would make the comparison vacuous
-        compiled = Walker()
-        compiled.walk(1)  # builds the compiled engine here, where a fallback warning is an error
-    return compiled, Walker(options=SimOptions(method="cvodes"))
 
 
 def _below_ahead(walk, tol=1e-9):

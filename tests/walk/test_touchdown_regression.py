@@ -11,16 +11,16 @@ import pytest
 
 from workbench.model.control import SurfaceGains
 from workbench.walk.options import PushParams, SimOptions
-from workbench.walk.walker import Walker
 
 RECORDED = json.loads((Path(__file__).parent / "data" / "touchdown_times.json").read_text())
 
 
 @pytest.mark.parametrize("method", ["compiled", "cvodes"])
-def test_touchdown_times_unchanged_by_refactors(method):
+def test_touchdown_times_unchanged_by_refactors(method, walker):
     rec = RECORDED[method]
-    nominal = Walker(options=SimOptions(method=method)).walk(10, SurfaceGains.paper())
-    pushed = Walker(options=SimOptions(method=method, pinned=True)).walk(10, SurfaceGains.paper(F0=1500), PushParams())
+    # the session's walker, the engine and pinning picked per walk (as a Walker built with these options does)
+    nominal = walker.walk(10, SurfaceGains.paper(), options=SimOptions(method=method))
+    pushed = walker.walk(10, SurfaceGains.paper(F0=1500), PushParams(), options=SimOptions(method=method, pinned=True))
     for name, walk in (("nominal", nominal), ("push_pinned", pushed)):
         assert walk.status == rec[name]["status"], f"{method} {name}: {walk.message}"
         times = np.array(rec[name]["touchdown_time"])

@@ -20,11 +20,6 @@ from workbench.walk.walker import (
 
 
 @pytest.fixture(scope="module")
-def walker():
-    return Walker()
-
-
-@pytest.fixture(scope="module")
 def walk6(walker):
     return walker.walk(6)
 
@@ -202,8 +197,8 @@ def test_default_walk_completes_120_steps():
 
 
 @pytest.fixture(scope="module")
-def cvodes_walk6():
-    return Walker(options=SimOptions(method="cvodes")).walk(6)
+def cvodes_walk6(cvodes_walker):
+    return cvodes_walker.walk(6)
 
 
 def test_compiled_and_cvodes_paths_agree(walk6, cvodes_walk6):
@@ -260,11 +255,11 @@ def test_progress_reports_are_one_shape(method):
     assert seen[-1].done == 3 and seen[-1].total == 3 and str(seen[-1]) == seen[-1].message
 
 
-def test_walk_options_are_per_walk():
+def test_walk_options_are_per_walk(walker):
     """A walk's options are the walk's: the same Walker walks pinned and not, without being rebuilt."""
     from workbench.model.control import SurfaceGains
 
-    w = Walker()
+    w = walker
     gains, push = SurfaceGains.paper(F0=1500.0), PushParams()
     free = w.walk(6, gains, push)
     held = w.walk(6, gains, push, options=SimOptions(pinned=True))

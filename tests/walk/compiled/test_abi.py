@@ -16,7 +16,6 @@ from workbench.model.control import SurfaceGains
 from workbench.walk.compiled import abi, fastwalk
 from workbench.walk.compiled.fastwalk import FastWalk, FastWalkUnavailable
 from workbench.walk.options import DriverOptions, SimOptions
-from workbench.walk.walker import Walker
 
 needs_cc = pytest.mark.skipif(shutil.which("gcc") is None and shutil.which("cc") is None, reason="needs a C compiler")
 
@@ -47,8 +46,8 @@ def test_struct_description_refuses_bad_members():
 
 
 @pytest.fixture(scope="module")
-def fast() -> FastWalk:
-    return Walker()._fast_walk()
+def fast(walker) -> FastWalk:
+    return walker._fast_walk()
 
 
 @pytest.mark.codegen

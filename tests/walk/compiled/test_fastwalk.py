@@ -385,13 +385,6 @@ def test_120_steps_match_reference(fw, biped, controller, case):
 
 # --- against the simulator's CVODES walk (workbench.walk.walker) ----------------------------------------------------
 
-@pytest.fixture(scope="module")
-def walker():
-    from workbench.walk.walker import Walker
-
-    return Walker()
-
-
 @pytest.mark.parametrize("F0", [0.0, 1500.0])
 def test_touchdown_times_agree_with_cvodes(walker, cache, F0):
     fwk = FastWalk(walker.plant, walker.controller, cache_dir=cache)
@@ -404,10 +397,8 @@ def test_touchdown_times_agree_with_cvodes(walker, cache, F0):
     np.testing.assert_allclose(out.steps.impulse, ref.steps.impulse, rtol=1e-5, atol=1e-6)
 
 
-def test_push_walk_agrees_with_cvodes_until_the_fall(cache):
-    from workbench.walk.walker import Walker
-
-    pinned = Walker(options=PINNED)
+def test_push_walk_agrees_with_cvodes_until_the_fall(cache, pinned_walker):
+    pinned = pinned_walker
     fwp = FastWalk(pinned.plant, pinned.controller, cache_dir=cache)
     gains, push = SurfaceGains.paper(F0=1500.0), PushParams()
     ref = pinned.walk(8, gains, push)
