@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
+from workbench.codegen.cache import default_cache_dir
 from workbench.core.errors import ParameterError
 from workbench.model.closed_loop import closed_loop_expressions, closed_loop_function, guard_function
 from workbench.model.control import SurfaceGains
@@ -44,8 +45,10 @@ def step_start(r):
 
 
 @pytest.fixture(scope="module")
-def cache(tmp_path_factory):
-    return tmp_path_factory.mktemp("fastwalk_cache")
+def cache():
+    """The shared, hash-keyed build cache: this library is built once for all the tests (the cold build into an
+    empty folder is tests/bench/test_bench.py::test_fastwalk_cold_compile_time)."""
+    return default_cache_dir()
 
 
 @pytest.fixture(scope="module")
