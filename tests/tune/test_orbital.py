@@ -52,9 +52,10 @@ def test_objective_gradient(problem):
         up, dn = u.copy(), u.copy()
         up[j] += h
         dn[j] -= h
-        fd = (problem.evaluate(up, False)["f"] - problem.evaluate(dn, False)["f"]) / (2 * h)
+        eu, ed = problem.evaluate(up, False), problem.evaluate(dn, False)  # one cycle each side for f and m
+        fd = (eu["f"] - ed["f"]) / (2 * h)
         assert e["df"][j] == pytest.approx(fd, rel=1e-4, abs=1e-6)
-        fdm = (problem.evaluate(up, False)["m"] - problem.evaluate(dn, False)["m"]) / (2 * h)
+        fdm = (eu["m"] - ed["m"]) / (2 * h)
         assert np.allclose(e["dm"][:, j], fdm, rtol=1e-3, atol=1e-5)
 
 
