@@ -183,8 +183,9 @@ def simulate_kill_check(tmp_path: Path, moments: list[tuple[str | None, float]])
 
 
 def test_simulate_killed_leaves_old_or_new_pair(tmp_path):
-    """SIGKILL at fractions of a whole run's duration and just after the walk (the writes follow it)."""
-    moments = [(None, f) for f in (0.4, 0.8)] + [("step 4/4", d) for d in (0.0, 0.01, 0.03, 0.1)]
+    """SIGKILL at a fraction of a whole run's duration and just after the walk (the writes follow it); the dense
+    spread of moments is test_simulate_killed_leaves_old_or_new_pair_many (-m slow)."""
+    moments = [(None, 0.6)] + [("step 4/4", d) for d in (0.0, 0.03)]
     outcomes = simulate_kill_check(tmp_path, moments)
     assert outcomes["old"] >= 1, outcomes
 

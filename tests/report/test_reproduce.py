@@ -165,10 +165,12 @@ def reproduce_kill_check(tmp_path: Path, fractions) -> dict:
 
 
 def test_reproduce_killed_leaves_old_or_new_set(tmp_path):
-    outcomes = reproduce_kill_check(tmp_path, fractions=(0.0, 0.5, 0.95))
+    """Three kills (before the figures, halfway through them, after the publish); the spread over the whole figure
+    window is test_reproduce_killed_leaves_old_or_new_set_many (-m slow)."""
+    outcomes = reproduce_kill_check(tmp_path, fractions=(0.5,))
     # every kill left one of the two sets (checked per kill); which one depends on the machine's load: a kill late
     # in the figure window can come after the publish on a busy machine, so only "both were seen" is asserted
-    assert outcomes["old"] >= 1 and outcomes["new"] >= 1 and outcomes["old"] + outcomes["new"] == 5, outcomes
+    assert outcomes["old"] >= 1 and outcomes["new"] >= 1 and outcomes["old"] + outcomes["new"] == 3, outcomes
 
 
 @pytest.mark.slow
