@@ -55,10 +55,10 @@ def test_passing_above_the_ground_is_not_a_trip(engines):
     assert a.status == "completed", a.message
 
 
-@pytest.mark.parametrize("case", [0, 1, *(pytest.param(c, marks=pytest.mark.slow) for c in (2, 3))])
+@pytest.mark.parametrize("case", [0, *(pytest.param(c, marks=pytest.mark.slow) for c in (1, 2, 3))])
 def test_two_hundred_gain_sets_one_verdict(engines, case):
     """200 seeded random gain sets around the paper's, 3 steps each (50 per case, so failures point at a seed; the
-    default run walks cases 0 and 1, `-m slow` the other two)."""
+    default run walks case 0, `-m slow` the other three)."""
     rng = np.random.default_rng(1000 + case)
     statuses = {}
     worst = 0.0
