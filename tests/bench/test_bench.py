@@ -64,6 +64,7 @@ def test_lsoda_baseline_finds_the_same_touchdowns():
 
 @needs_cc
 @pytest.mark.codegen
+@pytest.mark.slow  # 20 to 45 s of gcc: the library every other test loads is this build of these sources (cache key)
 def test_fastwalk_cold_compile_time():
     _positive(wb_bench.bench_fastwalk_compile(), "compile_fastwalk_cold_s")
 

@@ -46,8 +46,9 @@ def step_start(r):
 
 @pytest.fixture(scope="module")
 def cache():
-    """The shared, hash-keyed build cache: this library is built once for all the tests (the cold build into an
-    empty folder is tests/bench/test_bench.py::test_fastwalk_cold_compile_time)."""
+    """The shared build cache, keyed by the sources, compiler and flags: this library is built once for all the
+    tests (the cold build into an empty folder: tests/bench/test_bench.py::test_fastwalk_cold_compile_time, -m slow;
+    cold builds of smaller libraries: tests/codegen)."""
     return default_cache_dir()
 
 
