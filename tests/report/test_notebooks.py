@@ -49,7 +49,7 @@ def _workbench_problems(path: Path) -> list[str]:
     an imported workbench module that is not there, a call of an imported workbench callable whose keywords or
     argument count its signature refuses."""
     jupytext = pytest.importorskip("jupytext")
-    from IPython.core.inputtransformer2 import TransformerManager
+    TransformerManager = pytest.importorskip("IPython.core.inputtransformer2").TransformerManager  # noqa: N806
 
     cells = [c.source for c in jupytext.read(path).cells if c.cell_type == "code"]
     trees = []
