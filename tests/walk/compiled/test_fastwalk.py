@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
+from workbench.codegen.cache import default_cache_dir
 from workbench.core.errors import ParameterError
 from workbench.model.closed_loop import closed_loop_expressions, closed_loop_function, guard_function
 from workbench.model.control import SurfaceGains
@@ -44,8 +45,11 @@ def step_start(r):
 
 
 @pytest.fixture(scope="module")
-def cache(tmp_path_factory):
-    return tmp_path_factory.mktemp("fastwalk_cache")
+def cache():
+    """The shared build cache, keyed by the sources, compiler and flags: this library is built once for all the
+    tests (the cold build into an empty folder: tests/bench/test_bench.py::test_fastwalk_cold_compile_time, -m slow;
+    cold builds of smaller libraries: tests/codegen)."""
+    return default_cache_dir()
 
 
 @pytest.fixture(scope="module")
@@ -390,13 +394,6 @@ def test_120_steps_match_reference(fw, biped, controller, case):
 
 # --- against the simulator's CVODES walk (workbench.walk.walker) ----------------------------------------------------
 
-@pytest.fixture(scope="module")
-def walker():
-    from workbench.walk.walker import Walker
-
-    return Walker()
-
-
 @pytest.mark.parametrize("F0", [0.0, 1500.0])
 def test_touchdown_times_agree_with_cvodes(walker, cache, F0):
     fwk = FastWalk(walker.plant, walker.controller, cache_dir=cache)
@@ -409,10 +406,8 @@ def test_touchdown_times_agree_with_cvodes(walker, cache, F0):
     np.testing.assert_allclose(out.steps.impulse, ref.steps.impulse, rtol=1e-5, atol=1e-6)
 
 
-def test_push_walk_agrees_with_cvodes_until_the_fall(cache):
-    from workbench.walk.walker import Walker
-
-    pinned = Walker(options=PINNED)
+def test_push_walk_agrees_with_cvodes_until_the_fall(cache, pinned_walker):
+    pinned = pinned_walker
     fwp = FastWalk(pinned.plant, pinned.controller, cache_dir=cache)
     gains, push = SurfaceGains.paper(F0=1500.0), PushParams()
     ref = pinned.walk(8, gains, push)
