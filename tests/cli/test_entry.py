@@ -31,6 +31,9 @@ def test_ctrl_c_at_any_moment_is_one_line_exit_130(tmp_path, delay):
             proc.wait()
     if proc.returncode == 0:  # finished before the signal: nothing to judge
         pytest.skip(f"the walk finished within {delay} s")
+    if proc.returncode == -signal.SIGINT and "wrote " in _out:
+        # the run was over and the interpreter shutting down, where Python has put SIGINT back to its default
+        pytest.skip(f"the walk had finished within {delay} s; the signal met the interpreter's shutdown")
     if "init_import_site" in err:  # the interpreter itself was still starting (a loaded machine): not ours
         pytest.skip(f"Python had not finished starting after {delay} s")
     assert "Traceback" not in err, err
