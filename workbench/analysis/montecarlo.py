@@ -24,7 +24,15 @@ from workbench.core.result import CompletedResult
 from workbench.core.validate import MAX_STEPS, check_choice, check_int, check_real
 from workbench.model.control import SurfaceGains
 from workbench.model.params import BipedParams
-from workbench.walk.options import RISE_MAX, Disturbance, DriverOptions, Ground, PushParams, SimOptions
+from workbench.walk.options import (
+    RISE_MAX,
+    Disturbance,
+    DriverOptions,
+    Ground,
+    PushParams,
+    SimOptions,
+    normal_rises,
+)
 
 __all__ = ["DisturbanceModel", "Draws", "RobustnessRun", "robustness_walks", "cycle_state", "START_SETTLE_STEPS"]
 
@@ -140,12 +148,7 @@ class DisturbanceModel:
         n_dist = steps - first + 1
         rises = np.zeros((walks, steps))
         if self.ground_sigma and n_dist > 0:
-            r = ground_rng.normal(0.0, self.ground_sigma, (walks, n_dist))
-            bad = np.abs(r) > RISE_MAX
-            while bad.any():  # never at the sigmas allowed (<= RISE_MAX / 4), kept for exactness
-                r[bad] = ground_rng.normal(0.0, self.ground_sigma, int(bad.sum()))
-                bad = np.abs(r) > RISE_MAX
-            rises[:, first - 1:] = r
+            rises[:, first - 1:] = normal_rises(ground_rng, self.ground_sigma, (walks, n_dist))
         pushed = np.zeros((walks, steps), dtype=bool)
         torque = np.zeros((walks, steps))
         onset = np.zeros((walks, steps))
@@ -311,7 +314,7 @@ class RobustnessRun(CompletedResult):
         m = self.mfpt
         out = {"walks": self.walks, "steps": int(self.steps), "seed": int(self.seed), "start": self.start,
                "disturbance": asdict(self.disturbance), "gains": self.gains.to_dict(),
-               "torso_acceleration": None, "survival": self.survival, "counts": self.counts(),
+               "survival": self.survival, "counts": self.counts(),
                "mfpt": {"estimate": m.mfpt, "low": m.mfpt_low, "high": m.mfpt_high, "confidence": m.confidence,
                         "interval": m.interval, "hazard": m.hazard, "falls": m.falls,
                         "restricted_mean": m.restricted_mean, "hazard_early": m.hazard_early,
@@ -426,9 +429,9 @@ def robustness_walks(engine, gains: SurfaceGains | None = None, disturbance: Dis
     x_post = np.full((walks, steps, 10), np.nan) if markov_cells else None
     driver = DriverOptions(samples=samples)
     walk_time = 0.0
+    same = disturbance.plant_spread == 0  # every walk on the engine's own plant
     for lo in range(0, walks, _CHUNK):
         hi = min(lo + _CHUNK, walks)
-        same = disturbance.plant_spread == 0
         b = engine.walk_many(gains, steps, x0, options=options, driver=driver,
                              disturbance=draws.disturbances[lo:hi],
                              plants=None if same else draws.plants[lo:hi], post_impact=bool(markov_cells),

@@ -214,13 +214,13 @@ def _figures(out: Path, summary: dict) -> None:
         save_figure(draw(summary), out / name)
 
 
+def _num(v) -> str:
+    """A figure of the summary (strict JSON writes inf as null)."""
+    return "inf" if v is None or (isinstance(v, float) and math.isinf(v)) else f"{v:.3g}"
+
+
 def _fmt_mfpt(m: dict) -> str:
-    est, lo, hi = m["estimate"], m["low"], m["high"]
-
-    def f(v):
-        return "inf" if v is None or (isinstance(v, float) and math.isinf(v)) else f"{v:.3g}"
-
-    return f"{f(est)} [{f(lo)}, {f(hi)}]"
+    return f"{_num(m['estimate'])} [{_num(m['low'])}, {_num(m['high'])}]"
 
 
 def _readme(s: dict) -> str:
@@ -249,14 +249,10 @@ def _readme(s: dict) -> str:
             cells.append(f"{p['value']:g}: " + (p["error"] if "error" in p else _fmt_mfpt(p["mfpt"])))
         lines.append(f"- `{key}`: " + "; ".join(cells))
     m = s["markov"]
-
-    def num(v):
-        return "inf" if v is None or (isinstance(v, float) and math.isinf(v)) else f"{v:.3g}"
-
     lines += ["", f"## Markov chain against survival (paper's gains, eq 25, F0 = 0, ground sigma "
                   f"{m['ground_sigma_mm']} mm, {m['walks']} walks)", "",
               f"- survival estimate: MFPT {_fmt_mfpt(m['mfpt'])} steps",
               f"- meshed chain ({m['markov']['cells']} cells of the post-impact states): MFPT from the start "
-              f"{num(m['markov']['mfpt'])} steps, lambda_2 = {m['markov']['lambda2']:.4f}, Byl and Tedrake's "
-              f"1 / (1 - lambda_2) = {num(m['markov']['byl_tedrake_mfpt'])} steps (it counts the fatal step)", ""]
+              f"{_num(m['markov']['mfpt'])} steps, lambda_2 = {m['markov']['lambda2']:.4f}, Byl and Tedrake's "
+              f"1 / (1 - lambda_2) = {_num(m['markov']['byl_tedrake_mfpt'])} steps (it counts the fatal step)", ""]
     return "\n".join(lines)

@@ -23,7 +23,7 @@ from workbench.core.validate import (
 )
 
 __all__ = ["PUSH_TORQUE_MIN", "RISE_MAX", "PushParams", "Ground", "Disturbance", "SimOptions", "DriverOptions",
-           "ENGINE_NAMES", "check_walk_inputs", "disturbance_table"]
+           "ENGINE_NAMES", "check_walk_inputs", "disturbance_table", "normal_rises"]
 
 #: Smallest |couple| (N m) that counts as a push. Below it the push never acted: for 0.02 s it changes the torso's
 #: angular momentum by under 2e-8 N m s, below what either engine's tolerances resolve, so a walk "pushed" with it is
@@ -216,11 +216,7 @@ class Ground:
         steps = check_int("steps", steps, 1, MAX_STEPS, limit="MAX_STEPS")
         first = check_int("first", first, 1, MAX_STEPS, limit="steps are counted from 1; MAX_STEPS")
         rng = np.random.default_rng(check_int("seed", seed, 0))
-        rise = rng.normal(0.0, sigma, steps)
-        bad = np.abs(rise) > RISE_MAX
-        while bad.any():
-            rise[bad] = rng.normal(0.0, sigma, int(bad.sum()))
-            bad = np.abs(rise) > RISE_MAX
+        rise = normal_rises(rng, sigma, steps)
         return cls((0.0,) * (first - 1) + tuple(float(v) for v in rise))
 
     def at(self, step: int) -> float:
@@ -242,6 +238,33 @@ class Ground:
     def is_flat(self) -> bool:
         """Every rise is zero."""
         return not any(self.rise)
+
+
+def normal_rises(rng, sigma: float, shape):
+    """Rises ~ N(0, sigma^2), a draw beyond +-``RISE_MAX`` drawn again (``Ground.random`` and the Monte Carlo's).
+
+    Parameters
+    ----------
+    rng : numpy.random.Generator
+        The stream.
+    sigma : float
+        The standard deviation (m).
+    shape : int or tuple of int
+        The draws' shape.
+
+    Returns
+    -------
+    numpy.ndarray
+        The rises (m), each within +-``RISE_MAX``.
+    """
+    import numpy as np
+
+    rise = rng.normal(0.0, sigma, shape)
+    bad = np.abs(rise) > RISE_MAX
+    while bad.any():
+        rise[bad] = rng.normal(0.0, sigma, int(bad.sum()))
+        bad = np.abs(rise) > RISE_MAX
+    return rise
 
 
 @dataclass(frozen=True)
