@@ -184,6 +184,21 @@ def _monte_carlo(tmp: Path):
     return [model_error_monte_carlo(1, steps=2, spread=0.0)]
 
 
+def _push_check(tmp: Path):
+    from workbench.analysis.push_limits import push_check
+
+    # the cycle itself (recovered at both onsets) and a push beyond the paper gains' reach (not recovered)
+    return [push_check(_walker(), None, onsets=[0.0, 0.2], torque=0.0, settle_steps=2),
+            push_check(_walker(), None, onsets=[0.1], signs=(1,), torque=700.0, settle_steps=2)]
+
+
+def _push_frontier(tmp: Path):
+    from workbench.analysis.push_limits import push_frontier
+
+    return [push_frontier(_walker(), None, onsets=[0.1], magnitudes=[0.0, 50.0], torque_limits=[300.0, 600.0],
+                          settle_steps=2)]
+
+
 #: qualified class name -> tmp folder -> real instances (each a small run)
 FACTORIES = {
     "workbench.walk.results.WalkResult": lambda tmp: [_walker().walk(2), _walker().walk(
@@ -202,6 +217,8 @@ FACTORIES = {
     "workbench.analysis.robustness.PushEnvelope": _push_envelope,
     "workbench.analysis.robustness.MonteCarlo": _monte_carlo,
     "workbench.analysis.montecarlo.RobustnessRun": _robustness_run,
+    "workbench.analysis.push_limits.PushCheck": _push_check,
+    "workbench.analysis.push_limits.PushFrontier": _push_frontier,
 }
 
 
