@@ -116,6 +116,17 @@ def _orbital():
     return tune_orbital(OrbitalOptions(starts=1, max_iter=2), walker=_walker(), workers=1)
 
 
+@functools.cache
+def _robust():
+    from workbench.tune.robust import RobustOptions, tune_robust
+
+    # one push scenario, P bounded at 30 N m (reached in one solve): a success, and a second start that the
+    # same bound ends alike
+    return tune_robust(RobustOptions(onsets=(0.1,), signs=(1,), steps_after=0, plants=0, ground_rises=(),
+                                     start_steps=0, starts=2, max_iter=20, rounds=2, push_max=30.0,
+                                     max_radius=0.9), walker=_walker(), workers=1)
+
+
 def _paper():
     from workbench.model.control import SurfaceGains
 
@@ -212,6 +223,8 @@ FACTORIES = {
     "workbench.tune.frozen.TuneStart": lambda tmp: list(_tune().starts),
     "workbench.tune.orbital.OrbitalResult": lambda tmp: [_orbital()],
     "workbench.tune.orbital.OrbitalStart": lambda tmp: list(_orbital().starts),
+    "workbench.tune.robust.RobustResult": lambda tmp: [_robust()],
+    "workbench.tune.robust.RobustStart": lambda tmp: list(_robust().starts),
     "workbench.export.library.ExportResult": _export,
     "workbench.sweep.run.SweepReport": _sweep,
     "workbench.analysis.robustness.PushEnvelope": _push_envelope,

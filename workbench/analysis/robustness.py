@@ -25,16 +25,14 @@ from workbench.core.progress import notify
 from workbench.core.result import CompletedResult
 from workbench.core.validate import check_int, check_real
 from workbench.model.control import SurfaceGains
-from workbench.model.params import BipedParams
+from workbench.model.params import LINKS, PERTURBED, BipedParams, perturbed_params
 from workbench.walk.options import PushParams, SimOptions
 
 __all__ = ["LINKS", "PERTURBED", "PushEnvelope", "push_envelope", "limit_cycle_torso_deg", "perturbed_params",
            "MonteCarlo", "model_error_monte_carlo"]
 
-#: The links whose parameters :func:`perturbed_params` perturbs.
-LINKS = ("torso", "femur", "tibia")
-#: The perturbed quantities, in the column order of ``MonteCarlo.factors``: mass, COM distance, central inertia.
-PERTURBED = tuple(f"{kind}_{link}" for kind in ("m", "com", "inertia") for link in LINKS)
+# LINKS, PERTURBED and perturbed_params live in workbench.model.params (the robust tuner draws plants too) and are
+# re-exported here, where the Monte Carlo has always named them.
 
 
 def limit_cycle_torso_deg(walker, gains: SurfaceGains | None = None, steps: int = 20) -> float:
@@ -160,41 +158,6 @@ def push_envelope(walker, gains: SurfaceGains, onsets, push: PushParams | None =
                         time.perf_counter() - t0)
 
 
-def perturbed_params(base: BipedParams, factors) -> BipedParams:
-    """``base`` with its masses, COM distances and central inertias multiplied by ``factors``.
-
-    The result states central inertias (``inertia_about="com"``), so a larger mass or COM distance never makes an
-    inertia about the joint too small. Lengths and gravity are kept.
-
-    Parameters
-    ----------
-    base : BipedParams
-        The nominal robot.
-    factors : array_like
-        (9,) multipliers in the order of ``PERTURBED`` (m, com, inertia for torso, femur, tibia), each > 0.
-
-    Returns
-    -------
-    BipedParams
-        The perturbed robot.
-
-    Examples
-    --------
-    >>> base = BipedParams.paper()
-    >>> p = perturbed_params(base, [1.1] + [1.0] * 8)        # the torso 10 % heavier, its central inertia kept
-    >>> round(p.m_torso, 6), abs(p.central_inertia("torso") - base.central_inertia("torso")) < 1e-12
-    (55.0, True)
-    """
-    f = np.asarray(factors, dtype=float).ravel()
-    if f.size != len(PERTURBED) or not np.all(np.isfinite(f) & (f > 0)):
-        raise ParameterError(f"`factors` must be {len(PERTURBED)} positive numbers in the order {list(PERTURBED)}")
-    fac = dict(zip(PERTURBED, f))
-    fields = {}
-    for link in LINKS:
-        fields[f"m_{link}"] = getattr(base, f"m_{link}") * fac[f"m_{link}"]
-        fields[f"com_{link}"] = getattr(base, f"com_{link}") * fac[f"com_{link}"]
-        fields[f"inertia_{link}"] = base.central_inertia(link) * fac[f"inertia_{link}"]
-    return replace(base, inertia_about="com", **fields)
 
 
 @dataclass

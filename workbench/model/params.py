@@ -6,6 +6,7 @@ The paper's values are the named constructors (``BipedParams.paper()``, ``GaitPa
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import typing
 from dataclasses import dataclass, fields
@@ -14,7 +15,7 @@ from typing import Any, Literal
 from workbench.core.errors import ConfigError, ParameterError
 from workbench.core.validate import check_choice, check_real, check_type
 
-__all__ = ["BipedParams", "GaitParams", "from_dict", "to_dict"]
+__all__ = ["BipedParams", "GaitParams", "from_dict", "to_dict", "LINKS", "PERTURBED", "perturbed_params"]
 
 
 def _positive(obj: Any, *names: str, hi: float | None = None, unit: str = "", limit: str = "") -> None:
@@ -353,3 +354,48 @@ def from_dict(cls: type, data: dict[str, Any], where: str = "") -> Any:
         return cls(**values)
     except ParameterError as err:
         raise type(err)(f"{label}: {err}") from None
+
+
+#: the links whose parameters a model error perturbs
+LINKS = ("torso", "femur", "tibia")
+#: the nine factors of a perturbed plant, in order: mass, COM distance and central inertia of each link
+PERTURBED = tuple(f"{kind}_{link}" for kind in ("m", "com", "inertia") for link in LINKS)
+
+
+def perturbed_params(base: BipedParams, factors) -> BipedParams:
+    """``base`` with its masses, COM distances and central inertias multiplied by ``factors``.
+
+    The result states central inertias (``inertia_about="com"``), so a larger mass or COM distance never makes an
+    inertia about the joint too small. Lengths and gravity are kept.
+
+    Parameters
+    ----------
+    base : BipedParams
+        The nominal robot.
+    factors : array_like
+        (9,) multipliers in the order of ``PERTURBED`` (m, com, inertia for torso, femur, tibia), each > 0.
+
+    Returns
+    -------
+    BipedParams
+        The perturbed robot.
+
+    Examples
+    --------
+    >>> base = BipedParams.paper()
+    >>> p = perturbed_params(base, [1.1] + [1.0] * 8)        # the torso 10 % heavier, its central inertia kept
+    >>> round(p.m_torso, 6), abs(p.central_inertia("torso") - base.central_inertia("torso")) < 1e-12
+    (55.0, True)
+    """
+    import numpy as np
+
+    f = np.asarray(factors, dtype=float).ravel()
+    if f.size != len(PERTURBED) or not np.all(np.isfinite(f) & (f > 0)):
+        raise ParameterError(f"`factors` must be {len(PERTURBED)} positive numbers in the order {list(PERTURBED)}")
+    fac = dict(zip(PERTURBED, f))
+    fields = {}
+    for link in LINKS:
+        fields[f"m_{link}"] = getattr(base, f"m_{link}") * fac[f"m_{link}"]
+        fields[f"com_{link}"] = getattr(base, f"com_{link}") * fac[f"com_{link}"]
+        fields[f"inertia_{link}"] = base.central_inertia(link) * fac[f"inertia_{link}"]
+    return dataclasses.replace(base, inertia_about="com", **fields)

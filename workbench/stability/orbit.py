@@ -315,7 +315,8 @@ class StepMap:
         self._plan_sampled = fast._plan(self.options, replace(self.driver, samples=True))
 
     def walk(self, gains: SurfaceGains, steps: int = 1, x0=None, mesh: bool = False, state_only: bool = False,
-             mesh_capacity: int = 1024) -> SensitivityWalk:
+             mesh_capacity: int = 1024, *, disturbance=None, window: tuple | None = None,
+             theta=None) -> SensitivityWalk:
         """Walk ``steps`` steps from ``x0`` with the variational equations.
 
         Parameters
@@ -333,6 +334,15 @@ class StepMap:
         mesh_capacity : int, optional
             Rows of the mesh record per step to allocate first (grown and rerun if short: never truncated).
             The samples' Phi costs about 10 times the walk's own integration.
+        disturbance : Disturbance or array_like, optional
+            What the walk meets: a ``Disturbance`` (couples and ground) or its table (steps x ``DISTURBANCE``, as
+            ``walk.options.disturbance_table``); default nothing. The sensitivities are those of the disturbed walk.
+        window : (float, float), optional
+            (onset, duration) in step time (s) of the couple column, in every step; default the map's
+            ``disturbance``. With a couple of the table in the same window of a step, that step's couple column is
+            d x / d (the couple's amplitude) along the pushed walk.
+        theta : array_like, optional
+            The run-time parameters (``layout.THETA``: plant and model); default the walker's.
 
         Returns
         -------
@@ -347,23 +357,51 @@ class StepMap:
         x = self.fast.x_reference.copy() if x0 is None else np.array(x0, dtype=float).ravel().copy()
         if x.size != _NX or not np.all(np.isfinite(x)):
             raise ParameterError(f"`x0` must be {_NX} finite numbers ([q (5), dq (5)]), got {x0!r}")
+        dist = self._table(disturbance, steps)
+        if window is not None:
+            try:
+                onset, duration = (float(v) for v in window)
+            except (TypeError, ValueError):
+                raise ParameterError(f"`window`={window!r} must be (onset, duration) in seconds") from None
+            window = (check_real("window onset", onset, 0.0, 100.0, unit="s"),
+                      check_real("window duration", duration, 0.0, 100.0, lo_open=True, unit="s"))
+        th = self.fast.theta if theta is None else np.ascontiguousarray(theta, dtype=float).ravel()
+        if th.size != L.THETA.size or not np.all(np.isfinite(th)):
+            raise ParameterError(f"`theta` must be {L.THETA.size} finite numbers (layout.THETA), got {th.size}")
         while True:
             out = self._call(x, g, steps, mesh_capacity * steps if mesh else 0,
-                             L.STATE.size if state_only else L.SENS_COLUMNS.size)
+                             L.STATE.size if state_only else L.SENS_COLUMNS.size, dist, window or self.disturbance,
+                             th)
             if out["n_mesh"] <= out["cap_mesh"]:
                 break
             mesh_capacity = out["n_mesh"] // steps + 16
         return out["walk"]
 
-    def _call(self, x, g, steps, cap_mesh, columns):
+    @staticmethod
+    def _table(disturbance, steps: int) -> np.ndarray:
+        """The driver's disturbance table for ``steps`` steps (zeros: no couple, flat ground)."""
+        from workbench.walk.options import Disturbance, disturbance_table
+
+        if disturbance is None:
+            return np.zeros((steps, L.DISTURBANCE.size))
+        if isinstance(disturbance, Disturbance):
+            return disturbance_table(disturbance, steps)
+        t = np.array(disturbance, dtype=float)
+        if t.ndim != 2 or t.shape[1] != L.DISTURBANCE.size or t.shape[0] < steps or not np.all(np.isfinite(t)):
+            raise ParameterError(f"`disturbance` must be a Disturbance or a finite table of >= {steps} rows of "
+                                 f"{L.DISTURBANCE.size} (layout.DISTURBANCE), got shape {t.shape}")
+        return np.ascontiguousarray(t[:steps])
+
+    def _call(self, x, g, steps, cap_mesh, columns, dist=None, window=None, theta=None):
         plan = self._plan
         if cap_mesh:  # Phi is recorded at the walk's sample times (the grid of SimOptions), so samples are on
             plan = self._plan_sampled
         n_samples, n_table = plan.capacity(steps), plan.n_table
-        sens_opt = np.array([*self.disturbance, columns], dtype=float)
+        sens_opt = np.array([*(window or self.disturbance), columns], dtype=float)
         buf = CallBuffers(steps, n_samples, n_table, sens_opt=sens_opt, cap_mesh=cap_mesh)
-        dist = np.zeros((steps, L.DISTURBANCE.size))  # no couple (the couple column is the sensitivity's), flat
-        buf.inputs(x, g, dist, self.fast.theta, plan.opt)
+        if dist is None:  # no couple (the couple column is the sensitivity's), flat
+            dist = np.zeros((steps, L.DISTURBANCE.size))
+        buf.inputs(x, g, dist, self.fast.theta if theta is None else theta, plan.opt)
         t0 = time.perf_counter()
         code = self._run_sens(buf.ref)
         wall = time.perf_counter() - t0
