@@ -90,6 +90,17 @@ def test_the_mfpt_follows_the_walks_and_rough_ground_shortens_it(engine):
     assert m.mfpt_low < m.mfpt < m.mfpt_high < 30
     assert np.all(np.isfinite(rough.peak_tau[~fell])) and np.all(rough.min_grf_y[~fell] > 0)
     assert rough.markov is not None and 0 < rough.markov.chain.lambda2 < 1
+    # the friction needed is a row too, and within_limits judges the rows as Limits.within_batch judges a batch
+    from workbench.walk.limits import Limits
+
+    assert np.all(np.isfinite(rough.required_friction))
+    peak = rough.peak_tau.max(axis=1)
+    for lim in (Limits(), Limits(torque_max=float(np.median(peak))), Limits(mu=0.2)):
+        within = rough.within_limits(lim)
+        assert np.array_equal(within, ~fell & (peak <= lim.torque_max) & (rough.required_friction <= lim.mu)
+                              & (rough.min_grf_y >= 0))
+    with pytest.raises(ParameterError, match="samples=True"):
+        robustness_walks(engine, None, None, walks=2, steps=2).within_limits(lim)
     gentle = robustness_walks(engine, SurfaceGains.paper(), DisturbanceModel(ground_sigma=0.003), walks=60, steps=30,
                               seed=2)
     assert gentle.mfpt.mfpt > m.mfpt_high

@@ -229,6 +229,9 @@ class RobustnessRun(CompletedResult):
         Seconds.
     walk_time_s : float
         Seconds inside ``walk_many`` (the walks themselves).
+    required_friction : numpy.ndarray or None
+        (n,) max |F_x| / F_y over each walk's samples (NaN without samples or where F_y never exceeds 1e-9 N);
+        None for a run built without it.
     """
 
     statuses: np.ndarray
@@ -247,6 +250,7 @@ class RobustnessRun(CompletedResult):
     markov: MarkovMfpt | None
     wall_time_s: float
     walk_time_s: float
+    required_friction: np.ndarray | None = None
 
     kind = "robustness walks"
 
@@ -291,6 +295,31 @@ class RobustnessRun(CompletedResult):
             (n,) bool.
         """
         return (self.statuses == "completed") & np.all(self.peak_tau <= limit, axis=1)
+
+    def within_limits(self, limits) -> np.ndarray:
+        """Which walks completed within ``limits`` at every sample, as ``Limits.within_batch`` judges a batch.
+
+        Parameters
+        ----------
+        limits : Limits
+            The ground force, friction and torque limits (``workbench.walk.limits``).
+
+        Returns
+        -------
+        numpy.ndarray
+            (n,) bool: completed, min F_y >= grf_min, friction needed <= mu and every peak |tau| <= torque_max.
+
+        Raises
+        ------
+        ParameterError
+            The run was walked without samples (no peak torques, ground forces or friction).
+        """
+        if self.required_friction is None or not np.isfinite(self.peak_tau).any():
+            raise ParameterError("the run has no samples: walk it with robustness_walks(..., samples=True)")
+        with np.errstate(invalid="ignore"):
+            return ((self.statuses == "completed") & (self.min_grf_y >= limits.grf_min)
+                    & (np.nan_to_num(self.required_friction, nan=np.inf) <= limits.mu)
+                    & (self.peak_tau.max(axis=1) <= limits.torque_max))
 
     @property
     def message(self) -> str:
@@ -426,6 +455,7 @@ def robustness_walks(engine, gains: SurfaceGains | None = None, disturbance: Dis
     done = np.zeros(walks, dtype=int)
     peak = np.full((walks, 4), np.nan)
     fy = np.full(walks, np.nan)
+    friction = np.full(walks, np.nan)
     x_post = np.full((walks, steps, 10), np.nan) if markov_cells else None
     driver = DriverOptions(samples=samples)
     walk_time = 0.0
@@ -438,7 +468,7 @@ def robustness_walks(engine, gains: SurfaceGains | None = None, disturbance: Dis
                              workers=workers)
         walk_time += b.wall_time
         status[lo:hi], detail[lo:hi], done[lo:hi] = b.status, b.detail, b.steps_completed
-        peak[lo:hi], fy[lo:hi] = b.peak_tau, b.min_grf_y
+        peak[lo:hi], fy[lo:hi], friction[lo:hi] = b.peak_tau, b.min_grf_y, b.required_friction
         if x_post is not None:
             x_post[lo:hi] = b.x_post
         notify(progress, f"{hi}/{walks} walks ({np.mean(status[:hi] == 'completed'):.1%} walked every step)", hi,
@@ -450,4 +480,4 @@ def robustness_walks(engine, gains: SurfaceGains | None = None, disturbance: Dis
         tr = transitions_from_walks(x_post, status, np.broadcast_to(x0, (walks, 10)))
         chain = markov_mfpt(tr.pre, tr.post, start=tr.start, cells=markov_cells, seed=seed)
     return RobustnessRun(status, detail, done, peak, fy, draws.factors, steps, disturbance, seed, start, gains,
-                         options, estimate, chain, time.perf_counter() - t0, walk_time)
+                         options, estimate, chain, time.perf_counter() - t0, walk_time, friction)
