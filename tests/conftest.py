@@ -4,6 +4,8 @@ seeded rng."""
 
 from __future__ import annotations
 
+import functools
+
 import numpy as np
 import pytest
 
@@ -70,3 +72,13 @@ def random_state(rng: np.random.Generator, n: int | None = None, q_scale: float 
     """Random configurations (uniform in +-q_scale rad) and velocities (normal, dq_scale rad/s)."""
     shape = (5,) if n is None else (n, 5)
     return rng.uniform(-q_scale, q_scale, shape), dq_scale * rng.standard_normal(shape)
+
+
+@functools.cache
+def paper_verification_quick():
+    """``verify_gains`` of the paper's gains at the quick scale, made once per session (about 20 s) and shared by
+    the verification's tests, its result factory and the robust study's tests; never changed by them."""
+    from workbench.analysis.verify import verify_gains
+    from workbench.model.control import SurfaceGains
+
+    return verify_gains(SurfaceGains.paper(), scale="quick")

@@ -199,6 +199,13 @@ def _push_frontier(tmp: Path):
                           settle_steps=2)]
 
 
+def _verification(tmp: Path):
+    from conftest import paper_verification_quick
+
+    # the quick verification of the paper's gains, shared with tests/analysis/test_verify.py (one run a session)
+    return [paper_verification_quick()]
+
+
 #: qualified class name -> tmp folder -> real instances (each a small run)
 FACTORIES = {
     "workbench.walk.results.WalkResult": lambda tmp: [_walker().walk(2), _walker().walk(
@@ -219,6 +226,7 @@ FACTORIES = {
     "workbench.analysis.montecarlo.RobustnessRun": _robustness_run,
     "workbench.analysis.push_limits.PushCheck": _push_check,
     "workbench.analysis.push_limits.PushFrontier": _push_frontier,
+    "workbench.analysis.verify.Verification": _verification,
 }
 
 
