@@ -78,7 +78,7 @@ def test_each_value_is_the_raw_walks(v):
     w = m["within_limits"]
     assert w["falls"] >= m["falls_only"]["falls"] and w["steps_completed"] <= r.steps_completed.sum()
     assert w["estimate"] == pytest.approx(w["steps_completed"] / w["falls"])
-    assert m["rewalk_mismatches"] == 0 and m["walks"] == SCALES["quick"]["mfpt_walks"]
+    assert m["walks"] == SCALES["quick"]["mfpt_walks"] and m["search_walks"] >= m["walks_breaking_a_limit"]
     # sigma 10 mm is where the issue puts the paper's gains: an MFPT of 10-100 steps
     assert 10 <= w["estimate"] <= 100 and t["mfpt_ratio"]["reference_in_band"]
 
@@ -98,6 +98,8 @@ def test_a_limit_break_is_a_first_passage_at_its_step(walker):
     draws = DisturbanceModel(ground_sigma=0.01).draw(30, 30, MFPT_SEED, engine.step_time, engine.plant.params)
     for i in moved[:3]:
         d = draws.disturbances[i]
+        # the whole walk's samples put its first break in the step after those completed within the limit
+        assert first_break_step(engine.walk(gains, 30, x0, None, walker.options, disturbance=d), lim) == k[i] + 1
         for steps, within in ((int(k[i]), True), (int(k[i]) + 1, False)):
             if steps == 0:
                 continue

@@ -18,14 +18,16 @@ saw, every walk on a point foot (the pinned push check besides, for comparison) 
     and their ratio.
 
 **The MFPT within the limits.** A walk's first passage is its fall, or the first step in which it breaks a limit,
-whichever comes first. The batch rows give each walk's extremes over all its samples, not per step, so every walk
-whose extremes break a limit is walked again alone (the same driver on the same inputs: the same walk, bit for
-bit) and its first breaking sample gives the step; that walk then counts as fallen after the steps completed before
-it. Walks that complete every step within the limits are right-censored at ``steps`` (and a ``diverged`` walk, an
-integrator stop, at the steps it made: ``mfpt.CENSORED_STATUSES``). The estimate is the constant-hazard one of
-``mfpt.mfpt_estimate`` (steps completed / passages, with its 95 % likelihood-ratio interval; with no passage, an
-exact one-sided lower bound and no upper one), whose use of the censored walks' steps is what makes 1,000 walks of
-100 steps measure an MFPT of thousands. The falls-only MFPT (limits ignored) is reported beside it.
+whichever comes first. The batch rows give each walk's extremes over all its samples, not per step, so for every
+walk whose extremes break a limit the step is searched: its first 1, 2, 4, ... steps are walked again (the same
+driver on the same inputs: the walk's own first steps, bit for bit) until they break the limit, then bisected; the
+walk counts as fallen after the steps completed before the breaking one (a break only in the step a walk fell in
+leaves its fall as it was). Walks that complete every step within the limits are right-censored at ``steps`` (and a
+``diverged`` walk, an integrator stop, at the steps it made: ``mfpt.CENSORED_STATUSES``). The estimate is the
+constant-hazard one of ``mfpt.mfpt_estimate`` (steps completed / passages, with its 95 % likelihood-ratio interval;
+with no passage, an exact one-sided lower bound and no upper one), whose use of the censored walks' steps is what
+makes 1,000 walks of 100 steps measure an MFPT of thousands. The falls-only MFPT (limits ignored) is reported beside
+it.
 
 The targets (:data:`TARGETS`) are judged on these numbers; ``Verification.targets`` gives each one's value,
 threshold, whether it is met and what binds.
@@ -36,7 +38,6 @@ from __future__ import annotations
 import math
 import time
 from collections import Counter
-from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -57,7 +58,7 @@ from workbench.core.result import Result
 from workbench.core.validate import check_choice, check_int, check_real
 from workbench.model.control import ControllerOptions, SurfaceGains
 from workbench.walk.limits import Limits
-from workbench.walk.options import RISE_MAX, SimOptions
+from workbench.walk.options import RISE_MAX, DriverOptions, SimOptions
 
 __all__ = ["Verification", "verify_gains", "SCALES", "TARGETS", "WALK_STEPS", "PUSH_TORQUE", "PUSH_DURATION",
            "MC_SPREAD", "MC_STEPS", "MC_SEED", "GROUND_SIGMA", "MFPT_SEED", "PAPER_MFPT_BAND", "first_break_step"]
@@ -178,6 +179,36 @@ def _estimate_dict(m) -> dict:
             "constant_hazard_p": m.check_p, "constant_hazard": m.constant_hazard}
 
 
+def _first_break(engine, gains, x0, options, disturbances: list, completed, limits: Limits, workers: int):
+    """For each walk (its disturbance and the steps it completed), the first step s such that the walk's first s
+    steps break a limit, or None when its completed steps stay within the limits; and the walks walked to find out.
+
+    An exponential search (1, 2, 4, ... steps) and then a bisection, each round's walks batched by their step count
+    on ``walk_many``: the walks are the same as the Monte Carlo's (the same driver on the same inputs, the first s
+    steps of a walk are the walk's), a few times their length in all and far fewer for an early break.
+    """
+    n = len(disturbances)
+    hi = np.asarray(completed, dtype=np.int64)
+    lo = np.zeros(n, dtype=np.int64)            # its first lo steps are within the limits
+    up = np.full(n, -1, dtype=np.int64)         # its first up steps break one (-1: not found yet)
+    active = hi > 0
+    driver = DriverOptions(samples=True)
+    walked = 0
+    while active.any():
+        trial = np.where(up < 0, np.minimum(np.maximum(2 * lo, 1), hi), (lo + up) // 2)
+        done = active & (((up < 0) & (lo >= hi)) | ((up >= 0) & (trial <= lo)))
+        active &= ~done
+        for s in np.unique(trial[active]):
+            idx = np.flatnonzero(active & (trial == s))
+            b = engine.walk_many(gains, int(s), x0, options=options, driver=driver,
+                                 disturbance=[disturbances[i] for i in idx], workers=workers)
+            walked += idx.size
+            ok = limits.within_batch(b)
+            lo[idx[ok]] = s
+            up[idx[~ok]] = s
+    return [None if u < 0 else int(u) for u in up], walked
+
+
 def _mfpt_within(engine, gains: SurfaceGains, options: SimOptions, limits: Limits, sigma: float, walks: int,
                  steps: int, workers: int, progress) -> tuple:
     """The MFPT on random ground of one gain set: falls only, and within the limits (the module's rule); also the
@@ -191,29 +222,19 @@ def _mfpt_within(engine, gains: SurfaceGains, options: SimOptions, limits: Limit
     x0 = cycle_state(engine, gains, options)
     draws = model.draw(walks, steps, MFPT_SEED, engine.step_time, engine.plant.params)
     again = np.flatnonzero(broke)
-
-    def rewalk(i):
-        r = engine.walk(gains, steps, x0, None, options, disturbance=draws.disturbances[i])
-        return i, r.status, first_break_step(r, limits)
-
-    mismatched = 0
+    first, searched = _first_break(engine, gains, x0, options, [draws.disturbances[i] for i in again], k[again],
+                                   limits, workers)
     by_limit = 0
-    with ThreadPoolExecutor(max_workers=workers) as pool:
-        for i, status, step in pool.map(rewalk, again):
-            if status != run.statuses[i]:
-                mismatched += 1
-            if step is None:
-                continue
-            before = step - 1
-            if not fell[i] or before < k[i]:
-                by_limit += 1
-            k[i] = min(k[i], before)
-            fell[i] = True
+    for i, step in zip(again, first):
+        before = k[i] if step is None else step - 1   # not within its completed steps: in the step it ended in
+        if not fell[i] or before < k[i]:
+            by_limit += 1
+        k[i], fell[i] = before, True
     within = mfpt_estimate(k, fell)
     return {"walks": int(walks), "steps": int(steps), "seed": MFPT_SEED, "start": "cycle", "sigma_m": sigma,
             "falls_only": _estimate_dict(run.mfpt), "within_limits": _estimate_dict(within),
             "passages_by_limit": int(by_limit), "walks_breaking_a_limit": int(broke.sum()),
-            "censored": int((~fell).sum()), "rewalk_mismatches": int(mismatched),
+            "censored": int((~fell).sum()), "search_walks": int(searched),
             "counts": run.counts(), "wall_time_s": run.wall_time_s}, run, k, fell
 
 
@@ -379,7 +400,7 @@ class Verification(Result):
         im = f.get("multipliers_imag")
         if im is not None and len(im):
             kind = " (a complex pair)" if abs(im[0]) > 1e-9 else " (real)"
-        binds = f"largest |mu| {mods[0]:.4f}{kind}" if mods else "the dominant multiplier"
+        binds = f"the largest multiplier's modulus {mods[0]:.4f}{kind}" if mods else "the dominant multiplier"
         return float(f["spectral_radius"]), binds, {}
 
     # ------------------------------------------------------------------------------------------ the vocabulary
