@@ -106,6 +106,18 @@ def test_a_limit_break_is_a_first_passage_at_its_step(walker):
             b = engine.walk_many(gains, steps, x0, options=walker.options, driver=DriverOptions(samples=True),
                                  disturbance=[d])
             assert bool(lim.within_batch(b)[0]) is within, (i, steps)
+    # walks that complete every step but break the limit on the way (their step found by the search over their
+    # first steps) agree with their whole walk's samples too
+    gentle = DisturbanceModel(ground_sigma=0.003)
+    m3, run3, k3, passed3 = _mfpt_within(engine, gains, walker.options, Limits(torque_max=490.0), 0.003, 30, 30, 2,
+                                         None)
+    done = np.flatnonzero((run3.statuses == "completed") & passed3)
+    assert done.size >= 10 and m3["censored"] == 30 - done.size
+    x3 = cycle_state(engine, gains, walker.options)
+    d3 = gentle.draw(30, 30, MFPT_SEED, engine.step_time, engine.plant.params).disturbances
+    for i in done[::max(1, done.size // 4)]:
+        r = engine.walk(gains, 30, x3, None, walker.options, disturbance=d3[i])
+        assert first_break_step(r, Limits(torque_max=490.0)) == k3[i] + 1
     # with limits nothing reaches, the first passages are the falls
     m2, run2, k2, passed2 = _mfpt_within(engine, gains, walker.options, Limits(torque_max=1e6, mu=10.0), 0.01, 30,
                                          30, 2, None)

@@ -18,11 +18,12 @@ saw, every walk on a point foot (the pinned push check besides, for comparison) 
     and their ratio.
 
 **The MFPT within the limits.** A walk's first passage is its fall, or the first step in which it breaks a limit,
-whichever comes first. The batch rows give each walk's extremes over all its samples, not per step, so for every
-walk whose extremes break a limit the step is searched: its first 1, 2, 4, ... steps are walked again (the same
-driver on the same inputs: the walk's own first steps, bit for bit) until they break the limit, then bisected; the
-walk counts as fallen after the steps completed before the breaking one (a break only in the step a walk fell in
-leaves its fall as it was). Walks that complete every step within the limits are right-censored at ``steps`` (and a
+whichever comes first. The batch rows give each walk's extremes over all its samples, not per step, so the step of
+every walk whose extremes break a limit is found by walking it again (the same driver on the same inputs: the walk's
+own first steps, bit for bit): its first step, in one batch; a walk that fell, once more to its fall, sampled, its
+samples giving the step; a walk that completed, its first 2, 4, 8, ... steps and a bisection, batched. The walk then
+counts as fallen after the steps completed before the breaking one (a break only in the step a walk fell in leaves
+its fall as it was). Walks that complete every step within the limits are right-censored at ``steps`` (and a
 ``diverged`` walk, an integrator stop, at the steps it made: ``mfpt.CENSORED_STATUSES``). The estimate is the
 constant-hazard one of ``mfpt.mfpt_estimate`` (steps completed / passages, with its 95 % likelihood-ratio interval;
 with no passage, an exact one-sided lower bound and no upper one), whose use of the censored walks' steps is what
@@ -179,33 +180,52 @@ def _estimate_dict(m) -> dict:
             "constant_hazard_p": m.check_p, "constant_hazard": m.constant_hazard}
 
 
-def _first_break(engine, gains, x0, options, disturbances: list, completed, limits: Limits, workers: int):
+def _first_break(engine, gains, x0, options, disturbances: list, completed, known, limits: Limits, workers: int):
     """For each walk (its disturbance and the steps it completed), the first step s such that the walk's first s
     steps break a limit, or None when its completed steps stay within the limits; and the walks walked to find out.
 
-    An exponential search (1, 2, 4, ... steps) and then a bisection, each round's walks batched by their step count
-    on ``walk_many``: the walks are the same as the Monte Carlo's (the same driver on the same inputs, the first s
-    steps of a walk are the walk's), a few times their length in all and far fewer for an early break.
+    The walks are the Monte Carlo's own, walked again (the same driver on the same inputs: the first s steps of a
+    walk are the walk's). First every walk's first step, in one batch: a set that breaks a limit at once costs a
+    step a walk. Then a walk not ``known`` to break a limit within its completed steps (one that fell: its extremes
+    may come from the step it fell in alone) is walked once more, sampled, to its fall, and its samples give the
+    step (:func:`first_break_step`). A walk known to break one (it completed every step) is searched: its first 2,
+    4, 8, ... steps, then a bisection, each round's walks batched by their step count on ``walk_many``.
     """
     n = len(disturbances)
     hi = np.asarray(completed, dtype=np.int64)
+    known = np.asarray(known, dtype=bool)
     lo = np.zeros(n, dtype=np.int64)            # its first lo steps are within the limits
-    up = np.full(n, -1, dtype=np.int64)         # its first up steps break one (-1: not found yet)
-    active = hi > 0
+    up = np.where(known, hi, -1)                # its first up steps break one (-1: not known)
     driver = DriverOptions(samples=True)
     walked = 0
+
+    def batch(idx, steps):
+        nonlocal walked
+        b = engine.walk_many(gains, int(steps), x0, options=options, driver=driver,
+                             disturbance=[disturbances[i] for i in idx], workers=workers)
+        walked += idx.size
+        ok = limits.within_batch(b)
+        lo[idx[ok]] = steps
+        up[idx[~ok]] = steps
+
+    one = np.flatnonzero(hi > 0)
+    if one.size:
+        batch(one, 1)
+    for i in np.flatnonzero(~known & (up < 0) & (lo < hi)):
+        r = engine.walk(gains, int(hi[i]) + 1, x0, None, options, disturbance=disturbances[i])
+        walked += 1
+        step = first_break_step(r, limits)
+        if step is not None and step <= hi[i]:
+            lo[i], up[i] = step - 1, step
+        else:
+            lo[i] = hi[i]
+    active = up > lo + 1                        # known to break, the step not yet found
     while active.any():
-        trial = np.where(up < 0, np.minimum(np.maximum(2 * lo, 1), hi), (lo + up) // 2)
-        done = active & (((up < 0) & (lo >= hi)) | ((up >= 0) & (trial <= lo)))
-        active &= ~done
+        t_exp = 2 * lo
+        trial = np.where(t_exp < up, t_exp, (lo + up) // 2)
         for s in np.unique(trial[active]):
-            idx = np.flatnonzero(active & (trial == s))
-            b = engine.walk_many(gains, int(s), x0, options=options, driver=driver,
-                                 disturbance=[disturbances[i] for i in idx], workers=workers)
-            walked += idx.size
-            ok = limits.within_batch(b)
-            lo[idx[ok]] = s
-            up[idx[~ok]] = s
+            batch(np.flatnonzero(active & (trial == s)), s)
+        active = up > lo + 1
     return [None if u < 0 else int(u) for u in up], walked
 
 
@@ -223,7 +243,7 @@ def _mfpt_within(engine, gains: SurfaceGains, options: SimOptions, limits: Limit
     draws = model.draw(walks, steps, MFPT_SEED, engine.step_time, engine.plant.params)
     again = np.flatnonzero(broke)
     first, searched = _first_break(engine, gains, x0, options, [draws.disturbances[i] for i in again], k[again],
-                                   limits, workers)
+                                   run.statuses[again] == "completed", limits, workers)
     by_limit = 0
     for i, step in zip(again, first):
         before = k[i] if step is None else step - 1   # not within its completed steps: in the step it ended in
@@ -260,8 +280,9 @@ class Verification(Result):
         The ground's roughness of the MFPT (m).
     walk : dict
         (a) the 120-step walk: status, message, steps, success, peak_torque_Nm, min_grf_vertical_N,
-        required_friction, ``margins`` (``LIMIT_NAMES`` -> slack), ``margins_fraction`` (slack over the limit:
-        grf by the robot's weight) and ``within_limits``.
+        required_friction, ``margins`` (``LIMIT_NAMES`` -> slack in N or N m, ``Limits.walk_margins``),
+        ``margins_fraction`` (as ``PushCheck.margins``: (min F_y - grf_min) / weight, (mu - friction needed) / mu,
+        (torque_max - peak |tau|) / torque_max) and ``within_limits``.
     stability : dict
         (b) frozen_margin_reference, frozen_margin_walk (1/s) and ``floquet`` (``FloquetResult.summary()`` or
         ``{"error": ...}``).
@@ -347,7 +368,9 @@ class Verification(Result):
         w = self.walk
         if not w.get("success"):
             return None, f"the walk did not complete: {w.get('status')} ({w.get('message')})", {}
-        frac = w["margins_fraction"]
+        frac = {k: v for k, v in w["margins_fraction"].items() if v is not None}
+        if not frac:
+            return None, "no samples to judge the limits by", {}
         name = min(frac, key=lambda k: frac[k])
         return float(frac[name]), f"{name} (slack {w['margins'][name]:.4g} {_UNITS[name]})", {}
 
@@ -515,8 +538,12 @@ def _walk_part(walker, gains: SurfaceGains, limits: Limits) -> tuple[dict, objec
     s = walk.summary()
     margins = limits.walk_margins(walk)
     weight = float(walker.plant_params.total_mass * walker.plant_params.gravity)
-    scale = {"grf_min": weight, "friction": weight, "torque": limits.torque_max}
-    frac = {k: (v / scale[k] if math.isfinite(v) else None) for k, v in margins.items()}
+    # as PushCheck.margins: the ground force's slack by the weight, the friction's and the torque's by their limit
+    need = s.get("required_friction")
+    frac = {"grf_min": margins["grf_min"] / weight,
+            "friction": None if need is None else (limits.mu - need) / limits.mu,
+            "torque": margins["torque"] / limits.torque_max}
+    frac = {k: (v if v is not None and math.isfinite(v) else None) for k, v in frac.items()}
     ok = bool(walk.success) and all(v is not None and v >= 0 for v in frac.values())
     return {"status": walk.status, "message": walk.message, "steps": int(s.get("steps_completed", 0) or 0),
             "success": bool(walk.success), "peak_torque_Nm": s.get("peak_torque_Nm"),
