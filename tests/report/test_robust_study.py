@@ -14,7 +14,7 @@ from conftest import paper_verification_quick
 from workbench.core.errors import ConfigError, ParameterError
 from workbench.core.fileio import read_manifest
 from workbench.model.control import SurfaceGains
-from workbench.report.robust_study import COMMAND, ROBUST, render_readme, robust_study
+from workbench.report.robust_study import COMMAND, ROBUST, redraw, render_readme, robust_study
 
 pytestmark = pytest.mark.codegen
 
@@ -81,6 +81,9 @@ def test_the_folder_is_one_set_and_its_readme_is_the_summary(paper, tmp_path):
     assert "| 0 | Solve_Succeeded | 41 | 712.5 | torque, mu |" in readme
     assert "| 1 | Infeasible_Problem_Detected | 200 | n/a | none |" in readme
     assert s["figures"] == ["targets.png", "frontier.png", "push_check.png"]
+    # the README and the targets figure drawn again from summary.json alone: the same README
+    assert redraw(out) == saved and (out / "README.md").read_text() == readme
+    assert sorted(read_manifest(out)) == sorted(s["figures"] + ["README.md", "summary.json"])
     # without a robust set the old push check is not carried over
     robust_study(out, summary_path=None, scale="quick", verified=[paper])
     assert "push_check.png" not in read_manifest(out) and not (out / "push_check.png").exists()

@@ -85,6 +85,9 @@ def targets_figure(verifications: dict, labels: dict | None = None):
                      alpha=1.0 if hatch is None else 0.55)
             ax_p.text(i + off, 0 if math.isnan(frac) else frac, "n/a" if n is None else f"{n}/{of}", ha="center",
                       va="bottom", fontsize=7)
+    if all((v["pushes"]["recovered"][k] or 0) == 0 for v in s for k in ("point_foot", "pinned")):
+        ax_p.text(0.5, 0.45, "no set recovers any of these pushes within the limits", transform=ax_p.transAxes,
+                  ha="center", fontsize=9, color="0.3")
     ax_p.axhline(1.0, color="k", ls="--", lw=0.9, label="target: every walk, point foot")
     ax_p.legend(loc="upper left", fontsize=8)
     ax_p.set_ylim(0, 1.25)

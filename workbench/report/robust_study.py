@@ -195,8 +195,15 @@ def redraw(out: str | Path = "results/robust_tune") -> dict:
         summary["gain_sets"], summary["command"]
     except (OSError, ValueError, KeyError, TypeError) as err:
         raise ConfigError(f"{out / 'summary.json'}: not a robust study's summary ({err})") from None
-    save_figure(_targets_figure(summary), out / "targets.png")
-    atomic_write_text(out / "README.md", render_readme(summary))
+    import shutil
+
+    # staged like the run, the set's other files copied as they are: the manifest names the whole set again
+    with staged_folder(out, owned=OUTPUT_FILES) as stage:
+        for name in OUTPUT_FILES:
+            if name not in ("README.md", "targets.png") and (out / name).is_file():
+                shutil.copy2(out / name, stage / name)
+        save_figure(_targets_figure(summary), stage / "targets.png")
+        atomic_write_text(stage / "README.md", render_readme(summary))
     return summary
 
 
@@ -209,7 +216,9 @@ def _num(v, spec: str = ".3g") -> str:
         return "n/a"
     if isinstance(v, bool):
         return "yes" if v else "no"
-    if isinstance(v, (int, float)):
+    if isinstance(v, int):
+        return str(v)
+    if isinstance(v, float):
         return "inf" if math.isinf(v) else format(v, spec)
     return str(v)
 
