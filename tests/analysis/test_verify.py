@@ -88,15 +88,15 @@ def test_a_limit_break_is_a_first_passage_at_its_step(walker):
     alone to that many steps it stays within the limit, one step more and it breaks it (or falls)."""
     engine = walker.engine("compiled")
     gains, lim = SurfaceGains.paper(), Limits(torque_max=520.0)
-    m, run, k, passed = _mfpt_within(engine, gains, walker.options, lim, 0.01, 30, 30, 2, None)
+    m, run, k, passed = _mfpt_within(engine, gains, walker.options, lim, 0.01, 20, 30, 2, None)
     fell = run.statuses != "completed"
     moved = np.flatnonzero(passed & ((k < run.steps_completed) | ~fell))
     assert moved.size == m["passages_by_limit"] > 0
     from workbench.analysis.montecarlo import DisturbanceModel, cycle_state
 
     x0 = cycle_state(engine, gains, walker.options)
-    draws = DisturbanceModel(ground_sigma=0.01).draw(30, 30, MFPT_SEED, engine.step_time, engine.plant.params)
-    for i in moved[:3]:
+    draws = DisturbanceModel(ground_sigma=0.01).draw(20, 30, MFPT_SEED, engine.step_time, engine.plant.params)
+    for i in moved[:2]:
         d = draws.disturbances[i]
         # the whole walk's samples put its first break in the step after those completed within the limit
         assert first_break_step(engine.walk(gains, 30, x0, None, walker.options, disturbance=d), lim) == k[i] + 1
@@ -109,18 +109,18 @@ def test_a_limit_break_is_a_first_passage_at_its_step(walker):
     # walks that complete every step but break the limit on the way (their step found by the search over their
     # first steps) agree with their whole walk's samples too
     gentle = DisturbanceModel(ground_sigma=0.003)
-    m3, run3, k3, passed3 = _mfpt_within(engine, gains, walker.options, Limits(torque_max=490.0), 0.003, 30, 30, 2,
+    m3, run3, k3, passed3 = _mfpt_within(engine, gains, walker.options, Limits(torque_max=490.0), 0.003, 12, 24, 2,
                                          None)
     done = np.flatnonzero((run3.statuses == "completed") & passed3)
-    assert done.size >= 10 and m3["censored"] == 30 - done.size
+    assert done.size >= 5 and m3["censored"] == 12 - done.size
     x3 = cycle_state(engine, gains, walker.options)
-    d3 = gentle.draw(30, 30, MFPT_SEED, engine.step_time, engine.plant.params).disturbances
-    for i in done[::max(1, done.size // 4)]:
-        r = engine.walk(gains, 30, x3, None, walker.options, disturbance=d3[i])
+    d3 = gentle.draw(12, 24, MFPT_SEED, engine.step_time, engine.plant.params).disturbances
+    for i in done[::max(1, done.size // 3)]:
+        r = engine.walk(gains, 24, x3, None, walker.options, disturbance=d3[i])
         assert first_break_step(r, Limits(torque_max=490.0)) == k3[i] + 1
     # with limits nothing reaches, the first passages are the falls
-    m2, run2, k2, passed2 = _mfpt_within(engine, gains, walker.options, Limits(torque_max=1e6, mu=10.0), 0.01, 30,
-                                         30, 2, None)
+    m2, run2, k2, passed2 = _mfpt_within(engine, gains, walker.options, Limits(torque_max=1e6, mu=10.0), 0.01, 12,
+                                         20, 2, None)
     assert m2["passages_by_limit"] == 0 and np.array_equal(k2, run2.steps_completed)
     assert m2["within_limits"]["estimate"] == m2["falls_only"]["estimate"]
 

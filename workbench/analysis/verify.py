@@ -5,8 +5,9 @@ saw, every walk on a point foot (the pinned push check besides, for comparison) 
 ``walk.limits.Limits`` (F_y >= grf_min, |F_x| <= mu F_y, |tau_i| <= torque_max at every sample):
 
 (a) the 120-step walk from the reference at t = 0, its limits' margins (``Limits.walk_margins``);
-(b) the stability figures of ``workbench stability``: the frozen-time margin along the reference and the walk, the
-    cycle's exact Floquet multipliers, spectral radius and gait sensitivity norm (``stability.orbit``);
+(b) the stability figures of ``workbench stability``: the frozen-time margin along the reference, the cycle's exact
+    Floquet multipliers, spectral radius and gait sensitivity norm (``stability.orbit``); not the frozen-time
+    margin along the walk, which adds seconds a set and no target;
 (c) the paper's push (700 N m for 0.02 s) at every onset of the 18-onset grid (0 to 0.425 s by 0.025 s), both
     directions, point foot and pinned (``push_limits.push_check``), and the largest push recovered within the
     limits at the weakest onset (``push_limits.push_frontier``, whose grid is walked once for every torque limit);
@@ -284,7 +285,7 @@ class Verification(Result):
         ``margins_fraction`` (as ``PushCheck.margins``: (min F_y - grf_min) / weight, (mu - friction needed) / mu,
         (torque_max - peak |tau|) / torque_max) and ``within_limits``.
     stability : dict
-        (b) frozen_margin_reference, frozen_margin_walk (1/s) and ``floquet`` (``FloquetResult.summary()`` or
+        (b) frozen_margin_reference (1/s) and ``floquet`` (``FloquetResult.summary()`` or
         ``{"error": ...}``).
     push_point, push_pinned : PushCheck or None
         (c) the 700 N m push check, point foot and pinned.
@@ -533,7 +534,7 @@ def _ratio(a, b):
     return math.inf if math.isinf(a) else (0.0 if math.isinf(b) else a / b)
 
 
-def _walk_part(walker, gains: SurfaceGains, limits: Limits) -> tuple[dict, object]:
+def _walk_part(walker, gains: SurfaceGains, limits: Limits) -> dict:
     walk = walker.walk(WALK_STEPS, gains)
     s = walk.summary()
     margins = limits.walk_margins(walk)
@@ -548,7 +549,7 @@ def _walk_part(walker, gains: SurfaceGains, limits: Limits) -> tuple[dict, objec
     return {"status": walk.status, "message": walk.message, "steps": int(s.get("steps_completed", 0) or 0),
             "success": bool(walk.success), "peak_torque_Nm": s.get("peak_torque_Nm"),
             "min_grf_vertical_N": s.get("min_grf_vertical_N"), "required_friction": s.get("required_friction"),
-            "margins": margins, "margins_fraction": frac, "within_limits": ok}, walk
+            "margins": margins, "margins_fraction": frac, "within_limits": ok}
 
 
 def verify_gains(gains: SurfaceGains, controller: ControllerOptions | None = None, limits: Limits = DEFAULT_LIMITS,
@@ -589,7 +590,7 @@ def verify_gains(gains: SurfaceGains, controller: ControllerOptions | None = Non
     ParameterError
         A bad argument (named, with the value and the limit), or a reference verification made otherwise.
     """
-    from workbench.stability.frozen import hurwitz_margin, hurwitz_of_walk
+    from workbench.stability.frozen import hurwitz_margin
     from workbench.stability.orbit import OrbitError, StepMap
     from workbench.walk.walker import Walker
 
@@ -633,17 +634,14 @@ def verify_gains(gains: SurfaceGains, controller: ControllerOptions | None = Non
     # (a) the 120-step walk
     t0 = time.perf_counter()
     point = Walker(controller=controller)
-    walk, result = _walk_part(point, gains, limits)
+    walk = _walk_part(point, gains, limits)
     times["walk"] = time.perf_counter() - t0
     say(f"{WALK_STEPS}-step walk: {walk['status']}, within the limits: {walk['within_limits']}")
 
     # (b) the stability figures
     t0 = time.perf_counter()
     stability = {"frozen_margin_reference": float(hurwitz_margin(gains, gait=point.gait,
-                                                                 model=point.controller.model)),
-                 "frozen_margin_walk": (float(hurwitz_of_walk(result, gains, gait=point.gait,
-                                                              model=point.controller.model).margin)
-                                        if result.t.size else None)}
+                                                                 model=point.controller.model))}
     try:
         stability["floquet"] = StepMap(point).linearise(gains).summary()
     except (OrbitError, WorkbenchError) as err:
