@@ -18,7 +18,7 @@ FOLDER = Path(__file__).resolve().parents[2] / "notebooks"
 PRESENT = [n for n in NOTEBOOKS if (FOLDER / f"{n}.py").is_file()]
 #: the longest in short mode (8 to 13 s each, a tuner or grids of walks): run whole with -m slow; the default run
 #: checks their cells statically (test_notebook_cells_compile_and_what_they_use_of_workbench_exists)
-SLOW_NOTEBOOKS = {"03_stability_regions", "04_tuning", "05_robustness"}
+SLOW_NOTEBOOKS = {"02_walk", "03_stability_regions", "04_tuning", "05_robustness"}
 
 
 def test_every_notebook_file_is_listed():

@@ -164,9 +164,11 @@ def reproduce_kill_check(tmp_path: Path, fractions) -> dict:
     return outcomes
 
 
+@pytest.mark.slow
 def test_reproduce_killed_leaves_old_or_new_set(tmp_path):
     """Three kills (before the figures, halfway through them, after the publish); the spread over the whole figure
-    window is test_reproduce_killed_leaves_old_or_new_set_many (-m slow)."""
+    window is test_reproduce_killed_leaves_old_or_new_set_many. Both slow (36 s here): the default run keeps
+    test_simulate_killed_leaves_old_or_new_pair, the same staged publish."""
     outcomes = reproduce_kill_check(tmp_path, fractions=(0.5,))
     # every kill left one of the two sets (checked per kill); which one depends on the machine's load: a kill late
     # in the figure window can come after the publish on a busy machine, so only "both were seen" is asserted

@@ -81,7 +81,7 @@ def test_smoothed_limit_is_a_lower_bound_of_the_worst_sample(tight):
     rows = np.concatenate([np.flatnonzero(m["step"] == k)[:-1] for k in range(1, sc.steps + 1)])
     r = np.array(tight.ref(m["t_step"][rows][None, :]))
     worst = np.array(tight.path(m["x"][rows].T, r, g.as_vector(), np.zeros((1, rows.size)),
-                                tight.theta0)).min(axis=1)
+                                tight.theta0, np.zeros((1, rows.size)))).min(axis=1)
     ks, _, _ = tight._scenario(sc, g, 30.0, None, None, False)
     assert np.all(ks[:-1] <= worst + 1e-12)
     assert np.all(worst - ks[:-1] <= np.log(rows.size) / tight.o.smoothing + 1e-12)
@@ -112,10 +112,12 @@ def test_scenarios_and_options():
 
 
 def test_small_tune_end_to_end(walker):
-    """One start, one push scenario, one plant, two proximal rounds: the result is a feasible point whose claimed
-    push an independent walk (Walker.walk from the cycle, the same push) completes within the limits."""
+    """One start, one push scenario, one plant, P bounded at 60 N m: the search converges (a solve that ends inside
+    its box) at a feasible point whose claimed push an independent walk (Walker.walk from the cycle, the same push,
+    sampled every 1 ms) completes within the limits."""
     o = R.RobustOptions(onsets=(0.1,), signs=(1,), steps_after=1, plants=1, plant_spread=0.05, plant_steps=2,
-                        stages=1, ground_rises=(), start_steps=0, starts=1, max_iter=8, rounds=2, max_radius=0.9)
+                        stages=1, ground_rises=(), start_steps=0, starts=1, max_iter=15, rounds=4, max_radius=0.9,
+                        push_max=60.0)
     res = R.tune_robust(o, walker, workers=1)
     assert len(res.starts) == 1
     st = res.starts[0]
@@ -123,7 +125,8 @@ def test_small_tune_end_to_end(walker):
     assert "robust tune" in res.report() and res.summary()["starts"][0]["stages"]
     if not res.success:
         pytest.fail(res.message)
-    assert res.push_Nm > 0 and res.gains is not None
+    assert res.push_Nm == pytest.approx(60.0, rel=1e-3) and res.gains is not None and "bound P" in res.active
+    assert st.converged, st.message
     # the independent check: the compiled walk of the claimed push from the cycle, sampled every 1 ms
     orbit = R.StepMap(walker).linearise(res.gains)
     push = PushParams(torque=res.push_Nm, duration=o.push_duration, step=1, start=0.1)

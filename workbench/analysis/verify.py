@@ -33,6 +33,9 @@ it.
 
 The targets (:data:`TARGETS`) are judged on these numbers; ``Verification.targets`` gives each one's value,
 threshold, whether it is met and what binds.
+
+The module stays whole: the five instruments, the within-limits MFPT's first-break search and the
+``Verification`` that judges the targets read one another's records; split, each would re-derive the others'.
 """
 
 from __future__ import annotations

@@ -289,7 +289,7 @@ def _record_lines(record: dict | None) -> list[str]:
         first = ["status", "iterations", "objective", "push_Nm", "active", "active_constraints", "constraints"]
         keys = [k for k in first if any(k in s for s in starts)]
         keys += sorted({k for s in starts for k, v in s.items() if k not in keys and k not in
-                        ("gains", "message", "success", "w0", "u0") and not isinstance(v, dict)})
+                        ("gains", "message", "success", "w0", "u0", "stages") and not isinstance(v, dict)})
         lines += ["", "| start | " + " | ".join(keys) + " |", "|---|" + "---|" * len(keys)]
         for i, s in enumerate(starts):
             cells = []
@@ -297,6 +297,17 @@ def _record_lines(record: dict | None) -> list[str]:
                 v = s.get(k)
                 cells.append(_cell((", ".join(map(str, v)) or "none") if isinstance(v, list) else _num(v, ".6g")))
             lines.append(f"| {i} | " + " | ".join(cells) + " |")
+        for i, s in enumerate(starts):  # the robust tuner's stages: the plants' spread, its solves and P
+            stages = s.get("stages")
+            if isinstance(stages, list) and stages and all(isinstance(st, dict) for st in stages):
+                lines += ["", f"Start {i}, stage by stage:", ""]
+                for st in stages:
+                    refused = st.get("refused") or {}
+                    why = (", refused: " + ", ".join(f"{k} {v}" for k, v in refused.items())) if refused else ""
+                    lines.append(f"- spread +-{100 * (st.get('spread') or 0):.1f} %: {_cell(st.get('status'))}, "
+                                 f"{st.get('iterations')} iterations in {st.get('rounds')} solves, P "
+                                 f"{_num(st.get('push_Nm'), '.0f')} N m"
+                                 + (", converged" if st.get("converged") else "") + why)
     elif starts is not None:
         lines.append(f"- starts: {_num(starts)}")
     if isinstance(record.get("problem"), dict):

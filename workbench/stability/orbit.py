@@ -19,6 +19,9 @@ Gait indicators (the GSN's y): the step time, the step length and the torso angl
 length are what a stride measures; the torso angle at touchdown is the unactuated coordinate the controller can
 only hold through the coupling of eq 31, where a torso push shows first. All three come from the step's own
 record (the touchdown state's sensitivity, with the touchdown time's variation), so their derivatives are exact.
+
+The module stays whole: the step map, its linearisation and the scores made from it (the GSN, the smoothed
+radius) share one call of the driver's variational route and its buffers.
 """
 
 from __future__ import annotations

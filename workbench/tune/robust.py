@@ -63,8 +63,12 @@ from workbench.walk.walker import Walker
 __all__ = ["RobustOptions", "RobustStart", "RobustResult", "Scenario", "scenarios", "tune_robust", "CONSTRAINTS"]
 
 #: the path constraints of every scenario (c >= 0), in order, and the scale each is divided by for Ipopt
-CONSTRAINTS = ("grf_min", "friction", "torque_1", "torque_2", "torque_3", "torque_4", "det_M", "impulse")
-_SCALE = np.array([100.0, 100.0, 100.0, 100.0, 100.0, 100.0, 1.0, 1.0])
+CONSTRAINTS = ("grf_min", "friction", "torque_1", "torque_2", "torque_3", "torque_4", "det_M", "clearance",
+               "impulse")
+_SCALE = np.array([100.0, 100.0, 100.0, 100.0, 100.0, 100.0, 1.0, 0.01, 1.0])
+#: the half-width (m of ``ahead``) of the bump over which the swing foot must clear the ground as it passes the
+#: stance foot (where a foot still below the ground trips)
+_PASSING = 0.05
 _NPATH = len(CONSTRAINTS) - 1  # the limits at the samples; the last, the touchdown impulse, at the touchdowns
 _NG = L.GAINS.size
 _NW = _NG + 1  # the gains and p = P / P_UNIT
@@ -88,6 +92,8 @@ def _violation(c) -> float:
 
 #: a multiplier above this (per unit of P / P_UNIT) marks a constraint or bound as active
 _ACTIVE = 1e-3
+#: ... and its value (scaled) below this: 5 N, 5 N m, 0.5 mm, 0.05 N s, 0.05 of a multiplier's modulus
+_NEAR = 0.05
 #: Ipopt's statuses that count as converged
 _CONVERGED = ("Solve_Succeeded", "Solved_To_Acceptable_Level")
 _TOP = 4  # the largest multipliers kept inside max_radius
@@ -133,6 +139,9 @@ class RobustOptions:
     impulse_min : float
         Lower bound on the vertical impulse at every touchdown (N s): below 0 the impact would pull the new stance
         foot down, a lift-off no sample sees.
+    clearance : float
+        The swing foot clears the ground by this (m) as it passes the stance foot, where a foot still below the
+        ground trips: height - level >= clearance b - 5 cm (1 - b) at every sample, b = exp(-(ahead / 5 cm)^2).
     max_radius : float
         The nominal cycle's largest multipliers' moduli are kept below this.
     variables : str
@@ -182,10 +191,10 @@ class RobustOptions:
     signs: tuple = (1, -1)
     push_duration: float = 0.02
     push_max: float = 2000.0
-    steps_after: int = 2
+    steps_after: int = 1
     plants: int = 4
     plant_spread: float = 0.3
-    plant_steps: int = 4
+    plant_steps: int = 3
     stages: int = 3
     ground_rises: tuple = (0.01, -0.01)
     ground_steps: int = 3
@@ -195,6 +204,7 @@ class RobustOptions:
     torque_max: float = 600.0
     det_M_min: float = 0.5
     impulse_min: float = 1.0
+    clearance: float = 0.01
     max_radius: float = 0.5
     variables: str = "all"
     eta_bounds: tuple = (1.0, 400.0)
@@ -204,7 +214,7 @@ class RobustOptions:
     base: SurfaceGains = field(default_factory=lambda: replace(SurfaceGains.paper(), F0=0.0))
     starts: int = 2
     seed: int = 0
-    max_iter: int = 40
+    max_iter: int = 15
     tol: float = 1e-3
     step: float = 1e-4
     rtol: float = 1e-8
@@ -215,7 +225,7 @@ class RobustOptions:
     trust: float = 0.25
     trust_min: float = 0.01
     trust_max: float = 2.0
-    rounds: int = 8
+    rounds: int = 5
 
     def __post_init__(self) -> None:
         s = object.__setattr__
@@ -249,6 +259,7 @@ class RobustOptions:
         s(self, "torque_max", check_real("torque_max", self.torque_max, 0.0, lo_open=True, unit="N m"))
         s(self, "det_M_min", check_real("det_M_min", self.det_M_min, 0.0))
         s(self, "impulse_min", check_real("impulse_min", self.impulse_min, 0.0, unit="N s"))
+        s(self, "clearance", check_real("clearance", self.clearance, 0.0, 1.0, unit="m"))
         s(self, "max_radius", check_real("max_radius", self.max_radius, 0.0, 1.0, lo_open=True))
         check_choice("variables", self.variables, ("all", "surface"))
         for name in ("eta_bounds", "phi_bounds", "F0_bounds"):
@@ -360,7 +371,8 @@ _PATH_FUNCTIONS: dict = {}
 def _path_functions(walker: Walker) -> tuple[ca.Function, ca.Function, ca.Function]:
     """The scenarios' limits at one sample and their Jacobians, compiled to C (``codegen.compile_library``, cached
     on disk by the hash of their source): c(x, r, gains, couple, theta, limits) / scale (7) with
-    limits = [grf_min, mu, torque_max, det_M_min, impulse_min], and (c_x, c_gains, c_couple); and the touchdown
+    limits = [grf_min, mu, torque_max, det_M_min, impulse_min, clearance] and the ground's level under the passing
+    swing foot, and (c_x, c_gains, c_couple); and the touchdown
     impulse's margin with its gradient in the pre-impact state. The plant is theta's first half, the law's model
     its second: one library for every plant and every limit."""
     from workbench.codegen.cache import compile_library
@@ -371,13 +383,21 @@ def _path_functions(walker: Walker) -> tuple[ca.Function, ca.Function, ca.Functi
     if hit is not None:
         return hit
     x, r, g = ca.SX.sym("x", L.STATE.size), ca.SX.sym("r", L.REFERENCE.size), ca.SX.sym("gains", _NG)
-    c, th, lim = ca.SX.sym("couple"), ca.SX.sym("theta", L.THETA.size), ca.SX.sym("limits", 5)
+    c, th, lim = ca.SX.sym("couple"), ca.SX.sym("theta", L.THETA.size), ca.SX.sym("limits", 6)
+    level = ca.SX.sym("level")
     tau, _, grf = fast.functions["out_p"](x, r, g, c, th)
+    ev = fast.functions["evt_p"](x, r, g, c, th)
+    height, ahead = ev[L.EVENTS.index("height")], ev[L.EVENTS.index("ahead")]
     D = walker.controller.model.mass_matrix(L.STATE.part(x, "q"))
     _, det = surface_coupling(D, L.GAINS.part(g, "alpha0"))
+    # the swing foot clears the ground (`level` above the stance foot) by lim[5] as it passes the stance foot: a
+    # bump in `ahead`; away from the passing the bound relaxes to 5 cm below the ground (the scuffs right after
+    # each impact, a few mm deep, are the walk's, not a trip)
+    bump = ca.exp(-(ahead / _PASSING) ** 2)
+    clear = height - level - lim[5] * bump + (1 - bump) * _PASSING
     cv = ca.vertcat(grf[1] - lim[0], lim[1] * grf[1] - ca.fabs(grf[0]), lim[2] - ca.fabs(tau),
-                    ca.fabs(det) - lim[3]) / _SCALE[:_NPATH]
-    ins, names = [x, r, g, c, th, lim], ["x", "r", "gains", "couple", "theta", "limits"]
+                    ca.fabs(det) - lim[3], clear) / _SCALE[:_NPATH]
+    ins, names = [x, r, g, c, th, lim, level], ["x", "r", "gains", "couple", "theta", "limits", "level"]
     opts = {"cse": True}
     fns = [ca.Function("robust_path", ins, [cv], names, ["c"], opts),
            ca.Function("robust_path_jac", ins, [ca.densify(ca.jacobian(cv, x)), ca.densify(ca.jacobian(cv, g)),
@@ -393,6 +413,16 @@ def _path_functions(walker: Walker) -> tuple[ca.Function, ca.Function, ca.Functi
     out = _PATH_FUNCTIONS[key] = (lib.functions["robust_path"], lib.functions["robust_path_jac"],
                                   lib.functions["robust_impulse"])
     return out
+
+
+def _passing_level(sc: Scenario, step: int) -> float:
+    """The ground's height above the stance foot that the swing foot passes over in ``step`` (docs/verdicts.md,
+    rough ground: behind at -r_prev, ahead at r_k): max(r_k, -r_prev)."""
+    if sc.kind != "ground":
+        return 0.0
+    r_k = sc.rise if step == 1 else 0.0
+    r_prev = sc.rise if step == 2 else 0.0
+    return max(r_k, -r_prev)
 
 
 class _Problem:
@@ -412,9 +442,12 @@ class _Problem:
         self.theta0 = self.map.fast.theta.copy()
         self.x_star = None
         self.cache: dict = {}
-        self.limits = np.array([o.grf_min, o.mu, o.torque_max, o.det_M_min, o.impulse_min])
+        self.last_fall = -1
+        self.stop_on_fall = False  # the search's callbacks set it: a falling point is refused whole
+        self.falls: dict = {}  # "<scenario kind> <status>" -> evaluations that fell so, for the report
+        self.limits = np.array([o.grf_min, o.mu, o.torque_max, o.det_M_min, o.impulse_min, o.clearance])
         path, path_jac, self.impulse = _path_functions(walker)
-        self.path = lambda x, r, g, c, th: path(x, r, g, c, th, self.limits)
+        self.path = lambda x, r, g, c, th, level: path(x, r, g, c, th, self.limits, level)
         self.path_jac_map = path_jac.map(_CHUNK)
         self.ref = self.map.fast.functions["ref"]
         n_s = len(self.scenarios)
@@ -458,9 +491,11 @@ class _Problem:
         if sc.kind == "push":
             on[:rows[0].size] = (T[:rows[0].size] >= sc.onset) & (T[:rows[0].size] < sc.onset + o.push_duration)
         cs = np.where(on, sc.sign * P, 0.0)
+        # the ground the passing swing foot must clear: the higher of the foothold it left and the one it heads for
+        levels = np.concatenate([np.full(r.size, _passing_level(sc, k + 1)) for k, r in enumerate(rows)])
         R = np.array(self.ref(T[None, :]))
         gv = g.as_vector()
-        C = np.array(self.path(X.T, R, gv, cs[None, :], theta))
+        C = np.array(self.path(X.T, R, gv, cs[None, :], theta, levels[None, :]))
         # the smooth lower bound of each limit's worst sample (Kreisselmeier-Steinhauser): min - log(sum w) / rho
         rho = self.o.smoothing
         low = C.min(axis=1, keepdims=True)
@@ -514,14 +549,14 @@ class _Problem:
                 nxt[:, _NG] += sc.sign * Jp[:, L.SENS_COLUMNS["couple"]].ravel()
             start = nxt
         p = np.flatnonzero(keep)
-        cx, cg, cc = self._path_jacobians(X[p], R[:, p], gv, cs[p], theta)
+        cx, cg, cc = self._path_jacobians(X[p], R[:, p], gv, cs[p], theta, levels[p])
         rows_w = np.einsum("pcx,pxw->pcw", cx, D[p])  # (points, 7, NW)
         rows_w[:, :, :_NG] += cg
         rows_w[:, :, _NG] += np.where(on[p], sc.sign, 0.0)[:, None] * cc
         dc = np.vstack([np.einsum("cp,pcw->cw", wts[:, p], rows_w), d_imp / _SCALE[-1]])
         return c, dc, None
 
-    def _path_jacobians(self, X, R, gv, cs, theta):
+    def _path_jacobians(self, X, R, gv, cs, theta, levels):
         """c_x (n, 7, 10), c_g (n, 7, 21) and c_couple (n, 7) at n samples: one mapped call per CHUNK samples."""
         n = X.shape[0]
         nc = _NPATH
@@ -532,7 +567,8 @@ class _Problem:
             xs = np.hstack([X[a:b].T, np.repeat(X[b - 1:b].T, pad, axis=1)])
             rs = np.hstack([R[:, a:b], np.repeat(R[:, b - 1:b], pad, axis=1)])
             cv = np.r_[cs[a:b], np.repeat(cs[b - 1:b], pad)][None, :]
-            jx, jg, jc = (np.array(v) for v in self.path_jac_map(xs, rs, gv, cv, theta, self.limits))
+            lv = np.r_[levels[a:b], np.repeat(levels[b - 1:b], pad)][None, :]
+            jx, jg, jc = (np.array(v) for v in self.path_jac_map(xs, rs, gv, cv, theta, self.limits, lv))
             k = b - a
             # a mapped output is the samples' blocks side by side: (7, CHUNK * columns)
             cx[a:b] = jx.reshape(nc, _CHUNK, L.STATE.size)[:, :k].transpose(1, 0, 2)
@@ -565,15 +601,29 @@ class _Problem:
         self.x_star = orbit.fixed_point
         xw = np.zeros((L.STATE.size, _NW))
         xw[:, :_NG] = orbit.fixed_point_gains
-        cs, dcs, values, errors = [], [], {}, []
-        for sc in self.scenarios:
+        n = len(self.scenarios)
+        cs, dcs, values, errors = [None] * n, [None] * n, {}, []
+        # the scenario that fell last is walked first: a point Ipopt's line search tries beyond the fall costs one
+        # walk when the search only needs to know that it falls (``stop_on_fall``)
+        order = sorted(range(n), key=lambda i: i != self.last_fall)
+        for i in order:
+            sc = self.scenarios[i]
             c, dc, err = self._scenario(sc, g, P, orbit.fixed_point, xw, derivatives)
             if c is None:  # this scenario falls: its limits FAILED (finite, no slope), the others as they are
                 errors.append(f"{sc.name}: {err}")
+                kind = err.split(":", 1)[0]
+                self.falls[f"{sc.kind} {kind}"] = self.falls.get(f"{sc.kind} {kind}", 0) + 1
+                self.last_fall = i
                 c, dc = np.full(len(CONSTRAINTS), FAILED), np.zeros((len(CONSTRAINTS), _NW))
-            cs.append(c)
-            dcs.append(dc)
-            values[sc.name] = c * _SCALE
+                if self.stop_on_fall:
+                    cs = [np.full(len(CONSTRAINTS), FAILED) if v is None else v for v in cs]
+                    dcs = [np.zeros((len(CONSTRAINTS), _NW)) if v is None else v for v in dcs]
+                    cs[i], dcs[i] = c, dc
+                    break
+            cs[i], dcs[i] = c, dc
+        for i, sc in enumerate(self.scenarios):
+            if cs[i] is not None:
+                values[sc.name] = cs[i] * _SCALE
         mods = np.abs(orbit.multipliers[:_TOP])
         out = {"c": np.r_[np.concatenate(cs), self.o.max_radius - mods], "orbit": orbit, "d": derivatives,
                "error": "; ".join(errors) or None, "values": values}
@@ -624,7 +674,11 @@ class RobustStart(Result):
     status : str
         Ipopt's return status of the last stage solved, or why the start was skipped.
     success : bool
-        The last stage ended with ``Solve_Succeeded`` or ``Solved_To_Acceptable_Level`` at a feasible point.
+        The start ended at a feasible point of the last stage it solved (every scenario within the limits), with
+        P > 0; whether that stage converged is in ``converged``.
+    converged : bool
+        The last stage solved converged: its last solve ended inside its box with ``Solve_Succeeded`` or
+        ``Solved_To_Acceptable_Level``, a local solution of the problem.
     iterations : int
         Ipopt iterations over every stage.
     wall_time_s : float
@@ -646,6 +700,7 @@ class RobustStart(Result):
     w0: np.ndarray
     status: str
     success: bool
+    converged: bool
     iterations: int
     wall_time_s: float
     push_Nm: float
@@ -664,7 +719,8 @@ class RobustStart(Result):
             return self.status
         return (f"{self.status} after {self.iterations} iterations: push {self.push_Nm:.0f} N m at plant spread "
                 f"+-{100 * self.spread:.0f} %, spectral radius {self.radius:.4f}"
-                + ("" if self.success else " (not accepted)"))
+                + ("" if self.success else " (not accepted)")
+                + (", converged" if self.converged else (", not converged" if self.success else "")))
 
     def summary(self) -> dict:
         """The start's record.
@@ -672,9 +728,11 @@ class RobustStart(Result):
         Returns
         -------
         dict
-            Strict-JSON-safe: the vocabulary, then w0, iterations, push_Nm, spread, stages, radius, active and gains.
+            Strict-JSON-safe: the vocabulary, then w0, converged, iterations, push_Nm, spread, stages, radius, active
+            and gains.
         """
-        return self._summary({"w0": self.w0, "iterations": int(self.iterations), "push_Nm": self.push_Nm,
+        return self._summary({"w0": self.w0, "converged": self.converged, "iterations": int(self.iterations),
+                              "push_Nm": self.push_Nm,
                               "spread": self.spread, "stages": list(self.stages), "radius": self.radius,
                               "active": list(self.active),
                               "gains": self.gains.to_dict() if self.gains is not None else None})
@@ -836,7 +894,11 @@ class _Values(ca.Callback):
         return ca.Sparsity.dense(self.n_c, 1)
 
     def eval(self, arg):
-        e = self.problem.evaluate(np.array(arg[0]).ravel(), derivatives=False)
+        self.problem.stop_on_fall = True
+        try:
+            e = self.problem.evaluate(np.array(arg[0]).ravel(), derivatives=False)
+        finally:
+            self.problem.stop_on_fall = False
         if e["error"] is not None:  # an evaluation error: Ipopt's line search cuts the step back
             raise _Falls(e["error"])
         return [e["c"]]
@@ -872,6 +934,16 @@ class _Jacobian(ca.Callback):
         if e["error"] is not None:
             raise _Falls(e["error"])
         return [e["dc"]]
+
+
+def _merge(a: dict, b: dict) -> dict:
+    """Counts of two dicts added."""
+    return {k: a.get(k, 0) + b.get(k, 0) for k in {**a, **b}}
+
+
+def _falls_text(falls: dict) -> str:
+    """``"push lift_off 12, plant tripped 3"``: the refused evaluations by scenario kind and status, most first."""
+    return ", ".join(f"{k} {v}" for k, v in sorted(falls.items(), key=lambda kv: -kv[1]))
 
 
 def _names(problem: _Problem) -> list[str]:
@@ -933,14 +1005,19 @@ class _Search:
                 return [0]
 
         self._iter = _Iter()
-        self.solver = ca.nlpsol("robust", "ipopt", {"x": w, "f": -w[_NG], "g": ca.vertcat(*g)},
-                                {"ipopt.hessian_approximation": "limited-memory",
-                                 "ipopt.limited_memory_initialization": "constant",
-                                 "ipopt.limited_memory_init_val": 20.0, "ipopt.max_iter": o.max_iter,
-                                 "ipopt.tol": o.tol, "ipopt.acceptable_tol": 10 * o.tol,
-                                 "ipopt.acceptable_iter": 3, "ipopt.print_level": o.print_level, "print_time": False,
-                                 "iteration_callback": self._iter, "ipopt.sb": "yes",
-                                 "ipopt.nlp_scaling_method": "none", "show_eval_warnings": False})
+        nlp = {"x": w, "f": -w[_NG], "g": ca.vertcat(*g)}
+        opts = {"ipopt.hessian_approximation": "limited-memory", "ipopt.limited_memory_initialization": "constant",
+                "ipopt.limited_memory_init_val": 20.0, "ipopt.max_iter": o.max_iter, "ipopt.tol": o.tol,
+                "ipopt.acceptable_tol": 10 * o.tol, "ipopt.acceptable_iter": 3, "ipopt.print_level": o.print_level,
+                "print_time": False, "iteration_callback": self._iter, "ipopt.sb": "yes",
+                "ipopt.nlp_scaling_method": "none", "show_eval_warnings": False}
+        self.solver = ca.nlpsol("robust", "ipopt", nlp, opts)
+        # the later solves of a stage start from the last one's point and multipliers, close to the bounds and with
+        # a small barrier: a cold start would first push the point back into the interior
+        self.warm = ca.nlpsol("robust_warm", "ipopt", nlp, {
+            **opts, "ipopt.warm_start_init_point": "yes", "ipopt.mu_init": 1e-3, "ipopt.warm_start_bound_push": 1e-6,
+            "ipopt.warm_start_mult_bound_push": 1e-6, "ipopt.warm_start_slack_bound_push": 1e-6,
+            "ipopt.warm_start_bound_frac": 1e-6, "ipopt.warm_start_slack_bound_frac": 1e-6})
 
     def _stage_spreads(self) -> list[float]:
         o = self.o
@@ -969,18 +1046,30 @@ class _Search:
                 break
         w0 = w
         if first["error"] is not None:
-            return RobustStart(w0, f"skipped: {first['error']}", False, 0, time.perf_counter() - t0, math.nan,
+            return RobustStart(w0, f"skipped: {first['error']}", False, False, 0, time.perf_counter() - t0, math.nan,
                                spreads[0], [], math.nan, [], None), {}
         stages, best, status, iters = [], None, "skipped", 0
-        for i, spread in enumerate(spreads):
+        queue, reached, i = list(spreads), None, -1
+        while queue:
+            spread = queue.pop(0)
+            i += 1
             self.iteration["stage"] = i
             problem.set_spread(spread)
             start = problem.evaluate(w, derivatives=False)
-            if start["error"] is not None:  # this stage's plants fall at the last stage's result: stop there
+            if start["error"] is not None:
+                # this stage's plants fall at the last stage's result: halve the step towards it (twice at most),
+                # then stop there
                 stages.append({"spread": spread, "status": f"not started: {start['error']}", "iterations": 0,
-                               "push_Nm": math.nan, "worst": math.nan})
+                               "rounds": 0, "converged": False, "push_Nm": math.nan, "worst": math.nan})
+                if reached is not None and spread - reached > 0.3 * (spreads[1] - spreads[0] if len(spreads) > 1
+                                                                      else spread):
+                    queue.insert(0, spread)
+                    queue.insert(0, 0.5 * (reached + spread))
+                    continue
                 break
             n, status, e, converged, radius = 0, "not solved", start, False, o.trust
+            refused: dict = {}
+            problem.falls = {}
             lam_g, lam_x = np.zeros(self.n_g), np.zeros(_NW)
             rounds = 0
             for rounds in range(1, o.rounds + 1):
@@ -988,9 +1077,11 @@ class _Search:
                 # not a model, so a solve that ends inside its box is a local solution of the problem itself
                 lo = np.maximum(self.wlo, w - radius)
                 hi = np.minimum(self.whi, w + radius)
+                solver = self.warm if rounds > 1 else self.solver
                 with _quiet_stderr() as cut:
-                    sol = self.solver(x0=w, lbx=lo, ubx=hi, lbg=np.zeros(self.n_g), ubg=np.full(self.n_g, np.inf))
-                st = self.solver.stats()
+                    sol = solver(x0=w, lbx=lo, ubx=hi, lbg=np.zeros(self.n_g), ubg=np.full(self.n_g, np.inf),
+                                 lam_g0=lam_g, lam_x0=np.where((w - lo < 1e-9) | (hi - w < 1e-9), lam_x, 0.0))
+                st = solver.stats()
                 wk = np.array(sol["x"]).ravel()
                 ek = problem.evaluate(wk, derivatives=False)
                 n += int(st["iter_count"])
@@ -1007,8 +1098,11 @@ class _Search:
                               or (hi[j] < self.whi[j] and hi[j] - wk[j] < near))]
                 notify(self.progress, f"  start {k} stage {i} round {rounds}: {status}, P {wk[_NG] * P_UNIT:.1f} N m, "
                                       f"violation {vk:.3g}, box {radius:.3g}, {len(inner)} at the box, "
-                                      f"{cut['steps']} evaluations refused, " + ("accepted" if accept else
-                                                                               "rejected"))
+                                      f"{cut['steps']} evaluations refused"
+                                      + (f" ({_falls_text(problem.falls)})" if problem.falls else "")
+                                      + (", accepted" if accept else ", rejected"))
+                refused = _merge(refused, problem.falls)
+                problem.falls = {}
                 if not accept:
                     radius /= 4
                     if radius < o.trust_min:
@@ -1024,38 +1118,43 @@ class _Search:
             iters += n
             stages.append({"spread": spread, "status": status, "iterations": n, "rounds": rounds,
                            "converged": converged, "box": radius, "push_Nm": float(w[_NG] * P_UNIT),
-                           "worst": float(e["c"].min())})
+                           "worst": float(e["c"].min()), "refused": refused})
             if e["error"] is not None:
                 break
-            mults = (lam_g, lam_x)
+            mults = (lam_g, lam_x, converged)
+            reached = spread
             best = (w, e, spread, status if converged else f"{status} (not converged: the box of half-width "
                                                             f"{radius:.2g} binds or the last solve was refused)")
         if best is None:
-            return RobustStart(w0, stages[-1]["status"] if stages else "failed", False, iters,
+            return RobustStart(w0, stages[-1]["status"] if stages else "failed", False, False, iters,
                                time.perf_counter() - t0, math.nan, spreads[0], stages, math.nan, [], None), {}
         wk, e, spread, status = best
         same = not o.same_sign or bool(np.all(L.GAINS.part(problem.gains(wk).as_vector(), "lam0")
                                               * L.GAINS.part(problem.gains(wk).as_vector(), "alpha0") >= -1e-9))
         feasible = bool(np.all(e["c"] >= -1e-6)) and same
-        ok = feasible and status in _CONVERGED
+        # a feasible end is a result even when the last stage's solves ran out (its status says so, and
+        # ``converged`` is False): every scenario it was tuned for walks within the limits there
+        ok = feasible and bool(stages) and wk[_NG] * P_UNIT > 0
         # what limits P: the constraints and bounds with a multiplier, largest first (Ipopt's lam_g <= 0 for an
         # active lower bound g >= 0)
-        lam_g, lam_x = mults
+        lam_g, lam_x, _ = mults
         names = _names(problem) + [f"same sign {i}" for i in range(self.n_g - self.n_c)]
         labels = [f"{b}[{i}]" if n > 1 else b for b, n in L.GAINS.blocks for i in range(n)] + ["P"]
-        pairs = [(abs(v), names[i]) for i, v in enumerate(lam_g) if abs(v) > _ACTIVE]
+        gv_end = np.r_[e["c"], np.zeros(self.n_g - self.n_c)]
+        pairs = [(abs(v), names[i]) for i, v in enumerate(lam_g) if abs(v) > _ACTIVE and gv_end[i] < _NEAR]
         pairs += [(abs(v), f"bound {labels[j]}") for j, v in enumerate(lam_x) if abs(v) > _ACTIVE
                   and min(wk[j] - self.wlo[j], self.whi[j] - wk[j]) < 1e-3]
         active = [name for _, name in sorted(pairs, reverse=True)]
-        stx = RobustStart(w0, status, ok, iters, time.perf_counter() - t0, float(wk[_NG] * P_UNIT), spread, stages,
+        stx = RobustStart(w0, status, ok, mults[2], iters,
+                          time.perf_counter() - t0, float(wk[_NG] * P_UNIT), spread, stages,
                           e["orbit"].spectral_radius, active, problem.gains(wk))
         return stx, {"w": wk, "values": e["values"], "orbit": e["orbit"]}
 
 
 def _worker_run(spec: dict, o: RobustOptions, k: int, w0):
     search = _WORKER.get("search")
-    if search is None:
-        search = _WORKER["search"] = _Search(o, Walker(**spec))
+    if search is None:  # a forked worker inherits the caller's progress callback (set before the pool starts)
+        search = _WORKER["search"] = _Search(o, Walker(**spec), _WORKER.get("progress"))
     return search.run(k, w0)
 
 
@@ -1074,7 +1173,8 @@ def tune_robust(options: RobustOptions | None = None, walker: Walker | None = No
     walker : Walker, optional
         The plant, the controller (its ``torso_acceleration`` reading) and the walk options (default ``Walker()``).
     progress : callable, optional
-        A ``workbench.core.progress`` callback: one report per start (and per Ipopt iteration when serial).
+        A ``workbench.core.progress`` callback: one report per start, per solve and per Ipopt iteration (from the
+        workers too where they are forked, as on Linux).
     workers : int, optional
         Processes running the starts side by side (default: the cores, at most the starts; 1: this process).
 
@@ -1113,6 +1213,7 @@ def tune_robust(options: RobustOptions | None = None, walker: Walker | None = No
         from workbench.tune.orbital import _walker_spec
 
         method = "fork" if "fork" in mp.get_all_start_methods() else "spawn"
+        _WORKER["progress"] = progress  # each forked worker reports its own rounds (not picklable: not sent)
         with ProcessPoolExecutor(workers, mp_context=mp.get_context(method)) as pool:
             futures = {pool.submit(_worker_run, _walker_spec(walker), o, k, w0): k for k, w0 in enumerate(w0s)}
             for n, fut in enumerate(as_completed(futures), 1):
@@ -1127,8 +1228,9 @@ def tune_robust(options: RobustOptions | None = None, walker: Walker | None = No
     kb = max(good, key=lambda k: (starts[k].spread, starts[k].push_Nm))
     st, extra = results[kb]
     msg = (f"best of {len(good)} succeeded start(s): push {st.push_Nm:.0f} N m survived by every scenario at plant "
-           f"spread +-{100 * st.spread:.0f} %, spectral radius {st.radius:.4f}; active: "
-           f"{', '.join(st.active) or 'none'}")
+           f"spread +-{100 * st.spread:.0f} %, spectral radius {st.radius:.4f}, "
+           + ("converged" if st.converged else "not converged (the last stage's solves ran out)")
+           + f"; active: {', '.join(st.active[:6]) or 'none'}" + (" ..." if len(st.active) > 6 else ""))
     return RobustResult(st.gains, True, starts, o, extra["orbit"], st.push_Nm, list(st.active),
                         {k: [float(x) for x in v] for k, v in extra["values"].items()}, time.perf_counter() - t_all,
                         st.status, msg)
