@@ -104,7 +104,8 @@ def test_scenarios_and_options():
     assert np.all(np.abs(near - model) <= np.abs(far - model) + 1e-12)
     for bad, name in ((dict(signs=(2,)), "signs"), (dict(plant_spread=0.7), "plant_spread"),
                       (dict(phi_bounds=(0.0, 1.0)), "phi_bounds"), (dict(torque_max=-1), "torque_max"),
-                      (dict(onsets=(), plants=0, ground_rises=()), "no scenario")):
+                      (dict(onsets=()), "`onsets` is empty"), (dict(onsets=(0.1, 0.1)), "repeat"),
+                      (dict(signs=3), "sequences")):
         with pytest.raises(ParameterError, match=name):
             R.RobustOptions(**bad)
     lo, hi = R.RobustOptions(variables="surface").box()

@@ -99,8 +99,16 @@ def _onsets(text: str) -> tuple:
 def _run_cli(args) -> int:
     """The destination is checked before Ipopt runs; the gains file is written atomically."""
     from workbench.cli.common import EXIT_FAILED, EXIT_OK
+    from workbench.core.errors import ParameterError
     from workbench.core.fileio import atomic_write_json, check_writable_file
 
+    if args.criterion != "robust":
+        given = [f for f, v in (("--study", args.study), ("--redraw", args.redraw), ("--onsets", args.onsets),
+                                ("--surface-only", args.surface_only)) if v]
+        if given:
+            raise ParameterError(f"{', '.join(given)}: only with --criterion robust (this is {args.criterion})")
+    if args.redraw:  # no tune, no gains written: --out is not needed
+        return _run_robust(args, None, None, None)
     out = check_writable_file(args.out)
     det_min = None if args.det_min < 0 else args.det_min
     say = lambda p: print(p, file=sys.stderr, flush=True)  # noqa: E731
@@ -172,6 +180,12 @@ def _run_robust(args, out: Path, det_min, say) -> int:
                          plant_spread=args.spread, stages=args.stages, push_max=args.push_max,
                          max_radius=args.max_radius, variables="surface" if args.surface_only else "all", **extra)
     report_path = check_writable_file(out.with_name(out.name + ".verify.json"), "the verification file")
+    if args.study is not None:  # checked before the search, not after it
+        from workbench.core.fileio import check_writable_dir
+
+        if args.no_verify:
+            raise ParameterError("--study needs the verification: drop --no-verify")
+        check_writable_dir(args.study, "--study")
     walker = Walker(controller=controller)
     res = tune_robust(opts, walker, progress=say, workers=args.workers)
     print(res.report())

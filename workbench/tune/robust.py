@@ -1,10 +1,11 @@
 """The robust tuner: Ipopt over all 21 gains for the largest torso push every scenario survives within the limits.
 
 Criterion: maximise the push magnitude P (N m) such that every scenario's walk stays inside the physical limits at
-every sample (stance F_y >= ``grf_min``, |F_x| <= ``mu`` F_y, |tau_i| <= ``torque_max``, |det M| >= ``det_M_min``),
-with the nominal cycle's multipliers inside ``max_radius``. Why this and not an expected value: a builder sizes
-actuators for the worst case they must survive, and a push magnitude is a number they can read against their
-robot (the frontier figure turns it into the torque an actuator needs). The scenarios:
+every sample (stance F_y >= ``grf_min``, |F_x| <= ``mu`` F_y, |tau_i| <= ``torque_max``, |det M| >= ``det_M_min``,
+the swing foot ``clearance`` above the ground as it passes the stance foot) and at every touchdown (a vertical
+impulse >= ``impulse_min``), with the nominal cycle's multipliers inside ``max_radius``. Why this and not an
+expected value: a builder sizes actuators for the worst case they must survive, and a push magnitude is a number
+they can read against their robot (the frontier figure turns it into the torque an actuator needs). The scenarios:
 
 - ``cycle``: one step of the nominal cycle from its fixed point x*(g); ``start``: the first ``start_steps`` steps
   from the reference start (the largest reaching phases of an undisturbed walk).
@@ -32,9 +33,10 @@ What is not smooth and how it is handled:
   does, and an L-BFGS Ipopt stalls on those kinks);
 - the boundary layer sat(s/phi) is C0 at |s| = phi: its one-sided derivatives are exact on either side and the
   kinks are measure-zero along a walk, so the worst-sample values stay piecewise smooth;
-- a walk that falls has no value: its constraints are ``FAILED`` (finite, far worse than any walk near the limits,
-  with no slope) and the other scenarios keep theirs, so Ipopt's filter line search backtracks. A start at which
-  any scenario falls is skipped with the reason; a stage whose start has a falling plant is not solved.
+- a walk that falls has no value: the constraint callback refuses the point (an evaluation error, which Ipopt's
+  line search answers by cutting the step back). A start at which any scenario falls is skipped with the reason; a
+  stage whose start has a falling plant is not solved, and the spread's step is halved towards the last stage
+  reached (twice at most).
 
 The module stays whole: the scenarios, the cached evaluation and the multi-start search share one set of walks per
 iterate, and the options and results are the search's interface.
@@ -74,9 +76,9 @@ _NG = L.GAINS.size
 _NW = _NG + 1  # the gains and p = P / P_UNIT
 #: the push variable's unit (N m): Ipopt sees P / P_UNIT ~ 1
 P_UNIT = 100.0
-#: the constraints of a scenario that falls (and every constraint of a point without a cycle), in scaled units:
-#: finite and far worse than any walk within or near the limits, so Ipopt's filter line search backtracks (a NaN
-#: reaching Ipopt outside a line search stops it with Invalid_Number_Detected)
+#: the constraints of a scenario that falls (and every constraint of a point without a cycle), in scaled units, in
+#: the records; Ipopt never sees them (its callback refuses such a point: a NaN reaching Ipopt outside a line
+#: search stops it with Invalid_Number_Detected)
 FAILED = -10.0
 #: samples whose KS weight is below this (for every limit) are left out of the gradient
 _KS_NEGLIGIBLE = 1e-9
@@ -236,9 +238,17 @@ class RobustOptions:
         s(self, "trust", check_real("trust", self.trust, self.trust_min, self.trust_max,
                                     limit="`trust_min`, `trust_max`"))
         s(self, "rounds", check_int("rounds", self.rounds, 1, 1000))
-        on = tuple(check_real("onsets", v, 0.0, 10.0, unit="s") for v in self.onsets)
-        if not on and not self.plants and not self.ground_rises:
-            raise ParameterError("`onsets`, `plants` and `ground_rises` are all empty: no scenario to be robust to")
+        try:
+            on = tuple(check_real("onsets", v, 0.0, 10.0, unit="s") for v in self.onsets)
+            rises = tuple(self.ground_rises)
+            signs = tuple(self.signs)
+        except TypeError:
+            raise ParameterError("`onsets`, `signs` and `ground_rises` must be sequences of numbers") from None
+        if not on:
+            raise ParameterError("`onsets` is empty: P is the push of the onsets' scenarios, so no scenario would "
+                                 "bound it")
+        if len(set(on)) != len(on) or len(set(rises)) != len(rises) or len(set(signs)) != len(signs):
+            raise ParameterError("`onsets`, `signs` and `ground_rises` must not repeat a value (a scenario twice)")
         s(self, "onsets", on)
         if not set(self.signs) <= {1, -1} or not self.signs:
             raise ParameterError(f"`signs`={self.signs!r} must be a non-empty choice of +1 and -1")
@@ -444,6 +454,7 @@ class _Problem:
         self.cache: dict = {}
         self.last_fall = -1
         self.stop_on_fall = False  # the search's callbacks set it: a falling point is refused whole
+        self.internal_error: Exception | None = None  # an exception in a callback that is not a fall
         self.falls: dict = {}  # "<scenario kind> <status>" -> evaluations that fell so, for the report
         self.limits = np.array([o.grf_min, o.mu, o.torque_max, o.det_M_min, o.impulse_min, o.clearance])
         path, path_jac, self.impulse = _path_functions(walker)
@@ -464,7 +475,7 @@ class _Problem:
 
     def _scenario(self, sc: Scenario, g: SurfaceGains, P: float, x_star: np.ndarray, xw: np.ndarray,
                   derivatives: bool):
-        """(c (7,), dc (7, NW), message or None) of one scenario's walk."""
+        """(c (9,), dc (9, NW), message or None) of one scenario's walk: each limit's smoothed worst value."""
         o = self.o
         theta = self.theta0.copy()
         if sc.plant is not None:
@@ -647,19 +658,22 @@ class _Problem:
             if lo[j] == hi[j]:  # not tuned
                 continue
             d = h * self.scale[j]
-            mods = []
+            mods = {}
             for sgn in (1.0, -1.0):
                 v = g.as_vector()
                 v[j] += sgn * d
                 xj = orbit.fixed_point + sgn * d * xg[:, j]
                 try:
                     s = self.map.step(SurfaceGains.from_vector(v, check_sign=False), xj, state_only=True)
-                except (OrbitError, ParameterError):  # a neighbour without a step: no slope along this gain
-                    mods = None
-                    break
-                mods.append(np.abs(self.map.orbit_at(xj, s, state_only=True).multipliers[:_TOP]))
-            if mods is not None:
-                dm[:, j] = (mods[0] - mods[1]) / (2 * d)
+                except (OrbitError, ParameterError):  # a neighbour without a step (or F0 < 0 at its bound)
+                    continue
+                mods[sgn] = np.abs(self.map.orbit_at(xj, s, state_only=True).multipliers[:_TOP])
+            centre = np.abs(orbit.multipliers[:_TOP])
+            if len(mods) == 2:
+                dm[:, j] = (mods[1.0] - mods[-1.0]) / (2 * d)
+            elif mods:  # one-sided where the other side has no step
+                (sgn, m), = mods.items()
+                dm[:, j] = sgn * (m - centre) / d
         return dm
 
 
@@ -798,10 +812,14 @@ class RobustResult(GainsResult):
             "active": list(self.active), "scenario_values": {k: list(v) for k, v in self.scenario_values.items()},
             "gains": self.gains.to_dict() if self.gains is not None else None,
             "problem": {"onsets": list(o.onsets), "signs": list(o.signs), "push_duration": o.push_duration,
-                        "steps_after": o.steps_after, "plants": o.plants, "plant_spread": o.plant_spread,
-                        "ground_rises": list(o.ground_rises), "grf_min": o.grf_min, "mu": o.mu,
-                        "torque_max": o.torque_max, "max_radius": o.max_radius, "variables": o.variables,
-                        "max_iter": o.max_iter, "tol": o.tol}})
+                        "push_max": o.push_max, "steps_after": o.steps_after, "plants": o.plants,
+                        "plant_spread": o.plant_spread, "plant_steps": o.plant_steps, "stages": o.stages,
+                        "ground_rises": list(o.ground_rises), "ground_steps": o.ground_steps,
+                        "start_steps": o.start_steps, "grf_min": o.grf_min, "mu": o.mu, "torque_max": o.torque_max,
+                        "det_M_min": o.det_M_min, "impulse_min": o.impulse_min, "clearance": o.clearance,
+                        "max_radius": o.max_radius, "variables": o.variables, "same_sign": o.same_sign,
+                        "smoothing": o.smoothing, "trust": o.trust, "rounds": o.rounds, "max_iter": o.max_iter,
+                        "tol": o.tol, "seed": o.seed, "starts": o.starts}})
 
     def report(self) -> str:
         """Every start and the result, for a person.
@@ -897,6 +915,9 @@ class _Values(ca.Callback):
         self.problem.stop_on_fall = True
         try:
             e = self.problem.evaluate(np.array(arg[0]).ravel(), derivatives=False)
+        except Exception as exc:  # a bug, not a fall: kept, and raised again once Ipopt returns (_Search.run)
+            self.problem.internal_error = self.problem.internal_error or exc
+            raise
         finally:
             self.problem.stop_on_fall = False
         if e["error"] is not None:  # an evaluation error: Ipopt's line search cuts the step back
@@ -930,7 +951,11 @@ class _Jacobian(ca.Callback):
         return ca.Sparsity.dense(self.n_c, _NW)
 
     def eval(self, arg):
-        e = self.problem.evaluate(np.array(arg[0]).ravel(), derivatives=True)
+        try:
+            e = self.problem.evaluate(np.array(arg[0]).ravel(), derivatives=True)
+        except Exception as exc:
+            self.problem.internal_error = self.problem.internal_error or exc
+            raise
         if e["error"] is not None:
             raise _Falls(e["error"])
         return [e["dc"]]
@@ -963,6 +988,7 @@ class _Search:
         self.wlo = np.r_[np.minimum(lo / sc, hi / sc), 0.0]
         self.whi = np.r_[np.maximum(lo / sc, hi / sc), o.push_max / P_UNIT]
         self.n_c = problem.n_path + _TOP
+        self.p0 = min(0.2, 0.5 * o.push_max / P_UNIT)  # the first P: 20 N m, inside its bound
         self._values = _Values(problem, self.n_c)
         w = ca.MX.sym("w", _NW)
         g = [self._values(w)]
@@ -1036,7 +1062,7 @@ class _Search:
         first = None
         for _ in range(DRAWS if w0 is None else 1):
             w = w0 if w0 is not None else np.clip(
-                np.r_[np.ones(_NG) * np.exp(rng.uniform(-RANDOM_SPREAD, RANDOM_SPREAD, _NG)), 0.2],
+                np.r_[np.ones(_NG) * np.exp(rng.uniform(-RANDOM_SPREAD, RANDOM_SPREAD, _NG)), self.p0],
                 self.wlo, self.whi)
             if w0 is None:
                 w[:_NG] = np.where(self.wlo[:_NG] == self.whi[:_NG], self.wlo[:_NG], w[:_NG])
@@ -1068,6 +1094,7 @@ class _Search:
                     continue
                 break
             n, status, e, converged, radius = 0, "not solved", start, False, o.trust
+            accepted_any = False
             refused: dict = {}
             problem.falls = {}
             lam_g, lam_x = np.zeros(self.n_g), np.zeros(_NW)
@@ -1077,10 +1104,13 @@ class _Search:
                 # not a model, so a solve that ends inside its box is a local solution of the problem itself
                 lo = np.maximum(self.wlo, w - radius)
                 hi = np.minimum(self.whi, w + radius)
-                solver = self.warm if rounds > 1 else self.solver
+                solver = self.warm if accepted_any else self.solver  # warm only from an accepted solve
+                problem.internal_error = None
                 with _quiet_stderr() as cut:
                     sol = solver(x0=w, lbx=lo, ubx=hi, lbg=np.zeros(self.n_g), ubg=np.full(self.n_g, np.inf),
                                  lam_g0=lam_g, lam_x0=np.where((w - lo < 1e-9) | (hi - w < 1e-9), lam_x, 0.0))
+                if problem.internal_error is not None:  # CasADi reported it to Ipopt as a failed evaluation
+                    raise problem.internal_error
                 st = solver.stats()
                 wk = np.array(sol["x"]).ravel()
                 ek = problem.evaluate(wk, derivatives=False)
@@ -1108,7 +1138,7 @@ class _Search:
                     if radius < o.trust_min:
                         break
                     continue
-                w, e = wk, ek
+                w, e, accepted_any = wk, ek, True
                 lam_g, lam_x = np.array(sol["lam_g"]).ravel(), np.array(sol["lam_x"]).ravel()
                 if not inner and status in _CONVERGED and vk <= _FEASIBLE:
                     converged = True
@@ -1119,7 +1149,8 @@ class _Search:
             stages.append({"spread": spread, "status": status, "iterations": n, "rounds": rounds,
                            "converged": converged, "box": radius, "push_Nm": float(w[_NG] * P_UNIT),
                            "worst": float(e["c"].min()), "refused": refused})
-            if e["error"] is not None:
+            if _violation(e["c"]) > _FEASIBLE:  # this stage ends outside a limit: the last feasible one stands
+                stages[-1]["status"] += " (infeasible: the previous stage's result kept)"
                 break
             mults = (lam_g, lam_x, converged)
             reached = spread
@@ -1192,7 +1223,12 @@ def tune_robust(options: RobustOptions | None = None, walker: Walker | None = No
     workers = min(o.starts, os.cpu_count() or 1) if workers is None else check_int("workers", workers, 1, 1024)
     t_all = time.perf_counter()
     walker = walker or Walker()
-    base_w = np.r_[np.ones(_NG), 0.2]
+    step_time = walker.gait_params.step_time
+    late = [t for t in o.onsets if t + o.push_duration >= step_time]
+    if late:
+        raise ParameterError(f"`onsets` {late} end at or after the gait's step time {step_time:g} s (with "
+                             f"push_duration {o.push_duration:g} s): such a push never acts within its step")
+    base_w = np.r_[np.ones(_NG), min(0.2, 0.5 * o.push_max / P_UNIT)]  # P starts at 20 N m, inside its bound
     v = o.base.as_vector()
     base_w[L.GAINS.index("F0")] = v[L.GAINS.index("F0")] / max(abs(v[L.GAINS.index("F0")]), 100.0)
     w0s = [base_w] + [None] * (o.starts - 1)
@@ -1214,12 +1250,15 @@ def tune_robust(options: RobustOptions | None = None, walker: Walker | None = No
 
         method = "fork" if "fork" in mp.get_all_start_methods() else "spawn"
         _WORKER["progress"] = progress  # each forked worker reports its own rounds (not picklable: not sent)
-        with ProcessPoolExecutor(workers, mp_context=mp.get_context(method)) as pool:
-            futures = {pool.submit(_worker_run, _walker_spec(walker), o, k, w0): k for k, w0 in enumerate(w0s)}
-            for n, fut in enumerate(as_completed(futures), 1):
-                k = futures[fut]
-                results[k] = fut.result()
-                report(k, n)
+        try:
+            with ProcessPoolExecutor(workers, mp_context=mp.get_context(method)) as pool:
+                futures = {pool.submit(_worker_run, _walker_spec(walker), o, k, w0): k for k, w0 in enumerate(w0s)}
+                for n, fut in enumerate(as_completed(futures), 1):
+                    k = futures[fut]
+                    results[k] = fut.result()
+                    report(k, n)
+        finally:
+            _WORKER.pop("progress", None)
     starts = [r[0] for r in results]
     good = [k for k, st in enumerate(starts) if st.success]
     if not good:
