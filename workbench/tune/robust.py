@@ -315,7 +315,7 @@ class Scenario:
     Attributes
     ----------
     name : str
-        ``cycle``, ``start``, ``push +0.100``, ``plant 3``, ``ground +0.020``.
+        ``cycle``, ``start``, ``push +1 at 0.100 s``, ``plant 3``, ``ground +10 mm``.
     kind : str
         ``"cycle"``, ``"start"``, ``"push"``, ``"plant"`` or ``"ground"``.
     steps : int
@@ -374,13 +374,13 @@ def scenarios(options: RobustOptions, model=None, spread: float | None = None) -
     return out
 
 
-#: (gait, law, walk options' key) -> the compiled constraint Functions, once per process
+#: (gait, law options, the law's model) -> the compiled constraint Functions, once per process
 _PATH_FUNCTIONS: dict = {}
 
 
 def _path_functions(walker: Walker) -> tuple[ca.Function, ca.Function, ca.Function]:
     """The scenarios' limits at one sample and their Jacobians, compiled to C (``codegen.compile_library``, cached
-    on disk by the hash of their source): c(x, r, gains, couple, theta, limits) / scale (7) with
+    on disk by the hash of their source): c(x, r, gains, couple, theta, limits, level) / scale (8) with
     limits = [grf_min, mu, torque_max, det_M_min, impulse_min, clearance] and the ground's level under the passing
     swing foot, and (c_x, c_gains, c_couple); and the touchdown
     impulse's margin with its gradient in the pre-impact state. The plant is theta's first half, the law's model
@@ -561,14 +561,14 @@ class _Problem:
             start = nxt
         p = np.flatnonzero(keep)
         cx, cg, cc = self._path_jacobians(X[p], R[:, p], gv, cs[p], theta, levels[p])
-        rows_w = np.einsum("pcx,pxw->pcw", cx, D[p])  # (points, 7, NW)
+        rows_w = np.einsum("pcx,pxw->pcw", cx, D[p])  # (points, 8, NW)
         rows_w[:, :, :_NG] += cg
         rows_w[:, :, _NG] += np.where(on[p], sc.sign, 0.0)[:, None] * cc
         dc = np.vstack([np.einsum("cp,pcw->cw", wts[:, p], rows_w), d_imp / _SCALE[-1]])
         return c, dc, None
 
     def _path_jacobians(self, X, R, gv, cs, theta, levels):
-        """c_x (n, 7, 10), c_g (n, 7, 21) and c_couple (n, 7) at n samples: one mapped call per CHUNK samples."""
+        """c_x (n, 8, 10), c_g (n, 8, 21) and c_couple (n, 8) at n samples: one mapped call per CHUNK samples."""
         n = X.shape[0]
         nc = _NPATH
         cx, cg, cc = np.empty((n, nc, L.STATE.size)), np.empty((n, nc, _NG)), np.empty((n, nc))
@@ -706,7 +706,8 @@ class RobustStart(Result):
     radius : float
         The nominal cycle's spectral radius at the end.
     active : list of str
-        The constraints within 1e-3 (scaled) of their bound at the end: what limits P.
+        The constraints and bounds with an Ipopt multiplier above 1e-3 and a value within ``_NEAR`` (scaled) of
+        their bound at the end, largest multiplier first: what limits P.
     gains : SurfaceGains or None
         The gains reached.
     """
@@ -773,7 +774,8 @@ class RobustResult(GainsResult):
     active : list of str
         The best point's active constraints and bounds.
     scenario_values : dict
-        The best point's worst value of each limit per scenario (unscaled: N, N, N m x 4, -).
+        The best point's smoothed worst value of each limit per scenario, in ``CONSTRAINTS`` order (unscaled: N, N,
+        N m x 4, -, m, N s).
     wall_time_s : float
         Seconds for the whole search.
     status : str
