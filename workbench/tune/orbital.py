@@ -518,6 +518,48 @@ class _Jacobian(ca.Callback):
         return [e["df"][None, :] / self.problem.f_scale, e["dc"], e["dm"]]
 
 
+class _IterationCallback(ca.Callback):
+    """Ipopt's ``iteration_callback`` for ``casadi.nlpsol``: calls ``report`` with the iterate's outputs by name
+    (``x``, ``f``, ``g``, ``lam_x``, ``lam_g`` as numpy arrays), for the tuners' progress lines.
+
+    Parameters
+    ----------
+    name : str
+        The Callback's name.
+    n_x, n_g : int
+        The NLP's variables and constraints.
+    report : callable
+        ``report(outputs)`` once per iteration.
+    """
+
+    def __init__(self, name: str, n_x: int, n_g: int, report):
+        ca.Callback.__init__(self)
+        self.n_x, self.n_g, self.report = n_x, n_g, report
+        self.construct(name, {})
+
+    def get_n_in(self):
+        return ca.nlpsol_n_out()
+
+    def get_n_out(self):
+        return 1
+
+    def get_name_in(self, i):
+        return ca.nlpsol_out(i)
+
+    def get_sparsity_in(self, i):
+        name = ca.nlpsol_out(i)
+        if name in ("x", "lam_x"):
+            return ca.Sparsity.dense(self.n_x, 1)
+        if name in ("g", "lam_g"):
+            return ca.Sparsity.dense(self.n_g, 1)
+        return ca.Sparsity.dense(1, 1) if name == "f" else ca.Sparsity(0, 0)
+
+    def eval(self, arg):
+        self.report({n: np.array(arg[i]).ravel() for i, n in enumerate(ca.nlpsol_out())
+                     if n in ("x", "f", "g", "lam_x", "lam_g")})
+        return [0]
+
+
 def _walker_spec(walker: Walker) -> dict:
     """What rebuilds ``walker`` in a worker process."""
     return {"plant": walker.plant_params, "gait": walker.gait_params, "model": walker.model_params,
@@ -555,36 +597,12 @@ class _Search:
         self.iteration = {"n": 0, "start": 0}
         search = self
 
-        class _Iter(ca.Callback):
-            def __init__(self):
-                ca.Callback.__init__(self)
-                self.construct("orbital_progress", {})
+        def report(out):
+            it = search.iteration
+            it["n"] += 1
+            notify(search.progress, f"  start {it['start']} iteration {it['n']}: {o.objective} {out['f'][0]:.5g}")
 
-            def get_n_in(self):
-                return ca.nlpsol_n_out()
-
-            def get_n_out(self):
-                return 1
-
-            def get_name_in(self, i):
-                return ca.nlpsol_out(i)
-
-            def get_sparsity_in(self, i):
-                name = ca.nlpsol_out(i)
-                if name in ("x", "lam_x"):
-                    return ca.Sparsity.dense(n_w, 1)
-                if name in ("g", "lam_g"):
-                    return ca.Sparsity.dense(search.n_c, 1)
-                return ca.Sparsity.dense(1, 1) if name == "f" else ca.Sparsity(0, 0)
-
-            def eval(self, arg):
-                it = search.iteration
-                it["n"] += 1
-                notify(search.progress, f"  start {it['start']} iteration {it['n']}: {o.objective} "
-                                        f"{float(arg[ca.nlpsol_out().index('f')]):.5g}")
-                return [0]
-
-        self._iter = _Iter()
+        self._iter = _IterationCallback("orbital_progress", n_w, self.n_c, report)
         # L-BFGS started from a constant curvature (20 in the scaled u), so its first steps stay local: with the
         # default scalar start the first quasi-Newton steps leave the region where the cycle exists
         self.solver = ca.nlpsol("orbital", "ipopt", {"x": w, "f": f, "g": ca.vertcat(*g)},

@@ -60,6 +60,7 @@ from workbench.model.control import SurfaceGains, surface_coupling
 from workbench.stability.orbit import FloquetResult, OrbitError, StepMap
 from workbench.tune.gains_result import GainsResult
 from workbench.tune.options import SEED_MAX, STARTS_MAX, TuneBounds
+from workbench.tune.orbital import _IterationCallback, _walker_spec
 from workbench.walk.walker import Walker
 
 __all__ = ["RobustOptions", "RobustStart", "RobustResult", "Scenario", "scenarios", "tune_robust", "CONSTRAINTS"]
@@ -1001,38 +1002,13 @@ class _Search:
         self.iteration = {"n": 0, "start": 0, "stage": 0}
         search = self
 
-        class _Iter(ca.Callback):
-            def __init__(self):
-                ca.Callback.__init__(self)
-                self.construct("robust_progress", {})
+        def report(out):
+            it = search.iteration
+            it["n"] += 1
+            notify(search.progress, f"  start {it['start']} stage {it['stage']} iteration {it['n']}: P "
+                                    f"{out['x'][_NG] * P_UNIT:.1f} N m, worst constraint {out['g'].min():+.3g}")
 
-            def get_n_in(self):
-                return ca.nlpsol_n_out()
-
-            def get_n_out(self):
-                return 1
-
-            def get_name_in(self, i):
-                return ca.nlpsol_out(i)
-
-            def get_sparsity_in(self, i):
-                name = ca.nlpsol_out(i)
-                if name in ("x", "lam_x"):
-                    return ca.Sparsity.dense(_NW, 1)
-                if name in ("g", "lam_g"):
-                    return ca.Sparsity.dense(search.n_g, 1)
-                return ca.Sparsity.dense(1, 1) if name == "f" else ca.Sparsity(0, 0)
-
-            def eval(self, arg):
-                it = search.iteration
-                it["n"] += 1
-                x = np.array(arg[ca.nlpsol_out().index("x")]).ravel()
-                gv = np.array(arg[ca.nlpsol_out().index("g")]).ravel()
-                notify(search.progress, f"  start {it['start']} stage {it['stage']} iteration {it['n']}: P "
-                                        f"{x[_NG] * P_UNIT:.1f} N m, worst constraint {gv.min():+.3g}")
-                return [0]
-
-        self._iter = _Iter()
+        self._iter = _IterationCallback("robust_progress", _NW, self.n_g, report)
         nlp = {"x": w, "f": -w[_NG], "g": ca.vertcat(*g)}
         opts = {"ipopt.hessian_approximation": "limited-memory", "ipopt.limited_memory_initialization": "constant",
                 "ipopt.limited_memory_init_val": 20.0, "ipopt.max_iter": o.max_iter, "ipopt.tol": o.tol,
@@ -1248,7 +1224,6 @@ def tune_robust(options: RobustOptions | None = None, walker: Walker | None = No
     else:
         import multiprocessing as mp
 
-        from workbench.tune.orbital import _walker_spec
 
         method = "fork" if "fork" in mp.get_all_start_methods() else "spawn"
         _WORKER["progress"] = progress  # each forked worker reports its own rounds (not picklable: not sent)
