@@ -91,6 +91,44 @@ def test_smoothed_limit_is_a_lower_bound_of_the_worst_sample(tight):
     assert ks[-1] <= smallest + 1e-12 and smallest - ks[-1] <= np.log(sc.steps) / tight.o.smoothing + 1e-12
 
 
+def test_push_end_is_seen_from_both_sides(tight):
+    """The couple jumps at the push's ends and the state does not, so the ground force jumps there: the sample at
+    each end is read on both sides, and the two readings are the one-sided limits of a walk sampled every 0.1 ms
+    (within what 0.1 ms moves them). Read on one side only, the right limit at the end was never seen."""
+    sc = next(s for s in tight.scenarios if s.kind == "push")
+    w = np.r_[np.ones(R._NG), 0.5]
+    g, P = tight.gains(w), float(w[R._NG]) * R.P_UNIT
+    walk = tight.map.walk(g, 1, mesh=True, disturbance=np.array([[sc.sign * P, sc.onset, tight.o.push_duration, 0.0]]),
+                          window=(sc.onset, tight.o.push_duration), state_only=True)
+    m = walk.mesh
+    rows = np.flatnonzero(m["step"] == 1)[:-1]
+    on, ends = R._push_points(m["t_step"][rows], sc.onset, tight.o.push_duration)
+    end = sc.onset + tight.o.push_duration
+    assert np.allclose(m["t_step"][rows][ends], [sc.onset, end], atol=1e-9)
+    assert on[ends].tolist() == [True, False]  # the right limits; the duplicates read the left ones
+    x = m["x"][rows][ends[1]][:, None]
+    r = np.array(tight.ref(np.array([[end]])))
+    read = [float(np.array(tight.path(x, r, g.as_vector(), np.array([[cpl]]), tight.theta0, np.zeros((1, 1))))[1, 0])
+            for cpl in (sc.sign * P, 0.0)]  # friction margin: left limit, right limit
+    from workbench.walk.walker import Walker
+
+    fine = Walker(options=replace(Walker().options, samples_per_chunk=500)).walk(
+        1, g, push=PushParams(torque=sc.sign * P, duration=tight.o.push_duration, step=1, start=sc.onset))
+    margin = (tight.o.mu * fine.grf[:, 1] - np.abs(fine.grf[:, 0])) / R._SCALE[1]
+    t = fine.t_step
+    before, after = margin[(t < end) & (t > end - 1.5e-4)][-1], margin[(t > end) & (t < end + 1.5e-4)][0]
+    slope = np.max(np.abs(np.diff(margin[(t > end) & (t < end + 1e-3)])))  # per 0.1 ms, just after the end
+    assert abs(after - before) > 10 * slope  # a jump, not a slope
+    # the readings are at the end, the fine walk's samples up to 0.1 ms from it
+    assert abs(read[0] - before) <= 1.5 * slope and abs(read[1] - after) <= 1.5 * slope
+
+
+def test_pushes_off_the_sample_grid_are_refused(walker):
+    """A push whose end falls between samples would hide the limits' jump there: refused, named, before any walk."""
+    with pytest.raises(ParameterError, match=r"`onsets` \[0\.1013\].*off the sample grid of 5 ms"):
+        R.tune_robust(R.RobustOptions(onsets=(0.1013,)), walker)
+
+
 def test_scenarios_and_options():
     o = R.RobustOptions(plants=3, plant_spread=0.2)
     sc = R.scenarios(o)

@@ -12,6 +12,9 @@ from workbench.tune.options import TuneOptions
 
 __all__ = ["add_cli"]
 
+#: Steps walked after the push when the robust tuner's claim is checked (push_check's rule of return to the cycle).
+_CLAIM_SETTLE_STEPS = 20
+
 
 def add_cli(subparsers) -> None:
     """Register ``workbench tune``.
@@ -196,8 +199,11 @@ def _run_robust(args, out: Path, det_min, say) -> int:
     if args.no_verify:
         return EXIT_OK
     tuned = Limits(grf_min=opts.grf_min, mu=opts.mu, torque_max=opts.torque_max)
+    # 20 steps to return to the cycle: the tuner holds the limits and bounds the cycle's radius (0.5 ** 20 ~ 1e-6),
+    # it does not ask for a return within 10 steps (a push of 400 N m left the torso 0.05 deg off after 10 steps and
+    # back after 14)
     claim = push_check(walker, res.gains, onsets=opts.onsets, signs=opts.signs, torque=res.push_Nm,
-                       duration=opts.push_duration, limits=tuned, progress=say)
+                       duration=opts.push_duration, limits=tuned, settle_steps=_CLAIM_SETTLE_STEPS, progress=say)
     print(f"the tuner's claim, walked: {claim.message}")
     v = verify_gains(res.gains, controller, limits=Limits(mu=opts.mu, torque_max=opts.torque_max),
                      scale=args.scale, progress=say)

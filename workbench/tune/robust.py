@@ -83,6 +83,7 @@ P_UNIT = 100.0
 FAILED = -10.0
 #: samples whose KS weight is below this (for every limit) are left out of the gradient
 _KS_NEGLIGIBLE = 1e-9
+_T_TOL = 1e-9  # s: a sample's time within this of a push's end is at that end (the grid's rounding)
 _CHUNK = 32  # samples per mapped call of the constraints' Jacobians
 #: the largest total violation (scaled) that counts as feasible
 _FEASIBLE = 1e-6
@@ -436,6 +437,15 @@ def _passing_level(sc: Scenario, step: int) -> float:
     return max(r_k, -r_prev)
 
 
+def _push_points(t_step: np.ndarray, onset: float, duration: float) -> tuple[np.ndarray, np.ndarray]:
+    """(on, ends) of the pushed step's samples: whether the couple acts at each (the right limit at the push's
+    ends), and the samples at either end, each evaluated once more with the other side's couple."""
+    end = onset + duration
+    on = (t_step >= onset - _T_TOL) & (t_step < end - _T_TOL)
+    ends = np.flatnonzero((np.abs(t_step - onset) <= _T_TOL) | (np.abs(t_step - end) <= _T_TOL))
+    return on, ends
+
+
 class _Problem:
     """Values and exact first derivatives of every scenario's limits and of the cycle's multipliers at w, cached."""
 
@@ -498,13 +508,22 @@ class _Problem:
         m = walk.mesh
         rows = [np.flatnonzero(m["step"] == k)[:-1] for k in range(1, sc.steps + 1)]  # touchdown rows left out
         idx = np.concatenate(rows)
-        X, T = m["x"][idx], m["t_step"][idx]
-        on = np.zeros(idx.size, dtype=bool)
-        if sc.kind == "push":
-            on[:rows[0].size] = (T[:rows[0].size] >= sc.onset) & (T[:rows[0].size] < sc.onset + o.push_duration)
-        cs = np.where(on, sc.sign * P, 0.0)
+        n_mesh = idx.size
         # the ground the passing swing foot must clear: the higher of the foothold it left and the one it heads for
         levels = np.concatenate([np.full(r.size, _passing_level(sc, k + 1)) for k, r in enumerate(rows)])
+        on = np.zeros(n_mesh, dtype=bool)
+        src = np.arange(n_mesh)  # the mesh sample each evaluated point is
+        if sc.kind == "push":
+            # The couple jumps at the push's ends while the state does not, so the limits jump there: the sample at
+            # each end (on the grid: tune_robust checks it) is evaluated on both sides. With only the side the
+            # samples' times fall on, the ground force's right limit at the push's end, its worst value (friction
+            # 0.99 where 1 ms later it is 0.8), was never seen.
+            on1, ends = _push_points(m["t_step"][idx[:rows[0].size]], sc.onset, o.push_duration)
+            on[:rows[0].size] = on1
+            src = np.r_[src, ends]
+            on = np.r_[on, ~on[ends]]
+        X, T, levels = m["x"][idx[src]], m["t_step"][idx[src]], levels[src]
+        cs = np.where(on, sc.sign * P, 0.0)
         R = np.array(self.ref(T[None, :]))
         gv = g.as_vector()
         C = np.array(self.path(X.T, R, gv, cs[None, :], theta, levels[None, :]))
@@ -527,11 +546,13 @@ class _Problem:
         # dx/dw at the samples that carry weight: Phi chained from each step's start (dx_k(0)/dw, through the
         # steps' exact Jacobians), the push's own column in the pushed step
         keep = wts.max(axis=0) > _KS_NEGLIGIBLE
-        D = np.zeros((idx.size, L.STATE.size, _NW))
+        need = np.zeros(n_mesh, dtype=bool)  # the mesh samples whose dx/dw a kept point needs
+        need[src[keep]] = True
+        D = np.zeros((n_mesh, L.STATE.size, _NW))
         start, pos = S, 0
         for k, r in enumerate(rows):
             n = r.size
-            sel = np.flatnonzero(keep[pos:pos + n])
+            sel = np.flatnonzero(need[pos:pos + n])
             if sel.size:
                 phi = m["phi"][r[sel]]
                 Dk = phi[:, :, L.SENS_COLUMNS["x"]] @ start
@@ -562,7 +583,7 @@ class _Problem:
             start = nxt
         p = np.flatnonzero(keep)
         cx, cg, cc = self._path_jacobians(X[p], R[:, p], gv, cs[p], theta, levels[p])
-        rows_w = np.einsum("pcx,pxw->pcw", cx, D[p])  # (points, 8, NW)
+        rows_w = np.einsum("pcx,pxw->pcw", cx, D[src[p]])  # (points, 8, NW)
         rows_w[:, :, :_NG] += cg
         rows_w[:, :, _NG] += np.where(on[p], sc.sign, 0.0)[:, None] * cc
         dc = np.vstack([np.einsum("cp,pcw->cw", wts[:, p], rows_w), d_imp / _SCALE[-1]])
@@ -1206,6 +1227,12 @@ def tune_robust(options: RobustOptions | None = None, walker: Walker | None = No
     if late:
         raise ParameterError(f"`onsets` {late} end at or after the gait's step time {step_time:g} s (with "
                              f"push_duration {o.push_duration:g} s): such a push never acts within its step")
+    dt = walker.options.chunk / o.samples_per_chunk
+    off = [t for t in o.onsets for e in (t, t + o.push_duration) if abs(e / dt - round(e / dt)) * dt > _T_TOL]
+    if off:  # the limits jump at the push's ends, so a sample must lie at each (see _Problem._scenario)
+        raise ParameterError(f"`onsets` {sorted(set(off))} (with push_duration {o.push_duration:g} s) start or end "
+                             f"off the sample grid of {dt * 1e3:g} ms (SimOptions.chunk / samples_per_chunk): every "
+                             f"push must start and end on it")
     base_w = np.r_[np.ones(_NG), min(0.2, 0.5 * o.push_max / P_UNIT)]  # P starts at 20 N m, inside its bound
     v = o.base.as_vector()
     base_w[L.GAINS.index("F0")] = v[L.GAINS.index("F0")] / max(abs(v[L.GAINS.index("F0")]), 100.0)
