@@ -30,6 +30,16 @@ def test_help():
     assert "usage: workbench" in r.stdout and "--version" in r.stdout, f"help text: {r.stdout!r}"
 
 
+def test_no_command_help_says_default_none():
+    """A flag whose default depends on another says so in its help; none prints argparse's "(default: None)"."""
+    from workbench.cli.main import build_parser
+
+    sub = next(a for a in build_parser()._actions if a.dest == "command")
+    for name, p in sub.choices.items():
+        text = p.format_help()
+        assert "default: None" not in text, f"`workbench {name} --help` shows 'default: None'"
+
+
 def test_version():
     r = _run("--version")
     assert r.returncode == 0, f"`python -m workbench --version` exited {r.returncode}: {r.stderr}"

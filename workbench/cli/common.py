@@ -15,7 +15,7 @@ import argparse
 import math
 
 __all__ = ["EXIT_OK", "EXIT_INTERNAL", "EXIT_USAGE", "EXIT_FAILED", "EXIT_INTERRUPTED", "EPILOG",
-           "Parser", "positive_int", "bounded_int", "finite_float"]
+           "Parser", "DefaultsHelpFormatter", "positive_int", "bounded_int", "finite_float"]
 
 #: Exit status: done; a walk completed.
 EXIT_OK = 0
@@ -42,6 +42,16 @@ EPILOG = f"""exit status:
 --out: a folder (created if missing, files named inside it) for commands that write several files (simulate,
 reproduce, export), an exact file name for those that write one (tune, bench); never a stem. A run's files are
 published together when it succeeds, so an interrupted run leaves the previous outputs complete."""
+
+
+class DefaultsHelpFormatter(argparse.ArgumentDefaultsHelpFormatter):
+    """argparse's defaults in the help, except a default of None: a flag whose default depends on another (the
+    tuner's criterion) says so in its own words, not "(default: None)"."""
+
+    def _get_help_string(self, action):
+        if action.default is None:
+            return action.help
+        return super()._get_help_string(action)
 
 
 class Parser(argparse.ArgumentParser):

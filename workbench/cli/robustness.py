@@ -3,7 +3,6 @@
 
 from __future__ import annotations
 
-import argparse
 import json
 import sys
 from dataclasses import replace
@@ -20,11 +19,11 @@ def add_cli(subparsers) -> None:
     subparsers : argparse._SubParsersAction
         The ``workbench`` parser's subcommands.
     """
-    from workbench.cli.common import bounded_int, finite_float
+    from workbench.cli.common import DefaultsHelpFormatter, bounded_int, finite_float
 
     p = subparsers.add_parser(
         "robustness", help="MFPT (steps before a fall) under model error, rough ground and random pushes",
-        formatter_class=argparse.ArgumentDefaultsHelpFormatter,
+        formatter_class=DefaultsHelpFormatter,
         description="Walk many seeded walks on the compiled engine, each on its own draw of the disturbances "
                     "(a plant off the model, a rough ground, a torso couple in each step), and print the survival, "
                     "how the walks failed, and the mean first-passage time (the steps completed before a fall) "

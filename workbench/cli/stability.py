@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import argparse
 import json
 import sys
 from pathlib import Path
@@ -22,11 +21,11 @@ def add_cli(subparsers) -> None:
     subparsers : argparse._SubParsersAction
         The ``workbench`` parser's subcommands.
     """
-    from workbench.cli.common import bounded_int
+    from workbench.cli.common import DefaultsHelpFormatter, bounded_int
 
     p = subparsers.add_parser(
         "stability", help="frozen-time margin, exact Floquet multipliers, GSN, walk and largest push of a gain set",
-        formatter_class=argparse.ArgumentDefaultsHelpFormatter,
+        formatter_class=DefaultsHelpFormatter,
         description="Every stability figure of one gain set: the frozen-time Hurwitz margin along the reference and "
                     "the walk, the walking cycle's exact Floquet multipliers and spectral radius, the gait "
                     "sensitivity norm, the walk's outcome, and the largest recovered push pinned and as a point "

@@ -24,11 +24,11 @@ def add_cli(subparsers) -> None:
     subparsers : argparse._SubParsersAction
         The ``workbench`` parser's subcommands.
     """
-    from workbench.cli.common import bounded_int, finite_float, positive_int
+    from workbench.cli.common import DefaultsHelpFormatter, bounded_int, finite_float, positive_int
 
     p = subparsers.add_parser(
         "tune", help="search surface gains with Ipopt: a stable walkable cycle (orbital) or the frozen-time margin",
-        formatter_class=argparse.ArgumentDefaultsHelpFormatter,
+        formatter_class=DefaultsHelpFormatter,
         description="Search the surface gains with Ipopt and write them to the file --out. --criterion orbital "
                     "(the default) minimises the walking cycle's spectral radius (or its gait sensitivity norm) "
                     "subject to ground-force, friction, torque and det M limits along the whole cycle, and walks "
