@@ -16,7 +16,14 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
-from workbench.analysis.mfpt import MarkovMfpt, MfptEstimate, markov_mfpt, mfpt_estimate, transitions_from_walks
+from workbench.analysis.mfpt import (
+    CENSORED_STATUSES,
+    MarkovMfpt,
+    MfptEstimate,
+    markov_mfpt,
+    mfpt_estimate,
+    transitions_from_walks,
+)
 from workbench.analysis.robustness import PERTURBED, perturbed_params
 from workbench.core.errors import ParameterError
 from workbench.core.progress import notify
@@ -473,7 +480,8 @@ def robustness_walks(engine, gains: SurfaceGains | None = None, disturbance: Dis
             x_post[lo:hi] = b.x_post
         notify(progress, f"{hi}/{walks} walks ({np.mean(status[:hi] == 'completed'):.1%} walked every step)", hi,
                walks)
-    fell = status != "completed"
+    # a diverged walk (an integrator stop) is censored at the steps it made, not a fall: mfpt.CENSORED_STATUSES
+    fell = ~np.isin(status.astype(str), sorted(CENSORED_STATUSES))
     estimate = mfpt_estimate(done, fell)
     chain = None
     if markov_cells:
