@@ -123,6 +123,25 @@ def test_push_end_is_seen_from_both_sides(tight):
     assert abs(read[0] - before) <= 1.5 * slope and abs(read[1] - after) <= 1.5 * slope
 
 
+def test_identical_scenarios_are_walked_once(tight, monkeypatch):
+    """At spread 0 a plant is the model, walked from the reference like the start scenario: one walk gives both
+    (the same values), and every other scenario is walked once."""
+    calls = []
+    real = tight._scenario
+    monkeypatch.setattr(tight, "_scenario", lambda sc, *a: calls.append(sc.name) or real(sc, *a))
+    w = np.r_[np.ones(R._NG), 0.3]
+    try:
+        tight.set_spread(0.0)
+        out = tight.evaluate(w, False)
+    finally:
+        tight.set_spread(tight.o.plant_spread)
+    names = [sc.name for sc in tight.scenarios]
+    assert len(calls) == len(names) - 1 and ("plant 0" in calls) != ("start" in calls)
+    np.testing.assert_array_equal(out["values"]["plant 0"], out["values"]["start"])
+    tight.evaluate(w, False)  # at the spread of the fixture, the plant is its own walk
+    assert len(calls) == 2 * len(names) - 1
+
+
 def test_pushes_off_the_sample_grid_are_refused(walker):
     """A push whose end falls between samples would hide the limits' jump there: refused, named, before any walk."""
     with pytest.raises(ParameterError, match=r"`onsets` \[0\.1013\].*off the sample grid of 5 ms"):

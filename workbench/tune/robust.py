@@ -484,20 +484,32 @@ class _Problem:
     def gains(self, w) -> SurfaceGains:
         return SurfaceGains.from_vector(self.scale * np.asarray(w, dtype=float)[:_NG], check_sign=False)
 
-    def _scenario(self, sc: Scenario, g: SurfaceGains, P: float, x_star: np.ndarray, xw: np.ndarray,
-                  derivatives: bool):
-        """(c (9,), dc (9, NW), message or None) of one scenario's walk: each limit's smoothed worst value."""
-        o = self.o
+    def _walk_inputs(self, sc: Scenario, P: float):
+        """(theta, disturbance table, couple column's window) of a scenario's walk."""
         theta = self.theta0.copy()
         if sc.plant is not None:
             theta[L.THETA["plant"]] = sc.plant
         table = np.zeros((sc.steps, L.DISTURBANCE.size))
         window = None
         if sc.kind == "push":
-            table[0, :3] = sc.sign * P, sc.onset, o.push_duration
-            window = (sc.onset, o.push_duration)
+            table[0, :3] = sc.sign * P, sc.onset, self.o.push_duration
+            window = (sc.onset, self.o.push_duration)
         if sc.kind == "ground":
             table[0, L.DISTURBANCE.index("rise")] = sc.rise
+        return theta, table, window
+
+    def _signature(self, sc: Scenario, P: float) -> tuple:
+        """What a scenario's values depend on besides the gains: scenarios that agree on it walk the same walk (the
+        plants at spread 0 are the model, walked from the reference as the start scenario is)."""
+        theta, table, window = self._walk_inputs(sc, P)
+        return (sc.kind in ("start", "plant"), sc.steps, theta.tobytes(), table.tobytes(), window,
+                _passing_level(sc, 1), _passing_level(sc, 2))
+
+    def _scenario(self, sc: Scenario, g: SurfaceGains, P: float, x_star: np.ndarray, xw: np.ndarray,
+                  derivatives: bool):
+        """(c (9,), dc (9, NW), message or None) of one scenario's walk: each limit's smoothed worst value."""
+        o = self.o
+        theta, table, window = self._walk_inputs(sc, P)
         x0, S = (self.map.fast.x_reference.copy(), np.zeros((L.STATE.size, _NW))) \
             if sc.kind in ("start", "plant") else (x_star, xw)
         # the values alone need no sensitivity columns beyond the state's (the same walk, half the cost)
@@ -639,9 +651,13 @@ class _Problem:
         # the scenario that fell last is walked first: a point Ipopt's line search tries beyond the fall costs one
         # walk when the search only needs to know that it falls (``stop_on_fall``)
         order = sorted(range(n), key=lambda i: i != self.last_fall)
+        walked: dict = {}  # signature -> (c, dc, err): a scenario the same as one walked is not walked again
         for i in order:
             sc = self.scenarios[i]
-            c, dc, err = self._scenario(sc, g, P, orbit.fixed_point, xw, derivatives)
+            sig = self._signature(sc, P)
+            if sig not in walked:
+                walked[sig] = self._scenario(sc, g, P, orbit.fixed_point, xw, derivatives)
+            c, dc, err = walked[sig]
             if c is None:  # this scenario falls: its limits FAILED (finite, no slope), the others as they are
                 errors.append(f"{sc.name}: {err}")
                 kind = err.split(":", 1)[0]
