@@ -81,7 +81,7 @@ def test_smoothed_limit_is_a_lower_bound_of_the_worst_sample(tight):
     rows = np.concatenate([np.flatnonzero(m["step"] == k)[:-1] for k in range(1, sc.steps + 1)])
     r = np.array(tight.ref(m["t_step"][rows][None, :]))
     worst = np.array(tight.path(m["x"][rows].T, r, g.as_vector(), np.zeros((1, rows.size)),
-                                tight.theta0, np.zeros((1, rows.size)))).min(axis=1)
+                                tight.theta0, np.zeros((2, rows.size)))).min(axis=1)
     ks, _, _ = tight._scenario(sc, g, 30.0, None, None, False)
     assert np.all(ks[:-1] <= worst + 1e-12)
     assert np.all(worst - ks[:-1] <= np.log(rows.size) / tight.o.smoothing + 1e-12)
@@ -89,6 +89,30 @@ def test_smoothed_limit_is_a_lower_bound_of_the_worst_sample(tight):
     _, impulse = tight.map.fast.functions["impact"](walk.x_minus.T, tight.theta0)
     smallest = float(np.array(impulse)[1].min()) - tight.o.impulse_min
     assert ks[-1] <= smallest + 1e-12 and smallest - ks[-1] <= np.log(sc.steps) / tight.o.smoothing + 1e-12
+
+
+def test_landing_margin_is_height_less_descent(tight):
+    """The landing limit at a sample is the swing foot's height above its foothold less landing_time times its
+    vertical velocity, less the margin (the plant's own kinematics), once the foot is ahead; and it reads the
+    foothold's level, not the passing one."""
+    from workbench.model.biped import Biped
+
+    g = tight.gains(np.r_[np.ones(R._NG), 0.3])
+    m = tight.map.walk(g, 1, mesh=True).mesh
+    rows = np.flatnonzero(m["step"] == 1)[:-1]
+    x = m["x"][rows].T
+    r = np.array(tight.ref(m["t_step"][rows][None, :]))
+    p, v = (np.array(a) for a in Biped().swing_foot(x[:5], x[5:]))
+    o, k = tight.o, R.CONSTRAINTS.index("landing")
+    ahead = p[0] > 0.05  # where the smooth step is 1 to 1e-4
+    assert ahead.sum() > 10
+    for foothold in (0.0, 0.004):
+        levels = np.vstack([np.full(rows.size, 0.02), np.full(rows.size, foothold)])
+        c = np.array(tight.path(x, r, g.as_vector(), np.zeros((1, rows.size)), tight.theta0, levels))[k]
+        want = p[1] - foothold - o.landing_time * v[1] - o.landing
+        np.testing.assert_allclose(c[ahead] * R._SCALE[k], want[ahead], atol=1e-4 * 0.05)
+        if foothold == 0.0:  # the walk from the reference lands on flat ground with room
+            assert c[ahead].min() > 0
 
 
 def test_push_end_is_seen_from_both_sides(tight):
@@ -108,7 +132,7 @@ def test_push_end_is_seen_from_both_sides(tight):
     assert on[ends].tolist() == [True, False]  # the right limits; the duplicates read the left ones
     x = m["x"][rows][ends[1]][:, None]
     r = np.array(tight.ref(np.array([[end]])))
-    read = [float(np.array(tight.path(x, r, g.as_vector(), np.array([[cpl]]), tight.theta0, np.zeros((1, 1))))[1, 0])
+    read = [float(np.array(tight.path(x, r, g.as_vector(), np.array([[cpl]]), tight.theta0, np.zeros((2, 1))))[1, 0])
             for cpl in (sc.sign * P, 0.0)]  # friction margin: left limit, right limit
     from workbench.walk.walker import Walker
 

@@ -2,7 +2,8 @@
 
 Criterion: maximise the push magnitude P (N m) such that every scenario's walk stays inside the physical limits at
 every sample (stance F_y >= ``grf_min``, |F_x| <= ``mu`` F_y, |tau_i| <= ``torque_max``, |det M| >= ``det_M_min``,
-the swing foot ``clearance`` above the ground as it passes the stance foot) and at every touchdown (a vertical
+the swing foot ``clearance`` above the ground as it passes the stance foot, and coming down to its foothold with a
+``landing`` margin) and at every touchdown (a vertical
 impulse >= ``impulse_min``), with the nominal cycle's multipliers inside ``max_radius``. Why this and not an
 expected value: a builder sizes actuators for the worst case they must survive, and a push magnitude is a number
 they can read against their robot (the frontier figure turns it into the torque an actuator needs). The scenarios:
@@ -67,11 +68,14 @@ __all__ = ["RobustOptions", "RobustStart", "RobustResult", "Scenario", "scenario
 
 #: the path constraints of every scenario (c >= 0), in order, and the scale each is divided by for Ipopt
 CONSTRAINTS = ("grf_min", "friction", "torque_1", "torque_2", "torque_3", "torque_4", "det_M", "clearance",
-               "impulse")
-_SCALE = np.array([100.0, 100.0, 100.0, 100.0, 100.0, 100.0, 1.0, 0.01, 1.0])
+               "landing", "impulse")
+_SCALE = np.array([100.0, 100.0, 100.0, 100.0, 100.0, 100.0, 1.0, 0.01, 0.01, 1.0])
 #: the half-width (m of ``ahead``) of the bump over which the swing foot must clear the ground as it passes the
 #: stance foot (where a foot still below the ground trips)
 _PASSING = 0.05
+#: the width (m of ``ahead``) of the smooth step that turns the landing margin on once the swing foot is ahead
+_AHEAD = 0.01
+_NLIMITS = 8  # the limits' vector of the compiled constraints (``_path_functions``)
 _NPATH = len(CONSTRAINTS) - 1  # the limits at the samples; the last, the touchdown impulse, at the touchdowns
 _NG = L.GAINS.size
 _NW = _NG + 1  # the gains and p = P / P_UNIT
@@ -146,6 +150,13 @@ class RobustOptions:
     clearance : float
         The swing foot clears the ground by this (m) as it passes the stance foot, where a foot still below the
         ground trips: height - level >= clearance b - 5 cm (1 - b) at every sample, b = exp(-(ahead / 5 cm)^2).
+    landing, landing_time : float
+        Once ahead of the stance foot, the swing foot comes down to its foothold with a margin: height - foothold -
+        landing_time * v_y >= landing (m, s) at every sample. At the touchdown this asks for a descent of at least
+        landing / landing_time (0.1 m/s by default), and it keeps any dip of the foot before the touchdown this
+        far above the foothold: a foot that grazes its foothold and rises again touches down or not by a hair,
+        the next walk of the same gains with other rounding lands early and lifts off (the claim of a tune
+        without this limit failed so: 0.56 N s pulling the foot down, a touchdown its tuning walk grazed past).
     max_radius : float
         The nominal cycle's largest multipliers' moduli are kept below this.
     variables : str
@@ -209,6 +220,8 @@ class RobustOptions:
     det_M_min: float = 0.5
     impulse_min: float = 1.0
     clearance: float = 0.01
+    landing: float = 0.005
+    landing_time: float = 0.05
     max_radius: float = 0.5
     variables: str = "all"
     eta_bounds: tuple = (1.0, 400.0)
@@ -272,6 +285,8 @@ class RobustOptions:
         s(self, "det_M_min", check_real("det_M_min", self.det_M_min, 0.0))
         s(self, "impulse_min", check_real("impulse_min", self.impulse_min, 0.0, unit="N s"))
         s(self, "clearance", check_real("clearance", self.clearance, 0.0, 1.0, unit="m"))
+        s(self, "landing", check_real("landing", self.landing, 0.0, 1.0, unit="m"))
+        s(self, "landing_time", check_real("landing_time", self.landing_time, 0.0, 1.0, unit="s"))
         s(self, "max_radius", check_real("max_radius", self.max_radius, 0.0, 1.0, lo_open=True))
         check_choice("variables", self.variables, ("all", "surface"))
         for name in ("eta_bounds", "phi_bounds", "F0_bounds"):
@@ -382,9 +397,9 @@ _PATH_FUNCTIONS: dict = {}
 
 def _path_functions(walker: Walker) -> tuple[ca.Function, ca.Function, ca.Function]:
     """The scenarios' limits at one sample and their Jacobians, compiled to C (``codegen.compile_library``, cached
-    on disk by the hash of their source): c(x, r, gains, couple, theta, limits, level) / scale (8) with
-    limits = [grf_min, mu, torque_max, det_M_min, impulse_min, clearance] and the ground's level under the passing
-    swing foot, and (c_x, c_gains, c_couple); and the touchdown
+    on disk by the hash of their source): c(x, r, gains, couple, theta, limits, level) / scale (9) with
+    limits = [grf_min, mu, torque_max, det_M_min, impulse_min, clearance, landing, landing_time] and level = the
+    ground's height under the passing swing foot and at its foothold, and (c_x, c_gains, c_couple); and the touchdown
     impulse's margin with its gradient in the pre-impact state. The plant is theta's first half, the law's model
     its second: one library for every plant and every limit."""
     from workbench.codegen.cache import compile_library
@@ -395,20 +410,24 @@ def _path_functions(walker: Walker) -> tuple[ca.Function, ca.Function, ca.Functi
     if hit is not None:
         return hit
     x, r, g = ca.SX.sym("x", L.STATE.size), ca.SX.sym("r", L.REFERENCE.size), ca.SX.sym("gains", _NG)
-    c, th, lim = ca.SX.sym("couple"), ca.SX.sym("theta", L.THETA.size), ca.SX.sym("limits", 6)
-    level = ca.SX.sym("level")
+    c, th, lim = ca.SX.sym("couple"), ca.SX.sym("theta", L.THETA.size), ca.SX.sym("limits", _NLIMITS)
+    level = ca.SX.sym("level", 2)
     tau, _, grf = fast.functions["out_p"](x, r, g, c, th)
     ev = fast.functions["evt_p"](x, r, g, c, th)
-    height, ahead = ev[L.EVENTS.index("height")], ev[L.EVENTS.index("ahead")]
+    height, ahead, vy = (ev[L.EVENTS.index(k)] for k in ("height", "ahead", "foot_vy"))
     D = walker.controller.model.mass_matrix(L.STATE.part(x, "q"))
     _, det = surface_coupling(D, L.GAINS.part(g, "alpha0"))
     # the swing foot clears the ground (`level` above the stance foot) by lim[5] as it passes the stance foot: a
     # bump in `ahead`; away from the passing the bound relaxes to 5 cm below the ground (the scuffs right after
     # each impact, a few mm deep, are the walk's, not a trip)
     bump = ca.exp(-(ahead / _PASSING) ** 2)
-    clear = height - level - lim[5] * bump + (1 - bump) * _PASSING
+    clear = height - level[0] - lim[5] * bump + (1 - bump) * _PASSING
+    # once ahead (a smooth step in `ahead`), the foot comes down to its foothold (level[1]) with a margin: behind,
+    # where it has just left the ground, the bound relaxes as the clearance's does
+    step = 0.5 * (1 + ca.tanh(ahead / _AHEAD))
+    land = step * (height - level[1] - lim[7] * vy - lim[6]) + (1 - step) * _PASSING
     cv = ca.vertcat(grf[1] - lim[0], lim[1] * grf[1] - ca.fabs(grf[0]), lim[2] - ca.fabs(tau),
-                    ca.fabs(det) - lim[3], clear) / _SCALE[:_NPATH]
+                    ca.fabs(det) - lim[3], clear, land) / _SCALE[:_NPATH]
     ins, names = [x, r, g, c, th, lim, level], ["x", "r", "gains", "couple", "theta", "limits", "level"]
     opts = {"cse": True}
     fns = [ca.Function("robust_path", ins, [cv], names, ["c"], opts),
@@ -425,6 +444,12 @@ def _path_functions(walker: Walker) -> tuple[ca.Function, ca.Function, ca.Functi
     out = _PATH_FUNCTIONS[key] = (lib.functions["robust_path"], lib.functions["robust_path_jac"],
                                   lib.functions["robust_impulse"])
     return out
+
+
+def _levels(sc: Scenario, step: int) -> tuple[float, float]:
+    """(passing level, foothold) of ``step``: the ground's height above the stance foot under the passing swing foot
+    (:func:`_passing_level`) and at the foothold it comes down to (r_k)."""
+    return _passing_level(sc, step), (sc.rise if sc.kind == "ground" and step == 1 else 0.0)
 
 
 def _passing_level(sc: Scenario, step: int) -> float:
@@ -467,7 +492,8 @@ class _Problem:
         self.stop_on_fall = False  # the search's callbacks set it: a falling point is refused whole
         self.internal_error: Exception | None = None  # an exception in a callback that is not a fall
         self.falls: dict = {}  # "<scenario kind> <status>" -> evaluations that fell so, for the report
-        self.limits = np.array([o.grf_min, o.mu, o.torque_max, o.det_M_min, o.impulse_min, o.clearance])
+        self.limits = np.array([o.grf_min, o.mu, o.torque_max, o.det_M_min, o.impulse_min, o.clearance, o.landing,
+                                o.landing_time])
         path, path_jac, self.impulse = _path_functions(walker)
         self.path = lambda x, r, g, c, th, level: path(x, r, g, c, th, self.limits, level)
         self.path_jac_map = path_jac.map(_CHUNK)
@@ -503,11 +529,11 @@ class _Problem:
         plants at spread 0 are the model, walked from the reference as the start scenario is)."""
         theta, table, window = self._walk_inputs(sc, P)
         return (sc.kind in ("start", "plant"), sc.steps, theta.tobytes(), table.tobytes(), window,
-                _passing_level(sc, 1), _passing_level(sc, 2))
+                _levels(sc, 1), _levels(sc, 2))
 
     def _scenario(self, sc: Scenario, g: SurfaceGains, P: float, x_star: np.ndarray, xw: np.ndarray,
                   derivatives: bool):
-        """(c (9,), dc (9, NW), message or None) of one scenario's walk: each limit's smoothed worst value."""
+        """(c (10,), dc (10, NW), message or None) of one scenario's walk: each limit's smoothed worst value."""
         o = self.o
         theta, table, window = self._walk_inputs(sc, P)
         x0, S = (self.map.fast.x_reference.copy(), np.zeros((L.STATE.size, _NW))) \
@@ -522,7 +548,7 @@ class _Problem:
         idx = np.concatenate(rows)
         n_mesh = idx.size
         # the ground the passing swing foot must clear: the higher of the foothold it left and the one it heads for
-        levels = np.concatenate([np.full(r.size, _passing_level(sc, k + 1)) for k, r in enumerate(rows)])
+        levels = np.concatenate([np.tile(_levels(sc, k + 1), (r.size, 1)) for k, r in enumerate(rows)])  # (n, 2)
         on = np.zeros(n_mesh, dtype=bool)
         src = np.arange(n_mesh)  # the mesh sample each evaluated point is
         if sc.kind == "push":
@@ -538,7 +564,7 @@ class _Problem:
         cs = np.where(on, sc.sign * P, 0.0)
         R = np.array(self.ref(T[None, :]))
         gv = g.as_vector()
-        C = np.array(self.path(X.T, R, gv, cs[None, :], theta, levels[None, :]))
+        C = np.array(self.path(X.T, R, gv, cs[None, :], theta, levels.T))
         # the smooth lower bound of each limit's worst sample (Kreisselmeier-Steinhauser): min - log(sum w) / rho
         rho = self.o.smoothing
         low = C.min(axis=1, keepdims=True)
@@ -595,14 +621,14 @@ class _Problem:
             start = nxt
         p = np.flatnonzero(keep)
         cx, cg, cc = self._path_jacobians(X[p], R[:, p], gv, cs[p], theta, levels[p])
-        rows_w = np.einsum("pcx,pxw->pcw", cx, D[src[p]])  # (points, 8, NW)
+        rows_w = np.einsum("pcx,pxw->pcw", cx, D[src[p]])  # (points, 9, NW)
         rows_w[:, :, :_NG] += cg
         rows_w[:, :, _NG] += np.where(on[p], sc.sign, 0.0)[:, None] * cc
         dc = np.vstack([np.einsum("cp,pcw->cw", wts[:, p], rows_w), d_imp / _SCALE[-1]])
         return c, dc, None
 
     def _path_jacobians(self, X, R, gv, cs, theta, levels):
-        """c_x (n, 8, 10), c_g (n, 8, 21) and c_couple (n, 8) at n samples: one mapped call per CHUNK samples."""
+        """c_x (n, 9, 10), c_g (n, 9, 21) and c_couple (n, 9) at n samples: one mapped call per CHUNK samples."""
         n = X.shape[0]
         nc = _NPATH
         cx, cg, cc = np.empty((n, nc, L.STATE.size)), np.empty((n, nc, _NG)), np.empty((n, nc))
@@ -612,10 +638,10 @@ class _Problem:
             xs = np.hstack([X[a:b].T, np.repeat(X[b - 1:b].T, pad, axis=1)])
             rs = np.hstack([R[:, a:b], np.repeat(R[:, b - 1:b], pad, axis=1)])
             cv = np.r_[cs[a:b], np.repeat(cs[b - 1:b], pad)][None, :]
-            lv = np.r_[levels[a:b], np.repeat(levels[b - 1:b], pad)][None, :]
+            lv = np.vstack([levels[a:b], np.repeat(levels[b - 1:b], pad, axis=0)]).T
             jx, jg, jc = (np.array(v) for v in self.path_jac_map(xs, rs, gv, cv, theta, self.limits, lv))
             k = b - a
-            # a mapped output is the samples' blocks side by side: (7, CHUNK * columns)
+            # a mapped output is the samples' blocks side by side: (_NPATH, CHUNK * columns)
             cx[a:b] = jx.reshape(nc, _CHUNK, L.STATE.size)[:, :k].transpose(1, 0, 2)
             cg[a:b] = jg.reshape(nc, _CHUNK, _NG)[:, :k].transpose(1, 0, 2)
             cc[a:b] = jc.reshape(nc, _CHUNK)[:, :k].T
@@ -857,6 +883,7 @@ class RobustResult(GainsResult):
                         "ground_rises": list(o.ground_rises), "ground_steps": o.ground_steps,
                         "start_steps": o.start_steps, "grf_min": o.grf_min, "mu": o.mu, "torque_max": o.torque_max,
                         "det_M_min": o.det_M_min, "impulse_min": o.impulse_min, "clearance": o.clearance,
+                        "landing": o.landing, "landing_time": o.landing_time,
                         "max_radius": o.max_radius, "variables": o.variables, "same_sign": o.same_sign,
                         "smoothing": o.smoothing, "trust": o.trust, "rounds": o.rounds, "max_iter": o.max_iter,
                         "tol": o.tol, "seed": o.seed, "starts": o.starts}})
