@@ -66,10 +66,11 @@ def _factories() -> dict:
     from workbench.model.control import Controller
     from workbench.model.gait import Gait
     from workbench.stability.frozen import stability_analysis
+    from workbench.walk.mujoco.state import StateMap
 
     return {"workbench.model.biped.Biped": Biped, "workbench.model.gait.Gait": Gait,
             "workbench.model.control.Controller": Controller, "workbench.stability.frozen.Stability":
-            stability_analysis}
+            stability_analysis, "workbench.walk.mujoco.state.StateMap": StateMap}
 
 
 # --------------------------------------------------------------------------------------------------- parsing
