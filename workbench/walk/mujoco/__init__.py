@@ -2,10 +2,14 @@
 coordinates (``state``), and the sampled sliding-mode law in the loop (``loop``).
 
 The ``mujoco`` package (the ``mujoco`` extra: ``pip install -e '.[mujoco]'``) is imported only inside the functions
-that need it, through :func:`require_mujoco`, so ``import workbench`` works without it.
+that need it, through :func:`require_mujoco`, so ``import workbench`` works without it. Before that first import it
+sets ``MUJOCO_GL=egl`` unless the user chose a back end: the workbench renders only offscreen (``video``), and MuJoCo
+reads the variable once, on import.
 """
 
 from __future__ import annotations
+
+import os
 
 from workbench.core.errors import WorkbenchError
 
@@ -22,6 +26,9 @@ class MujocoUnavailable(WorkbenchError, ImportError):
 def require_mujoco():
     """The ``mujoco`` module, imported on first use.
 
+    ``MUJOCO_GL`` is set to ``egl`` first unless it is set (it takes effect only if ``mujoco`` was not imported
+    before).
+
     Returns
     -------
     module
@@ -32,6 +39,7 @@ def require_mujoco():
     MujocoUnavailable
         It cannot be imported; the message names the install command.
     """
+    os.environ.setdefault("MUJOCO_GL", "egl")
     try:
         import mujoco
     except ImportError as exc:

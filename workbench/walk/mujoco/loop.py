@@ -34,6 +34,7 @@ from dataclasses import asdict, dataclass, field, fields
 import numpy as np
 
 from workbench.core.errors import ParameterError
+from workbench.core.layout import Q0, STATE
 from workbench.core.progress import notify
 from workbench.core.validate import check_bool, check_choice, check_int, check_real, validate_steps
 from workbench.core.verdict import walk_message
@@ -309,7 +310,7 @@ class MujocoWalk:
             raise ParameterError(f"`options` must be a LoopOptions, got a {type(options).__name__}")
         check_walk_inputs(options.limits, float(self.controller.gait.step_time), push)
         x = self.initial_state() if x0 is None else np.array(x0, dtype=float).ravel()
-        if x.shape != (10,) or not np.all(np.isfinite(x)):
+        if x.shape != (STATE.size,) or not np.all(np.isfinite(x)):
             raise ParameterError(f"`x0` must be 10 finite numbers [q (5), dq (5)], got shape {x.shape}")
         self.controller.check_gains(gains)
         started = time.perf_counter()
@@ -355,6 +356,28 @@ def simulate_mujoco(steps: int = 120, gains: SurfaceGains | None = None, push: P
     return MujocoWalk(plant, gait, model, controller).walk(steps, gains, push, x0, options, progress)
 
 
+class _LawBuffer:
+    """``Controller.law`` evaluated through CasADi's buffer interface: the inputs and outputs are numpy arrays bound
+    once, so a call costs the law's own evaluation (about 30 us) instead of the marshalling of a Python call (about
+    200 us); the same numbers."""
+
+    def __init__(self, law, gains: np.ndarray):
+        self.buffer, self.trigger = law.buffer()
+        self.t, self.q, self.dq, self.gains = np.zeros(1), np.zeros(5), np.zeros(5), np.array(gains, dtype=float)
+        self.out = [np.zeros(law.nnz_out(i)) for i in range(law.n_out())]
+        for i, a in enumerate((self.t, self.q, self.dq, self.gains)):
+            self.buffer.set_arg(i, memoryview(a))
+        for i, a in enumerate(self.out):
+            self.buffer.set_res(i, memoryview(a))
+
+    def __call__(self, t: float, q: np.ndarray, dq: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        self.t[0] = t
+        self.q[:] = q
+        self.dq[:] = dq
+        self.trigger()
+        return self.out[0].copy(), self.out[1].copy()
+
+
 class _Run:
     """The mutable state of one MuJoCo walk."""
 
@@ -365,8 +388,7 @@ class _Run:
         self.w, self.opt, self.m = w, options, model
         self.d = mujoco.MjData(model)
         self.push = push if push is not None and push.acts else None
-        self.g = gains.as_vector()
-        self.law = w.controller.law
+        self.law = _LawBuffer(w.controller.law, gains.as_vector())
         self.step_time = float(w.controller.gait.step_time)
         self.rng = np.random.default_rng(options.seed)
         name2id = mujoco.mj_name2id
@@ -396,14 +418,18 @@ class _Run:
             self.series[key].append(np.array(v, dtype=float))
 
     def fail(self, status, detail, k, t, t_step, value=math.nan) -> None:
-        lim = self.opt.limits
+        lim, extra = self.opt.limits, f"MuJoCo loop at {self.opt.rate:g} Hz (checked at the samples)"
         self.status, self.detail = status, detail
+        if status == "lift_off":  # the rigid engines' wording hints at `pinned`, which a MuJoCo foot cannot be
+            self.message = (f"lift_off: the stance foot carried no normal force for lift_off_time = "
+                            f"{self.opt.lift_off_time:g} s at t = {t:.4f} s, step {k} (t_step = {t_step:.4f} s); "
+                            f"{extra}")
+            return
         self.message = walk_message(
             status, detail, t=t, step=k, t_step=t_step, steps_done=len(self.steps["touchdown_time"]), value=value,
             options={"min_hip_height": lim.min_hip_height, "max_torso_angle": lim.max_torso_angle,
                      "min_step_time": lim.min_step_time,
-                     "max_step_time": lim.max_step_time_factor * self.step_time},
-            extra=f"MuJoCo loop at {self.opt.rate:g} Hz (checked at the samples)")
+                     "max_step_time": lim.max_step_time_factor * self.step_time}, extra=extra)
 
     def evaluate(self, t_step, q, dq):
         """The law at one sample on the measured state: (tau, s)."""
@@ -411,9 +437,8 @@ class _Run:
         if opt.noise_q or opt.noise_dq:
             q = q + opt.noise_q * self.rng.standard_normal(5)
             dq = dq + opt.noise_dq * self.rng.standard_normal(5)
-        out = self.law(t_step, q, dq, self.g)
         self.evaluations += 1
-        return np.array(out[0]).ravel(), np.array(out[1]).ravel()
+        return self.law(t_step, q, dq)
 
     def advance(self, k: int, t_step: float) -> None:
         """MuJoCo over one sample period, the push on the physics steps inside its window."""
@@ -434,7 +459,7 @@ class _Run:
         lim = opt.limits
         h = opt.period
         stance = 0
-        d.qpos[:], d.qvel[:] = sm.to_mujoco(x0[:5], x0[5:], stance)
+        d.qpos[:], d.qvel[:] = sm.to_mujoco(STATE.part(x0, "q"), STATE.part(x0, "dq"), stance)
         mj.mj_forward(m, d)
         t, t_step, k, tick = 0.0, 0.0, 1, 0
         armed, off_since, impulse_until = False, None, -1.0
@@ -461,10 +486,10 @@ class _Run:
             stop = None
             if hip_z < lim.min_hip_height:
                 stop = ("fell", "hip", hip_z)
-            elif q[4] > lim.max_torso_angle:
-                stop = ("fell", "torso_forward", q[4])
-            elif q[4] < -lim.max_torso_angle:
-                stop = ("fell", "torso_backward", q[4])
+            elif q[Q0] > lim.max_torso_angle:
+                stop = ("fell", "torso_forward", q[Q0])
+            elif q[Q0] < -lim.max_torso_angle:
+                stop = ("fell", "torso_backward", q[Q0])
             if forces[stance, 2] > 0:
                 off_since = None
             elif off_since is None:
@@ -509,7 +534,7 @@ class _Run:
             applied = ctrl if (ctrl_held is None or not opt.delay) else ctrl_held
             ctrl_held = ctrl
             d.ctrl[:] = applied
-            tau_rec = (P @ np.r_[0.0, applied])[:4]
+            tau_rec = P[:4, 1:] @ applied  # the controls as tau1..tau4 of this labelling (P [0, ctrl])
             if tick % self.every == 0 or t_step == 0.0:
                 self.record(t, t_step, k, q, dq, tau_rec, s_rec, grf, couple, stance_x)
                 if frames is not None:

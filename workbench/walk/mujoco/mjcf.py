@@ -114,7 +114,7 @@ def _link(name: str, mass: float, com: float, inertia: float, length: float, dow
     """A link's inertial and its drawn capsule, along -z (``down``) or +z from the body's origin."""
     sign = -1.0 if down else 1.0
     return (f'<inertial pos="0 0 {_num(sign * com)}" mass="{_num(mass)}" diaginertia="{_vec(*(inertia,) * 3)}"/>\n'
-            f'<geom name="{name}" type="capsule" fromto="0 0 0 0 0 {_num(sign * length)}" size="0.02" '
+            f'<geom name="{name}" type="capsule" fromto="0 0 0 0 0 {_num(sign * length)}" size="0.03" '
             f'contype="0" conaffinity="0" rgba="{rgba}"/>')
 
 
@@ -189,14 +189,18 @@ def biped_mjcf(params: BipedParams | None = None, contact: ContactParams | None 
 <option timestep="{_num(timestep)}" gravity="0 0 {_num(-p.gravity)}" integrator="{integrator}" cone="{contact.cone}">
 {flags}
 </option>
-<visual><global offwidth="640" offheight="480"/></visual>
+<visual><global offwidth="640" offheight="480"/><headlight ambient="0.4 0.4 0.4" diffuse="0.7 0.7 0.7"/></visual>
+<asset>
+<texture name="grid" type="2d" builtin="checker" rgb1="0.85 0.85 0.8" rgb2="0.7 0.7 0.65" width="256" height="256"/>
+<material name="grid" texture="grid" texrepeat="2 2" texuniform="true"/>
+</asset>
 <worldbody>
 <light name="sun" pos="0 -3 4" dir="0 0.6 -0.8" directional="true"/>
 <geom name="ground" type="plane" pos="0 0 {_num(-contact.foot_radius)}" size="0 0 0.1" contype="0"
  conaffinity="1" condim="3" friction="{_num(contact.friction)} 0 0" solref="{_vec(*contact.solref)}"
- solimp="{_vec(*contact.solimp)}" rgba="0.85 0.85 0.8 1"/>
-<camera name="side" mode="trackcom" pos="0 -3.2 0.6" xyaxes="1 0 0 0 0 1"/>
+ solimp="{_vec(*contact.solimp)}" material="grid"/>
 <body name="torso">
+<camera name="side" mode="trackcom" pos="0 -3.2 -0.1" xyaxes="1 0 0 0 0 1"/>
 <joint name="hip_x" type="slide" axis="1 0 0"/>
 <joint name="hip_z" type="slide" axis="0 0 1"/>
 <joint name="torso" type="hinge" axis="0 1 0"/>

@@ -175,4 +175,4 @@ class StateMap:
         numpy.ndarray
             (4,) the controls (N m).
         """
-        return (permutation(stance).T @ np.r_[np.asarray(tau, dtype=float).ravel(), 0.0])[1:]
+        return permutation(stance).T[1:, :4] @ np.asarray(tau, dtype=float).ravel()  # P^T [tau, 0] without the torso
