@@ -42,6 +42,7 @@ def test_a_walk_that_falls_exits_3(capsys):
     (["--push-start", "0.1"], "--push-start needs --push"),
     (["--video", "walk.mp4"], "GIF"),
     (["--steps", "0"], "--steps"),
+    (["--law-library", "no-such-export"], "`law_library`='no-such-export': no libbiped.so there"),
 ])
 def test_bad_input_is_one_line_exit_2(argv, names, capsys, tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)

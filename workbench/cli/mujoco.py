@@ -53,6 +53,9 @@ def add_cli(sub) -> None:
     p.add_argument("--noise-dq", type=finite_float, metavar="RAD_S", help="sensor noise on dq, standard deviation")
     p.add_argument("--seed", type=int, help="the noise's seed (default 0)")
     p.add_argument("--delay", action="store_true", help="apply each sample's torques one sample late")
+    p.add_argument("--law-library", metavar="DIR",
+                   help="evaluate the law with the C library of `workbench export --out DIR` (built with `make -C DIR "
+                        "libbiped.so`) through ctypes, instead of the CasADi Function")
     p.add_argument("--out", metavar="FILE.npz", help="write the walk: FILE.npz (arrays) and FILE.json (summary)")
     p.add_argument("--video", metavar="FILE.gif", help="render the walk offscreen (MUJOCO_GL, default egl) as a GIF")
     p.add_argument("--video-fps", type=finite_float, default=25.0, metavar="FPS",
@@ -102,7 +105,7 @@ def _run_cli(args) -> int:
     require_mujoco()  # MUJOCO_GL=egl unless chosen, then the import: one line naming the extra if it is missing
     from workbench.walk.mujoco.loop import MujocoWalk
 
-    walker = MujocoWalk()
+    walker = MujocoWalk(law_library=args.law_library)
     if video is not None:  # a renderer that cannot open fails here, before the walk
         from workbench.walk.mujoco.video import open_renderer
 

@@ -2,7 +2,8 @@
 
 Every h = 1/``rate`` seconds the loop reads MuJoCo's state, maps it to the workbench's coordinates in the current
 labelling (``state.StateMap``), adds the optional sensor noise, evaluates the controller's own law
-(``Controller.law``, the CasADi Function the rigid engines integrate) at the time since the last touchdown, clips the
+(``Controller.law``, the CasADi Function the rigid engines integrate, or with ``law_library`` the exported C library
+through ctypes, ``law``) at the time since the last touchdown, clips the
 torques to +-``torque_max`` (the motors' ``ctrlrange``) and holds them for h (with ``delay``, the torques of the
 sample before). MuJoCo steps h in ``ceil(h / timestep)`` equal physics steps; the push (a pure couple on the torso,
 ``PushParams``) acts on the physics steps inside its window.
@@ -42,6 +43,7 @@ from workbench.model.biped import Biped
 from workbench.model.control import Controller, ControllerOptions, SurfaceGains
 from workbench.model.gait import Gait
 from workbench.model.params import BipedParams, GaitParams, to_dict
+from workbench.walk.mujoco.law import ExportedLaw, FunctionLaw
 from workbench.walk.mujoco.mjcf import FEET, INTEGRATORS, ContactParams, biped_mjcf
 from workbench.walk.mujoco.state import StateMap, permutation
 from workbench.walk.options import PushParams, SimOptions, check_walk_inputs
@@ -197,6 +199,9 @@ class MujocoWalk:
         The controller's estimate of the plant (default: the plant's).
     controller : ControllerOptions, optional
         The law's variants; ``torso_acceleration="measured"`` is refused (the loop has no accelerometer).
+    law_library : str or pathlib.Path, optional
+        Evaluate the law with the C library of ``workbench export`` (its folder, built with ``make``) through ctypes
+        (``law.ExportedLaw``) instead of the CasADi Function; the controller's model is its run-time input.
 
     Attributes
     ----------
@@ -206,6 +211,8 @@ class MujocoWalk:
         As given (default filled in).
     controller : Controller
         The sliding-mode law (its ``law`` Function is what the loop evaluates).
+    law_library : str, pathlib.Path or None
+        As given.
     state_map : StateMap
         The coordinates' maps of the plant.
 
@@ -216,7 +223,8 @@ class MujocoWalk:
     """
 
     def __init__(self, plant: BipedParams | None = None, gait: GaitParams | None = None,
-                 model: BipedParams | None = None, controller: ControllerOptions | None = None):
+                 model: BipedParams | None = None, controller: ControllerOptions | None = None,
+                 law_library=None):
         controller = ControllerOptions() if controller is None else controller
         if not isinstance(controller, ControllerOptions):
             raise ParameterError(f"`controller` must be a ControllerOptions, got a {type(controller).__name__}")
@@ -230,6 +238,9 @@ class MujocoWalk:
         gait_ = Gait(self.gait_params, self.model_params)
         self.controller = Controller(gait_, Biped(self.model_params), controller.robust_gain, "model")
         self.state_map = StateMap(self.plant_params)
+        self.law_library = law_library
+        if law_library is not None:  # refused here (missing, another gait) rather than at the first walk
+            ExportedLaw(law_library, SurfaceGains.paper().as_vector(), self.model_params, self.gait_params)
         self._models: dict = {}
 
     def initial_state(self) -> np.ndarray:
@@ -323,7 +334,8 @@ class MujocoWalk:
             "gait": to_dict(self.gait_params), "gains": gains.to_dict(), "push": asdict(push) if push else None,
             "options": asdict(options.limits), "loop": _jsonable_options(options), "steps_requested": steps,
             "method": "mujoco", "passive": False, "robust_gain": self.controller.robust_gain,
-            "torso_acceleration": "model", "detail": result.detail}
+            "torso_acceleration": "model", "detail": result.detail,
+            "law": "casadi" if self.law_library is None else f"C library {self.law_library}"}
         return result
 
 
@@ -356,28 +368,6 @@ def simulate_mujoco(steps: int = 120, gains: SurfaceGains | None = None, push: P
     return MujocoWalk(plant, gait, model, controller).walk(steps, gains, push, x0, options, progress)
 
 
-class _LawBuffer:
-    """``Controller.law`` evaluated through CasADi's buffer interface: the inputs and outputs are numpy arrays bound
-    once, so a call costs the law's own evaluation (about 30 us) instead of the marshalling of a Python call (about
-    200 us); the same numbers."""
-
-    def __init__(self, law, gains: np.ndarray):
-        self.buffer, self.trigger = law.buffer()
-        self.t, self.q, self.dq, self.gains = np.zeros(1), np.zeros(5), np.zeros(5), np.array(gains, dtype=float)
-        self.out = [np.zeros(law.nnz_out(i)) for i in range(law.n_out())]
-        for i, a in enumerate((self.t, self.q, self.dq, self.gains)):
-            self.buffer.set_arg(i, memoryview(a))
-        for i, a in enumerate(self.out):
-            self.buffer.set_res(i, memoryview(a))
-
-    def __call__(self, t: float, q: np.ndarray, dq: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        self.t[0] = t
-        self.q[:] = q
-        self.dq[:] = dq
-        self.trigger()
-        return self.out[0].copy(), self.out[1].copy()
-
-
 class _Run:
     """The mutable state of one MuJoCo walk."""
 
@@ -388,7 +378,10 @@ class _Run:
         self.w, self.opt, self.m = w, options, model
         self.d = mujoco.MjData(model)
         self.push = push if push is not None and push.acts else None
-        self.law = _LawBuffer(w.controller.law, gains.as_vector())
+        if w.law_library is None:
+            self.law = FunctionLaw(w.controller.law, gains.as_vector())
+        else:
+            self.law = ExportedLaw(w.law_library, gains.as_vector(), w.model_params, w.gait_params)
         self.step_time = float(w.controller.gait.step_time)
         self.rng = np.random.default_rng(options.seed)
         name2id = mujoco.mj_name2id
