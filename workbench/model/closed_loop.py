@@ -11,7 +11,7 @@ from workbench.core.layout import STATE
 from workbench.model.biped import Biped
 from workbench.model.control import N_GAIN_PARAMS, Controller, measured_torso_pair
 
-__all__ = ["closed_loop_expressions", "closed_loop_function", "guard_function", "same_model"]
+__all__ = ["closed_loop_expressions", "closed_loop_function", "held_loop_function", "guard_function", "same_model"]
 
 
 def closed_loop_expressions(plant: Biped, controller: Controller, x, r, gains, couple=None, passive: bool = False):
@@ -145,6 +145,54 @@ def closed_loop_function(plant: Biped, controller: Controller, passive: bool = F
     outs = closed_loop_expressions(plant, controller, x, r, gains, couple, passive)
     return ca.Function("closed_loop", [t, x, gains, couple], list(outs), ["t", "x", "gains", "torso_couple"],
                        ["xdot", "tau", "s", "grf", "foot"])
+
+
+def held_loop_function(plant: Biped, controller: Controller) -> ca.Function:
+    """The plant under held torques, with the law's sliding variables: what a sampled controller integrates.
+
+    ``held_loop(t, x, gains, torso_couple, tau) -> (xdot, tau, s, grf, foot)``, the outputs of
+    :func:`closed_loop_function` but with the torques ``tau`` (4, N m) given (a zero-order hold's, computed at the
+    last sample) instead of the law's at (t, x): xdot and the ground force are the plant's under ``tau`` and the
+    couple, ``s`` the sliding variables of the state x against the reference at t, ``tau`` returned as given.
+
+    Parameters
+    ----------
+    plant : Biped
+        The robot simulated.
+    controller : Controller
+        The controller (for its reference gait and its sliding variables).
+
+    Returns
+    -------
+    casadi.Function
+        ``held_loop(t, x, gains, torso_couple, tau) -> (xdot, tau, s, grf, foot)``.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from workbench.model.control import Controller, SurfaceGains
+    >>> ctrl = Controller()
+    >>> loop, held = closed_loop_function(ctrl.model, ctrl), held_loop_function(ctrl.model, ctrl)
+    >>> q_d, dq_d, _ = ctrl.gait.reference(0.2)
+    >>> x, g = np.r_[np.array(q_d).ravel(), np.array(dq_d).ravel()], SurfaceGains.paper().as_vector()
+    >>> tau = loop(0.2, x, g, 0.0)[1]       # held at the law's own torques, the loops agree
+    >>> bool(np.allclose(held(0.2, x, g, 0.0, tau)[0], loop(0.2, x, g, 0.0)[0]))
+    True
+    """
+    t = ca.SX.sym("t")
+    x = ca.SX.sym("x", 10)
+    gains = ca.SX.sym("gains", N_GAIN_PARAMS)
+    couple = ca.SX.sym("torso_couple")
+    tau = ca.SX.sym("tau", 4)
+    q, dq = STATE.part(x, "q"), STATE.part(x, "dq")
+    r = ca.vertcat(*controller.gait.reference(t))
+    s = controller.law_expressions(q, dq, r, gains)["s"]
+    ddq = plant.forward_dynamics(q, dq, tau, couple)
+    grf = plant.ground_reaction(q, dq, ddq)
+    p, v = plant.swing_foot(q, dq)
+    return ca.Function("held_loop", [t, x, gains, couple, tau], [ca.vertcat(dq, ddq), tau, s, grf, ca.vertcat(p, v)],
+                       ["t", "x", "gains", "torso_couple", "tau"], ["xdot", "tau", "s", "grf", "foot"],
+                       {"allow_duplicate_io_names": True})  # the torques given are the torques applied
 
 
 def guard_function(plant: Biped) -> ca.Function:

@@ -13,6 +13,23 @@ over 10 steps. A foot that dips below the ground and back up between two samples
 touchdown) is looked for on its vertical velocity (``_Run.hidden_dip``). On rough ground (``Ground``) the foot's
 height is measured from the ground under it, and where that ground jumps at the stance foot the passing is located
 first (``_Run.passing``; docs/verdicts.md, "Rough ground").
+
+The sampled controller (``SimOptions.control_period`` h): the law is evaluated at the sample instants t = j h of the
+step's clock, on the state there and the reference at that time (with the push's couple acting then, which the
+measured torso acceleration sees), and its torques are held constant until the next sample: a zero-order hold, the
+plant integrated under ``held_loop_function``'s torques. Every sample instant is a breakpoint, so each integration
+interval lies inside one hold and the crossings are located exactly as for the continuous law, by re-integration
+under the same held torques. At a touchdown the reference's clock resets and the hold restarts: the post-impact
+state is sampled at once (t = 0 of the new step) and the grid j h runs from there. The sample phase is thus reset at
+every impact, as a controller whose contact switch interrupts it would do, and for two reasons: the torques held
+before the impact belong to the old labelling of the legs (the stance and the swing leg exchange), so holding them
+across would drive each joint with the other leg's torque; and with the grid tied to the touchdown the step map stays
+a function of the post-impact state alone (a free-running grid would add the phase of the samples at the impact as a
+state, and the walk would have no periodic orbit in the paper's sense). The recorded ``tau`` is the held torque, the
+one applied; ``s`` is the sliding variables of the state at each output sample (between the control samples too).
+
+The module stays whole: the continuous and the sampled law share every breakpoint, crossing search and
+re-integration of one walk (``_Run``), which only the integrand and the torques' source tell apart.
 """
 
 from __future__ import annotations
@@ -27,7 +44,7 @@ from workbench.core.layout import FLOATING, GAINS, Q0, STATE
 from workbench.core.progress import notify
 from workbench.core.verdict import GROUND_TOL, walk_message
 from workbench.model.biped import Biped
-from workbench.model.closed_loop import closed_loop_function, guard_function
+from workbench.model.closed_loop import closed_loop_function, guard_function, held_loop_function
 from workbench.model.control import Controller, SurfaceGains
 from workbench.walk.engine import WalkEngine
 from workbench.walk.options import Disturbance, SimOptions
@@ -80,6 +97,8 @@ class CvodesWalk(WalkEngine):
         self.closed_loop = closed_loop_function(plant, controller, passive)
         self.guard = guard_function(plant)
         self._integrators: dict = {}
+        self._held: dict = {}
+        self._held_loop = None
 
     def integrators(self, opt: SimOptions):
         """The CVODES integrators for ``opt``'s tolerances and sampling (built once per combination).
@@ -112,6 +131,46 @@ class CvodesWalk(WalkEngine):
                 ca.integrator("walk_point", "cvodes", dae, 0.0, 1.0, iopts))
         return self._integrators[key]
 
+    @property
+    def held_loop(self) -> ca.Function:
+        """``held_loop(t, x, gains, torso_couple, tau)``: the plant under held torques (the sampled controller's),
+        built on first use (``workbench.model.closed_loop.held_loop_function``)."""
+        if self._held_loop is None:
+            self._held_loop = held_loop_function(self.plant, self.controller)
+        return self._held_loop
+
+    def held_integrator(self, opt: SimOptions, n: int):
+        """The CVODES integrator of the sampled controller's hold: the plant under torques held constant.
+
+        Parameters
+        ----------
+        opt : SimOptions
+            The walk's options (the tolerances).
+        n : int
+            Output samples, uniform over the interval (the last at its end).
+
+        Returns
+        -------
+        casadi.Function
+            Time-scaled as ``integrators``' with p = [gains, couple, t_a, h, tau (4)]; built once per (tolerances,
+            n).
+        """
+        key = (*self.tolerances(opt), n)
+        if key not in self._held:
+            x = ca.SX.sym("x", STATE.size)
+            p = ca.SX.sym("p", GAINS.size + 7)  # gains, couple, t_a, h, tau
+            tau = ca.SX.sym("tau")
+            h = p[GAINS.size + 2]
+            xdot = self.held_loop(t=p[GAINS.size + 1] + tau * h, x=x, gains=p[:GAINS.size],
+                                  torso_couple=p[GAINS.size], tau=p[GAINS.size + 3:])["xdot"]
+            dae = {"t": tau, "x": x, "p": p, "ode": h * xdot}
+            # under held torques the plant is not stiff (the law's k/phi acts only through the samples): Adams with
+            # functional iteration, no Jacobian, about 5x cheaper per hold than BDF at the same tolerances
+            iopts = {"abstol": key[1], "reltol": key[0], "max_num_steps": 200000,
+                     "linear_multistep_method": "adams", "nonlinear_solver_iteration": "functional"}
+            self._held[key] = ca.integrator(f"walk_held_{n}", "cvodes", dae, 0.0, np.linspace(0, 1, n + 1)[1:], iopts)
+        return self._held[key]
+
     def _integrate(self, gains: SurfaceGains, steps: int, x0: np.ndarray, disturbance: Disturbance,
                    options: SimOptions, driver=None, *, progress=None) -> WalkResult:
         """The walk on checked inputs (``WalkEngine.walk``); ``progress`` after each touchdown."""
@@ -120,6 +179,8 @@ class CvodesWalk(WalkEngine):
         result = run.result()
         result.detail = run.detail
         result.meta = {"method": self.name}
+        if options.control_period is not None:
+            result.meta["control_period"] = options.control_period
         rise = disturbance.ground.rise[:steps]
         if any(rise):  # rough ground: the rises walked on (``WalkResult.stance_y``); nothing on flat ground
             result.meta["ground"] = list(rise)
@@ -150,6 +211,9 @@ class _Run:
         self.status, self.detail, self.message = "completed", "", ""
         self.t_walk0 = 0.0
         self.stance_x = 0.0
+        self.period = options.control_period  # None: the continuous law
+        self.tau_hold = np.zeros(4)  # the sampled controller's held torques (N m)
+        self.sample_times: set = set()  # the current step's sample instants (exact breakpoints)
 
     # helpers ---------------------------------------------------------------
     def couple_at(self, k: int, t: float) -> float:
@@ -180,15 +244,53 @@ class _Run:
         p = self.disturbance.push_in(k)
         if p is not None:
             pts.update(v for v in (p.start, p.start + p.duration) if v < t_max)
-        return sorted(pts)
+        if self.period is None:
+            return sorted(pts)
+        # the sampled controller: every sample instant j h a breakpoint (another breakpoint within 1e-12 s of one
+        # is dropped, no sliver of an interval)
+        samples = self.period * np.arange(int(math.ceil(t_max / self.period)))
+        samples = samples[samples < t_max]
+        self.sample_times = set(samples.tolist())
+        near = np.searchsorted(samples, sorted(pts))
+        keep = [v for v, j in zip(sorted(pts), near)
+                if not ((j < len(samples) and abs(samples[j] - v) < 1e-12)
+                        or (j > 0 and abs(samples[j - 1] - v) < 1e-12))]
+        return sorted(set(keep) | self.sample_times | {t_max})
 
-    def integrate(self, x, k, t_a, h, single=False):
+    def outputs_in(self, t_a, h):
+        """How many output samples the interval [t_a, t_a + h] gets: ``samples_per_chunk`` for the continuous law;
+        for the sampled controller's holds (shorter than a chunk) enough for the output spacing of a chunk (of the
+        impact window, inside it), at least one."""
+        opt = self.opt
+        if self.period is None:
+            return opt.samples_per_chunk
+        spacing = (opt.impact_window if t_a < opt.impact_window else opt.chunk) / opt.samples_per_chunk
+        return int(min(opt.samples_per_chunk, max(1, math.ceil(h / spacing - 1e-9))))
+
+    def sample(self, t, x, couple):
+        """The sampled controller's sample: the law at (t, x) (with the couple acting at t), held from now on.
+
+        The reference is read just after t (``nextafter``): the value that holds over the hold it starts. It differs
+        from the value at t only at T, where the reference's acceleration jumps and a sample at T holds the
+        continuation's, as the continuous law integrates it from T on."""
+        t_ref = np.nextafter(t, np.inf)
+        self.tau_hold = np.array(self.w.closed_loop(t=t_ref, x=x, gains=self.g, torso_couple=couple)["tau"]).ravel()
+
+    def integrate(self, x, k, t_a, h, single=False, n=None):
+        if self.period is not None:  # the sampled controller: the plant under the held torques
+            p = np.concatenate([self.g, [self.couple_at(k, t_a), t_a, h], self.tau_hold])
+            integ = self.w.held_integrator(self.opt, 1 if single else (n or self.opt.samples_per_chunk))
+            return np.array(integ(x0=x, p=p)["xf"])
         p = np.concatenate([self.g, [self.couple_at(k, t_a), t_a, h]])
         integ = self._single if single else self._chunk
         return np.array(integ(x0=x, p=p)["xf"])
 
     def outputs(self, ts, X, couple):
-        """tau, s, grf (arrays, one row per sample) of the closed loop at the samples."""
+        """tau, s, grf (arrays, one row per sample) of the closed loop at the samples (the sampled controller's:
+        the plant under the held torques)."""
+        if self.period is not None:
+            out = self.w.held_loop.map(len(ts))(t=ts, x=X.T, gains=self.g, torso_couple=couple, tau=self.tau_hold)
+            return tuple(np.array(out[k]).T for k in ("tau", "s", "grf"))
         out = self.w.closed_loop.map(len(ts))(t=ts, x=X.T, gains=self.g, torso_couple=couple)
         tau, s, grf = (np.array(out[k]).T for k in ("tau", "s", "grf"))
         return tau, s, grf
@@ -256,6 +358,8 @@ class _Run:
         t_max = opt.max_step_time_factor * w.gait.step_time
         couple0 = self.couple_at(k, 0.0)
         x0 = x[None, :]
+        if self.period is not None:  # the hold restarts at the touchdown: the post-impact state sampled at once
+            self.sample(0.0, x, couple0)
         outs = self.outputs(np.array([0.0]), x0, couple0)
         if not (np.all(np.isfinite(x)) and all(np.all(np.isfinite(o)) for o in outs)):
             self.record(k, np.array([0.0]), x0, couple0, outs)
@@ -280,13 +384,16 @@ class _Run:
         for t_a, t_b in zip(bps[:-1], bps[1:]):
             h = t_b - t_a
             couple = self.couple_at(k, t_a)
+            if t_a > 0 and t_a in self.sample_times:
+                self.sample(t_a, prev_x, couple)
+            n_out = self.outputs_in(t_a, h)
             try:
-                X = self.integrate(prev_x, k, t_a, h).T
+                X = self.integrate(prev_x, k, t_a, h, n=n_out).T
             except RuntimeError as err:
                 self.fail("diverged", "integrator", k, t_a)
                 self.message += f": {str(err).splitlines()[0]}"
                 return None
-            ts = t_a + h * np.linspace(0, 1, opt.samples_per_chunk + 1)[1:]
+            ts = t_a + h * np.linspace(0, 1, n_out + 1)[1:]
             finite = np.all(np.isfinite(X), axis=1)
             n_ok = int(np.argmin(finite)) if not finite.all() else len(ts)
             outs = self.outputs(ts[:n_ok], X[:n_ok], couple)

@@ -1,4 +1,8 @@
-"""The options of one walk: the push (a torso couple) and the integration and failure settings."""
+"""The options of one walk: the push (a torso couple) and the integration and failure settings.
+
+The module stays whole: every option a walk takes (its disturbances, SimOptions, the driver's knobs) is in one place,
+checked by the same validators, so both engines and the walk's record read one definition.
+"""
 
 from __future__ import annotations
 
@@ -22,7 +26,8 @@ from workbench.core.validate import (
     check_real,
 )
 
-__all__ = ["PUSH_TORQUE_MIN", "RISE_MAX", "PushParams", "Ground", "Disturbance", "SimOptions", "DriverOptions",
+__all__ = ["PUSH_TORQUE_MIN", "RISE_MAX", "CONTROL_PERIOD_MIN", "CONTROL_PERIOD_MAX", "PushParams", "Ground",
+           "Disturbance", "SimOptions", "DriverOptions",
            "ENGINE_NAMES", "check_walk_inputs", "disturbance_table", "normal_rises"]
 
 #: Smallest |couple| (N m) that counts as a push. Below it the push never acted: for 0.02 s it changes the torso's
@@ -403,6 +408,12 @@ def disturbance_table(disturbance: Disturbance, steps: int):
     return table
 
 
+#: Shortest sampled controller's period (s): 1 MHz, beyond any rate a boundary layer of the workbench's gains needs
+#: (each period is an integration interval of its own).
+CONTROL_PERIOD_MIN = 1e-6
+#: Longest sampled controller's period (s): a tenth of a second, a few samples per step.
+CONTROL_PERIOD_MAX = 0.1
+
 #: The walk engines' names, ``SimOptions.method``'s choices: the keys of ``workbench.walk.walker.ENGINES`` (each
 #: engine class carries its name and its default tolerance, ``WalkEngine.default_rtol``).
 ENGINE_NAMES = ("compiled", "cvodes")
@@ -442,6 +453,14 @@ class SimOptions:
     pinned : bool
         Continue when the stance foot would lift off (vertical force or touchdown impulse below zero), as if it were
         pinned; the walk records the lift-off samples instead of stopping.
+    control_period : float or None
+        None (the default): the law is evaluated continuously inside the integrator, the paper's idealisation. A
+        period h (s, in [``CONTROL_PERIOD_MIN``, ``CONTROL_PERIOD_MAX``]): a sampled-data controller, the law
+        evaluated every h seconds on the sampled state and the reference's clock and its torques held constant
+        (a zero-order hold) until the next sample, as the exported C code would run on a robot at the rate 1/h.
+        Touchdown is located exactly as without it; at each touchdown the reference's clock resets and the hold
+        restarts with a sample of the post-impact state (``workbench.walk.cvodes``). Only the CVODES engine
+        samples the law (the compiled one refuses the option).
 
     Examples
     --------
@@ -464,6 +483,7 @@ class SimOptions:
     min_step_time: float = 0.1  # s
     max_step_time_factor: float = 2.0  # times the gait's step time
     pinned: bool = False  # continue when the foot would lift off, as if pinned
+    control_period: float | None = None  # s; None: the continuous law, h: sampled every h s, held between samples
 
     def __post_init__(self) -> None:
         _set = object.__setattr__
@@ -487,6 +507,14 @@ class SimOptions:
             "max_step_time_factor", self.max_step_time_factor, 0, MAX_STEP_TIME_FACTOR, lo_open=True,
             limit="MAX_STEP_TIME_FACTOR: every step's sample buffer is sized for the longest step"))
         _set(self, "pinned", check_bool("pinned", self.pinned))
+        _set(self, "control_period", check_real(
+            "control_period", self.control_period, CONTROL_PERIOD_MIN, CONTROL_PERIOD_MAX, optional=True, unit="s",
+            limit="CONTROL_PERIOD_MIN, CONTROL_PERIOD_MAX; None: the continuous law"))
+
+    @property
+    def control_rate(self) -> float | None:
+        """The sampled controller's rate 1 / ``control_period`` (Hz), or None for the continuous law."""
+        return None if self.control_period is None else 1.0 / self.control_period
 
 
 @dataclass(frozen=True)

@@ -433,6 +433,10 @@ class FastWalk(WalkEngine):
             raise ParameterError(f"`options` must be a SimOptions, got a {type(options).__name__}")
         if not isinstance(driver, DriverOptions):
             raise ParameterError(f"`driver` must be a DriverOptions, got a {type(driver).__name__}")
+        if options.control_period is not None:
+            raise ParameterError(
+                f"`control_period`={options.control_period!r} s: the compiled engine runs only the continuous law; "
+                "the sampled controller (a zero-order hold) runs on SimOptions(method='cvodes', control_period=...)")
         key = (options, driver)
         plan = self._plans.get(key)
         if plan is None:
