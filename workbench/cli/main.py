@@ -15,7 +15,7 @@ __all__ = ["main", "build_parser", "COMMAND_MODULES"]
 
 #: The command modules of ``workbench.cli``: each registers its subcommand with ``add_cli(subparsers)``.
 COMMAND_MODULES: tuple[str, ...] = ("simulate", "reproduce", "tune", "export", "bench", "notebooks", "sweep",
-                                    "stability", "robustness")
+                                    "stability", "robustness", "animate")
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -6,9 +6,10 @@ import json
 from dataclasses import replace
 from pathlib import Path
 
+from workbench.core.errors import ParameterError
 from workbench.model.control import ROBUST_GAINS, TORSO_ACCELERATIONS, ControllerOptions, SurfaceGains
 from workbench.walk.config import load_config
-from workbench.walk.options import PushParams, SimOptions
+from workbench.walk.options import CONTROL_PERIOD_MAX, CONTROL_PERIOD_MIN, PushParams, SimOptions
 from workbench.walk.walker import simulate
 
 __all__ = ["add_cli"]
@@ -41,6 +42,9 @@ def add_cli(sub) -> None:
     p.add_argument("--torso-acceleration", choices=TORSO_ACCELERATIONS,
                    help="eq 26's torso acceleration: the model's eq 25 prediction or the plant's measured one "
                         "(overrides [controller]; default model)")
+    p.add_argument("--control-rate", type=finite_float, metavar="HZ",
+                   help="a sampled controller: the law evaluated HZ times a second on the sampled state, its torques "
+                        "held between samples (SimOptions.control_period = 1/HZ; runs on the CVODES engine, slower)")
     p.add_argument("--out", default="walk", metavar="DIR",
                    help="output folder, created if missing (default: walk/ -> walk/walk.npz, walk/walk.json)")
     p.set_defaults(func=_run_cli)
@@ -66,6 +70,13 @@ def _run_cli(args) -> int:
         cfg["push"] = replace(cfg.get("push") or PushParams.paper(), torque=args.push)
     if args.pinned:
         cfg["options"] = replace(cfg.get("options") or SimOptions(), pinned=True)
+    if args.control_rate is not None:
+        lo, hi = 1 / CONTROL_PERIOD_MAX, 1 / CONTROL_PERIOD_MIN
+        if not lo <= args.control_rate <= hi:
+            raise ParameterError(f"`--control-rate`={args.control_rate:g} Hz must be in [{lo:g}, {hi:g}] Hz "
+                                 f"(1 / CONTROL_PERIOD_MAX, 1 / CONTROL_PERIOD_MIN)")
+        cfg["options"] = replace(cfg.get("options") or SimOptions(), method="cvodes",
+                                 control_period=1.0 / args.control_rate)
     controller = cfg.get("controller") or ControllerOptions()
     if args.robust_gain is not None:
         controller = replace(controller, robust_gain=args.robust_gain)

@@ -18,7 +18,7 @@ if TYPE_CHECKING:
     from workbench.walk.results import WalkResult
 
 __all__ = ["stick_figure", "phase_plots", "torso_plots", "torque_plots", "grf_plots", "reaching_plots",
-           "push_torso_plot"]
+           "push_torso_plot", "pose_points", "draw_pose", "set_pose"]
 
 _JOINTS = ("q1 stance knee", "q2 stance hip", "q3 swing hip", "q4 swing knee")
 
@@ -29,13 +29,88 @@ def _broken(step: np.ndarray, *arrays):
     return [np.insert(np.asarray(a, dtype=float), cut, np.nan, axis=0) for a in arrays]
 
 
-def _pose_points(biped: Biped, q: np.ndarray, stance_x: np.ndarray):
-    """World (x, y) of stance foot, stance knee, hip, swing knee, swing foot, torso top: arrays (n, 6, 2)."""
+def pose_points(biped: Biped, q: np.ndarray, stance_x: np.ndarray, stance_y: np.ndarray | None = None):
+    """The stick figure's joints in the world, by the model's forward kinematics (``Biped.kinematics``).
+
+    Parameters
+    ----------
+    biped : Biped
+        The robot (its link lengths).
+    q : numpy.ndarray
+        (n, 5) the configurations, each in its step's labelling (rad).
+    stance_x : numpy.ndarray
+        (n,) world x of each pose's stance foot (m).
+    stance_y : numpy.ndarray, optional
+        (n,) world height of each pose's stance foot (m; rough ground); default 0.
+
+    Returns
+    -------
+    numpy.ndarray
+        (n, 6, 2) world (x, y) of the stance foot, stance knee, hip, swing knee, swing foot and torso top (m).
+    """
+    q = np.asarray(q, dtype=float).reshape(-1, 5)
     n = len(q)
     kn_st, hip, kn_sw, ft_sw, top, _, _ = (np.array(v) for v in biped.kinematics.map(n)(q.T))
     pts = np.stack([np.zeros((2, n)), kn_st, hip, kn_sw, ft_sw, top], axis=1).transpose(2, 1, 0)
-    pts[:, :, 0] += stance_x[:, None]
+    pts[:, :, 0] += np.asarray(stance_x, dtype=float).reshape(n, 1)
+    if stance_y is not None:
+        pts[:, :, 1] += np.asarray(stance_y, dtype=float).reshape(n, 1)
     return pts
+
+
+#: The torso's colour while a push acts on it.
+PUSH_COLOR = "crimson"
+
+
+def draw_pose(ax, points: np.ndarray, color, lw: float = 1.2, pushed: bool = False) -> tuple:
+    """One pose of the stick figure: the stance leg dotted, the swing leg solid, the torso thicker.
+
+    Parameters
+    ----------
+    ax : matplotlib.axes.Axes
+        Where to draw.
+    points : numpy.ndarray
+        (6, 2) one pose of :func:`pose_points`.
+    color : color
+        The legs' colour (and the torso's, when not pushed).
+    lw : float
+        The legs' line width (the torso's is 0.8 wider).
+    pushed : bool
+        Draw the torso in ``PUSH_COLOR`` (a push acts on it).
+
+    Returns
+    -------
+    tuple of matplotlib.lines.Line2D
+        (stance leg, swing leg, torso), for :func:`set_pose`.
+    """
+    stance, = ax.plot([], [], ":", color=color, lw=lw)
+    swing, = ax.plot([], [], "-", color=color, lw=lw)
+    torso, = ax.plot([], [], "-", color=color, lw=lw + 0.8)
+    lines = (stance, swing, torso)
+    set_pose(lines, points, color, pushed)
+    return lines
+
+
+def set_pose(lines: tuple, points: np.ndarray, color=None, pushed: bool = False) -> None:
+    """Move the lines of :func:`draw_pose` to another pose.
+
+    Parameters
+    ----------
+    lines : tuple of matplotlib.lines.Line2D
+        What :func:`draw_pose` returned.
+    points : numpy.ndarray
+        (6, 2) the pose.
+    color : color, optional
+        The legs' colour (None: as drawn).
+    pushed : bool
+        The torso in ``PUSH_COLOR``.
+    """
+    stance, swing, torso = lines
+    stance.set_data(points[:3, 0], points[:3, 1])  # stance foot, knee, hip
+    swing.set_data(points[2:5, 0], points[2:5, 1])  # hip, swing knee, swing foot
+    torso.set_data(points[[2, 5], 0], points[[2, 5], 1])  # hip, torso top
+    color = stance.get_color() if color is None else color
+    torso.set_color(PUSH_COLOR if pushed else color)
 
 
 def stick_figure(result: WalkResult, biped: Biped, steps, every: float = 0.05, title: str = "", mark_push=True):
@@ -77,16 +152,12 @@ def stick_figure(result: WalkResult, biped: Biped, steps, every: float = 0.05, t
         if result.t[i] - result.t[picks[-1]] >= every - 1e-9:
             picks.append(i)
     picks = np.array(picks)
-    pts = _pose_points(biped, result.q[picks], result.stance_x[picks])
+    pts = pose_points(biped, result.q[picks], result.stance_x[picks])
     fig, ax = new_figure(figsize=(14, 4.2))
     cmap = colormaps["viridis"]
     for j, (i, p) in enumerate(zip(picks, pts)):
-        c = cmap(j / max(len(picks) - 1, 1))
-        pushed = mark_push and result.couple[i] != 0
-        lw = 2.2 if pushed else 1.2
-        ax.plot(p[:3, 0], p[:3, 1], ":", color=c, lw=lw)  # stance leg dotted
-        ax.plot(p[2:5, 0], p[2:5, 1], "-", color=c, lw=lw)  # swing leg
-        ax.plot([p[2, 0], p[5, 0]], [p[2, 1], p[5, 1]], "-", color="crimson" if pushed else c, lw=lw + 0.8)
+        pushed = bool(mark_push and result.couple[i] != 0)
+        draw_pose(ax, p, cmap(j / max(len(picks) - 1, 1)), 2.2 if pushed else 1.2, pushed)
     ax.axhline(0, color="k", lw=0.8)
     ax.set_aspect("equal")
     ax.set_xlabel("x (m)")
