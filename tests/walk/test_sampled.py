@@ -118,3 +118,18 @@ def test_sliding_variables_chatter_beyond_the_discrete_contraction_limit(coarse,
     assert np.all(alternating < 0.1), alternating
     # the chattering costs torque: the swing hip's peak grows
     assert np.abs(coarse.tau[:, 2]).max() > np.abs(fine.tau[:, 2]).max() + 30
+
+
+def test_simulate_control_rate_runs_the_sampled_controller(tmp_path, capsys):
+    from workbench.cli import main
+    from workbench.walk.results import WalkResult
+
+    assert main(["simulate", "--steps", "1", "--control-rate", "5", "--out", str(tmp_path / "bad")]) == 2
+    err = capsys.readouterr().err.splitlines()
+    assert len(err) == 1 and "--control-rate" in err[0] and "5 Hz" in err[0], err
+    assert not (tmp_path / "bad").exists()
+    assert main(["simulate", "--steps", "1", "--control-rate", "2500", "--out", str(tmp_path / "w")]) == 0
+    walk = WalkResult.load(tmp_path / "w" / "walk.npz")
+    assert walk.meta["method"] == "cvodes" and walk.meta["options"]["control_period"] == pytest.approx(4e-4)
+    j = _hold_index(walk.t_step, 4e-4)
+    assert all(np.all(walk.tau[j == hold] == walk.tau[j == hold][0]) for hold in np.unique(j))

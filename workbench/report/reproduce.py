@@ -39,7 +39,8 @@ from workbench.report.results_page import paper_context, render_readme
 from workbench.walk.walker import PushParams, SimOptions, Walker, WalkResult
 
 __all__ = ["reproduce", "recovery", "push_applied", "check_arguments", "largest_recovered_push",
-           "per_step_torso_mean", "push_step_table", "render_readme", "paper_context", "PAPER", "OUTPUT_FILES"]
+           "per_step_torso_mean", "push_step_table", "render_readme", "paper_context", "write_push_animation", "PAPER",
+           "OUTPUT_FILES", "PUSH_ANIMATION", "PUSH_ANIMATION_OPTIONS"]
 
 #: Numbers stated in the paper's text (section 6).
 PAPER = {
@@ -53,8 +54,12 @@ _FIGURE_ORDER = ["fig2_hurwitz.png", "fig3_stick_figure.png", "fig4_phase_plots.
                  "fig6_torques.png", "fig7_grf.png", "fig8_reaching_sliding.png", "fig9_push_torso.png",
                  "fig10_push_stick_figure.png", "fig11_push_measured.png", "fig12_multipliers.png",
                  "fig13_robustness_correlation.png"]
+#: The animation of the push walk (``write_push_animation``), for the repository's README: short and small.
+PUSH_ANIMATION = "push_walk.gif"
 #: Every file a run may write: a figure this run could not draw is removed, never left over from an older run.
-OUTPUT_FILES = (*_FIGURE_ORDER, "summary.json", "README.md")
+OUTPUT_FILES = (*_FIGURE_ORDER, PUSH_ANIMATION, "summary.json", "README.md")
+#: How the push walk is animated: 20 frames a second at half speed, 720 x 360 pixels (about 0.2 MB for 1 s of walk).
+PUSH_ANIMATION_OPTIONS = {"fps": 20.0, "speed": 0.5, "dpi": 100.0, "figsize": (7.2, 3.6)}
 
 
 def _recovery_fields(result: WalkResult, push: PushParams, limit_deg: float) -> dict:
@@ -101,6 +106,40 @@ def _measured_push_figure(walks: dict, push: PushParams, limit_deg: float):
     ax_f.legend(fontsize=8)
     fig.tight_layout()
     return fig
+
+
+def write_push_animation(pushed: WalkResult, plant, push: PushParams, path: str | Path, progress=None) -> Path:
+    """The push walk as a GIF: the step before the push to two after it (or the walk's end), half speed.
+
+    What ``reproduce`` writes as ``PUSH_ANIMATION`` (``plots.animate.animate_walk`` with
+    ``PUSH_ANIMATION_OPTIONS``).
+
+    Parameters
+    ----------
+    pushed : WalkResult
+        The push walk (``reproduce``'s, the foot pinned).
+    plant : Biped
+        Its robot, for the kinematics.
+    push : PushParams
+        The push (its step picks the steps drawn; its couple and length are in the title).
+    path : str or pathlib.Path
+        The GIF.
+    progress : callable, optional
+        A ``workbench.core.progress`` callback.
+
+    Returns
+    -------
+    pathlib.Path
+        ``path``.
+    """
+    from workbench.plots.animate import animate_walk
+
+    last = int(pushed.step.max())
+    first = min(max(1, push.step - 1), last)
+    steps = (first, min(last, push.step + 2))
+    title = (f"the paper's push: {push.torque:.0f} N m for {push.duration * 1000:.0f} ms in step {push.step}, "
+             f"F0 = {PUSH_F0:.0f} N m, foot pinned ({pushed.status})")
+    return animate_walk(pushed, path, plant, steps=steps, title=title, progress=progress, **PUSH_ANIMATION_OPTIONS)
 
 
 def check_arguments(steps, push_steps, push: PushParams | None = None,
@@ -291,9 +330,11 @@ def reproduce(out: str | Path = "results", steps: int = 120, push_steps: int = 5
     summary["push_gains_F0_Nm"] = PUSH_F0
     summary["simulation"] = {"method": nominal.meta.get("method"), "options": asdict(walker.options)}
     summary["figures"] = sorted(figures, key=_FIGURE_ORDER.index)
+    summary["animation"] = PUSH_ANIMATION
     with staged_folder(out, owned=OUTPUT_FILES) as stage:
         for name in summary["figures"]:
             plots.save_figure(figures.pop(name), stage / name)
+        write_push_animation(pushed, pinned.plant, push, stage / PUSH_ANIMATION)
         summary["wall_time_s"] = round(time.perf_counter() - started, 1)
         atomic_write_text(stage / "summary.json", json.dumps(json_safe(summary), indent=2, default=float,
                                                              allow_nan=False) + "\n")

@@ -229,8 +229,11 @@ def render_readme(summary: dict) -> str:
                              "not below 1: the cycle is not shown stable." if poincare else "not computed."),
         **_push_derived(s),
         **_comparison_derived(s),
-        "figures": "\n".join(f"- {_FIGURE_CAPTIONS[f][0]}: [{f}]({f}) — {_FIGURE_CAPTIONS[f][1]}"
-                             for f in s.get("figures", []) if f in _FIGURE_CAPTIONS),
+        "figures": "\n".join([f"- {_FIGURE_CAPTIONS[f][0]}: [{f}]({f}) — {_FIGURE_CAPTIONS[f][1]}"
+                              for f in s.get("figures", []) if f in _FIGURE_CAPTIONS]
+                             + ([f"- the push walk, animated: [{s['animation']}]({s['animation']}) (the steps around "
+                                 f"the push at half speed; `workbench animate` draws any saved walk)"]
+                                if s.get("animation") else [])),
     }
     return _SummaryFormatter().format(template, s=s, paper=s.get("paper", {}), d=derived)
 
