@@ -75,19 +75,19 @@ def test_held_torques_are_the_law_at_the_samples_and_constant_between(coarse, cv
 
 
 def test_sampled_walk_converges_to_the_continuous_walk(cvodes_walker):
-    # a wide boundary layer (k/phi = 200 1/s) puts h = 1 and 0.5 ms in the asymptotic range, (k/phi) h << 1
+    # a wide boundary layer (k/phi = 200 1/s) puts h = 2 and 1 ms in the asymptotic range, (k/phi) h <= 0.4
     gains = SurfaceGains(phi=0.2)
     ref = cvodes_walker.walk(1, gains, options=SimOptions(method="cvodes"))
     x_ref = np.r_[ref.steps.q_minus[0], ref.steps.dq_minus[0]]
     errors = []
-    for h in (1e-3, 5e-4):
+    for h in (2e-3, 1e-3):
         w = _walk(cvodes_walker, h, gains)
         assert w.status == "completed"
         x = np.r_[w.steps.q_minus[0], w.steps.dq_minus[0]]
         errors.append((abs(w.steps.touchdown_time[0] - ref.steps.touchdown_time[0]), np.abs(x - x_ref).max()))
     (dt1, dx1), (dt2, dx2) = errors
     assert dt2 < 5e-5 and dx2 < 1e-3  # close to the continuous walk
-    # first order: measured ratios 1.96 (time) and 2.03 (state) per halving; asserted loosely
+    # first order: measured ratios 1.93 (time) and 2.05 (state) for this halving; asserted loosely
     assert dt1 / dt2 > 1.6 and dx1 / dx2 > 1.6
 
 
@@ -128,8 +128,28 @@ def test_simulate_control_rate_runs_the_sampled_controller(tmp_path, capsys):
     err = capsys.readouterr().err.splitlines()
     assert len(err) == 1 and "--control-rate" in err[0] and "5 Hz" in err[0], err
     assert not (tmp_path / "bad").exists()
-    assert main(["simulate", "--steps", "1", "--control-rate", "2500", "--out", str(tmp_path / "w")]) == 0
+    assert main(["simulate", "--steps", "1", "--control-rate", "1000", "--out", str(tmp_path / "w")]) == 0
     walk = WalkResult.load(tmp_path / "w" / "walk.npz")
-    assert walk.meta["method"] == "cvodes" and walk.meta["options"]["control_period"] == pytest.approx(4e-4)
-    j = _hold_index(walk.t_step, 4e-4)
+    assert walk.meta["method"] == "cvodes" and walk.meta["options"]["control_period"] == pytest.approx(1e-3)
+    j = _hold_index(walk.t_step, 1e-3)
     assert all(np.all(walk.tau[j == hold] == walk.tau[j == hold][0]) for hold in np.unique(j))
+
+
+def test_one_sample_delay_applies_each_command_a_period_later_and_halves_the_limit(cvodes_walker):
+    # delayed, the boundary layer's loop is s_{j+1} = s_j - (k/phi) h s_{j-1}: stable only for (k/phi) h < 1, so at
+    # (k/phi) h = 1.6 the hold alone contracts and the delayed hold does not
+    h = 4e-4
+    assert 1 < RATE * h < 2
+    with pytest.raises(ParameterError, match="control_delay.*control_period"):
+        SimOptions(control_delay=True)
+    plain, late = _walk(cvodes_walker, h), _walk(cvodes_walker, h, control_delay=True)
+    step = late.step == 1
+    t, tau, X = late.t_step[step], late.tau[step], np.hstack([late.q, late.dq])[step]
+    j = _hold_index(t, h)
+    for hold in (5, 100, 200):  # hold j applies the law at sample j - 1, on the state there
+        before = np.flatnonzero(j == hold - 2)[-1]
+        expect = np.array(cvodes_walker.closed_loop(t=np.nextafter((hold - 1) * h, 1.0), x=X[before],
+                                                    gains=SurfaceGains.paper().as_vector(), torso_couple=0.0)["tau"])
+        np.testing.assert_allclose(tau[j == hold][0], expect.ravel(), rtol=1e-12, atol=1e-9)
+    assert np.all(_after_reaching(plain, h)[0] < 1.0)
+    assert np.all(_after_reaching(late, h)[0] > 1.5)

@@ -27,6 +27,8 @@ across would drive each joint with the other leg's torque; and with the grid tie
 a function of the post-impact state alone (a free-running grid would add the phase of the samples at the impact as a
 state, and the walk would have no periodic orbit in the paper's sense). The recorded ``tau`` is the held torque, the
 one applied; ``s`` is the sliding variables of the state at each output sample (between the control samples too).
+With ``SimOptions.control_delay`` each sample's torques are applied from the next sample on (``_Run.sample``,
+``_Run.restart_hold``).
 
 The module stays whole: the continuous and the sampled law share every breakpoint, crossing search and
 re-integration of one walk (``_Run``), which only the integrand and the torques' source tell apart.
@@ -46,6 +48,7 @@ from workbench.core.verdict import GROUND_TOL, walk_message
 from workbench.model.biped import Biped
 from workbench.model.closed_loop import closed_loop_function, guard_function, held_loop_function
 from workbench.model.control import Controller, SurfaceGains
+from workbench.model.impact import RELABEL
 from workbench.walk.engine import WalkEngine
 from workbench.walk.options import Disturbance, SimOptions
 from workbench.walk.results import _SERIES, StepRecords, WalkResult
@@ -213,6 +216,8 @@ class _Run:
         self.stance_x = 0.0
         self.period = options.control_period  # None: the continuous law
         self.tau_hold = np.zeros(4)  # the sampled controller's held torques (N m)
+        self.delay = options.control_delay  # a one-sample delay: each sample's torques applied from the next
+        self.tau_next = np.zeros(4)  # with the delay: the command computed at the last sample, applied at the next
         self.sample_times: set = set()  # the current step's sample instants (exact breakpoints)
 
     # helpers ---------------------------------------------------------------
@@ -267,14 +272,31 @@ class _Run:
         spacing = (opt.impact_window if t_a < opt.impact_window else opt.chunk) / opt.samples_per_chunk
         return int(min(opt.samples_per_chunk, max(1, math.ceil(h / spacing - 1e-9))))
 
-    def sample(self, t, x, couple):
-        """The sampled controller's sample: the law at (t, x) (with the couple acting at t), held from now on.
+    def law_torques(self, t, x, couple):
+        """The sampled controller's command: the law at (t, x), with the couple acting at t.
 
         The reference is read just after t (``nextafter``): the value that holds over the hold it starts. It differs
         from the value at t only at T, where the reference's acceleration jumps and a sample at T holds the
         continuation's, as the continuous law integrates it from T on."""
         t_ref = np.nextafter(t, np.inf)
-        self.tau_hold = np.array(self.w.closed_loop(t=t_ref, x=x, gains=self.g, torso_couple=couple)["tau"]).ravel()
+        return np.array(self.w.closed_loop(t=t_ref, x=x, gains=self.g, torso_couple=couple)["tau"]).ravel()
+
+    def sample(self, t, x, couple):
+        """A sample inside a step: the law's command held from now on (with the delay: the last sample's, and this
+        one's kept for the next)."""
+        command = self.law_torques(t, x, couple)
+        if self.delay:
+            self.tau_hold, self.tau_next = self.tau_next, command
+        else:
+            self.tau_hold = command
+
+    def restart_hold(self, k, x, couple):
+        """The hold restarted at the start of step k: the post-impact state sampled at once. With the delay, the
+        motors keep the torques they apply through the first period (relabelled to the new legs, as the joints are;
+        the first step: the start state's command) and the pending command of the old labelling is dropped."""
+        command = self.law_torques(0.0, x, couple)
+        self.tau_hold = RELABEL[:4, :4] @ self.tau_hold if (self.delay and k > 1) else command
+        self.tau_next = command
 
     def integrate(self, x, k, t_a, h, single=False, n=None):
         if self.period is not None:  # the sampled controller: the plant under the held torques
@@ -359,7 +381,7 @@ class _Run:
         couple0 = self.couple_at(k, 0.0)
         x0 = x[None, :]
         if self.period is not None:  # the hold restarts at the touchdown: the post-impact state sampled at once
-            self.sample(0.0, x, couple0)
+            self.restart_hold(k, x, couple0)
         outs = self.outputs(np.array([0.0]), x0, couple0)
         if not (np.all(np.isfinite(x)) and all(np.all(np.isfinite(o)) for o in outs)):
             self.record(k, np.array([0.0]), x0, couple0, outs)

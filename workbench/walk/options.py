@@ -461,6 +461,11 @@ class SimOptions:
         Touchdown is located exactly as without it; at each touchdown the reference's clock resets and the hold
         restarts with a sample of the post-impact state (``workbench.walk.cvodes``). Only the CVODES engine
         samples the law (the compiled one refuses the option).
+    control_delay : bool
+        With ``control_period``: a one-sample delay, each sample's torques applied from the next sample on (a
+        controller that computes during one period and writes its command at the next tick). The walk's first
+        period applies the start state's command; at a touchdown the motors keep the torques they apply (relabelled
+        to the new legs) for the first period and the pending command of the old labelling is dropped.
 
     Examples
     --------
@@ -484,6 +489,7 @@ class SimOptions:
     max_step_time_factor: float = 2.0  # times the gait's step time
     pinned: bool = False  # continue when the foot would lift off, as if pinned
     control_period: float | None = None  # s; None: the continuous law, h: sampled every h s, held between samples
+    control_delay: bool = False  # with control_period: each sample's torques applied one period later
 
     def __post_init__(self) -> None:
         _set = object.__setattr__
@@ -510,6 +516,12 @@ class SimOptions:
         _set(self, "control_period", check_real(
             "control_period", self.control_period, CONTROL_PERIOD_MIN, CONTROL_PERIOD_MAX, optional=True, unit="s",
             limit="CONTROL_PERIOD_MIN, CONTROL_PERIOD_MAX; None: the continuous law"))
+        _set(self, "control_delay", check_bool("control_delay", self.control_delay))
+        if self.control_delay and self.control_period is None:
+            from workbench.core.errors import ParameterError
+
+            raise ParameterError("`control_delay`=True delays a sampled controller's torques by one period: it needs "
+                                 "a `control_period`, got None (the continuous law)")
 
     @property
     def control_rate(self) -> float | None:
