@@ -61,6 +61,11 @@ def test_held_torques_are_the_law_at_the_samples_and_constant_between(coarse, cv
     assert np.bincount(j).max() >= 4  # several output samples in some holds (the impact window's, 0.025 ms apart)
     for hold in np.unique(j):
         assert np.all(tau[j == hold] == tau[j == hold][0]), f"torque varies inside hold {hold}"
+    # the touchdown is located inside a hold, on the guard itself: the swing foot at the ground, between samples
+    x_minus = np.r_[coarse.steps.q_minus[0], coarse.steps.dq_minus[0]]
+    assert abs(float(cvodes_walker.guard(x=x_minus)["height"])) < 1e-10
+    t_td = coarse.steps.touchdown_time[0]
+    assert 1e-6 < t_td / h - np.floor(t_td / h) < 1 - 1e-6
     changes = np.flatnonzero(np.any(np.diff(tau, axis=0) != 0, axis=1))
     assert changes.size > 0.9 * j.max()  # it does change, at (almost) every sample
     # the torque held in hold j is the continuous law's at the sample instant j h, on the state there (the output
