@@ -108,7 +108,8 @@ def _measured_push_figure(walks: dict, push: PushParams, limit_deg: float):
     return fig
 
 
-def write_push_animation(pushed: WalkResult, plant, push: PushParams, path: str | Path, progress=None) -> Path:
+def write_push_animation(pushed: WalkResult, plant, push: PushParams, path: str | Path, progress=None,
+                         variant: str = "model torso acceleration") -> Path:
     """The push walk as a GIF: the step before the push to two after it (or the walk's end), half speed.
 
     What ``reproduce`` writes as ``PUSH_ANIMATION`` (``plots.animate.animate_walk`` with
@@ -117,7 +118,8 @@ def write_push_animation(pushed: WalkResult, plant, push: PushParams, path: str 
     Parameters
     ----------
     pushed : WalkResult
-        The push walk (``reproduce``'s, the foot pinned).
+        The push walk (``reproduce``'s with the measured torso acceleration, the foot pinned: the walk that
+        recovers).
     plant : Biped
         Its robot, for the kinematics.
     push : PushParams
@@ -126,6 +128,8 @@ def write_push_animation(pushed: WalkResult, plant, push: PushParams, path: str 
         The GIF.
     progress : callable, optional
         A ``workbench.core.progress`` callback.
+    variant : str
+        How the law was run, for the title.
 
     Returns
     -------
@@ -138,7 +142,7 @@ def write_push_animation(pushed: WalkResult, plant, push: PushParams, path: str 
     first = min(max(1, push.step - 1), last)
     steps = (first, min(last, push.step + 2))
     title = (f"the paper's push: {push.torque:.0f} N m for {push.duration * 1000:.0f} ms in step {push.step}, "
-             f"F0 = {PUSH_F0:.0f} N m, foot pinned ({pushed.status})")
+             f"F0 = {PUSH_F0:.0f} N m, {variant}, foot pinned ({pushed.status})")
     return animate_walk(pushed, path, plant, steps=steps, title=title, progress=progress, **PUSH_ANIMATION_OPTIONS)
 
 
@@ -263,11 +267,12 @@ def reproduce(out: str | Path = "results", steps: int = 120, push_steps: int = 5
     # what makes the reaching phase after the next touchdown pull on the ground
     runs = {"pinned": ("pinned", push_gains), "point_foot": ("point_foot", push_gains),
             "point_foot_F0_0": ("point_foot", replace(push_gains, F0=0.0))}
-    measured = {}
+    measured, measured_walks = {}, {}
     fig11 = {"model, pinned": pushed}
     for label, (foot, g) in runs.items():
         r = measured_walkers[foot].walk(push_steps, g, push, progress=_progress(say, started))
         measured[label] = {**_push_record(r, push, limit_deg), "F0_Nm": g.F0}
+        measured_walks[label] = r
         fig11[f"measured, {foot.replace('_', ' ')}, F0 = {g.F0:.0f} N m"] = r
         say(f"  {label}: {r.message}")
     summary["push_measured_acceleration"] = measured
@@ -334,7 +339,10 @@ def reproduce(out: str | Path = "results", steps: int = 120, push_steps: int = 5
     with staged_folder(out, owned=OUTPUT_FILES) as stage:
         for name in summary["figures"]:
             plots.save_figure(figures.pop(name), stage / name)
-        write_push_animation(pushed, pinned.plant, push, stage / PUSH_ANIMATION)
+        # the README's animation: the paper's push recovered (with eq 25's model acceleration the pinned walk falls
+        # in step 5; with the measured one it walks on, back on the cycle)
+        write_push_animation(measured_walks["pinned"], measured_walkers["pinned"].plant, push,
+                             stage / PUSH_ANIMATION, variant="measured torso acceleration")
         summary["wall_time_s"] = round(time.perf_counter() - started, 1)
         atomic_write_text(stage / "summary.json", json.dumps(json_safe(summary), indent=2, default=float,
                                                              allow_nan=False) + "\n")

@@ -232,7 +232,8 @@ def render_readme(summary: dict) -> str:
         "figures": "\n".join([f"- {_FIGURE_CAPTIONS[f][0]}: [{f}]({f}) — {_FIGURE_CAPTIONS[f][1]}"
                               for f in s.get("figures", []) if f in _FIGURE_CAPTIONS]
                              + ([f"- the push walk, animated: [{s['animation']}]({s['animation']}) (the steps around "
-                                 f"the push at half speed; `workbench animate` draws any saved walk)"]
+                                 f"the push at half speed, the measured torso acceleration, foot pinned; "
+                                 f"`workbench animate` draws any saved walk)"]
                                 if s.get("animation") else [])),
     }
     return _SummaryFormatter().format(template, s=s, paper=s.get("paper", {}), d=derived)
