@@ -221,7 +221,8 @@ class WalkAnimation:
                               f"{self.steps[1]} drawn", fontsize=10)
         # the axes' box placed by hand, and the x window sized to it: the same scale on both axes in every frame
         w, h = self.fig.get_size_inches()
-        left, right, bottom, top_margin = 0.65 / w, 0.15 / w, 0.5 / h, 0.35 / h
+        lines = 1 + ax.get_title().count("\n")  # room for a title of several lines
+        left, right, bottom, top_margin = 0.65 / w, 0.15 / w, 0.5 / h, (0.2 + 0.17 * lines) / h
         ax.set_position([left, bottom, 1 - left - right, 1 - bottom - top_margin])
         box = ((1 - left - right) * w) / ((1 - bottom - top_margin) * h)
         self._half_width = 0.5 * (ax.get_ylim()[1] - ax.get_ylim()[0]) * box

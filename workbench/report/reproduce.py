@@ -58,8 +58,8 @@ _FIGURE_ORDER = ["fig2_hurwitz.png", "fig3_stick_figure.png", "fig4_phase_plots.
 PUSH_ANIMATION = "push_walk.gif"
 #: Every file a run may write: a figure this run could not draw is removed, never left over from an older run.
 OUTPUT_FILES = (*_FIGURE_ORDER, PUSH_ANIMATION, "summary.json", "README.md")
-#: How the push walk is animated: 20 frames a second at half speed, 720 x 360 pixels (about 0.2 MB for 1 s of walk).
-PUSH_ANIMATION_OPTIONS = {"fps": 20.0, "speed": 0.5, "dpi": 100.0, "figsize": (7.2, 3.6)}
+#: How the push walk is animated: 20 frames a second at half speed, 720 x 400 pixels (about 0.2 MB for 1 s of walk).
+PUSH_ANIMATION_OPTIONS = {"fps": 20.0, "speed": 0.5, "dpi": 100.0, "figsize": (7.2, 4.0)}
 
 
 def _recovery_fields(result: WalkResult, push: PushParams, limit_deg: float) -> dict:
@@ -141,8 +141,8 @@ def write_push_animation(pushed: WalkResult, plant, push: PushParams, path: str 
     last = int(pushed.step.max())
     first = min(max(1, push.step - 1), last)
     steps = (first, min(last, push.step + 2))
-    title = (f"the paper's push: {push.torque:.0f} N m for {push.duration * 1000:.0f} ms in step {push.step}, "
-             f"F0 = {PUSH_F0:.0f} N m, {variant}, foot pinned ({pushed.status})")
+    title = (f"the paper's push, {push.torque:.0f} N m for {push.duration * 1000:.0f} ms in step {push.step} "
+             f"({pushed.status})\nF0 = {PUSH_F0:.0f} N m, {variant}, foot pinned")
     return animate_walk(pushed, path, plant, steps=steps, title=title, progress=progress, **PUSH_ANIMATION_OPTIONS)
 
 
