@@ -56,3 +56,29 @@ def test_without_mujoco_it_names_the_extra(monkeypatch, capsys):
     assert main(["mujoco", "--steps", "1"]) == 2
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and HINT in err
+
+
+def test_study_runs_the_study_not_the_walk(tmp_path, capsys, monkeypatch):
+    pytest.importorskip("mujoco", reason=f"the MuJoCo engine needs the `mujoco` extra: {HINT}")
+    import workbench.report.mujoco_study as ms
+
+    seen = {}
+
+    def fake(out, progress=None, workers=2):
+        seen.update(out=out, workers=workers)
+        progress("a walk")
+        return {"figures": ["rates.png"], "wall_time_s": 6.0}
+
+    monkeypatch.setattr(ms, "mujoco_study", fake)
+    assert main(["mujoco", "--study", str(tmp_path / "mj"), "--workers", "1", "--steps", "3"]) == 0
+    out = capsys.readouterr().out
+    assert seen["out"] == tmp_path / "mj" and seen["workers"] == 1
+    assert "a walk" in out and "wrote" in out and "{" not in out  # no walk summary printed
+
+
+def test_study_into_a_file_is_one_line_exit_2(tmp_path, capsys):
+    target = tmp_path / "file"
+    target.write_text("")
+    assert main(["mujoco", "--study", str(target)]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "--study" in err

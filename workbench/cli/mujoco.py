@@ -60,6 +60,11 @@ def add_cli(sub) -> None:
     p.add_argument("--video", metavar="FILE.gif", help="render the walk offscreen (MUJOCO_GL, default egl) as a GIF")
     p.add_argument("--video-fps", type=finite_float, default=25.0, metavar="FPS",
                    help="the video's frames per second of walk time (default 25)")
+    p.add_argument("--study", metavar="DIR",
+                   help="instead of one walk, run the MuJoCo study into DIR (results/mujoco: the gain sets against "
+                        "the rigid model, the stiffness convergence, the rate study, the push; "
+                        "workbench.report.mujoco_study); the walk's flags are not read")
+    p.add_argument("--workers", type=positive_int, default=2, help="with --study: processes walking (default 2)")
     p.set_defaults(func=_run_cli)
 
 
@@ -94,6 +99,8 @@ def _run_cli(args) -> int:
     from workbench.walk.mujoco import require_mujoco
     from workbench.walk.mujoco.video import GifRecorder
 
+    if args.study:
+        return _run_study(args)
     options, push = _options(args), _push(args)
     gains = SurfaceGains.load(args.gains) if args.gains else SurfaceGains.paper()
     if args.F0 is not None:
@@ -130,3 +137,18 @@ def _run_cli(args) -> int:
     if video is not None:
         print(f"wrote {video.save()} ({len(video.frames)} frames at {video.fps:g} fps)")
     return EXIT_OK if result.success else EXIT_FAILED
+
+
+def _run_study(args) -> int:
+    """``--study DIR``: the study's walks, progress lines on the way, the folder written as one set."""
+    from workbench.cli.common import EXIT_OK
+    from workbench.core.fileio import check_writable_dir
+    from workbench.report.mujoco_study import mujoco_study
+    from workbench.walk.mujoco import require_mujoco
+
+    out = check_writable_dir(args.study, "--study")
+    require_mujoco()
+    summary = mujoco_study(out, progress=lambda p: print(f"  {p}", flush=True), workers=args.workers)
+    print(f"wrote {out} ({', '.join(summary['figures'])}, summary.json, README.md) in "
+          f"{summary['wall_time_s'] / 60:.1f} min")
+    return EXIT_OK

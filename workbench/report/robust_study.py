@@ -28,7 +28,7 @@ from workbench.model.control import ControllerOptions, SurfaceGains
 from workbench.report.robustness_study import gain_sets
 from workbench.walk.limits import Limits
 
-__all__ = ["robust_study", "render_readme", "redraw", "COMMAND", "OUTPUT_FILES", "ROBUST"]
+__all__ = ["robust_study", "render_readme", "redraw", "format_number", "COMMAND", "OUTPUT_FILES", "ROBUST"]
 
 #: The command that regenerates the folder (``workbench tune`` with the robust criterion and a study folder).
 COMMAND = "workbench tune --criterion robust --study results/robust_tune"
@@ -210,8 +210,26 @@ def redraw(out: str | Path = "results/robust_tune") -> dict:
 # --------------------------------------------------------------------------------------------- the README
 
 
-def _num(v, spec: str = ".3g") -> str:
-    """A number of the summary; strict JSON writes an infinity as null, so None is shown as ``n/a``."""
+def format_number(v, spec: str = ".3g") -> str:
+    """A number of a study's summary as its README shows it.
+
+    Parameters
+    ----------
+    v : float, int, bool, str or None
+        The value; strict JSON writes an infinity as null, so None is shown as ``n/a``.
+    spec : str
+        The format of a float.
+
+    Returns
+    -------
+    str
+        ``n/a``, ``yes``/``no``, an int as it is, ``inf``, or the float formatted.
+
+    Examples
+    --------
+    >>> format_number(None), format_number(True), format_number(0.123456, ".4f")
+    ('n/a', 'yes', '0.1235')
+    """
     if v is None:
         return "n/a"
     if isinstance(v, bool):
@@ -221,6 +239,9 @@ def _num(v, spec: str = ".3g") -> str:
     if isinstance(v, float):
         return "inf" if math.isinf(v) else format(v, spec)
     return str(v)
+
+
+_num = format_number
 
 
 def _cell(text) -> str:
