@@ -41,7 +41,8 @@ def test_the_folder_is_one_set_and_the_readme_is_the_summary(study):
     on_disk = json.loads((out / "summary.json").read_text())
     assert on_disk == summary
     assert (out / "README.md").read_text() == ms.render_readme(on_disk)
-    assert lines and all("steps" in x for x in lines)  # one progress line per walk
+    assert lines[0].endswith("dearest first") and all("steps" in x for x in lines[1:])  # then one line per walk
+    assert len(lines) == int(lines[0].split()[0]) + 1
     cfg = ms.SCALES["tiny"]
     assert summary["config"]["rates"] == list(cfg.rates) and list(summary["comparison"]) == ["paper"]
     for block in summary["rates"].values():
@@ -75,9 +76,12 @@ def test_the_layer_and_the_chatter_measures():
     # one step, one surface shown: outside, then inside, then 3 phi out; the others inside throughout
     s = np.zeros((6, 4))
     s[:, 0] = [0.05, 0.02, 0.005, 0.0, 0.03, 0.0]
-    result = SimpleNamespace(t=np.arange(6.0), step=np.ones(6, int), s=s)
+    result = SimpleNamespace(t=np.arange(6.0), step=np.ones(6, int), s=s, t_step=np.arange(6.0))
     got = ms._layer(result, np.full(4, 0.01))
     assert got["layer_max"] == pytest.approx(3.0) and got["layer_inside"] == pytest.approx(3 / 4)
+    result.t_step = np.array([0.0, 0.01, 0.02, 0.035, 0.04, 0.05])  # inside before LAYER_SETTLE does not count
+    got = ms._layer(result, np.full(4, 0.01))
+    assert got["layer_max"] == pytest.approx(3.0) and got["layer_inside"] == pytest.approx(2 / 3)
     tau = np.zeros((5, 4))
     tau[:, 1] = [0.0, 2.0, 0.0, 2.0, 50.0]
     result = SimpleNamespace(t_step=np.array([0.05, 0.1, 0.2, 0.3, 0.4]), step=np.ones(5, int), tau=tau)

@@ -54,6 +54,10 @@ TORQUE_LIMIT = 600.0
 RECOVERY_TOL_DEG = 0.5
 #: The mid-stance window (s into the step) of the chattering amplitude, as docs/mujoco.md measured it by hand.
 CHATTER_WINDOW = (0.10, 0.35)
+#: "After reaching" starts at a surface's first sample inside its layer at least this far into the step (s): on
+#: MuJoCo the impact is not instantaneous but spread over the contact's compliance, a few time constants after the
+#: touchdown is declared, and drives a surface that entered its layer right after the touchdown out again.
+LAYER_SETTLE = 0.03
 #: The rigid sampled engine's tolerances (docs/sampled.md's).
 RIGID_SAMPLED_TOL = 1e-8
 #: What docs/sampled.md measured by hand on the rigid sampled CVODES engine (not by this command); quoted in the README.
@@ -209,8 +213,9 @@ def walk_measures(result, gains: SurfaceGains, last: int) -> dict:
         ``status``, ``message``, ``steps``, ``end`` (walk time, step and time into it of the last sample), the means
         ``step_time_s``, ``step_length_m``, ``mean_torso_deg``, the per-step torso means ``torso_per_step_deg``,
         ``peak_torque_Nm``, ``min_grf_vertical_N``, ``peak_grf_vertical_N``; ``layer_max`` (the largest
-        abs(s_i) / phi_i after reaching: per step and surface, from the first sample at which abs(s_i) <= phi_i
-        on; a step in which a surface never enters counts with its largest ratio over the step), ``layer_inside``
+        abs(s_i) / phi_i after reaching: per step and surface, from the first sample at least ``LAYER_SETTLE`` into
+        the step at which abs(s_i) <= phi_i on; a step in which a surface never enters counts with its largest
+        ratio over the step), ``layer_inside``
         (the fraction of those samples inside every layer) and ``chatter_rms_Nm`` (per joint, the RMS of the
         torque's change between consecutive samples of one step, both in ``CHATTER_WINDOW``).
     """
@@ -238,9 +243,10 @@ def _layer(result, phi: np.ndarray) -> dict:
     worst, inside, counted = 0.0, 0, 0
     for k in np.unique(result.step):
         r = ratio[result.step == k]
+        settled = result.t_step[result.step == k] >= LAYER_SETTLE
         after = np.zeros(r.shape, dtype=bool)
         for i in range(r.shape[1]):
-            hit = np.flatnonzero(r[:, i] <= 1.0)
+            hit = np.flatnonzero((r[:, i] <= 1.0) & settled)
             if hit.size:
                 after[hit[0]:, i] = True
                 worst = max(worst, float(r[hit[0]:, i].max()))
@@ -440,7 +446,8 @@ def mujoco_study(out: str | Path = "results/mujoco", progress=None, *, scale: st
     done = _pool_map(tasks, cfg.last, workers, progress)
 
     summary = {"command": COMMAND, "config": asdict(cfg), "torque_limit_Nm": TORQUE_LIMIT,
-               "recovery_tol_deg": RECOVERY_TOL_DEG, "chatter_window_s": list(CHATTER_WINDOW),
+               "recovery_tol_deg": RECOVERY_TOL_DEG, "layer_settle_s": LAYER_SETTLE,
+               "chatter_window_s": list(CHATTER_WINDOW),
                "rigid_sampled_tol": RIGID_SAMPLED_TOL, "hand_measured": HAND_MEASURED,
                "push": asdict(PushParams.paper()), "contact_default": _contact_default(),
                "gain_sets": {name: g.to_dict() for name, g in sets.items()}}
@@ -701,9 +708,12 @@ def render_readme(summary: dict) -> str:
         "Definitions:", "",
         f"- **Means** (step time, step length, mean torso angle) are over the last {cfg['last']} complete steps "
         "(over the steps walked when fewer); peak torques and min/peak F_y over every sample of the walk.",
-        "- **Inside the boundary layer after reaching**: per step and surface i, from the first sample at which "
-        "abs(s_i) <= phi_i on (a surface that never enters in a step counts with its largest ratio over the step), "
-        "the largest abs(s_i) / phi_i; a walk is inside when that is <= 1 in every step. The samples are every "
+        "- **Inside the boundary layer after reaching**: per step and surface i, from the first sample at least "
+        f"{1000 * summary['layer_settle_s']:g} ms into the step at which abs(s_i) <= phi_i on (a surface that never "
+        "enters in a step counts with its largest ratio over the step), the largest abs(s_i) / phi_i; a walk is "
+        "inside when that is <= 1 in every step. The delay: on MuJoCo the impact is spread over the contact's "
+        "compliance, a few time constants after the touchdown is declared, and drives a surface that entered its "
+        "layer just after the touchdown out again (the rigid impact is over at the touchdown). The samples are every "
         f"control sample up to {_hz(cfg['record_rate_max'])}, every round(rate / {cfg['record_rate_max']:g})-th "
         "above. \"Samples inside\" is the fraction of those samples with every surface inside.",
         f"- **Walked**: the unpushed walk completes its {cfg['rate_steps']} steps.",
