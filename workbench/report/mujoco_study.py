@@ -578,7 +578,8 @@ def _rates_figure(summary: dict):
     if limit is not None:
         for ax in (top, bottom):
             ax.axvline(limit, color="0.4", ls=":", lw=1.0)
-        bottom.text(limit, 0.03, " (eta/phi) h = 2", color="0.3", fontsize=8, transform=bottom.get_xaxis_transform())
+        bottom.text(limit, 0.97, " (eta/phi) h = 2", color="0.3", fontsize=8, va="top",
+                    transform=bottom.get_xaxis_transform())
     grid = list(cfg["rates"]) + list(cfg["rigid_sampled_rates"])
     _log_ticks(bottom, grid, lambda v: f"{v / 1000:g}k" if v >= 1000 else f"{v:g}")
     top.set_ylabel("fraction of the steps walked")
