@@ -103,13 +103,13 @@ class StudyConfig:
         The rate study records every sample up to this rate, every ``round(rate / record_rate_max)``-th above (Hz).
     """
 
-    compare_steps: int = 40
+    compare_steps: int = 20
     compare_rate: float = 5000.0
-    last: int = 20
+    last: int = 10
     timeconsts: tuple = (0.02, 0.01, 0.005, 0.002, 0.001, 0.0005)
     rates: tuple = (250.0, 500.0, 1000.0, 2000.0, 5000.0, 10000.0, 20000.0, 50000.0)
-    rate_steps: int = 120
-    push_steps: int = 10
+    rate_steps: int = 20
+    push_steps: int = 8
     rigid_sampled_rates: tuple = (1000.0, 2000.0, 5000.0)
     rigid_sampled_steps: int = 3
     chatter_rate: float = 1000.0
@@ -212,7 +212,8 @@ def walk_measures(result, gains: SurfaceGains, last: int) -> dict:
     dict
         ``status``, ``message``, ``steps``, ``end`` (walk time, step and time into it of the last sample), the means
         ``step_time_s``, ``step_length_m``, ``mean_torso_deg``, the per-step torso means ``torso_per_step_deg``,
-        ``peak_torque_Nm``, ``min_grf_vertical_N``, ``peak_grf_vertical_N``; ``layer_max`` (the largest
+        ``peak_torque_Nm``, ``min_grf_vertical_N``, ``peak_grf_vertical_N`` (from the first touchdown on: the
+        start from the reference, both feet on the ground, is not the gait); ``layer_max`` (the largest
         abs(s_i) / phi_i after reaching: per step and surface, from the first sample at least ``LAYER_SETTLE`` into
         the step at which abs(s_i) <= phi_i on; a step in which a surface never enters counts with its largest
         ratio over the step), ``layer_inside``
@@ -229,11 +230,24 @@ def walk_measures(result, gains: SurfaceGains, last: int) -> dict:
            "step_length_m": float(np.mean(result.steps.step_length[-k:])) if k else None,
            "mean_torso_deg": s.get("mean_torso_angle_deg") if n else None,
            "torso_per_step_deg": [float(v) for v in per_step_torso_mean(result)] if n else [],
-           "peak_torque_Nm": s.get("peak_torque_Nm"), "min_grf_vertical_N": s.get("min_grf_vertical_N"),
-           "peak_grf_vertical_N": s.get("peak_grf_vertical_N"), "push_applied": s.get("push_applied")}
+           "push_applied": s.get("push_applied")}
+    out.update(_peaks(result))
     out.update(_layer(result, np.asarray(gains.phi, dtype=float)))
     out["chatter_rms_Nm"] = _chatter(result)
     return out
+
+
+def _peaks(result) -> dict:
+    """Peak torques and the vertical force's extremes from the first touchdown on (the start, both feet on the
+    ground, is not the gait); over every sample of a walk that never touched down."""
+    if result.t.size == 0:
+        return {"peak_torque_Nm": None, "min_grf_vertical_N": None, "peak_grf_vertical_N": None}
+    sel = result.step >= 2
+    if not sel.any():
+        sel = np.ones(result.t.size, dtype=bool)
+    fy = result.grf[sel, 1]
+    return {"peak_torque_Nm": [float(v) for v in np.max(np.abs(result.tau[sel]), axis=0)],
+            "min_grf_vertical_N": float(fy.min()), "peak_grf_vertical_N": float(fy.max())}
 
 
 def _layer(result, phi: np.ndarray) -> dict:
@@ -529,7 +543,7 @@ def _stiffness_figure(summary: dict):
         ax.set_xlabel("contact time constant, solref[0] (ms)")
         ax.set_title(label, fontsize=10)
         ax.grid(True, which="both", alpha=0.3)
-        ax.text(default, 0.02, " default", transform=ax.get_xaxis_transform(), color="0.4", fontsize=8)
+        ax.text(default, 0.97, " default", transform=ax.get_xaxis_transform(), color="0.4", fontsize=8, va="top")
     cfg = summary["config"]
     fig.suptitle(f"The paper's gains on MuJoCo converge to the rigid model as the contact stiffens "
                  f"({cfg['compare_steps']} steps at {cfg['compare_rate'] / 1000:g} kHz, means over the last "
@@ -708,7 +722,9 @@ def render_readme(summary: dict) -> str:
         "(`Walker().walk`, the continuous law) unless they say sampled.", "",
         "Definitions:", "",
         f"- **Means** (step time, step length, mean torso angle) are over the last {cfg['last']} complete steps "
-        "(over the steps walked when fewer); peak torques and min/peak F_y over every sample of the walk.",
+        "(over the steps walked when fewer); peak torques and min/peak F_y over every sample from the first "
+        "touchdown on (the start from the reference, with both feet on the ground, is not the gait; a walk that "
+        "never touched down: every sample).",
         "- **Inside the boundary layer after reaching**: per step and surface i, from the first sample at least "
         f"{1000 * summary['layer_settle_s']:g} ms into the step at which abs(s_i) <= phi_i on (a surface that never "
         "enters in a step counts with its largest ratio over the step), the largest abs(s_i) / phi_i; a walk is "
