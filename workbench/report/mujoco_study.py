@@ -539,11 +539,10 @@ def _stiffness_figure(summary: dict):
             ax.plot(tc, d, "o-", color="C0", lw=1.6, ms=5)
         ax.axhline(0.0, color="k", lw=0.8)
         ax.axvline(default, color="0.5", ls=":", lw=1.0)
-        _log_ticks(ax, tc, lambda v: f"{v:g}")
+        _log_ticks(ax, tc, lambda v: f"{v:g}\n(default)" if v == default else f"{v:g}")
         ax.set_xlabel("contact time constant, solref[0] (ms)")
         ax.set_title(label, fontsize=10)
         ax.grid(True, which="both", alpha=0.3)
-        ax.text(default, 0.97, " default", transform=ax.get_xaxis_transform(), color="0.4", fontsize=8, va="top")
     cfg = summary["config"]
     fig.suptitle(f"The paper's gains on MuJoCo converge to the rigid model as the contact stiffens "
                  f"({cfg['compare_steps']} steps at {cfg['compare_rate'] / 1000:g} kHz, means over the last "
