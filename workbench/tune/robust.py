@@ -547,7 +547,8 @@ class _Problem:
         rows = [np.flatnonzero(m["step"] == k)[:-1] for k in range(1, sc.steps + 1)]  # touchdown rows left out
         idx = np.concatenate(rows)
         n_mesh = idx.size
-        # the ground the passing swing foot must clear: the higher of the foothold it left and the one it heads for
+        # per sample: the ground the passing swing foot must clear (the higher of the foothold it left and the one it
+        # heads for) and the foothold it comes down to
         levels = np.concatenate([np.tile(_levels(sc, k + 1), (r.size, 1)) for k, r in enumerate(rows)])  # (n, 2)
         on = np.zeros(n_mesh, dtype=bool)
         src = np.arange(n_mesh)  # the mesh sample each evaluated point is
