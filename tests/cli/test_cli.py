@@ -3,6 +3,7 @@ errors as one line with exit 2 before any work, a failed walk's exit 3, and --ou
 
 from __future__ import annotations
 
+import importlib
 import json
 import re
 import shutil
@@ -208,7 +209,11 @@ def test_interrupt_is_one_line_exit_130(monkeypatch, capsys):
         raise KeyboardInterrupt
 
     monkeypatch.setattr(simulate, "_run_cli", interrupted)
+    ignored = []  # in-process, the test run's own Ctrl-C must stay: the call is recorded, SIGINT left alone
+    monkeypatch.setattr(importlib.import_module("workbench.cli.main"), "_ignore_further_interrupts",
+                        lambda: ignored.append(True))
     assert main(["simulate"]) == cli.EXIT_INTERRUPTED
+    assert ignored == [True]
     assert capsys.readouterr().err == "workbench: interrupted\n"
 
 

@@ -73,8 +73,15 @@ def main(argv: list[str] | None = None) -> int:
     try:  # a Ctrl-C at any moment from here on, the imports of every command module included, is one line
         return _run(argv)
     except KeyboardInterrupt:
+        _ignore_further_interrupts()
         print("workbench: interrupted", file=sys.stderr)
         return EXIT_INTERRUPTED
+
+
+def _ignore_further_interrupts() -> None:
+    """On the way out after a Ctrl-C, a second interrupt (another Ctrl-C, or one a library raises again) must not
+    turn the one line and exit 130 into a traceback or a death by SIGINT."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
 
 
 def _run(argv: list[str] | None) -> int:
@@ -92,6 +99,7 @@ def _run(argv: list[str] | None) -> int:
     try:
         return int(args.func(args) or EXIT_OK)
     except KeyboardInterrupt:
+        _ignore_further_interrupts()
         if debug:
             traceback.print_exc()
         print("workbench: interrupted", file=sys.stderr)
