@@ -243,9 +243,10 @@ EVENTS = Layout("events", [("height", 1), ("ahead", 1), ("hip_y", 1), ("grf_y", 
 DISTURBANCE = Layout("disturbance", [("torque", 1), ("start", 1), ("duration", 1), ("rise", 1)])
 #: how many rows the driver filled in each buffer
 COUNTS = Layout("counts", [("samples", 1), ("steps", 1), ("scuffs", 1), ("trace", 1)])
-#: one output sample (row of the sample buffer)
+#: one output sample (row of the sample buffer): the walk writes t .. x and the couple it integrated with there;
+#: tau, s and grf are filled on demand, from those, by ``fastwalk_outputs``
 SAMPLE = Layout("sample", [("t", 1), ("t_step", 1), ("step", 1), ("kind", 1), ("x", 10), ("tau", 4), ("s", 4),
-                           ("grf", 2)])
+                           ("grf", 2), ("couple", 1)])
 #: one recorded step (row of the step buffer)
 STEP = Layout("step", [("step", 1), ("t_start", 1), ("t_touchdown", 1), ("duration", 1), ("x_pre", 10),
                        ("x_post", 10), ("impulse", 2), ("length", 1), ("n_accepted", 1), ("n_rejected", 1)])
@@ -367,7 +368,8 @@ DRIVER_CALL = CStruct("fastwalk_call", [
     ("x_end", "double *", "out: the state at the end (STATE)"),
     ("trace", "double *", "out: cap_trace rows of TRACE, or NULL"),
     ("cap_trace", "int", "rows of trace"),
-    ("ref_table", "double *", "work: cap_table rows of REFERENCE (the sample grids' reference), or NULL"),
+    ("ref_table", "double *", "work of fastwalk_outputs: cap_table rows of REFERENCE (the sample grids' "
+                               "reference), or NULL"),
     ("cap_table", "int", "rows of ref_table"),
     ("sens_opt", "const double *", "fastwalk_run_sens: SENS_OPTIONS"),
     ("sens", "double *", "fastwalk_run_sens, out: n_steps rows of SENS_STEP"),
@@ -382,9 +384,10 @@ DRIVER_ENTRIES = (
     ("fastwalk_layout", "int", ("int *", "int")),
     ("fastwalk_run", "int", (f"const {DRIVER_CALL.c_name} *",)),
     ("fastwalk_run_sens", "int", (f"const {DRIVER_CALL.c_name} *",)),
+    ("fastwalk_outputs", "int", (f"const {DRIVER_CALL.c_name} *",)),
 )
 #: bump when anything above that the driver reads changes
-DRIVER_ABI = 10
+DRIVER_ABI = 11
 
 
 def _enum(prefix: str, names: Sequence[str]) -> list[str]:

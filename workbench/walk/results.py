@@ -18,8 +18,8 @@ from workbench.core.layout import Q0
 from workbench.core.result import Result
 from workbench.core.verdict import STATUSES
 
-__all__ = ["STATUSES", "StepRecords", "WalkResult", "ResultFileError", "push_outcome_of", "sample_figures",
-           "step_torso_means"]
+__all__ = ["STATUSES", "StepRecords", "WalkResult", "ResultFileError", "OnDemand", "ON_DEMAND", "push_outcome_of",
+           "sample_figures", "step_torso_means"]
 
 
 
@@ -73,6 +73,34 @@ class StepRecords:
 
 
 _SERIES = ("t", "t_step", "step", "q", "dq", "tau", "s", "grf", "couple", "stance_x")
+#: the series an engine may hand over pending: computed when first read (``OnDemand``)
+ON_DEMAND = ("tau", "s", "grf")
+
+
+class OnDemand:
+    """A ``WalkResult`` series that an engine may give as a pending computation, resolved when first read.
+
+    The value stored is an array, or an object with ``resolve()`` returning a dict of arrays by series name (one
+    computation gives ``tau``, ``s`` and ``grf`` together: the compiled walk's one vectorised pass over its samples).
+    A reader always sees the array; pickling and saving resolve first.
+    """
+
+    def __set_name__(self, owner, name):
+        self.name, self.slot = name, "_" + name
+
+    def __get__(self, obj, owner=None):
+        if obj is None:  # a dataclass field without a default
+            raise AttributeError(self.name)
+        value = obj.__dict__[self.slot]
+        if isinstance(value, np.ndarray):
+            return value
+        for key, arr in value.resolve().items():
+            obj.__dict__["_" + key] = arr
+        return obj.__dict__[self.slot]
+
+    def __set__(self, obj, value):
+        obj.__dict__[self.slot] = value
+
 
 
 #: The vertical force (N) above which a sample counts for the friction needed in single support.
@@ -231,7 +259,9 @@ class WalkResult(Result):
     s : numpy.ndarray
         (N, 4) the sliding variables.
     grf : numpy.ndarray
-        (N, 2) the stance-foot force (x, y) on the robot (N).
+        (N, 2) the stance-foot force (x, y) on the robot (N). The compiled engine computes ``tau``, ``s`` and
+        ``grf`` when one of them is first read, in one pass over the samples (``OnDemand``): a walk read only for
+        its verdict and steps never pays for them.
     couple : numpy.ndarray
         (N,) the external couple on the torso (N m; the push).
     stance_x : numpy.ndarray
@@ -261,9 +291,9 @@ class WalkResult(Result):
     step: np.ndarray
     q: np.ndarray
     dq: np.ndarray
-    tau: np.ndarray
-    s: np.ndarray
-    grf: np.ndarray
+    tau: np.ndarray = OnDemand()
+    s: np.ndarray = OnDemand()
+    grf: np.ndarray = OnDemand()
     couple: np.ndarray
     stance_x: np.ndarray
     steps: StepRecords
@@ -276,6 +306,12 @@ class WalkResult(Result):
     engine: dict = field(default_factory=dict)
 
     kind = "walk"
+
+    def __getstate__(self) -> dict:
+        state = self.__dict__.copy()
+        for name in ON_DEMAND:  # a pending computation holds the engine's buffers: resolved, never pickled
+            state["_" + name] = getattr(self, name)
+        return state
 
     @property
     def success(self) -> bool:

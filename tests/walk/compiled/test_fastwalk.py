@@ -12,6 +12,7 @@ from scipy.integrate import solve_ivp
 
 from workbench.codegen.cache import default_cache_dir
 from workbench.core.errors import ParameterError
+from workbench.model.biped import Biped
 from workbench.model.closed_loop import closed_loop_expressions, closed_loop_function, guard_function
 from workbench.model.control import SurfaceGains
 from workbench.walk.compiled.fastwalk import STATUS, FastWalk, FastWalkUnavailable
@@ -250,6 +251,39 @@ def test_samples_layout(fw):
     np.testing.assert_allclose(t, np.r_[0.0, r.steps.touchdown_time][step - 1] + ts, atol=1e-12)
     assert x.shape == (t.size, 10) and r.tau.shape == (t.size, 4) and r.grf.shape == (t.size, 2)
     assert np.abs(r.s[(ts > 0.3) & (kind == 0)]).max() < 1e-2, "the walk is not sliding inside the layer"
+
+
+@pytest.mark.parametrize("mismatch", [1.0, 1.1])
+def test_outputs_on_demand_are_the_laws_at_the_samples(fw, biped, controller, cache, mismatch):
+    """tau, s and grf are computed when first read, in one pass over the samples: the law's outputs at each
+    sample's step time, state and couple (casadi's own closed loop evaluated here, for a plant equal to the model
+    and one 10 % heavier and longer); a walk never read for them never computes them."""
+    import pickle
+
+    from workbench.model.params import BipedParams
+    from workbench.walk.compiled.fastwalk import SampleOutputs
+
+    plant = Biped(BipedParams.from_vector(biped.params.as_vector() * mismatch))
+    engine = fw if mismatch == 1.0 else FastWalk(plant, controller, cache_dir=cache)
+    # a push whose ends fall between samples, so each sample's couple is the series' couple
+    push = PushParams(torque=150.0, start=0.1003, duration=0.0201, step=2)
+    r = engine.walk(ROBUST, 4, push=push, options=PINNED)
+    assert r.status == "completed", r.message
+    assert isinstance(r.__dict__["_tau"], SampleOutputs) and r.engine["stats"]["outputs"] == 0
+    tau, s, grf = r.tau, r.s, r.grf
+    assert r.engine["stats"]["outputs"] == r.t.size and r.tau is tau, "computed once, on the first read"
+    assert np.abs(r.couple).max() == 150.0
+    cl = closed_loop_function(plant, controller)
+    g = ROBUST.as_vector()
+    for i in range(0, r.t.size, 7):
+        _, want_tau, want_s, want_grf, _ = (np.ravel(np.array(v)) for v in cl(r.t_step[i], x_of(r)[i], g,
+                                                                                 r.couple[i]))
+        np.testing.assert_allclose(tau[i], want_tau, rtol=1e-10, atol=1e-8, err_msg=f"tau at sample {i}")
+        np.testing.assert_allclose(s[i], want_s, rtol=1e-10, atol=1e-10, err_msg=f"s at sample {i}")
+        np.testing.assert_allclose(grf[i], want_grf, rtol=1e-10, atol=1e-8, err_msg=f"grf at sample {i}")
+    again = pickle.loads(pickle.dumps(engine.walk(ROBUST, 4, push=push, options=PINNED)))  # pickling resolves first
+    for name in ("tau", "s", "grf"):
+        np.testing.assert_array_equal(getattr(again, name), getattr(r, name), err_msg=name)
 
 
 def test_scuffs_are_recorded_not_impacts(fw):

@@ -36,7 +36,7 @@ import numpy as np
 from workbench.codegen.cache import default_cache_dir
 from workbench.codegen.csource import find_compiler
 from workbench.core import layout as L
-from workbench.core.errors import ParameterError
+from workbench.core.errors import ParameterError, WorkbenchError
 from workbench.core.progress import notify
 from workbench.core.validate import MAX_STEPS, check_int, validate_allocation, validate_steps
 from workbench.model.biped import Biped
@@ -56,7 +56,7 @@ from workbench.walk.options import (
     check_walk_inputs,
     disturbance_table,
 )
-from workbench.walk.results import StepRecords, WalkResult
+from workbench.walk.results import ON_DEMAND, StepRecords, WalkResult
 
 __all__ = ["FastWalk", "FastWalkUnavailable", "WalkBatch", "model_functions", "STATUS", "SAMPLE_KINDS", "FLAGS",
            "MAX_WORKERS"]
@@ -399,6 +399,7 @@ class FastWalk(WalkEngine):
             n = len(batch)
             buf = CallBuffers(steps, plan.capacity(steps), plan.n_table)
             call, ref, run, step_buf, sample_buf = buf.call, buf.ref, self._driver.run, buf.steps, buf.samples
+            outputs = self._driver.outputs
             call.opt = _vp(plan.opt)
             bx, bg, bd, bt = (_vp(a) for a in (xs, gs, ds, ts))
             cnt, inf, sta, xend = batch.counts, batch.info, batch.stats, batch.x_end
@@ -421,6 +422,8 @@ class FastWalk(WalkEngine):
                     if code == _INVALID:
                         raise self._invalid(inf[i], plan.opt, ds[i], steps)
                     codes[i] = code
+                    if samples is not None:  # the figures read the samples' outputs: computed now, in one pass
+                        outputs(ref)
                     record(i, step_buf, samples)  # the walk's figures from the buffers (batch.WalkBatch.record)
                     if x_post is not None and cnt[i, 1]:
                         x_post[i, :cnt[i, 1]] = step_buf[:cnt[i, 1], col_xp]
@@ -492,7 +495,8 @@ class FastWalk(WalkEngine):
                                             "options", "wall_time")}
         if "trace" in out:
             engine["trace"] = out["trace"]
-        return WalkResult(out["t"], out["t_step"], step, _q(x), _dq(x), out["tau"], out["s"], out["grf"], couple,
+        pending = out["outputs"]
+        return WalkResult(out["t"], out["t_step"], step, _q(x), _dq(x), pending, pending, pending, couple,
                           stance[np.clip(step - 1, 0, len(stance) - 1)], steps, scuffs, out["status"], out["message"],
                           meta={"method": "compiled", "options": asdict(options),
                                 **({"ground": list(rise)} if any(rise := disturbance.ground.rise[:n_steps]) else {})},
@@ -519,6 +523,8 @@ class FastWalk(WalkEngine):
             raise self._invalid(buf.info, opt, dist, steps)
         out = self._result(code, buf.samples, buf.steps, buf.scuffs, buf.counts, buf.info, buf.stats, buf.x_end,
                            wall, plan.opts, dist)
+        # tau, s, grf: on demand, from the same buffers and inputs (kept alive by the pending computation)
+        out["outputs"] = SampleOutputs(self._driver, buf, (x, g, dist, theta, opt), out["stats"])
         if trace:
             out["trace"] = buf.trace[:int(L.COUNTS.part(buf.counts, "trace"))]
         return out
@@ -546,8 +552,7 @@ class FastWalk(WalkEngine):
         status = STATUS[code] if 0 <= code < len(STATUS) else f"unknown({code})"
         out = {
             "t": smp["t"], "t_step": smp["t_step"], "step": smp["step"].astype(int),
-            "kind": smp["kind"].astype(np.int8), "x": smp["x"], "tau": smp["tau"],
-            "s": smp["s"], "grf": smp["grf"],
+            "kind": smp["kind"].astype(np.int8), "x": smp["x"],
             "step_index": stp["step"].astype(int), "step_start": stp["t_start"],
             "touchdown_time": stp["t_touchdown"], "step_duration": stp["duration"],
             "x_pre": stp["x_pre"], "x_post": stp["x_post"], "impulse": stp["impulse"],
@@ -565,6 +570,51 @@ class FastWalk(WalkEngine):
         return out
 
     _message = staticmethod(driver_message)  # batch.driver_message: the message of a walk, or of a batch row
+
+
+class SampleOutputs:
+    """The outputs (tau, s, grf) of one compiled walk's samples, pending: one ``fastwalk_outputs`` call on the walk's
+    own buffers when ``resolve`` is first called (``WalkResult``'s ``OnDemand`` series), the same values the law
+    gives at each sample's state, step time and couple.
+
+    Parameters
+    ----------
+    driver : abi.Driver
+        The loaded driver.
+    buf : abi.CallBuffers
+        The walk's buffers (its samples and reference table), pointing at the walk's inputs.
+    keep : tuple
+        The input arrays the call points at, kept alive until resolved.
+    stats : dict
+        The walk's counters: ``outputs`` is incremented by the rows computed.
+    """
+
+    __slots__ = ("_driver", "_buf", "_keep", "_stats", "_arrays", "_lock")
+
+    def __init__(self, driver: Driver, buf: CallBuffers, keep: tuple, stats: dict):
+        self._driver, self._buf, self._keep, self._stats = driver, buf, keep, stats
+        self._arrays = None
+        self._lock = threading.Lock()
+
+    def resolve(self) -> dict[str, np.ndarray]:
+        """The outputs by name, computed on the first call.
+
+        Returns
+        -------
+        dict
+            ``tau`` (N, 4), ``s`` (N, 4), ``grf`` (N, 2): views of the walk's sample buffer.
+        """
+        with self._lock:
+            if self._arrays is None:
+                code = self._driver.outputs(self._buf.ref)
+                if code < 0:
+                    raise WorkbenchError("fastwalk_outputs refused the walk's buffers (a driver bug: report it)")
+                self._stats["outputs"] = self._stats.get("outputs", 0) + int(code)
+                n = int(L.COUNTS.part(self._buf.counts, "samples"))
+                smp = L.SAMPLE.split(self._buf.samples[:n])
+                self._arrays = {k: smp[k] for k in ON_DEMAND}
+                self._buf = self._keep = None
+            return self._arrays
 
 
 def _pack_tables(push_list: list, dist_list: list, n: int, steps: int) -> np.ndarray:

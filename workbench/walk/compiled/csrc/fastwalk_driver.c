@@ -31,7 +31,8 @@
  * the previous row's below it behind) are subtracted from the swing foot's height in every event evaluation.
  *
  * No allocation: every work array lives on the stack or is passed in (the reference table of the sample grids);
- * the function is re-entrant (thread-safe).
+ * the function is re-entrant (thread-safe). The walk records the state (and the couple) at the samples only; the
+ * outputs there (tau, s, grf) are computed on demand by fastwalk_outputs, on the same call's buffers.
  * The entry points fastwalk_run and fastwalk_run_sens take one struct, fastwalk_call, of every input, buffer and
  * capacity. It, the entry points' prototypes and the layouts of every array passed in or out are generated into
  * fastwalk_layout.h from workbench/core/layout.py (Python's ctypes twin: workbench/walk/compiled/abi.py).
@@ -749,9 +750,9 @@ typedef struct {
     int cap, n, dropped;
 } Samples;
 
-static void put_sample(Ctx *c, Samples *S, double t0, double ts, int step, int kind, const double *x,
-                       const double *r, double couple) {
+static void put_sample(Samples *S, double t0, double ts, int step, int kind, const double *x, double couple) {
     double *row;
+    int i;
     if (S->n >= S->cap) {
         S->dropped++;
         return;
@@ -762,28 +763,26 @@ static void put_sample(Ctx *c, Samples *S, double t0, double ts, int step, int k
     row[SMP_STEP] = step;
     row[SMP_KIND] = kind;
     memcpy(row + SMP_X, x, NX * sizeof(double));
-    outputs(c, ts, x, r, couple, row + SMP_TAU, row + SMP_S, row + SMP_GRF);
+    /* the outputs come on demand (fastwalk_outputs), from the state and the couple the walk integrated with */
+    row[SMP_COUPLE] = couple;
+    for (i = 0; i < SMP_COUPLE - SMP_TAU; ++i) row[SMP_TAU + i] = NAN;
     S->n++;
 }
 
-/* Sample schedule of one step: the uniform grid i*dt_out and the fine grid j*dt_fine in (0, fine_span]. The
- * reference at those times (the same in every step) is tabulated once per walk: rows 0..ng-1 the grid, then the
- * fine grid j = 1..nf. */
+/* Sample schedule of one step: the uniform grid i*dt_out and the fine grid j*dt_fine in (0, fine_span] (the same
+ * times in every step; fastwalk_outputs tabulates the reference there). */
 typedef struct {
-    long iu, jf, nf, ng;
+    long iu, jf, nf;
     double dt, dtf;
-    const double *tab;
 } Sched;
 
-static double sched_next(const Sched *q, int *kind, const double **r) {
+static double sched_next(const Sched *q, int *kind) {
     double tu = q->iu * q->dt, tf = q->jf <= q->nf ? q->jf * q->dtf : INFINITY;
     if (tf < tu - 1e-12) {
         *kind = K_FINE;
-        *r = q->tab && q->ng + q->jf - 1 >= 0 ? q->tab + (q->ng + q->jf - 1) * NR : 0;
         return tf;
     }
     *kind = K_GRID;
-    *r = q->tab && q->iu < q->ng ? q->tab + q->iu * NR : 0;
     return tu;
 }
 
@@ -892,17 +891,16 @@ static void emit_between(Ctx *c, Samples *S, Sched *q, const Base *b, const Tria
                          int strict, double t0, int step) {
     int kind;
     double ts, x[NX];
-    const double *r;
     if (!c->opt[O_SAMPLES]) return;
     for (;;) {
-        ts = sched_next(q, &kind, &r);
+        ts = sched_next(q, &kind);
         if (ts < b->t - 1e-15) { /* already past (can happen only through rounding) */
             sched_pop(q);
             continue;
         }
         if (strict ? !(ts < t_hi) : !(ts <= t_hi)) break;
         dense(b, tr, (ts - b->t) / h, x);
-        put_sample(c, S, t0, ts, step, kind, x, r, b->couple);
+        put_sample(S, t0, ts, step, kind, x, b->couple);
         if (c->sn && c->sn->mesh) { /* Phi at the sample: a partial Radau step from the step's start */
             double phi[NX * NPAR];
             memcpy(phi, c->sn->phi, sizeof phi);
@@ -1043,12 +1041,10 @@ static int walk_stop(Walk *w, int step, double ts, int status, int detail) {
     return 1;
 }
 
-/* The walk's state before its first step (inputs already checked): the context, the sample record and schedule,
- * and the reference on the sample grids, tabulated once (the same times in every step). */
+/* The walk's state before its first step (inputs already checked): the context, the sample record and schedule. */
 static void walk_begin(Walk *w, const fastwalk_call *io, Sens *sn) {
     const double *opt = io->opt;
     Sched *q = &w->q;
-    int i;
     memset(w, 0, sizeof *w);
     w->io = io;
     w->c.sn = sn;
@@ -1068,13 +1064,6 @@ static void walk_begin(Walk *w, const fastwalk_call *io, Sens *sn) {
     q->dt = opt[O_DT_OUT];
     q->dtf = opt[O_DT_FINE];
     q->nf = (opt[O_DT_FINE] > 0 && opt[O_IMPACT_WINDOW] > 0) ? (long)floor(opt[O_IMPACT_WINDOW] / opt[O_DT_FINE] + 1e-9) : 0;
-    q->ng = (long)floor(opt[O_MAX_STEP_TIME] / q->dt + 1e-9) + 1;
-    q->tab = 0;
-    if (opt[O_SAMPLES] && io->ref_table && q->ng + q->nf <= io->cap_table) {
-        for (i = 0; i < q->ng; ++i) reference(i * q->dt, io->ref_table + (long)i * NR, 0);
-        for (i = 1; i <= q->nf; ++i) reference(i * q->dtf, io->ref_table + (q->ng + i - 1) * NR, 0);
-        q->tab = io->ref_table;
-    }
 }
 
 /* A scuff starts: its row (or a count of the rows that did not fit), and the dip it begins. */
@@ -1149,10 +1138,7 @@ static int stride_begin(Walk *w, Stride *s, int step) {
     memcpy(w->ev, b->ev, sizeof w->ev);
     for (i = 0; i < N_EVT; ++i) s->g_prev[i] = evt_g(&w->c, i, w->ev, w->x);
     if (w->c.opt[O_SAMPLES]) {
-        int kind;
-        const double *r0;
-        sched_next(&w->q, &kind, &r0);
-        put_sample(&w->c, &w->S, w->t0, 0.0, step, K_GRID, w->x, b->r, couple);
+        put_sample(&w->S, w->t0, 0.0, step, K_GRID, w->x, couple);
         sched_pop(&w->q);
     }
     if (stop_at_start(w, s)) return 1;
@@ -1387,7 +1373,7 @@ static void plain_step(Walk *w, Stride *s, const Attempt *a, const double *gnew,
         walk_stop(w, s->step, s->ts, S_NO_TOUCHDOWN, D_MAX_STEP_TIME);
     }
     if (w->status != S_COMPLETED) {
-        if (c->opt[O_SAMPLES]) put_sample(c, &w->S, w->t0, s->ts, s->step, K_STOP, w->x, 0, a->couple);
+        if (c->opt[O_SAMPLES]) put_sample(&w->S, w->t0, s->ts, s->step, K_STOP, w->x, a->couple);
         s->done = 1;
     }
 }
@@ -1421,7 +1407,7 @@ static void touchdown(Walk *w, const Stride *s, const Attempt *a, double tau, do
     Ctx *c = &w->c;
     const int step = s->step;
     double *row = w->io->steps + (long)(step - 1) * STP_W;
-    if (c->opt[O_SAMPLES]) put_sample(c, &w->S, w->t0, t_ev, step, K_TOUCHDOWN, w->x, 0, a->couple);
+    if (c->opt[O_SAMPLES]) put_sample(&w->S, w->t0, t_ev, step, K_TOUCHDOWN, w->x, a->couple);
     if (c->sn) sens_at_touchdown(w, a, step, tau, t_ev);
     row[STP_STEP] = step;
     row[STP_T_START] = w->t0;
@@ -1454,7 +1440,7 @@ static void event_step(Walk *w, Stride *s, const Attempt *a, int kind, double ta
     } else {
         w->value = stop_value(kind, evs, w->x);
         walk_stop(w, s->step, t_ev, stop_status(kind), stop_detail(kind));
-        if (c->opt[O_SAMPLES]) put_sample(c, &w->S, w->t0, t_ev, s->step, K_STOP, w->x, 0, a->couple);
+        if (c->opt[O_SAMPLES]) put_sample(&w->S, w->t0, t_ev, s->step, K_STOP, w->x, a->couple);
     }
     s->done = 1;
     w->h = c->opt[O_H_INIT];
@@ -1552,4 +1538,55 @@ int fastwalk_run_sens(const fastwalk_call *call) {
     code = run_walk(call, &sn);
     *call->n_mesh = sn.n_mesh;
     return code;
+}
+
+/* The outputs tau, s and grf of the counts[CNT_SAMPLES] rows of call->samples that a walk on the same call wrote,
+ * from each row's step time, state and couple (the law's outputs there, on demand: the walk itself never needs
+ * them). The reference at the sample grids' times (the same in every step) is tabulated once in call->ref_table
+ * when it has room, else evaluated per row: the same function at the same time, so the same values either way.
+ * Returns the rows computed, or -1 for a call without the buffers. */
+int fastwalk_outputs(const fastwalk_call *io) {
+    Ctx c;
+    const double *opt;
+    double *tab = 0, dt, dtf;
+    long i, n, ng = 0, nf = 0;
+    if (!io || !io->samples || !io->counts || !io->gains || !io->theta || !io->opt) return -1;
+    opt = io->opt;
+    n = io->counts[CNT_SAMPLES];
+    if (n < 0 || n > io->cap_samples) return -1;
+    memset(&c, 0, sizeof c);
+    c.gains = io->gains;
+    c.opt = opt;
+    c.theta = io->theta;
+    c.same = memcmp(io->theta + TH_PLANT, io->theta + TH_MODEL, PL_W * sizeof(double)) == 0;
+    dt = opt[O_DT_OUT];
+    dtf = opt[O_DT_FINE];
+    if (io->ref_table && dt > 0 && opt[O_MAX_STEP_TIME] / dt < 1e15) {
+        nf = (dtf > 0 && opt[O_IMPACT_WINDOW] > 0 && opt[O_IMPACT_WINDOW] / dtf < 1e15)
+                 ? (long)floor(opt[O_IMPACT_WINDOW] / dtf + 1e-9) : 0;
+        ng = (long)floor(opt[O_MAX_STEP_TIME] / dt + 1e-9) + 1;
+        if (ng + nf <= io->cap_table && ng + nf <= n) {
+            tab = io->ref_table;
+            for (i = 0; i < ng; ++i) reference(i * dt, tab + i * NR, 0);
+            for (i = 1; i <= nf; ++i) reference(i * dtf, tab + (ng + i - 1) * NR, 0);
+        }
+    }
+    for (i = 0; i < n; ++i) {
+        double *row = io->samples + i * SMP_W, rt[NR];
+        const double ts = row[SMP_T_STEP];
+        const double *r = 0;
+        if (tab && row[SMP_KIND] == K_GRID) {
+            const long k = lround(ts / dt);
+            if (k >= 0 && k < ng && k * dt == ts) r = tab + k * NR;
+        } else if (tab && row[SMP_KIND] == K_FINE) {
+            const long k = lround(ts / dtf);
+            if (k >= 1 && k <= nf && k * dtf == ts) r = tab + (ng + k - 1) * NR;
+        }
+        if (!r) {
+            reference(ts, rt, 0);
+            r = rt;
+        }
+        outputs(&c, ts, row + SMP_X, r, row[SMP_COUPLE], row + SMP_TAU, row + SMP_S, row + SMP_GRF);
+    }
+    return (int)n;
 }
