@@ -16,7 +16,7 @@ from dataclasses import dataclass
 from workbench.core.verdict import CVODES_ONLY, DETAILS, GROUND_TOL, STATUSES
 
 __all__ = ["Layout", "STATE", "Q", "Q0", "FLOATING", "REFERENCE", "GAINS", "SURFACE", "EVENTS", "PLANT", "THETA",
-           "DISTURBANCE", "COUNTS", "SAMPLE", "STEP", "SCUFF", "INFO", "STATS", "TRACE", "DRIVER_OPTIONS",
+           "DISTURBANCE", "COUNTS", "SAMPLE", "STEP", "SCUFF", "INFO", "STATS", "PART_TIMES", "TRACE", "DRIVER_OPTIONS",
            "DRIVER_STATUS", "DRIVER_DETAILS", "SAMPLE_KINDS", "DRIVER_ABI", "SENS_COLUMNS", "SENS_STEP",
            "SENS_OPTIONS", "SENS_MESH", "CStruct", "DRIVER_CALL", "DRIVER_ENTRIES", "driver_header"]
 
@@ -255,9 +255,14 @@ SCUFF = Layout("scuff", [("step", 1), ("t", 1), ("t_step", 1), ("depth", 1), ("a
 #: how the walk ended
 INFO = Layout("info", [("status", 1), ("t", 1), ("t_step", 1), ("step", 1), ("detail", 1), ("value", 1),
                        ("samples_dropped", 1), ("scuffs_dropped", 1)])
-#: counters of the run
+#: counters of the run (``ref`` and ``refd``: evaluations of the reference alone and with its rate)
 STATS = Layout("stats", [("accepted", 1), ("rejected", 1), ("rhs", 1), ("jacobian", 1), ("lu", 1), ("outputs", 1),
-                         ("events", 1), ("event_iterations", 1), ("hidden_crossings", 1)])
+                         ("events", 1), ("event_iterations", 1), ("hidden_crossings", 1),
+                         ("ref", 1), ("refd", 1)])
+#: seconds per call of the pieces of an integration step (``fastwalk_time_parts``, for ``workbench bench``): the
+#: model's functions, and one LU of the Schur complement with the 8 stage solves of a Rosenbrock step
+PART_TIMES = Layout("part_times", [("rhs", 1), ("jacobian", 1), ("events", 1), ("outputs", 1), ("ref", 1),
+                                   ("refd", 1), ("lu", 1)])
 #: one attempted integration step, when traced
 TRACE = Layout("trace", [("t", 1), ("t_step", 1), ("h", 1), ("err", 1), ("accepted", 1), ("step", 1)])
 #: the columns of the variational equations' sensitivity matrix (``fastwalk_run_sens``): d/d of the step's start
@@ -385,6 +390,7 @@ DRIVER_ENTRIES = (
     ("fastwalk_run", "int", (f"const {DRIVER_CALL.c_name} *",)),
     ("fastwalk_run_sens", "int", (f"const {DRIVER_CALL.c_name} *",)),
     ("fastwalk_outputs", "int", (f"const {DRIVER_CALL.c_name} *",)),
+    ("fastwalk_time_parts", "int", (f"const {DRIVER_CALL.c_name} *", "int", "double *")),
 )
 #: bump when anything above that the driver reads changes
 DRIVER_ABI = 11
@@ -412,7 +418,7 @@ def driver_header() -> str:
     buffers = ((PLANT, "PL"), (THETA, "TH"), (DISTURBANCE, "DST"), (COUNTS, "CNT"),
                (SAMPLE, "SMP"), (STEP, "STP"), (SCUFF, "SCF"), (INFO, "INF"),
                (STATS, "STA"), (TRACE, "TRC"), (SENS_COLUMNS, "SNC"), (SENS_STEP, "SNS"), (SENS_OPTIONS, "SNO"),
-               (SENS_MESH, "SNM"))
+               (SENS_MESH, "SNM"), (PART_TIMES, "PRT"))
     for layout, prefix in buffers:
         lines += layout.c_defines(prefix)
     lines += [f"#define O_{n.upper()} {i}" for i, n in enumerate(DRIVER_OPTIONS)]

@@ -24,6 +24,33 @@ __all__ = ["STATUSES", "StepRecords", "WalkResult", "ResultFileError", "OnDemand
 
 
 
+class OnDemand:
+    """A ``WalkResult`` series that an engine may give as a pending computation, resolved when first read.
+
+    The value stored is an array, or an object with ``resolve()`` returning a dict of arrays by series name (one
+    computation gives ``tau``, ``s`` and ``grf`` together: the compiled walk's one vectorised pass over its samples).
+    A reader always sees the array; pickling and saving resolve first.
+    """
+
+    __slots__ = ("name", "slot")
+
+    def __set_name__(self, owner, name):
+        self.name, self.slot = name, "_" + name
+
+    def __get__(self, obj, owner=None):
+        if obj is None:  # a dataclass field without a default
+            raise AttributeError(self.name)
+        value = obj.__dict__[self.slot]
+        if isinstance(value, np.ndarray):
+            return value
+        for key, arr in value.resolve().items():
+            obj.__dict__["_" + key] = arr
+        return obj.__dict__[self.slot]
+
+    def __set__(self, obj, value):
+        obj.__dict__[self.slot] = value
+
+
 @dataclass
 class StepRecords:
     """What each touchdown recorded: one row per completed step (K of them), numpy arrays.
@@ -43,7 +70,8 @@ class StepRecords:
     impulse : numpy.ndarray
         (K, 2) the impact's impulse on the new stance foot (x, y; N s).
     trailing_foot_velocity : numpy.ndarray
-        (K, 2) the old stance foot's velocity just after the impact (m/s); y < 0 would push it into the ground.
+        (K, 2) the old stance foot's velocity just after the impact (m/s); y < 0 would push it into the ground
+        (the compiled engine computes it when first read, ``OnDemand``).
     """
 
     touchdown_time: np.ndarray  # walk time of the touchdown (s)
@@ -54,7 +82,7 @@ class StepRecords:
     q_plus: np.ndarray  # (K, 5) post-impact, new labelling
     dq_plus: np.ndarray
     impulse: np.ndarray  # (K, 2) on the new stance foot (N s)
-    trailing_foot_velocity: np.ndarray  # (K, 2) old stance foot's velocity just after the impact (m/s)
+    trailing_foot_velocity: np.ndarray = OnDemand()  # (K, 2) old stance foot's velocity after the impact (m/s)
 
     @classmethod
     def empty(cls) -> StepRecords:
@@ -71,35 +99,15 @@ class StepRecords:
     def __len__(self) -> int:
         return len(self.touchdown_time)
 
+    def __getstate__(self) -> dict:
+        state = self.__dict__.copy()
+        state["_trailing_foot_velocity"] = self.trailing_foot_velocity  # resolved, never pickled pending
+        return state
+
 
 _SERIES = ("t", "t_step", "step", "q", "dq", "tau", "s", "grf", "couple", "stance_x")
 #: the series an engine may hand over pending: computed when first read (``OnDemand``)
 ON_DEMAND = ("tau", "s", "grf")
-
-
-class OnDemand:
-    """A ``WalkResult`` series that an engine may give as a pending computation, resolved when first read.
-
-    The value stored is an array, or an object with ``resolve()`` returning a dict of arrays by series name (one
-    computation gives ``tau``, ``s`` and ``grf`` together: the compiled walk's one vectorised pass over its samples).
-    A reader always sees the array; pickling and saving resolve first.
-    """
-
-    def __set_name__(self, owner, name):
-        self.name, self.slot = name, "_" + name
-
-    def __get__(self, obj, owner=None):
-        if obj is None:  # a dataclass field without a default
-            raise AttributeError(self.name)
-        value = obj.__dict__[self.slot]
-        if isinstance(value, np.ndarray):
-            return value
-        for key, arr in value.resolve().items():
-            obj.__dict__["_" + key] = arr
-        return obj.__dict__[self.slot]
-
-    def __set__(self, obj, value):
-        obj.__dict__[self.slot] = value
 
 
 

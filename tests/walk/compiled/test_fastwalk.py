@@ -12,6 +12,7 @@ from scipy.integrate import solve_ivp
 
 from workbench.codegen.cache import default_cache_dir
 from workbench.core.errors import ParameterError
+from workbench.core.layout import FLOATING
 from workbench.model.biped import Biped
 from workbench.model.closed_loop import closed_loop_expressions, closed_loop_function, guard_function
 from workbench.model.control import SurfaceGains
@@ -281,9 +282,14 @@ def test_outputs_on_demand_are_the_laws_at_the_samples(fw, biped, controller, ca
         np.testing.assert_allclose(tau[i], want_tau, rtol=1e-10, atol=1e-8, err_msg=f"tau at sample {i}")
         np.testing.assert_allclose(s[i], want_s, rtol=1e-10, atol=1e-10, err_msg=f"s at sample {i}")
         np.testing.assert_allclose(grf[i], want_grf, rtol=1e-10, atol=1e-8, err_msg=f"grf at sample {i}")
+    # the trailing foot's velocity after each impact: on demand too, the plant's impact map at the pre-impact states
+    assert type(r.steps.__dict__["_trailing_foot_velocity"]).__name__ == "_TrailingVelocity"
+    dqc = np.array(plant.impact_map(q=r.steps.q_minus.T, dq=r.steps.dq_minus.T)["dqc_plus"]).T
+    np.testing.assert_allclose(r.steps.trailing_foot_velocity, FLOATING.part(dqc, "foot"), rtol=1e-10, atol=1e-12)
     again = pickle.loads(pickle.dumps(engine.walk(ROBUST, 4, push=push, options=PINNED)))  # pickling resolves first
     for name in ("tau", "s", "grf"):
         np.testing.assert_array_equal(getattr(again, name), getattr(r, name), err_msg=name)
+    np.testing.assert_array_equal(again.steps.trailing_foot_velocity, r.steps.trailing_foot_velocity)
 
 
 def test_scuffs_are_recorded_not_impacts(fw):
@@ -645,3 +651,15 @@ def test_bench_throughput_section_reports_rates():
     assert res["threads"][1]["statuses"] == ["lift_off"]  # the paper's push lifts the point foot off
     assert res["scaling_threads"] > 0 and res["single_walk_s"] > 0
     assert sum(res["mixed"][2]["statuses"].values()) == res["mixed"]["n_walks"]
+
+
+def test_part_times_are_per_call_seconds(fw):
+    """fastwalk_time_parts times each piece of an integration step in C: every time positive and finite, the
+    fused base-point call (xdot with the 5x10 Jacobian) dearer than the right-hand side alone, and a bad count
+    refused by name."""
+    times = fw.part_times(reps=200)
+    assert set(times) == {"rhs", "jacobian", "events", "outputs", "ref", "refd", "lu"}
+    assert all(np.isfinite(v) and 0 < v < 1e-3 for v in times.values()), times
+    assert times["jacobian"] > times["rhs"], times
+    with pytest.raises(ParameterError, match="reps"):
+        fw.part_times(reps=0)

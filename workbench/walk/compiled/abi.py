@@ -54,6 +54,10 @@ class Driver:
     ----------
     run, run_sens : ctypes function
         ``fastwalk_run`` and ``fastwalk_run_sens``: ``(ctypes.byref(call)) -> status code``.
+    outputs : ctypes function
+        ``fastwalk_outputs``: ``(ctypes.byref(call)) -> rows computed`` (the samples' tau, s, grf, on demand).
+    time_parts : ctypes function
+        ``fastwalk_time_parts``: ``(ctypes.byref(call), reps, seconds) -> 0`` (``layout.PART_TIMES``).
     """
 
     def __init__(self, lib: ctypes.CDLL):

@@ -223,6 +223,38 @@ class FastWalk(WalkEngine):
         """
         return self._driver.compiled_layout()
 
+    def part_times(self, gains: SurfaceGains | None = None, reps: int = 2000) -> dict[str, float]:
+        """Seconds per call of each piece of an integration step, timed in C over ``reps`` calls each.
+
+        The pieces (``layout.PART_TIMES``): the right-hand side, the base point's fused call (xdot, the Jacobian,
+        the event values, the boundary-layer distances), the event values alone, the outputs, the reference (alone
+        and with its rate), and one LU of the Schur complement with the 8 stage solves of a step, each evaluated at
+        the reference's start state as the walk calls it. Times a walk's counters (``engine["stats"]``), they say
+        where its time goes (``workbench bench``).
+
+        Parameters
+        ----------
+        gains : SurfaceGains, optional
+            The gains (default: the paper's).
+        reps : int
+            Calls of each piece (1 to 10^7).
+
+        Returns
+        -------
+        dict
+            Piece name -> seconds per call.
+        """
+        reps = check_int("reps", reps, 1, 10**7)
+        gains = gains or SurfaceGains.paper()
+        g = np.ascontiguousarray(gains.as_vector(), dtype=float)
+        plan = self._plan(SimOptions(), DriverOptions(samples=False))
+        x0 = np.ascontiguousarray(self.x_reference, dtype=float)
+        buf = CallBuffers(1).inputs(x0, g, np.zeros(L.DISTURBANCE.size), self.theta, plan.opt)
+        out = np.zeros(L.PART_TIMES.size)
+        if self._driver.time_parts(buf.ref, reps, out.ctypes.data) != 0:
+            raise WorkbenchError("fastwalk_time_parts refused its call (a driver bug: report it)")
+        return {k: float(v) for k, v in L.PART_TIMES.split(out).items()}
+
     def external(self, name: str) -> ca.Function:
         """One of the compiled model Functions, loaded with ``casadi.external`` from the walk's library.
 
@@ -482,10 +514,7 @@ class FastWalk(WalkEngine):
             couple[on] = push.torque
         k = len(out["touchdown_time"])
         x_pre, x_post = out["x_pre"].reshape(k, L.STATE.size), out["x_post"].reshape(k, L.STATE.size)
-        trailing = np.zeros((k, 2))
-        if k:
-            dqc = np.array(self._impact_map(k)(q=_q(x_pre).T, dq=_dq(x_pre).T)["dqc_plus"])
-            trailing = L.FLOATING.part(dqc.T, "foot")
+        trailing = _TrailingVelocity(self, x_pre) if k else np.zeros((0, 2))
         steps = StepRecords(out["touchdown_time"], out["step_duration"], lengths, _q(x_pre), _dq(x_pre),
                             _q(x_post), _dq(x_post), out["impulse"].reshape(k, 2), trailing)
         scuffs = [{"step": int(a), "t_start": float(b), "t_step": float(c), "depth": float(d)}
@@ -615,6 +644,21 @@ class SampleOutputs:
                 self._arrays = {k: smp[k] for k in ON_DEMAND}
                 self._buf = self._keep = None
             return self._arrays
+
+
+class _TrailingVelocity:
+    """``StepRecords.trailing_foot_velocity`` of a compiled walk, pending: the plant's impact map over the
+    pre-impact states, evaluated when first read (``OnDemand``)."""
+
+    __slots__ = ("_engine", "_x_pre")
+
+    def __init__(self, engine: FastWalk, x_pre: np.ndarray):
+        self._engine, self._x_pre = engine, x_pre
+
+    def resolve(self) -> dict[str, np.ndarray]:
+        x = self._x_pre
+        dqc = np.array(self._engine._impact_map(len(x))(q=_q(x).T, dq=_dq(x).T)["dqc_plus"])
+        return {"trailing_foot_velocity": L.FLOATING.part(dqc.T, "foot")}
 
 
 def _pack_tables(push_list: list, dist_list: list, n: int, steps: int) -> np.ndarray:

@@ -27,10 +27,14 @@ from workbench.model.closed_loop import closed_loop_expressions
 from workbench.model.control import N_GAIN_PARAMS, Controller
 from workbench.walk.compiled.variational import variational_functions
 
-__all__ = ["model_functions", "build_library", "FLAGS", "PREFIX"]
+__all__ = ["model_functions", "build_library", "FLAGS", "CANDIDATE_FLAGS", "PREFIX"]
 
 #: Compiler flags (``FastWalk(native=True)`` adds ``-march=native``; the CPU then enters the cache key).
 FLAGS = DEFAULT_FLAGS + ("-std=c99", "-Wall", "-fno-semantic-interposition", "-fno-math-errno")
+#: Flags measured by ``workbench bench`` against ``FLAGS`` and not kept unless faster. ``-ffp-contract=fast`` (an
+#: FMA for each a * b + c; ISO C mode forbids the fusion by default) also makes the fused base-point function's xdot
+#: and event values differ from the separate functions' by an ulp (they are bit-identical without it).
+CANDIDATE_FLAGS = ("-ffp-contract=fast", "-fno-trapping-math")
 #: Prefix of the generated Functions' names and C symbols (``fastwalk_rhs``, ...), which the driver calls.
 PREFIX = "fastwalk_"
 

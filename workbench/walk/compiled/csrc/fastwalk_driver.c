@@ -40,10 +40,12 @@
  * end_point, crossing, plain_step or event_step, touchdown; walk_finish), over three records: Walk, Stride and
  * Attempt.
  */
+#define _POSIX_C_SOURCE 199309L /* clock_gettime, for fastwalk_time_parts */
 #include <float.h>
 #include <limits.h>
 #include <math.h>
 #include <string.h>
+#include <time.h>
 
 #include "fastwalk_model.h"
 
@@ -192,8 +194,8 @@ static void ground_events(const Ctx *c, double *ev) {
     ev[EV_HEIGHT] -= ev[EV_AHEAD] > 0 ? c->level_ahead : c->level_behind;
 }
 
-/* the reference r(t) (and its rate rd(t) if rd) */
-static void reference(double t, double *r, double *rd) {
+/* the reference r(t) (and its rate rd(t) if rd); counted in c's stats (c may be NULL) */
+static void reference(Ctx *c, double t, double *r, double *rd) {
     const double *arg[MAXI(fastwalk_refd_SZ_ARG, fastwalk_ref_SZ_ARG) > 1 ? MAXI(fastwalk_refd_SZ_ARG,
                                                                                  fastwalk_ref_SZ_ARG) : 1];
     double *res[MAXI(fastwalk_refd_SZ_RES, fastwalk_ref_SZ_RES) > 2 ? MAXI(fastwalk_refd_SZ_RES,
@@ -203,6 +205,7 @@ static void reference(double t, double *r, double *rd) {
     arg[0] = &t;
     res[0] = r;
     res[1] = rd;
+    if (c) c->stats[rd ? STA_REFD : STA_REF]++;
     if (rd)
         fastwalk_refd(arg, res, iw, w, 0);
     else
@@ -252,7 +255,7 @@ static void base_eval(Ctx *c, Base *b) {
 static void events(Ctx *c, double t, const double *x, const double *r, double couple, double *ev) {
     double *res[6] = {ev, 0, 0, 0, 0, 0}, rt[NR];
     if (!r) {
-        reference(t, rt, 0);
+        reference(c, t, rt, 0);
         r = rt;
     }
     callx(c, 2, x, r, couple, res);
@@ -263,7 +266,7 @@ static void outputs(Ctx *c, double t, const double *x, const double *r, double c
                     double *grf) {
     double *res[6] = {tau, s, grf, 0, 0, 0}, rt[NR];
     if (!r) {
-        reference(t, rt, 0);
+        reference(c, t, rt, 0);
         r = rt;
     }
     callx(c, 3, x, r, couple, res);
@@ -377,11 +380,11 @@ static int ros_step(Ctx *c, const Base *b, double h, Trial *out) {
             if (RCT[st] == 1.0) {
                 if (st == 5) { /* the stages at c = 1 share one reference (and the next base point reuses it) */
                     out->t_end = b->t + h;
-                    reference(out->t_end, out->r, out->rd);
+                    reference(c, out->t_end, out->r, out->rd);
                 }
                 rhs(c, y, out->r, b->couple, f);
             } else {
-                reference(b->t + RCT[st] * h, rs, 0);
+                reference(c, b->t + RCT[st] * h, rs, 0);
                 rhs(c, y, rs, b->couple, f);
             }
         }
@@ -525,7 +528,7 @@ static void sens_advance(Ctx *c, const Sens *sn, double *phi, const Base *b, con
             continue;
         }
         dense(b, tr, RR_C[i] * tau / hh, xn);
-        reference(b->te + RR_C[i] * tau, rn, 0);
+        reference(c, b->te + RR_C[i] * tau, rn, 0);
         var_eval(c, full, xn, rn, b->couple, jx[i], jg[i], jc[i]);
     }
     for (i = 0; i < NSG; ++i)
@@ -609,7 +612,7 @@ static void sens_touchdown(Ctx *c, Sens *sn, const double *x, double t, double c
     casadi_int iw[IW_SZ];
     double w[W_SZ], hx[NX], ax[NX], dxp[NX * NX], f[NX], rt[NR], hf = 0.0;
     int k, l, p;
-    reference(t, rt, 0);
+    reference(c, t, rt, 0);
     rhs(c, x, rt, couple, f);
     arg[0] = x;
     arg[1] = c->theta;
@@ -1132,7 +1135,7 @@ static int stride_begin(Walk *w, Stride *s, int step) {
     b->t = b->te = 0.0;
     b->couple = couple;
     memcpy(b->x, w->x, sizeof w->x);
-    reference(0.0, b->r, b->rd);
+    reference(&w->c, 0.0, b->r, b->rd);
     base_eval(&w->c, b);
     s->have_base = 1;
     memcpy(w->ev, b->ev, sizeof w->ev);
@@ -1206,7 +1209,7 @@ static void plan_step(Walk *w, Stride *s, Attempt *a) {
         b->te = s->at_bp ? nextafter(ts, INFINITY) : ts;
         b->couple = a->couple;
         memcpy(b->x, w->x, sizeof w->x);
-        reference(b->te, b->r, b->rd);
+        reference(&w->c, b->te, b->r, b->rd);
         base_eval(&w->c, b);
     }
     s->have_base = 0;
@@ -1311,7 +1314,7 @@ static int end_point(Walk *w, Stride *s, const Attempt *a, double *gnew) {
             memcpy(bn->r, tr->r, sizeof bn->r);
             memcpy(bn->rd, tr->rd, sizeof bn->rd);
         } else {
-            reference(tnew, bn->r, bn->rd);
+            reference(&w->c, tnew, bn->r, bn->rd);
         }
         base_eval(&w->c, bn);
         s->have_base = 1;
@@ -1567,8 +1570,8 @@ int fastwalk_outputs(const fastwalk_call *io) {
         ng = (long)floor(opt[O_MAX_STEP_TIME] / dt + 1e-9) + 1;
         if (ng + nf <= io->cap_table && ng + nf <= n) {
             tab = io->ref_table;
-            for (i = 0; i < ng; ++i) reference(i * dt, tab + i * NR, 0);
-            for (i = 1; i <= nf; ++i) reference(i * dtf, tab + (ng + i - 1) * NR, 0);
+            for (i = 0; i < ng; ++i) reference(&c, i * dt, tab + i * NR, 0);
+            for (i = 1; i <= nf; ++i) reference(&c, i * dtf, tab + (ng + i - 1) * NR, 0);
         }
     }
     for (i = 0; i < n; ++i) {
@@ -1583,10 +1586,80 @@ int fastwalk_outputs(const fastwalk_call *io) {
             if (k >= 1 && k <= nf && k * dtf == ts) r = tab + (ng + k - 1) * NR;
         }
         if (!r) {
-            reference(ts, rt, 0);
+            reference(&c, ts, rt, 0);
             r = rt;
         }
         outputs(&c, ts, row + SMP_X, r, row[SMP_COUPLE], row + SMP_TAU, row + SMP_S, row + SMP_GRF);
     }
     return (int)n;
+}
+
+static double now_s(void) {
+    struct timespec ts;
+    clock_gettime(CLOCK_MONOTONIC, &ts);
+    return ts.tv_sec + 1e-9 * ts.tv_nsec;
+}
+
+/* Seconds per call of each piece of an integration step (PART_TIMES), each timed over reps calls at the call's
+ * start state x0, step time 0.1 and its couple-free variants, as the walk calls them: for workbench bench, whose
+ * account of a walk's time multiplies them by the walk's counters. Returns 0, or -1 for a bad call. */
+int fastwalk_time_parts(const fastwalk_call *io, int reps, double *seconds) {
+    Ctx c;
+    Base b;
+    Lin L;
+    double x[NX], f[NX], ev[NEV], tau[4], sv[4], grf[2], r[NR], rd[NR], k[NX], t0;
+    int i, j;
+    if (!io || !io->x0 || !io->gains || !io->theta || !io->opt || !seconds || reps < 1) return -1;
+    memset(&c, 0, sizeof c);
+    c.gains = io->gains;
+    c.opt = io->opt;
+    c.theta = io->theta;
+    c.same = memcmp(io->theta + TH_PLANT, io->theta + TH_MODEL, PL_W * sizeof(double)) == 0;
+    memcpy(x, io->x0, sizeof x);
+    reference(&c, 0.1, r, rd);
+    /* each call's input differs from the last by an ulp's worth, so no call can be skipped */
+    t0 = now_s();
+    for (i = 0; i < reps; ++i) {
+        x[0] += 1e-15;
+        rhs(&c, x, r, 0.0, f);
+    }
+    seconds[PRT_RHS] = (now_s() - t0) / reps;
+    memset(&b, 0, sizeof b);
+    memcpy(b.r, r, sizeof r);
+    memcpy(b.rd, rd, sizeof rd);
+    t0 = now_s();
+    for (i = 0; i < reps; ++i) {
+        x[0] += 1e-15;
+        memcpy(b.x, x, sizeof x);
+        base_eval(&c, &b);
+    }
+    seconds[PRT_JACOBIAN] = (now_s() - t0) / reps;
+    t0 = now_s();
+    for (i = 0; i < reps; ++i) {
+        x[0] += 1e-15;
+        events(&c, 0.1, x, r, 0.0, ev);
+    }
+    seconds[PRT_EVENTS] = (now_s() - t0) / reps;
+    t0 = now_s();
+    for (i = 0; i < reps; ++i) {
+        x[0] += 1e-15;
+        outputs(&c, 0.1, x, r, 0.0, tau, sv, grf);
+    }
+    seconds[PRT_OUTPUTS] = (now_s() - t0) / reps;
+    t0 = now_s();
+    for (i = 0; i < reps; ++i) reference(&c, 0.1 + 1e-12 * i, r, 0);
+    seconds[PRT_REF] = (now_s() - t0) / reps;
+    t0 = now_s();
+    for (i = 0; i < reps; ++i) reference(&c, 0.1 + 1e-12 * i, r, rd);
+    seconds[PRT_REFD] = (now_s() - t0) / reps;
+    t0 = now_s();
+    for (i = 0; i < reps; ++i) {
+        if (lin_factor(&c, &L, b.jab, 1.0 / (GAM * (1e-3 + 1e-12 * i)))) return -1;
+        for (j = 0; j < NS; ++j) {
+            lin_solve(&L, f, k);
+            f[0] += 1e-15 * k[0];
+        }
+    }
+    seconds[PRT_LU] = (now_s() - t0) / reps;
+    return 0;
 }
