@@ -286,18 +286,22 @@ static void impact(Ctx *c, const double *x, double *xp, double *impulse) {
 
 /* LU with partial pivoting of the 5x5 Schur complement S = a I - B - A / a; row-major s[i*NQ+j]. */
 typedef struct {
-    double s[NQ * NQ], a;
+    double s[NQ * NQ], a, ia, idiag[NQ]; /* ia = 1 / a; idiag: the reciprocals of U's diagonal */
     int piv[NQ];
     const double *jab;
 } Lin;
 
+/* The factor and the solves multiply by reciprocals (1 / a, U's inverted diagonal) computed once per factor: a
+ * Rosenbrock step makes 8 solves of one factor, and a division costs several multiplications. */
 static int lin_factor(Ctx *c, Lin *L, const double *jab, double a) {
     int i, j, k;
+    const double ia = 1.0 / a;
     L->a = a;
+    L->ia = ia;
     L->jab = jab;
     for (i = 0; i < NQ; ++i)
         for (j = 0; j < NQ; ++j)
-            L->s[i * NQ + j] = (i == j ? a : 0.0) - jab[i + NQ * (NQ + j)] - jab[i + NQ * j] / a;
+            L->s[i * NQ + j] = (i == j ? a : 0.0) - jab[i + NQ * (NQ + j)] - jab[i + NQ * j] * ia;
     c->stats[STA_LU]++;
     for (k = 0; k < NQ; ++k) {
         int p = k;
@@ -315,8 +319,9 @@ static int lin_factor(Ctx *c, Lin *L, const double *jab, double a) {
                 L->s[k * NQ + j] = L->s[p * NQ + j];
                 L->s[p * NQ + j] = tmp;
             }
+        L->idiag[k] = 1.0 / L->s[k * NQ + k];
         for (i = k + 1; i < NQ; ++i) {
-            double l = L->s[i * NQ + k] / L->s[k * NQ + k];
+            double l = L->s[i * NQ + k] * L->idiag[k];
             L->s[i * NQ + k] = l;
             for (j = k + 1; j < NQ; ++j) L->s[i * NQ + j] -= l * L->s[k * NQ + j];
         }
@@ -326,12 +331,13 @@ static int lin_factor(Ctx *c, Lin *L, const double *jab, double a) {
 
 /* Solve (a I - J) k = r with J = [[0, I], [A, B]]: v = S^-1 (r2 + A r1 / a), u = (r1 + v) / a. */
 static void lin_solve(const Lin *L, const double *r, double *k) {
-    double v[NQ];
+    double v[NQ], ru[NQ];
     int i, j;
-    const double a = L->a;
+    const double ia = L->ia;
+    for (j = 0; j < NQ; ++j) ru[j] = r[j] * ia;
     for (i = 0; i < NQ; ++i) {
         double acc = r[NQ + i];
-        for (j = 0; j < NQ; ++j) acc += L->jab[i + NQ * j] * r[j] / a;
+        for (j = 0; j < NQ; ++j) acc += L->jab[i + NQ * j] * ru[j];
         v[i] = acc;
     }
     for (i = 0; i < NQ; ++i) {
@@ -346,11 +352,11 @@ static void lin_solve(const Lin *L, const double *r, double *k) {
         for (j = 0; j < i; ++j) v[i] -= L->s[i * NQ + j] * v[j];
     for (i = NQ - 1; i >= 0; --i) {
         for (j = i + 1; j < NQ; ++j) v[i] -= L->s[i * NQ + j] * v[j];
-        v[i] /= L->s[i * NQ + i];
+        v[i] *= L->idiag[i];
     }
     for (i = 0; i < NQ; ++i) {
         k[NQ + i] = v[i];
-        k[i] = (r[i] + v[i]) / a;
+        k[i] = (r[i] + v[i]) * ia;
     }
 }
 
@@ -360,7 +366,7 @@ static int ros_step(Ctx *c, const Base *b, double h, Trial *out) {
     Lin L;
     double k[NS][NX], y[NX], f[NX], r[NX], rs[NR];
     const double *x = b->x;
-    const double rtol = c->opt[O_RTOL], atol = c->opt[O_ATOL], vf = c->opt[O_VELOCITY_TOL];
+    const double rtol = c->opt[O_RTOL], atol = c->opt[O_ATOL], vf = c->opt[O_VELOCITY_TOL], ih = 1.0 / h;
     double err = 0.0;
     int i, j, st;
     if (lin_factor(c, &L, b->jab, 1.0 / (GAM * h))) return -1;
@@ -391,7 +397,7 @@ static int ros_step(Ctx *c, const Base *b, double h, Trial *out) {
         for (i = 0; i < NX; ++i) {
             double acc = 0.0;
             for (j = 0; j < st; ++j) acc += RC[st][j] * k[j][i];
-            r[i] = f[i] + acc / h + (i >= NQ ? RD[st] * h * b->ft[i - NQ] : 0.0);
+            r[i] = f[i] + acc * ih + (i >= NQ ? RD[st] * h * b->ft[i - NQ] : 0.0);
         }
         lin_solve(&L, r, k[st]);
     }
