@@ -45,7 +45,8 @@ def test_walk_section(walk_figures, shape):
         assert set(w) == set(shape["walk"][label]), label
         for key in ("compiled_median_s", "cvodes_s", *(["lsoda_s"] if label == "nominal" else [])):
             _positive(w[key], f"{label}.{key}")
-        assert len(w["compiled_times_s"]) == 2 and w["compiled_median_s"] == statistics.median(w["compiled_times_s"])
+        assert len(w["compiled_times_s"]) == wb_bench.walk.WALK_TIMINGS
+        assert w["compiled_median_s"] == statistics.median(w["compiled_times_s"])
         assert w["cvodes_over_compiled"] == w["cvodes_s"] / w["compiled_median_s"]
         assert w["compiled_status"] == w["cvodes_status"] == "completed" and w["steps_compared"] == 2
         assert w["max_touchdown_time_difference_s"] < 1e-6, "the compiled and CVODES walks disagree"
@@ -128,6 +129,7 @@ def _fake_sections(monkeypatch, shape, fail_tune=False):
     """The sections replaced by the committed figures (the orchestration is tested, not the timings)."""
     monkeypatch.setattr(wb_bench, "bench_fastwalk_compile", lambda walker=None: shape["compile_fastwalk_cold_s"])
     monkeypatch.setattr(wb_bench, "bench_walk", lambda steps, repeats, walker=None, progress=None: shape["walk"])
+    monkeypatch.setattr(wb_bench, "bench_flags", lambda **kw: shape["flags"])
     monkeypatch.setattr(wb_bench, "bench_dynamics", lambda **kw: shape["dynamics"])
     monkeypatch.setattr(wb_bench, "bench_compile", lambda **kw: shape["compile"])
 

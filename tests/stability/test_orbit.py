@@ -93,8 +93,9 @@ def test_gain_jacobian_against_central_differences(step_map, orbits, name):
         if v[j] != 0:
             h = 1e-4 * scale[j]
             D[:, j] = (at(j, h) - at(j, -h)) / (2 * h)
-        else:  # F0 = 0 is its lower bound: a third-order one-sided difference (steps of 1 N m)
-            h = 1.0
+        else:  # F0 = 0 is its lower bound: a third-order one-sided difference, in steps of 0.3 N m (at 1 N m its
+            # truncation error is 1e-6 of the largest response, the limit itself; at 0.3 N m, 2e-8)
+            h = 0.3
             D[:, j] = (-11 * at(j, 0.0) + 18 * at(j, h) - 9 * at(j, 2 * h) + 2 * at(j, 3 * h)) / (6 * h)
     assert _rel(o.d_gains * scale, D * scale) < 1e-6
 

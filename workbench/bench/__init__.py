@@ -1,8 +1,10 @@
 """``workbench bench``: speed figures measured side by side in one run, with repeats and medians.
 
 (a) the 120-step walk on the compiled path (``workbench.walk.compiled.fastwalk``), nominal and with F0 = 1500, and the
-workbench's CVODES path; (b) the same closed loop with ``scipy.integrate.solve_ivp`` (LSODA, the CasADi Functions called
-from Python, events for the guard: what a user would write without the workbench) and the ratio (both ``bench.walk``);
+workbench's CVODES path, with where its time goes (each piece of the integration, the samples, the outputs read on
+demand) and the compiler flags measured (``bench_flags``); (b) the same closed loop with
+``scipy.integrate.solve_ivp`` (LSODA, the CasADi Functions called from Python, events for the guard: what a user
+would write without the workbench) and the ratio (both ``bench.walk``);
 (c) one evaluation of the dynamics, compiled vs CasADi's interpreter; (e) compile times (both ``bench.dynamics``);
 (d) the tuner at N = 50, 100, 200 and one margin evaluation (``bench.tuner``); (f) the batch throughput of
 ``FastWalk.walk_many``: 10,000 ten-step push walks on 1 and 2 threads and processes (``bench.walk``); (g) the
@@ -29,11 +31,19 @@ from workbench.bench.machine import machine_info
 from workbench.bench.orbit import bench_floquet, bench_orbital_tune
 from workbench.bench.robustness import bench_robustness
 from workbench.bench.tuner import bench_tune
-from workbench.bench.walk import bench_fastwalk_compile, bench_throughput, bench_walk, lsoda_walk, reference_walker
+from workbench.bench.walk import (
+    bench_fastwalk_compile,
+    bench_flags,
+    bench_throughput,
+    bench_walk,
+    lsoda_walk,
+    reference_walker,
+)
 from workbench.core.fileio import atomic_write_json
 from workbench.core.progress import notify
 
-__all__ = ["bench", "lsoda_walk", "bench_walk", "bench_throughput", "bench_fastwalk_compile", "bench_dynamics",
+__all__ = ["bench", "lsoda_walk", "bench_walk", "bench_throughput", "bench_fastwalk_compile", "bench_flags",
+           "bench_dynamics",
            "bench_compile",
            "bench_tune", "bench_export", "bench_floquet", "bench_orbital_tune", "bench_robustness", "machine_info"]
 
@@ -61,7 +71,8 @@ def bench(out: str | Path | None = "results/bench.json", quick: bool = False, re
     -------
     dict
         ``machine``, ``quick``, ``repeats``, ``walk_steps``, ``compile_fastwalk_cold_s``, ``walk``
-        (``bench_walk``), ``throughput`` (``bench_throughput``: 200 walks when ``quick``, else 10,000),
+        (``bench_walk``), ``flags`` (``bench_flags``), ``throughput`` (``bench_throughput``: 200 walks when
+        ``quick``, else 10,000),
         ``dynamics`` (``bench_dynamics``), ``compile`` (``bench_compile``), ``tune``
         (``bench_tune``), ``floquet`` (``bench_floquet``), ``orbital_tune`` (``bench_orbital_tune``),
         ``robustness`` (``bench_robustness``: 40 plants and 400 MFPT walks when ``quick``).
@@ -73,6 +84,7 @@ def bench(out: str | Path | None = "results/bench.json", quick: bool = False, re
     walker = reference_walker()
     res["compile_fastwalk_cold_s"] = bench_fastwalk_compile(walker)
     res["walk"] = bench_walk(steps, repeats, walker, progress=progress)
+    res["flags"] = bench_flags(steps=steps, repeats=1 if quick else max(repeats, 5), progress=progress)
     res["throughput"] = bench_throughput(200 if quick else 10_000, progress=progress)
     say("(c) one forward_dynamics evaluation, compiled vs interpreter")
     res["dynamics"] = bench_dynamics(repeats=3 if quick else max(repeats, 3))

@@ -19,7 +19,10 @@ from workbench.stability.orbit import StepMap
 from workbench.stability.poincare import floquet
 from workbench.walk.walker import Walker
 
-__all__ = ["bench_floquet", "bench_orbital_tune"]
+__all__ = ["bench_floquet", "bench_orbital_tune", "WARM_TARGET_S"]
+
+#: the target of section (g): the exact multipliers, warm-started (s)
+WARM_TARGET_S = 0.005
 
 
 def bench_floquet(repeats: int = 3, walker: Walker | None = None, progress=None) -> dict:
@@ -39,7 +42,10 @@ def bench_floquet(repeats: int = 3, walker: Walker | None = None, progress=None)
     dict
         ``finite_differences_s``, ``exact_cold_s``, ``exact_warm_s`` (medians), their ratios
         ``fd_over_exact_warm`` and ``fd_over_exact_cold``, the spectral radius by each route and their difference,
-        and ``warm_newton_from`` (the gain set the warm start's fixed point belongs to).
+        ``warm_newton_from`` (the gain set the warm start's fixed point belongs to), ``warm_newton_iterations``
+        (each one step with its variational equations), ``step_with_sensitivity_s`` (one such step, the state's
+        columns) against ``step_alone_s`` (the same step without them), ``warm_target_s`` and
+        ``meets_warm_target``.
     """
     walker = walker or Walker()
     step_map = StepMap(walker)
@@ -56,6 +62,10 @@ def bench_floquet(repeats: int = 3, walker: Walker | None = None, progress=None)
             times.append(time.perf_counter() - t0)
         return statistics.median(times), out
 
+    step_map.step(paper, x_nearby, state_only=True)  # warm the caches of the step's call
+    t_step, _ = timed(lambda: step_map.step(paper, x_nearby, state_only=True))
+    t_plain, _ = timed(lambda: step_map.fast.walk(paper, 1, x0=x_nearby, options=step_map.options,
+                                                  driver=step_map.driver))
     t_fd, fd = timed(lambda: floquet(paper, walker))
     t_cold, cold = timed(lambda: step_map.multipliers(paper))
     t_warm, warm = timed(lambda: step_map.multipliers(paper, x0=x_nearby))
@@ -63,7 +73,9 @@ def bench_floquet(repeats: int = 3, walker: Walker | None = None, progress=None)
     return {"finite_differences_s": t_fd, "exact_cold_s": t_cold, "exact_warm_s": t_warm,
             "fd_over_exact_warm": t_fd / t_warm, "fd_over_exact_cold": t_fd / t_cold,
             "spectral_radius_fd": r_fd, "spectral_radius_exact": r_exact,
-            "spectral_radius_difference": abs(r_fd - r_exact), "warm_newton_from": nearby.to_dict()}
+            "spectral_radius_difference": abs(r_fd - r_exact), "warm_newton_from": nearby.to_dict(),
+            "warm_newton_iterations": warm.newton_iterations, "step_with_sensitivity_s": t_step,
+            "step_alone_s": t_plain, "warm_target_s": WARM_TARGET_S, "meets_warm_target": t_warm <= WARM_TARGET_S}
 
 
 def bench_orbital_tune(quick: bool = False, progress=None) -> dict:

@@ -24,13 +24,20 @@ from workbench.model.control import SurfaceGains
 from workbench.walk.options import DriverOptions, PushParams
 from workbench.walk.walker import SimOptions, Walker
 
-__all__ = ["bench_walk", "bench_fastwalk_compile", "bench_throughput", "lsoda_walk", "median_time",
-           "THROUGHPUT_TARGET", "LONG_WALK_TARGET_S"]
+__all__ = ["bench_walk", "bench_fastwalk_compile", "bench_throughput", "bench_flags", "lsoda_walk", "median_time",
+           "long_walk_profile", "THROUGHPUT_TARGET", "LONG_WALK_TARGET_S", "LSODA_TARGET_RATIO"]
 
 #: the throughput target of section (f): walks per second over the machine's (two) cores
-THROUGHPUT_TARGET = 500.0
-#: the target of section (a): one 120-step walk, nominal and F0 = 1500 (s)
-LONG_WALK_TARGET_S = 0.05
+THROUGHPUT_TARGET = 1500.0
+#: the targets of section (a): one 120-step walk through ``Walker.walk`` (s), per gain set of ``WALK_GAINS``
+LONG_WALK_TARGET_S = {"nominal": 0.04, "F0_1500": 0.05}
+#: the fewest timings of the compiled walk in section (a) (each about 0.1 s; the machine may be shared)
+WALK_TIMINGS = 9
+#: the target of section (b): LSODA's time over the compiled walk's, nominal
+LSODA_TARGET_RATIO = 400.0
+#: the pieces of an integration step the account of section (a) multiplies (``layout.PART_TIMES``), with the
+#: driver's counter of each
+_ACCOUNT = {"rhs": "rhs", "jacobian": "jacobian", "events": "events", "ref": "ref", "refd": "refd", "lu": "lu"}
 
 #: the labelled gain sets of section (a): the paper's, and the robust one of the push walk
 WALK_GAINS = {"nominal": SurfaceGains.paper(), "F0_1500": SurfaceGains.paper(F0=1500.0)}
@@ -149,7 +156,8 @@ def bench_fastwalk_compile(walker: Walker | None = None) -> float:
 def bench_walk(steps: int = 120, repeats: int = 3, walker: Walker | None = None, progress=None) -> dict:
     """Sections (a) and (b): the compiled walk against the CVODES walk and the LSODA baseline.
 
-    Per gain set of ``WALK_GAINS``: the compiled walk's median time over ``repeats`` (``Walker.walk`` with
+    Per gain set of ``WALK_GAINS``: the compiled walk's median time over ``repeats`` (at least ``WALK_TIMINGS``;
+    ``Walker.walk`` with
     ``method="compiled"``, the engine built beforehand), the CVODES walk's time and the largest touchdown-time
     difference between them; for "nominal" also the LSODA baseline. Every ratio divides times of this one run.
 
@@ -167,12 +175,13 @@ def bench_walk(steps: int = 120, repeats: int = 3, walker: Walker | None = None,
     Returns
     -------
     dict
-        Per label ("nominal", "F0_1500"): ``compiled_median_s`` (``Walker.walk``, all included),
+        Per label ("nominal", "F0_1500"): ``compiled_median_s`` (``Walker.walk``, all included; ``target_s``,
+        ``meets_target``: ``LONG_WALK_TARGET_S``),
         ``compiled_driver_s`` (the C run alone, last repeat), ``compiled_samples``, ``compiled_times_s``,
         ``compiled_status``, ``long_walk`` (``long_walk_profile``: where the time goes),
         ``cvodes_s``, ``cvodes_status``, ``steps_compared``, ``max_touchdown_time_difference_s``,
         ``cvodes_over_compiled``; "nominal" also ``lsoda_s``, ``lsoda_rhs_calls``, ``lsoda_steps``,
-        ``lsoda_over_compiled``.
+        ``lsoda_over_compiled``, ``lsoda_target_ratio`` and ``meets_lsoda_target``.
     """
     say = partial(notify, progress)
     walker = walker or reference_walker()
@@ -185,12 +194,15 @@ def bench_walk(steps: int = 120, repeats: int = 3, walker: Walker | None = None,
     walks = {}
     for label, gains in WALK_GAINS.items():
         say(f"(a) compiled walk, {steps} steps, {label}")
-        med, times, fast = median_time(lambda g=gains: compiled.walk(steps, g), repeats)
+        med, times, fast = median_time(lambda g=gains: compiled.walk(steps, g), max(repeats, WALK_TIMINGS))
         say(f"    median {med * 1000:.1f} ms ({fast.status})")
-        profile = long_walk_profile(engine, gains, steps, repeats)
+        profile = long_walk_profile(engine, gains, steps, repeats, label)
+        target = LONG_WALK_TARGET_S[label]
         say(f"    FastWalk.walk {profile['fastwalk_median_s'] * 1000:.1f} ms (C {profile['driver_median_s'] * 1000:.1f}"
             f" ms, of which samples {profile['samples_share']:.0%}); C without samples "
-            f"{profile['driver_no_samples_median_s'] * 1000:.1f} ms; target {LONG_WALK_TARGET_S * 1000:.0f} ms")
+            f"{profile['driver_no_samples_median_s'] * 1000:.1f} ms; the outputs, when read, "
+            f"{profile['outputs_on_demand_s'] * 1000:.1f} ms; target {target * 1000:.0f} ms")
+        say("    where the C run goes: " + ", ".join(f"{k} {v['share']:.0%}" for k, v in profile["account"].items()))
         say(f"    CVODES path (rtol 1e-10), {steps} steps, {label}")
         t0 = time.perf_counter()
         ref = walker.walk(steps, gains)
@@ -199,6 +211,7 @@ def bench_walk(steps: int = 120, repeats: int = 3, walker: Walker | None = None,
         diff = np.abs(fast.steps.touchdown_time[:n] - ref.steps.touchdown_time[:n])
         err = float(np.max(diff)) if n else None
         walks[label] = {"compiled_median_s": med, "compiled_times_s": times, "compiled_status": fast.status,
+                        "target_s": target, "meets_target": med <= target,
                         "compiled_driver_s": float(fast.engine.get("wall_time", float("nan"))),
                         "compiled_samples": int(fast.t.size), "long_walk": profile,
                         "cvodes_s": t_cvodes, "cvodes_status": ref.status, "steps_compared": n,
@@ -213,14 +226,17 @@ def bench_walk(steps: int = 120, repeats: int = 3, walker: Walker | None = None,
     t_lsoda = time.perf_counter() - t0
     med = nominal["compiled_median_s"]
     nominal.update({"lsoda_s": t_lsoda, "lsoda_rhs_calls": nfev, "lsoda_steps": len(td),
-                    "lsoda_over_compiled": t_lsoda / med if med > 0 else None})
+                    "lsoda_over_compiled": t_lsoda / med if med > 0 else None, "lsoda_target_ratio": LSODA_TARGET_RATIO,
+                    "meets_lsoda_target": med > 0 and t_lsoda / med >= LSODA_TARGET_RATIO})
     say(f"    {t_lsoda:.2f} s, {nfev} RHS calls: {t_lsoda / med:.0f}x the compiled walk" if med > 0 else
         f"    {t_lsoda:.2f} s, {nfev} RHS calls")
     return walks
 
 
-def long_walk_profile(engine, gains: SurfaceGains, steps: int = 120, repeats: int = 3) -> dict:
-    """Where the time of one long compiled walk goes: the Python wrapper, the C run, its samples.
+def long_walk_profile(engine, gains: SurfaceGains, steps: int = 120, repeats: int = 3, label: str = "nominal") -> dict:
+    """Where the time of one long compiled walk goes: the Python wrapper, the C run, its samples, its outputs when
+    read, and each piece of the integration (the driver's counters times each piece's cost per call, timed in C by
+    ``FastWalk.part_times`` between the walks).
 
     Parameters
     ----------
@@ -231,7 +247,9 @@ def long_walk_profile(engine, gains: SurfaceGains, steps: int = 120, repeats: in
     steps : int
         Steps of the walk.
     repeats : int
-        Timings of each variant (medians reported).
+        Timings of each variant (at least ``WALK_TIMINGS``, alternating; medians reported).
+    label : str
+        The gain set's key of ``LONG_WALK_TARGET_S``.
 
     Returns
     -------
@@ -239,28 +257,131 @@ def long_walk_profile(engine, gains: SurfaceGains, steps: int = 120, repeats: in
         ``fastwalk_median_s`` and ``fastwalk_cpu_median_s`` (``FastWalk.walk`` with samples, wall and CPU time),
         ``driver_median_s`` (its C run), ``driver_no_samples_median_s`` (the C run with
         ``DriverOptions(samples=False)``), ``python_overhead_s`` (wrapper minus C), ``samples_share`` (the
-        fraction of the C run spent on the samples: their outputs, the dense output and the writes), ``samples``,
-        ``stats`` (the driver's counters), ``target_s`` and ``meets_target`` (the C run with samples within
-        ``target_s``), ``load_average``.
+        fraction of the C run spent on the samples: the dense output and the writes), ``outputs_on_demand_s`` (the
+        first read of ``tau``: the outputs of every sample in one C pass, which a walk read only for its verdict
+        never pays) and ``outputs_share`` (its fraction of a walk that reads them), ``trailing_velocity_s`` (the
+        first read of ``steps.trailing_foot_velocity``), ``samples``, ``stats`` (the driver's counters),
+        ``part_times_s`` (seconds per call of each piece, medians), ``account`` (per piece: its ``calls``, ``s`` =
+        calls x cost and ``share`` of the C run without samples; ``other``: the rest, the driver's own arithmetic:
+        the stages' combinations, the error norm, the dense output, the event logic), ``target_s`` and
+        ``meets_target`` (``FastWalk.walk`` within the target), ``load_average``.
     """
-    with_s, cpu, c_with, c_without = [], [], [], []
+    with_s, cpu, c_with, c_without, outs, trail, parts = [], [], [], [], [], [], []
     walk = stats = None
-    for _ in range(max(1, repeats)):
+    for _ in range(max(repeats, WALK_TIMINGS)):
         t0, p0 = time.perf_counter(), time.process_time()
         walk = engine.walk(gains, steps)
         with_s.append(time.perf_counter() - t0)
         cpu.append(time.process_time() - p0)
         c_with.append(walk.engine["wall_time"])
+        t0 = time.perf_counter()
+        walk.tau  # noqa: B018 - the first read computes the outputs
+        outs.append(time.perf_counter() - t0)
+        t0 = time.perf_counter()
+        walk.steps.trailing_foot_velocity  # noqa: B018 - the first read evaluates the impact map
+        trail.append(time.perf_counter() - t0)
         bare = engine.walk(gains, steps, driver=DriverOptions(samples=False))
         c_without.append(bare.engine["wall_time"])
-        stats = walk.engine["stats"]
+        stats = bare.engine["stats"]
+        parts.append(engine.part_times(gains, reps=2000))
     med = statistics.median
-    fw, cw, cn = med(with_s), med(c_with), med(c_without)
+    fw, cw, cn, out_s = med(with_s), med(c_with), med(c_without), med(outs)
+    per_call = {k: med(p[k] for p in parts) for k in parts[0]}
+    account = {}
+    for piece, counter in _ACCOUNT.items():
+        spent = stats[counter] * per_call[piece]
+        account[piece] = {"calls": int(stats[counter]), "s": spent, "share": spent / cn if cn > 0 else None}
+    other = cn - sum(v["s"] for v in account.values())
+    account["other"] = {"calls": None, "s": other, "share": other / cn if cn > 0 else None}
+    target = LONG_WALK_TARGET_S.get(label)
     return {"fastwalk_median_s": fw, "fastwalk_cpu_median_s": med(cpu), "driver_median_s": cw,
             "driver_no_samples_median_s": cn, "python_overhead_s": fw - cw,
-            "samples_share": (cw - cn) / cw if cw > 0 else None, "samples": int(walk.t.size), "stats": stats,
-            "status": walk.status, "target_s": LONG_WALK_TARGET_S, "meets_target": fw <= LONG_WALK_TARGET_S,
+            "samples_share": (cw - cn) / cw if cw > 0 else None, "outputs_on_demand_s": out_s,
+            "outputs_share": out_s / (fw + out_s) if fw + out_s > 0 else None, "trailing_velocity_s": med(trail),
+            "samples": int(walk.t.size), "stats": stats, "part_times_s": per_call, "account": account,
+            "status": walk.status, "target_s": target, "meets_target": target is not None and fw <= target,
             "load_average": list(os.getloadavg())}
+
+
+def bench_flags(walker: Walker | None = None, steps: int = 120, repeats: int = 5, progress=None) -> dict:
+    """The compiler flags measured: for each of ``fastwalk_model.CANDIDATE_FLAGS``, the compiled walk built with it
+    against the walk built without it (``FLAGS`` and ``FLAGS`` less the flag when ``FLAGS`` holds it, else ``FLAGS``
+    plus the flag and ``FLAGS``), walked in turn (120 steps, nominal and F0 = 1500, no samples).
+
+    Each variant is a library of its own in the build cache (built once per machine and flag set; the first run
+    compiles each, about a minute). The walks alternate between the libraries, so a load that comes and goes
+    affects both alike; the CPU times' medians are compared.
+
+    Parameters
+    ----------
+    walker : Walker, optional
+        Whose plant and controller are compiled (default ``Walker()``).
+    steps : int
+        Steps of each walk.
+    repeats : int
+        Rounds of walks (each walks every library once per gain set).
+    progress : callable, optional
+        A ``workbench.core.progress`` callback.
+
+    Returns
+    -------
+    dict
+        ``flags`` (``FLAGS``), then per candidate flag: ``cpu_median_s`` (the two walks' CPU time with it) against
+        ``baseline_cpu_median_s`` (without it), ``ratio`` (without over with: above 1, the flag is faster),
+        ``touchdown_shift_s`` (the largest change of a touchdown time it causes), ``compile_s`` (0 for a library
+        already in the cache) and ``kept`` (whether ``FLAGS`` holds it).
+    """
+    import ctypes
+
+    from workbench.codegen.cache import DEFAULT_FLAGS
+    from workbench.walk.compiled import abi
+    from workbench.walk.compiled.fastwalk import FastWalk
+    from workbench.walk.compiled.fastwalk_model import CANDIDATE_FLAGS, FLAGS, build_library
+
+    say = partial(notify, progress)
+    walker = walker or Walker()
+    base = FastWalk(walker.plant, walker.controller)
+    native = base.flags[len(FLAGS):]  # -march=native, as the engine adds it
+    engines, compile_s, pairs = {FLAGS: base}, {}, {}
+    for flag in CANDIDATE_FLAGS:
+        with_flag = FLAGS if flag in FLAGS else FLAGS + (flag,)
+        pairs[flag] = (with_flag, tuple(f for f in with_flag if f != flag))
+        for flags in pairs[flag]:
+            if flags in engines:
+                continue
+            say(f"(a) the compiled walk built with {' '.join(flags[len(DEFAULT_FLAGS):])} (cached after a first run)")
+            t0 = time.perf_counter()
+            lib = build_library(base.functions, flags=flags + native)
+            compile_s[flags] = 0.0 if lib.cached else time.perf_counter() - t0
+            if lib.fallback:
+                continue
+            eng = FastWalk(walker.plant, walker.controller)
+            eng._lib = ctypes.CDLL(str(lib.path))  # the same walk on the variant's library
+            eng._driver = abi.Driver(eng._lib)
+            engines[flags] = eng
+    cpu = {k: [] for k in engines}
+    touchdowns = {}
+    bare = DriverOptions(samples=False)
+    for _ in range(max(1, repeats)):
+        for flags, eng in engines.items():
+            p0 = time.process_time()
+            runs = [eng.walk(g, steps, driver=bare) for g in WALK_GAINS.values()]
+            cpu[flags].append(time.process_time() - p0)
+            touchdowns[flags] = [r.steps.touchdown_time for r in runs]
+    med = statistics.median
+    out: dict = {"flags": list(FLAGS)}
+    for flag, (on, off) in pairs.items():
+        if on not in engines or off not in engines:
+            out[flag] = {"built": False, "kept": flag in FLAGS}
+            continue
+        c, b = med(cpu[on]), med(cpu[off])
+        shift = max(float(np.max(np.abs(a - t), initial=0.0)) if a.shape == t.shape else float("inf")
+                    for a, t in zip(touchdowns[on], touchdowns[off]))
+        out[flag] = {"cpu_median_s": c, "baseline_cpu_median_s": b, "ratio": b / c if c > 0 else None,
+                     "touchdown_shift_s": shift, "compile_s": compile_s.get(on, 0.0) + compile_s.get(off, 0.0),
+                     "kept": flag in FLAGS, "built": True}
+        say(f"    {flag}: {b / c:.3f}x the speed without it; touchdowns moved by {shift:.1e} s")
+    return out
 
 
 def push_batch(n: int) -> dict:

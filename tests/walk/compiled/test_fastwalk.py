@@ -145,8 +145,9 @@ def test_compiled_functions_match_casadi(fw, biped, controller, rng):
         # the fused base-point function against finite differences (the oracle) and the separate functions
         rdot = refd(t=t)["rdot"]
         xd, jab, ft, ev2, sigma, dsigma = (np.array(v) for v in jac(x, r, rdot, g, c, th))
-        np.testing.assert_array_equal(xd.ravel(), np.ravel(np.array(rhs(x, r, g, c, th))))
-        np.testing.assert_array_equal(ev2.ravel(), ev)
+        # the same expressions, each compiled with FMA contraction (fastwalk_model.FLAGS): equal to rounding
+        np.testing.assert_allclose(xd.ravel(), np.ravel(np.array(rhs(x, r, g, c, th))), rtol=1e-12, atol=1e-9)
+        np.testing.assert_allclose(ev2.ravel(), ev, rtol=1e-12, atol=1e-12)
         np.testing.assert_allclose(sigma.ravel(), np.abs(s) - ROBUST.phi, rtol=1e-12, atol=1e-12)
         e = 1e-6
 

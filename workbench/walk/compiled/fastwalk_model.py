@@ -30,10 +30,13 @@ from workbench.walk.compiled.variational import variational_functions
 __all__ = ["model_functions", "build_library", "FLAGS", "CANDIDATE_FLAGS", "PREFIX"]
 
 #: Compiler flags (``FastWalk(native=True)`` adds ``-march=native``; the CPU then enters the cache key).
-FLAGS = DEFAULT_FLAGS + ("-std=c99", "-Wall", "-fno-semantic-interposition", "-fno-math-errno")
-#: Flags measured by ``workbench bench`` against ``FLAGS`` and not kept unless faster. ``-ffp-contract=fast`` (an
-#: FMA for each a * b + c; ISO C mode forbids the fusion by default) also makes the fused base-point function's xdot
-#: and event values differ from the separate functions' by an ulp (they are bit-identical without it).
+#: ``-ffp-contract=fast`` fuses a * b + c into one FMA where the CPU has it (ISO C mode, -std=c99, forbids the fusion
+#: by default): 5 % faster walks (``workbench bench``'s ``flags``), at a price: the fused base-point function's
+#: xdot and event values then differ from the separate functions' by an ulp or two, and the results from a CPU
+#: without FMA by as much (touchdown times by about 1e-12 s over 120 steps).
+FLAGS = DEFAULT_FLAGS + ("-std=c99", "-Wall", "-fno-semantic-interposition", "-fno-math-errno", "-ffp-contract=fast")
+#: Flags ``workbench bench`` measures: each in ``FLAGS`` against ``FLAGS`` without it, each other one added to
+#: ``FLAGS``; one is kept only if it measures faster.
 CANDIDATE_FLAGS = ("-ffp-contract=fast", "-fno-trapping-math")
 #: Prefix of the generated Functions' names and C symbols (``fastwalk_rhs``, ...), which the driver calls.
 PREFIX = "fastwalk_"
