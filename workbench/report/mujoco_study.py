@@ -311,11 +311,13 @@ def _pool_map(tasks: list[_Task], last: int, workers: int, progress) -> dict:
             for f in finished:
                 report(futures[f], f.result())
     except BaseException:
-        processes = list((getattr(pool, "_processes", None) or {}).values())
+        # the workers before and after the shutdown's request (the executor may have started one in between)
+        seen = dict(getattr(pool, "_processes", None) or {})
         pool.shutdown(wait=False, cancel_futures=True)
-        for p in processes:
+        seen.update(getattr(pool, "_processes", None) or {})
+        for p in seen.values():
             p.terminate()
-        for p in processes:
+        for p in seen.values():
             p.join(10)
         raise
     pool.shutdown(wait=True)

@@ -40,11 +40,15 @@ class OnDemand:
     def __get__(self, obj, owner=None):
         if obj is None:  # a dataclass field without a default
             raise AttributeError(self.name)
-        value = obj.__dict__[self.slot]
-        if isinstance(value, np.ndarray):
+        try:
+            value = obj.__dict__[self.slot]
+        except KeyError:
+            raise AttributeError(self.name) from None
+        if not hasattr(value, "resolve"):
             return value
         for key, arr in value.resolve().items():
-            obj.__dict__["_" + key] = arr
+            if hasattr(obj.__dict__.get("_" + key), "resolve"):  # still pending: an assigned value is kept
+                obj.__dict__["_" + key] = arr
         return obj.__dict__[self.slot]
 
     def __set__(self, obj, value):

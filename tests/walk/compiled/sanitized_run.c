@@ -1,7 +1,7 @@
 /* One walk of the driver, built with -fsanitize=address,undefined by test_driver_sanitized.py, on the inputs that
  * test writes: every buffer malloc'ed to its exact size, so a row written out of bounds is caught. Writes info,
- * x_end, the step rows, the sample rows and (fastwalk_run_sens) the sensitivity rows, for a comparison with the
- * regular library's. Usage: sanitized_run inputs.bin outputs.bin */
+ * x_end, the step rows, the sample rows (with their outputs, fastwalk_outputs, after fastwalk_run) and
+ * (fastwalk_run_sens) the sensitivity rows, for a comparison with the regular library's. Usage: sanitized_run inputs.bin outputs.bin */
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
@@ -43,6 +43,7 @@ int main(int argc, char **argv) {
         code = fastwalk_run_sens(&c);
     } else {
         code = fastwalk_run(&c);
+        if (c.samples && fastwalk_outputs(&c) != c.counts[CNT_SAMPLES]) { fprintf(stderr, "outputs failed\n"); exit(3); }
     }
     printf("status %d detail %g steps %d samples %d scuffs %d trace %d t_end %.17g n_mesh %ld\n", code,
            c.info[INF_DETAIL], c.counts[CNT_STEPS], c.counts[CNT_SAMPLES], c.counts[CNT_SCUFFS], c.counts[CNT_TRACE],

@@ -1,10 +1,13 @@
 """The C driver under AddressSanitizer and UndefinedBehaviorSanitizer: the generated model and the driver compiled
 with the sanitizers into a small program (sanitized_run.c) that walks with exactly sized heap buffers; a nominal
 walk (its trace truncated), a fall, a lift-off and a sensitivity walk whose mesh record is too short must run
-clean and give the regular library's outputs byte for byte. Slow: the sanitized build of the model takes minutes."""
+clean and give the regular library's outputs byte for byte (the samples' on-demand outputs included). The regular
+library compared is built without FMA contraction (``-ffp-contract=fast`` off, like the sanitized build): with it,
+the rounding depends on which products the optimiser fuses. Slow: the sanitized build of the model takes minutes."""
 
 from __future__ import annotations
 
+import ctypes
 import os
 import shutil
 import subprocess
@@ -16,6 +19,7 @@ import pytest
 from workbench.core import layout as L
 from workbench.model.control import SurfaceGains
 from workbench.walk.compiled import abi
+from workbench.walk.compiled.fastwalk_model import build_library
 from workbench.walk.options import DriverOptions, PushParams, SimOptions, as_disturbance, disturbance_table
 from workbench.walk.walker import Walker
 
@@ -49,12 +53,15 @@ def sanitized(tmp_path_factory):
            str(Path(__file__).with_name("sanitized_run.c")), "-lm", "-o", str(exe)]
     done = subprocess.run(cmd, capture_output=True, text=True)
     assert done.returncode == 0, done.stderr[-2000:]
-    return fast, exe, tmp
+    # the regular library of the same sources without FMA contraction, as the sanitized build (cached)
+    plain = build_library(fast.functions, flags=tuple(f for f in fast.flags if f != "-ffp-contract=fast"))
+    assert not plain.fallback, plain.message
+    return fast, abi.Driver(ctypes.CDLL(str(plain.path))), exe, tmp
 
 
 @pytest.mark.parametrize("case", list(CASES))
 def test_driver_runs_clean_under_the_sanitizers(sanitized, case):
-    fast, exe, tmp = sanitized
+    fast, driver_plain, exe, tmp = sanitized
     gains, steps, push, driver, options, cap_mesh = CASES[case]
     sens = case == "sens"
     plan = fast._plan(options, driver)
@@ -69,8 +76,10 @@ def test_driver_runs_clean_under_the_sanitizers(sanitized, case):
                          text=True, env=env, timeout=600)
     assert run.returncode == 0 and "Sanitizer" not in run.stderr and "runtime error" not in run.stderr, run.stderr
     buf = abi.CallBuffers(steps, cap, n_table, driver.trace, sens_opt=sens_opt if sens else None, cap_mesh=cap_mesh)
-    code = (fast._driver.run_sens if sens else fast._driver.run)(buf.inputs(x0, g, p, theta, plan.opt).ref)
+    code = (driver_plain.run_sens if sens else driver_plain.run)(buf.inputs(x0, g, p, theta, plan.opt).ref)
     m, n = int(L.COUNTS.part(buf.counts, "steps")), int(L.COUNTS.part(buf.counts, "samples"))
+    if not sens and n:
+        assert driver_plain.outputs(buf.ref) == n
     parts = [buf.info, buf.x_end, buf.steps[:m].ravel(), buf.samples[:n].ravel()]
     expected = np.concatenate(parts + ([buf.sens[:m].ravel()] if sens else []))
     assert f"status {code} " in run.stdout, run.stdout

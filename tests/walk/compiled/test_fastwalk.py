@@ -12,7 +12,7 @@ from scipy.integrate import solve_ivp
 
 from workbench.codegen.cache import default_cache_dir
 from workbench.core.errors import ParameterError
-from workbench.core.layout import FLOATING
+from workbench.core.layout import COUNTS, FLOATING, STATS
 from workbench.model.biped import Biped
 from workbench.model.closed_loop import closed_loop_expressions, closed_loop_function, guard_function
 from workbench.model.control import SurfaceGains
@@ -291,6 +291,13 @@ def test_outputs_on_demand_are_the_laws_at_the_samples(fw, biped, controller, ca
     for name in ("tau", "s", "grf"):
         np.testing.assert_array_equal(getattr(again, name), getattr(r, name), err_msg=name)
     np.testing.assert_array_equal(again.steps.trailing_foot_velocity, r.steps.trailing_foot_velocity)
+    # a value assigned before the first read is kept when the others are computed
+    fresh, mine = engine.walk(ROBUST, 2), np.zeros((2, 4))
+    fresh.tau = mine
+    assert fresh.s.shape == (fresh.t.size, 4) and fresh.tau is mine
+    # walk_many's figures read the outputs: computed, and counted, per walk
+    batch = engine.walk_many(ROBUST, 2, driver=DriverOptions(samples=True))
+    assert batch.stats[0, STATS.index("outputs")] == batch.counts[0, COUNTS.index("samples")] > 0
 
 
 def test_scuffs_are_recorded_not_impacts(fw):

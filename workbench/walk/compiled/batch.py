@@ -73,7 +73,8 @@ class WalkBatch:
     touchdown_time : numpy.ndarray
         (n, steps) walk time of each touchdown (s); NaN after the last one.
     counts, info, stats : numpy.ndarray
-        (n, 4), (n, 8), (n, 8): the driver's ``layout.COUNTS``, ``layout.INFO`` and ``layout.STATS`` rows.
+        One row per walk of the driver's ``layout.COUNTS``, ``layout.INFO`` and ``layout.STATS`` (``outputs``
+        counts the samples' outputs computed for the figures, with ``samples=True``).
     x_end : numpy.ndarray
         (n, 10) the state at the stop (post-impact after the last step).
     min_grf_y, max_abs_torso : numpy.ndarray

@@ -249,7 +249,8 @@ class FastWalk(WalkEngine):
         g = np.ascontiguousarray(gains.as_vector(), dtype=float)
         plan = self._plan(SimOptions(), DriverOptions(samples=False))
         x0 = np.ascontiguousarray(self.x_reference, dtype=float)
-        buf = CallBuffers(1).inputs(x0, g, np.zeros(L.DISTURBANCE.size), self.theta, plan.opt)
+        dist = np.zeros(L.DISTURBANCE.size)  # kept alive while the call points at it
+        buf = CallBuffers(1).inputs(x0, g, dist, self.theta, plan.opt)
         out = np.zeros(L.PART_TIMES.size)
         if self._driver.time_parts(buf.ref, reps, out.ctypes.data) != 0:
             raise WorkbenchError("fastwalk_time_parts refused its call (a driver bug: report it)")
@@ -455,7 +456,7 @@ class FastWalk(WalkEngine):
                         raise self._invalid(inf[i], plan.opt, ds[i], steps)
                     codes[i] = code
                     if samples is not None:  # the figures read the samples' outputs: computed now, in one pass
-                        outputs(ref)
+                        sta[i, _OUTPUTS] += outputs(ref)
                     record(i, step_buf, samples)  # the walk's figures from the buffers (batch.WalkBatch.record)
                     if x_post is not None and cnt[i, 1]:
                         x_post[i, :cnt[i, 1]] = step_buf[:cnt[i, 1], col_xp]
@@ -681,6 +682,7 @@ def _pack_tables(push_list: list, dist_list: list, n: int, steps: int) -> np.nda
 #: Most threads of one ``walk_many`` call.
 MAX_WORKERS = 256
 _BLOCK = 8  # walks a worker takes at a time
+_OUTPUTS = L.STATS.index("outputs")
 _MAX_PLANS = 64  # cached option plans / impact maps per FastWalk
 
 

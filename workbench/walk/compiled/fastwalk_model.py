@@ -31,9 +31,9 @@ __all__ = ["model_functions", "build_library", "FLAGS", "CANDIDATE_FLAGS", "PREF
 
 #: Compiler flags (``FastWalk(native=True)`` adds ``-march=native``; the CPU then enters the cache key).
 #: ``-ffp-contract=fast`` fuses a * b + c into one FMA where the CPU has it (ISO C mode, -std=c99, forbids the fusion
-#: by default): 5 % faster walks (``workbench bench``'s ``flags``), at a price: the fused base-point function's
-#: xdot and event values then differ from the separate functions' by an ulp or two, and the results from a CPU
-#: without FMA by as much (touchdown times by about 1e-12 s over 120 steps).
+#: by default): 1.06x in the bench run of results/bench.json (``flags``; 1.12x in another), at a price: the fused
+#: base-point function's xdot and event values then differ from the separate functions' by rounding, and the
+#: results from a CPU without FMA by as much (touchdown times by 6e-13 s over 120 steps).
 FLAGS = DEFAULT_FLAGS + ("-std=c99", "-Wall", "-fno-semantic-interposition", "-fno-math-errno", "-ffp-contract=fast")
 #: Flags ``workbench bench`` measures: each in ``FLAGS`` against ``FLAGS`` without it, each other one added to
 #: ``FLAGS``; one is kept only if it measures faster.

@@ -41,6 +41,9 @@
  * Attempt.
  */
 #define _POSIX_C_SOURCE 199309L /* clock_gettime, for fastwalk_time_parts */
+#if defined(__APPLE__)
+#define _DARWIN_C_SOURCE /* which _POSIX_C_SOURCE alone would hide */
+#endif
 #include <float.h>
 #include <limits.h>
 #include <math.h>
