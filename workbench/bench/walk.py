@@ -35,9 +35,9 @@ LONG_WALK_TARGET_S = {"nominal": 0.04, "F0_1500": 0.05}
 WALK_TIMINGS = 9
 #: the target of section (b): LSODA's time over the compiled walk's, nominal
 LSODA_TARGET_RATIO = 400.0
-#: the pieces of an integration step the account of section (a) multiplies (``layout.PART_TIMES``), with the
-#: driver's counter of each
-_ACCOUNT = {"rhs": "rhs", "jacobian": "jacobian", "events": "events", "ref": "ref", "refd": "refd", "lu": "lu"}
+#: the pieces of an integration step the account of section (a) multiplies (``layout.PART_TIMES``), each by the
+#: driver's counter of the same name
+_ACCOUNT = ("rhs", "jacobian", "events", "ref", "refd", "lu")
 
 #: the labelled gain sets of section (a): the paper's, and the robust one of the push walk
 WALK_GAINS = {"nominal": SurfaceGains.paper(), "F0_1500": SurfaceGains.paper(F0=1500.0)}
@@ -288,9 +288,9 @@ def long_walk_profile(engine, gains: SurfaceGains, steps: int = 120, repeats: in
     fw, cw, cn, out_s = med(with_s), med(c_with), med(c_without), med(outs)
     per_call = {k: med(p[k] for p in parts) for k in parts[0]}
     account = {}
-    for piece, counter in _ACCOUNT.items():
-        spent = stats[counter] * per_call[piece]
-        account[piece] = {"calls": int(stats[counter]), "s": spent, "share": spent / cn if cn > 0 else None}
+    for piece in _ACCOUNT:
+        spent = stats[piece] * per_call[piece]
+        account[piece] = {"calls": int(stats[piece]), "s": spent, "share": spent / cn if cn > 0 else None}
     other = cn - sum(v["s"] for v in account.values())
     account["other"] = {"calls": None, "s": other, "share": other / cn if cn > 0 else None}
     target = LONG_WALK_TARGET_S.get(label)
@@ -331,12 +331,9 @@ def bench_flags(walker: Walker | None = None, steps: int = 120, repeats: int = 5
         ``touchdown_shift_s`` (the largest change of a touchdown time it causes), ``compile_s`` (0 for a library
         already in the cache) and ``kept`` (whether ``FLAGS`` holds it).
     """
-    import ctypes
-
     from workbench.codegen.cache import DEFAULT_FLAGS
-    from workbench.walk.compiled import abi
-    from workbench.walk.compiled.fastwalk import FastWalk
-    from workbench.walk.compiled.fastwalk_model import CANDIDATE_FLAGS, FLAGS, build_library
+    from workbench.walk.compiled.fastwalk import FastWalk, FastWalkUnavailable
+    from workbench.walk.compiled.fastwalk_model import CANDIDATE_FLAGS, FLAGS
 
     say = partial(notify, progress)
     walker = walker or Walker()
@@ -350,18 +347,17 @@ def bench_flags(walker: Walker | None = None, steps: int = 120, repeats: int = 5
             if flags in engines:
                 continue
             say(f"(a) the compiled walk built with {' '.join(flags[len(DEFAULT_FLAGS):])} (cached after a first run)")
-            t0 = time.perf_counter()
-            lib = build_library(base.functions, flags=flags + native)
-            compile_s[flags] = 0.0 if lib.cached else time.perf_counter() - t0
-            if lib.fallback:
+            try:
+                eng = FastWalk(walker.plant, walker.controller, flags=flags, native=bool(native))
+            except FastWalkUnavailable:
                 continue
-            eng = FastWalk(walker.plant, walker.controller)
-            eng._lib = ctypes.CDLL(str(lib.path))  # the same walk on the variant's library
-            eng._driver = abi.Driver(eng._lib)
+            compile_s[flags] = eng.compile_time
             engines[flags] = eng
     cpu = {k: [] for k in engines}
     touchdowns = {}
     bare = DriverOptions(samples=False)
+    for eng in engines.values():  # each library's first call (its pages, its caches) outside the timings
+        eng.walk(WALK_GAINS["nominal"], 1, driver=bare)
     for _ in range(max(1, repeats)):
         for flags, eng in engines.items():
             p0 = time.process_time()

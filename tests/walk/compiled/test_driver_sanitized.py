@@ -7,7 +7,6 @@ the rounding depends on which products the optimiser fuses. Slow: the sanitized 
 
 from __future__ import annotations
 
-import ctypes
 import os
 import shutil
 import subprocess
@@ -19,7 +18,8 @@ import pytest
 from workbench.core import layout as L
 from workbench.model.control import SurfaceGains
 from workbench.walk.compiled import abi
-from workbench.walk.compiled.fastwalk_model import build_library
+from workbench.walk.compiled.fastwalk import FastWalk
+from workbench.walk.compiled.fastwalk_model import FLAGS
 from workbench.walk.options import DriverOptions, PushParams, SimOptions, as_disturbance, disturbance_table
 from workbench.walk.walker import Walker
 
@@ -54,9 +54,8 @@ def sanitized(tmp_path_factory):
     done = subprocess.run(cmd, capture_output=True, text=True)
     assert done.returncode == 0, done.stderr[-2000:]
     # the regular library of the same sources without FMA contraction, as the sanitized build (cached)
-    plain = build_library(fast.functions, flags=tuple(f for f in fast.flags if f != "-ffp-contract=fast"))
-    assert not plain.fallback, plain.message
-    return fast, abi.Driver(ctypes.CDLL(str(plain.path))), exe, tmp
+    plain = FastWalk(fast.plant, fast.controller, flags=tuple(f for f in FLAGS if f != "-ffp-contract=fast"))
+    return fast, plain._driver, exe, tmp
 
 
 @pytest.mark.parametrize("case", list(CASES))

@@ -136,6 +136,9 @@ class FastWalk(WalkEngine):
         The C compiler (default: ``codegen.find_compiler()``'s choice).
     native : bool
         Add ``-march=native`` (the CPU then enters the cache key).
+    flags : tuple of str, optional
+        The compiler flags before ``-march=native`` (default ``fastwalk_model.FLAGS``; ``workbench bench`` builds
+        variants to measure a flag).
 
     Attributes
     ----------
@@ -166,13 +169,13 @@ class FastWalk(WalkEngine):
     driver_options = DriverOptions
 
     def __init__(self, plant: Biped, controller: Controller, *, cache_dir: str | os.PathLike | None = None,
-                 compiler: str | None = None, native: bool = True):
+                 compiler: str | None = None, native: bool = True, flags: tuple | None = None):
         super().__init__(plant, controller)
         if plant.params is None or controller.model.params is None:
             raise ParameterError("the compiled walk takes a plant and a controller's model with fixed parameters "
                                  "(Biped(BipedParams)); their numbers are its run-time input `theta`")
         self.theta = theta_vector(plant.params, controller.model.params)
-        flags = FLAGS + (("-march=native",) if native else ())
+        flags = tuple(FLAGS if flags is None else flags) + (("-march=native",) if native else ())
         self.flags = flags
         gait = controller.gait
         # the cache folder and the compiler as resolved now (WORKBENCH_CACHE_DIR, WORKBENCH_CC may change)
@@ -181,7 +184,9 @@ class FastWalk(WalkEngine):
         built = _LIBRARIES.get(key)
         fresh = built is None or not built[1].path.exists()
         if fresh:
-            functions = model_functions(controller)
+            # the Functions depend on the gait and the law only: those of another build (other flags) serve
+            functions = next((f for k, (f, _) in _LIBRARIES.items() if k[:4] == key[:4]), None)
+            functions = functions or model_functions(controller)
             library = build_library(functions, cache_dir=cache_dir, compiler=compiler, flags=flags)
             built = (functions, library)
             if not library.fallback:

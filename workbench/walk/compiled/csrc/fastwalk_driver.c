@@ -1053,6 +1053,13 @@ static int walk_stop(Walk *w, int step, double ts, int status, int detail) {
     return 1;
 }
 
+/* Points of the fine sample grid j * dt_fine, j = 1..n, in (0, impact_window] (0 without it); the grid of a step is
+ * i * dt_out, i = 0..floor(max_step_time / dt_out) */
+static long fine_count(const double *opt) {
+    return (opt[O_DT_FINE] > 0 && opt[O_IMPACT_WINDOW] > 0) ? (long)floor(opt[O_IMPACT_WINDOW] / opt[O_DT_FINE] + 1e-9)
+                                                             : 0;
+}
+
 /* The walk's state before its first step (inputs already checked): the context, the sample record and schedule. */
 static void walk_begin(Walk *w, const fastwalk_call *io, Sens *sn) {
     const double *opt = io->opt;
@@ -1075,7 +1082,7 @@ static void walk_begin(Walk *w, const fastwalk_call *io, Sens *sn) {
     io->counts[CNT_STEPS] = 0;
     q->dt = opt[O_DT_OUT];
     q->dtf = opt[O_DT_FINE];
-    q->nf = (opt[O_DT_FINE] > 0 && opt[O_IMPACT_WINDOW] > 0) ? (long)floor(opt[O_IMPACT_WINDOW] / opt[O_DT_FINE] + 1e-9) : 0;
+    q->nf = fine_count(opt);
 }
 
 /* A scuff starts: its row (or a count of the rows that did not fit), and the dip it begins. */
@@ -1574,8 +1581,7 @@ int fastwalk_outputs(const fastwalk_call *io) {
     dt = opt[O_DT_OUT];
     dtf = opt[O_DT_FINE];
     if (io->ref_table && dt > 0 && opt[O_MAX_STEP_TIME] / dt < 1e15) {
-        nf = (dtf > 0 && opt[O_IMPACT_WINDOW] > 0 && opt[O_IMPACT_WINDOW] / dtf < 1e15)
-                 ? (long)floor(opt[O_IMPACT_WINDOW] / dtf + 1e-9) : 0;
+        nf = (dtf > 0 && opt[O_IMPACT_WINDOW] / dtf < 1e15) ? fine_count(opt) : 0;
         ng = (long)floor(opt[O_MAX_STEP_TIME] / dt + 1e-9) + 1;
         if (ng + nf <= io->cap_table && ng + nf <= n) {
             tab = io->ref_table;
